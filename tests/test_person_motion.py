@@ -276,3 +276,19 @@ def test_single_sample_reads_the_tick_grid(person):
     assert reading.accel_mps2 == pytest.approx(tuple(exact.accel_mps2[0]), abs=1e-9)
     assert reading.yaw_deg == pytest.approx(float(exact.yaw_deg[0]), abs=1e-9)
     assert len(reading.mag_gauss) == 3 and isinstance(reading.gyro_rps[0], float)
+
+
+def test_floor_position_is_the_pelvis_channels(person):
+    """The robot's bumpers ask the person's place without the body channels: the shortcut
+    must be the very PX, PY of those channels at every kind of movement of the day."""
+    from tools.emulators.motion import PX, PY
+
+    end = person.steps[-1].t_leave
+    times = np.concatenate([np.linspace(0.0, end, 3001), [s.t_depart + 0.37 for s in person.steps]])
+    kinds = set()
+    for t in times:
+        row = person.channels(np.array([t]))[0]
+        assert person.floor_xy(t) == (float(row[PX]), float(row[PY]))
+        kinds.add(type(person._phases[np.searchsorted(person._starts, t, side="right") - 1]
+                       .movement).__name__)
+    assert {"Hold", "Walk", "Turn", "Transition"} <= kinds

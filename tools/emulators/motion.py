@@ -244,6 +244,15 @@ class Movement:
     def channels(self, tau):
         raise NotImplementedError
 
+    def floor_xy(self, tau):
+        """Pelvis (x, y) on the floor (m, map) at one instant ``tau``: ``channels``' PX, PY.
+
+        The robot asks for the person's position at every Create tick (its bumpers); a
+        movement that can answer without the hand's and trunk's channels says so here.
+        """
+        row = self.channels(np.array([float(tau)]))[0]
+        return float(row[PX]), float(row[PY])
+
     @property
     def end_pose(self):
         return self.channels(np.array([self.duration]))[0]
@@ -264,6 +273,7 @@ class Sway:
         # The terms as arrays, so one call evaluates them all: the emulators ask for one
         # sample at a time, where a numpy call per term would cost more than the maths.
         self._columns = np.array([term[0] for term in self.terms], dtype=int)
+        self.columns = frozenset(amplitudes)
         self._amps, freqs, self._phases = np.array([term[1:] for term in self.terms]).reshape(-1, 3).T
         self._omegas = 2 * np.pi * freqs
 
@@ -313,6 +323,12 @@ class Hold(Movement):
             self.sway.add_to(out, tau)
         return out
 
+    def floor_xy(self, tau):
+        # Gestures move the hand, sway the trunk: the pelvis stays where the pose put it.
+        if self.sway is not None and self.sway.columns & {PX, PY}:
+            return super().floor_xy(tau)
+        return float(self.pose[PX]), float(self.pose[PY])
+
 
 class Turn(Movement):
     """Turning on the spot, standing, from the pose's yaw to ``yaw_to`` (map, rad)."""
@@ -330,6 +346,9 @@ class Turn(Movement):
         out[:, YAW] += self.delta * s
         out[:, HIP_Z] -= 0.005 * bump(tau / self.duration)
         return out
+
+    def floor_xy(self, tau):
+        return float(self.pose[PX]), float(self.pose[PY])   # turning on the spot
 
 
 class Transition(Movement):

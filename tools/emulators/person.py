@@ -409,6 +409,14 @@ class Person:
             out[sel] = phase.movement.channels(np.maximum(t[sel] - phase.t0, 0.0))
         return out
 
+    def floor_xy(self, t):
+        """Pelvis (x, y) on the floor (m, map) at world time ``t``: ``channels``' PX, PY."""
+        t = float(t)
+        k = min(max(int(np.searchsorted(self._starts, t, side="right")) - 1, 0),
+                len(self._phases) - 1)
+        phase = self._phases[k]
+        return phase.movement.floor_xy(max(t - phase.t0, 0.0))
+
     def imu_at(self, times, location):
         """VN-100 readings at arbitrary world times (an ImuBlock of arrays)."""
         return sensor_readings(self.channels, times, self.subject, self.seed, location)

@@ -13,7 +13,6 @@ from collections import OrderedDict
 import numpy as np
 
 from tools.emulators.clock import SimClock
-from tools.emulators.motion import PX, PY
 from tools.emulators.person import Person
 from tools.emulators.robot import Robot
 from tools.emulators.world import World
@@ -95,13 +94,14 @@ class Simulation:
         """The person as an obstacle for the robot at ``t``: one disc.
 
         The robot asks at every Create tick, and needs only the position: a state already
-        at hand, else the pelvis channels alone (what :meth:`person_state` takes it from).
+        at hand, else the pelvis's place on the floor alone (what :meth:`person_state`
+        takes it from).
         """
         state = self._recent_state(t)
         if state is not None:
             return [(state.x, state.y, BODY_RADIUS_M)]
-        pelvis = self.person.channels(np.array([float(t)]))[0]
-        return [(float(pelvis[PX]), float(pelvis[PY]), BODY_RADIUS_M)]
+        x, y = self.person.floor_xy(t)
+        return [(x, y, BODY_RADIUS_M)]
 
     def scan(self, angles_rad, max_range_m, t=None):
         """Ranges (m, ``inf`` = no return) from the robot's pose at ``t`` along bearings
