@@ -53,7 +53,7 @@ class RobotDevices:
                                      baudrate=cfg.create.baud, clock=self.clock,
                                      on_odometry=self.post, log=self._log)
             self.base.connect()
-            self.camera = CameraCapture(cfg.camera.port, clock=self.clock, log=self._log)
+            self.camera = CameraCapture(cfg.camera.port, clock=self.clock, log=self._log).open()
             self._camera_thread = threading.Thread(target=self._read_camera, name="camera",
                                                    daemon=True)
             self._camera_thread.start()
@@ -101,11 +101,15 @@ class RobotDevices:
             doc["xbee"] = self.xbee.stats()
         if self.laser is not None:
             doc["hokuyo"] = {"scans": self.laser.scans, "garbage_bytes": self.laser.garbage_bytes,
-                             "bad_blocks": self.laser.bad_blocks, "restarts": self.laser.restarts}
+                             "bad_blocks": self.laser.bad_blocks, "restarts": self.laser.restarts,
+                             "disconnects": self.laser.port.disconnects,
+                             "reconnects": self.laser.port.reconnects}
         if self.base is not None:
             doc["create"] = {"frames": getattr(self.base, "frames", 0),
                              "watchdog_stops": getattr(self.base, "watchdog_stops", 0),
-                             "safety_stops": getattr(self.base, "safety_stops", 0)}
+                             "safety_stops": getattr(self.base, "safety_stops", 0),
+                             "disconnects": self.base.port.disconnects,
+                             "reconnects": self.base.port.reconnects}
         if self.camera is not None:
             doc["camera"] = {"frames": self.camera.frames,
                              "disconnects": self.camera.disconnects,
