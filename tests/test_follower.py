@@ -335,9 +335,10 @@ def follow(world, walk_speed_mps, seed=2):
                 t = k * CAMERA_PERIOD_S
                 clock.step(t)
                 follower.on_person(tracker.track(camera.render(t), t))
-                if t >= next_scan:
-                    ranges = geometry.ranges_m(laser.measure(t)[44:726])
-                    follower.on_scan(LaserScan(t=t, angle_min=angles[0],
+                if t >= next_scan:   # the sweep that ended at t, stamped at its first ray
+                    ranges = geometry.ranges_m(laser.measure(t - LASER_PERIOD_S)[44:726])
+                    first_ray_t = t - LASER_PERIOD_S + 44 * LASER_PERIOD_S / 1024
+                    follower.on_scan(LaserScan(t=first_ray_t, angle_min=angles[0],
                                                angle_increment=angles[1] - angles[0],
                                                time_increment=LASER_PERIOD_S / 1024,
                                                scan_time=LASER_PERIOD_S, range_min=0.02,

@@ -51,9 +51,10 @@ def sim_for(world=None):
 
 
 def truth_mm(sim, emu, timestamp_ms):
-    """What the rays meet (walls, furniture, the person's legs) mid-way through that scan."""
-    t = emu.sensor.boot_t + timestamp_ms / 1000.0 + 0.05
-    return sim.scan(STEP_ANGLES, 5.6, t) * 1000
+    """What the rays meet (walls, furniture, the person's legs) in the scan stamped
+    ``timestamp_ms``: step k passes k/1024 of a 100 ms revolution after the stamp."""
+    t0 = emu.sensor.boot_t + timestamp_ms / 1000.0
+    return sim.scan(STEP_ANGLES, 5.6, t0 + 44 * 0.1 / 1024, time_increment_s=0.1 / 1024) * 1000
 
 
 def read_reply(read, deadline_s=2.0):

@@ -63,6 +63,50 @@ def test_speeds_apply_from_the_time_they_are_set():
     assert robot.t == 6.0
 
 
+def test_a_moment_ago_is_read_back_from_the_recent_past():
+    """The laser and camera ask where the robot was when they measured, after the base
+    has moved on: the answer is where a robot integrated only that far stands."""
+    def turning():
+        robot = Robot(room(), seed=5, start=(2.0, 1.5, 0.3))
+        robot.set_wheel_speeds(0.05, 0.15)               # arcing left, with slip
+        return robot
+
+    ahead = turning()
+    ahead.advance(1.0)
+    for t in (0.1, 0.46, 0.5, 0.9, 0.99):
+        behind = turning()
+        behind.advance(t)
+        assert ahead.pose_at(t) == pytest.approx(behind.pose, abs=2e-4)   # linear within 20 ms
+    on_grid = turning()
+    on_grid.advance(0.5)
+    assert ahead.pose_at(0.5) == pytest.approx(on_grid.pose, abs=1e-12)   # a step's end
+    assert ahead.pose_at(1.5) == ahead.pose and ahead.t == 1.5            # ahead: integrated
+    assert turning().pose_at(-1.0) == pytest.approx((2.0, 1.5, 0.3))     # before: the start
+
+
+def test_a_turning_robots_scan_is_cast_along_its_sweep():
+    """Ray i leaves at t + i * increment from the pose of that moment (the URG's mirror
+    sweeps while the base turns): the first and last rays see the room from poses turned
+    apart, so the scan is not one cast from one pose."""
+    sim = Simulation(room(), seed=1, slip=0.0)
+    sim.robot.set_wheel_speeds(-0.12, 0.12, t=0.0)     # ~1 rad/s on the spot
+    sim.robot.advance(2.0)
+    angles = [(k - 384) * 2 * math.pi / 1024 for k in range(44, 726)]
+    increment = 0.1 / 1024
+    ranges = sim.scan(angles, 5.6, t=1.0, time_increment_s=increment)
+    legs = sim.person_legs(1.0 + increment * 681 / 2)
+    bounds = [682 * g // 8 for g in range(9)]          # 8 runs of rays
+    for i in (0, 300, 681):          # first, middle and last run: each from its own pose
+        a, b = next((a, b) for a, b in zip(bounds, bounds[1:]) if a <= i < b)
+        x, y, yaw = sim.robot_pose(1.0 + increment * (a + b - 1) / 2)
+        own = sim.world.raycast(x, y, [yaw + angles[i]], 5.6, circles=legs)[0]
+        assert ranges[i] == pytest.approx(own)
+    x, y, yaw = sim.robot_pose(1.0)
+    single = sim.world.raycast(x, y, [yaw + a for a in angles], 5.6, circles=legs)
+    assert abs(sim.robot_pose(1.0 + increment * 681)[2] - yaw) > math.radians(3)
+    assert (abs(ranges - single) > 0.01).sum() > 50
+
+
 def test_head_on_wall_contact_stops_the_robot_and_closes_both_bumpers():
     robot = Robot(room(), slip=0.0, start=(2.0, 1.0, 0.0))
     robot.set_wheel_speeds(0.3, 0.3)

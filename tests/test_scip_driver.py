@@ -59,8 +59,8 @@ def test_geometry_from_pp_and_ranges_in_metres_match_the_world(rig):
     assert scan.angle_increment == pytest.approx(2 * math.pi / 1024)
     assert scan.scan_time == pytest.approx(0.1)
     assert (scan.range_min, scan.range_max) == (0.02, 5.6)
-    mid_scan = scan.t - 44 * 0.1 / 1024 + 0.05  # the emulator measures mid-revolution
-    truth = sim.scan(scan.angles, 5.6, mid_scan)
+    # The stamp is the first ray's time, and ray i follows it by i time increments.
+    truth = sim.scan(scan.angles, 5.6, scan.t, time_increment_s=scan.time_increment)
     hit = np.isfinite(truth) & np.isfinite(scan.ranges)
     assert hit.sum() > 600
     close = np.abs(scan.ranges[hit] - truth[hit]) <= (5 * range_sigma_mm(truth[hit] * 1000) + 1) / 1000

@@ -212,3 +212,34 @@ def test_a_sweep_taken_while_turning_is_straightened():
             pose = slam.add_scan(sweep(t))
         results[deskew] = abs(wrap(pose.yaw - heading(1.4)))
     assert results[True] < math.radians(0.5) < results[False], results
+
+
+def test_the_de_skew_follows_a_turn_that_starts_and_reverses():
+    """The velocity that straightens a sweep is the base's during that sweep (odometry
+    since the last scan), not the last matched one: that lags by a scan, so the first scan
+    of a turn and the first after it reverses would be bent the wrong way (5.9 degrees off
+    here with the matched velocity)."""
+    room = [((-3, -2), (3, -2)), ((3, -2), (3, 2)), ((3, 2), (-3, 2)), ((-3, 2), (-3, -2))]
+    n, dt = 682, 0.1 / 1024
+
+    def heading(t):   # still, then 1 rad/s left from 0.25 s, then 1 rad/s right from 0.85 s
+        return 0.0 if t < 0.25 else (t - 0.25 if t < 0.85 else 0.6 - (t - 0.85))
+
+    def sweep(t0):
+        angle_min = -math.radians(119.9)
+        i = np.arange(n)
+        yaws = np.array([heading(t0 + k * dt) for k in i])
+        ranges = segment_distances(room, 0.0, 0.0, yaws + angle_min + i * 2 * math.pi / 1024)
+        return LaserScan(t=t0, angle_min=angle_min, angle_increment=2 * math.pi / 1024,
+                         time_increment=dt, scan_time=0.1, range_min=0.02, range_max=5.6,
+                         ranges=ranges)
+
+    slam = Slam(SlamConfig())
+    errors = []
+    for k in range(15):
+        t = 0.1 * k
+        slam.add_odometry(Odometry(t=t + 0.1, x=0.0, y=0.0, yaw=wrap(heading(t + 0.1))))
+        pose = slam.add_scan(sweep(t))   # the sweep that ended as that odometry came
+        errors.append(abs(wrap(pose.yaw - heading(pose.t))))
+    assert max(errors) < math.radians(2.0), np.degrees(errors)
+    assert np.median(errors) < math.radians(0.2), np.degrees(errors)

@@ -15,6 +15,11 @@ Per scan (``Slam.add_scan``):
    prediction does not trap it in a wrong minimum.
 3. **Update** the occupancy grid with all valid rays at the matched pose.
 
+A scan whose rays say when they were measured (``time_increment``: the URG-04LX's mirror
+takes 67 ms over its 240 degrees) is first **de-skewed** into the base frame of the pose's
+instant, with the base's velocity over the sweep from the odometry since the last scan
+(else the last matched velocity).
+
 Matching uses a thinned point set (one point per ``match_cell_m`` cell of the scan), the map
 update every valid ray.  Everything is deterministic: the same messages give the same poses
 and the same grid bytes.
@@ -155,9 +160,10 @@ class Slam:
     def add_scan(self, scan: LaserScan) -> Pose2D:
         cfg = self.config
         reference_t = self._reference_time(scan)
-        ends, valid, ranges = self._scan_points(scan, reference_t)
-        points = ends[valid]
         motion = self._predicted_motion()
+        ends, valid, ranges = self._scan_points(scan, reference_t, self._sweep_velocity(
+            motion, reference_t))
+        points = ends[valid]
         predicted = compose(self._pose, motion)
         if self.trajectory and len(points) >= 10:
             match = self.match(points, predicted, motion)
@@ -195,7 +201,18 @@ class Slam:
             return self._odom
         return between(self._odom_at_scan, self._odom)
 
-    def _scan_points(self, scan, reference_t):
+    def _sweep_velocity(self, motion, reference_t):
+        """Velocity of ``base_link`` (m/s, m/s, rad/s) during the sweep, for the de-skew:
+        the odometry's motion since the last scan when odometry brackets it (what the base
+        did while the mirror turned), else the last matched velocity."""
+        if self._odom is None or self._odom_at_scan is None or not self.trajectory:
+            return self._velocity
+        dt = reference_t - self.trajectory[-1].t
+        if not 0 < dt <= 1.0:
+            return self._velocity
+        return tuple(v / dt for v in motion)
+
+    def _scan_points(self, scan, reference_t, velocity=None):
         """Every ray's end as (N, 2) points in ``base_link``, in scan order, and which are
         valid returns; invalid rays end at the laser so they clear no free space."""
         n = len(scan.ranges)
@@ -211,15 +228,17 @@ class Slam:
             valid = (ranges >= lo) & (ranges <= hi)
         r = np.where(valid, ranges, 0.0)
         ends = np.stack([self._laser[0] + r * self._cos, self._laser[1] + r * self._sin], axis=1)
-        if self.config.deskew and scan.time_increment > 0 and any(self._velocity):
-            ends = self._deskew(ends, scan.t - reference_t, scan.time_increment)
+        velocity = self._velocity if velocity is None else velocity
+        if self.config.deskew and scan.time_increment > 0 and any(velocity):
+            ends = self._deskew(ends, scan.t - reference_t, scan.time_increment, velocity)
         return ends, valid, r
 
-    def _deskew(self, ends, first_ray_s, time_increment):
+    @staticmethod
+    def _deskew(ends, first_ray_s, time_increment, velocity):
         """Undo the robot's motion during the sweep: ray i was measured at
         ``first_ray_s + i·time_increment`` relative to the reference time, from a base moving
-        at the last matched velocity; move it into the base frame at the reference time."""
-        vx, vy, w = self._velocity
+        at ``velocity``; move it into the base frame at the reference time."""
+        vx, vy, w = velocity
         tau = first_ray_s + time_increment * np.arange(len(ends))
         c, s = np.cos(w * tau), np.sin(w * tau)
         return np.stack([c * ends[:, 0] - s * ends[:, 1] + vx * tau,

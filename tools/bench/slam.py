@@ -88,14 +88,15 @@ def emulated_drive(world, seconds, seed=7, slip=0.05, tour=APARTMENT_TOUR):
     for k in range(1, int(round(seconds / period)) + 1):
         t = t0 + k * period
         state = robot.snapshot(t)
-        values = sensor.measure(t)[spec.amin:spec.amax + 1]
-        # The emulator casts every ray from the pose at ``t`` (hokuyo.UrgSensor.measure), so
-        # the scan says its rays were simultaneous: a time_increment of one step would make
-        # the SLAM de-skew a sweep that has no skew (3 degrees at the end of a scan while the
-        # tour turns at 0.8 rad/s).
-        scan = LaserScan(t=t, angle_min=geometry.angle_rad(spec.amin),
+        # The sweep that ended at ``t``: step k passed k/ARES of a revolution after its
+        # start, each ray cast from the robot's pose of that moment (UrgSensor.measure), so
+        # the scan carries the real sensor's skew and timing for the SLAM de-skew to undo.
+        values = sensor.measure(t - period)[spec.amin:spec.amax + 1]
+        step_s = period / spec.ares
+        scan = LaserScan(t=t - period + spec.amin * step_s,
+                         angle_min=geometry.angle_rad(spec.amin),
                          angle_increment=2.0 * math.pi / spec.ares,
-                         time_increment=0.0, scan_time=period,
+                         time_increment=step_s, scan_time=period,
                          range_min=spec.dmin_mm / 1000.0, range_max=spec.dmax_mm / 1000.0,
                          ranges=geometry.ranges_m(values))
         pose = (state.x, state.y, state.yaw)

@@ -3,15 +3,16 @@
 The sensor is a state machine fed command lines (:class:`UrgSensor`, no I/O); the emulator
 (:class:`UrgEmulator`) moves bytes between it and a pty or one TCP client and sends the
 scans of an ``MD``/``MS`` stream as the mirror completes them, on the simulation clock.
-Ranges come from ray casting from the robot's pose into the world's walls, furniture and
-the person's legs (``sim.scan``),
-with the URG-04LX's geometry (683 steps, 44–725 valid, front 384, 1024 steps/rev, 20–5600
+Ranges come from ray casting into the world's walls, furniture and the person's legs
+(``sim.scan``), each step from the robot's pose when the mirror passed it (step k at k/1024
+of the 100 ms revolution after the scan's timestamp, so a turning robot's scan is skewed as
+the real one is), with the URG-04LX's geometry (683 steps, 44–725 valid, front 384, 1024 steps/rev, 20–5600
 mm, 100 ms/scan), a range-dependent Gaussian error and the error codes it reports for no
 return.  Replies follow SCIP 2.0 (C-42-03320B) and hardware.md §2 byte for byte, including
 ``%ST`` (a UST command) so hokuyolx's default constructor works.
 
 The laser sits at the robot's centre, facing its x axis.  Not modelled: SS/CR/HS/DB (they
-get ``0E`` like any undefined command), intensities (``GE``/``ME``), the person's legs.
+get ``0E`` like any undefined command), intensities (``GE``/``ME``).
 """
 
 import math
@@ -97,15 +98,19 @@ class UrgSensor:
 
     # -- measurement -------------------------------------------------------------------
 
-    def measure(self, t):
-        """Raw values (mm or error codes) for every step 0..max_step, scanned at world ``t``.
+    def measure(self, t0):
+        """Raw values (mm or error codes) for every step 0..max_step of the scan whose
+        step 0 passes at world ``t0``.
 
-        ``sim.scan`` casts the rays from the robot's pose at ``t`` into the walls, the
-        furniture and the person's legs; every scan is taken at its mid-revolution time.
+        ``sim.scan`` casts the rays into the walls, the furniture and the person's legs,
+        step ``k`` from the robot's pose at ``t0 + k * scan_period / ARES`` (the mirror turns
+        once per scan period), the time the SCIP driver stamps it with.
         """
         spec = self.spec
         valid = slice(spec.amin, spec.amax + 1)
-        true_m = self.sim.scan(self.step_angles[valid], spec.dmax_mm / 1000.0, t)
+        step_s = spec.scan_period_s / spec.ares
+        true_m = self.sim.scan(self.step_angles[valid], spec.dmax_mm / 1000.0,
+                               t0 + spec.amin * step_s, time_increment_s=step_s)
         true_mm = np.asarray(true_m, dtype=np.float64) * 1000.0
         hit = np.isfinite(true_mm)
         noisy = true_mm + self.rng.normal(0.0, 1.0, true_mm.shape) * range_sigma_mm(
@@ -274,13 +279,12 @@ class UrgSensor:
         now = self.sim.clock.now()
         k = max(0, int((now - self.boot_t) // self.spec.scan_period_s) - 1)
         t0 = self.scan_start(k)  # the latest complete scan
-        return self._scan_reply(line, b"00", t0, t0 + self.spec.scan_period_s / 2, parsed,
-                                command[1:2] == b"D")
+        return self._scan_reply(line, b"00", t0, parsed, command[1:2] == b"D")
 
-    def _scan_reply(self, echo, status, t0, t_measure, parsed, three_chars):
+    def _scan_reply(self, echo, status, t0, parsed, three_chars):
         start, end, cluster = parsed[:3]
         stamp = encode_int(self.timer_ms(t0), 4)
-        data = self.encode_scan(self.measure(t_measure), start, end, cluster,
+        data = self.encode_scan(self.measure(t0), start, end, cluster,
                                 3 if three_chars else 2)
         return echo + LF + status_line(status) + stamp + scip_sum(stamp) + LF + data + LF
 
@@ -316,8 +320,7 @@ class UrgSensor:
                 s["remaining"] -= 1
                 left = s["remaining"]
             echo = s["echo"] + b"%02d" % left + s["string"]
-            out += self._scan_reply(echo, b"99", t0, t0 + self.spec.scan_period_s / 2,
-                                    s["parsed"], s["three_chars"])
+            out += self._scan_reply(echo, b"99", t0, s["parsed"], s["three_chars"])
             s["next"] += s["parsed"][3] + 1
             self.scans_sent += 1
             if not s["endless"] and left == 0:

@@ -14,9 +14,10 @@ it to their own scan times.  Speeds set with :meth:`set_wheel_speeds` apply from
 of the last :meth:`advance`; callers advance to "now" first (or pass ``t``).
 """
 
+import bisect
 import math
 import threading
-from collections import namedtuple
+from collections import deque, namedtuple
 from dataclasses import dataclass
 
 import numpy as np
@@ -59,6 +60,10 @@ SAFE_GAP_M = 0.05
 SLIP_PERIOD_S = 0.5       # each wheel's slip factor is redrawn this often
 CONTACT_TOLERANCE_M = 0.003
 BOTH_BUMPERS_RAD = math.radians(15)   # a contact this close to dead ahead closes both
+#: Poses kept for :meth:`Robot.pose_at` (one per integration step or advance): at the
+#: Create's 15 ms ticks, a second or more of world time, enough for a laser sweep or a
+#: camera frame taken a little before the base last moved on.
+POSE_HISTORY = 160
 
 RobotState = namedtuple("RobotState", "t x y yaw left_counts right_counts left_travel_m "
                                       "right_travel_m bump_left bump_right")
@@ -88,6 +93,8 @@ class Robot:
         self._slip_key = noise_key(self.seed, "robot", "slip")
         self._slip_cache = (None, None)
         self._lock = threading.RLock()
+        #: (t, x, y, yaw unwrapped) after each step: the recent past, for pose_at
+        self._history = deque([(self._t, *self._pose)], maxlen=POSE_HISTORY)
 
     # ----------------------------------------------------------------- commands
 
@@ -117,13 +124,39 @@ class Robot:
                 gap, point = self._clearance(self._pose[0], self._pose[1])
                 self._gap_bound = gap
                 self._bumps = self._bumpers(gap, point)
+                self._history.append((t, *self._pose))
                 return
             while self._t < t - 1e-12:
                 boundary = (math.floor(self._t / SUBSTEP_S + 1e-9) + 1) * SUBSTEP_S
                 dt = min(boundary, t) - self._t
                 self._step(dt)
                 self._t += dt
+                self._history.append((self._t, *self._pose))
             self._t = t
+
+    def pose_at(self, t):
+        """True (x, y, yaw) at world time ``t``: integrated up to it if it is ahead of the
+        robot, else read back from the recent past (linear between integration steps).
+
+        The laser and the camera measure at times a little before the base last moved on
+        (the Create emulator advances it every 15 ms); asked with :meth:`advance` they
+        would see the robot where it is now, not where it was when the ray left.
+        """
+        with self._lock:
+            t = float(t)
+            if t >= self._t:
+                self.advance(t)
+                return self.pose
+            history = self._history
+            k = bisect.bisect_left(history, (t,))
+            if k == 0:
+                x, y, yaw = history[0][1:]
+            else:
+                t0, x0, y0, a0 = history[k - 1]
+                t1, x1, y1, a1 = history[k] if k < len(history) else (self._t, *self._pose)
+                u = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
+                x, y, yaw = x0 + u * (x1 - x0), y0 + u * (y1 - y0), a0 + u * (a1 - a0)
+            return (x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
 
     # ----------------------------------------------------------------- state
 

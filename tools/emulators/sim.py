@@ -24,6 +24,9 @@ BODY_RADIUS_M = 0.20
 #: How many recent person states are kept: the laser and the camera ask for the person at
 #: their scan or frame time twice (the robot's bumpers, then their own view).
 RECENT_STATES = 8
+#: Runs of rays a laser sweep is cast in, each from the robot's pose at its mid time: at
+#: the follower's 1 rad/s turns a run of 30 degrees spans 0.5 degrees of the robot's turn.
+SWEEP_GROUPS = 8
 
 
 class Simulation:
@@ -50,9 +53,9 @@ class Simulation:
         return self.clock.now() if t is None else float(t)
 
     def robot_pose(self, t=None):
-        """True robot pose (x, y, yaw) at world time ``t`` (default now)."""
-        self.robot.advance(self._time(t))
-        return self.robot.pose
+        """True robot pose (x, y, yaw) at world time ``t`` (default now; a moment ago is
+        read back from the robot's recent past)."""
+        return self.robot.pose_at(self._time(t))
 
     def set_wheel_speeds(self, left_mps, right_mps):
         """Command the robot's wheels from now on."""
@@ -103,14 +106,31 @@ class Simulation:
         x, y = self.person.floor_xy(t)
         return [(x, y, BODY_RADIUS_M)]
 
-    def scan(self, angles_rad, max_range_m, t=None):
-        """Ranges (m, ``inf`` = no return) from the robot's pose at ``t`` along bearings
-        relative to its heading, meeting walls, furniture and the person's legs."""
+    def scan(self, angles_rad, max_range_m, t=None, time_increment_s=0.0):
+        """Ranges (m, ``inf`` = no return) along bearings relative to the robot's heading,
+        meeting walls, furniture and the person's legs.
+
+        Ray ``i`` is measured at ``t + i * time_increment_s`` (a spinning mirror's sweep:
+        the URG-04LX takes 67 ms over its 240 degrees): each of ``SWEEP_GROUPS`` runs of
+        rays is cast from the robot's pose at its own time, so a turning robot's scan is
+        skewed as the real sensor's is, and the host's de-skew has something true to undo.
+        The person's legs are placed at mid-sweep.
+        """
         t = self._time(t)
-        legs = self.person_legs(t)   # first: the robot's bumpers then find the person's state
-        x, y, yaw = self.robot_pose(t)
-        bearings = yaw + np.asarray(angles_rad, dtype=float)
-        return self.world.raycast(x, y, bearings, max_range_m, circles=legs)
+        angles = np.asarray(angles_rad, dtype=float)
+        n = len(angles)
+        legs = self.person_legs(t + time_increment_s * (n - 1) / 2)   # before the robot:
+        # its bumpers then find the person's state at hand
+        bounds = np.linspace(0, n, min(SWEEP_GROUPS, n) + 1).astype(int)
+        poses = [self.robot_pose(t + time_increment_s * (a + b - 1) / 2)
+                 for a, b in zip(bounds[:-1], bounds[1:])]
+        if all(pose == poses[0] for pose in poses):   # still (or no sweep): one cast
+            x, y, yaw = poses[0]
+            return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
+        ranges = np.empty(n)
+        for a, b, (x, y, yaw) in zip(bounds[:-1], bounds[1:], poses):
+            ranges[a:b] = self.world.raycast(x, y, yaw + angles[a:b], max_range_m, circles=legs)
+        return ranges
 
     def stop(self):
         """Wake every emulator sleeping on the clock; the rig is shutting down."""
