@@ -30,8 +30,10 @@ class ScriptedPerson:
         return 0.0
 
     def accel_g(self, t, location):
+        """The same force as :meth:`imu`'s in the ADXL362's axes (x forward, y left, z up:
+        the board's 180 degrees about x from the VN-100, ``motion.adxl_readings``)."""
         shake = self._shake(t)
-        return (shake, 0.5 * shake, 1.0 + 0.25 * shake)
+        return (shake, -0.5 * shake, 1.0 + 0.25 * shake)
 
     def imu(self, t, location):
         shake = self._shake(t)

@@ -184,25 +184,30 @@ def test_the_same_log_gives_the_same_map_bytes():
     assert [(p.x, p.y, p.yaw) for p in first.trajectory] == [(p.x, p.y, p.yaw) for p in second.trajectory]
 
 
+SPIN_ROOM = [((-3, -2), (3, -2)), ((3, -2), (3, 2)), ((3, 2), (-3, 2)), ((-3, 2), (-3, -2))]
+
+
+def turning_sweep(heading, t0, n=682, dt=0.1 / 1024):
+    """A URG-04LX scan from the middle of a 6 x 4 m room by a robot spinning on the spot
+    with ``heading(t)``: ray i leaves at ``t0 + i dt``, from the heading of that moment."""
+    angle_min = -math.radians(119.9)
+    i = np.arange(n)
+    yaws = np.array([heading(t0 + k * dt) for k in i])
+    ranges = segment_distances(SPIN_ROOM, 0.0, 0.0, yaws + angle_min + i * 2 * math.pi / 1024)
+    return LaserScan(t=t0, angle_min=angle_min, angle_increment=2 * math.pi / 1024,
+                     time_increment=dt, scan_time=0.1, range_min=0.02, range_max=5.6,
+                     ranges=ranges)
+
+
 def test_a_sweep_taken_while_turning_is_straightened():
     # The robot stands for three scans (the map starts straight), then spins at 1 rad/s
     # while the laser sweeps for 67 ms: without correcting each ray for the motion every
     # scan looks bent by ~4 degrees and the matched heading lags by about half of that.
-    room = [((-3, -2), (3, -2)), ((3, -2), (3, 2)), ((3, 2), (-3, 2)), ((-3, 2), (-3, -2))]
-    n, dt, w, t_spin = 682, 0.1 / 1024, 1.0, 0.25
-
     def heading(t):
-        return w * max(0.0, t - t_spin)
+        return 1.0 * max(0.0, t - 0.25)
 
     def sweep(t0):
-        angle_min = -math.radians(119.9)
-        i = np.arange(n)
-        # ray i leaves at its own time, from the heading the robot has turned to by then
-        yaws = np.array([heading(t0 + k * dt) for k in i])
-        ranges = segment_distances(room, 0.0, 0.0, yaws + angle_min + i * 2 * math.pi / 1024)
-        return LaserScan(t=t0, angle_min=angle_min, angle_increment=2 * math.pi / 1024,
-                         time_increment=dt, scan_time=0.1, range_min=0.02, range_max=5.6,
-                         ranges=ranges)
+        return turning_sweep(heading, t0)
     results = {}
     for deskew in (True, False):
         slam = Slam(SlamConfig(deskew=deskew))
@@ -219,27 +224,15 @@ def test_the_de_skew_follows_a_turn_that_starts_and_reverses():
     since the last scan), not the last matched one: that lags by a scan, so the first scan
     of a turn and the first after it reverses would be bent the wrong way (5.9 degrees off
     here with the matched velocity)."""
-    room = [((-3, -2), (3, -2)), ((3, -2), (3, 2)), ((3, 2), (-3, 2)), ((-3, 2), (-3, -2))]
-    n, dt = 682, 0.1 / 1024
-
     def heading(t):   # still, then 1 rad/s left from 0.25 s, then 1 rad/s right from 0.85 s
         return 0.0 if t < 0.25 else (t - 0.25 if t < 0.85 else 0.6 - (t - 0.85))
-
-    def sweep(t0):
-        angle_min = -math.radians(119.9)
-        i = np.arange(n)
-        yaws = np.array([heading(t0 + k * dt) for k in i])
-        ranges = segment_distances(room, 0.0, 0.0, yaws + angle_min + i * 2 * math.pi / 1024)
-        return LaserScan(t=t0, angle_min=angle_min, angle_increment=2 * math.pi / 1024,
-                         time_increment=dt, scan_time=0.1, range_min=0.02, range_max=5.6,
-                         ranges=ranges)
 
     slam = Slam(SlamConfig())
     errors = []
     for k in range(15):
         t = 0.1 * k
         slam.add_odometry(Odometry(t=t + 0.1, x=0.0, y=0.0, yaw=wrap(heading(t + 0.1))))
-        pose = slam.add_scan(sweep(t))   # the sweep that ended as that odometry came
+        pose = slam.add_scan(turning_sweep(heading, t))   # the sweep that ended as that odometry came
         errors.append(abs(wrap(pose.yaw - heading(pose.t))))
     assert max(errors) < math.radians(2.0), np.degrees(errors)
     assert np.median(errors) < math.radians(0.2), np.degrees(errors)
