@@ -106,17 +106,13 @@ def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed,
     then one HMM per exercise by Baum–Welch (:meth:`DiscreteHmmBank.fit`, numpy: hmmlearn's
     per-sequence loop would make five folds take over a minute).
     """
-    from sklearn.cluster import KMeans
     from host.recognition.gesture import GestureModel
     from host.recognition.hmm import DiscreteHmmBank
-    from host.recognition.vq import Codebook
+    from tools.train import fit_codebook
     frames = [[short_frame_statistics(q, frame_samples) for q in seqs] for seqs in by_class]
     every = np.concatenate([f for seqs in frames for f in seqs])
-    rng = np.random.default_rng(seed)
-    sample = every[rng.choice(len(every), min(len(every), max_vectors), replace=False)]
-    mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
-    km = KMeans(n_symbols, n_init=1, random_state=seed).fit((sample - mean) / scale)
-    codebook = Codebook(km.cluster_centers_, mean, scale)
+    codebook = fit_codebook(every, n_symbols, np.random.default_rng(seed), seed, max_vectors,
+                            n_init=1)
     hmms = DiscreteHmmBank.fit([[codebook.encode(f) for f in seqs] for seqs in frames],
                                n_states, n_symbols, seed)
     return GestureModel(None, codebook, hmms, names, frame_samples=frame_samples)

@@ -144,6 +144,17 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
                         meta={"n_states": n_states, "n_symbols": n_symbols})
 
 
+def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
+    """A k-means ``Codebook`` of ``n_symbols`` over a sample of at most ``max_vectors`` of
+    ``vectors`` (n, d), drawn with ``rng``, standardised by that sample's mean and spread."""
+    from sklearn.cluster import KMeans
+    from host.recognition.vq import Codebook
+    sample = vectors[rng.choice(len(vectors), min(len(vectors), max_vectors), replace=False)]
+    mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
+    km = KMeans(n_symbols, n_init=n_init, random_state=seed).fit((sample - mean) / scale)
+    return Codebook(km.cluster_centers_, mean, scale)
+
+
 def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_sequences=80,
                           max_vectors=40000):
     """k-means codebook over all vectors, then one Baum–Welch HMM per class.
@@ -153,16 +164,11 @@ def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_seq
     symbol a class never produced in training lowers its score instead of vetoing it.
     """
     from hmmlearn.hmm import CategoricalHMM
-    from sklearn.cluster import KMeans
     from host.recognition.hmm import DiscreteHmmBank
-    from host.recognition.vq import Codebook
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
     rng = np.random.default_rng(seed)
     every = np.concatenate([q for seqs in sequences_by_class for q in seqs])
-    sample = every[rng.choice(len(every), min(len(every), max_vectors), replace=False)]
-    mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
-    km = KMeans(n_symbols, n_init=2, random_state=seed).fit((sample - mean) / scale)
-    codebook = Codebook(km.cluster_centers_, mean, scale)
+    codebook = fit_codebook(every, n_symbols, rng, seed, max_vectors, n_init=2)
     starts, transs, emits = [], [], []
     for seqs in sequences_by_class:
         if len(seqs) > max_sequences:
