@@ -19,10 +19,17 @@ import serial
 from host.cli import main
 
 
+def _as_in_a_terminal():
+    """Ctrl-C reaches the command as it does in a terminal, even when this test run was
+    started in the background by a shell without job control (which ignores SIGINT for
+    it and, through inheritance, for every process it starts)."""
+    signal.signal(signal.SIGINT, signal.SIG_DFL)
+
+
 def launch(*args, ready=1, timeout_s=30.0):
     """Start ``actimap emulate ARGS``; return the process and its first ``ready`` lines."""
     proc = subprocess.Popen(["actimap", "emulate", *args], stdout=subprocess.PIPE,
-                            stderr=subprocess.PIPE, text=True)
+                            stderr=subprocess.PIPE, text=True, preexec_fn=_as_in_a_terminal)
     lines = queue.Queue()
     threading.Thread(target=lambda: [lines.put(line.rstrip("\n")) for line in proc.stdout],
                      daemon=True).start()
