@@ -1,6 +1,6 @@
 """Camera emulator: what the robot's camera sees, rendered from the simulated world.
 
-Frames are drawn from the robot's viewpoint (``sim.robot_pose(t)``) with the camera model of
+Frames are drawn from the robot's viewpoint (``sim.robot.pose``) with the camera model of
 :class:`host.perception.camera.CameraModel` (docs/camera.md): walls floor-to-ceiling, the
 floor and ceiling shaded by distance, furniture as blocks (tables, desks and chairs as a
 top on four legs, sofas and chairs with a backrest), and the person (``sim.person.state``)
@@ -422,8 +422,12 @@ class CameraEmulator:
     def render(self, t):
         """The BGR frame the camera takes at world time ``t`` (s)."""
         person = self.sim.person_state(t)   # first: the robot's bumpers then reuse it
-        pose = self.sim.robot_pose(t)
-        return self.renderer.render(pose, person, self.person_scale,
+        # The robot as it stands when the frame is rendered (the base may have moved on
+        # since ``t``): a frame that is late is exposed late, and the host stamps frames as
+        # they arrive, so this is the pose its stamp refers to.
+        robot = self.sim.robot
+        robot.advance(t)
+        return self.renderer.render(robot.pose, person, self.person_scale,
                                     frame_index=int(t * self.rate_hz))
 
     def jpeg(self, frame_index):
