@@ -64,8 +64,8 @@ def test_speeds_apply_from_the_time_they_are_set():
 
 
 def test_a_moment_ago_is_read_back_from_the_recent_past():
-    """The laser and camera ask where the robot was when they measured, after the base
-    has moved on: the answer is where a robot integrated only that far stands."""
+    """The laser asks where the robot was when its rays left, after the base has moved
+    on: the answer is where a robot integrated only that far stands."""
     def turning():
         robot = Robot(room(), seed=5, start=(2.0, 1.5, 0.3))
         robot.set_wheel_speeds(0.05, 0.15)               # arcing left, with slip

@@ -61,8 +61,8 @@ SLIP_PERIOD_S = 0.5       # each wheel's slip factor is redrawn this often
 CONTACT_TOLERANCE_M = 0.003
 BOTH_BUMPERS_RAD = math.radians(15)   # a contact this close to dead ahead closes both
 #: Poses kept for :meth:`Robot.pose_at` (one per integration step or advance): at the
-#: Create's 15 ms ticks, a second or more of world time, enough for a laser sweep or a
-#: camera frame taken a little before the base last moved on.
+#: Create's 15 ms ticks, a second or more of world time, enough for a laser sweep that
+#: ended a little before the base last moved on.
 POSE_HISTORY = 160
 
 RobotState = namedtuple("RobotState", "t x y yaw left_counts right_counts left_travel_m "
@@ -138,9 +138,9 @@ class Robot:
         """True (x, y, yaw) at world time ``t``: integrated up to it if it is ahead of the
         robot, else read back from the recent past (linear between integration steps).
 
-        The laser and the camera measure at times a little before the base last moved on
-        (the Create emulator advances it every 15 ms); asked with :meth:`advance` they
-        would see the robot where it is now, not where it was when the ray left.
+        The laser's rays left at times a little before the base last moved on (the Create
+        emulator advances it every 15 ms); asked with :meth:`advance` it would see the robot
+        where it is now, not where it was when each ray left.
         """
         with self._lock:
             t = float(t)
