@@ -212,9 +212,10 @@ class Slam:
             return self._velocity
         return tuple(v / dt for v in motion)
 
-    def _scan_points(self, scan, reference_t, velocity=None):
-        """Every ray's end as (N, 2) points in ``base_link``, in scan order, and which are
-        valid returns; invalid rays end at the laser so they clear no free space."""
+    def _scan_points(self, scan, reference_t, velocity):
+        """Every ray's end as (N, 2) points in ``base_link``, in scan order (de-skewed with
+        ``velocity``), and which are valid returns; invalid rays end at the laser so they
+        clear no free space."""
         n = len(scan.ranges)
         key = (scan.angle_min, scan.angle_increment, n)
         if key != self._geometry_key:
@@ -228,7 +229,6 @@ class Slam:
             valid = (ranges >= lo) & (ranges <= hi)
         r = np.where(valid, ranges, 0.0)
         ends = np.stack([self._laser[0] + r * self._cos, self._laser[1] + r * self._sin], axis=1)
-        velocity = self._velocity if velocity is None else velocity
         if self.config.deskew and scan.time_increment > 0 and any(velocity):
             ends = self._deskew(ends, scan.t - reference_t, scan.time_increment, velocity)
         return ends, valid, r
