@@ -1,7 +1,7 @@
 """Run code under the real MicroPython unix interpreter, for tests of protocol/ and firmware/.
 
 ``run_micropython(script_text, paths=[...])`` writes the script to a temporary file and runs
-it with ``MICROPYPATH`` set to the given folders (default: the repository root, so
+it with ``MICROPYPATH`` set to the given folders (default: the package folder `actimap/`, so
 ``import protocol.xbee`` works as on the node), returning its stdout.  A non-zero exit
 raises ``MicroPythonError`` carrying stdout and stderr, so a failing assertion or a
 ``MemoryError`` under ``heap_lock`` fails the calling test with MicroPython's traceback.
@@ -15,8 +15,11 @@ import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
-PROTOCOL_DIR = REPO / "protocol"
-FIRMWARE_DIR = REPO / "firmware"
+# The folder that holds ``protocol/`` and ``firmware/``: on MicroPython the codecs are the
+# top-level package ``protocol``, as on the node.
+PACKAGE_DIR = REPO / "actimap"
+PROTOCOL_DIR = PACKAGE_DIR / "protocol"
+FIRMWARE_DIR = PACKAGE_DIR / "firmware"
 
 
 class MicroPythonError(AssertionError):
@@ -39,10 +42,10 @@ def run_micropython(script_text, paths=None, timeout=60, heap_size=None):
     """Run ``script_text`` under MicroPython; return its stdout (str).
 
     ``paths``: folders for ``MICROPYPATH`` (searched in order after ``.frozen``, which keeps
-    the interpreter's frozen modules importable); default ``[REPO]``.  ``heap_size``: e.g.
+    the interpreter's frozen modules importable); default ``[PACKAGE_DIR]``.  ``heap_size``: e.g.
     ``"256k"`` for the interpreter's ``-X heapsize=`` option, to mimic a small board.
     """
-    paths = [REPO] if paths is None else paths
+    paths = [PACKAGE_DIR] if paths is None else paths
     env = dict(os.environ)
     env["MICROPYPATH"] = ":".join([".frozen"] + [str(p) for p in paths])
     with tempfile.TemporaryDirectory(prefix="actimap-mpy-") as tmp:

@@ -11,8 +11,8 @@ where the body shakes at 2 Hz.
 
 import math
 
-from tools.emulators.motion import ImuReading
-from tools.emulators.sim import Simulation
+from actimap.tools.emulators.motion import ImuReading
+from actimap.tools.emulators.sim import Simulation
 
 G_MPS2 = 9.80665
 

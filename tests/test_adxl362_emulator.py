@@ -10,9 +10,9 @@ import pytest
 from hypothesis import given, settings, strategies as st
 
 from scripted_person import scripted_simulation
-from tools.emulators import adxl362 as a
-from tools.emulators.adxl362 import Adxl362, Adxl362Emulator
-from tools.emulators.sim import Simulation
+from actimap.tools.emulators import adxl362 as a
+from actimap.tools.emulators.adxl362 import Adxl362, Adxl362Emulator
+from actimap.tools.emulators.sim import Simulation
 
 
 class SpiClient:

@@ -14,12 +14,12 @@ import pytest
 import yaml
 from PIL import Image
 
-from host.agent import Agent, Inbox
-from host.cli import main
-from host.messages import CameraFrame, ImuSample, LaserScan, Tick
-from host.pipeline import Pipeline
-from host.recording import Recorder, Recording
-from tools.emulators.feed import SimFeed
+from actimap.host.agent import Agent, Inbox
+from actimap.host.cli import main
+from actimap.host.messages import CameraFrame, ImuSample, LaserScan, Tick
+from actimap.host.pipeline import Pipeline
+from actimap.host.recording import Recorder, Recording
+from actimap.tools.emulators.feed import SimFeed
 
 
 REPO = Path(__file__).resolve().parents[1]
@@ -179,7 +179,7 @@ def test_sigkill_never_leaves_a_torn_output(tmp_path, delay_s):
 
 def test_outputs_get_the_mode_a_plain_file_would(tmp_path):
     """Atomic writes go through mkstemp (0600); a map is for sharing: 0666 less the umask."""
-    from host.atomic import _UMASK, write_text
+    from actimap.host.atomic import _UMASK, write_text
 
     target = tmp_path / "map.yaml"
     write_text(target, "image: map.pgm\n")

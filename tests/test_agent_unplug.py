@@ -12,16 +12,16 @@ import time
 
 import pytest
 
-from host.agent import Agent
-from host.config import CameraConfig, CreateConfig, DeviceConfig, RobotConfig
-from host.devices import RobotDevices
-from host.pipeline import Pipeline
-from tools.emulators.camera import CameraEmulator
-from tools.emulators.create import CreateEmulator
-from tools.emulators.hokuyo import UrgEmulator
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
-from tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.host.agent import Agent
+from actimap.host.config import CameraConfig, CreateConfig, DeviceConfig, RobotConfig
+from actimap.host.devices import RobotDevices
+from actimap.host.pipeline import Pipeline
+from actimap.tools.emulators.camera import CameraEmulator
+from actimap.tools.emulators.create import CreateEmulator
+from actimap.tools.emulators.hokuyo import UrgEmulator
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 CAMERA = {"width": 320, "height": 240, "hfov_deg": 90.0}
 SPEED = 2.0

@@ -16,14 +16,14 @@ import pytest
 from hypothesis import assume, given, settings
 from hypothesis import strategies as st
 
-from host.cli import main
-from host.errors import DeviceError
-from host.perception.camera import CameraCapture, CameraModel, parse_source, probe
-from host.perception.colour_tracker import ColourTracker
-from tools.emulators.camera import CameraEmulator, SceneRenderer
-from tools.emulators.person import PersonState
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.host.cli import main
+from actimap.host.errors import DeviceError
+from actimap.host.perception.camera import CameraCapture, CameraModel, parse_source, probe
+from actimap.host.perception.colour_tracker import ColourTracker
+from actimap.tools.emulators.camera import CameraEmulator, SceneRenderer
+from actimap.tools.emulators.person import PersonState
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 CORRIDOR = """
 [room]

@@ -3,8 +3,8 @@
 import subprocess
 import sys
 
-from host import __version__
-from host.cli import main
+from actimap.host import __version__
+from actimap.host.cli import main
 
 
 def test_version_is_printed(capsys):
@@ -26,6 +26,6 @@ def test_no_verb_is_a_usage_error(capsys):
 
 
 def test_module_entry_runs():
-    out = subprocess.run([sys.executable, "-m", "host.cli", "--version"], capture_output=True,
+    out = subprocess.run([sys.executable, "-m", "actimap.host.cli", "--version"], capture_output=True,
                          text=True, check=True).stdout
     assert __version__ in out

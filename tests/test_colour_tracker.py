@@ -11,12 +11,12 @@ import cv2
 import numpy as np
 import pytest
 
-from host.messages import Pose2D
-from host.perception.camera import CameraModel
-from host.perception.colour_tracker import ColourTracker, ShirtModel, person_in_map
-from tools.emulators.camera import SceneRenderer
-from tools.emulators.person import PersonState
-from tools.emulators.world import World
+from actimap.host.messages import Pose2D
+from actimap.host.perception.camera import CameraModel
+from actimap.host.perception.colour_tracker import ColourTracker, ShirtModel, person_in_map
+from actimap.tools.emulators.camera import SceneRenderer
+from actimap.tools.emulators.person import PersonState
+from actimap.tools.emulators.world import World
 
 OPEN_ROOM = """
 [room]
@@ -109,7 +109,7 @@ def test_map_position_from_robot_pose(world):
 
 
 def test_person_in_map_is_trigonometry():
-    from host.messages import PersonFix
+    from actimap.host.messages import PersonFix
 
     fix = PersonFix(t=0.0, bearing_rad=math.pi / 2, range_m=2.0, confidence=1.0)
     placed = person_in_map(fix, Pose2D(t=0.0, x=1.0, y=1.0, yaw=math.pi / 2))

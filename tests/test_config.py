@@ -4,8 +4,8 @@ from pathlib import Path
 
 import pytest
 
-from host.config import load_config
-from host.errors import InputError
+from actimap.host.config import load_config
+from actimap.host.errors import InputError
 
 EXAMPLE = Path(__file__).resolve().parents[1] / "docs" / "robot.example.toml"
 

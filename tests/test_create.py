@@ -11,9 +11,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from pycreate2 import Create2
-from tools.emulators.create import FULL, OFF, PASSIVE, SAFE, CreateEmulator, OpenInterface
+from actimap.tools.emulators.create import FULL, OFF, PASSIVE, SAFE, CreateEmulator, OpenInterface
 
-from tools.emulators.sim import Simulation
+from actimap.tools.emulators.sim import Simulation
 
 
 def read_exactly(port, count, timeout_s=2.0):

@@ -1,18 +1,19 @@
 """The Create driver against the Create emulator over a real pty."""
 
 import math
+import threading
 import time
 
 import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from host.cli import main
-from host.drivers.create import CreateDriver, Reading, StreamParser
-from tools.emulators.create import SAFE, CreateEmulator
-from tools.emulators.pty_link import PtyLink
+from actimap.host.cli import main
+from actimap.host.drivers.create import CreateDriver, Reading, StreamParser
+from actimap.tools.emulators.create import SAFE, CreateEmulator
+from actimap.tools.emulators.pty_link import PtyLink
 
-from tools.emulators.sim import Simulation
+from actimap.tools.emulators.sim import Simulation
 
 
 def wait_for(condition, timeout_s=5.0):
@@ -227,3 +228,28 @@ def test_probe_of_a_missing_port_or_silent_robot_is_one_line_and_exit_1(capsys, 
         status, _, err = run_probe(capsys, silent.name)
     assert status == 1 and len(err.strip().splitlines()) == 1
     assert "no reply" in err and "baud" in err
+
+
+def test_a_drive_command_after_a_replug_never_deadlocks_on_the_reconnect(rig):
+    """A wheel command while the port is down must not reopen it under the write lock.
+
+    The reopen runs the robot's set-up (Start, Safe, stream), which takes the driver's write
+    lock; a drive command that triggered it while holding that lock hung the caller for good
+    (the agent's shutdown, and so the robot's stop).  Without the reader thread nothing
+    else reopens the port, so the command itself is what would.
+    """
+    sim, emu, driver = rig
+    driver.port.open()
+    emu.unplug()
+    assert wait_for(lambda: driver.port.read_available() == b"" and driver.port.disconnects == 1)
+    emu.oi.mode = 1                       # the robot fell back to Passive meanwhile
+    emu.replug()
+    time.sleep(2 * driver.port.backoff_min_s)
+    commander = threading.Thread(target=driver.drive, args=(0.1, 0.0), daemon=True)
+    commander.start()
+    commander.join(timeout=3.0)
+    assert not commander.is_alive(), "drive() deadlocked reopening the port under its lock"
+    assert driver.port.writes_dropped >= 1 and driver.port.reconnects == 0
+    driver.port.read_available()          # the reader's side reopens and sets the robot up
+    assert driver.port.reconnects == 1
+    assert wait_for(lambda: emu.oi.mode == SAFE)

@@ -1,6 +1,6 @@
 """Zeroconf advert and discovery, kept on loopback (never the LAN)."""
 
-from host.discovery import Advertiser, discover
+from actimap.host.discovery import Advertiser, discover
 
 LOOPBACK = ["127.0.0.1"]
 

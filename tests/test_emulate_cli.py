@@ -16,7 +16,7 @@ import cv2
 import pytest
 import serial
 
-from host.cli import main
+from actimap.host.cli import main
 
 
 def _as_in_a_terminal():

@@ -11,14 +11,14 @@ import threading
 import numpy as np
 import pytest
 
-from protocol import motion
+from actimap.protocol import motion
 from tests.mpy import micropython_binary
 from tests.scripted_person import scripted_simulation
-from tools.emulators.node import CoordinatorTap, FirmwareNode
-from tools.emulators.sim import Simulation
-from tools.emulators.world import ScriptStep, World
-from tools.emulators.xbee import XBeeNetworkEmulator
-from host.messages import ImuSample, NodeStatus
+from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import ScriptStep, World
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.host.messages import ImuSample, NodeStatus
 
 SPEED = 20.0
 #: world seconds a node may take to stream: its device process starts in 0.5-1.5 s of wall
@@ -159,7 +159,7 @@ def test_world_person_lying_in_bed_puts_the_waist_node_to_sleep(rig):
     world = World.default()
     bed = [f.name for f in world.furniture].index("bed")
     sink = [f.name for f in world.furniture].index("bath_sink")
-    from tools.emulators.person import Person
+    from actimap.tools.emulators.person import Person
     person = Person(world, seed=3, script=[ScriptStep("lying", bed, 60.0),
                                            ScriptStep("using_sink", sink, 20.0)])
     lying = person.steps[0]

@@ -15,12 +15,12 @@ from pathlib import Path
 
 import pytest
 
-from tests.mpy import REPO, micropython_binary
+from tests.mpy import PACKAGE_DIR, REPO, micropython_binary
 from tests.scripted_person import scripted_simulation
-from tools.emulators.node import CoordinatorTap, FirmwareNode
-from tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
-FIRMWARE = REPO / "firmware"
+FIRMWARE = PACKAGE_DIR / "firmware"
 
 HARNESS = """
 import micropython, sys
@@ -142,7 +142,7 @@ def test_mpy_cross_compiles_every_firmware_file_and_the_mpy_set_imports(tmp_path
     assert {p.name for p in sources} >= {"boot.py", "main.py", "node.py", "hal.py",
                                          "board_unix.py", "board_rp2.py", "vn100_drv.py",
                                          "adxl362_drv.py", "xbee_drv.py"}
-    for src in sources + sorted((REPO / "protocol").glob("*.py")):
+    for src in sources + sorted((PACKAGE_DIR / "protocol").glob("*.py")):
         if src.parent.name == "protocol":
             out = lib / "protocol" / (src.stem + ".mpy")
         elif src.parent == FIRMWARE:

@@ -1,7 +1,7 @@
 """``actimap bench firmware --quick`` reports every figure, each in a plausible range."""
 
-from host.cli import main
-from tools.bench import firmware  # noqa: F401 (the area module the verb imports)
+from actimap.host.cli import main
+from actimap.tools.bench import firmware  # noqa: F401 (the area module the verb imports)
 
 
 def _value(out, name):

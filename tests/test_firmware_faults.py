@@ -7,10 +7,10 @@ the emulator's own sentences; a VN-100 that never finishes booting; a lossy radi
 
 import pytest
 
-from protocol import vn100
+from actimap.protocol import vn100
 from tests.scripted_person import scripted_simulation
-from tools.emulators.node import CoordinatorTap, FirmwareNode
-from tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 
 @pytest.fixture

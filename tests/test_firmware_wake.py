@@ -13,9 +13,9 @@ node clock is world time on the rig.
 import numpy as np
 import pytest
 
-from protocol import motion
+from actimap.protocol import motion
 from tests.mpy import micropython_binary
-from tools.bench.firmware import G_MPS2, onset_coverage, wake_latencies_ms, wake_rig
+from actimap.tools.bench.firmware import G_MPS2, onset_coverage, wake_latencies_ms, wake_rig
 
 PERIOD_MS = 50
 #: m/s² the accelerometer-only samples may differ from the wearer's motion averaged

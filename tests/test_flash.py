@@ -7,11 +7,11 @@ import sys
 
 import pytest
 
-from host.cli import main
-from tests.mpy import REPO, micropython_binary
-from tools import flash
+from actimap.host.cli import main
+from tests.mpy import PACKAGE_DIR, REPO, micropython_binary
+from actimap.tools import flash
 
-ACTIMAP = [sys.executable, "-m", "host.cli"]
+ACTIMAP = [sys.executable, "-m", "actimap.host.cli"]
 
 
 def _cli(*argv, timeout=60):
@@ -24,12 +24,12 @@ def test_dry_run_prints_the_file_plan_and_the_mpremote_commands():
                 "--inactivity-s", "45", "--dry-run")
     assert done.returncode == 0, done.stderr
     out = done.stdout
-    for src in sorted((REPO / "firmware" / "lib").glob("*.py")):
+    for src in sorted((PACKAGE_DIR / "firmware" / "lib").glob("*.py")):
         if src.name == "board_unix.py":
             assert ":lib/board_unix" not in out          # the unix HAL stays on the PC
         else:
             assert ":lib/%s.mpy" % src.stem in out
-    for src in sorted((REPO / "protocol").glob("*.py")):
+    for src in sorted((PACKAGE_DIR / "protocol").glob("*.py")):
         assert ":lib/protocol/%s.mpy" % src.stem in out
     assert ":boot.py" in out and ":main.py" in out and ":node_config.json" in out
     config = json.loads(out.splitlines()[1])

@@ -14,19 +14,19 @@ import time
 import numpy as np
 import pytest
 
-from host.control.follower import Follower, free_travel_m
-from host.drivers.create import CreateDriver
-from host.drivers.scip import ScanGeometry
-from host.messages import LaserScan, PersonFix
-from host.perception.colour_tracker import ColourTracker
-from tools.emulators.camera import CameraEmulator
-from tools.emulators.clock import SimClock
-from tools.emulators.create import CreateEmulator
-from tools.emulators.hokuyo import UrgSensor
-from tools.emulators.motion import MotionConfig
-from tools.emulators.person import Person
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.host.control.follower import Follower, free_travel_m
+from actimap.host.drivers.create import CreateDriver
+from actimap.host.drivers.scip import ScanGeometry
+from actimap.host.messages import LaserScan, PersonFix
+from actimap.host.perception.colour_tracker import ColourTracker
+from actimap.tools.emulators.camera import CameraEmulator
+from actimap.tools.emulators.clock import SimClock
+from actimap.tools.emulators.create import CreateEmulator
+from actimap.tools.emulators.hokuyo import UrgSensor
+from actimap.tools.emulators.motion import MotionConfig
+from actimap.tools.emulators.person import Person
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 URG_STEPS = 683
 URG_ANGLE_MIN = -120.0 * math.pi / 180.0
@@ -441,7 +441,7 @@ def test_out_of_view_the_seek_goal_follows_the_wearer_dead_reckoning():
     """Lost at (2, 0) walking along +x; the waist node's dead reckoning says they turned
     left and walked on to (3, 2): the goal goes with it, and stays there once they stop
     (no lead along the stale heading) until a search there has failed."""
-    from host.perception.wearer import WearerEstimate
+    from actimap.host.perception.wearer import WearerEstimate
 
     follower = Follower(lost_after_s=1.0)
     _seen_walking_along_x(follower)

@@ -8,8 +8,8 @@ import pytest
 from hypothesis import given, settings, strategies as st
 from PIL import Image
 
-from host.errors import InputError
-from host.mapping.grid import (FREE_THRESH, OCCUPIED_THRESH, PGM_FREE, PGM_OCCUPIED,
+from actimap.host.errors import InputError
+from actimap.host.mapping.grid import (FREE_THRESH, OCCUPIED_THRESH, PGM_FREE, PGM_OCCUPIED,
                                PGM_UNKNOWN, OccupancyGrid)
 
 

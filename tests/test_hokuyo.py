@@ -12,9 +12,9 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hokuyolx import HokuyoLX
-from tools.emulators.hokuyo import NO_RETURN, UrgEmulator, range_sigma_mm
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.tools.emulators.hokuyo import NO_RETURN, UrgEmulator, range_sigma_mm
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 BOX = """
 name = "box"

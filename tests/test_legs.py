@@ -5,8 +5,8 @@ import math
 import numpy as np
 import pytest
 
-from host.messages import LaserScan, PersonFix
-from host.perception.legs import leg_clusters, refine_range
+from actimap.host.messages import LaserScan, PersonFix
+from actimap.host.perception.legs import leg_clusters, refine_range
 
 INC = 2 * math.pi / 1024
 AMIN = (44 - 384) * INC

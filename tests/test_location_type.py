@@ -7,11 +7,11 @@ import cv2
 import numpy as np
 import pytest
 
-from host.mapping.grid import OccupancyGrid
-from host.mapping.location_type import (
+from actimap.host.mapping.grid import OccupancyGrid
+from actimap.host.mapping.location_type import (
     LocationTypeClassifier, OccupancyView, as_occupancy, classify_location,
     location_type_of_sides)
-from host.mapping.semantic import SemanticModel
+from actimap.host.mapping.semantic import SemanticModel
 
 RESOLUTION = 0.05
 FREE, UNKNOWN, OCCUPIED = 0.03, 0.5, 0.97
@@ -201,7 +201,7 @@ def test_adapter_accepts_the_slam_grid_and_plain_arrays():
 def _true_location_type(world, piece, wall_distance_m=0.2):
     """Fig. 3 from the world's own geometry: a side of the footprint is walled when wall
     segments lie within the distance along at least half of it."""
-    from tools.emulators.world import World  # noqa: F401  (the world is the oracle)
+    from actimap.tools.emulators.world import World  # noqa: F401  (the world is the oracle)
 
     corners = piece.corners()  # counter-clockwise: front-right, front-left, back-left, back-right
     walls = np.array(world.walls, float)
@@ -245,14 +245,14 @@ def test_location_types_in_the_emulated_worlds():
     import glob
     import os
 
-    from tools.emulators.person import Person
-    from tools.emulators.world import World
+    from actimap.tools.emulators.person import Person
+    from actimap.tools.emulators.world import World
 
     footprints = dict(SemanticModel.default().footprints)
     footprints.update(chair=(0.5, 0.5), shelf=(1.0, 0.4), desk=(1.2, 0.6),
                       kitchen_counter=(2.0, 0.6))
     classifier = LocationTypeClassifier(footprints=footprints)
-    folder = os.path.join(os.path.dirname(__file__), "..", "tools", "emulators", "worlds")
+    folder = os.path.join(os.path.dirname(__file__), "..", "actimap", "tools", "emulators", "worlds")
     results = []
     for path in sorted(glob.glob(os.path.join(folder, "*.toml"))):
         world = World.load(path)

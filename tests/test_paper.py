@@ -8,9 +8,9 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from host.cli import main
-from host.mapping.semantic import SemanticModel
-from tools import paper as sim
+from actimap.host.cli import main
+from actimap.host.mapping.semantic import SemanticModel
+from actimap.tools import paper as sim
 
 
 @pytest.fixture(scope="module")

@@ -5,10 +5,10 @@ import math
 import numpy as np
 import pytest
 
-from host.errors import InputError
-from tools.emulators.motion import EARTH_FIELD_NED_GAUSS, G_MPS2, MotionConfig
-from tools.emulators.person import BODY_RADIUS_M, TICK_S, Person
-from tools.emulators.world import (BODY_ACTIVITIES, DAILY_ACTIVITIES, WORLDS_DIR, World)
+from actimap.host.errors import InputError
+from actimap.tools.emulators.motion import EARTH_FIELD_NED_GAUSS, G_MPS2, MotionConfig
+from actimap.tools.emulators.person import BODY_RADIUS_M, TICK_S, Person
+from actimap.tools.emulators.world import (BODY_ACTIVITIES, DAILY_ACTIVITIES, WORLDS_DIR, World)
 
 LEVEL = MotionConfig(mount_angle_deg=0.0)   # sensors mounted square: axes = body axes
 
@@ -281,7 +281,7 @@ def test_single_sample_reads_the_tick_grid(person):
 def test_floor_position_is_the_pelvis_channels(person):
     """The robot's bumpers ask the person's place without the body channels: the shortcut
     must be the very PX, PY of those channels at every kind of movement of the day."""
-    from tools.emulators.motion import PX, PY
+    from actimap.tools.emulators.motion import PX, PY
 
     end = person.steps[-1].t_leave
     times = np.concatenate([np.linspace(0.0, end, 3001), [s.t_depart + 0.37 for s in person.steps]])

@@ -6,9 +6,9 @@ import math
 import numpy as np
 import pytest
 
-from host.control.planner import plan_path
-from host.mapping.grid import OccupancyGrid
-from host.mapping.walls import near_wall
+from actimap.host.control.planner import plan_path
+from actimap.host.mapping.grid import OccupancyGrid
+from actimap.host.mapping.walls import near_wall
 
 
 def _room_with_door(door=(2.0, 3.1), size=(6.0, 4.0), wall_y=2.0, resolution=0.05):

@@ -3,8 +3,8 @@ management over a day, and the ratio."""
 
 import pytest
 
-from host.cli import main
-from tools import power
+from actimap.host.cli import main
+from actimap.tools import power
 
 
 def test_default_day_table_cites_every_current_and_beats_the_paper(capsys):

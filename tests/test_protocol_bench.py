@@ -2,7 +2,7 @@
 
 import math
 
-from tools.bench import protocol as bench
+from actimap.tools.bench import protocol as bench
 
 
 def test_quick_bench_reports_host_and_node_figures():

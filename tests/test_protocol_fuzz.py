@@ -13,7 +13,7 @@ from array import array
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import motion, vn100, xbee
+from actimap.protocol import motion, vn100, xbee
 
 FUZZ = settings(max_examples=2000, deadline=None, derandomize=True)
 

@@ -6,7 +6,7 @@ from array import array
 import numpy as np
 import pytest
 
-from protocol import motion, vn100, xbee
+from actimap.protocol import motion, vn100, xbee
 
 
 def _batch(samples, n=None, node_t_ms=1000, period_ms=25):

@@ -13,7 +13,7 @@ from pathlib import Path
 
 import pytest
 
-from mpy import REPO, run_micropython
+from mpy import PACKAGE_DIR, run_micropython
 
 VECTORS_DIR = Path(__file__).resolve().parent / "protocol_vectors"
 sys.path.insert(0, str(VECTORS_DIR))
@@ -32,7 +32,7 @@ def cpython_results():
 def micropython_results():
     out = run_micropython("import run_vectors\nrun_vectors.main(%r)\n"
                           % str(VECTORS_DIR / "vectors.json"),
-                          paths=[REPO, VECTORS_DIR])
+                          paths=[PACKAGE_DIR, VECTORS_DIR])
     return json.loads(out)
 
 

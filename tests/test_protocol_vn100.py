@@ -15,7 +15,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from protocol import motion, vn100
+from actimap.protocol import motion, vn100
 
 # VN-100 UM001 / VN-200 UM004 examples, recomputed in hardware.md §1.
 MANUAL_EXAMPLES = [

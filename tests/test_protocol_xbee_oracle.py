@@ -19,7 +19,7 @@ from digi.xbee.packets import common, raw
 from digi.xbee.packets.base import XBeeAPIPacket
 from digi.xbee.packets.factory import build_frame
 
-from protocol import xbee
+from actimap.protocol import xbee
 
 EXAMPLES = 80
 

@@ -4,7 +4,7 @@ import os
 
 import serial
 
-from tools.emulators.pty_link import PtyLink
+from actimap.tools.emulators.pty_link import PtyLink
 
 
 def test_bytes_cross_in_both_directions(tmp_path):

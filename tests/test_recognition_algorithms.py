@@ -14,10 +14,10 @@ from sklearn.cluster import KMeans
 from sklearn.linear_model import LogisticRegression
 from sklearn.neural_network import MLPClassifier
 
-from host.recognition.hmm import DiscreteHmmBank
-from host.recognition.viterbi import BoundedViterbi
-from host.recognition.vq import Codebook
-from tools.train import mlp_from_sklearn
+from actimap.host.recognition.hmm import DiscreteHmmBank
+from actimap.host.recognition.viterbi import BoundedViterbi
+from actimap.host.recognition.vq import Codebook
+from actimap.tools.train import mlp_from_sklearn
 
 logging.getLogger("hmmlearn").setLevel(logging.ERROR)
 

@@ -4,9 +4,9 @@ installed PyPI packages (aeon's BasicMotions and Daphnet, seglearn's watch)."""
 import numpy as np
 import pytest
 
-from host.recognition.gesture import GestureModel
-from host.recognition.hmm import baum_welch
-from tools import datasets
+from actimap.host.recognition.gesture import GestureModel
+from actimap.host.recognition.hmm import baum_welch
+from actimap.tools import datasets
 
 pytest.importorskip("aeon")
 

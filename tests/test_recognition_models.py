@@ -9,12 +9,12 @@ import sys
 import numpy as np
 import pytest
 
-from host.errors import InputError
-from host.recognition import modelfile
-from host.recognition.body import BodyModel
-from host.recognition.daily import DailyModel
-from host.recognition.gesture import GestureModel
-from host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
+from actimap.host.errors import InputError
+from actimap.host.recognition import modelfile
+from actimap.host.recognition.body import BodyModel
+from actimap.host.recognition.daily import DailyModel
+from actimap.host.recognition.gesture import GestureModel
+from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 
@@ -69,7 +69,7 @@ def test_wrong_kind_and_newer_format_are_refused(tmp_path):
 
 
 def run_cli(*args):
-    return subprocess.run([sys.executable, "-m", "host.cli", *args], cwd=REPO,
+    return subprocess.run([sys.executable, "-m", "actimap.host.cli", *args], cwd=REPO,
                           capture_output=True, text=True, timeout=300)
 
 

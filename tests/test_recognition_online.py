@@ -6,12 +6,12 @@ import math
 import numpy as np
 import pytest
 
-from host.messages import BodyActivity, DailyActivity, Gesture, ImuSample
-from host.recognition import ActivityRecognizer
-from host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
-from tools.evaluate import replay, score_subject
-from tools.recognition_data import record_subject
-from tools.train import EVAL_SEED_BASE
+from actimap.host.messages import BodyActivity, DailyActivity, Gesture, ImuSample
+from actimap.host.recognition import ActivityRecognizer
+from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
+from actimap.tools.evaluate import replay, score_subject
+from actimap.tools.recognition_data import record_subject
+from actimap.tools.train import EVAL_SEED_BASE
 
 SEED = EVAL_SEED_BASE + 123   # never used in training
 
@@ -111,8 +111,8 @@ def test_a_gap_of_lost_samples_degrades_confidence_and_recovers(recording, clean
 def test_sleeping_nodes_keep_the_bout_and_its_label(recording, clean_run):
     """Power-managed nodes stop sending after 10 s of stillness (only the host clock's
     ``advance`` ticks then): the bout goes on, with its label and its confidence."""
-    from tools.evaluate import replay_nodes
-    from tools.recognition_data import LOCATIONS, node_asleep
+    from actimap.tools.evaluate import replay_nodes
+    from actimap.tools.recognition_data import LOCATIONS, node_asleep
     asleep = {loc: node_asleep(recording.accel[loc]) for loc in LOCATIONS}
     a, b = longest_hold(recording)
     assert asleep["waist"][a:b].mean() > 0.5 and asleep["thigh"][a:b].mean() > 0.5
@@ -136,7 +136,7 @@ def test_sleeping_nodes_keep_the_bout_and_its_label(recording, clean_run):
 def test_losing_the_hand_node_keeps_body_activities(recording):
     recognizer = ActivityRecognizer()
     records = []
-    from tools.recognition_data import sample_stream
+    from actimap.tools.recognition_data import sample_stream
     for s in sample_stream(recording):
         if s.location != "hand":
             records += recognizer.push(s)

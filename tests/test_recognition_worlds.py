@@ -9,8 +9,8 @@ wrong label.  (Seeds 0..2 here to stay fast; the report gives the 10-seed figure
 import numpy as np
 import pytest
 
-from tools.emulators.world import WORLDS_DIR
-from tools.evaluate import evaluate_worlds
+from actimap.tools.emulators.world import WORLDS_DIR
+from actimap.tools.evaluate import evaluate_worlds
 
 WORLDS = [WORLDS_DIR / f"{name}.toml" for name in ("apartment", "experiment1", "experiment2")]
 

@@ -5,9 +5,9 @@ import math
 import numpy as np
 import pytest
 
-from host.errors import InputError
-from host.messages import CameraFrame, DailyActivity, ImuSample, LaserScan, Odometry
-from host.recording import Recorder, Recording
+from actimap.host.errors import InputError
+from actimap.host.messages import CameraFrame, DailyActivity, ImuSample, LaserScan, Odometry
+from actimap.host.recording import Recorder, Recording
 
 
 def _messages():

@@ -5,10 +5,10 @@ import threading
 
 import pytest
 
-from tools.emulators.clock import SimClock
-from tools.emulators.robot import MODELS, Robot
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.tools.emulators.clock import SimClock
+from actimap.tools.emulators.robot import MODELS, Robot
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 
 def room():

@@ -11,14 +11,14 @@ from pathlib import Path
 import yaml
 from PIL import Image
 
-from host.cli import main
+from actimap.host.cli import main
 
 
 def test_run_on_the_emulated_rig_writes_every_output(tmp_path):
     out = tmp_path / "out"
     record = tmp_path / "session.jsonl"
     proc = subprocess.run(
-        [sys.executable, "-m", "host.cli", "run", "--speed", "2", "--duration", "60",
+        [sys.executable, "-m", "actimap.host.cli", "run", "--speed", "2", "--duration", "60",
          "--out", str(out), "--record", str(record), "--no-advertise"],
         capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -50,7 +50,7 @@ def test_radio_loss_is_counted_in_the_status(tmp_path):
     """30 % frame loss on every node: the run goes on and the loss shows per node."""
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "host.cli", "run", "--speed", "4", "--duration", "20",
+        [sys.executable, "-m", "actimap.host.cli", "run", "--speed", "4", "--duration", "20",
          "--loss", "0.3", "--out", str(out), "--no-advertise", "--quiet"],
         capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -62,7 +62,7 @@ def test_radio_loss_is_counted_in_the_status(tmp_path):
 
 
 def test_run_refuses_a_status_address_beyond_loopback_without_bind(tmp_path, capsys):
-    from host.status_server import StatusServer
+    from actimap.host.status_server import StatusServer
 
     try:
         StatusServer(lambda: {}, str(tmp_path), host="0.0.0.0")

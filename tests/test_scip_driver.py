@@ -7,12 +7,12 @@ import time
 import numpy as np
 import pytest
 
-from host.cli import main
-from host.drivers.scip import ScipDriver, ScanGeometry
-from tools.emulators.hokuyo import UrgEmulator, range_sigma_mm
-from tools.emulators.pty_link import PtyLink
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.host.cli import main
+from actimap.host.drivers.scip import ScipDriver, ScanGeometry
+from actimap.tools.emulators.hokuyo import UrgEmulator, range_sigma_mm
+from actimap.tools.emulators.pty_link import PtyLink
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 SPEED = 4.0
 

@@ -6,11 +6,11 @@ import math
 import numpy as np
 import pytest
 
-from host.errors import InputError
-from host.mapping.location_type import OccupancyView
-from host.mapping.semantic import (
+from actimap.host.errors import InputError
+from actimap.host.mapping.location_type import OccupancyView
+from actimap.host.mapping.semantic import (
     FurnitureBelief, SemanticMap, SemanticModel, entropy_bits)
-from host.messages import DailyActivity
+from actimap.host.messages import DailyActivity
 
 FURNITURE = ("bed", "bath_sink", "refrigerator", "table", "sofa")
 

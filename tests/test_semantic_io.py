@@ -7,10 +7,10 @@ import numpy as np
 import pytest
 from PIL import Image
 
-from host.errors import InputError
-from host.mapping import semantic_io
-from host.mapping.location_type import OccupancyView
-from host.mapping.semantic import SemanticMap, SemanticModel
+from actimap.host.errors import InputError
+from actimap.host.mapping import semantic_io
+from actimap.host.mapping.location_type import OccupancyView
+from actimap.host.mapping.semantic import SemanticMap, SemanticModel
 
 
 def _room():

@@ -7,13 +7,13 @@ import numpy as np
 import pytest
 from hypothesis import given, settings, strategies as st
 
-from host.mapping.grid import OccupancyGrid
-from host.mapping.logs import open_log
-from host.mapping.slam import Slam, SlamConfig, between, compose, inverse, thin, wrap
-from host.messages import LaserScan, Odometry
-from tools.bench.slam import (DATA_DIR, emulated_drive, laser_sightings, run_emulated,
+from actimap.host.mapping.grid import OccupancyGrid
+from actimap.host.mapping.logs import open_log
+from actimap.host.mapping.slam import Slam, SlamConfig, between, compose, inverse, thin, wrap
+from actimap.host.messages import LaserScan, Odometry
+from actimap.tools.bench.slam import (DATA_DIR, emulated_drive, laser_sightings, run_emulated,
                               seen_walls_in_map, trajectory_errors, wall_offsets)
-from tools.emulators.world import World, segment_distances
+from actimap.tools.emulators.world import World, segment_distances
 
 poses = st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(-math.pi, math.pi))
 

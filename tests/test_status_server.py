@@ -6,8 +6,8 @@ import urllib.request
 
 import pytest
 
-from host.errors import InputError
-from host.status_server import StatusServer
+from actimap.host.errors import InputError
+from actimap.host.status_server import StatusServer
 
 
 def _get(url):

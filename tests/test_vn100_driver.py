@@ -6,12 +6,12 @@ import time
 import pytest
 import serial
 
-from host.cli import main
-from host.drivers.vn100 import Vn100, probe
-from host.errors import DeviceError
-from protocol import vn100 as codec
+from actimap.host.cli import main
+from actimap.host.drivers.vn100 import Vn100, probe
+from actimap.host.errors import DeviceError
+from actimap.protocol import vn100 as codec
 from scripted_person import scripted_simulation
-from tools.emulators.vn100 import Vn100Emulator
+from actimap.tools.emulators.vn100 import Vn100Emulator
 
 
 @pytest.fixture

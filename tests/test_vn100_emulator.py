@@ -8,10 +8,10 @@ import serial
 from hypothesis import HealthCheck, given, settings, strategies as st
 from vectornav import VN200, VN200Error
 
-from protocol import vn100 as codec
+from actimap.protocol import vn100 as codec
 from scripted_person import scripted_simulation
-from tools.emulators.sim import Simulation
-from tools.emulators.vn100 import Vn100Emulator
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.vn100 import Vn100Emulator
 
 SPEED = 10.0
 

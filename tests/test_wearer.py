@@ -12,11 +12,11 @@ from dataclasses import replace
 import numpy as np
 import pytest
 
-from host.drivers.vn100 import ymr_to_si
-from host.messages import ImuSample, PersonFix
-from host.perception.wearer import WearerDeadReckoning
-from tools.emulators.sim import Simulation
-from tools.emulators.world import World
+from actimap.host.drivers.vn100 import ymr_to_si
+from actimap.host.messages import ImuSample, PersonFix
+from actimap.host.perception.wearer import WearerDeadReckoning
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 
 def _waist(sim, t, k):
@@ -127,7 +127,7 @@ def _through_the_door(walls_at):
 
 def test_the_estimate_finds_the_door_instead_of_walking_through_the_wall():
     from test_planner import _room_with_door
-    from host.mapping.walls import near_walls
+    from actimap.host.mapping.walls import near_walls
 
     grid = _room_with_door(door=(2.3, 2.8))
     with_walls = _through_the_door(lambda xs, ys: near_walls(grid, xs, ys))

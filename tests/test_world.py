@@ -8,8 +8,8 @@ import numpy as np
 import pytest
 from hypothesis import assume, given, settings, strategies as st
 
-from host.errors import InputError
-from tools.emulators.world import (DAILY_ACTIVITIES, FURNITURE_TYPES, WORLDS_DIR, World)
+from actimap.host.errors import InputError
+from actimap.tools.emulators.world import (DAILY_ACTIVITIES, FURNITURE_TYPES, WORLDS_DIR, World)
 
 SHIPPED = sorted(WORLDS_DIR.glob("*.toml"))
 

@@ -15,12 +15,12 @@ from array import array
 import pytest
 import serial
 
-from host.drivers.xbee import ClockAlignment, XBeeCoordinator, probe
-from host.errors import DeviceError
-from host.messages import ImuSample, NodeStatus
-from protocol import motion, xbee as codec
+from actimap.host.drivers.xbee import ClockAlignment, XBeeCoordinator, probe
+from actimap.host.errors import DeviceError
+from actimap.host.messages import ImuSample, NodeStatus
+from actimap.protocol import motion, xbee as codec
 from scripted_person import scripted_simulation
-from tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 SPEED = 20.0
 LEVEL_SAMPLE = (3000, 150, -200, 0, 0, -1961, 10, -20, 30, 2100, 500, 4200)  # at rest, NED
@@ -359,7 +359,7 @@ def test_probe_finds_a_coordinator_at_another_baud():
 
 
 def test_a_late_retry_is_told_from_a_copy_and_from_a_loss():
-    from host.drivers.xbee import NodeStats
+    from actimap.host.drivers.xbee import NodeStats
 
     stats = NodeStats(1)
     delivered = [stats.track_sequence(seq) for seq in (65534, 65535, 1, 0, 0, 2, 5)]
@@ -372,7 +372,7 @@ def test_a_late_retry_is_told_from_a_copy_and_from_a_loss():
 def test_the_node_clock_wraps_at_2_to_the_30_without_a_restart():
     """The firmware's clock wraps at 2**30 ms (12.4 days): a wrap is time going on, a
     jump back of seconds is a reboot."""
-    from host.drivers.xbee import NodeStats
+    from actimap.host.drivers.xbee import NodeStats
 
     stats = NodeStats(1)
     period = 1 << 30

@@ -12,9 +12,9 @@ from digi.xbee.packets.base import XBeePacket
 from digi.xbee.packets.factory import build_frame
 from hypothesis import HealthCheck, given, settings, strategies as st
 
-from protocol import xbee as codec
+from actimap.protocol import xbee as codec
 from scripted_person import scripted_simulation
-from tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 SPEED = 20.0  # world seconds per wall second: guard times of 1 s take 50 ms
 

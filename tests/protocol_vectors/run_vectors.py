@@ -14,7 +14,10 @@ import json
 import sys
 from array import array
 
-from protocol import motion, vn100, xbee
+try:
+    from protocol import motion, vn100, xbee  # MicroPython: the codecs as on the node
+except ImportError:
+    from actimap.protocol import motion, vn100, xbee
 
 
 def hexs(data):

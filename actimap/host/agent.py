@@ -1,0 +1,395 @@
+"""The host agent: drivers → bounded inboxes → one pipeline thread → maps on disk.
+
+Threads and why:
+
+- **Driver threads** (XBee coordinator, SCIP, Create, the camera reader) only *post*
+  messages into the :class:`Inbox`; posting never blocks.  Each kind of message has its own
+  bounded queue and drop rule, so a slow stage costs the newest data of *that* kind and
+  never stalls a driver or grows memory: camera frames keep only the latest (a stale frame
+  is worthless), scans a few, motion samples and odometry a few seconds' worth.  Drops are
+  counted per kind and shown in the status.
+- **The pipeline thread** takes messages oldest-first across kinds — except that odometry,
+  scans and camera frames, what the robot's pose and the person's position come from, go
+  before motion samples, node status and ticks whenever both wait: a pipeline that falls
+  behind (a slow machine, a busy moment) then still follows the person, and it is the
+  recogniser that lags, by up to its queue's ~30 s, instead of every frame being replaced
+  by a newer one before its turn came.  It appends each message to the
+  recording (if any) *before* processing it — so ``actimap replay`` feeds a fresh
+  :class:`~host.pipeline.Pipeline` exactly what this one saw, in the same order — and after
+  each scan asks the follower for a drive command.  Every ``write_period_s`` of wall time
+  it takes an :class:`OutputSnapshot` (copies, a millisecond or two) and hands it over.
+- **The writer thread** renders and writes the snapshot's files, each atomically.  Drawing
+  and encoding the PNGs takes ~0.1 s; done on the pipeline thread it held up the drive
+  commands long enough for the base's 0.5 s watchdog to stop the wheels at 4x.  A snapshot
+  not yet written when a newer one comes is replaced.  At shutdown the writer is joined and
+  the final outputs are written once more, so the last files are the final state.
+- **Status** (read-only HTTP, loopback unless told) and the zeroconf advert run in their own
+  library threads and read a snapshot under a lock.
+
+``run(until)`` returns when ``until(world_t)`` says so, on :meth:`stop` (Ctrl-C), or when a
+fatal error reaches it; the final outputs are written in every case.
+"""
+
+import collections
+import json
+import math
+import os
+import threading
+import time
+from types import SimpleNamespace
+
+from actimap.host.atomic import write_text
+from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
+from actimap.host.messages import (CameraFrame, ImuSample, LaserScan, NodeStatus, Odometry,
+                           PersonFix, Tick)
+
+#: Per message kind: (queue bound, what the bound is for).
+INBOX_LIMITS = {
+    "imu": 6000,       # ~30 s of three 20 Hz nodes: a hiccup, never a steady backlog
+    "status": 200,
+    "odometry": 400,   # ~6 s at the Create's 66 Hz stream
+    "scan": 4,         # SLAM wants the newest; an old scan only delays it
+    "frame": 1,        # tracking wants the newest frame only
+    "tick": 8,
+}
+
+_KIND = {ImuSample: "imu", NodeStatus: "status", Odometry: "odometry", LaserScan: "scan",
+         CameraFrame: "frame", Tick: "tick"}
+
+#: Taken before the other kinds when both wait (see the module docstring).
+ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
+
+
+class Inbox:
+    """Bounded per-kind queues; ``post`` drops the oldest of a full kind, never blocks."""
+
+    def __init__(self, limits=None):
+        self.limits = dict(INBOX_LIMITS if limits is None else limits)
+        self._queues = {kind: collections.deque() for kind in self.limits}
+        self._robot_loop = [q for kind, q in self._queues.items() if kind in ROBOT_LOOP_KINDS]
+        self._rest = [q for kind, q in self._queues.items() if kind not in ROBOT_LOOP_KINDS]
+        self.posted = dict.fromkeys(self.limits, 0)
+        self.dropped = dict.fromkeys(self.limits, 0)
+        self._ready = threading.Condition()
+
+    def post(self, message):
+        kind = _KIND[type(message)]
+        with self._ready:
+            queue = self._queues[kind]
+            if len(queue) >= self.limits[kind]:
+                queue.popleft()
+                self.dropped[kind] += 1
+            queue.append(message)
+            self.posted[kind] += 1
+            self._ready.notify()
+
+    def take(self, timeout_s):
+        """The oldest waiting odometry, scan or frame, else the oldest waiting message of
+        any other kind; None after ``timeout_s`` with nothing waiting."""
+        with self._ready:
+            if not any(self._queues.values()):
+                self._ready.wait(timeout_s)
+            best = self._oldest(self._robot_loop) or self._oldest(self._rest)
+            return best.popleft() if best is not None else None
+
+    def _oldest(self, queues):
+        best = None
+        for queue in queues:
+            if queue and (best is None or queue[0].t < best[0].t):
+                best = queue
+        return best
+
+    def backlog(self):
+        with self._ready:
+            return {kind: len(queue) for kind, queue in self._queues.items()}
+
+
+class Agent:
+    """Wires a :class:`~host.pipeline.Pipeline` to live drivers; see the module docstring.
+
+    ``clock()``: world/host seconds, the time base of every message.  ``drive(v, w)``: the
+    base's velocity command (None: no base, nothing is driven).  ``follower``: a
+    :class:`~host.control.follower.Follower` or None.  ``recorder``: a
+    :class:`~host.recording.Recorder` or None.  ``progress(line)``: where the one-line
+    progress report goes every ``progress_period_s`` of wall time (None: nowhere).
+    ``extra_status()``: more fields for the status document (driver and link counters).
+    """
+
+    def __init__(self, pipeline, out_dir, clock, drive=None, follower=None, recorder=None,
+                 write_period_s=5.0, tick_period_s=0.5, tick_lag_s=0.5, progress=None,
+                 progress_period_s=1.0,
+                 extra_status=None, agent_id="actimap"):
+        self.pipeline = pipeline
+        self.out_dir = out_dir
+        self.clock = clock
+        self.drive = drive
+        self.follower = follower
+        self.recorder = recorder
+        self.write_period_s = float(write_period_s)
+        self.tick_period_s = float(tick_period_s)
+        #: Ticks trail the clock so samples still in a radio batch are not made late.
+        self.tick_lag_s = float(tick_lag_s)
+        self.progress = progress
+        self.progress_period_s = float(progress_period_s)
+        self.extra_status = extra_status
+        self.agent_id = agent_id
+        self.inbox = Inbox()
+        self.outputs_written = 0
+        self.write_errors = 0
+        self.last_write_error = None
+        self.drive_errors = 0
+        self.last_command = None
+        self._stop = threading.Event()
+        self._lock = threading.Lock()
+        self._error = None
+        self.started_wall = time.monotonic()
+        self._pending = None                      # the snapshot the writer is to write next
+        self._pending_ready = threading.Condition()
+        self._writer = None
+        #: snapshots replaced before the writer got to them (it fell behind)
+        self.snapshots_skipped = 0
+
+    # ----------------------------------------------------------------- driver side
+
+    def post(self, message):
+        """Called from driver threads with any input message."""
+        self.inbox.post(message)
+
+    def stop(self):
+        self._stop.set()
+
+    @property
+    def stopping(self):
+        return self._stop.is_set()
+
+    # ----------------------------------------------------------------- main loop
+
+    def run(self, until=None):
+        """Process messages until ``until(t)`` is true or :meth:`stop`; write final outputs."""
+        next_write = next_progress = time.monotonic()
+        next_tick = None
+        self._writer = threading.Thread(target=self._write_loop, name="output-writer",
+                                        daemon=True)
+        self._writer.start()
+        try:
+            while not self._stop.is_set():
+                now_t = self.clock()
+                if until is not None and until(now_t):
+                    break
+                if next_tick is None or now_t >= next_tick:
+                    self.inbox.post(Tick(t=now_t - self.tick_lag_s))
+                    next_tick = now_t + self.tick_period_s
+                message = self.inbox.take(0.05)
+                if message is not None:
+                    self._process(message)
+                wall = time.monotonic()
+                if wall >= next_write:
+                    self._hand_over(self.snapshot())
+                    next_write = wall + self.write_period_s
+                if self.progress is not None and wall >= next_progress:
+                    self.progress(self.progress_line())
+                    next_progress = wall + self.progress_period_s
+        finally:
+            self._drive(0.0, 0.0)
+            self._drain()
+            with self._lock:
+                self.pipeline.finish()
+            self._hand_over(None)                 # the writer finishes and stops
+            self._writer.join()
+            self.write_outputs()
+            if self.recorder is not None:
+                self.recorder.close()
+            if self.progress is not None:
+                self.progress(self.progress_line())
+        return self.pipeline
+
+    def _drain(self):
+        """Process what is already queued (the last seconds before shutdown)."""
+        while True:
+            message = self.inbox.take(0.0)
+            if message is None:
+                return
+            self._process(message)
+
+    def _process(self, message):
+        if self.recorder is not None:
+            self.recorder.write(message)
+        with self._lock:
+            out = self.pipeline.process(message)
+        if self.follower is None:
+            return
+        for record in out:
+            if isinstance(record, PersonFix):
+                self.follower.on_person(record)
+        if isinstance(message, LaserScan):
+            self.follower.on_pose(*self.pipeline.robot_pose)
+            self.follower.on_wearer(self.pipeline.wearer.estimate(message.t))
+            self.follower.on_scan(message)
+            command = self.follower.command(message.t)
+            self.last_command = command
+            self._drive(command.v_mps, command.w_rps)
+
+    def _drive(self, v_mps, w_rps):
+        if self.drive is None:
+            return
+        try:
+            self.drive(v_mps, w_rps)
+        except Exception:   # a base that is unplugged: its driver reconnects on its own
+            self.drive_errors += 1
+
+    # ----------------------------------------------------------------- outputs
+
+    def snapshot(self):
+        """The outputs as they are now (:class:`OutputSnapshot`), status document included."""
+        with self._lock:
+            snap = OutputSnapshot.of(self.pipeline)
+        snap.status = self.status()
+        return snap
+
+    def write_outputs(self):
+        """``map.pgm``, ``map.yaml``, ``map.png``, ``semantic.json``, ``semantic.png`` and
+        ``status.json`` (the status document, link and loss counters included) — each
+        written atomically (temp file + rename), so a kill never leaves a torn file."""
+        self._write(self.snapshot())
+
+    def _write(self, snap):
+        snap.write(self.out_dir)
+        self.outputs_written += 1
+
+    def _hand_over(self, snap):
+        """Give the writer thread ``snap`` (None: finish and stop), replacing one unwritten."""
+        with self._pending_ready:
+            if self._pending is not None:
+                self.snapshots_skipped += 1
+            self._pending = snap if snap is not None else _STOP_WRITER
+            self._pending_ready.notify()
+
+    def _write_loop(self):
+        while True:
+            with self._pending_ready:
+                while self._pending is None:
+                    self._pending_ready.wait()
+                snap, self._pending = self._pending, None
+            if snap is _STOP_WRITER:
+                return
+            try:
+                self._write(snap)
+            except Exception as err:   # a full disk: say so in the status, try again next time
+                self.write_errors += 1
+                self.last_write_error = f"cannot write the outputs to {self.out_dir}: {err}"
+
+    def status(self):
+        """The status document (JSON-able) the HTTP endpoint serves."""
+        with self._lock:
+            doc = pipeline_status(self.pipeline)
+        doc["agent"] = {"id": self.agent_id, "uptime_s": round(time.monotonic() -
+                                                               self.started_wall, 1),
+                        "outputs_written": self.outputs_written,
+                        "write_errors": self.write_errors,
+                        "last_write_error": self.last_write_error,
+                        "snapshots_skipped": self.snapshots_skipped,
+                        "drive_errors": self.drive_errors}
+        doc["inbox"] = {"posted": dict(self.inbox.posted), "dropped": dict(self.inbox.dropped),
+                        "backlog": self.inbox.backlog()}
+        if self.last_command is not None:
+            doc["follower"] = {"state": self.last_command.state,
+                               "v_mps": round(self.last_command.v_mps, 3),
+                               "w_rps": round(self.last_command.w_rps, 3)}
+        if self.extra_status is not None:
+            doc.update(self.extra_status())
+        return doc
+
+    def progress_line(self):
+        with self._lock:
+            return progress_line(self.pipeline, self.follower and self.last_command)
+
+
+def _plain(value):
+    """JSON for the odd numpy scalar in counters."""
+    if hasattr(value, "item"):
+        return value.item()
+    return str(value)
+
+
+#: What ``_hand_over(None)`` queues: the writer thread's signal to stop.
+_STOP_WRITER = object()
+
+
+class OutputSnapshot:
+    """Every output of the session at one moment, copied out of the pipeline, so the files
+    can be drawn and written on another thread while the pipeline goes on.
+
+    ``grid``: a copy of the SLAM grid (None before the first scan: no map yet);
+    ``trajectory``: the robot's (x, y) path; ``document``: the ``semantic.json`` object;
+    ``status``: the status document, or None (then no ``status.json``).
+    """
+
+    def __init__(self, grid, trajectory, document, status=None):
+        self.grid = grid
+        self.trajectory = trajectory
+        self.document = document
+        self.status = status
+
+    @classmethod
+    def of(cls, pipeline):
+        grid = pipeline.grid.copy() if pipeline.counts["scans"] else None
+        return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
+                   to_document(pipeline.semantic_map))
+
+    def write(self, out_dir):
+        """Write the files (each atomically) into ``out_dir``."""
+        os.makedirs(out_dir, exist_ok=True)
+        if self.grid is not None:
+            self.grid.save(os.path.join(out_dir, "map.yaml"))
+            self.grid.save_png(os.path.join(out_dir, "map.png"), trajectory=self.trajectory)
+        save_document(os.path.join(out_dir, "semantic.json"), self.document)
+        places = [SimpleNamespace(label=p["label"], posterior=p["posterior"],
+                                  x=p["position"][0], y=p["position"][1])
+                  for p in self.document["places"]]
+        save_semantic_png(os.path.join(out_dir, "semantic.png"), self.grid, places)
+        if self.status is not None:
+            write_text(os.path.join(out_dir, "status.json"),
+                       json.dumps(self.status, indent=1, default=_plain) + "\n")
+
+
+def write_outputs(out_dir, pipeline):
+    """Every output file of the session from the pipeline's current state (atomic writes)."""
+    OutputSnapshot.of(pipeline).write(out_dir)
+
+
+def pipeline_status(pipeline):
+    """The pipeline's part of the status document."""
+    x, y, yaw = pipeline.robot_pose
+    places = [{"id": p.id, "position": [round(p.x, 3), round(p.y, 3)], "label": p.label,
+               "probability": round(float(p.belief.as_dict()[p.label]), 4),
+               "observations": p.observations, "location_type": p.location_type}
+              for p in pipeline.semantic_map.places]
+    nodes = {str(node_id): {"power_state": s.power_state, "battery_mv": s.battery_mv,
+                            "wake_latency_ms": s.wake_latency_ms}
+             for node_id, s in sorted(pipeline.node_status.items())}
+    return {
+        "t": pipeline.t,
+        "robot_pose": {"x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 4)},
+        "body_activity": pipeline.last_body.label if pipeline.last_body else None,
+        "daily_activity": pipeline.visits.open_activity,
+        "places": places,
+        "nodes": nodes,
+        "counts": dict(pipeline.counts),
+        # bouts not made observations: too short, or never seen by the camera (unplaced)
+        "visits": {"dropped_short": pipeline.visits.dropped_short,
+                   "unplaced": pipeline.visits.unplaced},
+        "recognizer": {k: v for k, v in pipeline.recognizer.stats.items()},
+    }
+
+
+def progress_line(pipeline, command=None):
+    """One line a person can follow: world time, pose, what the person does, the places."""
+    t = pipeline.t if pipeline.t is not None else 0.0
+    x, y, yaw = pipeline.robot_pose
+    doing = pipeline.visits.open_activity or (pipeline.last_body.label if pipeline.last_body
+                                              else "-")
+    places = " ".join(f"#{p.id}:{p.label}({p.belief.as_dict()[p.label]:.2f})"
+                      for p in pipeline.semantic_map.places) or "none yet"
+    follow = f" follow={command.state}" if command else ""
+    return (f"t={t:7.1f}s robot=({x:5.2f},{y:5.2f},{math.degrees(yaw):4.0f}°) "
+            f"person={doing}{follow} places: {places}")

@@ -1,0 +1,118 @@
+"""``actimap map LOG [--format mines|actimap] [--out DIR]``: a map from a recorded log.
+
+Replays the log's odometry and laser scans through the SLAM as fast as it can and writes,
+atomically, ``map.pgm`` + ``map.yaml`` (ROS map_server) and ``map.png`` (the map with the
+robot's path: green start, red end) into DIR.  Progress goes to stderr; the summary, with
+the scans per second, to stdout.  A missing or garbled log is one line naming the file and
+the line (exit 2).
+"""
+
+import os
+import sys
+import time
+
+HELP = "build an occupancy map offline from a recorded laser + odometry log"
+
+_PROGRESS_EVERY_S = 0.5
+
+
+def add_arguments(parser):
+    parser.add_argument("log", help="the recorded log (docs/logs.md)")
+    parser.add_argument("--format", dest="log_format", choices=("mines", "actimap"),
+                        default=None, help="log format (default: guessed from the file)")
+    parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
+    parser.add_argument("--resolution", type=float, default=0.05,
+                        help="map cell size in metres (default: %(default)s)")
+
+
+def run(args):
+    from actimap.host.errors import InputError
+    from actimap.host.mapping.logs import open_log
+    from actimap.host.mapping.slam import Slam, SlamConfig
+    from actimap.host.messages import LaserScan
+
+    if not args.resolution > 0:
+        raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
+    log = open_log(args.log, args.log_format)
+    total = _count_scans(log)
+    slam = Slam(SlamConfig(resolution_m=args.resolution, laser_pose=log.laser_pose))
+    progress = _Progress(total, sys.stderr)
+    started = time.perf_counter()
+    started_cpu = time.process_time()
+    scans = 0
+    for message in log:
+        if isinstance(message, LaserScan):
+            slam.add_scan(message)
+            scans += 1
+            progress.update(scans)
+        else:
+            slam.add_odometry(message)
+    elapsed = time.perf_counter() - started
+    cpu = time.process_time() - started_cpu
+    progress.done()
+    if scans == 0:
+        raise InputError(f"{log.path}: no laser scans in the log")
+
+    os.makedirs(args.out, exist_ok=True)
+    yaml_path = os.path.join(args.out, "map.yaml")
+    pgm_path = slam.grid.save(yaml_path)
+    png_path = os.path.join(args.out, "map.png")
+    slam.grid.save_png(png_path, [(pose.x, pose.y) for pose in slam.trajectory])
+
+    span_s = slam.trajectory[-1].t - slam.trajectory[0].t
+    speed = scans / elapsed if elapsed > 0 else float("inf")
+    real_time = f", {span_s / elapsed:.1f}x the log's real time" if span_s > 0 and elapsed > 0 else ""
+    width_m = slam.grid.width * slam.grid.resolution
+    height_m = slam.grid.height * slam.grid.resolution
+    print(f"{scans} scans in {elapsed:.2f} s ({cpu:.2f} s CPU): {speed:.0f} scans/s{real_time}")
+    print(f"map {width_m:.1f} x {height_m:.1f} m at {slam.grid.resolution} m/cell: "
+          f"{yaml_path}, {pgm_path}, {png_path}")
+    return 0
+
+
+def _count_scans(log):
+    """Scans in the log, for the progress percentage: a cheap pass over its lines."""
+    marker = None if log.format == "mines" else '"type":"scan"'
+    count = 0
+    with open(log.path, "rb") as handle:
+        for line in handle:
+            if marker is None:
+                count += bool(line.strip())
+            else:
+                count += marker.encode() in line
+    return count
+
+
+class _Progress:
+    """``mapping: n/total scans (p %)``: on a terminal one line rewritten at most twice a
+    second; in a log file one line per quarter, so captured output stays readable."""
+
+    def __init__(self, total, stream):
+        self._total = total
+        self._stream = stream
+        self._tty = hasattr(stream, "isatty") and stream.isatty()
+        self._last = 0.0
+        self._quarter = 0
+        self._shown = False
+
+    def update(self, scans):
+        if self._tty:
+            now = time.monotonic()
+            if now - self._last < _PROGRESS_EVERY_S:
+                return
+            self._last = now
+            self._stream.write("\r" + self._line(scans))
+            self._shown = True
+        elif self._total and scans * 4 >= (self._quarter + 1) * self._total:
+            self._quarter = scans * 4 // self._total
+            self._stream.write(self._line(scans) + "\n")
+        self._stream.flush()
+
+    def _line(self, scans):
+        percent = f" ({100.0 * scans / self._total:.0f} %)" if self._total else ""
+        return f"mapping: {scans}/{self._total} scans{percent}"
+
+    def done(self):
+        if self._shown:
+            self._stream.write("\n")
+            self._stream.flush()

@@ -1,0 +1,186 @@
+"""``actimap run``: the host agent, on the emulated rig (default) or a real robot (--config).
+
+With no ``--config`` every device is emulated (``tools.emulators.rig``, the CLI's one
+emulated-rig entry): the world (default: the paper's apartment), its person and script,
+the robot's laser, base and camera, and three sensor nodes running the node firmware on the
+real ``micropython`` binary.  The run ends when the script is over (or after
+``--duration`` world seconds, or on Ctrl-C) and leaves ``map.pgm``, ``map.yaml``,
+``map.png``, ``semantic.json`` and ``semantic.png`` in ``--out``.
+
+With ``--config robot.toml`` (docs/robot.example.toml) the same agent opens the real
+ports; it runs until ``--duration`` or Ctrl-C.
+"""
+
+import json
+import os
+import signal
+import sys
+import time
+
+HELP = "run the host agent (emulated rig by default; --config for a real robot)"
+
+
+def add_arguments(parser):
+    parser.add_argument("--config", help="robot config TOML (default: the emulated rig)")
+    parser.add_argument("--world", help="world file for the emulated rig "
+                                        "(default: the paper's apartment)")
+    parser.add_argument("--speed", type=float, default=2.0,
+                        help="emulated rig: world seconds per wall second (default: %(default)s)")
+    parser.add_argument("--duration", type=float, default=None,
+                        help="stop after this many world seconds (default: the end of the "
+                             "world's script; forever on a real robot)")
+    parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
+    parser.add_argument("--seed", type=int, default=0,
+                        help="emulated rig: seed of the person and sensor noise (default: 0)")
+    parser.add_argument("--loss", type=float, default=0.0,
+                        help="emulated rig: radio frame loss per node, 0..1 (default: 0)")
+    parser.add_argument("--record", help="record every input message to this file "
+                                         "(docs/recording.md), for `actimap replay`")
+    parser.add_argument("--bind", default=None, metavar="ADDRESS",
+                        help="serve the status endpoint on ADDRESS instead of 127.0.0.1")
+    parser.add_argument("--status-port", type=int, default=None,
+                        help="status endpoint port (default: the config's, else any free one)")
+    parser.add_argument("--no-advertise", action="store_true",
+                        help="do not announce the agent with zeroconf")
+    parser.add_argument("--quiet", action="store_true", help="no progress lines")
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def run(args):
+    from actimap.host.errors import InputError
+
+    if not args.speed > 0:
+        raise InputError(f"--speed must be positive, got {args.speed}")
+    if not 0.0 <= args.loss < 1.0:
+        raise InputError(f"--loss must be in [0, 1), got {args.loss}")
+    if args.duration is not None and not args.duration > 0:
+        raise InputError(f"--duration must be positive, got {args.duration}")
+    if args.config and (args.world or args.loss):
+        raise InputError("--world and --loss are for the emulated rig; drop them with --config")
+
+    say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr,
+                                                                    flush=True))
+    rig = None
+    if args.config:
+        from actimap.host.config import load_config
+
+        config = load_config(args.config)
+        clock = time.monotonic
+        t0 = clock()
+    else:
+        from actimap.tools.emulators.rig import EmulatedRig
+        from actimap.tools.emulators.world import World
+
+        world = World.load(args.world) if args.world else World.default()
+        rig = EmulatedRig(world, seed=args.seed, speed=args.speed, loss=args.loss, log=say)
+        config = None   # the rig's endpoints, once it has started
+        clock = rig.clock
+        t0 = 0.0
+
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        if rig is not None:
+            rig.start()
+            config = rig.config
+        return _run_agent(args, config, clock, t0, rig, say)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        if rig is not None:
+            rig.stop()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_agent(args, config, clock, t0, rig, say):
+    from actimap.host import __version__
+    from actimap.host.agent import Agent
+    from actimap.host.control.follower import Follower
+    from actimap.host.control.planner import plan_path
+    from actimap.host.mapping.walls import near_wall
+    from actimap.host.devices import RobotDevices
+    from actimap.host.discovery import Advertiser
+    from actimap.host.perception.colour_tracker import ColourTracker
+    from actimap.host.pipeline import Pipeline
+    from actimap.host.recording import Recorder
+    from actimap.host.status_server import StatusServer
+
+    os.makedirs(args.out, exist_ok=True)
+    holder = {}
+    devices = RobotDevices(config, clock, lambda m: holder["agent"].post(m), log=say)
+    pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model))
+    recorder = None
+    if args.record:
+        recorder = Recorder(args.record, metadata={
+            "actimap": __version__, "config": config.source,
+            "world": (rig.world.source if rig is not None else None),
+            "seed": args.seed if rig is not None else None,
+            "camera": {"width": config.camera.width, "height": config.camera.height,
+                       "hfov_deg": config.camera.hfov_deg}})
+
+    def extra_status():
+        doc = devices.status()
+        if rig is not None:
+            doc.update(rig.status())
+        return doc
+
+    # Turns are kept gentle (1 rad/s, 0.4 rad/s when searching): the URG-04LX sweeps for
+    # 0.1 s, and a base spinning fast smears scans and outruns odometry's heading.
+    follower = Follower(distance_m=config.agent.follow_distance_m, w_max_rps=1.0,
+                        search_w_rps=0.4,
+                        planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
+                        wall_at=lambda x, y: near_wall(pipeline.grid, x, y))
+    agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
+                  recorder=recorder, progress=say, extra_status=extra_status,
+                  agent_id=config.agent.id)
+    holder["agent"] = agent
+    host = args.bind or "127.0.0.1"
+    port = args.status_port if args.status_port is not None else config.agent.status_port
+    server = StatusServer(agent.status, args.out, host=host, port=port,
+                          allow_remote=args.bind is not None)
+    advertiser = None
+    if args.duration is not None:
+        end_t = t0 + args.duration
+    elif rig is not None:
+        end_t = rig.end_t
+    else:
+        end_t = None
+    try:
+        devices.start()
+        server.start()
+        say(f"status: {server.url}/status")
+        if not args.no_advertise:
+            address = host if host not in ("0.0.0.0", "") else "127.0.0.1"
+            interfaces = ["127.0.0.1"] if address == "127.0.0.1" else None
+            advertiser = Advertiser(config.agent.id, server.address[1], address=address,
+                                    interfaces=interfaces)
+            try:
+                advertiser.start()
+            except OSError as err:   # no multicast here: the agent runs on without it
+                say(f"zeroconf: not advertised ({err})")
+                advertiser = None
+        agent.run(until=(lambda t: t >= end_t) if end_t is not None else None)
+    except KeyboardInterrupt:
+        pass   # agent.run has drained, finished and written the outputs on its way out
+    finally:
+        devices.stop()
+        server.stop()
+        if advertiser is not None:
+            advertiser.stop()
+    summary = {"out": os.path.abspath(args.out),
+               "places": [{"id": p.id, "label": p.label, "position": [round(p.x, 2),
+                                                                       round(p.y, 2)]}
+                          for p in pipeline.semantic_map.places],
+               "counts": dict(pipeline.counts),
+               "dropped": dict(agent.inbox.dropped),
+               "stage_cpu_s": {k: round(v, 2) for k, v in pipeline.stage_seconds.items()}}
+    if rig is not None:
+        from actimap.tools.emulators.rig import score
+
+        summary["truth"] = score(summary["places"], rig)
+        say(f"emulated rig: {summary['truth']['correct']} of {summary['truth']['total']} "
+            "furniture pieces labelled correctly")
+    print(json.dumps(summary))
+    return 0

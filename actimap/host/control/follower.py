@@ -1,0 +1,366 @@
+"""The person follower: keep the person a set distance ahead, safely (paper §6.1).
+
+A pure state machine: feed it the tracker's :class:`PersonFix` records and the laser's
+:class:`LaserScan` records as they arrive, and ask :meth:`Follower.command` for the body
+velocity to drive now (``v_mps`` forward, ``w_rps`` counter-clockwise).  Nothing here reads
+a clock: time is the ``t`` of the messages and of the call, so a recorded session replays
+to the same commands.
+
+- **Following.**  Turn toward the person (``w = gain_w * bearing``) and close the range
+  error (``v = gain_v * (range - distance_m)``), plus the speed at which the person walks
+  away (from the range rate of successive fixes and the robot's own speed, smoothed over
+  ``speed_smoothing_s``) so a walking person is followed without a standing lag; drive
+  forward less the further off-axis the person is, so the robot turns before it drives.
+  Backing away (slowly) is allowed only when the person comes closer than
+  ``distance_m - back_off_m``.
+- **Bounds.**  ``|v| <= v_max_mps``, ``|w| <= w_max_rps``; both change by at most
+  ``a_max_mps2 * dt`` and ``alpha_max_rps2 * dt`` per call, except that a safety stop
+  cuts forward speed at once (the base then brakes as hard as it can).
+- **Watching.**  Only weak fixes lately (a person lying down shows a wide, low blob; one
+  half out of the frame is cut off): turn to keep them centred, and close in only when they
+  are more than ``watch_chase_m`` beyond the set distance; no reason to search.
+- **Lost.**  No fix with ``confidence >= min_confidence`` for ``lost_after_s``: with the
+  robot's map pose known (:meth:`on_pose`), drive to where the person was last seen, led on
+  by up to ``lead_m`` along their way (state ``seeking``: they went round a corner or
+  through a door; with a ``planner``, round the walls), then turn in place toward the
+  side they were last seen on (``searching``, one turn); not there, press on
+  ``press_on_m`` further along their way and search again (``press_on_times``), then turn at
+  half that
+  rate (``scanning``) until they walk into view; without a pose, ramp down to a stop and
+  wait (``lost``).  While lost, leg-sized clusters in the laser scan near the person's
+  last position (gated by walking speed) move that goal onto them.  With the wearer's
+  dead-reckoned position (:meth:`on_wearer`, from the waist node), the goal follows it for
+  as long as they walk on out of view, and legs are looked for near it.
+- **Obstacles.**  From the newest scan: the free travel ahead of the round base (radius
+  ``robot_radius_m``) before it would touch a scan point.  Closer than
+  ``stop_clearance_m``: no forward motion (state ``blocked``); turning in place is still
+  allowed, since a round base sweeps no new floor when it spins.  Between stop and
+  ``slow_clearance_m`` forward speed is scaled down.  Points near the front on either side
+  steer the robot away from them.  With ``require_scan`` and no scan newer than
+  ``scan_max_age_s``, the robot is blind and does not drive forward either.
+"""
+
+import math
+from typing import NamedTuple
+
+import numpy as np
+
+from actimap.host.perception.legs import leg_clusters, scan_points
+
+
+class DriveCommand(NamedTuple):
+    """Body velocity to command: forward m/s, counter-clockwise rad/s, and why."""
+
+    v_mps: float
+    w_rps: float
+    state: str  # idle | following | lost | blocked
+
+
+class Follower:
+    """Keeps the person ``distance_m`` ahead; see the module docstring for the rules."""
+
+    def __init__(self, distance_m=1.0, v_max_mps=0.5, w_max_rps=2.0, a_max_mps2=0.8,
+                 alpha_max_rps2=6.0, gain_v=1.5, gain_w=2.5, back_off_m=0.25,
+                 v_back_max_mps=0.15, min_confidence=0.3, lost_after_s=1.0,
+                 robot_radius_m=0.17, laser_x_m=0.0, stop_clearance_m=0.3,
+                 slow_clearance_m=0.7, avoid_radius_m=0.45, avoid_gain=1.5,
+                 require_scan=True, scan_max_age_s=0.5, speed_smoothing_s=0.6,
+                 seek_reach_m=0.5, search_w_rps=0.6, planner=None, replan_s=1.0,
+                 carrot_m=0.5, carrot_near_m=0.2, lead_s=1.5, lead_m=1.5, leg_gate_m=0.5,
+                 leg_gate_max_m=2.5,
+                 walk_speed_mps=1.2, leg_memory_s=30.0, press_on_m=1.5, press_on_times=2,
+                 watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None):
+        self.distance_m = distance_m
+        self.v_max_mps, self.w_max_rps = v_max_mps, w_max_rps
+        self.a_max_mps2, self.alpha_max_rps2 = a_max_mps2, alpha_max_rps2
+        self.gain_v, self.gain_w = gain_v, gain_w
+        self.back_off_m, self.v_back_max_mps = back_off_m, v_back_max_mps
+        self.min_confidence, self.lost_after_s = min_confidence, lost_after_s
+        self.robot_radius_m, self.laser_x_m = robot_radius_m, laser_x_m
+        self.stop_clearance_m, self.slow_clearance_m = stop_clearance_m, slow_clearance_m
+        self.avoid_radius_m, self.avoid_gain = avoid_radius_m, avoid_gain
+        self.require_scan, self.scan_max_age_s = require_scan, scan_max_age_s
+        self.speed_smoothing_s = speed_smoothing_s
+        self.seek_reach_m, self.search_w_rps = seek_reach_m, search_w_rps
+        #: ``planner((x, y), (gx, gy)) -> [(x, y), ...] | None`` (map frame): a path round
+        #: walls when seeking; without one the robot heads straight for the goal.
+        self.planner, self.replan_s, self.carrot_m = planner, replan_s, carrot_m
+        self.carrot_near_m = carrot_near_m
+        self._path, self._path_t = None, None
+        self.lead_s, self.lead_m = lead_s, lead_m
+        self.leg_gate_m, self.leg_gate_max_m = leg_gate_m, leg_gate_max_m
+        self.walk_speed_mps, self.leg_memory_s = walk_speed_mps, leg_memory_s
+        self._leg_goal, self._leg_t = None, None
+        self._wearer = None         # newest WearerEstimate, or None
+        self.wearer_drift = wearer_drift
+        #: ``wall_at(x, y) -> bool`` (map frame): the map holds a wall there, so a
+        #: leg-sized cluster at that point is a door jamb or a corner, not the person.
+        self.wall_at = wall_at
+        self.press_on_m, self.press_on_times = press_on_m, press_on_times
+        self.watch_chase_m = watch_chase_m
+        self.leg_after_s = leg_after_s   # camera silent this long: look for legs instead
+        self._fix = None
+        self._weak = None           # newest weak fix
+        self._last_seen = None      # (x, y) map point to seek: newest strong fix + lead
+        self._last_seen_fix = None
+        self._person_v = (0.0, 0.0)  # the person's map velocity, smoothed (m/s)
+        self._heading = (0.0, 0.0)   # unit vector of their way when last seen walking
+        self._pressed_on = 0
+        self._pose = None           # robot map pose (x, y, yaw)
+        self._searched_rad = 0.0
+        self._search_sign = None
+        self.person_away_mps = 0.0  # how fast the person walks away from the robot
+        self._scan_t = None
+        self.clearance_m = math.inf  # free travel ahead, from the newest scan
+        self._avoid_w = 0.0
+        self._v = 0.0
+        self._w = 0.0
+        self._t = None
+
+    # ------------------------------------------------------------------ inputs
+
+    def on_person(self, fix):
+        """A tracker fix; weak ones (below ``min_confidence``) do not count as seeing."""
+        if fix is None:
+            return
+        if fix.confidence < self.min_confidence:
+            self._weak = fix
+            return
+        if fix.x is not None:
+            prev = self._last_seen_fix
+            if prev is not None and 0.0 < fix.t - prev.t <= self.lost_after_s:
+                dt_fix = fix.t - prev.t
+                vx, vy = (fix.x - prev.x) / dt_fix, (fix.y - prev.y) / dt_fix
+                blend = dt_fix / (self.speed_smoothing_s + dt_fix)
+                self._person_v = (self._person_v[0] + blend * (vx - self._person_v[0]),
+                                  self._person_v[1] + blend * (vy - self._person_v[1]))
+            self._last_seen_fix = fix
+            # Where to look for them if they vanish: a little on along their way (through
+            # the door they were heading for), up to ``lead_m``.
+            lead = min(math.hypot(*self._person_v) * self.lead_s, self.lead_m)
+            speed = math.hypot(*self._person_v)
+            ux, uy = (self._person_v[0] / speed, self._person_v[1] / speed) if speed > 0.2 \
+                else (0.0, 0.0)
+            self._last_seen = (fix.x + ux * lead, fix.y + uy * lead)
+            self._heading = (ux, uy)
+            self._pressed_on = 0
+        self._searched_rad = 0.0
+        self._search_sign = None
+        self._path_t = None   # a fresh sighting: plan anew if it is lost again
+        self._leg_goal = None
+        last = self._fix
+        dt = fix.t - last.t if last is not None else 0.0
+        if last is not None and 0.0 < dt <= self.lost_after_s:
+            # Range rate = the person's speed away minus the robot's speed toward them.
+            away = (fix.range_m - last.range_m) / dt + self._v * math.cos(fix.bearing_rad)
+            blend = dt / (self.speed_smoothing_s + dt)
+            self.person_away_mps += blend * (away - self.person_away_mps)
+        elif last is None or dt > self.lost_after_s:
+            self.person_away_mps = 0.0
+        self._fix = fix
+
+    def on_pose(self, x, y, yaw):
+        """The robot's pose in the map (SLAM), so a lost person can be looked for."""
+        self._pose = (x, y, yaw)
+
+    def on_wearer(self, estimate):
+        """The wearer's dead-reckoned map position
+        (:class:`~host.perception.wearer.WearerEstimate`) or None.  While they walk on out
+        of view the seek goal goes with them; once they stop it stays where they stopped
+        (and pressing on may move it from there)."""
+        previous, self._wearer = self._wearer, estimate
+        fix = self._last_seen_fix
+        if estimate is None or fix is None or estimate.fix_t < fix.t or estimate.walked_m <= 0:
+            return
+        if previous is not None and previous.fix_t == estimate.fix_t \
+                and previous.walked_m == estimate.walked_m:
+            return
+        self._last_seen = (estimate.x, estimate.y)
+        self._heading = (math.cos(estimate.heading_rad), math.sin(estimate.heading_rad))
+        self._searched_rad, self._pressed_on = 0.0, 0
+
+    def on_scan(self, scan):
+        """A laser scan (REP-117 ranges): updates the clearance ahead and the side push."""
+        x, y = scan_points(scan)
+        x = x + self.laser_x_m
+        self.clearance_m = free_travel_m(x, y, self.robot_radius_m)
+        self._avoid_w = self._side_push(x, y)
+        self._scan_t = scan.t
+        self._legs_in_scan(scan.t, x, y)
+
+    def _legs_in_scan(self, t, x, y):
+        """Out of the camera's view, find the person's legs in the scan near where they were
+        last seen (gated by how far they can have walked since) and keep the seek goal on
+        them: the laser sees 240°, round the door frame the camera lost them behind."""
+        fix = self._last_seen_fix
+        if self._pose is None or fix is None or fix.x is None:
+            return
+        since = t - fix.t
+        if since <= self.leg_after_s or since > self.leg_memory_s:
+            return
+        rx, ry, yaw = self._pose
+        c, s = math.cos(yaw), math.sin(yaw)
+        wearer = self._wearer
+        if self._leg_goal is not None and (wearer is None or t - self._leg_t <= 1.0):
+            gx, gy = self._leg_goal
+            gate = self.leg_gate_m + self.walk_speed_mps * min(t - self._leg_t, 2.0)
+        elif wearer is not None and wearer.fix_t >= fix.t:
+            # Dead reckoning drifts by a fraction of the distance walked out of view.
+            gx, gy = wearer.x, wearer.y
+            gate = self.leg_gate_m + self.wearer_drift * wearer.walked_m
+        else:
+            gx, gy = fix.x, fix.y
+            gate = self.leg_gate_m + self.walk_speed_mps * since
+        best, best_d = None, min(gate, self.leg_gate_max_m)
+        for lx, ly in leg_clusters(x, y):
+            mx, my = rx + c * lx - s * ly, ry + s * lx + c * ly
+            d = math.hypot(mx - gx, my - gy)
+            if d < best_d and (self.wall_at is None or not self.wall_at(mx, my)):
+                best, best_d = (mx, my), d
+        if best is not None:
+            self._leg_goal, self._leg_t = best, t
+            self._last_seen = best
+            self._searched_rad = 0.0
+
+    def _side_push(self, x, y):
+        """Turn rate away from points close beside the front half of the base."""
+        r = self.robot_radius_m
+        gap = np.hypot(x, y) - r
+        near = (x > -0.05) & (gap < self.avoid_radius_m - r) & (np.abs(y) > 1e-3)
+        if not near.any():
+            return 0.0
+        reach = self.avoid_radius_m - r
+        push = (reach - np.maximum(gap[near], 0.02)) / reach  # 0 at the edge of reach, ~1 touching
+        # A point on the left (y > 0) pushes clockwise (negative w), and vice versa.
+        strongest_left = push[y[near] > 0].max(initial=0.0)
+        strongest_right = push[y[near] < 0].max(initial=0.0)
+        return self.avoid_gain * (strongest_right - strongest_left)
+
+    # ------------------------------------------------------------------ output
+
+    def command(self, t):
+        """The body velocity to drive at time ``t`` (s)."""
+        dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 0.5)
+        self._t = t
+        fix = self._fix
+        seen = fix is not None and t - fix.t <= self.lost_after_s
+        weak = self._weak is not None and t - self._weak.t <= self.lost_after_s
+        if seen:
+            v_goal, w_goal = self._chase(fix)
+            state = "following"
+        elif weak:
+            # Keep them in view (a cut-off blob turns strong again once centred); close in
+            # only if they are well beyond the set distance — a lying person is not chased.
+            v_goal, w_goal = self._chase(self._weak)
+            if self._weak.range_m < self.distance_m + self.watch_chase_m:
+                v_goal = 0.0
+            state = "watching"
+        elif fix is not None and self._pose is not None and self._last_seen is not None:
+            v_goal, w_goal, state = self._seek(fix, t, dt)
+        elif fix is None and self._pose is not None:
+            # Never seen yet, and the robot can look: turn round slowly until they show.
+            v_goal, w_goal, state = 0.0, self.search_w_rps / 2.0, "scanning"
+        else:
+            v_goal, w_goal = 0.0, 0.0
+            state = "idle" if fix is None else "lost"
+        blind = self.require_scan and (self._scan_t is None or t - self._scan_t > self.scan_max_age_s)
+        clearance = -math.inf if blind else self.clearance_m
+        if (seen or state == "seeking") and not blind:
+            w_goal += self._avoid_w
+        if clearance < self.stop_clearance_m:
+            if v_goal > 0 or self._v > 0:
+                state = "blocked" if seen else state
+            v_goal = min(v_goal, 0.0)
+            self._v = min(self._v, 0.0)  # safety stop: at once, not ramped
+        elif clearance < self.slow_clearance_m:
+            scale = (clearance - self.stop_clearance_m) / (self.slow_clearance_m - self.stop_clearance_m)
+            v_goal = min(v_goal, self.v_max_mps * scale)
+        w_goal = _clamp(w_goal, self.w_max_rps)
+        self._v = self._v + _clamp(v_goal - self._v, self.a_max_mps2 * dt)
+        self._w = self._w + _clamp(w_goal - self._w, self.alpha_max_rps2 * dt)
+        return DriveCommand(self._v, self._w, state)
+
+    def _seek(self, fix, t, dt):
+        """Lost: to the last place the person was seen, then a turn toward their side."""
+        x, y, yaw = self._pose
+        gx, gy = self._last_seen
+        range_m = math.hypot(gx - x, gy - y)
+        # Close enough — or as close as the furniture in the way lets it get.
+        walled_off = self.clearance_m < self.slow_clearance_m and range_m < 2 * self.seek_reach_m
+        if range_m > self.seek_reach_m and not walled_off:
+            cx, cy = self._carrot(t, x, y, gx, gy)
+            bearing = _wrap(math.atan2(cy - y, cx - x) - yaw)
+            facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
+            v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1, self.v_max_mps) * facing
+            return v_goal, self.gain_w * bearing, "seeking"
+        self._searched_rad += abs(self._w) * dt
+        if self._search_sign is None:
+            # The way the robot was turning to keep them in view, else the side last seen.
+            self._search_sign = math.copysign(1.0, self._w if abs(self._w) > 0.1
+                                              else (_wrap(fix.bearing_rad) or 1.0))
+        turn = self._search_sign * self.search_w_rps
+        if self._searched_rad < 2 * math.pi:
+            return 0.0, turn, "searching"
+        if self._pressed_on < self.press_on_times and self._heading != (0.0, 0.0):
+            # Not here: they went on (through a door, round a corner); so does the robot.
+            self._pressed_on += 1
+            self._last_seen = (gx + self._heading[0] * self.press_on_m,
+                               gy + self._heading[1] * self.press_on_m)
+            self._searched_rad, self._path_t = 0.0, None
+            return 0.0, 0.0, "seeking"
+        # Not found in a full turn: keep looking round, slowly, until they walk into view.
+        return 0.0, turn / 2.0, "scanning"
+
+    def _carrot(self, t, x, y, gx, gy):
+        """The point to head for: ``carrot_m`` along the planned path, or the goal itself.
+
+        Close to an obstacle the look-ahead shrinks to ``carrot_near_m``: a far carrot
+        cuts the corner round a door jamb, and the turn toward it and the push away from
+        the jamb cancel out with the robot stopped in front of it."""
+        if self.planner is None:
+            return gx, gy
+        if self._path_t is None or t - self._path_t >= self.replan_s or t < self._path_t:
+            self._path, self._path_t = self.planner((x, y), (gx, gy)), t
+        if not self._path:
+            return gx, gy
+        ahead = self.carrot_m if self.clearance_m >= self.slow_clearance_m else self.carrot_near_m
+        nearest = min(range(len(self._path)),
+                      key=lambda k: (self._path[k][0] - x) ** 2 + (self._path[k][1] - y) ** 2)
+        for px, py in self._path[nearest:]:
+            if math.hypot(px - x, py - y) >= ahead:
+                return px, py
+        return gx, gy
+
+    def _chase(self, fix):
+        error_m = fix.range_m - self.distance_m
+        bearing = math.atan2(math.sin(fix.bearing_rad), math.cos(fix.bearing_rad))
+        w_goal = self.gain_w * bearing
+        walking_away = max(self.person_away_mps, 0.0)
+        if error_m >= 0 or walking_away > 0:
+            facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
+            v_goal = max(min(walking_away + self.gain_v * error_m, self.v_max_mps), 0.0) * facing
+        elif error_m < -self.back_off_m:
+            v_goal = max(self.gain_v * (error_m + self.back_off_m), -self.v_back_max_mps)
+        else:
+            v_goal = 0.0
+        return v_goal, w_goal
+
+
+def _wrap(angle):
+    return math.atan2(math.sin(angle), math.cos(angle))
+
+
+def free_travel_m(x, y, radius_m):
+    """How far (m) a disc of ``radius_m`` at the origin can drive along +x before touching
+    one of the points (x, y) (robot frame); ``inf`` if none lies in its path."""
+    x = np.asarray(x, dtype=float)
+    y = np.asarray(y, dtype=float)
+    in_path = (np.abs(y) < radius_m) & (x > 0)
+    if not in_path.any():
+        return math.inf
+    travel = x[in_path] - np.sqrt(radius_m * radius_m - y[in_path] ** 2)
+    return float(max(travel.min(), 0.0))
+
+
+def _clamp(value, limit):
+    return max(-limit, min(limit, value))

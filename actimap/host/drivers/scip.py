@@ -1,0 +1,564 @@
+"""Hokuyo laser range finders over SCIP 2.0 (URG-04LX on USB, Ethernet models on TCP).
+
+One driver for ``/dev/ttyACM0`` and ``socket://host:port``: both are byte streams of SCIP
+lines, opened with pyserial's ``serial_for_url`` (:mod:`host.drivers.port`).  The connect
+sequence is urg_library's (hardware.md §2): an LF to end any half-sent line and a drain,
+``QT`` whose reply says which state the sensor is in (``00P`` SCIP 2.0, ``E`` SCIP 1.1 →
+``SCIP2.0``, ``0Ee`` time-adjust mode → ``TM2``), ``VV`` for the identity, ``PP`` for the scan
+geometry, ``TM0``/``TM1``×n/``TM2`` to map the sensor's millisecond timer onto the host clock,
+then an ``MD`` stream.  Scans become :class:`host.messages.LaserScan` in metres with REP-117
+special values.
+
+Every reply is a block ending in LF LF; a block that fails its line sums, has the wrong
+length or does not start with the expected echo is counted and skipped, and the stream goes
+on with the next block.  When the stream stalls (errors, a sensor reset, an unplugged cable),
+the driver runs the connect sequence again; the port reopens itself with backoff.
+"""
+
+import math
+import threading
+import time
+
+import numpy as np
+import serial
+
+from actimap.host.drivers.port import ReconnectingPort
+from actimap.host.errors import DeviceError
+from actimap.host.messages import LaserScan
+
+LF = b"\n"
+
+# ---------------------------------------------------------------------------------------
+# SCIP 2.0 codec (spec C-42-03320B §5–7): shared by this driver and the emulator.
+
+
+def scip_sum(body):
+    """The sum character of a line: low 6 bits of the byte sum, plus 0x30 (one byte)."""
+    return bytes(((sum(body) & 0x3F) + 0x30,))
+
+
+def line_ok(line):
+    """True if ``line`` (without LF) ends with the right sum character of what precedes it."""
+    return len(line) >= 2 and line[-1] == (sum(line[:-1]) & 0x3F) + 0x30
+
+
+def encode_int(value, chars):
+    """``value`` in SCIP's ``chars``-character 6-bit encoding (most significant first)."""
+    return bytes((((value >> (6 * (chars - 1 - i))) & 0x3F) + 0x30) for i in range(chars))
+
+
+def decode_int(text):
+    """The integer carried by SCIP-encoded characters ``text`` (bytes)."""
+    value = 0
+    for char in text:
+        value = (value << 6) | ((char - 0x30) & 0x3F)
+    return value
+
+
+def encode_values(values, chars):
+    """A numpy array of non-negative ints → the concatenated ``chars``-character encodings."""
+    values = np.asarray(values, dtype=np.int64)
+    shifts = 6 * np.arange(chars - 1, -1, -1)
+    digits = ((values[:, None] >> shifts) & 0x3F) + 0x30
+    return digits.astype(np.uint8).tobytes()
+
+
+def decode_values(data, chars):
+    """Concatenated ``chars``-character encodings (bytes) → numpy int array."""
+    digits = (np.frombuffer(data, dtype=np.uint8).reshape(-1, chars).astype(np.int64) - 0x30) & 0x3F
+    value = digits[:, 0]
+    for i in range(1, chars):
+        value = (value << 6) | digits[:, i]
+    return value
+
+
+def data_lines(encoded):
+    """Split encoded scan data into SCIP data lines: ≤64 characters, each with its sum and LF."""
+    out = bytearray()
+    for i in range(0, len(encoded), 64):
+        chunk = encoded[i:i + 64]
+        out += chunk + scip_sum(chunk) + LF
+    return bytes(out)
+
+
+def status_line(status):
+    """A 2-character status (bytes) with its sum and LF, e.g. ``b"00P\\n"``."""
+    return status + scip_sum(status) + LF
+
+
+def info_line(key, value):
+    """A ``KEY:value;S`` line of VV/PP/II: the sum excludes the ``;`` (hardware.md §2)."""
+    body = f"{key}:{value}".encode("ascii")
+    return body + b";" + scip_sum(body) + LF
+
+
+def parse_info(lines):
+    """``KEY:value;S`` lines → dict of str → str; lines with a bad sum are left out.
+
+    urg_library also accepts the sum computed with the ``;``, so both forms pass here.
+    """
+    info = {}
+    for line in lines:
+        if len(line) < 4 or b":" not in line:
+            continue
+        body = line[:-2] if line[-2:-1] == b";" else line[:-1]
+        if line[-1] not in ((sum(body) & 0x3F) + 0x30, (sum(line[:-1]) & 0x3F) + 0x30):
+            continue
+        key, _, value = body.partition(b":")
+        info[key.decode("ascii", "replace")] = value.rstrip(b";").decode("ascii", "replace")
+    return info
+
+
+# ---------------------------------------------------------------------------------------
+# Scan geometry and range conversion.
+
+#: URG-04LX readings below DMIN are error codes (SCIP 2.0 spec, table 3).  Codes 0–2 mean
+#: nothing usable came back (an object "possibly at 22 m", or too little reflected light),
+#: which REP-117 calls no return (+inf); every other code is an invalid reading (nan).  The
+#: URG-04LX has no "too close" code, so −inf only comes from models that report one.
+NO_RETURN_CODES = (0, 1, 2)
+
+
+class ScanGeometry:
+    """What ``PP`` says about the scanner, and the step ↔ angle and timing maps it implies."""
+
+    def __init__(self, params):
+        try:
+            self.model = params.get("MODL", "unknown")
+            self.dmin_mm = int(params["DMIN"])
+            self.dmax_mm = int(params["DMAX"])
+            self.ares = int(params["ARES"])
+            self.amin = int(params["AMIN"])
+            self.amax = int(params["AMAX"])
+            self.afrt = int(params["AFRT"])
+            self.scan_rpm = int(params["SCAN"])
+        except (KeyError, ValueError) as err:
+            raise ValueError(f"PP reply lacks or garbles {err}") from err
+        self.scan_time_s = 60.0 / self.scan_rpm
+
+    def angle_rad(self, step):
+        """Angle of ``step`` (may be fractional), counter-clockwise from the front."""
+        return (step - self.afrt) * 2.0 * math.pi / self.ares
+
+    def ranges_m(self, values):
+        """Raw SCIP distances (mm or error codes) → metres with REP-117 special values."""
+        values = np.asarray(values)
+        ranges = values.astype(np.float64) / 1000.0
+        ranges[values > self.dmax_mm] = math.inf
+        errors = values < self.dmin_mm
+        ranges[errors] = np.where(np.isin(values[errors], NO_RETURN_CODES), math.inf, math.nan)
+        return ranges
+
+
+class ScanRequest:
+    """One MD/MS/GD/GS request: which steps, grouped by how many, with how many chars each."""
+
+    def __init__(self, start, end, cluster=1, command="MD", interval=0, scans=0):
+        if command not in ("MD", "MS", "GD", "GS"):
+            raise ValueError(f"not a SCIP scan command: {command!r}")
+        self.start, self.end = start, end
+        self.cluster = max(1, cluster)
+        self.command = command
+        self.interval, self.scans = interval, scans
+        self.chars = 3 if command[1] == "D" else 2
+        self.points = -(-(end - start + 1) // self.cluster)
+
+    def line(self):
+        text = f"{self.command}{self.start:04d}{self.end:04d}{self.cluster:02d}"
+        if self.command[0] == "M":
+            text += f"{self.interval:d}{self.scans:02d}"
+        return text.encode("ascii")
+
+    def echo_prefix(self):
+        """What every streamed scan's echo starts with (the last 2 digits count down)."""
+        line = self.line()
+        return line[:-2] if self.command[0] == "M" else line
+
+
+def decode_block(block, request):
+    """A reply block (lines without the final LF LF) → (timestamp_ms, raw values) or a reason.
+
+    Returns ``(None, reason)`` for a block that is not a good scan for ``request``:
+    ``"status XX"`` for a well-formed non-scan status, ``"garbled"`` otherwise.
+    """
+    lines = block.split(LF)
+    if len(lines) < 2:
+        return None, "garbled"
+    status = lines[1]
+    if not line_ok(status) or len(status) != 3:
+        return None, "garbled"
+    if status[:2] not in (b"99", b"00") or len(lines) == 2:
+        return None, "status " + status[:2].decode("ascii", "replace")
+    if len(lines) < 4 or not line_ok(lines[2]) or len(lines[2]) != 5:
+        return None, "garbled"
+    payload = bytearray()
+    for line in lines[3:]:
+        if not line_ok(line) or len(line) > 65:
+            return None, "garbled"
+        payload += line[:-1]
+    if len(payload) != request.points * request.chars:
+        return None, "garbled"
+    return decode_int(lines[2][:4]), decode_values(bytes(payload), request.chars)
+
+
+# ---------------------------------------------------------------------------------------
+# The driver.
+
+
+class ScipDriver:
+    """A SCIP 2.0 range finder as a stream of :class:`LaserScan` records.
+
+    ``clock`` gives host time in seconds (world time on the emulated rig); every scan's
+    ``t`` is the host time of its first ray, from the sensor's own timestamp mapped through
+    the ``TM`` time sync.  ``on_scan(scan)`` is called from the reader thread.  Counters:
+    ``scans``, ``garbage_bytes`` (bytes outside any reply), ``bad_blocks`` (replies failing
+    a sum, length or echo check), ``error_statuses``, ``restarts`` (connect sequence re-run
+    after a stall), and the port's ``disconnects``/``reconnects``.
+    """
+
+    #: A stream with no good scan for this many scan periods is restarted (urg_library: 16).
+    STALL_PERIODS = 16
+
+    def __init__(self, url, baudrate=115200, clock=time.monotonic, on_scan=None, cluster=1,
+                 steps=None, reply_timeout_s=1.0, tm_samples=5, log=None):
+        self.url = url
+        self.clock = clock
+        self.on_scan = on_scan
+        self.cluster = cluster
+        self.steps = steps
+        self.reply_timeout_s = reply_timeout_s
+        self.tm_samples = tm_samples
+        self._log = log or (lambda message: None)
+        self.port = ReconnectingPort(url, baudrate, timeout=0.05, device="hokuyo",
+                                     on_reconnect=self._on_reopen, clock=time.monotonic,
+                                     log=self._log)
+        self.identity = {}
+        self.geometry = None
+        self.request = None
+        self.time_offset_s = 0.0
+        self._rx = bytearray()
+        self._ts_last = None
+        self._ts_wraps = 0
+        self._needs_init = True
+        self._thread = None
+        self._running = threading.Event()
+        self.latest = None
+        self.scans = 0
+        self.garbage_bytes = 0
+        self.bad_blocks = 0
+        self.error_statuses = 0
+        self.restarts = 0
+        self.last_status = None
+
+    # -- the byte stream -------------------------------------------------------------
+
+    def _on_reopen(self, raw_port):
+        self._needs_init = True
+
+    def _fill(self):
+        data = self.port.read_available()
+        if data and self.url.startswith("socket://"):
+            data += self._socket_rest()
+        if data:
+            self._rx += data
+        return bool(data)
+
+    def _socket_rest(self):
+        """Everything already received on a TCP port.
+
+        pyserial's ``in_waiting`` on ``socket://`` is 0 or 1 (a select), not a byte count,
+        so ``read_available`` gets a scan two bytes at a time; a zero-timeout read drains
+        the socket in one call instead.  A failure is left to the next ``read_available``,
+        which reports the loss and reconnects.
+        """
+        raw = self.port.raw
+        if raw is None:
+            return b""
+        try:
+            raw.timeout = 0
+            return raw.read(1 << 16)
+        except (OSError, ValueError, serial.SerialException):
+            return b""
+        finally:
+            if self.port.raw is raw:
+                raw.timeout = self.port.timeout
+
+    def _next_block(self, deadline_wall):
+        """The next reply block (without LF LF), or None at the wall-clock deadline."""
+        while True:
+            end = self._rx.find(b"\n\n")
+            if end >= 0:
+                block = bytes(self._rx[:end])
+                del self._rx[:end + 2]
+                return block
+            if time.monotonic() >= deadline_wall:
+                return None
+            self._fill()
+
+    def _command(self, line, expect=None):
+        """Send a command line and return its reply's lines (echo first), or None if silent.
+
+        Blocks that arrive first but do not echo ``line`` (stream leftovers, garbage) are
+        counted and skipped; garbage glued in front of the echo is cut off and counted.
+        """
+        self.port.write(line + LF)
+        deadline = time.monotonic() + self.reply_timeout_s
+        while True:
+            block = self._next_block(deadline)
+            if block is None:
+                return None
+            at = block.find(line)
+            if at < 0:
+                self._count_stray(block)
+                continue
+            self.garbage_bytes += at
+            return block[at:].split(LF)
+
+    def _count_stray(self, block):
+        if block.startswith((b"MD", b"MS")):
+            return
+        self.garbage_bytes += len(block) + 2
+
+    # -- connect sequence (hardware.md §2) --------------------------------------------
+
+    def connect(self):
+        """Open the port (DeviceError names it if missing) and run the connect sequence."""
+        self.port.open()
+        self._initialise()
+        return self
+
+    def _initialise(self):
+        """LF + drain, QT (with SCIP2.0 / TM2 recovery), VV, PP, TM sync; raises DeviceError."""
+        self._needs_init = False
+        self.port.write(LF)
+        self._drain(0.05)
+        reply = self._command(b"QT")
+        if reply is None:
+            raise DeviceError(f"hokuyo: no reply from {self.url} to QT; check the sensor is "
+                              "powered (USB bus power, or its 12 V supply) and the port/address")
+        status = reply[1] if len(reply) > 1 else b""
+        if status == b"0Ee":
+            self._command(b"TM2")
+        elif status == b"E":
+            self._command(b"SCIP2.0")
+        elif status[:2] != b"00":
+            self._command(b"RS")
+        reply = self._command(b"VV")
+        self.identity = parse_info(reply[2:]) if reply and reply[1][:2] == b"00" else {}
+        reply = self._command(b"PP")
+        if reply is None or reply[1][:2] != b"00":
+            raise DeviceError(f"hokuyo: {self.url} did not answer PP; is it a SCIP 2.0 sensor?")
+        try:
+            self.geometry = ScanGeometry(parse_info(reply[2:]))
+        except ValueError as err:
+            raise DeviceError(f"hokuyo: {self.url}: {err}") from err
+        self._time_sync()
+
+    def _drain(self, wall_s):
+        end = time.monotonic() + wall_s
+        while time.monotonic() < end:
+            self._fill()
+        self._rx.clear()
+
+    def _time_sync(self):
+        """Host offset of the sensor timer from the TM1 sample with the shortest round trip."""
+        if self._command(b"TM0") is None:
+            raise DeviceError(f"hokuyo: {self.url} stopped answering during TM time sync")
+        best = None
+        for _ in range(self.tm_samples):
+            t_sent = self.clock()
+            reply = self._command(b"TM1")
+            t_back = self.clock()
+            if not reply or len(reply) < 3 or reply[1][:2] != b"00" or not line_ok(reply[2]):
+                continue
+            ts_ms = decode_int(reply[2][:4])
+            trip = t_back - t_sent
+            if best is None or trip < best[0]:
+                best = (trip, (t_sent + t_back) / 2.0 - ts_ms / 1000.0)
+        self._command(b"TM2")
+        if best is None:
+            raise DeviceError(f"hokuyo: {self.url} gave no valid TM1 time; check the firmware")
+        self.time_offset_s = best[1]
+        self._ts_last = None
+        self._ts_wraps = 0
+
+    def _host_time(self, ts_ms):
+        """Sensor timestamp (24-bit ms, wrapping) → host seconds."""
+        if self._ts_last is not None and ts_ms < self._ts_last - (1 << 23):
+            self._ts_wraps += 1
+        self._ts_last = ts_ms
+        return self.time_offset_s + (ts_ms + (self._ts_wraps << 24)) / 1000.0
+
+    def _request(self, command):
+        g = self.geometry
+        start, end = self.steps if self.steps else (g.amin, g.amax)
+        return ScanRequest(start, end, self.cluster, command)
+
+    # -- scans -------------------------------------------------------------------------
+
+    def _scan(self, ts_ms, values, request):
+        g = self.geometry
+        first_centre = request.start + (request.cluster - 1) / 2.0
+        step_time_s = g.scan_time_s / g.ares
+        return LaserScan(
+            t=self._host_time(ts_ms) + request.start * step_time_s,
+            angle_min=g.angle_rad(first_centre),
+            angle_increment=request.cluster * 2.0 * math.pi / g.ares,
+            time_increment=request.cluster * step_time_s,
+            scan_time=g.scan_time_s,
+            range_min=g.dmin_mm / 1000.0,
+            range_max=g.dmax_mm / 1000.0,
+            ranges=g.ranges_m(values),
+        )
+
+    def single_scan(self):
+        """One ``GD`` scan (laser switched on with ``BM`` first); None if it failed."""
+        if self.geometry is None or self._needs_init:
+            self._initialise()
+        request = self._request("GD")
+        self._command(b"BM")
+        reply = self._command(request.line())
+        if reply is None:
+            return None
+        ts_ms, values = decode_block(LF.join(reply), request)
+        if ts_ms is None:
+            self._count_failure(values)
+            return None
+        return self._scan(ts_ms, values, request)
+
+    def _count_failure(self, reason):
+        if reason.startswith("status"):
+            self.error_statuses += 1
+            self.last_status = reason[7:]
+        else:
+            self.bad_blocks += 1
+
+    def _start_stream(self):
+        self.request = self._request("MD")
+        reply = self._command(self.request.line())
+        if reply is None:
+            raise DeviceError(f"hokuyo: {self.url} did not acknowledge MD")
+        if len(reply) < 2 or reply[1][:2] != b"00":
+            self._count_failure("status " + (reply[1:2] or [b"??"])[0][:2].decode("ascii", "replace"))
+            return False
+        return True
+
+    def poll(self):
+        """Read what has arrived; returns the scans completed (also given to ``on_scan``)."""
+        self._fill()
+        return self.decode(b"")
+
+    def decode(self, data):
+        """Take stream bytes (``geometry`` and ``request`` set); return the completed scans."""
+        self._rx += data
+        out = []
+        while True:
+            end = self._rx.find(b"\n\n")
+            if end < 0:
+                break
+            block = bytes(self._rx[:end])
+            del self._rx[:end + 2]
+            scan = self._stream_block(block)
+            if scan is not None:
+                out.append(scan)
+        return out
+
+    def _stream_block(self, block):
+        prefix = self.request.echo_prefix()
+        at = block.find(prefix)
+        if at < 0:
+            self.garbage_bytes += len(block) + 2
+            return None
+        self.garbage_bytes += at
+        ts_ms, values = decode_block(block[at:], self.request)
+        if ts_ms is None:
+            if values != "status 00":  # the stream's acknowledgement
+                self._count_failure(values)
+            return None
+        scan = self._scan(ts_ms, values, self.request)
+        self.scans += 1
+        self.latest = scan
+        if self.on_scan:
+            self.on_scan(scan)
+        return scan
+
+    def stream(self, stop):
+        """Run the MD stream until ``stop`` (a threading.Event) is set; restarts on stalls."""
+        last_good = None
+        while not stop.is_set():
+            if self._needs_init or self.request is None or last_good is None:
+                if not self._restart():
+                    time.sleep(0.05)
+                    continue
+                last_good = self.clock()
+            if self.poll():
+                last_good = self.clock()
+            elif self.clock() - last_good > self.STALL_PERIODS * self.geometry.scan_time_s:
+                self._log(f"hokuyo: no scan from {self.url} for "
+                          f"{self.STALL_PERIODS} periods; restarting the stream")
+                self.restarts += 1
+                last_good = None
+
+    def _restart(self):
+        try:
+            if self._needs_init or self.geometry is None:
+                self._initialise()
+            else:
+                self._command(b"QT")
+            return self._start_stream()
+        except DeviceError as err:
+            self._log(str(err))
+            self._needs_init = True
+            return False
+
+    def start(self):
+        """Stream in a background thread (``connect()`` first)."""
+        self._running.clear()
+        self._thread = threading.Thread(target=self.stream, args=(self._running,),
+                                        name="scip-driver", daemon=True)
+        self._thread.start()
+        return self
+
+    def close(self):
+        """Stop streaming, switch the laser off, close the port."""
+        self._running.set()
+        if self._thread:
+            self._thread.join(timeout=2.0)
+        if self.port.connected:
+            self.port.write(b"QT\n")
+        self.port.close()
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+def probe(port_url, out, baudrate=None):
+    """``actimap probe hokuyo PORT``: identity, geometry and one live scan; DeviceError if not."""
+    driver = ScipDriver(port_url, baudrate or 115200, reply_timeout_s=1.0, tm_samples=3)
+    try:
+        driver.connect()
+        g = driver.geometry
+        ident = driver.identity
+        out.write(f"hokuyo on {port_url}: {ident.get('PROD', g.model)} firmware "
+                  f"{ident.get('FIRM', '?')} serial {ident.get('SERI', '?')} "
+                  f"({ident.get('PROT', 'SCIP 2.0')})\n")
+        out.write(f"  {g.amax - g.amin + 1} steps {math.degrees(g.angle_rad(g.amin)):+.1f}° to "
+                  f"{math.degrees(g.angle_rad(g.amax)):+.1f}°, {g.dmin_mm}–{g.dmax_mm} mm, "
+                  f"{g.scan_time_s * 1000:.0f} ms/scan\n")
+        scan = driver.single_scan()
+        if scan is None:
+            raise DeviceError(f"hokuyo: {port_url} answered but sent no valid scan to GD; "
+                              "check the laser (II shows LASR) and the cable")
+        valid = np.isfinite(scan.ranges)
+        nearest = int(np.nanargmin(np.where(valid, scan.ranges, np.inf))) if valid.any() else None
+        line = f"  scan: {int(valid.sum())}/{len(scan.ranges)} valid ranges"
+        if nearest is not None:
+            line += (f", nearest {scan.ranges[nearest]:.2f} m at "
+                     f"{math.degrees(scan.angles[nearest]):+.1f}°")
+        out.write(line + "\n")
+    finally:
+        driver.close()

@@ -1,0 +1,593 @@
+"""The semantic layer: furniture beliefs at the places where a person does things (paper §3).
+
+Three pieces, each with one job:
+
+- :class:`SemanticModel` — the pre-learned models of DESIGN §3 read from a model file
+  (``docs/semantic-model.md``): the activity observation model ``P(O|A)`` (the recogniser's
+  confusion matrix), the activity–furniture model ``P(A|F)`` and the location–furniture
+  model ``P(LT|F)``.  ``models/paper.toml`` holds the paper's Tables 1–3.
+- :class:`FurnitureBelief` — the Bayesian filter of one place, eqs. 1–2: ``P_t(F) ∝
+  P(O|F) P(LT|F) P_{t−1}(F)`` with ``P(O|F) = Σ_A P(O|A) P(A|F)``, its MAP label, entropy
+  in bits and the mutual information (entropy drop) of each update; plus the soft-evidence
+  update that uses the recogniser's posterior over activities instead of its hard label.
+- :class:`SemanticMap` — the places: an observation joins the nearest place within the
+  association radius or founds a new one, and the place's location type is recomputed from
+  the occupancy grid every time it is observed.
+
+Everything is a pure state machine over timestamped observations (no I/O, no clock), so a
+recorded session replays to the same beliefs.  Files are read and written by
+``host.mapping.semantic_io`` (and the model file by :meth:`SemanticModel.load`).
+"""
+
+import json
+import math
+import os
+import tomllib
+from collections.abc import Mapping
+
+import numpy as np
+
+from actimap.host.errors import InputError
+from actimap.host.messages import PlaceBelief
+
+#: The five location types of paper Fig. 3 (l1–l5), canonical names (DESIGN §3).
+LOCATION_TYPES = ("free", "wall", "corner", "between_walls", "enclosed")
+
+#: The shipped default model: the paper's Tables 1–3.
+DEFAULT_MODEL_PATH = os.path.join(os.path.dirname(__file__), "models", "paper.toml")
+#: Every furniture type and activity of DESIGN §3, with the shipped recogniser's P(O|A):
+#: the model the running agent uses.
+HOUSEHOLD_MODEL_PATH = os.path.join(os.path.dirname(__file__), "models", "household.toml")
+
+#: How far from 1 a distribution in a model file may sum before it is an error (the
+#: paper's tables are printed to two decimals and sum to 1 exactly; hand-edited files
+#: may round).  Within this tolerance the distribution is renormalised.
+SUM_TOLERANCE = 0.011
+
+_MODEL_KEYS = {
+    "version", "name", "description", "furniture", "activities", "observations",
+    "location_types", "activity_given_furniture", "location_given_furniture",
+    "observation_given_activity", "activity_prior", "footprint",
+}
+
+
+def entropy_bits(probabilities):
+    """Shannon entropy ``H = −Σ p log2 p`` in bits (0 log 0 = 0)."""
+    p = np.asarray(probabilities, dtype=np.float64)
+    p = p[p > 0.0]
+    return float(-(p * np.log2(p)).sum())
+
+
+# -- the model --------------------------------------------------------------------------
+
+
+class SemanticModel:
+    """The pre-learned models of DESIGN §3 over named furniture, activities, location types.
+
+    Arrays are column-stochastic, one column per conditioning value:
+
+    - ``activity_given_furniture[a, f]`` = P(A=a | F=f)           (activities × furniture)
+    - ``location_given_furniture[l, f]`` = P(LT=l | F=f)          (location types × furniture)
+    - ``observation_given_activity[o, a]`` = P(O=o | A=a) or None  (observations × activities)
+
+    The observed labels ``observations`` are the recogniser's vocabulary; by default the
+    same as ``activities``, but a recogniser may know activities the model does not (their
+    columns are simply not needed).  ``activity_prior`` is the class prior the recogniser's
+    posterior was computed under, needed by the soft-evidence update (default uniform).
+    ``footprints`` maps a furniture type to its typical ``(width_m, depth_m)``.
+    """
+
+    def __init__(self, furniture, activities, activity_given_furniture,
+                 location_given_furniture, observation_given_activity=None, observations=None,
+                 location_types=LOCATION_TYPES, activity_prior=None, footprints=None,
+                 name="custom", description=""):
+        self.name = str(name)
+        self.description = str(description)
+        self.furniture = tuple(furniture)
+        self.activities = tuple(activities)
+        self.location_types = tuple(location_types)
+        self.observations = tuple(observations) if observations is not None else self.activities
+        self.activity_given_furniture = np.array(activity_given_furniture, dtype=np.float64)
+        self.location_given_furniture = np.array(location_given_furniture, dtype=np.float64)
+        self.observation_given_activity = (
+            None if observation_given_activity is None
+            else np.array(observation_given_activity, dtype=np.float64))
+        if activity_prior is None:
+            activity_prior = np.full(len(self.activities), 1.0 / len(self.activities))
+        self.activity_prior = np.array(activity_prior, dtype=np.float64)
+        self.footprints = dict(footprints or {})
+        self._check_shapes()
+        self._furniture_index = {f: i for i, f in enumerate(self.furniture)}
+        self._activity_index = {a: i for i, a in enumerate(self.activities)}
+        self._observation_index = {o: i for i, o in enumerate(self.observations)}
+        self._location_index = {lt: i for i, lt in enumerate(self.location_types)}
+
+    def _check_shapes(self):
+        n_f, n_a, n_l, n_o = (len(self.furniture), len(self.activities),
+                              len(self.location_types), len(self.observations))
+        for names, what in ((self.furniture, "furniture"), (self.activities, "activities"),
+                            (self.location_types, "location_types"),
+                            (self.observations, "observations")):
+            if not names or len(set(names)) != len(names):
+                raise ValueError(f"{what} must be a non-empty list of distinct names")
+        expected = [(self.activity_given_furniture, (n_a, n_f), "P(A|F)"),
+                    (self.location_given_furniture, (n_l, n_f), "P(LT|F)")]
+        if self.observation_given_activity is not None:
+            expected.append((self.observation_given_activity, (n_o, n_a), "P(O|A)"))
+        for array, shape, what in expected:
+            if array.shape != shape:
+                raise ValueError(f"{what} has shape {array.shape}, expected {shape}")
+            if (array < 0).any() or not np.allclose(array.sum(axis=0), 1.0, atol=1e-9):
+                raise ValueError(f"{what} columns must be distributions summing to 1")
+        if self.activity_prior.shape != (n_a,) or (self.activity_prior <= 0).any():
+            raise ValueError("activity_prior must give every activity a positive probability")
+
+    # -- loading ------------------------------------------------------------------------
+
+    @classmethod
+    def default(cls):
+        """The shipped default: the paper's Tables 1–3 (``models/paper.toml``)."""
+        return cls.load(DEFAULT_MODEL_PATH)
+
+    @classmethod
+    def household(cls):
+        """The agent's model: nine furniture types, nine activities (``models/household.toml``)."""
+        return cls.load(HOUSEHOLD_MODEL_PATH)
+
+    @classmethod
+    def load(cls, path):
+        """Read a model file (TOML, or JSON by extension); ``InputError`` names what is wrong."""
+        path = os.fspath(path)
+        try:
+            with open(path, "rb") as handle:
+                raw = handle.read()
+        except OSError as err:
+            raise InputError(f"{path}: cannot read the semantic model ({err.strerror})") from err
+        try:
+            if path.endswith(".json"):
+                data = json.loads(raw.decode("utf-8"))
+            else:
+                data = tomllib.loads(raw.decode("utf-8"))
+        except (ValueError, UnicodeDecodeError) as err:
+            raise InputError(f"{path}: not a valid model file ({err})") from err
+        return cls.from_dict(data, source=path)
+
+    @classmethod
+    def from_dict(cls, data, source="model"):
+        """Build a model from the file layout of ``docs/semantic-model.md``."""
+        def fail(message):
+            raise InputError(f"{source}: {message}")
+
+        if not isinstance(data, Mapping):
+            fail("the model must be a table")
+        unknown = sorted(set(data) - _MODEL_KEYS)
+        if unknown:
+            fail(f"unknown key {unknown[0]!r} (known: {', '.join(sorted(_MODEL_KEYS))})")
+        if data.get("version", 1) != 1:
+            fail(f"version {data.get('version')!r} is not supported (this build reads 1)")
+        furniture = _name_list(data, "furniture", fail)
+        activities = _name_list(data, "activities", fail)
+        location_types = _name_list(data, "location_types", fail, LOCATION_TYPES)
+        observations = _name_list(data, "observations", fail, activities)
+        p_a_f = _conditional(data, "activity_given_furniture", furniture, activities, fail)
+        p_l_f = _conditional(data, "location_given_furniture", furniture, location_types, fail)
+        p_o_a = None
+        if "observation_given_activity" in data:
+            p_o_a = _conditional(data, "observation_given_activity", activities, observations,
+                                 fail)
+        prior = None
+        if "activity_prior" in data:
+            prior = _distribution(data["activity_prior"], activities, "activity_prior", fail)
+            if (prior <= 0).any():
+                fail("activity_prior must give every activity a positive probability")
+        footprints = {}
+        for ftype, size in dict(data.get("footprint", {})).items():
+            if ftype not in furniture:
+                fail(f"footprint.{ftype}: {ftype!r} is not in furniture")
+            try:
+                width, depth = float(size["width_m"]), float(size["depth_m"])
+            except (KeyError, TypeError, ValueError):
+                fail(f"footprint.{ftype} needs numbers width_m and depth_m")
+            if not (width > 0 and depth > 0):
+                fail(f"footprint.{ftype}: width_m and depth_m must be positive")
+            footprints[ftype] = (width, depth)
+        return cls(furniture, activities, p_a_f, p_l_f, p_o_a, observations, location_types,
+                   prior, footprints, name=data.get("name", os.path.basename(str(source))),
+                   description=data.get("description", ""))
+
+    def with_observation_model(self, confusion, labels=None, source="confusion"):
+        """A copy of this model with ``P(O|A)`` taken from the recogniser's own evaluation.
+
+        ``confusion`` is what ``actimap evaluate --json`` prints: a square matrix with
+        columns = true activity, rows = recognised label, columns summing to 1 (a list of
+        lists, or the whole JSON object with keys ``confusion`` and ``labels``, or a
+        ``{true: {observed: p}}`` mapping).  ``labels`` names the rows/columns; without it
+        they are this model's activities in order.  Every activity of the model must be
+        among the labels; extra labels stay possible observations.
+        """
+        if isinstance(confusion, Mapping) and "confusion" in confusion:
+            labels = labels or confusion.get("labels") or confusion.get("activities")
+            confusion = confusion["confusion"]
+        if isinstance(confusion, Mapping):
+            labels = list(confusion)
+            observed = sorted({o for col in confusion.values() for o in col} - set(labels))
+            labels += observed
+            matrix = np.array([[float(confusion.get(a, {}).get(o, 0.0)) for a in labels]
+                               for o in labels])
+        else:
+            matrix = np.array(confusion, dtype=np.float64)
+            if labels is None:
+                labels = list(self.activities)
+        labels = [str(name) for name in labels]
+        if matrix.ndim != 2 or matrix.shape != (len(labels), len(labels)):
+            raise InputError(f"{source}: the confusion matrix must be square over its "
+                             f"{len(labels)} labels, got shape {matrix.shape}")
+        missing = [a for a in self.activities if a not in labels]
+        if missing:
+            raise InputError(f"{source}: no column for activity {missing[0]!r}; the "
+                             "recogniser must be evaluated on every activity of the model")
+        columns = [labels.index(a) for a in self.activities]
+        p_o_a = matrix[:, columns]
+        sums = p_o_a.sum(axis=0)
+        if (p_o_a < 0).any() or (np.abs(sums - 1.0) > SUM_TOLERANCE).any():
+            raise InputError(f"{source}: confusion columns (true activities) must sum to 1")
+        return SemanticModel(self.furniture, self.activities, self.activity_given_furniture,
+                             self.location_given_furniture, p_o_a / sums, labels,
+                             self.location_types, self.activity_prior, self.footprints,
+                             name=self.name, description=self.description)
+
+    def to_dict(self):
+        """The model in the model-file layout (round-trips through :meth:`from_dict`)."""
+        def table(matrix, outer, inner):
+            return {c: {r: float(matrix[i, j]) for i, r in enumerate(inner)}
+                    for j, c in enumerate(outer)}
+
+        data = {
+            "version": 1, "name": self.name, "description": self.description,
+            "furniture": list(self.furniture), "activities": list(self.activities),
+            "observations": list(self.observations), "location_types": list(self.location_types),
+            "activity_given_furniture": table(self.activity_given_furniture, self.furniture,
+                                              self.activities),
+            "location_given_furniture": table(self.location_given_furniture, self.furniture,
+                                              self.location_types),
+            "activity_prior": {a: float(p) for a, p in zip(self.activities, self.activity_prior)},
+            "footprint": {f: {"width_m": w, "depth_m": d} for f, (w, d) in self.footprints.items()},
+        }
+        if self.observation_given_activity is not None:
+            data["observation_given_activity"] = table(self.observation_given_activity,
+                                                       self.activities, self.observations)
+        return data
+
+    # -- indices and derived models ----------------------------------------------------
+
+    def furniture_index(self, name):
+        return self._lookup(self._furniture_index, name, "furniture type")
+
+    def activity_index(self, name):
+        return self._lookup(self._activity_index, name, "activity")
+
+    def observation_index(self, name):
+        return self._lookup(self._observation_index, name, "observed activity")
+
+    def location_index(self, name):
+        return self._lookup(self._location_index, name, "location type")
+
+    @staticmethod
+    def _lookup(index, name, what):
+        try:
+            return index[name]
+        except KeyError:
+            raise ValueError(f"unknown {what} {name!r} (model has: {', '.join(index)})") from None
+
+    def observation_given_furniture(self):
+        """Eq. 1: ``P(O|F) = Σ_A P(O|A) P(A|F)`` (observations × furniture).
+
+        The recogniser's output depends on the furniture only through the true activity
+        (paper §3.2), which is why the sum drops F from ``P(O|A, F)``.
+        """
+        if self.observation_given_activity is None:
+            raise ValueError(f"model {self.name!r} has no P(O|A): supply the recogniser's "
+                             "confusion matrix (with_observation_model) or use soft evidence")
+        return self.observation_given_activity @ self.activity_given_furniture
+
+    def footprint(self, furniture_type):
+        """Typical (width_m, depth_m) of a furniture type, or None if the model has none."""
+        return self.footprints.get(furniture_type)
+
+
+def _name_list(data, key, fail, default=None):
+    if key not in data:
+        if default is None:
+            fail(f"missing {key!r} (a list of names)")
+        return tuple(default)
+    names = data[key]
+    if (not isinstance(names, list) or not names
+            or not all(isinstance(n, str) and n for n in names)):
+        fail(f"{key!r} must be a non-empty list of names")
+    if len(set(names)) != len(names):
+        fail(f"{key!r} names a value twice")
+    return tuple(names)
+
+
+def _distribution(table, names, where, fail):
+    if not isinstance(table, Mapping):
+        fail(f"{where} must be a table of name = probability")
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        fail(f"{where}: unknown name {unknown[0]!r}")
+    try:
+        values = np.array([float(table.get(n, 0.0)) for n in names])
+    except (TypeError, ValueError):
+        fail(f"{where}: probabilities must be numbers")
+    if (values < 0).any() or not np.isfinite(values).all():
+        fail(f"{where}: probabilities must be finite and non-negative")
+    total = values.sum()
+    if abs(total - 1.0) > SUM_TOLERANCE:
+        fail(f"{where}: probabilities sum to {total:.4f}, not 1")
+    return values / total
+
+
+def _conditional(data, key, given, outcomes, fail):
+    """A column-stochastic matrix (outcomes × given) from ``[key.<given>] outcome = p``."""
+    tables = data.get(key)
+    if not isinstance(tables, Mapping):
+        fail(f"missing table {key!r}")
+    unknown = sorted(set(tables) - set(given))
+    if unknown:
+        fail(f"{key}.{unknown[0]}: {unknown[0]!r} is not a declared name")
+    columns = []
+    for name in given:
+        if name not in tables:
+            fail(f"{key}.{name} is missing")
+        columns.append(_distribution(tables[name], outcomes, f"{key}.{name}", fail))
+    return np.stack(columns, axis=1)
+
+
+# -- one place's belief -----------------------------------------------------------------
+
+
+class BeliefUpdate:
+    """What one update did: entropies before/after (bits), the MI gained, the new label."""
+
+    __slots__ = ("entropy_before_bits", "entropy_bits", "label", "applied")
+
+    def __init__(self, entropy_before_bits, entropy_bits, label, applied=True):
+        self.entropy_before_bits = entropy_before_bits
+        self.entropy_bits = entropy_bits
+        self.label = label
+        self.applied = applied
+
+    @property
+    def mutual_information_bits(self):
+        """``I_t = H_{t−1} − H_t`` (paper §5.1): the information this observation gave."""
+        return self.entropy_before_bits - self.entropy_bits
+
+
+class FurnitureBelief:
+    """``P_t(F)`` at one place, updated recursively by eqs. 1–2 (paper §3.4).
+
+    Starts uniform (paper §2: least prior knowledge, maximum entropy) unless a prior is
+    given.  The label is the MAP type (eq. 2); ties go to the type listed first in the model.
+    """
+
+    def __init__(self, model, prior=None):
+        self.model = model
+        n = len(model.furniture)
+        self.probabilities = (np.full(n, 1.0 / n) if prior is None
+                              else _normalised(np.array(prior, dtype=np.float64)))
+
+    @property
+    def label(self):
+        """Eq. 2: ``argmax_F P_t(F)``."""
+        return self.model.furniture[int(np.argmax(self.probabilities))]
+
+    @property
+    def entropy_bits(self):
+        return entropy_bits(self.probabilities)
+
+    def as_dict(self):
+        return {f: float(p) for f, p in zip(self.model.furniture, self.probabilities)}
+
+    def update(self, evidence, location_type=None):
+        """One update from a hard label (str) or the recogniser's posterior (mapping).
+
+        ``location_type`` (a name of the model's location types, or None when no grid
+        was available) adds the ``P(LT|F)`` factor.
+        """
+        if isinstance(evidence, str):
+            return self.update_hard(evidence, location_type)
+        return self.update_soft(evidence, location_type)
+
+    def update_hard(self, observed, location_type=None):
+        """Eq. 2's update with a hard label: ``P_t(F) ∝ P(O|F) P(LT|F) P_{t−1}(F)``.
+
+        ``P(O|F)`` comes from eq. 1 with the model's ``P(O|A)``, so a label the recogniser
+        often confuses moves the belief less than a label it rarely gets wrong.
+        """
+        row = self.model.observation_index(observed)
+        likelihood = self.model.observation_given_furniture()[row]
+        return self._apply(likelihood, location_type)
+
+    def update_soft(self, activity_posterior, location_type=None):
+        """The update from the recogniser's posterior ``q(A|x)`` instead of its label.
+
+        Derivation (virtual evidence, Pearl 1988).  The recogniser saw sensor data ``x``
+        and, under its class prior ``π(A)``, reports ``q(A|x) = p(x|A) π(A) / p(x)``.
+        What the furniture filter needs is the likelihood of that data under each type.
+        The data depend on the furniture only through the activity, so
+
+            p(x|F) = Σ_A p(x|A) P(A|F) = p(x) · Σ_A [q(A|x) / π(A)] P(A|F),
+
+        and ``p(x)`` is the same for every F, so it cancels in the normalisation:
+
+            P_t(F) ∝ [Σ_A λ(A) P(A|F)] · P(LT|F) · P_{t−1}(F),   λ(A) = q(A|x) / π(A).
+
+        The likelihood ratios ``λ`` play the role of ``P(O|A)`` in eq. 1; the confusion
+        matrix is not used, because a calibrated posterior already carries how sure the
+        recogniser is about *this* window, where ``P(O|A)`` only knows how often it errs
+        on average.  With a one-hot posterior that is exactly right this reduces to
+        ``P(A=a|F)``.  Jeffrey's rule, the other way to use uncertain evidence, would
+        instead *set* the activity marginal to ``q`` — right for a single revision, but
+        repeated revisions would not accumulate evidence across visits, which is the
+        point of incremental map learning; virtual evidence multiplies in like any other
+        observation.  It assumes ``q`` is calibrated; for an over-confident recogniser
+        the hard update with its measured ``P(O|A)`` is the safer choice.
+
+        ``activity_posterior`` maps labels to probabilities (it need not be normalised);
+        labels the model does not know carry no evidence for any furniture type.
+        """
+        model = self.model
+        ratios = np.zeros(len(model.activities))
+        for name, q in dict(activity_posterior).items():
+            index = model._activity_index.get(name)
+            if index is not None:
+                ratios[index] = max(0.0, float(q)) / model.activity_prior[index]
+        likelihood = ratios @ model.activity_given_furniture
+        return self._apply(likelihood, location_type)
+
+    def _apply(self, likelihood, location_type):
+        before = self.entropy_bits
+        if location_type is not None:
+            likelihood = likelihood * self.model.location_given_furniture[
+                self.model.location_index(location_type)]
+        unnormalised = likelihood * self.probabilities
+        total = unnormalised.sum()
+        if not total > 0.0:
+            # Evidence impossible under every type (e.g. a posterior over labels the model
+            # has never heard of): keep the belief rather than divide by zero.
+            return BeliefUpdate(before, before, self.label, applied=False)
+        self.probabilities = unnormalised / total
+        return BeliefUpdate(before, self.entropy_bits, self.label)
+
+
+def _normalised(p):
+    total = p.sum()
+    if not (total > 0 and (p >= 0).all()):
+        raise ValueError("a prior must be non-negative with a positive sum")
+    return p / total
+
+
+# -- places and the map -----------------------------------------------------------------
+
+
+class Place:
+    """Where a person performs activities: a position (mean of its observations, map frame,
+    metres), a furniture belief, the latest location type and the history of updates."""
+
+    def __init__(self, place_id, x, y, model):
+        self.id = int(place_id)
+        self.x = float(x)
+        self.y = float(y)
+        self.belief = FurnitureBelief(model)
+        self.location_type = None
+        self.observations = 0
+        self.history = []
+
+    @property
+    def position(self):
+        return (self.x, self.y)
+
+    @property
+    def label(self):
+        return self.belief.label
+
+    def to_message(self, t):
+        return PlaceBelief(t=t, place_id=self.id, x=self.x, y=self.y, label=self.label,
+                           posterior=self.belief.as_dict(),
+                           entropy_bits=self.belief.entropy_bits,
+                           location_type=self.location_type, observations=self.observations)
+
+
+class SemanticMap:
+    """The places of one session and their furniture beliefs (DESIGN §3).
+
+    ``observe(t, x, y, activity, grid)`` is the one entry point the agent calls, once per
+    recognised daily activity, with the person's position in the map frame.  ``evidence``
+    chooses how a :class:`~host.messages.DailyActivity` is used: ``"soft"`` (its posterior,
+    falling back to its label when the posterior is empty) or ``"hard"`` (its label and the
+    model's ``P(O|A)``).  ``location_classifier`` is a callable ``(grid, x, y) -> name`` (by
+    default :func:`host.mapping.location_type.classify_location` with the model's
+    footprints); a place observed with no grid keeps no ``P(LT|F)`` factor for that update.
+    """
+
+    def __init__(self, model=None, association_radius_m=0.6, evidence="soft",
+                 location_classifier=None):
+        if evidence not in ("soft", "hard"):
+            raise ValueError("evidence must be 'soft' or 'hard'")
+        if not association_radius_m > 0:
+            raise ValueError("association_radius_m must be positive")
+        self.model = model if model is not None else SemanticModel.default()
+        self.association_radius_m = float(association_radius_m)
+        self.evidence = evidence
+        if location_classifier is None:
+            from actimap.host.mapping.location_type import LocationTypeClassifier
+            location_classifier = LocationTypeClassifier(
+                footprints=self.model.footprints).classify
+        self.location_classifier = location_classifier
+        self.places = []
+
+    def nearest_place(self, x, y):
+        """The place nearest (x, y) within the association radius, or None."""
+        best, best_d = None, self.association_radius_m
+        for place in self.places:
+            d = math.hypot(place.x - x, place.y - y)
+            if d <= best_d:
+                best, best_d = place, d
+        return best
+
+    def observe(self, t, x, y, activity, grid=None):
+        """Fold one activity observation at person position (x, y) into the map.
+
+        ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``), a
+        label string, or a posterior mapping.  ``grid``: the current occupancy grid (an
+        ``OccupancyGrid``, or anything ``host.mapping.location_type.as_occupancy``
+        accepts) or None.  Returns the place's new :class:`~host.messages.PlaceBelief`.
+        """
+        evidence = self._evidence(activity)
+        place = self.nearest_place(x, y)
+        if place is None:
+            place = Place(len(self.places) + 1, x, y, self.model)
+            self.places.append(place)
+        else:
+            n = place.observations
+            place.x = (place.x * n + x) / (n + 1)
+            place.y = (place.y * n + y) / (n + 1)
+        if grid is not None:
+            place.location_type = self.location_classifier(grid, place.x, place.y)
+        update = place.belief.update(evidence, place.location_type if grid is not None else None)
+        place.observations += 1
+        place.history.append({
+            "t": float(t),
+            "activity": _activity_label(activity, evidence),
+            "location_type": place.location_type if grid is not None else None,
+            "entropy_bits": update.entropy_bits,
+        })
+        return place.to_message(t)
+
+    def _evidence(self, activity):
+        if isinstance(activity, str):
+            return activity
+        if isinstance(activity, Mapping):
+            return activity
+        label = getattr(activity, "label", None)
+        posterior = getattr(activity, "posterior", None)
+        if self.evidence == "soft" and posterior:
+            return posterior
+        if label is None:
+            raise TypeError("activity must be a label, a posterior mapping, or a DailyActivity")
+        return label
+
+    def beliefs(self, t):
+        """Every place as a ``PlaceBelief`` at time t."""
+        return [place.to_message(t) for place in self.places]
+
+
+def _activity_label(activity, evidence):
+    """The label recorded in a place's history: the recogniser's label, or the MAP of a
+    bare posterior."""
+    label = getattr(activity, "label", None)
+    if isinstance(activity, str):
+        return activity
+    if label is not None:
+        return label
+    return max(evidence.items(), key=lambda item: item[1])[0]

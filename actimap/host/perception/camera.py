@@ -1,0 +1,274 @@
+"""The robot's camera: its geometry (pinhole model) and the OpenCV capture that reads it.
+
+**Camera model** (docs/camera.md).  An ideal pinhole with square pixels and the principal
+point at the image centre: ``fx = fy = (width / 2) / tan(hfov / 2)``, ``cx = (width - 1) / 2``,
+``cy = (height - 1) / 2`` (pixel centres at integer coordinates, so the middle of the image
+is bearing 0 exactly).  The camera sits ``height_m`` above the floor and ``mount_x_m``
+ahead of the robot's centre, looking along the robot's x axis, tilted up by ``pitch_rad``.
+Directions come out in the robot's REP-103 axes (x forward, y left, z up), so a bearing is
+counter-clockwise positive like every other angle on the host.
+
+**Capture.**  :class:`CameraCapture` opens a device index (``0``), a video file, or a URL
+such as an IP camera's MJPEG stream (``http://host:port/stream.mjpg``, what the emulator
+serves) with OpenCV.  A live source that stops delivering (stream dropped, camera
+unplugged) is released and reopened with exponential backoff; a file simply ends.
+"""
+
+import math
+import os
+import time
+
+import numpy as np
+
+from actimap.host.errors import DeviceError
+
+
+class CameraModel:
+    """Pinhole intrinsics plus the mount (height, pitch, offset) of the robot's camera."""
+
+    def __init__(self, width=640, height=480, hfov_rad=math.radians(90.0), height_m=1.0,
+                 pitch_rad=0.0, mount_x_m=0.0):
+        if not 0 < hfov_rad < math.pi:
+            raise ValueError(f"horizontal field of view must be in (0, pi) rad, got {hfov_rad!r}")
+        self.width = int(width)
+        self.height = int(height)
+        self.hfov_rad = float(hfov_rad)
+        self.height_m = float(height_m)
+        self.pitch_rad = float(pitch_rad)
+        self.mount_x_m = float(mount_x_m)
+        self.fx = self.fy = (self.width / 2.0) / math.tan(self.hfov_rad / 2.0)
+        self.cx = (self.width - 1) / 2.0
+        self.cy = (self.height - 1) / 2.0
+
+    def __repr__(self):
+        return (f"CameraModel({self.width}x{self.height}, hfov {math.degrees(self.hfov_rad):.1f} deg,"
+                f" f {self.fx:.1f} px, height {self.height_m} m,"
+                f" pitch {math.degrees(self.pitch_rad):.1f} deg)")
+
+    def resized(self, width, height):
+        """The same lens and mount at another image size (same horizontal field of view)."""
+        return CameraModel(width, height, self.hfov_rad, self.height_m, self.pitch_rad,
+                           self.mount_x_m)
+
+    @property
+    def matrix(self):
+        """The 3x3 intrinsic matrix K (OpenCV convention: x right, y down, z forward)."""
+        return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
+
+    def rays(self, u, v):
+        """Viewing directions of pixels (u, v) as (forward, left, up) arrays, robot axes.
+
+        Not normalised: the component along the optical axis is 1.
+        """
+        a = (np.asarray(u, dtype=float) - self.cx) / self.fx
+        b = (np.asarray(v, dtype=float) - self.cy) / self.fy
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        return cp + b * sp, -a, sp - b * cp
+
+    def bearing(self, u, v):
+        """Bearing (rad, counter-clockwise from the robot's x axis) of pixels (u, v)."""
+        forward, left, _ = self.rays(u, v)
+        return np.arctan2(left, forward)
+
+    def elevation_tan(self, u, v):
+        """tan(elevation above the horizontal) of the rays through pixels (u, v)."""
+        forward, left, up = self.rays(u, v)
+        return up / np.hypot(forward, left)
+
+    def project(self, x, y, z):
+        """Pixel (u, v) of robot-frame points (x forward, y left, z up from the floor), metres.
+
+        Points behind the camera give ``nan``.
+        """
+        dx = np.asarray(x, dtype=float) - self.mount_x_m
+        dy = np.asarray(y, dtype=float)
+        dz = np.asarray(z, dtype=float) - self.height_m
+        cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
+        depth = dx * cp + dz * sp
+        right = -dy
+        down = dx * sp - dz * cp
+        with np.errstate(divide="ignore", invalid="ignore"):
+            u = np.where(depth > 0, self.cx + self.fx * right / depth, np.nan)
+            v = np.where(depth > 0, self.cy + self.fy * down / depth, np.nan)
+        return u, v
+
+
+def parse_source(text):
+    """A capture source from the command line: digits are a device index, else a path/URL."""
+    if isinstance(text, int):
+        return text
+    text = str(text).strip()
+    return int(text) if text.isdigit() else text
+
+
+def _is_url(source):
+    return isinstance(source, str) and "://" in source
+
+
+class CameraCapture:
+    """Frames from a device index, a file or a URL, reopened with backoff when they stop.
+
+    ``read()`` returns ``(t, frame)`` with ``t`` from ``clock`` (host monotonic seconds, or
+    world time on the emulated rig) and ``frame`` a BGR ``uint8`` array, or ``None`` when no
+    frame is available now (still reconnecting, or a file has ``ended``).  It never raises
+    for a lost live source: it counts ``disconnects`` and ``reconnects`` instead.
+    """
+
+    def __init__(self, source, clock=time.monotonic, backoff_s=(0.5, 8.0), timeout_s=5.0,
+                 log=None):
+        self.source = parse_source(source)
+        self._clock = clock
+        self.backoff_min_s, self.backoff_max_s = backoff_s
+        self.timeout_s = float(timeout_s)
+        self._log = log or (lambda message: None)
+        self._cap = None
+        self._backoff_s = self.backoff_min_s
+        self._next_try = 0.0
+        self.is_file = isinstance(self.source, str) and not _is_url(self.source) \
+            and not self.source.startswith("/dev/") and os.path.exists(self.source)
+        self.ended = False
+        self.frames = 0
+        self.disconnects = 0
+        self.reconnects = 0
+        self.last_error = None
+
+    @property
+    def connected(self):
+        return self._cap is not None
+
+    def _try_open(self):
+        import cv2
+
+        if _is_url(self.source):
+            timeout_ms = int(self.timeout_s * 1000)
+            cap = cv2.VideoCapture(self.source, cv2.CAP_FFMPEG,
+                                   [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, timeout_ms,
+                                    cv2.CAP_PROP_READ_TIMEOUT_MSEC, timeout_ms])
+        else:
+            cap = cv2.VideoCapture(self.source)
+        if not cap.isOpened():
+            cap.release()
+            return None
+        return cap
+
+    def _hint(self):
+        if _is_url(self.source):
+            return ("check the camera is on the network and streaming, and the URL "
+                    "(try it in a browser)")
+        if isinstance(self.source, int):
+            return f"check the camera is plugged in (ls /dev/video*) and index {self.source} is right"
+        return "check the path exists and is a video file OpenCV can read"
+
+    def open(self):
+        """Open now; a source that cannot be opened is a :class:`DeviceError` saying what to check."""
+        cap = self._try_open()
+        if cap is None:
+            raise DeviceError(f"camera: cannot open {self.source!r}; {self._hint()}")
+        self._cap = cap
+        self._backoff_s = self.backoff_min_s
+        return self
+
+    def _reconnect(self):
+        now = self._clock()
+        if now < self._next_try:
+            return False
+        cap = self._try_open()
+        if cap is None:
+            self.last_error = f"camera: cannot reopen {self.source!r}; {self._hint()}"
+            self._next_try = now + self._backoff_s
+            self._backoff_s = min(self._backoff_s * 2, self.backoff_max_s)
+            return False
+        self._cap = cap
+        self.reconnects += 1
+        self._backoff_s = self.backoff_min_s
+        self._log(f"camera: reconnected to {self.source!r}")
+        return True
+
+    def read(self):
+        """The next frame as ``(t, frame)``, or ``None`` if there is none right now."""
+        if self.ended:
+            return None
+        if self._cap is None and not self._reconnect():
+            time.sleep(0.02)
+            return None
+        ok, frame = self._cap.read()
+        if ok and frame is not None:
+            self.frames += 1
+            return self._clock(), frame
+        self._cap.release()
+        self._cap = None
+        if self.is_file:
+            self.ended = True
+            return None
+        self.disconnects += 1
+        self.last_error = f"camera: lost {self.source!r}"
+        self._log(self.last_error + "; retrying with backoff")
+        self._next_try = self._clock() + self._backoff_s
+        return None
+
+    def properties(self):
+        """What the backend reports: ``(backend name, width, height, frames/s)``."""
+        import cv2
+
+        if self._cap is None:
+            return ("closed", 0, 0, 0.0)
+        return (self._cap.getBackendName(), int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
+                int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), float(self._cap.get(cv2.CAP_PROP_FPS)))
+
+    def close(self):
+        if self._cap is not None:
+            self._cap.release()
+            self._cap = None
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+#: How many frames ``actimap probe camera`` reads, and how long it waits for them (s).
+PROBE_FRAMES = 8
+PROBE_WAIT_S = 5.0
+
+
+def probe(port_url, out, baudrate=None):
+    """``actimap probe camera SOURCE``: open it, print what it is and a few tracked frames.
+
+    ``baudrate`` is accepted for the probe table's common signature and ignored (a camera
+    has none).  A source that cannot be opened, or opens but sends nothing, raises
+    :class:`DeviceError` with one line saying which and what to check.
+    """
+    from actimap.host.perception.colour_tracker import ColourTracker
+
+    capture = CameraCapture(port_url, timeout_s=PROBE_WAIT_S)
+    with capture.open():
+        backend, width, height, fps = capture.properties()
+        print(f"camera: {port_url}: opened ({backend}), {width}x{height}, "
+              f"reports {fps:.1f} frames/s", file=out)
+        tracker = None
+        wall0 = time.monotonic()
+        times = []
+        while len(times) < PROBE_FRAMES and time.monotonic() - wall0 < PROBE_WAIT_S:
+            got = capture.read()
+            if got is None:
+                if capture.ended:
+                    break
+                continue
+            t, frame = got
+            times.append(t)
+            if tracker is None:
+                tracker = ColourTracker(CameraModel().resized(frame.shape[1], frame.shape[0]))
+            fix = tracker.track(frame, t)
+            seen = ("no person-coloured blob" if fix is None else
+                    f"person at bearing {math.degrees(fix.bearing_rad):+.1f} deg, "
+                    f"range {fix.range_m:.2f} m, confidence {fix.confidence:.2f}")
+            print(f"  frame {len(times)}: {frame.shape[1]}x{frame.shape[0]}, "
+                  f"mean level {float(frame.mean()):.0f}/255, {seen}", file=out)
+        if not times:
+            raise DeviceError(f"camera: {port_url}: opened but no frame arrived within "
+                              f"{PROBE_WAIT_S:.0f} s; check the camera is streaming "
+                              "(power, cable, URL path)")
+        if len(times) > 1 and times[-1] > times[0]:
+            print(f"  measured {(len(times) - 1) / (times[-1] - times[0]):.1f} frames/s", file=out)

@@ -1,0 +1,195 @@
+"""The host pipeline: every input message in, the robot's maps out — a pure state machine.
+
+``Pipeline.process(message)`` routes one timestamped record (DESIGN §2):
+
+- ``ImuSample`` → :class:`~host.recognition.recognizer.ActivityRecognizer` → body
+  activities, gestures and daily activities; ``Tick`` moves the recogniser on through radio
+  silence.
+- ``Odometry`` → SLAM's motion prior; ``LaserScan`` → SLAM → the robot's pose in ``map``
+  and the occupancy grid.
+- ``CameraFrame`` → colour tracker → ``PersonFix`` (bearing, range; the range taken from
+  the person's legs in the newest scan where they lie along the camera's bearing) placed in
+  the map from the robot's pose at that moment (SLAM's ``map → odom`` and the newest
+  odometry); the waist node's samples carry the wearer on from the last fix while out of
+  view (:class:`~host.perception.wearer.WearerDeadReckoning`, ``wearer.estimate(t)``).
+- Daily activities → :class:`~host.mapping.visits.VisitSegmenter` → one observation per
+  activity bout → :class:`~host.mapping.semantic.SemanticMap` (soft evidence: the
+  recogniser's posterior) with the place's location type from the current grid.
+
+Nothing here reads a clock or does I/O, so a recording fed through a fresh pipeline gives
+the same maps byte for byte (``actimap replay``).  ``stage_seconds`` accumulates the CPU
+time each stage takes on the calling thread (``time.thread_time``: in the live agent the
+drivers' threads share the process, and process time would bill their work to whichever
+stage was running) — measurement only, never an input to a decision — for
+``actimap bench pipeline`` and the run summary.
+"""
+
+import math
+import time
+
+from actimap.host.mapping.semantic import SemanticMap, SemanticModel
+from actimap.host.mapping.slam import Slam, compose
+from actimap.host.mapping.visits import VisitSegmenter
+from actimap.host.mapping.walls import near_walls
+from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample, LaserScan,
+                           NodeStatus, Odometry, PersonFix, Tick)
+from actimap.host.perception.colour_tracker import ColourTracker, person_in_map
+from actimap.host.perception.legs import refine_range
+from actimap.host.perception.wearer import WearerDeadReckoning
+from actimap.host.recognition.recognizer import ActivityRecognizer
+
+STAGES = ("recognition", "tracking", "slam", "semantic")
+STILL_M = 0.01
+STILL_RAD = math.radians(0.5)
+STILL_REFRESH_S = 1.0
+
+
+class _MapPose:
+    """A map-frame pose for :func:`person_in_map` (anything with x, y, yaw)."""
+
+    __slots__ = ("x", "y", "yaw")
+
+    def __init__(self, pose):
+        self.x, self.y, self.yaw = pose
+
+
+class Pipeline:
+    """Recognition, tracking, SLAM and the semantic map over one message stream."""
+
+    def __init__(self, recognizer=None, slam=None, tracker=None, semantic_map=None,
+                 visits=None, model=None, wearer=None):
+        self.recognizer = recognizer or ActivityRecognizer()
+        self.slam = slam or Slam()
+        self.tracker = tracker or ColourTracker()
+        self.semantic_map = semantic_map or SemanticMap(model=model or default_model())
+        self.visits = visits or VisitSegmenter()
+        self.wearer = wearer or WearerDeadReckoning(
+            walls_at=lambda xs, ys: near_walls(self.slam.grid, xs, ys))
+        self.stage_seconds = dict.fromkeys(STAGES, 0.0)
+        self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
+                       "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
+        self._slam_at = None           # (t, Odometry) of the last scan SLAM matched
+        self.node_status = {}          # node_id -> latest NodeStatus
+        self.last_body = None          # newest BodyActivity
+        self.last_scan = None
+        self._odom = None              # newest Odometry (odom frame)
+        self.t = None                  # newest message time (s)
+        self.first_t = None            # oldest message time (s)
+
+    # ----------------------------------------------------------------- state
+
+    @property
+    def grid(self):
+        return self.slam.grid
+
+    @property
+    def robot_pose(self):
+        """The robot's best map pose now: SLAM's last match carried on by odometry."""
+        if self._odom is None:
+            return self.slam.pose
+        return compose(self.slam.map_to_odom, (self._odom.x, self._odom.y, self._odom.yaw))
+
+    # ----------------------------------------------------------------- routing
+
+    def process(self, message):
+        """Fold one message in; returns the records it produced (activities, fixes, places)."""
+        if self.t is None:
+            self.t = self.first_t = message.t
+        else:
+            self.t = max(self.t, message.t)
+        if isinstance(message, ImuSample):
+            self.counts["imu"] += 1
+            started = time.thread_time()
+            self.wearer.on_imu(message)
+            self.stage_seconds["tracking"] += time.thread_time() - started
+            return self._recognised(self.recognizer.push, message)
+        if isinstance(message, Odometry):
+            self.counts["odometry"] += 1
+            self._odom = message
+            self.slam.add_odometry(message)
+            return []
+        if isinstance(message, LaserScan):
+            self.counts["scans"] += 1
+            self.last_scan = message
+            if self._base_still(message.t):
+                self.counts["scans_still"] += 1
+                return []
+            started = time.thread_time()
+            pose = self.slam.add_scan(message)
+            self.stage_seconds["slam"] += time.thread_time() - started
+            self._slam_at = (message.t, self._odom)
+            return [pose]
+        if isinstance(message, CameraFrame):
+            self.counts["frames"] += 1
+            return self._track(message)
+        if isinstance(message, Tick):
+            self.counts["ticks"] += 1
+            return self._recognised(self.recognizer.advance, message.t)
+        if isinstance(message, NodeStatus):
+            self.counts["status"] += 1
+            self.node_status[message.node_id] = message
+            return []
+        return []
+
+    def finish(self):
+        """End of the session: decide what the recogniser still holds, close the last visit."""
+        out = self._recognised(lambda _: self.recognizer.flush(), None)
+        t = self.t if self.t is not None else 0.0
+        out.extend(self._observe(self.visits.finish(t)))
+        return out
+
+    # ----------------------------------------------------------------- stages
+
+    def _base_still(self, t):
+        """True when the base has not moved since SLAM's last scan (less than
+        ``STILL_M`` / ``STILL_RAD`` by odometry, within ``STILL_REFRESH_S``): matching that
+        scan would only find the same pose again, and the robot stands still for most of
+        an activity.  (gmapping's linear/angular/temporal update thresholds, smaller.)"""
+        if self._slam_at is None or self._odom is None or self._slam_at[1] is None:
+            return False
+        t0, odom0 = self._slam_at
+        odom = self._odom
+        turned = abs(math.atan2(math.sin(odom.yaw - odom0.yaw), math.cos(odom.yaw - odom0.yaw)))
+        return (t - t0 < STILL_REFRESH_S and turned < STILL_RAD
+                and math.hypot(odom.x - odom0.x, odom.y - odom0.y) < STILL_M)
+
+    def _recognised(self, step, argument):
+        started = time.thread_time()
+        records = step(argument)
+        self.stage_seconds["recognition"] += time.thread_time() - started
+        out = list(records)
+        for record in records:
+            if isinstance(record, BodyActivity):
+                self.last_body = record
+                out.extend(self._observe(self.visits.on_body(record)))
+            elif isinstance(record, DailyActivity):
+                out.extend(self._observe(self.visits.on_daily(record)))
+        return out
+
+    def _track(self, frame):
+        started = time.thread_time()
+        fix = self.tracker.track(frame.image, frame.t)
+        self.stage_seconds["tracking"] += time.thread_time() - started
+        if fix is None:
+            return []
+        fix = person_in_map(refine_range(fix, self.last_scan), _MapPose(self.robot_pose))
+        self.counts["fixes"] += 1
+        self.visits.on_fix(fix)
+        self.wearer.on_fix(fix)
+        return [fix]
+
+    def _observe(self, visits):
+        out = []
+        for visit in visits:
+            started = time.thread_time()
+            out.append(self.semantic_map.observe(visit.t, visit.x, visit.y, visit.activity,
+                                                 self.slam.grid))
+            self.stage_seconds["semantic"] += time.thread_time() - started
+            self.counts["visits"] += 1
+        return out
+
+
+def default_model():
+    """The household model (every furniture type and activity of DESIGN §3) with ``P(O|A)``
+    measured on the shipped recogniser."""
+    return SemanticModel.household()

@@ -1,0 +1,241 @@
+"""The online recogniser: ImuSample records in, BodyActivity / Gesture / DailyActivity out.
+
+A pure state machine (no I/O, no clock of its own): time is the samples' ``t``.  Samples
+of the three nodes go into one short ring buffer per body location.  Windows of
+``window_s`` end on a grid every ``hop_s``; a window is processed once the newest sample
+seen (from any node) is ``slack_s`` past its end, so samples a radio batch delays still
+make it.  Each processed window feeds the body decoder (whose decisions lag at most
+``max_delay`` hops), the gesture tracker and the daily filter, so every record comes out
+within ``slack_s + max_delay * hop_s`` (+ one sample period) of the end of the window it
+describes — under 1 s with the shipped settings.
+
+Radio loss: a window with fewer than ``min_fill`` of its samples counts as missing for
+that sensor.  Missing body windows feed the decoder a flat likelihood (the HMM carries the
+last decision on with falling confidence), a missing hand window neither opens nor closes
+a gesture, and the daily filter only predicts.  A silence longer than ``max_gap_s``
+restarts the decoders rather than replaying minutes of nothing.  When every node falls
+silent no sample arrives to drive the windows on; ``advance(now)``, called on the host's
+clock, keeps them going so decisions still meet the deadline.
+
+Node sleep: a power-managed node stops sending once its acceleration has stayed still for
+its inactivity time (``sleep_after_s``, referenced to ``still_mps2``; the ADXL362 wakes it
+on motion).  A node that falls silent after being still that long is taken to be asleep,
+not lost: its last ``window_s`` of samples stand for every window until it sends again
+(the body has not moved, or the node would have woken), so a lying bout keeps its
+evidence and its confidence.  Silence after movement is radio loss, as above.
+
+Nothing here raises on odd input: late, duplicate or unroutable samples are counted in
+``stats`` and dropped.
+"""
+
+import math
+from functools import lru_cache
+
+import numpy as np
+
+from actimap.host.messages import BodyActivity
+from actimap.host.recognition.body import BodyModel
+from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures
+from actimap.host.recognition.features import BODY_MEAN, body_features, hand_features, hand_frame_vectors
+from actimap.host.recognition.gesture import GestureModel
+from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DEFAULT_NODE_LOCATIONS, LOCATIONS
+
+SAMPLE_PERIOD_S = 0.05   # the nodes sample at 20 Hz (paper §4.1)
+
+
+@lru_cache(maxsize=1)
+def shipped_models():
+    """(body, gesture, daily) models shipped in ``host/recognition/models``, loaded once."""
+    return BodyModel.load(), GestureModel.load(), DailyModel.load()
+
+
+class _Ring:
+    """The last ``capacity`` samples of one location: times (n,) and [accel, gyro] (n, 6)."""
+
+    def __init__(self, capacity):
+        self.t = np.full(capacity, -np.inf)
+        self.values = np.zeros((capacity, 6))
+        self.capacity = capacity
+        self.head = 0
+
+    def push(self, t, accel, gyro):
+        i = self.head
+        self.t[i] = t
+        row = self.values[i]
+        row[0], row[1], row[2] = accel
+        row[3], row[4], row[5] = gyro
+        self.head = (i + 1) % self.capacity
+
+    def window(self, t0, t1):
+        """Samples with t0 <= t < t1, in time order: (accel (n, 3), gyro (n, 3))."""
+        inside = (self.t >= t0) & (self.t < t1)
+        idx = np.flatnonzero(inside)
+        if len(idx) > 1:
+            idx = idx[np.argsort(self.t[idx], kind="stable")]
+        rows = self.values[idx]
+        return rows[:, :3], rows[:, 3:]
+
+
+class ActivityRecognizer:
+    """Recognise body activities, gestures and daily activities from three motion nodes.
+
+    ``push(sample)`` returns the records that sample's arrival completes (often none);
+    ``flush()`` ends the stream and returns the rest.  ``node_locations`` maps node ids to
+    body locations for samples whose ``location`` is not one of waist/thigh/hand.
+    """
+
+    def __init__(self, body=None, gesture=None, daily=None, node_locations=None,
+                 window_s=1.0, hop_s=0.25, slack_s=0.25, min_fill=0.4, max_gap_s=30.0,
+                 sleep_after_s=10.0, still_mps2=1.47):
+        if body is None or gesture is None or daily is None:
+            shipped = shipped_models()
+            body, gesture, daily = (body or shipped[0], gesture or shipped[1],
+                                    daily or shipped[2])
+        self.body, self.gesture, self.daily = body, gesture, daily
+        self.node_locations = dict(DEFAULT_NODE_LOCATIONS if node_locations is None
+                                   else node_locations)
+        self.window_s, self.hop_s, self.slack_s = float(window_s), float(hop_s), float(slack_s)
+        self.max_gap_s = float(max_gap_s)
+        # A node still this long may sleep; 0.8x: the node's own timer started earlier.
+        self.sleep_after_s = 0.8 * float(sleep_after_s)
+        self.still_mps2 = float(still_mps2)
+        self._still = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}  # ref, since, last
+        self.min_samples = max(2, int(round(min_fill * self.window_s / SAMPLE_PERIOD_S)))
+        capacity = int(4 * (self.window_s + self.slack_s) / SAMPLE_PERIOD_S) + 16
+        self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
+        self.stats = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
+                      "missing": {loc: 0 for loc in LOCATIONS},
+                      "asleep": {loc: 0 for loc in LOCATIONS}, "restarts": 0}
+        self._now = -math.inf
+        self._next_end = None
+        self._start_decoders()
+
+    @property
+    def max_latency_s(self):
+        """Worst-case delay from a window's end to the record describing it."""
+        return self.slack_s + self.body.max_delay * self.hop_s + SAMPLE_PERIOD_S
+
+    def _start_decoders(self):
+        self._viterbi = self.body.decoder()
+        self._pending_ends = []
+        self._gestures = self.gesture.tracker(self.window_s, self.hop_s)
+        self._daily = self.daily.tracker(self.window_s)
+        self._upright = UprightReference()
+
+    # ----------------------------------------------------------------- input
+
+    def push(self, sample):
+        loc = sample.location if sample.location in self._rings else \
+            self.node_locations.get(sample.node_id)
+        t = float(sample.t)
+        if loc not in self._rings or not math.isfinite(t):
+            self.stats["unroutable"] += 1
+            return []
+        if self._next_end is not None and t < self._next_end - self.window_s:
+            self.stats["late"] += 1      # its windows are already processed
+            return []
+        self.stats["samples"] += 1
+        accel = sample.accel_mps2
+        self._rings[loc].push(t, accel, sample.gyro_rps)
+        still = self._still[loc]
+        ref = still[0]
+        if ref is None or max(abs(accel[0] - ref[0]), abs(accel[1] - ref[1]),
+                              abs(accel[2] - ref[2])) > self.still_mps2:
+            still[0], still[1] = (float(accel[0]), float(accel[1]), float(accel[2])), t
+        still[2] = max(still[2], t)
+        if self._next_end is None:
+            self._next_end = math.ceil((t + self.window_s) / self.hop_s) * self.hop_s
+        if t <= self._now:
+            return []   # stored; windows up to here are already scheduled
+        self._now = t
+        return self._process_until(t - self.slack_s)
+
+    def advance(self, now):
+        """The host clock's tick (seconds, the samples' time base): process windows up to
+        ``now - slack_s`` even if no sample arrives, so decisions keep their deadline
+        through radio silence.  The agent calls this on a timer; replays need not."""
+        now = float(now)
+        if self._next_end is None or not now > self._now:
+            return []
+        self._now = now
+        return self._process_until(now - self.slack_s)
+
+    def flush(self):
+        """End of stream: process what is buffered, decide every pending body step."""
+        out = self._process_until(self._now)
+        out.extend(self._body_records(self._viterbi.flush()))
+        return out
+
+    # ----------------------------------------------------------------- windows
+
+    def _process_until(self, horizon):
+        out = []
+        if self._next_end is None:
+            return out
+        if horizon - self._next_end > self.max_gap_s:
+            # A long silence: close what is pending and start over after it.
+            out.extend(self._body_records(self._viterbi.flush()))
+            self._start_decoders()
+            self.stats["restarts"] += 1
+            self._next_end = math.ceil((horizon - self.window_s) / self.hop_s) * self.hop_s \
+                + self.window_s
+        while self._next_end <= horizon:
+            out.extend(self._process_window(self._next_end))
+            self._next_end += self.hop_s
+        return out
+
+    def _process_window(self, end):
+        self.stats["windows"] += 1
+        # Half a sample period of margin, so clock jitter never moves a sample across.
+        t1 = end - SAMPLE_PERIOD_S / 2
+        t0 = t1 - self.window_s
+        data = {}
+        for loc, ring in self._rings.items():
+            accel, gyro = ring.window(t0, t1)
+            if len(accel) < self.min_samples and self._asleep(loc, t0):
+                last = self._still[loc][2]
+                accel, gyro = ring.window(last - self.window_s + SAMPLE_PERIOD_S / 2,
+                                          last + SAMPLE_PERIOD_S / 2)
+                self.stats["asleep"][loc] += 1
+            if len(accel) >= self.min_samples:
+                data[loc] = (accel[None], gyro[None])
+            else:
+                self.stats["missing"][loc] += 1
+        feats = {loc: body_features(data[loc][0]) for loc in ("waist", "thigh") if loc in data}
+        body_ok = len(feats) == 2
+        lik = self.body.likelihood(feats["waist"], feats["thigh"])[0] if body_ok \
+            else np.ones(len(BODY_ACTIVITIES))
+        self._pending_ends.append(end)
+        out = self._body_records(self._viterbi.step(lik))
+        filtered = self._viterbi.filtered[None]
+
+        spot_p = loglik = hand = None
+        if "hand" in data:
+            accel, gyro = data["hand"]
+            hand = hand_features(accel, gyro)
+            spot_p = float(self.gesture.spot_probability(hand, filtered)[0])
+            loglik = self.gesture.classify_window(hand_frame_vectors(accel[0], gyro[0]))
+        out.extend(self._gestures.step(end, spot_p, loglik))
+
+        window = None
+        if body_ok:
+            tilt = self._upright.step(filtered[0], feats["waist"][0, BODY_MEAN],
+                                      feats["thigh"][0, BODY_MEAN])
+            if hand is not None:
+                window = (filtered, feats["waist"], feats["thigh"], hand,
+                          self._gestures.posterior[None], [spot_p], tilt[None])
+        out.extend(self._daily.step(end, int(bout_postures(filtered)[0]), window))
+        return out
+
+    def _asleep(self, loc, t0):
+        """The node has been silent since before ``t0`` after staying still long enough."""
+        _, since, last = self._still[loc]
+        return last < t0 and last - since >= self.sleep_after_s
+
+    def _body_records(self, decisions):
+        out = []
+        for _, state, post in decisions:
+            end = self._pending_ends.pop(0)
+            out.append(BodyActivity(t=end, label=BODY_ACTIVITIES[state],
+                                    posterior={n: float(p) for n, p in zip(BODY_ACTIVITIES, post)}))
+        return out

@@ -1,0 +1,75 @@
+"""``actimap bench``: the project's performance figures, measured on real pipelines.
+
+Each area is a module ``tools.bench.<area>`` with a function ``measure(quick=False)``
+returning a list of :class:`Figure`.  Figures are rates and ratios measured now, on this
+machine, from real code over real or recorded data; nothing here is a stored result.
+``--quick`` shortens the runs (used by the test that checks each area still works).
+"""
+
+import importlib
+import time
+from dataclasses import dataclass
+
+HELP = "print the project's performance figures (rates and ratios, measured now)"
+
+AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline")
+
+
+@dataclass(frozen=True)
+class Figure:
+    """One measured figure: what, how much, in which unit, and an optional note."""
+
+    name: str
+    value: float
+    unit: str
+    note: str = ""
+
+    def line(self):
+        note = f"  ({self.note})" if self.note else ""
+        return f"  {self.name:<48} {self.value:>12.4g} {self.unit}{note}"
+
+
+def rate(count, seconds):
+    """Events per second, guarding the zero-duration case of a very fast run."""
+    return count / seconds if seconds > 0 else float("inf")
+
+
+class Stopwatch:
+    """Wall-clock seconds spent in a ``with`` block (process CPU time in ``cpu``)."""
+
+    def __enter__(self):
+        self._t0 = time.perf_counter()
+        self._c0 = time.process_time()
+        return self
+
+    def __exit__(self, *exc):
+        self.seconds = time.perf_counter() - self._t0
+        self.cpu = time.process_time() - self._c0
+        return False
+
+
+def add_arguments(parser):
+    parser.add_argument("area", nargs="*", choices=AREAS,
+                        help="areas to measure (default: all)")
+    parser.add_argument("--quick", action="store_true", help="short runs, rough figures")
+
+
+def _measure(area, quick):
+    module = importlib.import_module(f"actimap.tools.bench.{area}")
+    return module.measure(quick=quick)
+
+
+def run(args):
+    areas = args.area or AREAS
+    for area in areas:
+        try:
+            figures = _measure(area, args.quick)
+        except ModuleNotFoundError as err:
+            if err.name == f"actimap.tools.bench.{area}":
+                print(f"{area}: not built yet")
+                continue
+            raise
+        print(f"{area}:")
+        for fig in figures:
+            print(fig.line())
+    return 0

@@ -1,0 +1,352 @@
+"""``actimap emulate DEVICE``: run one emulator (or the whole rig) standalone (DESIGN §4.1).
+
+Serial devices get a pty (``--link PATH`` adds a symlink there) and print
+``DEVICE ready: PATH``; networked ones (``hokuyo --port N`` as an Ethernet URG,
+``camera`` as an MJPEG-over-HTTP IP camera) listen on 127.0.0.1 and print
+``DEVICE ready: 127.0.0.1:N`` (``--port 0`` picks a free port).  ``rig`` starts every
+device of the emulated robot on one world and prints one ready line per endpoint, naming
+the device and which one (``vn100 waist ready: ...``); its ``--link`` is a directory that
+gets one symlink per serial endpoint, and its camera is the one ``actimap run``'s emulated
+rig has (320x240 at 5 Hz; ``--camera WxH@HZ`` picks another).  The rig's worn devices
+(VN-100s, ADXL362s, XBee radios) run in a child process on the same world clock, the
+robot's (laser, base, camera) in this one.  Everything runs until interrupted; Ctrl-C (or
+SIGTERM) stops the emulators and exits 0.  A bad world file exits 2 with its error line.
+"""
+
+import argparse
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import time
+
+from actimap.host.errors import InputError
+
+HELP = "run a device emulator (or the whole emulated rig) on the simulated world"
+
+DEVICES = ("vn100", "xbee", "hokuyo", "create", "camera", "rig")
+#: The paper's three sensor nodes (DESIGN §5): node id -> body location.
+NODES = {1: "waist", 2: "thigh", 3: "hand"}
+
+
+def add_arguments(parser):
+    parser.add_argument("device", choices=DEVICES, help="which device ('rig': all of them)")
+    parser.add_argument("--world", metavar="FILE", help="world file (default: the paper's apartment)")
+    parser.add_argument("--link", metavar="PATH",
+                        help="symlink to the serial port (rig: a directory for all of them)")
+    parser.add_argument("--port", type=int, metavar="N",
+                        help="TCP port on 127.0.0.1 (hokuyo as an Ethernet model, camera); 0 = any free")
+    parser.add_argument("--speed", type=float, default=1.0, metavar="X",
+                        help="world seconds per wall second (default 1: real time)")
+    parser.add_argument("--seed", type=int, default=0, help="seed of the person and the noise")
+    parser.add_argument("--model", choices=("create1", "create2"), default="create2",
+                        help="which iRobot Create (default create2)")
+    parser.add_argument("--location", choices=tuple(NODES.values()), default="waist",
+                        help="where the VN-100 is worn (vn100 only; default waist)")
+    parser.add_argument("--duration", type=float, metavar="S",
+                        help="stop after S world seconds (default: run until interrupted)")
+    parser.add_argument("--camera", metavar="WxH@HZ",
+                        help="camera frame size and rate (camera: default 640x480@15; rig: "
+                             "default the agent's emulated rig's, 320x240@5)")
+
+
+def _check(args):
+    if not args.speed > 0:
+        raise InputError(f"--speed must be > 0, got {args.speed}")
+    if args.port is not None and not 0 <= args.port <= 65535:
+        raise InputError(f"--port must be 0-65535, got {args.port}")
+    if args.port is not None and args.device not in ("hokuyo", "camera", "rig"):
+        raise InputError(f"--port is for hokuyo (Ethernet model) and camera, not {args.device}")
+    if args.device == "rig" and args.link and not os.path.isdir(args.link):
+        raise InputError(f"--link {args.link}: for rig, give an existing directory for the symlinks")
+    if args.device == "camera" and args.link:
+        raise InputError("--link is for serial devices; the camera listens on --port")
+    if args.camera is not None:
+        if args.device not in ("camera", "rig"):
+            raise InputError(f"--camera is for camera and rig, not {args.device}")
+        camera_mode(args.camera)
+
+
+def camera_mode(text):
+    """``"WxH@HZ"`` -> CameraEmulator keywords (width, height, rate_hz); InputError if bad."""
+    size, _, rate = text.partition("@")
+    width, _, height = size.partition("x")
+    try:
+        mode = {"width": int(width), "height": int(height), "rate_hz": float(rate)}
+    except ValueError:
+        mode = None
+    if mode is None or mode["width"] <= 0 or mode["height"] <= 0 or not mode["rate_hz"] > 0:
+        raise InputError(f"--camera {text}: give width x height @ frames per second, "
+                         "such as 640x480@15")
+    return mode
+
+
+def camera_options(args):
+    """CameraEmulator keywords for ``args``: the rig's camera is the agent's emulated rig's
+    (``tools.emulators.rig.CAMERA``), so ``emulate rig`` serves what ``actimap run`` asks
+    for; ``--camera`` overrides the size and rate."""
+    options = {}
+    if args.device == "rig":
+        from actimap.tools.emulators.rig import CAMERA
+
+        options.update(CAMERA)
+    if getattr(args, "camera", None):
+        options.update(camera_mode(args.camera))
+    return options
+
+
+def _link(args, name):
+    """The symlink path for endpoint ``name`` of the rig (or the device's own --link)."""
+    if not args.link:
+        return None
+    return os.path.join(args.link, name) if args.device == "rig" else args.link
+
+
+def _node_link(args, node_id):
+    """Node radios' symlinks: ``DIR/xbee-nodeN`` in a rig, ``PATH-nodeN`` beside ``--link``."""
+    if not args.link:
+        return None
+    if args.device == "rig":
+        return os.path.join(args.link, f"xbee-node{node_id}")
+    return f"{args.link}-node{node_id}"
+
+
+REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
+WORN_READY_TIMEOUT_S = 120.0
+
+
+def build(args, sim):
+    """The emulators ``args`` asks for, as (label, emulator) pairs in ready-line order.
+
+    For ``rig`` the worn devices, which read nothing of the world but its clock and its
+    person (the VN-100s, the ADXL362s) or only its clock (the radios), run in a child
+    process of their own on the same world clock (:class:`WornProcess`), so they do not
+    share one interpreter lock with the laser, the base and the camera, which move with
+    the robot.
+    """
+    if args.device == "rig":
+        worn = WornProcess(args, sim)
+        return worn.served + _robot_devices(args, sim)
+    return _worn_devices(args, sim) + _robot_devices(args, sim)
+
+
+def _worn_devices(args, sim):
+    device = args.device
+    built = []
+    if device in ("vn100", "rig"):
+        from actimap.tools.emulators.vn100 import Vn100Emulator
+
+        for node_id, location in NODES.items():
+            if device == "vn100" and location != args.location:
+                continue
+            emulator = Vn100Emulator(sim, location, link=_link(args, f"vn100-{location}"),
+                                     node_seed=args.seed * 10 + node_id)
+            built.append(("vn100" if device == "vn100" else f"vn100 {location}", emulator))
+    if device == "rig":
+        from actimap.tools.emulators.adxl362 import Adxl362Emulator
+
+        for node_id, location in NODES.items():
+            built.append((f"adxl362 {location}",
+                          Adxl362Emulator(sim, location, seed=args.seed * 10 + node_id)))
+    if device in ("xbee", "rig"):
+        from actimap.tools.emulators.xbee import XBeeNetworkEmulator
+
+        nodes = [{"node_id": node_id, "link": _node_link(args, node_id)} for node_id in NODES]
+        network = XBeeNetworkEmulator(sim, nodes=nodes, seed=args.seed,
+                                      coordinator_link=_link(args, "xbee"))
+        built.append(("xbee", network))
+        for node_id, radio in network.radios.items():
+            built.append((f"xbee node {node_id}", radio))
+    return built
+
+
+def _robot_devices(args, sim):
+    device = args.device
+    built = []
+    if device in ("hokuyo", "rig"):
+        from actimap.tools.emulators.hokuyo import UrgEmulator
+
+        if device == "hokuyo" and args.port is not None:
+            built.append(("hokuyo", UrgEmulator(sim, port=args.port, seed=args.seed)))
+        else:
+            built.append(("hokuyo", UrgEmulator(sim, link=_link(args, "hokuyo"), seed=args.seed)))
+    if device in ("create", "rig"):
+        from actimap.tools.emulators.create import CreateEmulator
+
+        built.append(("create", CreateEmulator(sim, model=args.model, link=_link(args, "create"))))
+    if device in ("camera", "rig"):
+        from actimap.tools.emulators.camera import CameraEmulator
+
+        built.append(("camera", CameraEmulator(sim, port=args.port or 0, seed=args.seed,
+                                               **camera_options(args))))
+    return built
+
+
+class WornProcess:
+    """The rig's worn devices served by ``python -m tools.emulators.cli --worn SPEC``.
+
+    The child builds the same person from the same world file and seed, follows this
+    process's world clock (:meth:`SimClock.mapping`), starts the devices and writes their
+    endpoints (label order kept) to a ready file; it stops them when its stdin closes, so
+    it never outlives this process.  ``served``: (label, :class:`Served`) pairs.
+    """
+
+    def __init__(self, args, sim):
+        self.folder = tempfile.mkdtemp(prefix="actimap-worn-")
+        ready = os.path.join(self.folder, "ready.json")
+        spec_path = os.path.join(self.folder, "spec.json")
+        with open(spec_path, "w") as f:
+            json.dump({"world": args.world, "seed": args.seed, "link": args.link,
+                       "mapping": sim.clock.mapping(), "ready": ready}, f)
+        self._log = open(os.path.join(self.folder, "log.txt"), "wb")
+        self.process = subprocess.Popen(
+            [sys.executable, "-m", "actimap.tools.emulators.cli", "--worn", spec_path],
+            stdin=subprocess.PIPE, stdout=self._log, stderr=subprocess.STDOUT,
+            env=repo_env())
+        deadline = time.monotonic() + WORN_READY_TIMEOUT_S
+        while not os.path.exists(ready):
+            if self.process.poll() is not None or time.monotonic() > deadline:
+                self.stop()
+                raise RuntimeError("the rig's worn devices did not start: " + self._tail())
+            time.sleep(0.02)
+        with open(ready) as f:
+            self.served = [(label, Served(self, endpoint)) for label, endpoint in json.load(f)]
+
+    def _tail(self):
+        with open(self._log.name, errors="replace") as f:
+            return f.read()[-2000:]
+
+    def stop(self):
+        """Close the child's stdin (it stops its devices and exits); idempotent."""
+        if self.process is None:
+            return
+        try:
+            self.process.stdin.close()
+            self.process.wait(timeout=10)
+        except (OSError, subprocess.TimeoutExpired):
+            self.process.kill()
+            self.process.wait()
+        self.process = None
+        self._log.close()
+        shutil.rmtree(self.folder, ignore_errors=True)
+
+
+def repo_env():
+    """This environment with this checkout first on ``PYTHONPATH``, so a child process
+    runs the same code as its parent whatever its working directory."""
+    env = dict(os.environ)
+    env["PYTHONPATH"] = os.pathsep.join([REPO] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
+                                                  else []))
+    return env
+
+
+class Served:
+    """One endpoint of a :class:`WornProcess`: started with it, stopping it stops it."""
+
+    def __init__(self, owner, endpoint):
+        self._owner = owner
+        self.endpoint = endpoint
+
+    def start(self):
+        return self
+
+    def stop(self):
+        self._owner.stop()
+
+
+def _serve_worn(spec_path):
+    """The child of :class:`WornProcess`: serve the worn devices until stdin closes."""
+    from actimap.tools.emulators.clock import SimClock
+    from actimap.tools.emulators.sim import Simulation
+    from actimap.tools.emulators.world import World
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    with open(spec_path) as f:
+        spec = json.load(f)
+    world = World.load(spec["world"]) if spec["world"] else World.default()
+    sim = Simulation(world, seed=spec["seed"], clock=SimClock.from_mapping(*spec["mapping"]))
+    args = argparse.Namespace(device="rig", link=spec["link"], seed=spec["seed"])
+    built = _worn_devices(args, sim)
+    started = []
+    try:
+        for label, emulator in built:
+            if _startable(emulator):
+                emulator.start()
+                started.append(emulator)
+        tmp = spec["ready"] + ".tmp"
+        with open(tmp, "w") as f:
+            json.dump([(label, emulator.endpoint) for label, emulator in built], f)
+        os.replace(tmp, spec["ready"])
+        sys.stdin.buffer.read()
+    finally:
+        for emulator in reversed(started):
+            emulator.stop()
+        sim.stop()
+    return 0
+
+
+def _startable(emulator):
+    """XBee node radios are started by their network; everything else starts itself."""
+    return hasattr(emulator, "start") and hasattr(emulator, "stop")
+
+
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+#: Longest a busy thread keeps the interpreter lock before another may run (s).  Python's
+#: default, 5 ms, is more than the Create's stream tolerates at 10x (a frame every 1.5 ms,
+#: dropped when two are late): the emulators are many small real-time loops.
+SWITCH_INTERVAL_S = 0.0005
+
+
+def run(args):
+    _check(args)
+    from actimap.tools.emulators.sim import Simulation
+
+    sys.setswitchinterval(SWITCH_INTERVAL_S)
+    from actimap.tools.emulators.world import World
+
+    world = World.load(args.world) if args.world else World.default()
+    sim = Simulation(world, seed=args.seed, speed=args.speed)
+    built = build(args, sim)
+    started = []
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        for label, emulator in built:
+            if _startable(emulator):
+                emulator.start()
+                started.append(emulator)
+        for label, emulator in built:
+            print(f"{label} ready: {emulator.endpoint}", flush=True)
+        if any(label == "camera" for label, _ in built):
+            camera = next(e for label, e in built if label == "camera")
+            print(f"camera stream: {camera.url}", file=sys.stderr, flush=True)
+        _wait(sim, args.duration)
+    except KeyboardInterrupt:
+        pass
+    finally:
+        for emulator in reversed(started):
+            emulator.stop()
+        sim.clock.stop()
+        signal.signal(signal.SIGTERM, previous)
+    return 0
+
+
+def _wait(sim, duration_s):
+    """Until interrupted, or until ``duration_s`` world seconds have passed."""
+    if duration_s is None:
+        while True:
+            time.sleep(0.5)
+    end = sim.clock.now() + duration_s
+    while sim.clock.now() < end:
+        time.sleep(min(0.5, max(sim.clock.wall_seconds(end - sim.clock.now()), 0.001)))
+
+
+if __name__ == "__main__":
+    if len(sys.argv) == 3 and sys.argv[1] == "--worn":
+        sys.exit(_serve_worn(sys.argv[2]))
+    sys.exit("usage: python -m tools.emulators.cli --worn SPEC (the rig's child process)")

@@ -1,0 +1,326 @@
+"""The emulated rig of ``actimap run``: one world, every device emulated, the node firmware
+running on the real ``micropython`` binary (DESIGN §1, §5).
+
+``EmulatedRig(world, seed, speed, loss)`` runs, in a child process of its own
+(``python -m tools.emulators.rig SPEC``) on real byte streams:
+
+- the XBee network (coordinator pty for the host; one radio per node, ``loss`` per frame),
+- three sensor nodes (waist 1, thigh 2, right hand 3), each a
+  :class:`~tools.emulators.node.FirmwareNode`: the unchanged firmware with its unix HAL,
+  wired to its own VN-100 and ADXL362 emulators and its XBee radio,
+- the URG-04LX (pty), the Create (pty) and the camera (MJPEG over HTTP on 127.0.0.1).
+
+Why a child process: the emulators are dozens of small real-time Python loops (the
+Create's 15 ms stream, the radios, the laser, the camera's renderer and HTTP stream).  In
+the agent's own process they took the interpreter lock from the pipeline thread so often
+that at 4x the agent dropped most scans and camera frames on a quiet 2-core machine; on a
+real robot the devices are not in the agent's process either.  The child follows this
+process's world clock (:meth:`SimClock.mapping`) and builds the same person from the same
+world file and seed, so the parent keeps what only needs the script: ``rig.clock``,
+``rig.end_t`` (when the script is over, plus a moment to walk off) and ``rig.truth()`` (the
+ground truth the run is scored against).  ``rig.config`` is a
+:class:`host.config.RobotConfig` naming the child's endpoints, so the agent opens them
+exactly as it opens a real robot's ports; ``rig.status()`` is the child's last counters.
+"""
+
+import json
+import math
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+
+from actimap.host.config import (AgentConfig, CameraConfig, CreateConfig, DeviceConfig, NodeConfig,
+                         RobotConfig)
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
+
+NODES = ((1, "waist"), (2, "thigh"), (3, "hand"))
+
+#: The rig's camera: small frames at a modest rate keep rendering cheap at N× speed and
+#: are plenty for a shirt-sized blob (docs/camera.md).
+CAMERA = {"width": 320, "height": 240, "hfov_deg": 90.0, "height_m": 1.0, "rate_hz": 5.0}
+
+#: World seconds after the script's last activity before the run ends.
+END_MARGIN_S = 8.0
+
+#: Wall seconds the child may take to start every device (three interpreters boot).
+READY_TIMEOUT_S = 120.0
+#: How often (wall s) the child rewrites its counters for :meth:`EmulatedRig.status`.
+STATUS_PERIOD_S = 0.5
+
+
+class EmulatedRig:
+    """Every device of the robot and the wearer, emulated in a child process; see the
+    module docstring.  ``node_config`` (extra firmware config) and ``interpreter`` (the
+    firmware's interpreter; default ``micropython`` where installed) go to the nodes."""
+
+    def __init__(self, world=None, seed=0, speed=4.0, loss=0.0, node_config=None,
+                 interpreter=None, log=None):
+        self.world = world if world is not None else World.default()
+        if not os.path.isfile(self.world.source):
+            raise ValueError(f"the emulated rig loads its world from a file; "
+                             f"{self.world.source!r} is not one")
+        self.seed = int(seed)
+        self.loss = float(loss)
+        # The clock and the person's script; the devices' own copy lives in the child.
+        self.sim = Simulation(self.world, seed=self.seed, speed=speed)
+        self._log = log or (lambda line: None)
+        self._node_config = dict(node_config or {})
+        self._interpreter = interpreter
+        self._folder = None
+        self._process = None
+        self._console = None
+        self._ready = None
+
+    @property
+    def clock(self):
+        return self.sim.clock.now
+
+    @property
+    def end_t(self):
+        """World time when the script is over (the last activity ended, plus a margin)."""
+        return self.sim.person.duration_s + END_MARGIN_S
+
+    def _path(self, name):
+        return os.path.join(self._folder, name)
+
+    def start(self):
+        """Start the child and wait until every device is serving; a child that fails to
+        start is a RuntimeError carrying the end of its output."""
+        self._folder = tempfile.mkdtemp(prefix="actimap-rig-")
+        spec = {"world": os.path.abspath(self.world.source), "seed": self.seed,
+                "loss": self.loss, "mapping": self.sim.clock.mapping(),
+                "node_config": self._node_config, "interpreter": self._interpreter,
+                "ready": self._path("ready.json"), "status": self._path("status.json")}
+        with open(self._path("spec.json"), "w") as f:
+            json.dump(spec, f)
+        from actimap.tools.emulators.cli import repo_env
+
+        self._console = open(self._path("console.txt"), "wb")
+        self._process = subprocess.Popen(
+            [sys.executable, "-m", "actimap.tools.emulators.rig", self._path("spec.json")],
+            stdin=subprocess.PIPE, stdout=self._console, stderr=subprocess.STDOUT,
+            env=repo_env())
+        deadline = time.monotonic() + READY_TIMEOUT_S
+        while not os.path.exists(spec["ready"]):
+            if self._process.poll() is not None or time.monotonic() > deadline:
+                tail = self._tail()
+                self.stop()
+                raise RuntimeError("the emulated rig did not start: " + tail)
+            time.sleep(0.02)
+        with open(spec["ready"]) as f:
+            self._ready = json.load(f)
+        self._log(f"emulated rig: {self.world.source or 'default world'}, seed {self.seed}, "
+                  f"{self.sim.clock.speed:g}x, nodes on {self._ready['interpreter']}"
+                  + (f", radio loss {self.loss:.0%}" if self.loss else ""))
+        return self
+
+    def _tail(self):
+        try:
+            with open(self._path("console.txt"), errors="replace") as f:
+                return f.read()[-3000:]
+        except OSError:
+            return ""
+
+    def stop(self):
+        """Stop the child (it stops its devices when its stdin closes); idempotent."""
+        self.sim.clock.stop()
+        if self._process is not None:
+            try:
+                self._process.stdin.close()
+                self._process.wait(timeout=20)
+            except (OSError, subprocess.TimeoutExpired):
+                self._process.kill()
+                self._process.wait()
+            if self._process.returncode not in (0, None):
+                self._log(f"emulated rig: its process exited {self._process.returncode}: "
+                          + self._tail())
+            self._process = None
+        if self._console is not None:
+            self._console.close()
+            self._console = None
+        if self._folder is not None:
+            shutil.rmtree(self._folder, ignore_errors=True)
+            self._folder = None
+
+    def __enter__(self):
+        return self.start()
+
+    def __exit__(self, *exc):
+        self.stop()
+
+    @property
+    def config(self):
+        """The robot config of this rig: every port an emulator endpoint (after start)."""
+        if self._ready is None:
+            raise RuntimeError("the emulated rig has not started")
+        ready = self._ready
+        return RobotConfig(
+            xbee=DeviceConfig(port=ready["xbee"], baud=115200),
+            nodes=tuple(NodeConfig(n, loc) for n, loc in NODES),
+            hokuyo=DeviceConfig(port=ready["hokuyo"], baud=115200),
+            create=CreateConfig(port=ready["create"], model="create2", baud=115200),
+            camera=CameraConfig(port=ready["camera"], hfov_deg=CAMERA["hfov_deg"],
+                                width=CAMERA["width"], height=CAMERA["height"]),
+            agent=AgentConfig(id=f"emulated-{self.seed}"),
+            source="(emulated rig)")
+
+    def status(self):
+        """Rig-side counters for the agent's status document (the child's latest)."""
+        doc = {}
+        if self._folder is not None:
+            try:
+                with open(self._path("status.json")) as f:
+                    doc = json.load(f)
+            except (OSError, ValueError):
+                pass
+        doc["process_alive"] = self._process is not None and self._process.poll() is None
+        return {"rig": doc}
+
+    def truth(self):
+        """Ground truth: per script step (furniture name, type, place x/y in the world)."""
+        return [{"furniture": step.furniture_name, "type": step.furniture_type,
+                 "x": step.place[0], "y": step.place[1], "activity": step.activity}
+                for step in self.sim.person.steps]
+
+    def map_to_world(self, x, y):
+        """A point of the agent's map (origin = where the robot started) in world axes."""
+        x0, y0, yaw0 = self.world.robot_start
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        return x0 + c * x - s * y, y0 + s * x + c * y
+
+
+class RigDevices:
+    """The child's side: every emulator of the rig on one :class:`Simulation`."""
+
+    def __init__(self, sim, seed, loss, node_config=None, interpreter=None):
+        from actimap.tools.emulators.camera import CameraEmulator
+        from actimap.tools.emulators.create import CreateEmulator
+        from actimap.tools.emulators.hokuyo import UrgEmulator
+        from actimap.tools.emulators.xbee import XBeeNetworkEmulator
+
+        self.sim = sim
+        self.seed = int(seed)
+        self.network = XBeeNetworkEmulator(sim, nodes=[n for n, _ in NODES], loss=loss,
+                                           seed=self.seed, sleep_sockets=True)
+        self.laser = UrgEmulator(sim, seed=self.seed)
+        self.base = CreateEmulator(sim, model="create2")
+        self.camera = CameraEmulator(sim, port=0, seed=self.seed,
+                                     width=CAMERA["width"], height=CAMERA["height"],
+                                     hfov_deg=CAMERA["hfov_deg"], height_m=CAMERA["height_m"],
+                                     rate_hz=CAMERA["rate_hz"])
+        self._node_config = dict(node_config or {})
+        self._interpreter = interpreter
+        self.nodes = []
+        self._started = []
+
+    def start(self):
+        from actimap.tools.emulators.node import FirmwareNode
+
+        try:
+            for emulator in (self.network, self.laser, self.base, self.camera):
+                emulator.start()
+                self._started.append(emulator)
+            for node_id, location in NODES:
+                node = FirmwareNode(self.sim, node_id, location, self.network,
+                                    interpreter=self._interpreter, config=self._node_config)
+                node.start()
+                self._started.append(node)
+                self.nodes.append(node)
+        except BaseException:
+            self.stop()
+            raise
+        return self
+
+    def endpoints(self):
+        return {"xbee": self.network.endpoint, "hokuyo": self.laser.url,
+                "create": self.base.endpoint, "camera": self.camera.url,
+                "interpreter": self.nodes[0].interpreter_name}
+
+    def status(self):
+        return {"world_t": round(self.sim.now(), 2), "radio": dict(self.network.stats),
+                "nodes_alive": [node.alive for node in self.nodes]}
+
+    def stop(self):
+        self.sim.clock.stop()
+        for emulator in reversed(self._started):
+            try:
+                emulator.stop()
+            except Exception:   # shutting down: one stuck emulator must not keep the rest
+                pass
+        self._started = []
+
+
+def _write_json(path, doc):
+    tmp = path + ".tmp"
+    with open(tmp, "w") as f:
+        json.dump(doc, f)
+    os.replace(tmp, path)
+
+
+def _serve(spec_path):
+    """The child of :class:`EmulatedRig`: serve every device until stdin closes."""
+    from actimap.tools.emulators.cli import SWITCH_INTERVAL_S
+    from actimap.tools.emulators.clock import SimClock
+
+    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    sys.setswitchinterval(SWITCH_INTERVAL_S)       # many small real-time loops, as emulate's
+    with open(spec_path) as f:
+        spec = json.load(f)
+    sim = Simulation(World.load(spec["world"]), seed=spec["seed"],
+                     clock=SimClock.from_mapping(*spec["mapping"]))
+    devices = RigDevices(sim, spec["seed"], spec["loss"], spec["node_config"],
+                         spec["interpreter"])
+    closed = threading.Event()
+
+    def watch_stdin():
+        sys.stdin.buffer.read()
+        closed.set()
+
+    threading.Thread(target=watch_stdin, name="rig-stdin", daemon=True).start()
+    try:
+        devices.start()
+        _write_json(spec["status"], devices.status())
+        _write_json(spec["ready"], devices.endpoints())
+        while not closed.wait(STATUS_PERIOD_S):
+            _write_json(spec["status"], devices.status())
+    finally:
+        devices.stop()
+    return 0
+
+
+def score(places, rig):
+    """How the run's places compare with the world: per furniture piece the person used, the
+    label of the place found nearest its true place (map frame), within ``max_error_m``.
+
+    ``places``: ``semantic.json``'s ``places`` (dicts with ``position`` and ``label``).
+    Returns ``{"correct": n, "total": m, "pieces": [{furniture, type, label, error_m}]}``.
+    """
+    max_error_m = 1.0
+    pieces, seen = [], set()
+    for step in rig.truth():
+        if step["furniture"] in seen:
+            continue
+        seen.add(step["furniture"])
+        best, best_d = None, max_error_m
+        for place in places:
+            wx, wy = rig.map_to_world(*place["position"])
+            d = math.hypot(wx - step["x"], wy - step["y"])
+            if d <= best_d:
+                best, best_d = place, d
+        pieces.append({"furniture": step["furniture"], "type": step["type"],
+                       "label": best["label"] if best else None,
+                       "error_m": round(best_d, 2) if best else None})
+    correct = sum(1 for p in pieces if p["label"] == p["type"])
+    return {"correct": correct, "total": len(pieces), "pieces": pieces}
+
+
+if __name__ == "__main__":
+    if len(sys.argv) != 2:
+        sys.exit("usage: python -m tools.emulators.rig SPEC (actimap run's rig process)")
+    sys.exit(_serve(sys.argv[1]))

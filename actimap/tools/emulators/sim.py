@@ -1,0 +1,137 @@
+"""One emulated rig's world state: the clock, the person and the robot, shared by every
+device emulator of the rig (docs/architecture.md, "The simulated world").
+
+The person's day is fixed at construction (a pure function of world time); the robot
+moves only as the Create emulator commands it and is integrated lazily to whatever world
+time an emulator asks about.  Every accessor here is safe to call from any emulator thread.
+"""
+
+import math
+import threading
+from collections import OrderedDict
+
+import numpy as np
+
+from actimap.tools.emulators.clock import SimClock
+from actimap.tools.emulators.person import Person
+from actimap.tools.emulators.robot import Robot
+from actimap.tools.emulators.world import World
+
+#: What the laser meets of a person (two legs) and what the robot bumps into (the body).
+LEG_RADIUS_M = 0.06
+LEG_SPREAD_M = 0.10        # each leg this far left/right of the pelvis
+BODY_RADIUS_M = 0.20
+#: How many recent person states are kept: the laser and the camera ask for the person at
+#: their scan or frame time twice (the robot's bumpers, then their own view).
+RECENT_STATES = 8
+#: Runs of rays a laser sweep is cast in, each from the robot's pose at its mid time: at
+#: the follower's 1 rad/s turns a run of 30 degrees spans 0.5 degrees of the robot's turn.
+SWEEP_GROUPS = 8
+
+
+class Simulation:
+    """Clock + person + robot of one rig; ``speed`` is world seconds per wall second."""
+
+    def __init__(self, world=None, seed=0, speed=1.0, model="create2", slip=0.05,
+                 person=None, robot_start=None, clock=None):
+        self.world = world if world is not None else World.default()
+        self.seed = int(seed)
+        self.person = person if person is not None else Person(self.world, seed=self.seed)
+        # Started after planning (world time 0 = day 0), unless another process's rig
+        # clock is given (SimClock.from_mapping) to follow.
+        self.clock = clock if clock is not None else SimClock(speed=speed)
+        self.robot = Robot(self.world, seed=self.seed, model=model, slip=slip,
+                           start=robot_start, clock=self.clock, obstacles=self.person_body)
+        self._states = OrderedDict()
+        self._states_lock = threading.Lock()
+
+    def now(self):
+        """Current world time (s)."""
+        return self.clock.now()
+
+    def _time(self, t):
+        return self.clock.now() if t is None else float(t)
+
+    def robot_pose(self, t=None):
+        """True robot pose (x, y, yaw) at world time ``t`` (default now; a moment ago is
+        read back from the robot's recent past)."""
+        return self.robot.pose_at(self._time(t))
+
+    def set_wheel_speeds(self, left_mps, right_mps):
+        """Command the robot's wheels from now on."""
+        self.robot.set_wheel_speeds(left_mps, right_mps, t=self.clock.now())
+
+    def person_state(self, t=None):
+        """The person's :class:`~tools.emulators.person.PersonState` at world time ``t``.
+
+        Recent answers are kept: the person is a pure function of time, and evaluating it
+        for one instant costs far more than the lookup.
+        """
+        t = self._time(t)
+        state = self._recent_state(t)
+        if state is None:
+            state = self.person.state(t)
+            with self._states_lock:
+                self._states[t] = state
+                if len(self._states) > RECENT_STATES:
+                    self._states.popitem(last=False)
+        return state
+
+    def _recent_state(self, t):
+        with self._states_lock:
+            return self._states.get(t)
+
+    def imu(self, location, t=None):
+        return self.person.imu(self._time(t), location)
+
+    def person_legs(self, t):
+        """Circles (cx, cy, r) the laser sees of the person at ``t`` (none while lying)."""
+        state = self.person_state(t)
+        if state.body_activity == "lying":
+            return []
+        dx, dy = -math.sin(state.yaw) * LEG_SPREAD_M, math.cos(state.yaw) * LEG_SPREAD_M
+        return [(state.x + dx, state.y + dy, LEG_RADIUS_M),
+                (state.x - dx, state.y - dy, LEG_RADIUS_M)]
+
+    def person_body(self, t):
+        """The person as an obstacle for the robot at ``t``: one disc.
+
+        The robot asks at every Create tick, and needs only the position: a state already
+        at hand, else the pelvis's place on the floor alone (what :meth:`person_state`
+        takes it from).
+        """
+        state = self._recent_state(t)
+        if state is not None:
+            return [(state.x, state.y, BODY_RADIUS_M)]
+        x, y = self.person.floor_xy(t)
+        return [(x, y, BODY_RADIUS_M)]
+
+    def scan(self, angles_rad, max_range_m, t=None, time_increment_s=0.0):
+        """Ranges (m, ``inf`` = no return) along bearings relative to the robot's heading,
+        meeting walls, furniture and the person's legs.
+
+        Ray ``i`` is measured at ``t + i * time_increment_s`` (a spinning mirror's sweep:
+        the URG-04LX takes 67 ms over its 240 degrees): each of ``SWEEP_GROUPS`` runs of
+        rays is cast from the robot's pose at its own time, so a turning robot's scan is
+        skewed as the real sensor's is, and the host's de-skew has something true to undo.
+        The person's legs are placed at mid-sweep.
+        """
+        t = self._time(t)
+        angles = np.asarray(angles_rad, dtype=float)
+        n = len(angles)
+        legs = self.person_legs(t + time_increment_s * (n - 1) / 2)   # before the robot:
+        # its bumpers then find the person's state at hand
+        bounds = np.linspace(0, n, min(SWEEP_GROUPS, n) + 1).astype(int)
+        poses = [self.robot_pose(t + time_increment_s * (a + b - 1) / 2)
+                 for a, b in zip(bounds[:-1], bounds[1:])]
+        if all(pose == poses[0] for pose in poses):   # still (or no sweep): one cast
+            x, y, yaw = poses[0]
+            return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
+        ranges = np.empty(n)
+        for a, b, (x, y, yaw) in zip(bounds[:-1], bounds[1:], poses):
+            ranges[a:b] = self.world.raycast(x, y, yaw + angles[a:b], max_range_m, circles=legs)
+        return ranges
+
+    def stop(self):
+        """Wake every emulator sleeping on the clock; the rig is shutting down."""
+        self.clock.stop()

@@ -1,0 +1,340 @@
+"""``actimap train``: train every recognition model from synthetic subjects.
+
+Subjects come from the emulator's motion synthesis (``tools.recognition_data``), one per
+seed.  The stages are trained in the order the recogniser runs them, each on the outputs
+of the stages before it, so what a later stage learns from is what it will see:
+
+1. per-sensor coarse networks (waist, thigh) and the fusion network — scikit-learn
+   ``MLPClassifier`` (Adam, early stopping), exported to numpy weights;
+2. the body HMM's transition probabilities — counted from the label sequences;
+3. the gesture stage: spotter network, k-means codebook (scikit-learn ``KMeans``) and one
+   discrete HMM per gesture by Baum–Welch (hmmlearn ``CategoricalHMM``);
+4. the daily network, on the body decoder's and gesture tracker's actual outputs.
+
+Writes ``body.npz``, ``gesture.npz`` and ``daily.npz`` (format ``modelfile.FORMAT_VERSION``)
+to ``--out`` (default: the package's shipped models folder).
+"""
+
+import logging
+import os
+import sys
+import time
+import warnings
+
+import numpy as np
+
+HELP = "train the activity recognition models from synthetic subjects"
+
+#: Seeds of the training subjects; evaluation uses seeds from EVAL_SEED_BASE up.
+TRAIN_SEED_BASE = 1000
+EVAL_SEED_BASE = 90000
+#: The recogniser's shipped window and hop (20 and 5 samples at 20 Hz).
+WINDOW_S = 1.0
+HOP_S = 0.25
+
+
+def add_arguments(parser):
+    parser.add_argument("--subjects", type=int, default=24, help="training subjects (default 24)")
+    parser.add_argument("--seed", type=int, default=TRAIN_SEED_BASE,
+                        help=f"first subject seed (default {TRAIN_SEED_BASE})")
+    parser.add_argument("--steps", type=int, default=12,
+                        help="script steps (activities) per subject (default 12)")
+    parser.add_argument("--augment", type=int, default=2,
+                        help="re-mounted (rotated) copies of each subject (default 2)")
+    parser.add_argument("--out", default=None, help="model folder (default: the shipped models)")
+
+
+# --------------------------------------------------------------------- exporters
+
+def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
+    """Our numpy ``Mlp`` from a fitted ``MLPClassifier`` (or ``LogisticRegression``)."""
+    from actimap.host.recognition.mlp import Mlp
+    if hasattr(clf, "coefs_"):
+        weights = [np.array(w) for w in clf.coefs_]
+        biases = [np.array(b) for b in clf.intercepts_]
+    else:
+        weights, biases = [clf.coef_.T.copy()], [clf.intercept_.copy()]
+    if weights[-1].shape[1] == 1:   # binary: one logistic unit == softmax over [0, z]
+        weights[-1] = np.concatenate([np.zeros_like(weights[-1]), weights[-1]], axis=1)
+        biases[-1] = np.concatenate([np.zeros(1), biases[-1]])
+    return Mlp(scaler_mean, scaler_scale, weights, biases, [str(c) for c in clf.classes_])
+
+
+def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
+    """Fit a small network on rows x (N, F) with labels y (names); returns our ``Mlp``."""
+    from sklearn.neural_network import MLPClassifier
+    from actimap.host.recognition.mlp import Mlp
+    x = np.asarray(x, float)
+    mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
+    idx = np.array([classes.index(v) for v in y])
+    weight = None
+    if balance:
+        counts = np.bincount(idx, minlength=len(classes)).astype(float)
+        weight = (counts.sum() / np.maximum(counts, 1) / len(classes))[idx]
+        weight = np.sqrt(weight)   # half-way to balanced: rare classes count, priors survive
+    clf = MLPClassifier(hidden_layer_sizes=hidden, max_iter=200, early_stopping=True,
+                        random_state=seed, alpha=alpha, n_iter_no_change=8)
+    clf.fit((x - mean) / scale, idx, sample_weight=weight)
+    net = mlp_from_sklearn(clf, mean, scale)
+    # Put the outputs in vocabulary order even if a class never occurred.
+    present = list(clf.classes_)
+    w = np.full((net.weights[-1].shape[0], len(classes)), 0.0)
+    b = np.full(len(classes), -30.0)
+    for col, c in enumerate(present):
+        w[:, c] = net.weights[-1][:, col]
+        b[c] = net.biases[-1][col]
+    return Mlp(mean, scale, net.weights[:-1] + [w], net.biases[:-1] + [b], classes)
+
+
+# --------------------------------------------------------------------- stages
+
+def train_body(tables, seed, max_delay=2):
+    from actimap.host.recognition.body import BodyModel, fusion_inputs
+    from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, BODY_TO_COARSE, COARSE_CLASSES
+    fw = np.concatenate([t["waist"] for t in tables])
+    ft = np.concatenate([t["thigh"] for t in tables])
+    body = np.concatenate([t["body"] for t in tables])
+    coarse = [BODY_TO_COARSE[b] for b in body]
+    nn_w = fit_mlp(fw, coarse, COARSE_CLASSES, (16,), seed, balance=True)
+    nn_t = fit_mlp(ft, coarse, COARSE_CLASSES, (16,), seed + 1, balance=True)
+    x = fusion_inputs(nn_w.predict_proba(fw), nn_t.predict_proba(ft), fw, ft)
+    fusion = fit_mlp(x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2, balance=True)
+    idx = np.array([BODY_ACTIVITIES.index(b) for b in body])
+    prior = np.bincount(idx, minlength=6) / len(idx)
+    counts = np.full((6, 6), 0.5)
+    for t in tables:
+        s = np.array([BODY_ACTIVITIES.index(b) for b in t["body"]])
+        np.add.at(counts, (s[:-1], s[1:]), 1.0)
+    trans = counts / counts.sum(axis=1, keepdims=True)
+    # The fusion network was fitted under (partly) balanced weights: its effective prior.
+    effective = fusion.predict_proba(x).mean(axis=0)
+    return BodyModel(nn_w, nn_t, fusion, prior, trans, effective, max_delay,
+                     {"windows": int(len(body))})
+
+
+def _runs(mask):
+    """(start, stop) index pairs of the True runs of a boolean array."""
+    edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
+    return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
+
+
+def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
+    from actimap.host.recognition.gesture import GestureModel
+    from actimap.host.recognition.features import hand_frame_vectors
+    from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE, GESTURES, STATIONARY
+    # Spotting: a window is a gesture when its centre lies in a hand-bound activity.
+    hand = np.concatenate([t["hand"] for t in tables])
+    post = np.concatenate(filtered)
+    daily = np.concatenate([t["daily"] for t in tables])
+    body = np.concatenate([t["body"] for t in tables])
+    is_gesture = np.array([d in ACTIVITY_GESTURE and b in STATIONARY for d, b in zip(daily, body)])
+    spotter = fit_mlp(np.concatenate([hand, post], axis=1),
+                      np.where(is_gesture, "gesture", "none"), ["none", "gesture"], (16,), seed)
+    # Per-gesture sample runs: chunks of 10 s of the hand-bound activities' holds.
+    chunks = {g: [] for g in GESTURES}
+    for rec in recordings:
+        vectors = hand_frame_vectors(rec.accel["hand"], rec.gyro["hand"])
+        for activity, gesture in ACTIVITY_GESTURE.items():
+            for a, b in _runs(rec.daily == activity):
+                for s in range(a, b - 40, 200):
+                    chunks[gesture].append(vectors[s:min(s + 200, b)])
+    codebook, hmms = fit_codebook_and_hmms([chunks[g] for g in GESTURES], n_symbols,
+                                           n_states, seed)
+    return GestureModel(spotter, codebook, hmms, GESTURES,
+                        meta={"n_states": n_states, "n_symbols": n_symbols})
+
+
+def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
+    """A k-means ``Codebook`` of ``n_symbols`` over a sample of at most ``max_vectors`` of
+    ``vectors`` (n, d), drawn with ``rng``, standardised by that sample's mean and spread."""
+    from sklearn.cluster import KMeans
+    from actimap.host.recognition.vq import Codebook
+    sample = vectors[rng.choice(len(vectors), min(len(vectors), max_vectors), replace=False)]
+    mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
+    km = KMeans(n_symbols, n_init=n_init, random_state=seed).fit((sample - mean) / scale)
+    return Codebook(km.cluster_centers_, mean, scale)
+
+
+def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_sequences=80,
+                          max_vectors=40000):
+    """k-means codebook over all vectors, then one Baum–Welch HMM per class.
+
+    ``sequences_by_class[c]`` is a list of vector sequences (n_i, d) of class c.  Returns
+    (``Codebook``, ``DiscreteHmmBank``).  Emission probabilities get a small floor so a
+    symbol a class never produced in training lowers its score instead of vetoing it.
+    """
+    from hmmlearn.hmm import CategoricalHMM
+    from actimap.host.recognition.hmm import DiscreteHmmBank
+    logging.getLogger("hmmlearn").setLevel(logging.ERROR)
+    rng = np.random.default_rng(seed)
+    every = np.concatenate([q for seqs in sequences_by_class for q in seqs])
+    codebook = fit_codebook(every, n_symbols, rng, seed, max_vectors, n_init=2)
+    starts, transs, emits = [], [], []
+    for seqs in sequences_by_class:
+        if len(seqs) > max_sequences:
+            seqs = [seqs[i] for i in rng.choice(len(seqs), max_sequences, replace=False)]
+        symbols = [codebook.encode(q) for q in seqs]
+        hmm = CategoricalHMM(n_components=n_states, n_iter=30, random_state=seed,
+                             n_features=n_symbols)
+        hmm.fit(np.concatenate(symbols)[:, None], [len(q) for q in symbols])
+        starts.append(hmm.startprob_ + 1e-6)
+        transs.append(hmm.transmat_ + 1e-6)
+        emits.append(hmm.emissionprob_ + 1e-3)
+    starts, transs, emits = np.array(starts), np.array(transs), np.array(emits)
+    return codebook, DiscreteHmmBank(starts / starts.sum(axis=1, keepdims=True),
+                                     transs / transs.sum(axis=2, keepdims=True),
+                                     emits / emits.sum(axis=2, keepdims=True))
+
+
+def run_body_decoder(body_model, table):
+    """Filtered posteriors (W, 6) of the body decoder over one recording's windows."""
+    lik = body_model.likelihood(table["waist"], table["thigh"])
+    viterbi = body_model.decoder()
+    out = np.empty_like(lik)
+    for i, row in enumerate(lik):
+        viterbi.step(row)
+        out[i] = viterbi.filtered
+    return out
+
+
+def gesture_trace(gesture_model, table, filtered, window_s, hop_s):
+    """(spot probabilities (W,), tracker posteriors (W, G)) over one recording's windows."""
+    spot = gesture_model.spot_probability(table["hand"], filtered)
+    tracker = gesture_model.tracker(window_s, hop_s)
+    post = np.empty((len(spot), len(gesture_model.classes)))
+    for i, (end, p, vectors) in enumerate(zip(table["end"], spot, table["hand_vectors"])):
+        tracker.step(end, p, gesture_model.classify_window(vectors))
+        post[i] = tracker.posterior
+    return spot, post
+
+
+def daily_windows(table, filtered, trace):
+    """Per-window daily inputs (W, F) of one recording, their postures and the tracker's
+    window tuples' pieces, exactly as the online tracker builds them."""
+    from actimap.host.recognition.daily import bout_postures, contexts, daily_inputs, tilts
+    from actimap.host.recognition.vocabulary import GESTURES
+    spot, gpost = trace
+    postures = bout_postures(filtered)
+    ctx = contexts(postures, spot, gpost, table["hand"], len(GESTURES))
+    tilt = tilts(filtered, table["waist"], table["thigh"])
+    x = daily_inputs(filtered, table["waist"], table["thigh"], table["hand"], gpost, spot,
+                     tilt, ctx)
+    return x, postures
+
+
+def train_daily(tables, filtered, traces, seed, calibration=()):
+    """The daily network on every table but those indexed in ``calibration``, whose
+    filtered emissions then fit the output calibration (temperature, floor)."""
+    from actimap.host.recognition.daily import DailyModel
+    from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES, STATIONARY
+    xs, ys = [], []
+    for i, (table, post, trace) in enumerate(zip(tables, filtered, traces)):
+        if i in calibration:
+            continue
+        x, postures = daily_windows(table, post, trace)
+        keep = np.array([d != "" and b in STATIONARY for d, b in zip(table["daily"], table["body"])])
+        keep &= postures >= 0
+        xs.append(x[keep])
+        ys.extend(table["daily"][keep])
+    x = np.concatenate(xs)
+    net = fit_mlp(x, ys, list(DAILY_ACTIVITIES), (32,), seed, alpha=1e-2)
+    idx = np.array([DAILY_ACTIVITIES.index(y) for y in ys])
+    prior = np.bincount(idx, minlength=len(DAILY_ACTIVITIES)) / len(idx)
+    model = DailyModel(net, prior, meta={"windows": int(len(ys))}, floor=DEFAULT_FLOOR)
+    if calibration:
+        beliefs, truth = [], []
+        for i in calibration:
+            b, t = filter_beliefs(model, tables[i], filtered[i], traces[i])
+            beliefs.append(b)
+            truth.append(t)
+        fit_calibration(model, np.concatenate(beliefs), np.concatenate(truth))
+    return model
+
+
+#: The emitted posterior's floor when no calibration subjects are held out.
+DEFAULT_FLOOR = 0.01
+
+
+def filter_beliefs(model, table, filtered, trace):
+    """Raw filter beliefs (E, A) at the emissions of one recording and the true activity
+    index (E,) at each (emissions outside an activity are left out)."""
+    from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES
+    x, postures = daily_windows(table, filtered, trace)
+    lik = model.likelihood(x)
+    tracker = model.tracker(WINDOW_S)
+    beliefs, truth = [], []
+    for i, (end, posture) in enumerate(zip(table["end"], postures)):
+        # The tracker's own filter, fed the likelihood computed above for this window.
+        if tracker.step_likelihood(end, int(posture), lik[i]) and table["daily"][i] != "":
+            beliefs.append(tracker.belief.copy())
+            truth.append(DAILY_ACTIVITIES.index(table["daily"][i]))
+    return np.array(beliefs).reshape(-1, len(DAILY_ACTIVITIES)), np.array(truth, int)
+
+
+def fit_calibration(model, beliefs, truth):
+    """Temperature and floor minimising the emissions' negative log-likelihood."""
+    best = None
+    for temperature in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
+        for floor in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
+            p = model.calibrate(beliefs, temperature, floor)[np.arange(len(truth)), truth]
+            nll = -np.log(p).mean()
+            if best is None or nll < best[0]:
+                best = (nll, temperature, floor)
+    _, model.temperature, model.floor = best
+    model.meta["calibration"] = {"emissions": int(len(truth)), "nll": float(best[0])}
+
+
+def train_all(seeds, out_dir, steps=12, augment=2, log=print):
+    """Every model from the subjects ``seeds``; ``augment`` re-mounted copies of each."""
+    from actimap.host.recognition import modelfile
+    from actimap.tools.recognition_data import record_subject, rotate_recording, window_table
+    warnings.filterwarnings("ignore", category=UserWarning)
+    t0 = time.perf_counter()
+    seed = int(seeds[0])
+    rng = np.random.default_rng([seed, len(seeds), 0xA11])
+    originals = [record_subject(s, steps=steps) for s in seeds]
+    recordings, owner = [], []
+    for i, rec in enumerate(originals):
+        for copy in range(augment + 1):
+            recordings.append(rec if copy == 0 else rotate_recording(rec, rng))
+            owner.append(i)
+    tables = [window_table(r) for r in recordings]
+    log(f"synthesised {len(seeds)} subjects x {augment + 1} mountings, "
+        f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)")
+    body = train_body(tables, seed)
+    filtered = [run_body_decoder(body, t) for t in tables]
+    log(f"body model trained ({time.perf_counter() - t0:.0f} s)")
+    gesture = train_gesture(recordings, tables, filtered, seed)
+    traces = [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, filtered)]
+    log(f"gesture model trained ({time.perf_counter() - t0:.0f} s)")
+    # Every sixth subject (all its mountings) calibrates the daily output instead.
+    held = {i for i, o in enumerate(owner) if len(seeds) >= 6 and o % 6 == 5}
+    daily = train_daily(tables, filtered, traces, seed, calibration=held)
+    log(f"daily model trained ({time.perf_counter() - t0:.0f} s): temperature "
+        f"{daily.temperature:g}, floor {daily.floor:g}")
+    provenance = {"model_version": 2, "train_seeds": [int(seeds[0]), int(seeds[-1])],
+                  "subjects": len(seeds), "steps": int(steps), "augment": int(augment)}
+    for model in (body, gesture, daily):
+        model.meta.update(provenance)
+        model.save(modelfile.model_path(model.kind, out_dir))
+    return body, gesture, daily
+
+
+def run(args):
+    from actimap.host.errors import InputError
+    if args.subjects < 2:
+        raise InputError("--subjects: need at least 2 training subjects")
+    seeds = list(range(args.seed, args.seed + args.subjects))
+    if args.seed + args.subjects > EVAL_SEED_BASE:
+        print(f"warning: training seeds reach the evaluation seeds ({EVAL_SEED_BASE}+)",
+              file=sys.stderr)
+    if args.steps < 1:
+        raise InputError("--steps: need at least one activity per subject")
+    if args.augment < 0:
+        raise InputError("--augment: cannot be negative")
+    started = time.perf_counter()
+    train_all(seeds, args.out, steps=args.steps, augment=args.augment)
+    print(f"trained in {time.perf_counter() - started:.0f} s")
+    from actimap.host.recognition import modelfile
+    print(f"models written to {args.out or modelfile.MODEL_DIR}")
+    return 0
