@@ -13,7 +13,7 @@ from mpy import run_micropython
 HARNESS = """
 import micropython
 from array import array
-from actimap.protocol import xbee, vn100, motion
+from protocol import xbee, vn100, motion
 
 def locked(step, iterations=1000):
     step(0)                      # warm-up: first calls may intern or cache
