@@ -35,6 +35,7 @@ from pycreate2.packets import SensorPacketDecoder
 from actimap.host.drivers.port import ReconnectingPort, open_port
 from actimap.host.errors import DeviceError
 from actimap.host.messages import Odometry
+from actimap.host.runtime import WALL
 
 STREAM_HEADER = 19
 MODE_SETTLE_S = 0.1  # pause after a mode change before the next command
@@ -61,7 +62,9 @@ class _Create2(Create2):
     def __init__(self, port):
         self.SCI = _Link(port)
         self.decoder = None
-        self.sleep_timer = MODE_SETTLE_S
+        # pycreate2 pauses with time.sleep(sleep_timer) after a mode change; the driver
+        # pauses on its runtime instead (world time on the simulated rig)
+        self.sleep_timer = 0
         self.song_list = {}
 
     def __del__(self):
@@ -181,8 +184,8 @@ class CreateDriver:
     wheel-drop reflexes stay on) or ``"full"``.
     """
 
-    def __init__(self, url, model="create2", baudrate=None, clock=time.monotonic,
-                 on_odometry=None, watchdog_s=0.5, mode="safe", log=None):
+    def __init__(self, url, model="create2", baudrate=None, clock=None,
+                 on_odometry=None, watchdog_s=0.5, mode="safe", log=None, runtime=None):
         if model not in MODELS:
             raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if mode not in ("safe", "full"):
@@ -191,14 +194,15 @@ class CreateDriver:
         self.model = model
         spec = MODELS[model]
         self.wheel_base_m = spec["wheel_base_m"]
-        self.clock = clock
+        self._rt = runtime or WALL
+        self.clock = clock or self._rt.monotonic
         self.on_odometry = on_odometry
         self.watchdog_s = watchdog_s
         self.mode = mode
         self._log = log or (lambda message: None)
         self.port = ReconnectingPort(url, baudrate or spec["baud"], timeout=0.05,
                                      device="create", on_reconnect=self._initialise,
-                                     log=self._log)
+                                     log=self._log, runtime=self._rt)
         self.parser = StreamParser(spec["group"], spec["size"])
         self._decode = Reading.create2 if model == "create2" else Reading.create1
         self._bot = _Create2(self.port) if model == "create2" else None
@@ -243,24 +247,27 @@ class CreateDriver:
         self.parser.clear()
         self._last_encoders = None
         self._wheels = (0.0, 0.0)
-        with self._write_lock:
-            if self._bot is not None:
-                self._bot.start()
-                self._bot.full() if self.mode == "full" else self._bot.safe()
-                self._bot.SCI.write(148, (1, MODELS["create2"]["group"]))
-            else:
-                self.port.write(bytes([128]))
-                time.sleep(MODE_SETTLE_S)
-                self.port.write(bytes([132 if self.mode == "full" else 131]))
-                time.sleep(MODE_SETTLE_S)
-                self.port.write(bytes([148, 1, MODELS["create1"]["group"]]))
+        # Each command under the write lock, the settling pauses outside it: a pause is a
+        # yield in simulated time, and a drive command must never wait on this set-up.
+        if self._bot is not None:
+            bot = self._bot
+            steps = (bot.start, bot.full if self.mode == "full" else bot.safe,
+                     lambda: bot.SCI.write(148, (1, MODELS["create2"]["group"])))
+        else:
+            steps = [lambda data=data: self.port.write(data) for data in (
+                bytes([128]), bytes([132 if self.mode == "full" else 131]),
+                bytes([148, 1, MODELS["create1"]["group"]]))]
+        for i, step in enumerate(steps):
+            if i:
+                self._rt.sleep(MODE_SETTLE_S)
+            with self._write_lock:
+                step()
 
     def connect(self):
         """Open the port (DeviceError naming it if missing), set the robot up, start reading."""
         self.port.open()
         self._stop.clear()
-        self._thread = threading.Thread(target=self._run, name="create-driver", daemon=True)
-        self._thread.start()
+        self._thread = self._rt.spawn(self._run, "create-driver")
         return self
 
     def close(self):

@@ -14,11 +14,10 @@ deadlock a non-reentrant one (it stopped the Create driver, and so the robot, in
 Every driver here has a reader thread, so the reader is where the port comes back.
 """
 
-import time
-
 import serial
 
 from actimap.host.errors import DeviceError
+from actimap.host.runtime import WALL
 
 
 def open_port(url, baudrate=115200, timeout=0.1, device="device", **kwargs):
@@ -53,14 +52,15 @@ class ReconnectingPort:
     """
 
     def __init__(self, url, baudrate=115200, timeout=0.1, device="device",
-                 on_reconnect=None, backoff_s=(0.1, 5.0), clock=time.monotonic, log=None):
+                 on_reconnect=None, backoff_s=(0.1, 5.0), clock=None, log=None, runtime=None):
         self.url = url
         self.baudrate = baudrate
         self.timeout = timeout
         self.device = device
         self.on_reconnect = on_reconnect
         self.backoff_min_s, self.backoff_max_s = backoff_s
-        self._clock = clock
+        self._runtime = runtime or WALL
+        self._clock = clock or self._runtime.monotonic
         self._log = log or (lambda message: None)
         self._port = None
         self._backoff_s = self.backoff_min_s
@@ -122,7 +122,7 @@ class ReconnectingPort:
 
     def read(self, size=1):
         if not self._ensure():
-            time.sleep(min(self.timeout or 0.01, 0.05))
+            self._runtime.sleep(min(self.timeout or 0.01, 0.05))
             return b""
         port = self._port
         try:

@@ -17,12 +17,12 @@ the driver runs the connect sequence again; the port reopens itself with backoff
 
 import math
 import threading
-import time
 
 import numpy as np
 import serial
 
 from actimap.host.drivers.port import ReconnectingPort
+from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
 from actimap.host.messages import LaserScan
 
@@ -219,10 +219,12 @@ class ScipDriver:
     #: A stream with no good scan for this many scan periods is restarted (urg_library: 16).
     STALL_PERIODS = 16
 
-    def __init__(self, url, baudrate=115200, clock=time.monotonic, on_scan=None, cluster=1,
-                 steps=None, reply_timeout_s=1.0, tm_samples=5, log=None):
+    def __init__(self, url, baudrate=115200, clock=None, on_scan=None, cluster=1,
+                 steps=None, reply_timeout_s=1.0, tm_samples=5, log=None, runtime=None):
         self.url = url
-        self.clock = clock
+        #: deadlines, pauses and the reader thread (WALL, or world time when simulated)
+        self._rt = runtime or WALL
+        self.clock = clock or self._rt.monotonic
         self.on_scan = on_scan
         self.cluster = cluster
         self.steps = steps
@@ -230,8 +232,8 @@ class ScipDriver:
         self.tm_samples = tm_samples
         self._log = log or (lambda message: None)
         self.port = ReconnectingPort(url, baudrate, timeout=0.05, device="hokuyo",
-                                     on_reconnect=self._on_reopen, clock=time.monotonic,
-                                     log=self._log)
+                                     on_reconnect=self._on_reopen, log=self._log,
+                                     runtime=self._rt)
         self.identity = {}
         self.geometry = None
         self.request = None
@@ -291,7 +293,7 @@ class ScipDriver:
                 block = bytes(self._rx[:end])
                 del self._rx[:end + 2]
                 return block
-            if time.monotonic() >= deadline_wall:
+            if self._rt.monotonic() >= deadline_wall:
                 return None
             self._fill()
 
@@ -302,7 +304,7 @@ class ScipDriver:
         counted and skipped; garbage glued in front of the echo is cut off and counted.
         """
         self.port.write(line + LF)
-        deadline = time.monotonic() + self.reply_timeout_s
+        deadline = self._rt.monotonic() + self.reply_timeout_s
         while True:
             block = self._next_block(deadline)
             if block is None:
@@ -355,8 +357,8 @@ class ScipDriver:
         self._time_sync()
 
     def _drain(self, wall_s):
-        end = time.monotonic() + wall_s
-        while time.monotonic() < end:
+        end = self._rt.monotonic() + wall_s
+        while self._rt.monotonic() < end:
             self._fill()
         self._rx.clear()
 
@@ -488,7 +490,7 @@ class ScipDriver:
         while not stop.is_set():
             if self._needs_init or self.request is None or last_good is None:
                 if not self._restart():
-                    time.sleep(0.05)
+                    self._rt.sleep(0.05)
                     continue
                 last_good = self.clock()
             if self.poll():
@@ -514,9 +516,7 @@ class ScipDriver:
     def start(self):
         """Stream in a background thread (``connect()`` first)."""
         self._running.clear()
-        self._thread = threading.Thread(target=self.stream, args=(self._running,),
-                                        name="scip-driver", daemon=True)
-        self._thread.start()
+        self._thread = self._rt.spawn(lambda: self.stream(self._running), "scip-driver")
         return self
 
     def close(self):

@@ -35,6 +35,7 @@ import time
 from array import array
 
 from actimap.host.drivers.port import ReconnectingPort, open_port
+from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
 from actimap.host.messages import ImuSample, NodeStatus
 from actimap.protocol import motion, xbee as codec
@@ -239,21 +240,24 @@ class XBeeCoordinator:
     ``unknown_senders``, ``other_frames``; the port's ``disconnects``/``reconnects``.
     """
 
-    def __init__(self, url, baudrate=115200, nodes=None, clock=time.monotonic,
-                 on_message=None, log=None, reply_timeout_s=1.0, backoff_s=(0.1, 5.0)):
+    def __init__(self, url, baudrate=115200, nodes=None, clock=None,
+                 on_message=None, log=None, reply_timeout_s=1.0, backoff_s=(0.1, 5.0),
+                 runtime=None):
         self.url = url
         self.baudrate = baudrate
         if nodes is None or isinstance(nodes, dict):
             self.allowed = nodes
         else:
             self.allowed = {node_id: None for node_id in nodes}
-        self.clock = clock
+        #: deadlines and the reader thread (WALL, or world time when simulated)
+        self._rt = runtime or WALL
+        self.clock = clock or self._rt.monotonic
         self.on_message = on_message
         self.reply_timeout_s = reply_timeout_s
         self._log = log or (lambda message: None)
         self.port = ReconnectingPort(url, baudrate, timeout=0.05, device="xbee",
                                      on_reconnect=self._on_reopen, backoff_s=backoff_s,
-                                     log=self._log)
+                                     log=self._log, runtime=self._rt)
         self.reader = codec.FrameReader(escaped=True)
         self.identity = {}
         self.nodes = {}
@@ -313,8 +317,8 @@ class XBeeCoordinator:
         frame_id = self._next_frame_id()
         self._at_replies.pop(frame_id, None)
         self.port.write(codec.encode(codec.at_command(frame_id, command, parameter)))
-        deadline = time.monotonic() + (timeout_s or self.reply_timeout_s)
-        while time.monotonic() < deadline:
+        deadline = self._rt.monotonic() + (timeout_s or self.reply_timeout_s)
+        while self._rt.monotonic() < deadline:
             self.feed(self.port.read_available())
             reply = self._at_replies.pop(frame_id, None)
             if reply is not None:
@@ -475,9 +479,7 @@ class XBeeCoordinator:
     def start(self):
         """Read in a background thread (after ``open()``)."""
         self._running.set()
-        self._thread = threading.Thread(target=self._run, name="xbee coordinator",
-                                        daemon=True)
-        self._thread.start()
+        self._thread = self._rt.spawn(self._run, "xbee coordinator")
         return self
 
     def _run(self):

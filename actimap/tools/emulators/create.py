@@ -22,7 +22,6 @@ import struct
 import threading
 from collections import deque
 
-from actimap.tools.emulators.pty_link import PtyLink
 
 OFF, PASSIVE, SAFE, FULL = 0, 1, 2, 3
 
@@ -343,7 +342,7 @@ class CreateEmulator:
     def __init__(self, sim, model="create2", link=None):
         self.sim = sim
         self.oi = OpenInterface(model, sim.robot)
-        self.link = PtyLink(link)
+        self.link = sim.serial_link(link, "create", self.oi.model.baud)
         self._injected = deque()
         self._stop = threading.Event()
         self._thread = None
@@ -358,8 +357,7 @@ class CreateEmulator:
 
     def start(self):
         self.oi.tick(self.sim.clock.now())
-        self._thread = threading.Thread(target=self._run, name="create-emulator", daemon=True)
-        self._thread.start()
+        self._thread = self.sim.spawn(self._run, "create-emulator")
         return self
 
     def stop(self):

@@ -25,7 +25,6 @@ import numpy as np
 
 from actimap.host.drivers.scip import (LF, data_lines, encode_int, encode_values, info_line, scip_sum,
                                status_line)
-from actimap.tools.emulators.pty_link import PtyLink
 
 
 class Urg04lx:
@@ -331,8 +330,8 @@ class UrgSensor:
 class _PtyEnd:
     """The USB CDC side: one pty (unplugging it powers the bus-powered sensor down)."""
 
-    def __init__(self, link):
-        self.link = PtyLink(link)
+    def __init__(self, sim, link):
+        self.link = sim.serial_link(link, "urg", 115200)
 
     @property
     def endpoint(self):
@@ -455,7 +454,7 @@ class UrgEmulator:
     def __init__(self, sim, link=None, port=None, seed=0, dropout=0.002, boot_scip1=False):
         self.sim = sim
         self.sensor = UrgSensor(sim, seed=seed, dropout=dropout, boot_scip1=boot_scip1)
-        self.end = _TcpEnd(port) if port is not None else _PtyEnd(link)
+        self.end = _TcpEnd(port) if port is not None else _PtyEnd(sim, link)
         self._rx = bytearray()
         self._discarding = False
         self._injected = deque()
@@ -474,8 +473,7 @@ class UrgEmulator:
         return f"socket://{self.endpoint}" if isinstance(self.end, _TcpEnd) else self.endpoint
 
     def start(self):
-        self._thread = threading.Thread(target=self._run, name="urg-emulator", daemon=True)
-        self._thread.start()
+        self._thread = self.sim.spawn(self._run, "urg-emulator")
         return self
 
     def stop(self):

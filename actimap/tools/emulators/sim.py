@@ -8,6 +8,7 @@ time an emulator asks about.  Every accessor here is safe to call from any emula
 
 import math
 import threading
+import time
 from collections import OrderedDict
 
 import numpy as np
@@ -30,13 +31,25 @@ SWEEP_GROUPS = 8
 
 
 class Simulation:
-    """Clock + person + robot of one rig; ``speed`` is world seconds per wall second."""
+    """Clock + person + robot of one rig; ``speed`` is world seconds per wall second.
+
+    With ``kernel`` (an :class:`actimap.tools.simtime.kernel.Kernel`) the rig runs in
+    simulated time: the clock is the kernel's world time, the emulators' loops are kernel
+    processes and their cables simulated lines (:meth:`spawn`, :meth:`serial_link`,
+    :meth:`event`, :meth:`idle`); without it, wall-clock threads and ptys.  The device
+    loops are the same code in both.
+    """
 
     def __init__(self, world=None, seed=0, speed=1.0, model="create2", slip=0.05,
-                 person=None, robot_start=None, clock=None):
+                 person=None, robot_start=None, clock=None, kernel=None):
         self.world = world if world is not None else World.default()
         self.seed = int(seed)
+        self.kernel = kernel
         self.person = person if person is not None else Person(self.world, seed=self.seed)
+        if kernel is not None:
+            from actimap.tools.simtime.kernel import KernelClock
+
+            clock = KernelClock(kernel)
         # Started after planning (world time 0 = day 0), unless another process's rig
         # clock is given (SimClock.from_mapping) to follow.
         self.clock = clock if clock is not None else SimClock(speed=speed)
@@ -48,6 +61,47 @@ class Simulation:
     def now(self):
         """Current world time (s)."""
         return self.clock.now()
+
+    # -- how device loops run: threads and ptys, or kernel processes and simulated lines --
+
+    def spawn(self, target, name, *args):
+        """Run ``target(*args)`` as a device loop: a daemon thread, or a kernel process."""
+        if self.kernel is not None:
+            from actimap.tools.simtime.kernel import ORDER
+
+            return self.kernel.spawn(lambda: target(*args), name, ORDER["device"])
+        thread = threading.Thread(target=target, args=args, name=name, daemon=True)
+        thread.start()
+        return thread
+
+    def serial_link(self, link=None, name="serial", baud=115200):
+        """A device's serial cable: a pty (symlinked at ``link``), or a simulated line of
+        ``baud`` whose host end a driver opens as ``sim://…`` (the link's ``name``)."""
+        if self.kernel is None:
+            from actimap.tools.emulators.pty_link import PtyLink
+
+            return PtyLink(link)
+        from actimap.tools.simtime.line import LINES, DeviceEnd, SimLine
+
+        line = SimLine(self.kernel, LINES.unique(name + "-"), baud=baud)
+        LINES.add(line)
+        return DeviceEnd(line)
+
+    def event(self):
+        """A ``threading.Event`` for a device loop (one in world time when simulated)."""
+        if self.kernel is None:
+            return threading.Event()
+        from actimap.tools.simtime.kernel import SimEvent
+
+        return SimEvent(self.kernel)
+
+    def idle(self, wall_s):
+        """A device loop's idle pause: ``wall_s`` of wall time live, of world time when
+        simulated (nothing there may wait on the wall clock)."""
+        if self.kernel is None:
+            time.sleep(wall_s)
+        else:
+            self.kernel.sleep(wall_s)
 
     def _time(self, t):
         return self.clock.now() if t is None else float(t)

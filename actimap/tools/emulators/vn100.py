@@ -40,7 +40,6 @@ import random
 import re
 import tempfile
 import threading
-import time
 from collections import deque
 
 import numpy as np
@@ -49,7 +48,6 @@ from actimap.protocol import vn100 as codec
 from actimap.tools.emulators.line import LineSocket
 from actimap.tools.emulators.motion import ImuReading
 from actimap.tools.emulators.person import TICK_S
-from actimap.tools.emulators.pty_link import PtyLink
 
 MODEL = "VN-100T"
 HARDWARE_REVISION = 2
@@ -120,7 +118,7 @@ class Vn100Emulator:
                  check_baud=False, power_socket=False):
         self.sim = sim
         self.location = location
-        self.link = PtyLink(link)
+        self.link = sim.serial_link(link, "vn100-" + location, 115200)
         self.serial_number = 100000 + node_seed
         self.boot_s = boot_s
         self.check_baud = check_baud
@@ -162,8 +160,7 @@ class Vn100Emulator:
         self._running = True
         if self._power_line:
             self._power_line.start()
-        self._thread = threading.Thread(target=self._serve, name="vn100", daemon=True)
-        self._thread.start()
+        self._thread = self.sim.spawn(self._serve, "vn100-" + self.location)
         return self
 
     def stop(self):
@@ -225,7 +222,7 @@ class Vn100Emulator:
         clock = self.sim.clock
         while self._running:
             if not self.link.plugged:  # unplugged: nothing to read until replug()
-                time.sleep(self.POLL_WALL_S)
+                self.sim.idle(self.POLL_WALL_S)
             data = self.link.read(timeout=self._wait_wall_s(clock))
             with self._lock:
                 now = clock.now()

@@ -41,11 +41,9 @@ import os
 import random
 import tempfile
 import threading
-import time
 
 from actimap.protocol import xbee as codec
 from actimap.tools.emulators.line import LineSocket
-from actimap.tools.emulators.pty_link import PtyLink
 
 #: BD code -> bit/s (802.15.4 firmware; codes above 7 are taken as a literal rate).
 BAUD_CODES = {0: 1200, 1: 2400, 2: 4800, 3: 9600, 4: 19200, 5: 38400, 6: 57600, 7: 115200}
@@ -89,7 +87,7 @@ class XBeeRadio:
         self.saved = dict(FACTORY, SH=SH_DIGI, SL=sl)
         self.saved.update(settings)
         self.settings = dict(self.saved)
-        self.link = PtyLink(link)
+        self.link = network.sim.serial_link(link, "xbee-" + name)
         self.rssi_dbm = rssi_dbm
         self.check_baud = check_baud
         self.rng = random.Random(seed)
@@ -368,7 +366,7 @@ class XBeeNetworkEmulator:
         self._lock = threading.RLock()
         self._events = []
         self._event_ids = itertools.count()
-        self._wakeup = threading.Event()
+        self._wakeup = sim.event()
         self.coordinator = XBeeRadio(self, "coordinator", 0x40B00000,
                                      dict(COORDINATOR, **(coordinator or {})),
                                      link=coordinator_link, check_baud=check_baud,
@@ -424,13 +422,8 @@ class XBeeNetworkEmulator:
         for line in self._sleep_lines.values():
             line.start()
         for radio in self.all_radios():
-            thread = threading.Thread(target=self._serve_radio, args=(radio,),
-                                      name="xbee " + radio.name, daemon=True)
-            self._threads.append(thread)
-        self._threads.append(threading.Thread(target=self._deliver, name="xbee air",
-                                              daemon=True))
-        for thread in self._threads:
-            thread.start()
+            self._threads.append(self.sim.spawn(self._serve_radio, "xbee " + radio.name, radio))
+        self._threads.append(self.sim.spawn(self._deliver, "xbee air"))
         return self
 
     def stop(self):
@@ -470,7 +463,7 @@ class XBeeNetworkEmulator:
         clock = self.sim.clock
         while self._running:
             if not radio.link.plugged:  # unplugged: nothing to read until replug()
-                time.sleep(self.TICK_WALL_S)
+                self.sim.idle(self.TICK_WALL_S)
             # wake often only while a timer runs (guard time, command mode, packetising)
             busy = radio.plus_deadline is not None or radio.command_mode or radio.transparent
             data = radio.link.read(timeout=self.TICK_WALL_S if busy else self.IDLE_WALL_S)
