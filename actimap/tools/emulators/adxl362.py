@@ -152,6 +152,13 @@ class Adxl362:
         self._act_ref = self._inact_ref = None
 
     @property
+    def next_sample_t(self):
+        """World time of the part's next sample, None while it does not measure: the only
+        moments INT1/INT2 can change by themselves (a register write aside), so a board in
+        simulated time watches its pins there instead of polling."""
+        return self._next_sample_t
+
+    @property
     def measuring(self):
         return self.regs[POWER_CTL] & 0x03 == MEASURE_ON
 
@@ -457,6 +464,16 @@ class Adxl362:
         return bytes(miso)
 
 
+def worn_by(person, location, seed=0):
+    """The :class:`Adxl362` of the node at ``location`` on ``person`` (sampling
+    ``person.accel_g``, in blocks through ``accel_g_at`` where the person has it): the core
+    both the socket server below and the simulated-time board (``tools.simtime.board``)
+    drive."""
+    at = getattr(person, "accel_g_at", None)
+    return Adxl362(lambda t: person.accel_g(t, location), seed=seed,
+                   accel_g_at=None if at is None else (lambda times: at(times, location)))
+
+
 class Adxl362Emulator:
     """Serves one :class:`Adxl362` on a unix socket, one client at a time.
 
@@ -471,10 +488,7 @@ class Adxl362Emulator:
     def __init__(self, sim, location, socket_path=None, seed=0):
         self.sim = sim
         self.location = location
-        at = getattr(sim.person, "accel_g_at", None)
-        self.device = Adxl362(lambda t: sim.person.accel_g(t, location), seed=seed,
-                              accel_g_at=None if at is None else (
-                                  lambda times: at(times, location)))
+        self.device = worn_by(sim.person, location, seed)
         self._tmpdir = None
         if socket_path is None:
             self._tmpdir = tempfile.mkdtemp(prefix="adxl362-")

@@ -1,0 +1,115 @@
+"""A whole sensor node in simulated time: the firmware's source on the simulation board.
+
+The simulated-time counterpart of ``tools.emulators.node.FirmwareNode``: the same node
+— its VN-100 emulator (off until the firmware powers it, seeded by the node id), its
+ADXL362 (the emulator's register core, same seed) and its radio in an
+``XBeeNetworkEmulator`` — with the unchanged firmware (``Node(board, config).start();
+.run()``, a private copy per node from :mod:`.firmware_loader`) running as a kernel
+process on a :class:`~.board.SimBoard` instead of the ``micropython`` binary on ptys.
+The firmware configures its factory radio itself, as on the live rig.
+
+The node config is what ``FirmwareNode`` gives its node: the firmware's own ``DEFAULTS``
+(what ``node.load_config`` falls back to) with ``node_id`` and ``location``, updated with
+``config``.
+"""
+
+from __future__ import annotations
+
+import functools
+from typing import Any
+
+from actimap.tools.emulators.adxl362 import worn_by
+from actimap.tools.emulators.vn100 import Vn100Emulator
+from actimap.tools.simtime import board as board_hal
+from actimap.tools.simtime.board import PowerOff, SimBoard
+from actimap.tools.simtime.firmware_loader import load_firmware
+from actimap.tools.simtime.kernel import ORDER, SimProcess
+
+
+class SimNode:
+    """One body-worn node on a simulated rig: ``SimNode(sim, network, node_id, location,
+    config=None)``; ``start()``, ``stop()``, ``counters()``.
+
+    ``sim`` is a ``Simulation`` built with a kernel and ``network`` an
+    ``XBeeNetworkEmulator`` on it whose nodes include ``node_id``.  ``.vn100``, ``.adxl362``,
+    ``.board``, ``.firmware`` (the node's module copies) and ``.node`` (the firmware's
+    ``Node``) are there to inspect.
+    """
+
+    def __init__(self, sim, network, node_id: int, location: str,
+                 config: dict[str, Any] | None = None, *,
+                 vn100_options: dict[str, Any] | None = None,
+                 battery_mv: int = 3900) -> None:
+        if sim.kernel is None:
+            raise ValueError("SimNode needs a Simulation in simulated time (kernel=...)")
+        if node_id not in network.radios:
+            raise ValueError("node %r has no radio in the XBee network" % (node_id,))
+        self.sim = sim
+        self.network = network
+        self.node_id = int(node_id)
+        self.location = location
+        # the board sets the VN-100 UART's speed (as board_rp2 does), so the emulator can
+        # check it, unlike on the live rig's ptys
+        options = dict(powered=False, node_seed=self.node_id, check_baud=True)
+        options.update(vn100_options or {})
+        self.vn100 = Vn100Emulator(sim, location, **options)
+        self.adxl362 = worn_by(sim.person, location, seed=self.node_id)
+        self.firmware = load_firmware(board_hal)
+        self.config = dict(self.firmware.node.DEFAULTS, node_id=self.node_id,
+                           location=location)
+        self.config.update(config or {})
+        self.board = SimBoard(
+            sim.kernel, self.vn100.link.line, network.radios[self.node_id].link.line,
+            self.adxl362, vn_power=self.vn100.power,
+            xbee_sleep_rq=functools.partial(network.set_sleep_rq, self.node_id),
+            battery_mv=battery_mv)
+        self.node = self.firmware.node.Node(self.board, self.config)
+        self.process: SimProcess | None = None
+
+    def start(self) -> "SimNode":
+        """Start the VN-100 emulator and the firmware (from the current world time)."""
+        self.vn100.start()
+        self.process = self.sim.kernel.spawn(self._run, "node %d firmware" % self.node_id,
+                                             ORDER["firmware"])
+        return self
+
+    def _run(self) -> None:
+        try:
+            self.node.start()
+            self.node.run()
+        except PowerOff:
+            pass
+
+    def stop(self) -> None:
+        """Cut the node's supply (the firmware ends at its next blocking call, once the
+        kernel runs on) and stop its VN-100 emulator."""
+        self.board.power_off()
+        self.vn100.stop()
+
+    def __enter__(self) -> "SimNode":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> bool:
+        self.stop()
+        return False
+
+    @property
+    def alive(self) -> bool:
+        return self.process is not None and self.process.is_alive()
+
+    def counters(self) -> dict[str, int]:
+        """The firmware's own counters (samples, batches, power states, radio, drivers)
+        and the board's UART overruns."""
+        node, radio, vn, adxl = self.node, self.node.radio, self.node.vn, self.node.adxl
+        return {
+            "samples": node.samples, "batches": node.batches,
+            "accel_samples": node.accel_samples, "accel_batches": node.accel_batches,
+            "sleeps": node.sleeps, "wakes": node.wakes, "vn_failures": node.vn_failures,
+            "tx_frames": radio.tx_frames, "tx_ok": radio.tx_ok,
+            "tx_failures": radio.tx_failures, "tx_retries": radio.tx_retries,
+            "tx_dropped": radio.tx_dropped, "wake_failures": radio.wake_failures,
+            "vn100_bad": vn.bad, "vn100_errors": vn.errors, "vn100_no_answer": vn.no_answer,
+            "vn100_garbage": vn.reader.garbage_bytes, "fifo_lost": adxl.fifo_lost,
+            "vn100_overruns": self.board.overruns["vn100"],
+            "xbee_overruns": self.board.overruns["xbee"],
+        }
