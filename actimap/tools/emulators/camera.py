@@ -17,17 +17,25 @@ Served in-process (:meth:`CameraEmulator.render`) and as an MJPEG stream over HT
 127.0.0.1 (``multipart/x-mixed-replace``, like an IP camera: ``/stream.mjpg``, plus
 ``/snapshot.jpg``), at ``rate_hz`` frames per world second; a client too slow for the
 stream gets the newest frame, as from a real camera.
+
+In simulated time (``sim.kernel`` set) the same HTTP exchange crosses a simulated link
+instead of a socket (docs/camera.md, "Simulated time"): a device process reads the client's
+request off the link and answers it with the same routing, rendering, JPEG encoding and
+multipart framing (:meth:`CameraEmulator.serve`), each part leaving ``latency_s`` after its
+exposure, the link's rate modelling the camera's Ethernet.
 """
 
 import math
 import socket
 import threading
+from collections import deque
+from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 import cv2
 import numpy as np
 
-from actimap.host.perception.camera import CameraModel
+from actimap.host.perception.camera import ETHERNET_BAUD, CameraModel
 
 CEILING_M = 2.5
 
@@ -388,22 +396,52 @@ class SceneRenderer:
         return image
 
 
-class CameraEmulator:
-    """The robot's camera over HTTP (MJPEG) on 127.0.0.1, rendering ``sim``'s world.
+#: Exposure to the frame's first byte on the wire, world seconds (the simulated link; live,
+#: the latency is what rendering and encoding really take).  A chosen model value: sensor
+#: readout, image processing and JPEG encoding in an IP camera at a few tens of ms each.
+LATENCY_S = 0.08
+#: How long the simulated camera's device process waits on the link for a request
+#: before it looks again whether it is stopping (world s).
+IDLE_POLL_S = 0.5
+#: A request head longer than this without its blank line is junk and dropped.
+MAX_REQUEST_BYTES = 8192
 
-    ``CameraEmulator(sim, port=0)``: ``port=0`` picks a free port; ``endpoint`` is
-    ``"127.0.0.1:N"`` and ``url`` the stream a capture opens.  Camera geometry defaults to
-    :class:`CameraModel`'s (docs/camera.md); ``rate_hz`` frames per world second.
+BOUNDARY = b"actimapframe"
+STREAM_PATHS = ("/", "/stream.mjpg", "/video", "/mjpg/video.mjpg")
+STREAM_HEADERS = (("Content-Type", "multipart/x-mixed-replace; boundary=" + BOUNDARY.decode()),
+                  ("Cache-Control", "no-cache"), ("Connection", "close"))
+SERVER = "actimap-camera/1"
+
+
+def mjpeg_part(data):
+    """One part of the multipart stream: boundary, headers, the JPEG ``data``, CRLF."""
+    return (b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
+            + str(len(data)).encode() + b"\r\n\r\n" + data + b"\r\n")
+
+
+class CameraEmulator:
+    """The robot's camera over HTTP (MJPEG), rendering ``sim``'s world.
+
+    ``CameraEmulator(sim, port=0)``: live, it listens on 127.0.0.1 (``port=0`` picks a
+    free port); ``endpoint`` is ``"127.0.0.1:N"`` and ``url`` the stream a capture opens.
+    In simulated time (``sim.kernel`` set; ``port`` unused) it serves on a simulated link
+    of ``link_baud`` (default :data:`ETHERNET_BAUD`, 100 Mbit/s Ethernet), and ``endpoint``
+    and ``url`` are its ``sim://camera-N`` URL; each frame's part leaves ``latency_s``
+    after the frame's exposure.  Camera geometry defaults to :class:`CameraModel`'s
+    (docs/camera.md); ``rate_hz`` frames per world second.
     """
 
     def __init__(self, sim, port=0, width=640, height=480, hfov_deg=90.0, height_m=1.0,
                  pitch_deg=0.0, mount_x_m=0.0, rate_hz=15.0, jpeg_quality=85, noise=2.5,
-                 seed=0):
+                 seed=0, latency_s=LATENCY_S, link_baud=ETHERNET_BAUD):
         self.sim = sim
         self.port = int(port)
         self.model = CameraModel(width, height, math.radians(hfov_deg), height_m,
                                  math.radians(pitch_deg), mount_x_m)
         self.rate_hz = float(rate_hz)
+        self.latency_s = float(latency_s)
+        if self.latency_s < 0.0:
+            raise ValueError(f"latency must be >= 0 s, got {latency_s!r}")
         self.jpeg_quality = int(jpeg_quality)
         self.renderer = SceneRenderer(sim.world, self.model, noise=noise, seed=seed)
         subject = getattr(sim.person, "subject", None)
@@ -413,9 +451,13 @@ class CameraEmulator:
         self._cached = (None, None)
         self._server = None
         self._thread = None
-        self._stopping = threading.Event()
+        self._stopping = sim.event()
         self._clients = set()
         self._clients_lock = threading.Lock()
+        self.simulated = sim.kernel is not None
+        #: The simulated link's device end (None live), and what the client has sent on it.
+        self.link = sim.serial_link(None, "camera", baud=link_baud) if self.simulated else None
+        self._request = bytearray()
 
     # ------------------------------------------------------------------ rendering
 
@@ -442,23 +484,30 @@ class CameraEmulator:
             self._cached = (frame_index, data)
             return data
 
+    def _index_now(self):
+        """The newest frame exposed by now."""
+        return int(math.floor(self.sim.clock.now() * self.rate_hz))
+
     # ------------------------------------------------------------------ serving
 
     @property
     def endpoint(self):
-        return f"127.0.0.1:{self.port}"
+        return self.link.name if self.simulated else f"127.0.0.1:{self.port}"
 
     @property
     def url(self):
-        return f"http://{self.endpoint}/stream.mjpg"
+        return self.link.name if self.simulated else f"http://{self.endpoint}/stream.mjpg"
 
     def start(self):
+        self._stopping.clear()
+        if self.simulated:
+            self._thread = self.sim.spawn(self._serve_link, "camera-emulator")
+            return self
         emulator = self
 
         class Handler(_MjpegHandler):
             camera = emulator
 
-        self._stopping.clear()
         self._server = ThreadingHTTPServer(("127.0.0.1", self.port), Handler)
         self._server.daemon_threads = True
         self.port = self._server.server_address[1]
@@ -491,6 +540,27 @@ class CameraEmulator:
         self.stop()
         return False
 
+    def serve(self, path, start, write, wait_until=None, latency_s=0.0):
+        """Answer ``GET path`` — the one routing for the HTTP server and the simulated link.
+
+        ``start(status, headers)`` sends the response head, ``write(data)`` body bytes;
+        the stream runs until ``wait_until`` (see :meth:`stream`) says to stop.
+        """
+        path = path.split("?", 1)[0]
+        if path in STREAM_PATHS:
+            start(HTTPStatus.OK, STREAM_HEADERS)
+            self.stream(write, wait_until, latency_s)
+        elif path == "/snapshot.jpg":
+            data = self.jpeg(self._index_now())
+            start(HTTPStatus.OK, (("Content-Type", "image/jpeg"),
+                                  ("Content-Length", str(len(data)))))
+            write(data)
+        else:
+            body = b"no such stream; try /stream.mjpg or /snapshot.jpg\n"
+            start(HTTPStatus.NOT_FOUND, (("Content-Type", "text/plain"),
+                                         ("Content-Length", str(len(body)))))
+            write(body)
+
     def _wait_until(self, world_t):
         """Sleep until world time ``world_t``; False once stopping."""
         clock = self.sim.clock
@@ -501,20 +571,74 @@ class CameraEmulator:
             self._stopping.wait(min(clock.wall_seconds(left), 0.2))
         return False
 
-    def stream(self, write):
-        """Write the MJPEG parts of the stream through ``write`` until stopped or it fails."""
+    def stream(self, write, wait_until=None, latency_s=0.0):
+        """Write the MJPEG parts of the stream through ``write`` until stopped or it fails.
+
+        Frame ``k`` is rendered at its exposure time ``k / rate_hz`` and written
+        ``latency_s`` later (frames in flight meanwhile are queued, as in a camera's
+        pipeline); ``wait_until(t)`` waits for world time ``t`` and returns False to end
+        the stream (default: :meth:`_wait_until`, ending when stopped).
+        """
+        wait_until = wait_until or self._wait_until
+        next_index = self._index_now()
+        in_flight = deque()    # (send time, JPEG) of frames exposed and not yet sent
+        while True:
+            exposure = next_index / self.rate_hz
+            if in_flight and in_flight[0][0] <= exposure:
+                due, data = in_flight[0]
+                if not wait_until(due):
+                    return
+                write(mjpeg_part(data))
+                in_flight.popleft()
+                self.frames_served += 1
+            else:
+                if not wait_until(exposure):
+                    return
+                index = max(next_index, self._index_now())
+                in_flight.append((index / self.rate_hz + latency_s, self.jpeg(index)))
+                next_index = index + 1
+
+    # ------------------------------------------------------------------ simulated link
+
+    def _serve_link(self):
+        """Device process: answer each request the client sends on the link, in turn.
+
+        A link has no connections, so a new request is what a reconnecting client does:
+        it ends the stream being served (:meth:`_link_wait_until`) and is answered next.
+        """
+        while not self._stopping.is_set() and not self.sim.clock.stopped:
+            head, blank, rest = bytes(self._request).partition(b"\r\n\r\n")
+            if not blank:
+                if len(self._request) > MAX_REQUEST_BYTES:
+                    self._request.clear()
+                self._request += self.link.read(4096, timeout=IDLE_POLL_S)
+                continue
+            self._request[:] = rest
+            words = head.split(b"\r\n", 1)[0].split()
+            if len(words) == 3 and words[0] == b"GET":
+                self.serve(words[1].decode("latin-1"), self._link_start, self.link.write,
+                           self._link_wait_until, self.latency_s)
+            else:
+                self._link_start(HTTPStatus.NOT_IMPLEMENTED, (("Content-Length", "0"),))
+
+    def _link_start(self, status, headers):
+        """The response head on the link (no Date header: nothing here reads the wall clock)."""
+        lines = [f"HTTP/1.0 {status.value} {status.phrase}", f"Server: {SERVER}"]
+        lines += [f"{name}: {value}" for name, value in headers]
+        self.link.write(("\r\n".join(lines) + "\r\n\r\n").encode("latin-1"))
+
+    def _link_wait_until(self, world_t):
+        """Wait on the link until ``world_t``; False once stopping or a new request starts."""
         clock = self.sim.clock
-        next_index = int(math.floor(clock.now() * self.rate_hz))
-        while self._wait_until(next_index / self.rate_hz):
-            index = max(next_index, int(math.floor(clock.now() * self.rate_hz)))
-            data = self.jpeg(index)
-            write(b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
-                  + str(len(data)).encode() + b"\r\n\r\n" + data + b"\r\n")
-            self.frames_served += 1
-            next_index = index + 1
-
-
-BOUNDARY = b"actimapframe"
+        while not self._stopping.is_set() and not clock.stopped:
+            left = world_t - clock.now()
+            if left <= 0:
+                return True
+            data = self.link.read(4096, timeout=left)
+            if data:
+                self._request += data
+                return False
+        return False
 
 
 class _MjpegHandler(BaseHTTPRequestHandler):
@@ -522,36 +646,25 @@ class _MjpegHandler(BaseHTTPRequestHandler):
 
     camera = None
     protocol_version = "HTTP/1.0"
-    server_version = "actimap-camera/1"
+    server_version = SERVER
 
     def do_GET(self):
-        path = self.path.split("?", 1)[0]
         cam = self.camera
-        if path in ("/", "/stream.mjpg", "/video", "/mjpg/video.mjpg"):
-            self.send_response(200)
-            self.send_header("Content-Type",
-                             "multipart/x-mixed-replace; boundary=" + BOUNDARY.decode())
-            self.send_header("Cache-Control", "no-cache")
-            self.send_header("Connection", "close")
-            self.end_headers()
+        with cam._clients_lock:
+            cam._clients.add(self.connection)
+        try:
+            cam.serve(self.path, self._start, self.wfile.write)
+        except (BrokenPipeError, ConnectionResetError, OSError):
+            pass
+        finally:
             with cam._clients_lock:
-                cam._clients.add(self.connection)
-            try:
-                cam.stream(self.wfile.write)
-            except (BrokenPipeError, ConnectionResetError, OSError):
-                pass
-            finally:
-                with cam._clients_lock:
-                    cam._clients.discard(self.connection)
-        elif path == "/snapshot.jpg":
-            data = cam.jpeg(int(math.floor(cam.sim.clock.now() * cam.rate_hz)))
-            self.send_response(200)
-            self.send_header("Content-Type", "image/jpeg")
-            self.send_header("Content-Length", str(len(data)))
-            self.end_headers()
-            self.wfile.write(data)
-        else:
-            self.send_error(404, "no such stream; try /stream.mjpg or /snapshot.jpg")
+                cam._clients.discard(self.connection)
+
+    def _start(self, status, headers):
+        self.send_response(status)
+        for name, value in headers:
+            self.send_header(name, value)
+        self.end_headers()
 
     def log_message(self, format, *args):
         """Quiet: an emulated camera does not log every request to stderr."""
