@@ -1,0 +1,133 @@
+"""Three sensor nodes' firmware in simulated time, read by the real host driver.
+
+The firmware source (``firmware/lib``) runs in this process on the simulation board
+(``tools.simtime.board``), one private copy per node, against the VN-100 and XBee network
+emulators on simulated lines; the host side is ``host.drivers.xbee.XBeeCoordinator`` on
+a ``sim://`` pyserial port, as a kernel process.  Nothing here depends on the machine:
+the assertions are exact, and two runs of one seed must be the same run.
+"""
+
+import time
+from pathlib import Path
+
+import pytest
+
+from actimap.host.drivers.xbee import XBeeCoordinator
+from actimap.host.messages import ImuSample, NodeStatus
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
+from actimap.tools.emulators.xbee import XBeeNetworkEmulator
+from actimap.tools.simtime import board, install
+from actimap.tools.simtime.firmware_loader import LIB, load_firmware
+from actimap.tools.simtime.kernel import ORDER, Kernel, SimRuntime
+from actimap.tools.simtime.node import SimNode
+
+NODES = {1: "waist", 2: "thigh", 3: "hand"}
+WORLD_S = 30.0
+PERIOD_MS = 50          # the firmware's default 20 Hz
+
+
+def run_rig(seed=1, world_s=WORLD_S):
+    """Network, three nodes and the host driver for ``world_s``; what the host got."""
+    install()
+    kernel = Kernel()
+    sim = Simulation(World.default(), seed=seed, kernel=kernel)
+    network = XBeeNetworkEmulator(sim, nodes=tuple(NODES)).start()
+    nodes = [SimNode(sim, network, node_id, location).start()
+             for node_id, location in NODES.items()]
+    records = []
+    host = {}
+
+    def read_coordinator():
+        coordinator = XBeeCoordinator(network.coordinator.link.name, nodes=NODES,
+                                      runtime=SimRuntime(kernel), on_message=records.append)
+        host["coordinator"] = coordinator.open()
+        while True:
+            coordinator.poll()
+
+    kernel.spawn(read_coordinator, "host xbee", ORDER["driver"])
+    wall0 = time.perf_counter()
+    try:
+        kernel.run(until_s=world_s)
+        wall_s = time.perf_counter() - wall0
+        alive = [node.alive for node in nodes]
+    finally:
+        kernel.close()
+    print("\n%d nodes, %.0f world s in %.2f wall s (%d events, %d process switches)"
+          % (len(nodes), world_s, wall_s, kernel.events_run, kernel.switches))
+    return {"records": records, "stats": host["coordinator"].stats(),
+            "counters": {node.node_id: node.counters() for node in nodes},
+            "radio": dict(network.stats), "alive": alive}
+
+
+@pytest.fixture(scope="module")
+def runs():
+    return run_rig(), run_rig()
+
+
+def _samples(run, node_id):
+    return [r for r in run["records"] if isinstance(r, ImuSample) and r.node_id == node_id]
+
+
+@pytest.mark.parametrize("node_id", sorted(NODES))
+def test_every_node_streams_continuously_at_20_hz(runs, node_id):
+    run = runs[0]
+    samples = _samples(run, node_id)
+    stats = run["stats"]["nodes"][node_id]
+    counters = run["counters"][node_id]
+    assert {s.location for s in samples} == {NODES[node_id]}
+    assert not any(s.accel_only for s in samples)          # no sleep, no wake in 30 s
+    # batch sequence numbers from the first on, none missing, none twice
+    seqs = list(dict.fromkeys(s.seq for s in samples))
+    assert seqs == list(range(len(seqs)))
+    assert (stats["lost_batches"], stats["late_batches"], stats["duplicates"],
+            stats["bad_frames"]) == (0, 0, 0, 0)
+    # every sample sent reached the host; only a partial batch is still on the node
+    assert stats["batches"] == counters["batches"] == len(seqs)
+    assert 0 <= counters["samples"] - len(samples) < 3
+    assert counters["tx_ok"] == counters["tx_frames"]
+    assert counters["vn100_overruns"] == counters["xbee_overruns"] == 0
+    # 20 Hz on the node clock, from the end of start-up (radio set-up, VN-100 boot) on
+    steps = {b.node_t_ms - a.node_t_ms for a, b in zip(samples, samples[1:])}
+    assert steps == {PERIOD_MS}
+    assert samples[0].t < 6.0 and len(samples) > 20 * (WORLD_S - 6.0)
+    assert [r.power_state for r in run["records"]
+            if isinstance(r, NodeStatus) and r.node_id == node_id][-1] == "active"
+
+
+def test_only_the_three_nodes_are_heard(runs):
+    run = runs[0]
+    assert run["alive"] == [True, True, True]
+    assert run["stats"]["unknown_senders"] == 0
+    assert {r.node_id for r in run["records"]} == set(NODES)
+    # each factory radio's first API probe goes out once as transparent data
+    # (docs/firmware.md, XBee driver)
+    assert run["stats"]["bad_payloads"] == len(NODES)
+
+
+def test_same_seed_same_run(runs):
+    first, second = runs
+    assert len(first["records"]) > 1000
+    assert first["records"] == second["records"]
+    assert first["stats"] == second["stats"]
+    assert first["counters"] == second["counters"]
+    assert first["radio"] == second["radio"]
+
+
+def test_each_node_has_its_own_firmware_modules():
+    a, b = load_firmware(board), load_firmware(board)
+    for mine, other in zip(a, b):
+        assert mine is not other and mine.__dict__ is not other.__dict__
+        assert Path(mine.__file__).parent == LIB
+    assert a.node.vn100_drv is a.vn100_drv and a.node.vn100_drv is not b.vn100_drv
+    assert a.node.hal is board
+
+
+def test_simulation_board_has_the_firmware_hal_interface():
+    """Every public name of the unix HAL's Board, and its READY_* bits."""
+    unix = {}
+    exec(compile((LIB / "board_unix.py").read_text(), "board_unix", "exec"), unix)
+    names = {n for n in vars(unix["Board"]) if not n.startswith("_")} - {"world_us"}
+    assert names <= set(vars(board.SimBoard))
+    for name in ("READY_VN100", "READY_XBEE", "READY_INT1"):
+        assert getattr(board, name) == unix[name]
