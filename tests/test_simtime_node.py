@@ -27,19 +27,20 @@ WORLD_S = 30.0
 PERIOD_MS = 50          # the firmware's default 20 Hz
 
 
-def run_rig(seed=1, world_s=WORLD_S):
-    """Network, three nodes and the host driver for ``world_s``; what the host got."""
+def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None):
+    """Network, the nodes ``where`` (id -> location) with ``config`` and the host driver
+    for ``world_s``; what the host got and the nodes' counters."""
     install()
     kernel = Kernel()
     sim = Simulation(World.default(), seed=seed, kernel=kernel)
-    network = XBeeNetworkEmulator(sim, nodes=tuple(NODES)).start()
-    nodes = [SimNode(sim, network, node_id, location).start()
-             for node_id, location in NODES.items()]
+    network = XBeeNetworkEmulator(sim, nodes=tuple(where)).start()
+    nodes = [SimNode(sim, network, node_id, location, config).start()
+             for node_id, location in where.items()]
     records = []
     host = {}
 
     def read_coordinator():
-        coordinator = XBeeCoordinator(network.coordinator.link.name, nodes=NODES,
+        coordinator = XBeeCoordinator(network.coordinator.link.name, nodes=where,
                                       runtime=SimRuntime(kernel), on_message=records.append)
         host["coordinator"] = coordinator.open()
         while True:
@@ -57,7 +58,8 @@ def run_rig(seed=1, world_s=WORLD_S):
           % (len(nodes), world_s, wall_s, kernel.events_run, kernel.switches))
     return {"records": records, "stats": host["coordinator"].stats(),
             "counters": {node.node_id: node.counters() for node in nodes},
-            "radio": dict(network.stats), "alive": alive}
+            "radio": dict(network.stats), "alive": alive,
+            "wake_t": {node.node_id: node.node.wake_t for node in nodes}}
 
 
 @pytest.fixture(scope="module")
@@ -112,6 +114,32 @@ def test_same_seed_same_run(runs):
     assert first["stats"] == second["stats"]
     assert first["counters"] == second["counters"]
     assert first["radio"] == second["radio"]
+
+
+def test_sleep_and_wake_in_simulated_time():
+    """The person lies in bed from t = 12 s to 72 s: with 4 s of inactivity the waist
+    node sleeps (INT1 falls), wakes on INT1 at the getting-up and covers the VN-100's boot
+    with the ADXL362 FIFO's accelerometer-only samples (docs/firmware.md, "Wake")."""
+    run = run_rig(world_s=76.0, where={1: "waist"}, config={"inactivity_s": 4,
+                                                            "heartbeat_s": 3})
+    counters = run["counters"][1]
+    assert (counters["sleeps"], counters["wakes"], counters["vn_failures"]) == (1, 1, 0)
+    states = [r for r in run["records"] if isinstance(r, NodeStatus)]
+    assert [r.power_state for r in states][-2:] == ["waking", "active"]
+    assert "sleep" in [r.power_state for r in states]
+    # interrupt -> first VN-100 sample: its 1 s boot, then its first output
+    assert 1000 < states[-1].wake_latency_ms <= 1100
+    samples = _samples(run, 1)
+    seqs = list(dict.fromkeys(s.seq for s in samples))
+    assert seqs == list(range(len(seqs)))           # one sequence over both kinds
+    assert run["stats"]["nodes"][1]["lost_batches"] == 0
+    wake_t = run["wake_t"][1]
+    woken = [s for s in samples if s.node_t_ms >= wake_t - 1000]
+    accel = [s for s in woken if s.accel_only]
+    assert accel[0].node_t_ms == wake_t - 1000      # the FIFO's pre-roll
+    assert len(accel) > 20 and woken[:len(accel)] == accel
+    steps = [b.node_t_ms - a.node_t_ms for a, b in zip(woken, woken[1:len(accel) + 1])]
+    assert set(steps[:-1]) == {PERIOD_MS} and 0 < steps[-1] <= PERIOD_MS   # no gap
 
 
 def test_each_node_has_its_own_firmware_modules():
