@@ -240,7 +240,12 @@ class _MjpegPortSource:
         return ("MJPEG", self._shape[1], self._shape[0], 0.0)
 
     def release(self) -> None:
-        self._port.close()
+        import serial
+
+        try:
+            self._port.close()
+        except (serial.SerialException, OSError):
+            pass    # a port whose device has gone may fail to close; it is gone either way
 
 
 class CameraCapture:
