@@ -104,8 +104,8 @@ class MjpegParser:
         out: list[bytes] = []
         while not self.ended:
             if self._eat_crlf:
-                if len(self._buf) < 2 and self._buf == b"\r\n"[:len(self._buf)]:
-                    break                       # "", or a lone CR: wait for more
+                if self._buf in (b"", b"\r"):
+                    break                       # wait: the CRLF may be on its way
                 self._eat_crlf = False
                 if self._buf.startswith(b"\r\n"):
                     del self._buf[:2]

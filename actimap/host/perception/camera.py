@@ -31,7 +31,10 @@ from collections import deque
 from typing import Callable
 
 import numpy as np
+import serial
 
+from actimap.host.drivers.mjpeg import MjpegError, MjpegParser, request
+from actimap.host.drivers.port import open_port
 from actimap.host.errors import DeviceError
 from actimap.host.runtime import WALL, Runtime
 
@@ -131,6 +134,10 @@ def _is_simulated(source):
 class _OpenCvSource:
     """A ``cv2.VideoCapture`` (device, file or URL) behind the capture's source interface."""
 
+    #: OpenCV parses and decodes out of sight: nothing to count.
+    bytes_skipped = 0
+    bad_frames = 0
+
     def __init__(self, cap) -> None:
         self._cap = cap
 
@@ -182,14 +189,13 @@ class _MjpegPortSource:
         self._shape = (0, 0)
         self.bad_frames = 0
 
+    @property
+    def bytes_skipped(self) -> int:
+        return self.parser.skipped
+
     @classmethod
     def open(cls, url: str, timeout_s: float, runtime: Runtime) -> _MjpegPortSource | None:
         """Open the port, send the GET and wait for the response head (None: no stream)."""
-        import serial
-
-        from actimap.host.drivers.mjpeg import MjpegError, MjpegParser, request
-        from actimap.host.drivers.port import open_port
-
         try:
             port = open_port(url, baudrate=ETHERNET_BAUD, timeout=timeout_s, device="camera")
         except DeviceError:
@@ -219,9 +225,6 @@ class _MjpegPortSource:
 
     def read(self) -> np.ndarray | None:
         import cv2
-        import serial
-
-        from actimap.host.drivers.mjpeg import MjpegError
 
         while True:
             try:
@@ -240,8 +243,6 @@ class _MjpegPortSource:
         return ("MJPEG", self._shape[1], self._shape[0], 0.0)
 
     def release(self) -> None:
-        import serial
-
         try:
             self._port.close()
         except (serial.SerialException, OSError):
@@ -290,12 +291,11 @@ class CameraCapture:
 
     @property
     def bytes_skipped(self) -> int:
-        parser = getattr(self._cap, "parser", None)
-        return self._closed_skipped + (parser.skipped if parser is not None else 0)
+        return self._closed_skipped + (self._cap.bytes_skipped if self._cap else 0)
 
     @property
     def bad_frames(self) -> int:
-        return self._closed_bad + getattr(self._cap, "bad_frames", 0)
+        return self._closed_bad + (self._cap.bad_frames if self._cap else 0)
 
     def _try_open(self):
         if _is_simulated(self.source):

@@ -31,6 +31,7 @@ import threading
 from collections import deque
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Callable, Iterable
 
 import cv2
 import numpy as np
@@ -413,7 +414,7 @@ STREAM_HEADERS = (("Content-Type", "multipart/x-mixed-replace; boundary=" + BOUN
 SERVER = "actimap-camera/1"
 
 
-def mjpeg_part(data):
+def mjpeg_part(data: bytes) -> bytes:
     """One part of the multipart stream: boundary, headers, the JPEG ``data``, CRLF."""
     return (b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
             + str(len(data)).encode() + b"\r\n\r\n" + data + b"\r\n")
@@ -540,7 +541,9 @@ class CameraEmulator:
         self.stop()
         return False
 
-    def serve(self, path, start, write, wait_until=None, latency_s=0.0):
+    def serve(self, path: str, start: Callable[[HTTPStatus, Iterable[tuple[str, str]]], None],
+              write: Callable[[bytes], object],
+              wait_until: Callable[[float], bool] | None = None, latency_s: float = 0.0) -> None:
         """Answer ``GET path`` — the one routing for the HTTP server and the simulated link.
 
         ``start(status, headers)`` sends the response head, ``write(data)`` body bytes;
@@ -571,7 +574,8 @@ class CameraEmulator:
             self._stopping.wait(min(clock.wall_seconds(left), 0.2))
         return False
 
-    def stream(self, write, wait_until=None, latency_s=0.0):
+    def stream(self, write: Callable[[bytes], object],
+               wait_until: Callable[[float], bool] | None = None, latency_s: float = 0.0) -> None:
         """Write the MJPEG parts of the stream through ``write`` until stopped or it fails.
 
         Frame ``k`` is rendered at its exposure time ``k / rate_hz`` and written
