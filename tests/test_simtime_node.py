@@ -7,6 +7,7 @@ a ``sim://`` pyserial port, as a kernel process.  Nothing here depends on the ma
 the assertions are exact, and two runs of one seed must be the same run.
 """
 
+import itertools
 import time
 from pathlib import Path
 
@@ -27,9 +28,10 @@ WORLD_S = 30.0
 PERIOD_MS = 50          # the firmware's default 20 Hz
 
 
-def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None):
+def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=()):
     """Network, the nodes ``where`` (id -> location) with ``config`` and the host driver
-    for ``world_s``; what the host got and the nodes' counters."""
+    for ``world_s``, doing ``script``'s ``(world t, action(nodes))`` on the way; what the
+    host got and the nodes' counters."""
     install()
     kernel = Kernel()
     sim = Simulation(World.default(), seed=seed, kernel=kernel)
@@ -49,6 +51,9 @@ def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None):
     kernel.spawn(read_coordinator, "host xbee", ORDER["driver"])
     wall0 = time.perf_counter()
     try:
+        for t, action in script:
+            kernel.run(until_s=t)
+            action(nodes)
         kernel.run(until_s=world_s)
         wall_s = time.perf_counter() - wall0
         alive = [node.alive for node in nodes]
@@ -71,6 +76,11 @@ def _samples(run, node_id):
     return [r for r in run["records"] if isinstance(r, ImuSample) and r.node_id == node_id]
 
 
+def _batch_seqs(samples):
+    """The sequence number of each batch, in arrival order (a batch's samples share it)."""
+    return [seq for seq, _ in itertools.groupby(s.seq for s in samples)]
+
+
 @pytest.mark.parametrize("node_id", sorted(NODES))
 def test_every_node_streams_continuously_at_20_hz(runs, node_id):
     run = runs[0]
@@ -80,14 +90,15 @@ def test_every_node_streams_continuously_at_20_hz(runs, node_id):
     assert {s.location for s in samples} == {NODES[node_id]}
     assert not any(s.accel_only for s in samples)          # no sleep, no wake in 30 s
     # batch sequence numbers from the first on, none missing, none twice
-    seqs = list(dict.fromkeys(s.seq for s in samples))
+    seqs = _batch_seqs(samples)
     assert seqs == list(range(len(seqs)))
     assert (stats["lost_batches"], stats["late_batches"], stats["duplicates"],
             stats["bad_frames"]) == (0, 0, 0, 0)
-    # every sample sent reached the host; only a partial batch is still on the node
-    assert stats["batches"] == counters["batches"] == len(seqs)
-    assert 0 <= counters["samples"] - len(samples) < 3
-    assert counters["tx_ok"] == counters["tx_frames"]
+    # every batch sent reached the host but the last, which may still be on its way;
+    # only a partial batch is still on the node
+    assert stats["batches"] == len(seqs) and 0 <= counters["batches"] - len(seqs) <= 1
+    assert 0 <= counters["samples"] - len(samples) < 3 * (1 + counters["batches"] - len(seqs))
+    assert counters["tx_failures"] == counters["tx_dropped"] == 0
     assert counters["vn100_overruns"] == counters["xbee_overruns"] == 0
     # 20 Hz on the node clock, from the end of start-up (radio set-up, VN-100 boot) on
     steps = {b.node_t_ms - a.node_t_ms for a, b in zip(samples, samples[1:])}
@@ -130,7 +141,7 @@ def test_sleep_and_wake_in_simulated_time():
     # interrupt -> first VN-100 sample: its 1 s boot, then its first output
     assert 1000 < states[-1].wake_latency_ms <= 1100
     samples = _samples(run, 1)
-    seqs = list(dict.fromkeys(s.seq for s in samples))
+    seqs = _batch_seqs(samples)
     assert seqs == list(range(len(seqs)))           # one sequence over both kinds
     assert run["stats"]["nodes"][1]["lost_batches"] == 0
     wake_t = run["wake_t"][1]
@@ -140,6 +151,21 @@ def test_sleep_and_wake_in_simulated_time():
     assert len(accel) > 20 and woken[:len(accel)] == accel
     steps = [b.node_t_ms - a.node_t_ms for a, b in zip(woken, woken[1:len(accel) + 1])]
     assert set(steps[:-1]) == {PERIOD_MS} and 0 < steps[-1] <= PERIOD_MS   # no gap
+
+
+def test_a_rebooted_node_starts_afresh():
+    """Supply cut at 8 s, back at 9 s: the firmware starts from scratch (its clock and
+    sequence from 0; the radio kept its saved API settings), and the host sees one restart,
+    nothing lost, nothing doubled."""
+    run = run_rig(world_s=20.0, where={1: "waist"}, script=(
+        (8.0, lambda nodes: nodes[0].stop()), (9.0, lambda nodes: nodes[0].start())))
+    assert run["alive"] == [True]
+    stats = run["stats"]["nodes"][1]
+    assert (stats["restarts"], stats["lost_batches"], stats["duplicates"]) == (1, 0, 0)
+    seqs = _batch_seqs(_samples(run, 1))
+    restart = seqs.index(0, 1)
+    assert seqs == list(range(restart)) + list(range(len(seqs) - restart))
+    assert 0 <= run["counters"][1]["batches"] - (len(seqs) - restart) <= 1
 
 
 def test_each_node_has_its_own_firmware_modules():

@@ -16,7 +16,9 @@ by :mod:`.firmware_loader`) runs as a kernel process in this interpreter:
 * **SPI** calls the ADXL362 core (``tools.emulators.adxl362.Adxl362.transfer``) at the
   moment CS goes low; the transaction then takes its bus time at ``board_rp2``'s 5 MHz
   (1.6 ms for a full FIFO read), which the FIFO stamps in the firmware see.
-* **Clock**: ``ticks_ms`` is world milliseconds, wrapping at 2**30 like ``board_unix``.
+* **Clock**: ``ticks_ms`` is world milliseconds since the board was powered (built),
+  wrapping at 2**30 like ``board_unix``: on a rig started at world time 0 the same clock
+  as the live rig's, and like an MCU's it starts again from 0 after a reboot.
 
 Blocking calls (``sleep_ms``, ``wait``, ``lightsleep``, SPI) hand control to the kernel
 until the world time or the input they wait for.  The firmware's own computation costs
@@ -76,6 +78,7 @@ class SimBoard:
         self._battery_mv = int(battery_mv)
         self._ready = SimCondition(kernel)
         self._powered = True
+        self._t0_us = round(kernel.now * 1e6)
         #: bytes lost at a full receive buffer, per UART
         self.overruns = {"vn100": 0, "xbee": 0}
         vn100_line.host_baud = VN100_BAUD
@@ -111,8 +114,8 @@ class SimBoard:
 
     # -- clock (world time) --------------------------------------------------------------
     def ticks_ms(self) -> int:
-        """The node clock: world milliseconds, wrapping at 2**30."""
-        return (round(self.kernel.now * 1e6) // 1000) & _CLOCK_MASK
+        """The node clock: world milliseconds since power-on, wrapping at 2**30."""
+        return ((round(self.kernel.now * 1e6) - self._t0_us) // 1000) & _CLOCK_MASK
 
     def sleep_ms(self, ms: int) -> None:
         if ms > 0:

@@ -54,20 +54,34 @@ class SimNode:
         options.update(vn100_options or {})
         self.vn100 = Vn100Emulator(sim, location, **options)
         self.adxl362 = worn_by(sim.person, location, seed=self.node_id)
+        self._config = config
+        self._battery_mv = battery_mv
+        self.process: SimProcess | None = None
+        self._boot()
+
+    def _boot(self) -> None:
+        """A fresh MCU: its own copy of the firmware, the board and ``Node``; the UARTs'
+        receive buffers empty."""
         self.firmware = load_firmware(board_hal)
         self.config = dict(self.firmware.node.DEFAULTS, node_id=self.node_id,
-                           location=location)
-        self.config.update(config or {})
+                           location=self.location)
+        self.config.update(self._config or {})
+        vn_line = self.vn100.link.line
+        xb_line = self.network.radios[self.node_id].link.line
+        for line in (vn_line, xb_line):
+            line.host.rx.clear()
         self.board = SimBoard(
-            sim.kernel, self.vn100.link.line, network.radios[self.node_id].link.line,
-            self.adxl362, vn_power=self.vn100.power,
-            xbee_sleep_rq=functools.partial(network.set_sleep_rq, self.node_id),
-            battery_mv=battery_mv)
+            self.sim.kernel, vn_line, xb_line, self.adxl362, vn_power=self.vn100.power,
+            xbee_sleep_rq=functools.partial(self.network.set_sleep_rq, self.node_id),
+            battery_mv=self._battery_mv)
         self.node = self.firmware.node.Node(self.board, self.config)
-        self.process: SimProcess | None = None
 
     def start(self) -> "SimNode":
-        """Start the VN-100 emulator and the firmware (from the current world time)."""
+        """Start the VN-100 emulator and the firmware (from the current world time).
+        After :meth:`stop` this is a power-on reset: the firmware starts from scratch
+        (module state and counters too), as a node does after a reboot."""
+        if self.process is not None:
+            self._boot()
         self.vn100.start()
         self.process = self.sim.kernel.spawn(self._run, "node %d firmware" % self.node_id,
                                              ORDER["firmware"])
@@ -81,9 +95,10 @@ class SimNode:
             pass
 
     def stop(self) -> None:
-        """Cut the node's supply (the firmware ends at its next blocking call, once the
-        kernel runs on) and stop its VN-100 emulator."""
+        """Cut the node's supply: the firmware ends at its next blocking call (once the
+        kernel runs on), the VN-100 goes dark and its emulator stops."""
         self.board.power_off()
+        self.vn100.power(False)
         self.vn100.stop()
 
     def __enter__(self) -> "SimNode":
