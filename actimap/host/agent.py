@@ -41,7 +41,8 @@ from types import SimpleNamespace
 from actimap.host.atomic import write_text
 from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
 from actimap.host.messages import (CameraFrame, ImuSample, LaserScan, NodeStatus, Odometry,
-                           PersonFix, Tick)
+                                   PersonFix, Tick)
+from actimap.host.runtime import WALL
 
 #: Per message kind: (queue bound, what the bound is for).
 INBOX_LIMITS = {
@@ -63,14 +64,14 @@ ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
 class Inbox:
     """Bounded per-kind queues; ``post`` drops the oldest of a full kind, never blocks."""
 
-    def __init__(self, limits=None):
+    def __init__(self, limits=None, runtime=None):
         self.limits = dict(INBOX_LIMITS if limits is None else limits)
         self._queues = {kind: collections.deque() for kind in self.limits}
         self._robot_loop = [q for kind, q in self._queues.items() if kind in ROBOT_LOOP_KINDS]
         self._rest = [q for kind, q in self._queues.items() if kind not in ROBOT_LOOP_KINDS]
         self.posted = dict.fromkeys(self.limits, 0)
         self.dropped = dict.fromkeys(self.limits, 0)
-        self._ready = threading.Condition()
+        self._ready = (runtime or WALL).condition()
 
     def post(self, message):
         kind = _KIND[type(message)]
@@ -118,7 +119,7 @@ class Agent:
     def __init__(self, pipeline, out_dir, clock, drive=None, follower=None, recorder=None,
                  write_period_s=5.0, tick_period_s=0.5, tick_lag_s=0.5, progress=None,
                  progress_period_s=1.0,
-                 extra_status=None, agent_id="actimap"):
+                 extra_status=None, agent_id="actimap", runtime=None):
         self.pipeline = pipeline
         self.out_dir = out_dir
         self.clock = clock
@@ -133,7 +134,11 @@ class Agent:
         self.progress_period_s = float(progress_period_s)
         self.extra_status = extra_status
         self.agent_id = agent_id
-        self.inbox = Inbox()
+        #: the write and progress periods, the writer thread and the inbox's waits run on
+        #: it: the wall clock, or world time on the simulated rig (then a run writes its
+        #: outputs at the same world times on any machine)
+        self.runtime = runtime or WALL
+        self.inbox = Inbox(runtime=self.runtime)
         self.outputs_written = 0
         self.write_errors = 0
         self.last_write_error = None
@@ -142,9 +147,9 @@ class Agent:
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._error = None
-        self.started_wall = time.monotonic()
+        self.started_wall = self.runtime.monotonic()
         self._pending = None                      # the snapshot the writer is to write next
-        self._pending_ready = threading.Condition()
+        self._pending_ready = self.runtime.condition()
         self._writer = None
         #: snapshots replaced before the writer got to them (it fell behind)
         self.snapshots_skipped = 0
@@ -166,11 +171,9 @@ class Agent:
 
     def run(self, until=None):
         """Process messages until ``until(t)`` is true or :meth:`stop`; write final outputs."""
-        next_write = next_progress = time.monotonic()
+        next_write = next_progress = self.runtime.monotonic()
         next_tick = None
-        self._writer = threading.Thread(target=self._write_loop, name="output-writer",
-                                        daemon=True)
-        self._writer.start()
+        self._writer = self.runtime.spawn(self._write_loop, "output-writer")
         try:
             while not self._stop.is_set():
                 now_t = self.clock()
@@ -182,7 +185,7 @@ class Agent:
                 message = self.inbox.take(0.05)
                 if message is not None:
                     self._process(message)
-                wall = time.monotonic()
+                wall = self.runtime.monotonic()
                 if wall >= next_write:
                     self._hand_over(self.snapshot())
                     next_write = wall + self.write_period_s
@@ -282,7 +285,7 @@ class Agent:
         """The status document (JSON-able) the HTTP endpoint serves."""
         with self._lock:
             doc = pipeline_status(self.pipeline)
-        doc["agent"] = {"id": self.agent_id, "uptime_s": round(time.monotonic() -
+        doc["agent"] = {"id": self.agent_id, "uptime_s": round(self.runtime.monotonic() -
                                                                self.started_wall, 1),
                         "outputs_written": self.outputs_written,
                         "write_errors": self.write_errors,

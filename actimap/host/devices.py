@@ -17,14 +17,17 @@ from actimap.host.drivers.scip import ScipDriver
 from actimap.host.drivers.xbee import XBeeCoordinator
 from actimap.host.messages import CameraFrame
 from actimap.host.perception.camera import CameraCapture, CameraModel
+from actimap.host.runtime import WALL
 
 
 class RobotDevices:
     """The live drivers of one robot; ``start()`` opens them, ``stop()`` closes them."""
 
-    def __init__(self, config, clock, post, log=None):
+    def __init__(self, config, clock, post, log=None, runtime=None):
         self.config = config
         self.clock = clock
+        #: every driver's deadlines, pauses and reader threads (see actimap.host.runtime)
+        self.runtime = runtime or WALL
         self.post = post
         self._log = log or (lambda line: None)
         self.xbee = self.laser = self.base = self.camera = None
@@ -42,21 +45,22 @@ class RobotDevices:
             nodes = {n.node_id: n.location for n in cfg.nodes}
             self.xbee = XBeeCoordinator(cfg.xbee.port, baudrate=cfg.xbee.baud or 115200,
                                         nodes=nodes, clock=self.clock, on_message=self.post,
-                                        log=self._log)
+                                        log=self._log, runtime=self.runtime)
             self.xbee.open()
             self.xbee.start()
             self.laser = ScipDriver(cfg.hokuyo.port, baudrate=cfg.hokuyo.baud or 115200,
-                                    clock=self.clock, on_scan=self.post, log=self._log)
+                                    clock=self.clock, on_scan=self.post, log=self._log,
+                                    runtime=self.runtime)
             self.laser.connect()
             self.laser.start()
             self.base = CreateDriver(cfg.create.port, model=cfg.create.model,
                                      baudrate=cfg.create.baud, clock=self.clock,
-                                     on_odometry=self.post, log=self._log)
+                                     on_odometry=self.post, log=self._log,
+                                     runtime=self.runtime)
             self.base.connect()
-            self.camera = CameraCapture(cfg.camera.port, clock=self.clock, log=self._log).open()
-            self._camera_thread = threading.Thread(target=self._read_camera, name="camera",
-                                                   daemon=True)
-            self._camera_thread.start()
+            self.camera = CameraCapture(cfg.camera.port, clock=self.clock, log=self._log,
+                                        runtime=self.runtime).open()
+            self._camera_thread = self.runtime.spawn(self._read_camera, "camera")
         except BaseException:
             self.stop()
             raise

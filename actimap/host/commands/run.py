@@ -1,9 +1,13 @@
 """``actimap run``: the host agent, on the emulated rig (default) or a real robot (--config).
 
-With no ``--config`` every device is emulated (``tools.emulators.rig``, the CLI's one
-emulated-rig entry): the world (default: the paper's apartment), its person and script,
-the robot's laser, base and camera, and three sensor nodes running the node firmware on the
-real ``micropython`` binary.  The run ends when the script is over (or after
+With no ``--config`` every device is emulated: the world (default: the paper's apartment),
+its person and script, the robot's laser, base and camera, and three sensor nodes running
+the node firmware.  By default the rig runs in **simulated time**
+(``actimap.tools.simtime.rig``): one process, world time jumping from event to event, as
+fast as the CPU allows, the same outcome on any machine (``--speed X`` only paces it for
+watching).  ``--live`` runs the wall-clock rig instead (``actimap.tools.emulators.rig``: a
+child process of emulator threads over ptys, the firmware on the real ``micropython``
+binary), the check that the threaded path works.  The run ends when the script is over (or after
 ``--duration`` world seconds, or on Ctrl-C) and leaves ``map.pgm``, ``map.yaml``,
 ``map.png``, ``semantic.json`` and ``semantic.png`` in ``--out``.
 
@@ -12,6 +16,7 @@ ports; it runs until ``--duration`` or Ctrl-C.
 """
 
 import json
+import math
 import os
 import signal
 import sys
@@ -19,13 +24,23 @@ import time
 
 HELP = "run the host agent (emulated rig by default; --config for a real robot)"
 
+#: The live rig's default pace: the rig and the agent together keep up with it on a busy
+#: two-core machine.
+LIVE_SPEED = 2.0
+#: World seconds between progress lines in simulated time.
+SIM_PROGRESS_PERIOD_S = 10.0
+
 
 def add_arguments(parser):
     parser.add_argument("--config", help="robot config TOML (default: the emulated rig)")
     parser.add_argument("--world", help="world file for the emulated rig "
                                         "(default: the paper's apartment)")
-    parser.add_argument("--speed", type=float, default=2.0,
-                        help="emulated rig: world seconds per wall second (default: %(default)s)")
+    parser.add_argument("--speed", type=float, default=None,
+                        help="emulated rig: world seconds per wall second (default: as fast as "
+                             "it runs in simulated time; 2 with --live)")
+    parser.add_argument("--live", action="store_true",
+                        help="emulated rig on the wall clock (ptys, micropython) instead of "
+                             "simulated time")
     parser.add_argument("--duration", type=float, default=None,
                         help="stop after this many world seconds (default: the end of the "
                              "world's script; forever on a real robot)")
@@ -52,14 +67,15 @@ def _interrupt(signum, frame):
 def run(args):
     from actimap.host.errors import InputError
 
-    if not args.speed > 0:
-        raise InputError(f"--speed must be positive, got {args.speed}")
+    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
+        raise InputError(f"--speed must be a positive number, got {args.speed}")
     if not 0.0 <= args.loss < 1.0:
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration must be positive, got {args.duration}")
-    if args.config and (args.world or args.loss):
-        raise InputError("--world and --loss are for the emulated rig; drop them with --config")
+    if args.config and (args.world or args.loss or args.live):
+        raise InputError("--world, --loss and --live are for the emulated rig; drop them "
+                         "with --config")
 
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr,
                                                                     flush=True))
@@ -71,11 +87,15 @@ def run(args):
         clock = time.monotonic
         t0 = clock()
     else:
-        from actimap.tools.emulators.rig import EmulatedRig
         from actimap.tools.emulators.world import World
 
         world = World.load(args.world) if args.world else World.default()
-        rig = EmulatedRig(world, seed=args.seed, speed=args.speed, loss=args.loss, log=say)
+        if not args.live:
+            return _run_simulated(args, world, say)
+        from actimap.tools.emulators.rig import EmulatedRig
+
+        rig = EmulatedRig(world, seed=args.seed, speed=args.speed or LIVE_SPEED,
+                          loss=args.loss, log=say)
         config = None   # the rig's endpoints, once it has started
         clock = rig.clock
         t0 = 0.0
@@ -85,7 +105,8 @@ def run(args):
         if rig is not None:
             rig.start()
             config = rig.config
-        return _run_agent(args, config, clock, t0, rig, say)
+        print(json.dumps(_run_agent(args, config, clock, t0, rig, say)))
+        return 0
     except KeyboardInterrupt:
         return 0
     finally:
@@ -94,7 +115,45 @@ def run(args):
         signal.signal(signal.SIGTERM, previous)
 
 
-def _run_agent(args, config, clock, t0, rig, say):
+def _run_simulated(args, world, say):
+    """The emulated rig in simulated time: the agent below runs as a kernel process."""
+    from actimap.tools.simtime.kernel import ORDER
+    from actimap.tools.simtime.rig import SimulatedRig
+
+    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say)
+    done = {}
+
+    def agent_main():
+        done["status"] = _run_agent(args, rig.config, rig.clock, 0.0, rig, say,
+                                    runtime=rig.runtime.with_order(ORDER["agent"]),
+                                    progress_period_s=SIM_PROGRESS_PERIOD_S,
+                                    on_agent=lambda agent: done.__setitem__("agent", agent))
+
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        rig.start()
+        if args.speed is not None:
+            rig.pace(args.speed)
+        rig.kernel.spawn(agent_main, "agent", ORDER["agent"])
+        while "status" not in done:
+            try:
+                rig.kernel.run(stop=lambda: "status" in done)
+            except KeyboardInterrupt:   # Ctrl-C: the agent finishes and writes its outputs
+                if "agent" in done:
+                    done["agent"].stop()
+                else:
+                    return 0
+            if rig.kernel.next_due() is None and "status" not in done:
+                raise RuntimeError("simulated rig: no event left before the agent finished")
+        print(json.dumps(done["status"]))
+        return 0
+    finally:
+        rig.stop()
+        signal.signal(signal.SIGTERM, previous)
+
+
+def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_s=1.0,
+               on_agent=None):
     from actimap.host import __version__
     from actimap.host.agent import Agent
     from actimap.host.control.follower import Follower
@@ -109,7 +168,8 @@ def _run_agent(args, config, clock, t0, rig, say):
 
     os.makedirs(args.out, exist_ok=True)
     holder = {}
-    devices = RobotDevices(config, clock, lambda m: holder["agent"].post(m), log=say)
+    devices = RobotDevices(config, clock, lambda m: holder["agent"].post(m), log=say,
+                           runtime=runtime)
     pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model))
     recorder = None
     if args.record:
@@ -134,8 +194,11 @@ def _run_agent(args, config, clock, t0, rig, say):
                         wall_at=lambda x, y: near_wall(pipeline.grid, x, y))
     agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
                   recorder=recorder, progress=say, extra_status=extra_status,
-                  agent_id=config.agent.id)
+                  agent_id=config.agent.id, runtime=runtime,
+                  progress_period_s=progress_period_s)
     holder["agent"] = agent
+    if on_agent is not None:
+        on_agent(agent)
     host = args.bind or "127.0.0.1"
     port = args.status_port if args.status_port is not None else config.agent.status_port
     server = StatusServer(agent.status, args.out, host=host, port=port,
@@ -171,16 +234,21 @@ def _run_agent(args, config, clock, t0, rig, say):
             advertiser.stop()
     summary = {"out": os.path.abspath(args.out),
                "places": [{"id": p.id, "label": p.label, "position": [round(p.x, 2),
-                                                                       round(p.y, 2)]}
+                                                                       round(p.y, 2)],
+                           "location_type": p.location_type}
                           for p in pipeline.semantic_map.places],
                "counts": dict(pipeline.counts),
+               "visits": {"placed": pipeline.counts["visits"],
+                          "unplaced": pipeline.visits.unplaced,
+                          "dropped": pipeline.visits.dropped_short},
+               "world_s": round(pipeline.t - t0, 3) if pipeline.t is not None else 0.0,
                "dropped": dict(agent.inbox.dropped),
                "stage_cpu_s": {k: round(v, 2) for k, v in pipeline.stage_seconds.items()}}
     if rig is not None:
-        from actimap.tools.emulators.rig import score
+        from actimap.tools.scoring import score_places
 
-        summary["truth"] = score(summary["places"], rig)
+        summary["truth"] = score_places(summary["places"], rig.sim.person.steps, rig.world,
+                                        rig.map_to_world)
         say(f"emulated rig: {summary['truth']['correct']} of {summary['truth']['total']} "
             "furniture pieces labelled correctly")
-    print(json.dumps(summary))
-    return 0
+    return summary

@@ -331,7 +331,8 @@ class _PtyEnd:
     """The USB CDC side: one pty (unplugging it powers the bus-powered sensor down)."""
 
     def __init__(self, sim, link):
-        self.link = sim.serial_link(link, "urg", 115200)
+        # USB 1.1 full speed (12 Mbit/s): the URG-04LX-UG01 is a USB CDC device
+        self.link = sim.serial_link(link, "urg", 12_000_000, usb=True)
 
     @property
     def endpoint(self):

@@ -54,7 +54,41 @@ READY_TIMEOUT_S = 120.0
 STATUS_PERIOD_S = 0.5
 
 
-class EmulatedRig:
+class RigView:
+    """What a rig tells about its world without asking its devices: the script's end,
+    the ground truth, the robot's start (shared by the live and the simulated rig)."""
+
+    @property
+    def end_t(self):
+        """World time when the script is over (the last activity ended, plus a margin)."""
+        return self.sim.person.duration_s + END_MARGIN_S
+
+    def truth(self):
+        """Ground truth: per script step (furniture name, type, place x/y in the world)."""
+        return [{"furniture": step.furniture_name, "type": step.furniture_type,
+                 "x": step.place[0], "y": step.place[1], "activity": step.activity}
+                for step in self.sim.person.steps]
+
+    def map_to_world(self, x, y):
+        """A point of the agent's map (origin = where the robot started) in world axes."""
+        x0, y0, yaw0 = self.world.robot_start
+        c, s = math.cos(yaw0), math.sin(yaw0)
+        return x0 + c * x - s * y, y0 + s * x + c * y
+
+    def robot_config(self, endpoints, agent_id):
+        """The robot config naming this rig's endpoints, as the agent opens a robot's."""
+        return RobotConfig(
+            xbee=DeviceConfig(port=endpoints["xbee"], baud=115200),
+            nodes=tuple(NodeConfig(n, loc) for n, loc in NODES),
+            hokuyo=DeviceConfig(port=endpoints["hokuyo"], baud=115200),
+            create=CreateConfig(port=endpoints["create"], model="create2", baud=115200),
+            camera=CameraConfig(port=endpoints["camera"], hfov_deg=CAMERA["hfov_deg"],
+                                width=CAMERA["width"], height=CAMERA["height"]),
+            agent=AgentConfig(id=agent_id),
+            source="(emulated rig)")
+
+
+class EmulatedRig(RigView):
     """Every device of the robot and the wearer, emulated in a child process; see the
     module docstring.  ``node_config`` (extra firmware config) and ``interpreter`` (the
     firmware's interpreter; default ``micropython`` where installed) go to the nodes."""
@@ -80,11 +114,6 @@ class EmulatedRig:
     @property
     def clock(self):
         return self.sim.clock.now
-
-    @property
-    def end_t(self):
-        """World time when the script is over (the last activity ended, plus a margin)."""
-        return self.sim.person.duration_s + END_MARGIN_S
 
     def _path(self, name):
         return os.path.join(self._folder, name)
@@ -159,16 +188,7 @@ class EmulatedRig:
         """The robot config of this rig: every port an emulator endpoint (after start)."""
         if self._ready is None:
             raise RuntimeError("the emulated rig has not started")
-        ready = self._ready
-        return RobotConfig(
-            xbee=DeviceConfig(port=ready["xbee"], baud=115200),
-            nodes=tuple(NodeConfig(n, loc) for n, loc in NODES),
-            hokuyo=DeviceConfig(port=ready["hokuyo"], baud=115200),
-            create=CreateConfig(port=ready["create"], model="create2", baud=115200),
-            camera=CameraConfig(port=ready["camera"], hfov_deg=CAMERA["hfov_deg"],
-                                width=CAMERA["width"], height=CAMERA["height"]),
-            agent=AgentConfig(id=f"emulated-{self.seed}"),
-            source="(emulated rig)")
+        return self.robot_config(self._ready, f"emulated-{self.seed}")
 
     def status(self):
         """Rig-side counters for the agent's status document (the child's latest)."""
@@ -182,17 +202,6 @@ class EmulatedRig:
         doc["process_alive"] = self._process is not None and self._process.poll() is None
         return {"rig": doc}
 
-    def truth(self):
-        """Ground truth: per script step (furniture name, type, place x/y in the world)."""
-        return [{"furniture": step.furniture_name, "type": step.furniture_type,
-                 "x": step.place[0], "y": step.place[1], "activity": step.activity}
-                for step in self.sim.person.steps]
-
-    def map_to_world(self, x, y):
-        """A point of the agent's map (origin = where the robot started) in world axes."""
-        x0, y0, yaw0 = self.world.robot_start
-        c, s = math.cos(yaw0), math.sin(yaw0)
-        return x0 + c * x - s * y, y0 + s * x + c * y
 
 
 class RigDevices:
@@ -206,8 +215,9 @@ class RigDevices:
 
         self.sim = sim
         self.seed = int(seed)
+        # the node firmware reaches SLEEP_RQ over a socket live, by a call when simulated
         self.network = XBeeNetworkEmulator(sim, nodes=[n for n, _ in NODES], loss=loss,
-                                           seed=self.seed, sleep_sockets=True)
+                                           seed=self.seed, sleep_sockets=sim.kernel is None)
         self.laser = UrgEmulator(sim, seed=self.seed)
         self.base = CreateEmulator(sim, model="create2")
         self.camera = CameraEmulator(sim, port=0, seed=self.seed,
@@ -220,15 +230,12 @@ class RigDevices:
         self._started = []
 
     def start(self):
-        from actimap.tools.emulators.node import FirmwareNode
-
         try:
             for emulator in (self.network, self.laser, self.base, self.camera):
                 emulator.start()
                 self._started.append(emulator)
             for node_id, location in NODES:
-                node = FirmwareNode(self.sim, node_id, location, self.network,
-                                    interpreter=self._interpreter, config=self._node_config)
+                node = self._node(node_id, location)
                 node.start()
                 self._started.append(node)
                 self.nodes.append(node)
@@ -237,10 +244,24 @@ class RigDevices:
             raise
         return self
 
+    def _node(self, node_id, location):
+        """One sensor node: the firmware on ``micropython`` over ptys live, in this process
+        on the simulation board when simulated (the same firmware source)."""
+        if self.sim.kernel is not None:
+            from actimap.tools.simtime.node import SimNode
+
+            return SimNode(self.sim, self.network, node_id, location,
+                           config=self._node_config or None)
+        from actimap.tools.emulators.node import FirmwareNode
+
+        return FirmwareNode(self.sim, node_id, location, self.network,
+                            interpreter=self._interpreter, config=self._node_config)
+
     def endpoints(self):
         return {"xbee": self.network.endpoint, "hokuyo": self.laser.url,
                 "create": self.base.endpoint, "camera": self.camera.url,
-                "interpreter": self.nodes[0].interpreter_name}
+                "interpreter": getattr(self.nodes[0], "interpreter_name",
+                                       "cpython (simulation board)")}
 
     def status(self):
         return {"world_t": round(self.sim.now(), 2), "radio": dict(self.network.stats),
@@ -292,32 +313,6 @@ def _serve(spec_path):
     finally:
         devices.stop()
     return 0
-
-
-def score(places, rig):
-    """How the run's places compare with the world: per furniture piece the person used, the
-    label of the place found nearest its true place (map frame), within ``max_error_m``.
-
-    ``places``: ``semantic.json``'s ``places`` (dicts with ``position`` and ``label``).
-    Returns ``{"correct": n, "total": m, "pieces": [{furniture, type, label, error_m}]}``.
-    """
-    max_error_m = 1.0
-    pieces, seen = [], set()
-    for step in rig.truth():
-        if step["furniture"] in seen:
-            continue
-        seen.add(step["furniture"])
-        best, best_d = None, max_error_m
-        for place in places:
-            wx, wy = rig.map_to_world(*place["position"])
-            d = math.hypot(wx - step["x"], wy - step["y"])
-            if d <= best_d:
-                best, best_d = place, d
-        pieces.append({"furniture": step["furniture"], "type": step["type"],
-                       "label": best["label"] if best else None,
-                       "error_m": round(best_d, 2) if best else None})
-    correct = sum(1 for p in pieces if p["label"] == p["type"])
-    return {"correct": correct, "total": len(pieces), "pieces": pieces}
 
 
 if __name__ == "__main__":

@@ -74,16 +74,17 @@ class Simulation:
         thread.start()
         return thread
 
-    def serial_link(self, link=None, name="serial", baud=115200):
+    def serial_link(self, link=None, name="serial", baud=115200, usb=False):
         """A device's serial cable: a pty (symlinked at ``link``), or a simulated line of
-        ``baud`` whose host end a driver opens as ``sim://…`` (the link's ``name``)."""
+        ``baud`` whose host end a driver opens as ``sim://…`` (the link's ``name``); ``usb``:
+        a USB CDC device, whose bytes move at the bus rate ``baud`` at any port speed."""
         if self.kernel is None:
             from actimap.tools.emulators.pty_link import PtyLink
 
             return PtyLink(link)
         from actimap.tools.simtime.line import LINES, DeviceEnd, SimLine
 
-        line = SimLine(self.kernel, LINES.unique(name + "-"), baud=baud)
+        line = SimLine(self.kernel, LINES.unique(name + "-"), baud=baud, usb=usb)
         LINES.add(line)
         return DeviceEnd(line)
 

@@ -55,10 +55,13 @@ class SimLine:
     """A cable between a device (``device`` end) and its host (``host`` end)."""
 
     def __init__(self, kernel: Kernel, name: str, baud: int = 115200,
-                 order: int = 0) -> None:
+                 order: int = 0, usb: bool = False) -> None:
         self.kernel = kernel
         self.name = name
         self.baud = int(baud)
+        #: A USB CDC device (the URG-04LX): bytes move at the bus's rate, ``baud``, whatever
+        #: speed the host sets; a UART moves them at the speed the host set.
+        self.usb = bool(usb)
         self.order = order
         self.plugged = True
         self.generation = 0
@@ -73,6 +76,11 @@ class SimLine:
         self._corrupt_rate = 0.0
         self._rng = random.Random(0)
 
+    @property
+    def rate(self) -> int:
+        """Bits per second on the wire now."""
+        return self.baud if self.usb or not self.host_baud else self.host_baud
+
     def send(self, sender: _End, data: bytes) -> int:
         """Clock ``data`` out of ``sender``; it arrives at the other end when done."""
         if not data:
@@ -83,7 +91,7 @@ class SimLine:
         data = self._maybe_corrupt(bytes(data))
         kernel = self.kernel
         start = max(kernel.now, sender.busy_until)
-        done = start + len(data) * BITS_PER_BYTE / (self.host_baud or self.baud)
+        done = start + len(data) * BITS_PER_BYTE / self.rate
         sender.busy_until = done
         receiver = self.host if sender is self.device else self.device
         generation = self.generation
@@ -100,7 +108,7 @@ class SimLine:
         if not self._corrupt_rate:
             return data
         # the chance per byte that gives the asked rate at this line's byte rate
-        p = min(1.0, self._corrupt_rate * BITS_PER_BYTE / (self.host_baud or self.baud))
+        p = min(1.0, self._corrupt_rate * BITS_PER_BYTE / self.rate)
         out = bytearray(data)
         for i in range(len(out)):
             if self._rng.random() < p:

@@ -55,8 +55,8 @@ class Serial(SerialBase):
             line.host_baud = int(self._baudrate)
 
     def close(self) -> None:
+        # (not io's close: it flushes first, and a port whose cable is gone cannot)
         self.is_open = False
-        super().close()
 
     def _check(self) -> SimLine:
         if not self.is_open:
@@ -88,4 +88,5 @@ class Serial(SerialBase):
         self._check()
 
     def flush(self) -> None:
-        self._check()
+        if self.is_open:
+            self._check()
