@@ -164,16 +164,16 @@ class SimBoard:
             del rx[capacity:]
         self._ready.notify_all()
 
-    def vn_read(self, buf, n: int) -> int:
+    def vn_read(self, buf: bytearray, n: int) -> int:
         return self._vn.read_into(buf, n)
 
-    def vn_write(self, buf, n: int) -> int:
+    def vn_write(self, buf: bytearray, n: int) -> int:
         return self._vn.write(memoryview(buf)[:n])
 
-    def xb_read(self, buf, n: int) -> int:
+    def xb_read(self, buf: bytearray, n: int) -> int:
         return self._xb.read_into(buf, n)
 
-    def xb_write(self, buf, n: int) -> int:
+    def xb_write(self, buf: bytearray, n: int) -> int:
         return self._xb.write(memoryview(buf)[:n])
 
     def xb_baud(self, baud: int) -> None:
@@ -226,7 +226,7 @@ class SimBoard:
         """INT1 now (after reconfiguring the part)."""
         return self.service_int1()
 
-    def spi_transfer(self, mosi, miso, n: int) -> None:
+    def spi_transfer(self, mosi: bytearray, miso: bytearray, n: int) -> None:
         """One CS-low..CS-high transaction of ``n`` bytes; MISO into ``miso[:n]``."""
         miso[:n] = self._adxl.transfer(bytes(memoryview(mosi)[:n]), self.kernel.now)
         self._look()

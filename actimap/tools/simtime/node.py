@@ -80,9 +80,10 @@ class SimNode:
         """Start the VN-100 emulator and the firmware (from the current world time).
         After :meth:`stop` this is a power-on reset: the firmware starts from scratch
         (module state and counters too), as a node does after a reboot."""
-        if self.process is not None:
+        if self.process is None:
+            self.vn100.start()
+        else:
             self._boot()
-        self.vn100.start()
         self.process = self.sim.kernel.spawn(self._run, "node %d firmware" % self.node_id,
                                              ORDER["firmware"])
         return self
@@ -96,10 +97,11 @@ class SimNode:
 
     def stop(self) -> None:
         """Cut the node's supply: the firmware ends at its next blocking call (once the
-        kernel runs on), the VN-100 goes dark and its emulator stops."""
+        kernel runs on) and the VN-100 goes dark.  Its emulator stays, unpowered, for a
+        later :meth:`start` (stopping it here could leave two serving the line: its loop
+        notices a stop only when it next wakes); ``Kernel.close`` ends it with the run."""
         self.board.power_off()
         self.vn100.power(False)
-        self.vn100.stop()
 
     def __enter__(self) -> "SimNode":
         return self.start()
