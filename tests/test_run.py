@@ -1,5 +1,7 @@
-"""``actimap run`` on the emulated rig: every device emulated, the node firmware on the real
-``micropython``, the agent writing its outputs, the status endpoint answering on loopback."""
+"""``actimap run`` on the emulated rig: every device emulated, the agent writing its outputs,
+the status endpoint answering on loopback.  The first test is the live rig (``--live``: the
+node firmware on the real ``micropython``, threads over ptys on the wall clock); the rest run
+in simulated time, the default."""
 
 import json
 import subprocess
@@ -18,7 +20,7 @@ def test_run_on_the_emulated_rig_writes_every_output(tmp_path):
     out = tmp_path / "out"
     record = tmp_path / "session.jsonl"
     proc = subprocess.run(
-        [sys.executable, "-m", "actimap.host.cli", "run", "--speed", "2", "--duration", "60",
+        [sys.executable, "-m", "actimap.host.cli", "run", "--live", "--duration", "60",
          "--out", str(out), "--record", str(record), "--no-advertise"],
         capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]
@@ -50,7 +52,7 @@ def test_radio_loss_is_counted_in_the_status(tmp_path):
     """30 % frame loss on every node: the run goes on and the loss shows per node."""
     out = tmp_path / "out"
     proc = subprocess.run(
-        [sys.executable, "-m", "actimap.host.cli", "run", "--speed", "4", "--duration", "20",
+        [sys.executable, "-m", "actimap.host.cli", "run", "--duration", "20",
          "--loss", "0.3", "--out", str(out), "--no-advertise", "--quiet"],
         capture_output=True, text=True, timeout=240)
     assert proc.returncode == 0, proc.stderr[-3000:]

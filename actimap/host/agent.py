@@ -35,7 +35,6 @@ import json
 import math
 import os
 import threading
-import time
 from types import SimpleNamespace
 
 from actimap.host.atomic import write_text

@@ -28,6 +28,7 @@ COMMANDS = {
     "replay": "actimap.host.commands.replay",
     "bench": "actimap.tools.bench",
     "discover": "actimap.host.commands.discover",
+    "sweep": "actimap.tools.sweep",
 }
 
 

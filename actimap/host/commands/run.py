@@ -91,7 +91,8 @@ def run(args):
 
         world = World.load(args.world) if args.world else World.default()
         if not args.live:
-            return _run_simulated(args, world, say)
+            print(json.dumps(simulate(args, world, say)))
+            return 0
         from actimap.tools.emulators.rig import EmulatedRig
 
         rig = EmulatedRig(world, seed=args.seed, speed=args.speed or LIVE_SPEED,
@@ -115,8 +116,9 @@ def run(args):
         signal.signal(signal.SIGTERM, previous)
 
 
-def _run_simulated(args, world, say):
-    """The emulated rig in simulated time: the agent below runs as a kernel process."""
+def simulate(args, world, say):
+    """The emulated rig in simulated time, the agent below as a kernel process; returns the
+    run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
     from actimap.tools.simtime.kernel import ORDER
     from actimap.tools.simtime.rig import SimulatedRig
 
@@ -139,14 +141,12 @@ def _run_simulated(args, world, say):
             try:
                 rig.kernel.run(stop=lambda: "status" in done)
             except KeyboardInterrupt:   # Ctrl-C: the agent finishes and writes its outputs
-                if "agent" in done:
-                    done["agent"].stop()
-                else:
-                    return 0
+                if "agent" not in done:
+                    raise
+                done["agent"].stop()
             if rig.kernel.next_due() is None and "status" not in done:
                 raise RuntimeError("simulated rig: no event left before the agent finished")
-        print(json.dumps(done["status"]))
-        return 0
+        return done["status"]
     finally:
         rig.stop()
         signal.signal(signal.SIGTERM, previous)

@@ -30,6 +30,7 @@ from pathlib import Path
 
 from actimap.tools.emulators.adxl362 import Adxl362Emulator
 from actimap.tools.emulators.vn100 import Vn100Emulator
+from actimap.tools.emulators.sim import DeviceLoops
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]  # the actimap package folder (holds protocol/)
 FIRMWARE = PACKAGE_DIR / "firmware"
@@ -63,8 +64,9 @@ def _dump_for_child(obj, f):
     pickler.dump(obj)
 
 
-class _DeviceWorld:
-    """What the VN-100 and ADXL362 emulators read of a Simulation: its clock and person."""
+class _DeviceWorld(DeviceLoops):
+    """What the VN-100 and ADXL362 emulators read of a Simulation: its clock and person
+    (and, from :class:`DeviceLoops`, threads and ptys for their loops)."""
 
     def __init__(self, clock, person):
         self.clock = clock

@@ -30,39 +30,13 @@ RECENT_STATES = 8
 SWEEP_GROUPS = 8
 
 
-class Simulation:
-    """Clock + person + robot of one rig; ``speed`` is world seconds per wall second.
+class DeviceLoops:
+    """How device loops run: threads and ptys on the wall clock, or kernel processes and
+    simulated lines when ``kernel`` (an :class:`actimap.tools.simtime.kernel.Kernel`) is set.
+    Every emulator starts its loop and makes its cable through these, so the loop is the same
+    code in both modes."""
 
-    With ``kernel`` (an :class:`actimap.tools.simtime.kernel.Kernel`) the rig runs in
-    simulated time: the clock is the kernel's world time, the emulators' loops are kernel
-    processes and their cables simulated lines (:meth:`spawn`, :meth:`serial_link`,
-    :meth:`event`, :meth:`idle`); without it, wall-clock threads and ptys.  The device
-    loops are the same code in both.
-    """
-
-    def __init__(self, world=None, seed=0, speed=1.0, model="create2", slip=0.05,
-                 person=None, robot_start=None, clock=None, kernel=None):
-        self.world = world if world is not None else World.default()
-        self.seed = int(seed)
-        self.kernel = kernel
-        self.person = person if person is not None else Person(self.world, seed=self.seed)
-        if kernel is not None:
-            from actimap.tools.simtime.kernel import KernelClock
-
-            clock = KernelClock(kernel)
-        # Started after planning (world time 0 = day 0), unless another process's rig
-        # clock is given (SimClock.from_mapping) to follow.
-        self.clock = clock if clock is not None else SimClock(speed=speed)
-        self.robot = Robot(self.world, seed=self.seed, model=model, slip=slip,
-                           start=robot_start, clock=self.clock, obstacles=self.person_body)
-        self._states = OrderedDict()
-        self._states_lock = threading.Lock()
-
-    def now(self):
-        """Current world time (s)."""
-        return self.clock.now()
-
-    # -- how device loops run: threads and ptys, or kernel processes and simulated lines --
+    kernel = None
 
     def spawn(self, target, name, *args):
         """Run ``target(*args)`` as a device loop: a daemon thread, or a kernel process."""
@@ -106,6 +80,39 @@ class Simulation:
 
     def _time(self, t):
         return self.clock.now() if t is None else float(t)
+
+
+class Simulation(DeviceLoops):
+    """Clock + person + robot of one rig; ``speed`` is world seconds per wall second.
+
+    With ``kernel`` (an :class:`actimap.tools.simtime.kernel.Kernel`) the rig runs in
+    simulated time: the clock is the kernel's world time, the emulators' loops are kernel
+    processes and their cables simulated lines (:meth:`spawn`, :meth:`serial_link`,
+    :meth:`event`, :meth:`idle`); without it, wall-clock threads and ptys.  The device
+    loops are the same code in both.
+    """
+
+    def __init__(self, world=None, seed=0, speed=1.0, model="create2", slip=0.05,
+                 person=None, robot_start=None, clock=None, kernel=None):
+        self.world = world if world is not None else World.default()
+        self.seed = int(seed)
+        self.kernel = kernel
+        self.person = person if person is not None else Person(self.world, seed=self.seed)
+        if kernel is not None:
+            from actimap.tools.simtime.kernel import KernelClock
+
+            clock = KernelClock(kernel)
+        # Started after planning (world time 0 = day 0), unless another process's rig
+        # clock is given (SimClock.from_mapping) to follow.
+        self.clock = clock if clock is not None else SimClock(speed=speed)
+        self.robot = Robot(self.world, seed=self.seed, model=model, slip=slip,
+                           start=robot_start, clock=self.clock, obstacles=self.person_body)
+        self._states = OrderedDict()
+        self._states_lock = threading.Lock()
+
+    def now(self):
+        """Current world time (s)."""
+        return self.clock.now()
 
     def robot_pose(self, t=None):
         """True robot pose (x, y, yaw) at world time ``t`` (default now; a moment ago is
