@@ -11,6 +11,7 @@ rig has (320x240 at 5 Hz; ``--camera WxH@HZ`` picks another).  The rig's worn de
 (VN-100s, ADXL362s, XBee radios) run in a child process on the same world clock, the
 robot's (laser, base, camera) in this one.  Everything runs until interrupted; Ctrl-C (or
 SIGTERM) stops the emulators and exits 0.  A bad world file exits 2 with its error line.
+``board`` is a MicroPython board that ``mpremote`` flashes (``tools.emulators.board``).
 """
 
 import argparse
@@ -27,7 +28,7 @@ from actimap.host.errors import InputError
 
 HELP = "run a device emulator (or the whole emulated rig) on the simulated world"
 
-DEVICES = ("vn100", "xbee", "hokuyo", "create", "camera", "rig")
+DEVICES = ("vn100", "xbee", "hokuyo", "create", "camera", "rig", "board")
 #: The paper's three sensor nodes (DESIGN §5): node id -> body location.
 NODES = {1: "waist", 2: "thigh", 3: "hand"}
 
@@ -45,12 +46,15 @@ def add_arguments(parser):
     parser.add_argument("--model", choices=("create1", "create2"), default="create2",
                         help="which iRobot Create (default create2)")
     parser.add_argument("--location", choices=tuple(NODES.values()), default="waist",
-                        help="where the VN-100 is worn (vn100 only; default waist)")
+                        help="where the VN-100 is worn (vn100 and board; default waist)")
     parser.add_argument("--duration", type=float, metavar="S",
                         help="stop after S world seconds (default: run until interrupted)")
     parser.add_argument("--camera", metavar="WxH@HZ",
                         help="camera frame size and rate (camera: default 640x480@15; rig: "
                              "default the agent's emulated rig's, 320x240@5)")
+    parser.add_argument("--fs", metavar="DIR",
+                        help="board: the folder that is its filesystem, kept (default: a "
+                             "temporary folder removed at exit)")
 
 
 def _check(args):
@@ -62,6 +66,8 @@ def _check(args):
         raise InputError(f"--port is for hokuyo (Ethernet model) and camera, not {args.device}")
     if args.device == "rig" and args.link and not os.path.isdir(args.link):
         raise InputError(f"--link {args.link}: for rig, give an existing directory for the symlinks")
+    if getattr(args, "fs", None) is not None and args.device != "board":
+        raise InputError(f"--fs is for board, not {args.device}")
     if args.device == "camera" and args.link:
         raise InputError("--link is for serial devices; the camera listens on --port")
     if args.camera is not None:
@@ -305,6 +311,10 @@ SWITCH_INTERVAL_S = 0.0005
 
 def run(args):
     _check(args)
+    if args.device == "board":
+        from actimap.tools.emulators import board
+
+        return board.run(args)
     from actimap.tools.emulators.sim import Simulation
 
     sys.setswitchinterval(SWITCH_INTERVAL_S)
