@@ -5,8 +5,9 @@ main.py stay source: the interpreter runs those two by name), writes the per-nod
 ``node_config.json`` (node id, body location, rates, thresholds), copies everything with
 ``mpremote`` and resets the board.  The unix HAL (``board_unix``) is not copied: the board
 uses ``board_rp2``.  ``--dry-run`` prints the file plan and the exact mpremote commands and
-touches nothing.  A missing port, or a board that does not answer mpremote, is one line
-and exit status 1.
+touches nothing.  A missing port, a board that does not answer mpremote, or one that stops
+answering mid-copy is one line and exit status 1; a flash after that copies everything
+again (mpremote skips only files whose hash matches).
 """
 
 import json
@@ -101,6 +102,18 @@ def _compile(plan):
                               % (src, done.stderr.strip().splitlines()[-1:]))
 
 
+def _no_answer(port: str, stdout: str, detail: str) -> DeviceError:
+    """The one line for an mpremote session that failed: before the copy (the board never
+    answered) or during it, which mpremote's ``cp SRC DEST`` lines on stdout tell."""
+    copies = [line.split()[1] for line in stdout.splitlines() if line.startswith("cp ")]
+    if copies:
+        return DeviceError("the board at %s stopped answering mid-copy, at %s (%s); check "
+                           "the cable and flash again" % (port, os.path.basename(copies[-1]),
+                                                          detail))
+    return DeviceError("the board at %s does not answer mpremote (%s); check it runs "
+                       "MicroPython" % (port, detail))
+
+
 def run(args):
     config = node_config(args)
     if args.dry_run:
@@ -129,16 +142,17 @@ def run(args):
             try:
                 done = subprocess.run(command, capture_output=True, text=True,
                                       timeout=args.timeout_s)
-            except subprocess.TimeoutExpired:
-                raise DeviceError("the board at %s does not answer mpremote (timed "
-                                  "out); check it runs MicroPython" % args.port) from None
+            except subprocess.TimeoutExpired as err:
+                # captured output comes as bytes here whatever text= says
+                out = (err.stdout or b"").decode(errors="replace")
+                raise _no_answer(args.port, out, "timed out after %g s" % args.timeout_s
+                                 ) from None
             except FileNotFoundError:
                 raise DeviceError("mpremote not found; install the dev extra") from None
-            text = (done.stdout + done.stderr).strip()
             if done.returncode != 0:
+                text = (done.stdout + done.stderr).strip()
                 last = text.splitlines()[-1] if text else "exit %d" % done.returncode
-                raise DeviceError("the board at %s does not answer mpremote (%s); "
-                                  "check it runs MicroPython" % (args.port, last))
+                raise _no_answer(args.port, done.stdout, last)
         print("flashed node %d (%s) on %s: %d files" % (args.node_id, args.location, args.port,
                                                         len(plan)))
     return 0

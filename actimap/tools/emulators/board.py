@@ -26,8 +26,9 @@ looks like a board's USB serial REPL, so ``mpremote connect PATH fs cp ... + res
   is lost, as on a board.  The interpreter's raw REPL and raw-paste mode are its own.
 * **Ctrl-C.**  The unix interpreter only sees Ctrl-C as a signal while it runs code; the
   bridge tells running code from a REPL waiting for input by the pty's local modes (the
-  interpreter clears them all while it reads a line; the bridge starts it with one that
-  has no effect, ``ECHOCTL``), and turns a Ctrl-C byte into SIGINT while code runs, so a
+  interpreter clears them all while it reads a line and restores them to run code; the
+  bridge and the boot script set marks that have no effect, ``BOOTING_LFLAG`` and
+  ``RUNNING_LFLAG``), and turns a Ctrl-C byte into SIGINT while code runs, so a
   ``main.py`` that runs forever is interrupted into the REPL as on a board.
 * **Pins.**  As on the rig's nodes (``tools.emulators.node.FirmwareNode``): a VN-100 (its
   supply gate a pin socket, off at power-on), an ADXL362 (SPI socket, INT1) and an XBee
@@ -63,8 +64,11 @@ from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 RADIO = 1
 #: Exit status of the interpreter for ``machine.reset()`` (any other exit is a soft reset).
 HARD_RESET_EXIT = 82
-#: Local modes of the interpreter's pty while it runs code (the REPL sets none while it
-#: reads): no effect without ECHO, only a mark the bridge reads back.
+#: Local modes of the interpreter's pty, which the REPL clears while it reads a line and
+#: restores while code runs.  Neither has an effect without ECHO: they are marks the bridge
+#: reads back.  The interpreter starts with BOOTING and its boot script sets RUNNING once
+#: MicroPython handles SIGINT (before that, a SIGINT would kill it).
+BOOTING_LFLAG = termios.ECHOKE
 RUNNING_LFLAG = termios.ECHOCTL
 RAW_BANNER = b"raw REPL; CTRL-B to exit"
 FRIENDLY_PROMPT = b"\n>>> "
@@ -75,7 +79,12 @@ _POWER_ON, _HARD, _SOFT, _RAW_SOFT = "power-on", "hard", "soft", "raw-soft"
 _BOOT_SCRIPT = '''"""The emulated board's boot sequence (actimap.tools.emulators.board)."""
 import os
 import sys
+import termios
 
+_mode = termios.tcgetattr(0)
+_mode[3] = %d      # RUNNING_LFLAG: MicroPython now turns SIGINT into KeyboardInterrupt
+termios.tcsetattr(0, termios.TCSANOW, _mode)
+del _mode, termios
 sys.path[0] = ""    # a board's path: '', '.frozen', its built-in modules, /lib
 
 
@@ -99,7 +108,7 @@ if os.getenv("ACTIMAP_BOARD_MAIN") == "1":
     _run("main.py")
 del _run
 os.putenv("MICROPYINSPECT", "1")    # then the REPL, as on a board
-'''
+''' % RUNNING_LFLAG
 
 _OS = '''"""The emulated board's ``os`` (actimap.tools.emulators.board): the unix port's, with
 "" naming the current folder as a board's filesystem does (mpremote's ``cp ... :`` asks
@@ -305,7 +314,7 @@ class EmulatedBoard:
         master, slave = os.openpty()
         tty.setraw(slave, termios.TCSANOW)
         attrs = termios.tcgetattr(slave)
-        attrs[3] = RUNNING_LFLAG
+        attrs[3] = BOOTING_LFLAG
         termios.tcsetattr(slave, termios.TCSANOW, attrs)
         env = dict(self._env, ACTIMAP_BOARD_MAIN="0" if kind == _RAW_SOFT else "1")
         try:
@@ -364,24 +373,32 @@ class EmulatedBoard:
         self.usb.write(data)
 
     def _input(self):
-        """USB port to the interpreter; a Ctrl-C while code runs becomes SIGINT."""
+        """USB port to the interpreter; a Ctrl-C while code runs becomes SIGINT.
+
+        Input that arrives while the interpreter starts is held until it is up.
+        """
+        held = b""
         while self._running:
-            data = self.usb.read(4096, timeout=0.05)
-            if not data:
-                continue
+            held += self.usb.read(4096, timeout=0.01 if held else 0.05)
             with self._lock:
                 proc, fd = self._proc, self._fd
                 if fd is None:
-                    continue                    # rebooting: lost, as on a board
+                    held = b""                  # rebooting: lost, as on a board
+                    continue
+                if not held:
+                    continue
                 try:
-                    running = termios.tcgetattr(fd)[3] != 0
-                    if running and CTRL_C in data:
-                        data = data.replace(CTRL_C, b"")
+                    mode = termios.tcgetattr(fd)[3]
+                    if mode == BOOTING_LFLAG:
+                        continue
+                    if mode and CTRL_C in held:
+                        held = held.replace(CTRL_C, b"")
                         proc.send_signal(signal.SIGINT)
-                    if data:
-                        os.write(fd, data)
+                    if held:
+                        os.write(fd, held)
                 except (OSError, termios.error):
                     pass    # the interpreter is exiting, or its input buffer is full: lost
+                held = b""
 
 
 def _interrupt(signum, frame):
