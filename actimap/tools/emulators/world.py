@@ -12,16 +12,19 @@ footprint, but the laser and the robot only meet the legs of tables, desks and c
 URG-04LX scans below a table top, and the Create fits between its legs.
 
 Every problem in a world file is a :class:`host.errors.InputError` naming the file and the
-item, so ``actimap emulate --world FILE`` exits 2 with a line the user can act on.
+item, so ``actimap emulate --world FILE`` exits 2 with a line the user can act on.  Sizes
+are bounded up front (docs/limits.md): everything downstream — the person's floor plan,
+their day, the emulators' clocks — grows with the room and the script, and a world within
+the limits is planned in seconds and tens of megabytes.
 """
 
 import math
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from actimap.host import validate
 from actimap.host.errors import InputError
 
 #: Canonical names (DESIGN §3); world files, model files and semantic.json use these.
@@ -45,6 +48,26 @@ DEFAULT_WORLD = WORLDS_DIR / "apartment.toml"
 TOUCH_TOLERANCE_M = 1e-3
 #: A start pose needs this much room around it (the Create is 0.34 m across).
 START_CLEARANCE_M = 0.2
+#: Limits (docs/limits.md).  The person's day is planned before anything runs: a 10 cm
+#: floor-plan grid of the room and an A* walk per script step over it.  At these limits
+#: (a 50 m square room is 250 000 cells) a step that crosses the whole room plans in under
+#: a second, and the worst world in about a minute; a 1000 m room would be 10^8 cells.
+MAX_ROOM_M = 50.0
+MAX_WALLS = 200
+MAX_FURNITURE = 100
+#: Furniture sides (m): no piece of household furniture is 20 m across.
+MAX_FURNITURE_M = 20.0
+#: The script: a day at most, an hour per step at most (the emulators run the whole day).
+MAX_SCRIPT_STEPS = 50
+MAX_STEP_S = 3600.0
+MAX_SCRIPT_S = 86400.0
+#: Angles in files are degrees; a yaw beyond a full turn either way is a typo.
+MAX_YAW_DEG = 360.0
+MAX_NAME_CHARS = 200
+MAX_WORLD_BYTES = 1 << 20
+
+#: Points ``World.nearest`` takes at a time (near one another when they come in order).
+_NEAREST_BLOCK = 256
 
 _TOP_KEYS = {"name", "description", "room", "furniture", "script", "person", "robot"}
 _ROOM_KEYS = {"width", "depth", "walls"}
@@ -151,21 +174,13 @@ class World:
     @classmethod
     def load(cls, path):
         """Read and check a world file; every problem is an InputError naming file and item."""
-        path = Path(path)
-        try:
-            text = path.read_text(encoding="utf-8")
-        except OSError as err:
-            raise InputError(f"{path}: cannot read world file ({err.strerror}); "
-                             "check the --world path") from None
+        text = validate.read_text(path, "world file", "check the --world path",
+                                  MAX_WORLD_BYTES)
         return cls.loads(text, source=str(path))
 
     @classmethod
     def loads(cls, text, source="<world>"):
-        try:
-            data = tomllib.loads(text)
-        except tomllib.TOMLDecodeError as err:
-            raise InputError(f"{source}: not valid TOML: {err}") from None
-        return cls.from_dict(data, source=source)
+        return cls.from_dict(validate.parse_toml(text, source), source=source)
 
     @classmethod
     def default(cls):
@@ -225,20 +240,38 @@ class World:
     def _nearest(self, pts, body):
         flat = pts.reshape(-1, 2)
         seg = self.segments(body)
-        a, b = seg[:, 0], seg[:, 1]
-        ab = b - a
-        rel = flat[:, None, :] - a[None]
-        frac = np.clip((rel * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0.0, 1.0)
-        closest = a[None] + frac[..., None] * ab[None]
-        dist_all = np.sqrt(((flat[:, None, :] - closest) ** 2).sum(-1))
+        polygons = self._polygons[body]
+        # A block of nearby points at a time, against only the segments that can be nearest
+        # to some point of the block and the rectangles that can hold one: a person's
+        # floor plan of a large room (10^6 cells, hundreds of edges) stays within seconds
+        # and megabytes.  The answer is the same as comparing every point with everything.
+        dist, closest = np.empty(len(flat)), np.empty((len(flat), 2))
+        for start in range(0, len(flat), _NEAREST_BLOCK):
+            part = slice(start, start + _NEAREST_BLOCK)
+            near_seg, near_poly = _candidates(seg, polygons, flat[part])
+            dist[part], closest[part] = self._nearest_block(flat[part], seg[near_seg],
+                                                            polygons[near_poly])
+        return dist.reshape(pts.shape[:-1]), closest.reshape(pts.shape)
+
+    def _nearest_block(self, flat, seg, polygons):
+        # x and y as separate (N, M) arrays: the same arithmetic as on (N, M, 2) stacks,
+        # without the slow reductions over a last axis of two.
+        ax, ay = seg[:, 0, 0], seg[:, 0, 1]
+        abx, aby = seg[:, 1, 0] - ax, seg[:, 1, 1] - ay
+        px, py = flat[:, 0:1], flat[:, 1:2]
+        frac = np.clip(((px - ax) * abx + (py - ay) * aby)
+                       / np.maximum(abx * abx + aby * aby, 1e-18), 0.0, 1.0)
+        cx, cy = ax + frac * abx, ay + frac * aby
+        dx, dy = px - cx, py - cy
+        dist_all = np.sqrt(dx * dx + dy * dy)
         which = dist_all.argmin(axis=1)
         rows = np.arange(len(flat))
         dist = dist_all[rows, which]
+        closest = np.stack([cx[rows, which], cy[rows, which]], axis=-1)
         inside = ~((flat[:, 0] > 0) & (flat[:, 0] < self.width)
                    & (flat[:, 1] > 0) & (flat[:, 1] < self.depth))
-        inside |= _inside_any(self._polygons[body], flat)
-        dist = np.where(inside, 0.0, dist)
-        return dist.reshape(pts.shape[:-1]), closest[rows, which].reshape(pts.shape)
+        inside |= _inside_any(polygons, flat)
+        return np.where(inside, 0.0, dist), closest
 
     def _last(self, query, key, compute):
         """``compute()``, or its result for the same ``key`` if that was ``query``'s last one.
@@ -271,15 +304,38 @@ class World:
         raise KeyError(name)
 
 
+def _candidates(segments, polygons, points):
+    """Masks of the (M, 2, 2) segments that may be nearest to one of the (N, 2) points, and
+    of the (P, 4, 2) rectangles that may contain one.
+
+    Every point lies within ``r`` (half the points' bounding-box diagonal) of the box's
+    centre ``c``, so no point's nearest segment is farther from the box than
+    ``d(c, nearest) + r``; a segment whose bounding box is farther than that is never the
+    nearest (nor tied with it: kept segments keep their order, so argmin picks the same one).
+    """
+    lo, hi = points.min(axis=0), points.max(axis=0)
+    centre, reach = (lo + hi) / 2, math.hypot(*(hi - lo)) / 2
+    a, ab = segments[:, 0], segments[:, 1] - segments[:, 0]
+    frac = np.clip(((centre - a) * ab).sum(-1) / np.maximum((ab * ab).sum(-1), 1e-18), 0, 1)
+    from_centre = np.hypot(*(centre - a - frac[:, None] * ab).T)
+    gap = np.maximum(0.0, np.maximum(segments.min(axis=1) - hi, lo - segments.max(axis=1)))
+    # The margin covers rounding: keeping a segment too many never changes the answer.
+    near = np.hypot(gap[:, 0], gap[:, 1]) <= from_centre.min() + reach + 1e-9
+    holds = ((polygons.min(axis=1) <= hi) & (polygons.max(axis=1) >= lo)).all(axis=1)
+    return near, holds
+
+
 def _inside_any(polygons, points):
     """Which (N, 2) points lie inside any of the (P, 4, 2) counter-clockwise rectangles."""
     if len(polygons) == 0:
         return np.zeros(len(points), dtype=bool)
-    a = polygons                                   # (P, 4, 2)
-    e = np.roll(polygons, -1, axis=1) - a          # edges
-    rel = points[:, None, None, :] - a[None]       # (N, P, 4, 2)
-    cross = e[None, ..., 0] * rel[..., 1] - e[None, ..., 1] * rel[..., 0]
-    return (cross >= 0).all(axis=2).any(axis=1)
+    px, py = points[:, 0:1], points[:, 1:2]
+    inside = np.ones((len(points), len(polygons)), dtype=bool)
+    for k in range(polygons.shape[1]):           # one edge of every rectangle at a time
+        a = polygons[:, k]
+        e = polygons[:, (k + 1) % polygons.shape[1]] - a
+        inside &= e[:, 0] * (py - a[:, 1]) - e[:, 1] * (px - a[:, 0]) >= 0
+    return inside.any(axis=1)
 
 
 def _segments_cross(p1, p2, q1, q2, tol=TOUCH_TOLERANCE_M):
@@ -349,23 +405,37 @@ class _Parser:
             if key not in table:
                 self.fail(item, f"missing key {key!r}")
 
-    def number(self, item, value, positive=False):
-        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
-            self.fail(item, f"expected a number, got {value!r}")
-        if positive and value <= 0:
-            self.fail(item, f"must be > 0, got {value!r}")
-        return float(value)
+    def number(self, item, value, low=-MAX_ROOM_M, high=MAX_ROOM_M, above_low=False):
+        """A finite number in ``[low, high]`` (metres unless said otherwise) as a float."""
+        try:
+            return float(validate.number(value, low, high, above_low=above_low))
+        except validate.Invalid as err:
+            self.fail(item, str(err))
+
+    def text(self, item, value, empty=False):
+        try:
+            return validate.text(value, MAX_NAME_CHARS, empty=empty)
+        except validate.Invalid as err:
+            self.fail(item, str(err))
+
+    def count(self, item, items, most):
+        if len(items) > most:
+            self.fail(item, f"{len(items)} entries, the most a world may have is {most} "
+                            "(docs/limits.md)")
+
+    def yaw(self, item, value):
+        return math.radians(self.number(item, value, -MAX_YAW_DEG, MAX_YAW_DEG))
 
     def point(self, item, value):
         if not isinstance(value, list) or len(value) != 2:
-            self.fail(item, f"expected [x, y] in metres, got {value!r}")
+            self.fail(item, f"expected [x, y] in metres, got {validate.show(value)}")
         return tuple(self.number(item, v) for v in value)
 
     def world(self, data):
         self.keys("top level", data, _TOP_KEYS, required=("room", "furniture", "script"))
-        name = data.get("name", "")
-        if not isinstance(name, str):
-            self.fail("name", "expected a string")
+        name = self.text("name", data.get("name", ""), empty=True)
+        if not isinstance(data.get("description", ""), str):
+            self.fail("description", "expected a string")
         width, depth, interior = self.room(data["room"])
         outline = [((0.0, 0.0), (width, 0.0)), ((width, 0.0), (width, depth)),
                    ((width, depth), (0.0, depth)), ((0.0, depth), (0.0, 0.0))]
@@ -386,16 +456,17 @@ class _Parser:
 
     def room(self, room):
         self.keys("[room]", room, _ROOM_KEYS, required=("width", "depth"))
-        width = self.number("[room] width", room["width"], positive=True)
-        depth = self.number("[room] depth", room["depth"], positive=True)
+        width = self.number("[room] width", room["width"], 0.0, MAX_ROOM_M, above_low=True)
+        depth = self.number("[room] depth", room["depth"], 0.0, MAX_ROOM_M, above_low=True)
         walls = []
         raw = room.get("walls", [])
         if not isinstance(raw, list):
             self.fail("[room] walls", "expected a list of [[x1, y1], [x2, y2]] segments")
+        self.count("[room] walls", raw, MAX_WALLS)
         for i, wall in enumerate(raw):
             item = f"[room] walls[{i}]"
             if not isinstance(wall, list) or len(wall) != 2:
-                self.fail(item, f"expected [[x1, y1], [x2, y2]], got {wall!r}")
+                self.fail(item, f"expected [[x1, y1], [x2, y2]], got {validate.show(wall)}")
             a, b = self.point(item, wall[0]), self.point(item, wall[1])
             for x, y in (a, b):
                 if not (0 <= x <= width and 0 <= y <= depth):
@@ -408,33 +479,38 @@ class _Parser:
     def furniture(self, raw, width, depth, walls):
         if not isinstance(raw, list) or not raw:
             self.fail("furniture", "expected at least one [[furniture]] table")
+        self.count("furniture", raw, MAX_FURNITURE)
         items = []
         for i, table in enumerate(raw):
             label = f"furniture[{i}]"
             self.keys(label, table, _FURNITURE_KEYS,
                       required=("type", "x", "y", "width", "depth"))
             kind = table["type"]
-            if kind not in FURNITURE_TYPES:
-                self.fail(label, f"unknown furniture type {kind!r} "
+            if not isinstance(kind, str) or kind not in FURNITURE_TYPES:
+                self.fail(label, f"unknown furniture type {validate.show(kind)} "
                                  f"(known: {', '.join(FURNITURE_TYPES)})")
-            name = table.get("name", kind)
-            if not isinstance(name, str) or not name:
-                self.fail(label, "name must be a non-empty string")
+            name = self.text(f"{label} name", table.get("name", kind))
             label = f"furniture[{i}] {name!r}"
             if any(other.name == name for other in items):
                 self.fail(label, "name used twice; give each piece its own name")
             item = Furniture(type=kind, name=name,
                              x=self.number(f"{label} x", table["x"]),
                              y=self.number(f"{label} y", table["y"]),
-                             yaw=math.radians(self.number(f"{label} yaw", table.get("yaw", 0.0))),
-                             width=self.number(f"{label} width", table["width"], positive=True),
-                             depth=self.number(f"{label} depth", table["depth"], positive=True))
+                             yaw=self.yaw(f"{label} yaw", table.get("yaw", 0.0)),
+                             width=self.number(f"{label} width", table["width"],
+                                               0.0, MAX_FURNITURE_M, above_low=True),
+                             depth=self.number(f"{label} depth", table["depth"],
+                                               0.0, MAX_FURNITURE_M, above_low=True))
             corners = item.corners()
             tol = TOUCH_TOLERANCE_M
             if (corners[:, 0].min() < -tol or corners[:, 1].min() < -tol
                     or corners[:, 0].max() > width + tol or corners[:, 1].max() > depth + tol):
                 self.fail(label, f"footprint reaches outside the {width} x {depth} m room")
+            lo, hi = corners.min(axis=0) - tol, corners.max(axis=0) + tol
             for j, (a, b) in enumerate(walls):
+                if (max(a[0], b[0]) < lo[0] or min(a[0], b[0]) > hi[0]
+                        or max(a[1], b[1]) < lo[1] or min(a[1], b[1]) > hi[1]):
+                    continue    # the wall's box misses the footprint's: it cannot cross it
                 if _polygon_crosses_segment(corners, a, b):
                     self.fail(label, f"goes through wall [room] walls[{j}] {a}-{b}")
             for other in items:
@@ -446,17 +522,18 @@ class _Parser:
     def script(self, raw, furniture):
         if not isinstance(raw, list) or not raw:
             self.fail("script", "expected at least one [[script]] step")
+        self.count("script", raw, MAX_SCRIPT_STEPS)
         steps = []
         for i, table in enumerate(raw):
             label = f"script[{i}]"
             self.keys(label, table, _STEP_KEYS, required=("activity", "furniture", "duration_s"))
             activity = table["activity"]
-            if activity not in DAILY_ACTIVITIES:
-                self.fail(label, f"unknown activity {activity!r} "
+            if not isinstance(activity, str) or activity not in DAILY_ACTIVITIES:
+                self.fail(label, f"unknown activity {validate.show(activity)} "
                                  f"(known: {', '.join(DAILY_ACTIVITIES)})")
             ref = table["furniture"]
             if isinstance(ref, bool) or not isinstance(ref, (int, str)):
-                self.fail(label, f"furniture must be an index or a name, got {ref!r}")
+                self.fail(label, f"furniture must be an index or a name, got {validate.show(ref)}")
             if isinstance(ref, int):
                 if not 0 <= ref < len(furniture):
                     self.fail(label, f"furniture index {ref} does not exist "
@@ -468,8 +545,13 @@ class _Parser:
                     self.fail(label, f"furniture {ref!r} does not exist "
                                      f"(known: {', '.join(names)})")
                 index = names.index(ref)
-            duration = self.number(f"{label} duration_s", table["duration_s"], positive=True)
+            duration = self.number(f"{label} duration_s", table["duration_s"], 0.0, MAX_STEP_S,
+                                   above_low=True)
             steps.append(ScriptStep(activity=activity, furniture_index=index, duration_s=duration))
+        total = sum(step.duration_s for step in steps)
+        if total > MAX_SCRIPT_S:
+            self.fail("script", f"the steps last {total:g} s in all, more than the "
+                                f"{MAX_SCRIPT_S:g} s (a day) a script may last; shorten them")
         return steps
 
     def start(self, who, table, width, depth, default):
@@ -482,7 +564,7 @@ class _Parser:
         item = f"[{who}] start"
         self.keys(item, pose, _POSE_KEYS, required=("x", "y"))
         x, y = self.number(f"{item} x", pose["x"]), self.number(f"{item} y", pose["y"])
-        yaw = math.radians(self.number(f"{item} yaw", pose.get("yaw", 0.0)))
+        yaw = self.yaw(f"{item} yaw", pose.get("yaw", 0.0))
         if not (0 < x < width and 0 < y < depth):
             self.fail(item, f"({x}, {y}) lies outside the {width} x {depth} m room")
         return (x, y, yaw)
