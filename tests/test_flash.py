@@ -83,3 +83,12 @@ def test_the_compiled_plan_imports_under_micropython(tmp_path):
                           env={"MICROPYPATH": ".frozen:" + str(tmp_path / "lib")})
     assert done.returncode == 0 and done.stdout.strip() == "ok", done.stdout + done.stderr
     assert not (tmp_path / "lib" / "board_unix.mpy").exists()
+
+
+def test_a_session_that_fails_after_mpremote_started_copying_says_mid_copy():
+    started = "cp /tmp/actimap-flash-x/lib :\n"
+    err = flash._no_answer("/dev/ttyACM1", started, "OSError: [Errno 5] Input/output error")
+    assert "/dev/ttyACM1 stopped answering mid-copy, at lib" in str(err)
+    assert "Errno 5" in str(err) and "\n" not in str(err)
+    err = flash._no_answer("/dev/ttyACM1", "", "could not enter raw repl")
+    assert "does not answer mpremote (could not enter raw repl)" in str(err)

@@ -74,7 +74,8 @@ RAW_BANNER = b"raw REPL; CTRL-B to exit"
 FRIENDLY_PROMPT = b"\n>>> "
 CTRL_A, CTRL_C = b"\x01", b"\x03"
 
-_POWER_ON, _HARD, _SOFT, _RAW_SOFT = "power-on", "hard", "soft", "raw-soft"
+#: How the board boots: power-on and hard reset alike, a soft reset, one from the raw REPL.
+_HARD, _SOFT, _RAW_SOFT = "hard", "soft", "raw-soft"
 
 _BOOT_SCRIPT = '''"""The emulated board's boot sequence (actimap.tools.emulators.board)."""
 import os
@@ -163,8 +164,7 @@ class EmulatedBoard:
     ``endpoint`` is the board's USB serial port (``link`` if given: a symlink made there,
     refused if a file other than a symlink is in the way, and removed at stop if it still
     points at this board), ``coordinator`` the XBee coordinator's pty (``link + "-xbee"``
-    with a link), ``fs`` the board's filesystem folder (kept if given), ``boots`` how many
-    times the interpreter has been started.
+    with a link), ``fs`` the board's filesystem folder (kept if given).
     """
 
     def __init__(self, sim, location="waist", *, fs=None, link=None, interpreter=None,
@@ -177,7 +177,6 @@ class EmulatedBoard:
         self.interpreter = interpreter or find_micropython()
         self.seed = seed
         self.battery_mv = battery_mv
-        self.boots = 0
         self.vn100 = self.adxl362 = self.xbee = self.usb = None
         self._private = None
         self._lock = threading.Lock()
@@ -251,18 +250,18 @@ class EmulatedBoard:
             os.symlink(self.usb.path, tmp)
             os.replace(tmp, self.link)
         self._running = True
-        self._threads = [threading.Thread(target=self._power, name="board", daemon=True),
+        # powered on before the port is announced, so that input a host sends as soon as
+        # it sees the port reaches this interpreter (input while no interpreter runs is lost)
+        booted = self._boot(_HARD)
+        self._threads = [threading.Thread(target=self._power, args=booted, name="board",
+                                          daemon=True),
                          threading.Thread(target=self._input, name="board-usb", daemon=True)]
         for thread in self._threads:
             thread.start()
 
     def stop(self) -> None:
         """Power the board off: the interpreter, the bridge, the emulators, what was made."""
-        self._running = False
-        with self._lock:
-            proc = self._proc
-        if proc is not None and proc.poll() is None:
-            proc.kill()
+        self._running = False                   # the bridge kills the interpreter
         for thread in self._threads:
             thread.join(timeout=5)
         self._threads = []
@@ -291,20 +290,20 @@ class EmulatedBoard:
         return False
 
     # -- the interpreter -----------------------------------------------------------------
-    def _power(self):
-        """Boot, serve the interpreter's output until it exits, boot again: until stop."""
-        kind = _POWER_ON
-        while self._running:
-            proc, fd = self._boot(kind)
-            self._pump(fd)
+    def _power(self, proc, fd):
+        """Serve the booted interpreter's output until it exits, boot again: until stop."""
+        while True:
+            self._pump(proc, fd)
             with self._lock:
                 self._proc = self._fd = None
             os.close(fd)
             status = proc.wait()
+            if not self._running:
+                return
             if status == HARD_RESET_EXIT:
-                kind = _HARD
+                proc, fd = self._boot(_HARD)
             else:
-                kind = _RAW_SOFT if self._raw else _SOFT
+                proc, fd = self._boot(_RAW_SOFT if self._raw else _SOFT)
 
     def _boot(self, kind):
         self.vn100.power(False)                 # the pins' reset levels
@@ -330,14 +329,16 @@ class EmulatedBoard:
         self._raw = False
         self._await_raw = kind == _RAW_SOFT
         self._held = b""
-        self.boots += 1
         with self._lock:
             self._proc, self._fd = proc, master
         return proc, master
 
-    def _pump(self, fd):
-        """Interpreter output to the USB port until the interpreter has exited."""
+    def _pump(self, proc, fd):
+        """Interpreter output to the USB port until the interpreter has exited (killed when
+        the board stops)."""
         while True:
+            if not self._running and proc.poll() is None:
+                proc.kill()
             try:
                 ready, _, _ = select.select([fd], [], [], 0.05)
                 data = os.read(fd, 4096) if ready else None
@@ -401,10 +402,6 @@ class EmulatedBoard:
                 held = b""
 
 
-def _interrupt(signum, frame):
-    raise KeyboardInterrupt
-
-
 def run(args) -> int:
     """``actimap emulate board``: serve the board until Ctrl-C, SIGTERM or ``--duration``."""
     from actimap.tools.emulators.sim import Simulation
@@ -413,7 +410,16 @@ def run(args) -> int:
     world = World.load(args.world) if args.world else World.default()
     sim = Simulation(world, seed=args.seed, speed=args.speed)
     board = EmulatedBoard(sim, args.location, fs=args.fs, link=args.link, seed=args.seed)
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    stopping = []
+
+    def interrupt(signum, frame):
+        # the first Ctrl-C or SIGTERM stops the board; a second one must not cut its
+        # cleanup short (every wait in stop() is bounded)
+        if not stopping:
+            stopping.append(signum)
+            raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         board.start()
         print(f"board ready: {board.endpoint}", flush=True)
@@ -425,7 +431,9 @@ def run(args) -> int:
     except KeyboardInterrupt:
         pass
     finally:
+        stopping.append("exit")
         board.stop()
         sim.clock.stop()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     return 0
