@@ -2,19 +2,35 @@
 
 TOML, one table per device with its port URL (``/dev/ttyUSB0``, ``socket://host:port``,
 or ``emulated``), its baud, and the sensor nodes (``node_id``, ``location``).  No file
-means the emulated rig: every device ``emulated``.  Unknown tables or keys, a bad location
-or a duplicate node id are an :class:`InputError` naming the file and the item, because a
-typo in a config silently ignored is a robot that drives without its laser.
+means the emulated rig: every device ``emulated``.  Unknown tables or keys, a value of the
+wrong type or out of its range (docs/limits.md), a bad location or a duplicate node id are
+an :class:`InputError` naming the file and the item, because a typo in a config silently
+ignored is a robot that drives without its laser.  The whole file is checked before any
+port is opened, so a bad ``[create]`` value is not found only after ``[xbee]``'s port has
+been tried.
 """
 
-import tomllib
+import re
 from dataclasses import dataclass, field
-from typing import Optional, Tuple
+from typing import Callable, Optional, Tuple
 
+from actimap.host import validate
 from actimap.host.errors import InputError
 
 EMULATED = "emulated"
 LOCATIONS = ("waist", "thigh", "hand")
+#: The Create driver's models (``host.drivers.create.MODELS``, not imported: it pulls in
+#: pycreate2 and numpy, and a config is read before any driver is needed).
+CREATE_MODELS = ("create1", "create2")
+
+#: Limits (docs/limits.md).
+MAX_CONFIG_BYTES = 1 << 20
+BAUD_RANGE = (300, 4_000_000)
+CAMERA_SIDE_RANGE = (16, 8192)          # pixels
+FOLLOW_DISTANCE_RANGE_M = (0.3, 5.0)    # the camera and laser see the person to ~5.6 m
+MAX_PORT_CHARS = 4096
+#: The agent id becomes the zeroconf name ``actimap-ID.local.``: one DNS label of <= 63.
+AGENT_ID = re.compile(r"[A-Za-z0-9_-]{1,48}\Z")
 
 
 @dataclass(frozen=True)
@@ -70,68 +86,152 @@ class RobotConfig:
         return all(dev.emulated for dev in (self.xbee, self.hokuyo, self.create, self.camera))
 
 
+def _port(value):
+    if not isinstance(value, str):
+        raise validate.Invalid(f"expected a port name or URL in quotes (\"/dev/ttyUSB0\", "
+                               f"\"0\"), got {validate.show(value)}")
+    return validate.text(value, MAX_PORT_CHARS)
+
+
+def _baud(value):
+    return validate.number(value, *BAUD_RANGE, integer=True)
+
+
+def _model(value):
+    if not isinstance(value, str) or value not in CREATE_MODELS:
+        raise validate.Invalid(f"expected one of {', '.join(CREATE_MODELS)}, "
+                               f"got {validate.show(value)}")
+    return value
+
+
+def _hfov(value):
+    return float(validate.number(value, 0.0, 180.0, above_low=True))
+
+
+def _camera_side(value):
+    return validate.number(value, *CAMERA_SIDE_RANGE, integer=True)
+
+
+def _agent_id(value):
+    if not isinstance(value, str) or not AGENT_ID.match(value):
+        raise validate.Invalid("expected 1-48 letters, digits, '-' or '_' (it names the agent "
+                               f"on the network), got {validate.show(value)}")
+    return value
+
+
+def _status_port(value):
+    return validate.number(value, 0, 65535, integer=True)
+
+
+def _follow_distance(value):
+    return float(validate.number(value, *FOLLOW_DISTANCE_RANGE_M))
+
+
+_DEVICE = {"port": _port, "baud": _baud}
+#: Per table: the record it builds and a check per key (returns the value to use or raises
+#: validate.Invalid); ``nodes`` is the one key with a structure of its own.
 _TABLES = {
-    "xbee": (DeviceConfig, {"port", "baud", "nodes"}),
-    "hokuyo": (DeviceConfig, {"port", "baud"}),
-    "create": (CreateConfig, {"port", "baud", "model"}),
-    "camera": (CameraConfig, {"port", "baud", "hfov_deg", "width", "height"}),
-    "agent": (AgentConfig, {"id", "status_port", "follow_distance_m"}),
+    "xbee": (DeviceConfig, {**_DEVICE, "nodes": None}),
+    "hokuyo": (DeviceConfig, _DEVICE),
+    "create": (CreateConfig, {**_DEVICE, "model": _model}),
+    "camera": (CameraConfig, {**_DEVICE, "hfov_deg": _hfov, "width": _camera_side,
+                              "height": _camera_side}),
+    "agent": (AgentConfig, {"id": _agent_id, "status_port": _status_port,
+                            "follow_distance_m": _follow_distance}),
 }
 
 
-def _check_keys(path, where, table, allowed):
-    for key in table:
-        if key not in allowed:
-            raise InputError(f"{path}: unknown key {key!r} in [{where}] "
-                             f"(expected one of: {', '.join(sorted(allowed))})")
+class _Problems:
+    """Every problem in one config, in file order; the CLI shows the first on its one line."""
+
+    def __init__(self, path):
+        self.path = path
+        self.found = []
+
+    def add(self, problem):
+        self.found.append(f"{self.path}: {problem}")
+
+    def check(self, where, value, check: Callable):
+        try:
+            return check(value)
+        except validate.Invalid as err:
+            self.add(f"{where}: {err}")
+            return None
+
+    def keys(self, where, table, allowed):
+        unknown = [key for key in table if key not in allowed]
+        for key in unknown:
+            self.add(f"unknown key {key!r} in {where} (expected one of: "
+                     f"{', '.join(sorted(allowed))})")
+        return not unknown
+
+    def raise_any(self):
+        if self.found:
+            more = len(self.found) - 1
+            tail = f" (and {more} more problem{'s' * (more > 1)} after it)" if more else ""
+            raise InputError(self.found[0] + tail)
 
 
-def _build(path, where, cls, table):
-    try:
-        return cls(**table)
-    except TypeError as err:
-        raise InputError(f"{path}: [{where}] {err}") from None
-
-
-def _nodes(path, entries):
+def _nodes(problems, entries):
+    if not isinstance(entries, list) or not entries:
+        problems.add("[xbee] nodes: expected a list of {node_id = N, location = \"waist\"} "
+                     f"tables, got {validate.show(entries)}")
+        return ()
     nodes, seen = [], set()
-    for i, entry in enumerate(entries):
+    for i, entry in enumerate(entries[:254]):
         where = f"xbee.nodes[{i}]"
-        _check_keys(path, where, entry, {"node_id", "location"})
+        if not isinstance(entry, dict):
+            problems.add(f"{where}: expected {{node_id = N, location = \"waist\"}}, "
+                         f"got {validate.show(entry)}")
+            continue
+        if not problems.keys(where, entry, {"node_id", "location"}):
+            continue
         if "node_id" not in entry or "location" not in entry:
-            raise InputError(f"{path}: {where} needs node_id and location")
+            problems.add(f"{where} needs node_id and location")
+            continue
         node_id, location = entry["node_id"], entry["location"]
-        if not isinstance(node_id, int) or not 1 <= node_id <= 254:
-            raise InputError(f"{path}: {where}: node_id must be an integer 1-254, got {node_id!r}")
-        if location not in LOCATIONS:
-            raise InputError(f"{path}: {where}: location must be one of {', '.join(LOCATIONS)}, "
-                             f"got {location!r}")
-        if node_id in seen:
-            raise InputError(f"{path}: {where}: node_id {node_id} appears twice")
-        seen.add(node_id)
-        nodes.append(NodeConfig(node_id, location))
+        if isinstance(node_id, bool) or not isinstance(node_id, int) or not 1 <= node_id <= 254:
+            problems.add(f"{where}: node_id must be an integer 1-254, got "
+                         f"{validate.show(node_id)}")
+        elif not isinstance(location, str) or location not in LOCATIONS:
+            problems.add(f"{where}: location must be one of {', '.join(LOCATIONS)}, "
+                         f"got {validate.show(location)}")
+        elif node_id in seen:
+            problems.add(f"{where}: node_id {node_id} appears twice")
+        else:
+            seen.add(node_id)
+            nodes.append(NodeConfig(node_id, location))
+    if len(entries) > 254:
+        problems.add(f"[xbee] nodes: {len(entries)} entries, but node ids run 1-254")
     return tuple(nodes)
 
 
 def load_config(path):
-    """Read and check a robot config; ``None`` gives the emulated rig."""
+    """Read and check a robot config; ``None`` gives the emulated rig.
+
+    The whole file is checked before anything is built; the first problem is raised as an
+    :class:`InputError` (with how many more there are).
+    """
     if path is None:
         return RobotConfig()
-    try:
-        with open(path, "rb") as f:
-            data = tomllib.load(f)
-    except FileNotFoundError:
-        raise InputError(f"{path}: no such config file") from None
-    except tomllib.TOMLDecodeError as err:
-        raise InputError(f"{path}: not valid TOML ({err})") from None
-    _check_keys(path, "top level", data, set(_TABLES))
+    text = validate.read_text(path, "config file", "check the --config path", MAX_CONFIG_BYTES)
+    data = validate.parse_toml(text, str(path))
+    problems = _Problems(path)
+    problems.keys("top level", data, set(_TABLES))
     parts = {"source": str(path)}
-    for name, (cls, allowed) in _TABLES.items():
-        table = dict(data.get(name, {}))
+    for name, (cls, checks) in _TABLES.items():
+        table = data.get(name, {})
         if not isinstance(table, dict):
-            raise InputError(f"{path}: {name} must be a table")
-        _check_keys(path, name, table, allowed)
-        if name == "xbee" and "nodes" in table:
-            parts["nodes"] = _nodes(path, table.pop("nodes"))
-        parts[name] = _build(path, name, cls, table)
+            problems.add(f"{name} must be a table ([{name}] with key = value lines), "
+                         f"got {validate.show(table)}")
+            continue
+        problems.keys(f"[{name}]", table, set(checks))
+        values = {}
+        for key, value in table.items():
+            if key == "nodes" and name == "xbee":
+                parts["nodes"] = _nodes(problems, value)
+            elif key in checks:
+                values[key] = problems.check(f"[{name}] {key}", value, checks[key])
+        parts[name] = cls(**values)
+    problems.raise_any()
     return RobotConfig(**parts)

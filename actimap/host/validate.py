@@ -85,8 +85,8 @@ def number(value: object, low: float, high: float, *, integer: bool = False,
     elif not math.isfinite(value):
         raise Invalid(f"must be a finite number, got {value!r}")
     if value < low or value > high or (above_low and value == low):
-        lower = f"> {low:g}" if above_low else f">= {low:g}"
-        raise Invalid(f"must be {lower} and <= {high:g}, got {show(value)}")
+        lower = f"> {_bound(low)}" if above_low else f">= {_bound(low)}"
+        raise Invalid(f"must be {lower} and <= {_bound(high)}, got {show(value)}")
     return value
 
 
@@ -99,6 +99,10 @@ def text(value: object, max_chars: int, *, empty: bool = False) -> str:
     if len(value) > max_chars:
         raise Invalid(f"is {len(value)} characters long, the most is {max_chars}")
     return value
+
+
+def _bound(limit: float) -> str:
+    return f"{limit:g}" if isinstance(limit, float) else str(limit)
 
 
 def show(value: object) -> str:
