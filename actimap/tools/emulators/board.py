@@ -179,6 +179,7 @@ class EmulatedBoard:
         self.battery_mv = battery_mv
         self.vn100 = self.adxl362 = self.xbee = self.usb = None
         self._private = None
+        self._env = None
         self._lock = threading.Lock()
         self._proc = None
         self._fd = None
@@ -225,6 +226,7 @@ class EmulatedBoard:
         if self.fs is None:
             self.fs = Path(tempfile.mkdtemp(prefix="actimap-board-fs-"))
         self.fs.mkdir(parents=True, exist_ok=True)
+        self.fs = self.fs.resolve()         # the interpreter's path to /lib is from its cwd
         self.vn100 = _tolerate_lag(Vn100Emulator(self.sim, self.location, node_seed=self.seed,
                                                  power_socket=True, powered=False),
                                    self.sim.clock.speed).start()
