@@ -7,21 +7,42 @@ crash.  Line 1 is a header ``{"format": "actimap-recording", "version": 1, ...}`
 other line is ``{"type": <message class>, <field>: <value>, ...}`` where numpy arrays are
 ``{"nd": dtype, "shape": [...], "b64": little-endian bytes}`` (exact, compact), images are
 ``{"png": base64}`` (lossless), and bytes are ``{"bytes": base64}``.
+
+The reader trusts nothing (docs/limits.md): a line is at most ``MAX_LINE_BYTES`` and is
+read no further, an image's size is read from its PNG header before it is decoded, arrays
+must be numeric, and every field must have its message's type, so a damaged or hostile
+recording is one :class:`InputError` line naming the line and never a pipeline fed a string
+where it expects a number.
 """
 
 import base64
+import binascii
+import collections.abc
 import dataclasses
+import functools
+import io
 import json
+import math
 import os
+import struct
 import time
+import typing
 
 import numpy as np
 
+from actimap.host import validate
 from actimap.host.errors import InputError
 from actimap.host.messages import MESSAGE_TYPES
 
 FORMAT = "actimap-recording"
 VERSION = 1
+
+#: Limits (docs/limits.md).  A camera frame of the largest image, incompressible, is a
+#: 48 MiB PNG, 64 MiB in base64: the longest line a recording needs.
+MAX_IMAGE_PIXELS = 4096 * 4096
+MAX_LINE_BYTES = 64 << 20
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_INT_BOUND = 1 << 63
 
 
 def _encode_value(value):
@@ -48,24 +69,74 @@ def _encode_value(value):
     return value
 
 
+class _Damaged(ValueError):
+    """What is wrong with one recording line, for the one-line error naming it."""
+
+
 def _decode_value(value):
     if isinstance(value, dict):
         if "nd" in value and "b64" in value:
-            raw = base64.b64decode(value["b64"])
-            return np.frombuffer(raw, dtype=np.dtype(value["nd"])).reshape(value["shape"]).copy()
+            return _decode_array(value)
         if "png" in value and len(value) == 1:
-            import cv2
-
-            raw = np.frombuffer(base64.b64decode(value["png"]), dtype=np.uint8)
-            return cv2.imdecode(raw, cv2.IMREAD_COLOR)
+            return _decode_png(value["png"])
         if "bytes" in value and len(value) == 1:
-            return base64.b64decode(value["bytes"])
+            return _b64(value["bytes"])
         return {k: _decode_value(v) for k, v in value.items()}
     if isinstance(value, list):
         return tuple(_decode_value(v) for v in value)
     return value
 
 
+def _b64(text):
+    if not isinstance(text, str):
+        raise _Damaged("base64 data is not a string")
+    try:
+        return base64.b64decode(text, validate=True)
+    except binascii.Error:
+        raise _Damaged("base64 data is damaged") from None
+
+
+def _decode_array(value):
+    try:
+        dtype = np.dtype(value["nd"])
+    except TypeError:
+        raise _Damaged(f"unknown array type {validate.show(value['nd'])}") from None
+    if dtype.kind not in "biufc" or dtype.fields is not None:
+        raise _Damaged(f"array type {dtype.str} is not numeric")
+    shape = value.get("shape")
+    if (not isinstance(shape, list) or len(shape) > 8
+            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
+        raise _Damaged("array shape must be a list of at most 8 sizes")
+    raw = _b64(value["b64"])
+    if math.prod(shape) * dtype.itemsize != len(raw):
+        raise _Damaged(f"array of shape {shape} does not match its {len(raw)} bytes")
+    return np.frombuffer(raw, dtype=dtype).reshape(shape).copy()
+
+
+def _decode_png(text):
+    """A BGR uint8 image from base64 PNG, its size checked in the header before decoding.
+
+    Pillow rather than OpenCV decodes it: on a damaged PNG libpng, under OpenCV, prints its
+    complaint straight onto the terminal; Pillow raises.  PNG is lossless, so the pixels
+    are the ones OpenCV wrote either way.
+    """
+    from PIL import Image
+
+    if not isinstance(text, str):
+        raise _Damaged("image data is not a string")
+    head = _b64(text[:32]) if len(text) >= 32 else b""
+    if head[:8] != _PNG_SIGNATURE or head[12:16] != b"IHDR":
+        raise _Damaged("camera image is not a PNG")
+    width, height = struct.unpack(">II", head[16:24])
+    if width * height > MAX_IMAGE_PIXELS:
+        raise _Damaged(f"camera image of {width} x {height} pixels is larger than the "
+                       f"{MAX_IMAGE_PIXELS} pixels a recording may hold")
+    try:
+        with Image.open(io.BytesIO(_b64(text)), formats=["PNG"]) as picture:
+            rgb = np.asarray(picture.convert("RGB"))
+    except (OSError, SyntaxError, ValueError, Image.DecompressionBombError):
+        raise _Damaged("camera image is a damaged PNG") from None
+    return np.ascontiguousarray(rgb[..., ::-1])
 def encode_message(message):
     """One recording line (without newline) for a ``host.messages`` record."""
     record = {"type": type(message).__name__}
@@ -75,12 +146,67 @@ def encode_message(message):
 
 
 def decode_message(line):
-    """The ``host.messages`` record stored in one recording line."""
-    record = json.loads(line)
+    """The ``host.messages`` record stored in one recording line.
+
+    Raises ``ValueError`` (the reader names the line) for anything that is not a message
+    as the recorder writes them: not JSON, nested absurdly deep, an unknown type or field,
+    or a field of the wrong type.
+    """
+    try:
+        record = json.loads(line)
+    except RecursionError:
+        raise _Damaged("nested too deeply") from None
+    if not isinstance(record, dict):
+        raise _Damaged("not a JSON object")
     cls = MESSAGE_TYPES.get(record.pop("type", None))
     if cls is None:
-        raise ValueError("unknown message type")
-    return cls(**{k: _decode_value(v) for k, v in record.items()})
+        raise _Damaged("unknown message type")
+    hints = _field_types(cls)
+    fields = {}
+    for name, value in record.items():
+        if name not in hints:
+            raise _Damaged(f"{cls.__name__} has no field {validate.show(name)}")
+        try:
+            fields[name] = _decode_value(value)
+        except RecursionError:
+            raise _Damaged("nested too deeply") from None
+        if not _conforms(fields[name], hints[name]):
+            raise _Damaged(f"{cls.__name__}.{name} is not a {_type_name(hints[name])}")
+    if not math.isfinite(fields.get("t", math.nan)):
+        raise _Damaged(f"{cls.__name__} needs a finite time t")
+    return cls(**fields)
+
+
+@functools.cache
+def _field_types(cls):
+    return typing.get_type_hints(cls)
+
+
+def _conforms(value, hint):
+    """True if a decoded value has the type a message field is declared with."""
+    if hint in (int, float) and isinstance(value, int) and not isinstance(value, bool):
+        return -_INT_BOUND <= value < _INT_BOUND    # 400 digits is not a node id or a time
+    if hint is float:
+        return isinstance(value, float)
+    if hint in (str, bool, type(None)):
+        return isinstance(value, hint)
+    if hint is np.ndarray:
+        # Scan ranges, camera images: numbers (object arrays never come out of _decode_array).
+        return isinstance(value, np.ndarray)
+    origin, args = typing.get_origin(hint), typing.get_args(hint)
+    if origin is typing.Union:
+        return any(_conforms(value, arg) for arg in args)
+    if origin is tuple:
+        return (isinstance(value, tuple) and len(value) == len(args)
+                and all(_conforms(v, arg) for v, arg in zip(value, args)))
+    if origin is collections.abc.Mapping:
+        return isinstance(value, dict) and all(
+            _conforms(k, args[0]) and _conforms(v, args[1]) for k, v in value.items())
+    return False
+
+
+def _type_name(hint):
+    return getattr(hint, "__name__", None) or str(hint).replace("typing.", "")
 
 
 class Recorder:
@@ -130,32 +256,50 @@ class Recording:
     def __init__(self, path):
         self.path = os.fspath(path)
         self.truncated = False
-        try:
-            with open(self.path, "r", encoding="utf-8") as f:
-                first = f.readline()
-        except FileNotFoundError:
-            raise InputError(f"{self.path}: no such recording") from None
+        with self._open() as f:
+            first = self._line(f, 1)
+        if first is None:
+            raise InputError(f"{self.path}: line 1 is not an actimap recording header")
         try:
             self.header = json.loads(first)
-        except json.JSONDecodeError:
-            raise InputError(f"{self.path}: line 1 is not an actimap recording header") from None
+        except (ValueError, RecursionError):
+            self.header = None
+        if not isinstance(self.header, dict):
+            raise InputError(f"{self.path}: line 1 is not an actimap recording header")
         if self.header.get("format") != FORMAT:
             raise InputError(f"{self.path}: not an actimap recording (format "
-                             f"{self.header.get('format')!r})")
+                             f"{validate.show(self.header.get('format'))})")
         if self.header.get("version") != VERSION:
-            raise InputError(f"{self.path}: recording version {self.header.get('version')} "
-                             f"is not supported (this actimap reads version {VERSION})")
+            raise InputError(f"{self.path}: recording version "
+                             f"{validate.show(self.header.get('version'))} is not supported "
+                             f"(this actimap reads version {VERSION})")
+
+    def _open(self):
+        return validate.open_regular(self.path, "recording", "check the recording's path")
+
+    def _line(self, f, number):
+        """Line ``number`` as text; None at the end or at a torn (unterminated) last line."""
+        raw = f.readline(MAX_LINE_BYTES + 1)
+        if len(raw) > MAX_LINE_BYTES:
+            raise InputError(f"{self.path}: line {number} is longer than "
+                             f"{MAX_LINE_BYTES >> 20} MiB, the most a recording line may be "
+                             "(docs/limits.md); the file is damaged or not a recording")
+        if not raw.endswith(b"\n"):
+            self.truncated = bool(raw)
+            return None
+        return validate.decode_utf8(self.path, raw, "recording", line=number)
 
     def __iter__(self):
-        with open(self.path, "r", encoding="utf-8") as f:
-            f.readline()
+        with self._open() as f:
+            self._line(f, 1)
             number = 1
-            for line in f:
+            while True:
                 number += 1
-                if not line.endswith("\n"):
-                    self.truncated = True
+                line = self._line(f, number)
+                if line is None:
                     return
                 try:
-                    yield decode_message(line)
+                    message = decode_message(line)
                 except (ValueError, TypeError, KeyError) as err:
                     raise InputError(f"{self.path}: line {number} is damaged ({err})") from None
+                yield message

@@ -4,7 +4,9 @@ Replays the log's odometry and laser scans through the SLAM as fast as it can an
 atomically, ``map.pgm`` + ``map.yaml`` (ROS map_server) and ``map.png`` (the map with the
 robot's path: green start, red end) into DIR.  Progress goes to stderr; the summary, with
 the scans per second, to stdout.  A missing or garbled log is one line naming the file and
-the line (exit 2).
+the line (exit 2); so is a log whose odometry jumps so far, or a ``--resolution`` so fine,
+that the map would outgrow ``grid.MAX_CELLS``, and one with no laser return to map
+(docs/limits.md).
 """
 
 import os
@@ -14,6 +16,8 @@ import time
 HELP = "build an occupancy map offline from a recorded laser + odometry log"
 
 _PROGRESS_EVERY_S = 0.5
+#: Cell sizes ``--resolution`` accepts (m): the URG-04LX measures to 1 cm.
+RESOLUTION_RANGE_M = (0.01, 1.0)
 
 
 def add_arguments(parser):
@@ -22,17 +26,21 @@ def add_arguments(parser):
                         default=None, help="log format (default: guessed from the file)")
     parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
     parser.add_argument("--resolution", type=float, default=0.05,
-                        help="map cell size in metres (default: %(default)s)")
+                        help="map cell size in metres, %g to %g (default: %%(default)s)"
+                        % RESOLUTION_RANGE_M)
 
 
 def run(args):
     from actimap.host.errors import InputError
+    from actimap.host.mapping.grid import MapTooLarge
     from actimap.host.mapping.logs import open_log
     from actimap.host.mapping.slam import Slam, SlamConfig
     from actimap.host.messages import LaserScan
 
-    if not args.resolution > 0:
-        raise InputError(f"--resolution must be a positive number of metres, got {args.resolution}")
+    low, high = RESOLUTION_RANGE_M
+    if not low <= args.resolution <= high:
+        raise InputError(f"--resolution must be {low:g} to {high:g} metres a cell, "
+                         f"got {args.resolution:g}")
     log = open_log(args.log, args.log_format)
     total = _count_scans(log)
     slam = Slam(SlamConfig(resolution_m=args.resolution, laser_pose=log.laser_pose))
@@ -40,18 +48,26 @@ def run(args):
     started = time.perf_counter()
     started_cpu = time.process_time()
     scans = 0
-    for message in log:
-        if isinstance(message, LaserScan):
-            slam.add_scan(message)
-            scans += 1
-            progress.update(scans)
-        else:
-            slam.add_odometry(message)
+    try:
+        for message in log:
+            if isinstance(message, LaserScan):
+                slam.add_scan(message)
+                scans += 1
+                progress.update(scans)
+            else:
+                slam.add_odometry(message)
+    except MapTooLarge as err:
+        progress.done()
+        raise InputError(f"{log.path}: scan {scans + 1}: {err}; the log's odometry jumps "
+                         f"there, or --resolution {args.resolution:g} is too fine") from None
     elapsed = time.perf_counter() - started
     cpu = time.process_time() - started_cpu
     progress.done()
     if scans == 0:
         raise InputError(f"{log.path}: no laser scans in the log")
+    if slam.grid.log_odds.size == 0:
+        raise InputError(f"{log.path}: none of the {scans} scans has a valid return, so "
+                         "there is no map to write; check the log's ranges")
 
     os.makedirs(args.out, exist_ok=True)
     yaml_path = os.path.join(args.out, "map.yaml")
@@ -71,11 +87,14 @@ def run(args):
 
 
 def _count_scans(log):
-    """Scans in the log, for the progress percentage: a cheap pass over its lines."""
+    """Scans in the log, for the progress percentage: a cheap pass over its lines (a line
+    too long to be a scan is counted in pieces, read no further than the reader reads)."""
+    from actimap.host.mapping.logs import MAX_LINE_CHARS
+
     marker = None if log.format == "mines" else '"type":"scan"'
     count = 0
     with open(log.path, "rb") as handle:
-        for line in handle:
+        for line in iter(lambda: handle.readline(MAX_LINE_CHARS), b""):
             if marker is None:
                 count += bool(line.strip())
             else:

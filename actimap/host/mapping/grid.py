@@ -48,6 +48,11 @@ WALL_SPREAD = 2
 #: ... and a cell is wall when that mean lies within this many cells of its centre.
 WALL_REACH = 0.5
 
+#: The most cells a grid may grow to (docs/limits.md): 24 bytes a cell, so 240 MB — a
+#: 158 m square at 5 cm.  An odometry jump of 10^9 counts, or a 0.1 mm cell, would
+#: otherwise ask for hundreds of GiB.
+MAX_CELLS = 10_000_000
+
 _SUBPIXEL_BITS = 3  # cv2.fillPoly fixed-point vertices: 1/8 cell
 _NEIGHBOURS = np.ones((3, 3), np.uint8)
 
@@ -55,6 +60,10 @@ _NEIGHBOURS = np.ones((3, 3), np.uint8)
 def probability(log_odds):
     """Occupancy probability of log-odds values (array or scalar)."""
     return 1.0 / (1.0 + np.exp(-np.asarray(log_odds, dtype=np.float64)))
+
+
+class MapTooLarge(InputError):
+    """A scan would grow the grid past :data:`MAX_CELLS`, or lies at no finite place."""
 
 
 def _logit(p):
@@ -131,8 +140,26 @@ class OccupancyGrid:
         return (x0, y0, x0 + self.width * self.resolution, y0 + self.height * self.resolution)
 
     def grow_to_include(self, x_min, y_min, x_max, y_max):
-        """Enlarge the grid (by whole chunks) so the box is inside it; cells keep their values."""
+        """Enlarge the grid (by whole chunks) so the box is inside it; cells keep their values.
+
+        Raises :class:`MapTooLarge`, the grid unchanged, if that would take more than
+        :data:`MAX_CELLS` cells or the box is not finite.
+        """
         res = self.resolution
+        if not all(math.isfinite(v) for v in (x_min, y_min, x_max, y_max)):
+            raise MapTooLarge("a scan lies at no finite position (the robot's pose is "
+                              "NaN or infinite)")
+        box = (x_min, y_min, x_max, y_max)
+        if self.log_odds.size:
+            grid = self.extent()
+            box = (min(box[0], grid[0]), min(box[1], grid[1]),
+                   max(box[2], grid[2]), max(box[3], grid[3]))
+        width_m, height_m = box[2] - box[0], box[3] - box[1]
+        cells = (width_m / res + 1) * (height_m / res + 1)
+        if cells > MAX_CELLS:
+            raise MapTooLarge(f"the map would grow to {width_m:.4g} x {height_m:.4g} m, over "
+                              f"{cells:.3g} cells at {res:g} m a cell, more than the "
+                              f"{MAX_CELLS} a map may have (docs/limits.md)")
         if self.log_odds.size == 0:
             chunk = self._growth_cells
             ix0 = math.floor(x_min / res) - chunk // 4

@@ -4,7 +4,8 @@ actimap's own JSON-lines format (docs/logs.md).
 Both readers stream: a log is read a line at a time and yields host messages
 (:class:`~host.messages.Odometry` and :class:`~host.messages.LaserScan`, SI units, REP-103,
 REP-117 special ranges) in time order, so a long log never has to fit in memory.  A missing
-file or a garbled line is an :class:`~host.errors.InputError` naming the file and the line.
+file or a garbled line is an :class:`~host.errors.InputError` naming the file and the line;
+so is a line longer than ``MAX_LINE_CHARS`` (docs/limits.md), which is read no further.
 """
 
 import json
@@ -14,11 +15,14 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actimap.host import validate
 from actimap.host.atomic import write_text
 from actimap.host.errors import InputError
 from actimap.host.messages import LaserScan, Odometry
 
 FORMATS = ("mines", "actimap")
+#: The longest line either format has a use for: a scan of 683 ranges is ~5 kB.
+MAX_LINE_CHARS = 1 << 20
 
 # -- the mines format (../shared/data/README.md) ----------------------------------------
 # The MinesRover's published geometry (the BreezySLAM examples for exp1.dat / exp2.dat).
@@ -28,6 +32,7 @@ MINES_HALF_AXLE_M = 0.165
 MINES_LASER_AHEAD_M = 0.145
 _MINES_FIRST_RANGE = 24
 _MINES_TOKENS = _MINES_FIRST_RANGE + 683
+_INT64 = 1 << 63
 # URG-04LX geometry (SCIP PP: ARES 1024, AMIN 44, AMAX 725, AFRT 384, SCAN 600 rpm,
 # DMIN 20 mm, DMAX 5600 mm).  The log holds 683 values from step 44; step 726 lies past
 # AMAX, so only the first 682 (steps 44–725) are rays of the device's documented span.
@@ -72,8 +77,7 @@ def open_log(path, log_format=None):
 
 
 def _must_exist(path):
-    if not os.path.isfile(path):
-        raise InputError(f"{path}: no such log file")
+    validate.open_regular(path, "log file", "check the LOG path").close()
 
 
 def _sniff(path):
@@ -140,7 +144,7 @@ class WheelOdometry:
 def _read_mines(path):
     odometry = WheelOdometry(MINES_TICKS_PER_TURN, MINES_WHEEL_RADIUS_M, MINES_HALF_AXLE_M)
     with _open_text(path) as handle:
-        for number, line in enumerate(handle, start=1):
+        for number, line in _lines(path, handle):
             tokens = line.split()
             if not tokens:
                 continue
@@ -148,12 +152,14 @@ def _read_mines(path):
                 raise InputError(f"{path}:{number}: expected {_MINES_TOKENS} numbers "
                                  f"(timestamp, encoders, 683 ranges), found {len(tokens)}")
             try:
-                t = int(tokens[0]) * 1e-6
-                left, right = int(tokens[2]), int(tokens[3])
+                stamp, left, right = int(tokens[0]), int(tokens[2]), int(tokens[3])
                 ranges_mm = np.array(tokens[_MINES_FIRST_RANGE:], dtype=np.int64)
-            except ValueError:
+                if not all(-_INT64 <= v < _INT64 for v in (stamp, left, right)):
+                    raise OverflowError
+            except (ValueError, OverflowError):
                 raise InputError(f"{path}:{number}: timestamp, encoder counts and ranges "
-                                 f"must be integers") from None
+                                 f"must be 64-bit integers") from None
+            t = stamp * 1e-6
             yield odometry.update(t, left, right)
             yield mines_scan(t, ranges_mm)
 
@@ -168,6 +174,16 @@ def _open_text(path):
         raise InputError(f"{path}: cannot read the log ({err.strerror})") from None
 
 
+def _lines(path, handle):
+    """(number, line) from 1, each line read no further than ``MAX_LINE_CHARS``."""
+    for number, line in enumerate(iter(lambda: handle.readline(MAX_LINE_CHARS + 1), ""),
+                                  start=1):
+        if len(line) > MAX_LINE_CHARS:
+            raise InputError(f"{path}:{number}: longer than {MAX_LINE_CHARS} characters, "
+                             "so not a log line (docs/limits.md)")
+        yield number, line
+
+
 # -- the actimap format (docs/logs.md) --------------------------------------------------
 ACTIMAP_LOG_VERSION = 1
 
@@ -175,16 +191,19 @@ ACTIMAP_LOG_VERSION = 1
 def _read_actimap_header(path):
     _must_exist(path)
     with _open_text(path) as handle:
-        first = handle.readline()
+        _, first = next(_lines(path, handle), (1, ""))
     header = _json_line(path, 1, first)
     if header.get("type") != "header" or header.get("version") != ACTIMAP_LOG_VERSION:
         raise InputError(f"{path}:1: expected the header "
                          f'{{"type": "header", "version": {ACTIMAP_LOG_VERSION}, ...}}')
     pose = header.get("laser_pose", [0.0, 0.0, 0.0])
-    if not (isinstance(pose, list) and len(pose) == 3
-            and all(isinstance(v, (int, float)) for v in pose)):
-        raise InputError(f"{path}:1: laser_pose must be [x_m, y_m, yaw_rad]")
-    return tuple(float(v) for v in pose)
+    try:
+        if not (isinstance(pose, list) and len(pose) == 3):
+            raise validate.Invalid("expected three numbers")
+        # The laser sits on the robot: within a few metres of base_link, yaw within a turn.
+        return tuple(float(validate.number(v, -10.0, 10.0)) for v in pose)
+    except validate.Invalid as err:
+        raise InputError(f"{path}:1: laser_pose must be [x_m, y_m, yaw_rad] ({err})") from None
 
 
 def _json_line(path, number, line):
@@ -192,6 +211,8 @@ def _json_line(path, number, line):
         record = json.loads(line)
     except json.JSONDecodeError as err:
         raise InputError(f"{path}:{number}: not a JSON record ({err.msg})") from None
+    except (ValueError, RecursionError):   # a 5000-digit number; arrays nested 10^5 deep
+        raise InputError(f"{path}:{number}: not a JSON record of a log") from None
     if not isinstance(record, dict):
         raise InputError(f"{path}:{number}: expected a JSON object")
     return record
@@ -204,7 +225,7 @@ _ODOM_KEYS = ("t", "x", "y", "yaw")
 
 def _read_actimap_records(path):
     with _open_text(path) as handle:
-        for number, line in enumerate(handle, start=1):
+        for number, line in _lines(path, handle):
             if number == 1 or not line.strip():
                 continue
             record = _json_line(path, number, line)
@@ -223,7 +244,7 @@ def _read_actimap_records(path):
                                      f"(expected 'scan' or 'odom')")
             except KeyError as err:
                 raise InputError(f"{path}:{number}: {kind} record lacks {err.args[0]!r}") from None
-            except (TypeError, ValueError):
+            except (TypeError, ValueError, OverflowError):
                 raise InputError(f"{path}:{number}: {kind} record has a non-numeric field") from None
 
 
