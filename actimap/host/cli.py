@@ -5,11 +5,19 @@ and ``run(args) -> int``.  The table below maps verbs to modules; modules are im
 to build the parser, so their top-level imports stay light (heavy imports go inside
 ``run``).  Verbs from ``tools`` (emulators, flashing, training, paper tables, benchmarks)
 are reached only from here, which is the one place ``host`` may import ``tools``.
+
+Whatever a verb raises, the user sees one line on stderr: an
+:class:`~actimap.host.errors.ActimapError` as its message (exit 2 for bad input, 1 for a
+device), anything else — a defect — as "internal error ... please report" with the path of
+a file in the temp folder holding the traceback (exit 1).  A traceback is for the report,
+not the terminal.
 """
 
 import argparse
 import importlib
 import sys
+import tempfile
+import traceback
 
 from actimap.host import __version__
 from actimap.host.errors import ActimapError
@@ -71,11 +79,34 @@ def main(argv=None):
     try:
         status = args._run(args)
     except ActimapError as err:
-        print(f"actimap {args.command}: {err}", file=sys.stderr)
+        print(f"actimap {args.command}: {_one_line(err)}", file=sys.stderr)
         return err.exit_status
     except KeyboardInterrupt:
         return 0
+    except Exception as err:   # the last resort: a defect, never a traceback on screen
+        print(f"actimap {args.command}: internal error ({type(err).__name__}: "
+              f"{_one_line(err)[:200]}); please report it with {_save_traceback(argv)}",
+              file=sys.stderr)
+        return 1
     return 0 if status is None else int(status)
+
+
+def _one_line(err: BaseException) -> str:
+    return " ".join(str(err).splitlines()) or type(err).__name__
+
+
+def _save_traceback(argv) -> str:
+    """Write the traceback being handled to a new file in the temp folder; its path, or
+    why it could not be written (a full or read-only disk must not raise again here)."""
+    try:
+        with tempfile.NamedTemporaryFile("w", prefix="actimap-crash-", suffix=".txt",
+                                         delete=False, encoding="utf-8") as report:
+            arguments = sys.argv[1:] if argv is None else list(argv)
+            report.write(f"actimap {__version__}\narguments: {arguments}\n\n")
+            report.write(traceback.format_exc())
+        return report.name
+    except OSError as err:
+        return f"this line (the traceback could not be saved: {err.strerror or err})"
 
 
 if __name__ == "__main__":

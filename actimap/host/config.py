@@ -26,7 +26,7 @@ CREATE_MODELS = ("create1", "create2")
 #: Limits (docs/limits.md).
 MAX_CONFIG_BYTES = 1 << 20
 BAUD_RANGE = (300, 4_000_000)
-CAMERA_SIDE_RANGE = (16, 8192)          # pixels
+CAMERA_SIDE_RANGE = (16, 4096)          # pixels; a recording holds frames up to 4096 x 4096
 FOLLOW_DISTANCE_RANGE_M = (0.3, 5.0)    # the camera and laser see the person to ~5.6 m
 MAX_PORT_CHARS = 4096
 #: The agent id becomes the zeroconf name ``actimap-ID.local.``: one DNS label of <= 63.
@@ -104,11 +104,13 @@ def _model(value):
     return value
 
 
-def _hfov(value):
+def check_hfov_deg(value: object) -> float:
+    """A camera's horizontal field of view (degrees), in (0, 180]."""
     return float(validate.number(value, 0.0, 180.0, above_low=True))
 
 
-def _camera_side(value):
+def check_camera_side(value: object) -> int:
+    """A camera image's width or height (pixels), within ``CAMERA_SIDE_RANGE``."""
     return validate.number(value, *CAMERA_SIDE_RANGE, integer=True)
 
 
@@ -134,8 +136,8 @@ _TABLES = {
     "xbee": (DeviceConfig, {**_DEVICE, "nodes": None}),
     "hokuyo": (DeviceConfig, _DEVICE),
     "create": (CreateConfig, {**_DEVICE, "model": _model}),
-    "camera": (CameraConfig, {**_DEVICE, "hfov_deg": _hfov, "width": _camera_side,
-                              "height": _camera_side}),
+    "camera": (CameraConfig, {**_DEVICE, "hfov_deg": check_hfov_deg,
+                              "width": check_camera_side, "height": check_camera_side}),
     "agent": (AgentConfig, {"id": _agent_id, "status_port": _status_port,
                             "follow_distance_m": _follow_distance}),
 }
