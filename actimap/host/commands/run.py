@@ -29,6 +29,10 @@ HELP = "run the host agent (emulated rig by default; --config for a real robot)"
 LIVE_SPEED = 2.0
 #: World seconds between progress lines in simulated time.
 SIM_PROGRESS_PERIOD_S = 10.0
+#: World seconds between output writes in simulated time.  Drawing and writing the PNGs
+#: costs ~0.1 s of CPU; every 5 world seconds it was half the run's work, where live it is
+#: every 5 wall seconds.  The final outputs are written at the end in every mode.
+SIM_WRITE_PERIOD_S = 30.0
 
 
 def add_arguments(parser):
@@ -116,19 +120,22 @@ def run(args):
         signal.signal(signal.SIGTERM, previous)
 
 
-def simulate(args, world, say):
+def simulate(args, world, say, on_rig=None):
     """The emulated rig in simulated time, the agent below as a kernel process; returns the
     run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
     from actimap.tools.simtime.kernel import ORDER
     from actimap.tools.simtime.rig import SimulatedRig
 
     rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say)
+    if on_rig is not None:          # a benchmark reads the kernel's counters afterwards
+        on_rig(rig)
     done = {}
 
     def agent_main():
         done["status"] = _run_agent(args, rig.config, rig.clock, 0.0, rig, say,
                                     runtime=rig.runtime.with_order(ORDER["agent"]),
                                     progress_period_s=SIM_PROGRESS_PERIOD_S,
+                                    write_period_s=SIM_WRITE_PERIOD_S,
                                     on_agent=lambda agent: done.__setitem__("agent", agent))
 
     previous = signal.signal(signal.SIGTERM, _interrupt)
@@ -153,7 +160,7 @@ def simulate(args, world, say):
 
 
 def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_s=1.0,
-               on_agent=None):
+               write_period_s=5.0, on_agent=None):
     from actimap.host import __version__
     from actimap.host.agent import Agent
     from actimap.host.control.follower import Follower
@@ -195,7 +202,7 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
                   recorder=recorder, progress=say, extra_status=extra_status,
                   agent_id=config.agent.id, runtime=runtime,
-                  progress_period_s=progress_period_s)
+                  progress_period_s=progress_period_s, write_period_s=write_period_s)
     holder["agent"] = agent
     if on_agent is not None:
         on_agent(agent)

@@ -12,7 +12,7 @@ from dataclasses import dataclass
 
 HELP = "print the project's performance figures (rates and ratios, measured now)"
 
-AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline")
+AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline", "sim")
 
 
 @dataclass(frozen=True)

@@ -23,6 +23,7 @@ from __future__ import annotations
 import heapq
 import itertools
 import threading
+import time
 from typing import Callable
 
 #: Equal-time order per component kind (lower runs first).
@@ -144,6 +145,13 @@ class Kernel:
     def sleep(self, seconds: float) -> None:
         self.sleep_until(self.now + max(0.0, seconds))
 
+    def cpu_by_process(self) -> dict[str, float]:
+        """CPU seconds per process name (processes of one name summed)."""
+        out: dict[str, float] = {}
+        for process in self._processes:
+            out[process.name] = out.get(process.name, 0.0) + process.cpu_s
+        return out
+
     def close(self) -> None:
         """End every process still blocked (each gets an exception that unwinds it)."""
         self._closing = True
@@ -164,6 +172,10 @@ class SimProcess:
         self.name = name
         self.order = order
         self.done = False
+        #: CPU seconds this process has run (its thread's time between resume and yield):
+        #: measurement for ``actimap bench sim``, never an input to the simulation
+        self.cpu_s = 0.0
+        self._cpu0 = 0.0
         self._target = target
         self._resume = threading.Semaphore(0)
         self._wake: Timer | None = kernel.call_at(kernel.now, self._step, order)
@@ -172,6 +184,7 @@ class SimProcess:
 
     def _main(self) -> None:
         self._resume.acquire()
+        self._cpu0 = time.thread_time()
         try:
             if not self.kernel._closing:
                 self._target()
@@ -180,6 +193,7 @@ class SimProcess:
         except BaseException as err:  # handed to the kernel, which raises it in run()
             self.kernel._failure = (self.name, err)
         finally:
+            self.cpu_s += time.thread_time() - self._cpu0
             self.done = True
             self.kernel._current = None
             self.kernel._back.release()
@@ -199,9 +213,11 @@ class SimProcess:
     def _yield(self) -> None:
         """Process side: give control back to the kernel until resumed."""
         kernel = self.kernel
+        self.cpu_s += time.thread_time() - self._cpu0
         kernel._current = None
         kernel._back.release()
         self._resume.acquire()
+        self._cpu0 = time.thread_time()
         if kernel._closing:
             raise _Killed()
         kernel._current = self

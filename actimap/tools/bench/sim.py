@@ -1,0 +1,69 @@
+"""``actimap bench sim``: world seconds per wall second of the emulated rig in simulated
+time (the default world, seed 0), and where the CPU goes.
+
+The shares come from each kernel process's own thread CPU time (``SimProcess.cpu_s``) and
+the pipeline's stage timers: emulators (the device loops), the node firmware, the host
+drivers (their reader loops; the camera's includes JPEG decoding), the agent (its loop,
+net of the pipeline stages, listed on their own) and the output writer; "kernel" is the
+calling thread (event callbacks, line deliveries, resuming processes).
+"""
+
+from __future__ import annotations
+
+import argparse
+import tempfile
+import time
+
+from actimap.tools.bench import Figure
+
+#: process name → component (anything else is listed under its own name)
+GROUPS = {"urg-emulator": "emulators", "create-emulator": "emulators",
+          "camera-emulator": "emulators", "xbee air": "emulators",
+          "create-driver": "drivers", "scip-driver": "drivers", "xbee coordinator": "drivers",
+          "camera": "drivers", "agent": "agent", "output-writer": "writer"}
+
+
+def _group(name: str) -> str:
+    if name.startswith(("vn100-", "xbee ")):
+        return "emulators"
+    if name.endswith("firmware"):
+        return "firmware"
+    return GROUPS.get(name, name)
+
+
+def measure(quick: bool = False) -> list[Figure]:
+    from actimap.host.commands import run as run_command
+    from actimap.tools.emulators.world import World
+
+    captured = {}
+    with tempfile.TemporaryDirectory(prefix="actimap-bench-sim-") as out:
+        parser = argparse.ArgumentParser()
+        run_command.add_arguments(parser)
+        argv = ["--out", out, "--quiet", "--no-advertise", "--seed", "0"]
+        if quick:
+            argv += ["--duration", "30"]
+        args = parser.parse_args(argv)
+        wall0, cpu0 = time.perf_counter(), time.thread_time()
+        summary = run_command.simulate(args, World.default(), lambda line: None,
+                                       on_rig=lambda rig: captured.setdefault("rig", rig))
+        wall_s = time.perf_counter() - wall0
+        kernel_cpu_s = time.thread_time() - cpu0
+    rig = captured["rig"]
+    by_group: dict[str, float] = {}
+    for name, cpu in rig.kernel.cpu_by_process().items():
+        by_group[_group(name)] = by_group.get(_group(name), 0.0) + cpu
+    stages = summary["stage_cpu_s"]
+    by_group["agent"] = by_group.get("agent", 0.0) - sum(stages.values())
+    by_group.update({f"pipeline {k}": v for k, v in stages.items()})
+    by_group["kernel"] = kernel_cpu_s
+    total = sum(by_group.values())
+    world_s = summary["world_s"]
+    figures = [Figure("simulated world s per wall s (default world)", world_s / wall_s, "x",
+                      f"{world_s:.0f} world s in {wall_s:.1f} wall s"),
+               Figure("wall seconds for the run", wall_s, "s"),
+               Figure("kernel events per wall s", rig.kernel.events_run / wall_s, "/s"),
+               Figure("process switches per wall s", rig.kernel.switches / wall_s, "/s")]
+    for name, cpu in sorted(by_group.items(), key=lambda kv: -kv[1]):
+        figures.append(Figure(f"share: {name}", 100.0 * cpu / total if total else 0.0, "%",
+                              f"{cpu:.2f} CPU s"))
+    return figures
