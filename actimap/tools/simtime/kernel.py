@@ -159,8 +159,7 @@ class Kernel:
             if not process.done:
                 process._resume.release()
                 self._back.acquire()
-        self._processes.clear()
-        self._heap.clear()
+        self._heap.clear()        # the processes stay listed: their CPU times are read after
 
 
 class SimProcess:
