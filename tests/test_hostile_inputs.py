@@ -34,9 +34,11 @@ ROOT = Path(__file__).resolve().parents[1]
 EXAMPLE_CONFIG = ROOT / "docs" / "robot.example.toml"
 MINES_LOG = ROOT.parent / "shared" / "data" / "exp1.dat"
 
-FUZZ = settings(max_examples=60, deadline=None, derandomize=True,
+FUZZ = settings(max_examples=250, deadline=None, derandomize=True,
                 suppress_health_check=[HealthCheck.function_scoped_fixture,
                                        HealthCheck.too_slow])
+#: Each mapping run is a SLAM pass: fewer of them.
+FUZZ_MAP = settings(FUZZ, max_examples=80)
 #: Per fuzzed input: the most it may take (s) and allocate (bytes, numpy included).
 TIME_BOUND_S = 10.0
 MEMORY_BOUND = 256 << 20
@@ -441,7 +443,7 @@ def test_the_grid_refuses_to_grow_past_its_cell_limit():
     assert cells.width * cells.height < grid.MAX_CELLS
 
 
-@FUZZ
+@FUZZ_MAP
 @given(data=st.data())
 def test_fuzz_mines_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
     raw = bytearray("".join(_mines_lines(10)).encode())
@@ -455,7 +457,7 @@ def test_fuzz_mines_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
     assert status in (0, 2) and "Traceback" not in capsys.readouterr().err
 
 
-@FUZZ
+@FUZZ_MAP
 @given(data=st.data())
 def test_fuzz_actimap_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
     path = tmp_path / "base.jsonl"

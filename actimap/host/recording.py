@@ -24,6 +24,7 @@ import io
 import json
 import math
 import os
+import re
 import struct
 import time
 import typing
@@ -43,6 +44,7 @@ MAX_IMAGE_PIXELS = 4096 * 4096
 MAX_LINE_BYTES = 64 << 20
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _INT_BOUND = 1 << 63
+_ARRAY_TYPE = re.compile(r"[<>|=]?[biufc][0-9]{1,2}")
 
 
 def _encode_value(value):
@@ -97,12 +99,15 @@ def _b64(text):
 
 
 def _decode_array(value):
+    # Only what the recorder writes ("<f4", "|u1"): numpy parses much more from a string,
+    # raising SyntaxError or warning on the way.
+    kind = value["nd"]
+    if not isinstance(kind, str) or not _ARRAY_TYPE.fullmatch(kind):
+        raise _Damaged(f"array type {validate.show(kind)} is not a numeric type")
     try:
-        dtype = np.dtype(value["nd"])
+        dtype = np.dtype(kind)
     except TypeError:
-        raise _Damaged(f"unknown array type {validate.show(value['nd'])}") from None
-    if dtype.kind not in "biufc" or dtype.fields is not None:
-        raise _Damaged(f"array type {dtype.str} is not numeric")
+        raise _Damaged(f"unknown array type {validate.show(kind)}") from None
     shape = value.get("shape")
     if (not isinstance(shape, list) or len(shape) > 8
             or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
