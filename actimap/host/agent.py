@@ -152,6 +152,10 @@ class Agent:
         self._writer = None
         #: snapshots replaced before the writer got to them (it fell behind)
         self.snapshots_skipped = 0
+        #: pipeline stalls taken (:meth:`stall`) and the world seconds they lasted
+        self.stalls = 0
+        self.stalled_s = 0.0
+        self._stall_s = 0.0
 
     # ----------------------------------------------------------------- driver side
 
@@ -161,6 +165,12 @@ class Agent:
 
     def stop(self):
         self._stop.set()
+
+    def stall(self, seconds):
+        """Hold the pipeline for ``seconds`` at its next turn, as a robot computer too busy
+        to keep up would: the emulated rig's ``pipeline_stall`` fault, which shows what the
+        inbox's drop rules and the base's watchdog do then.  Nothing calls it live."""
+        self._stall_s += float(seconds)
 
     @property
     def stopping(self):
@@ -175,6 +185,11 @@ class Agent:
         self._writer = self.runtime.spawn(self._write_loop, "output-writer")
         try:
             while not self._stop.is_set():
+                if self._stall_s:
+                    seconds, self._stall_s = self._stall_s, 0.0
+                    self.stalls += 1
+                    self.stalled_s += seconds
+                    self.runtime.sleep(seconds)
                 now_t = self.clock()
                 if until is not None and until(now_t):
                     break
@@ -290,7 +305,8 @@ class Agent:
                         "write_errors": self.write_errors,
                         "last_write_error": self.last_write_error,
                         "snapshots_skipped": self.snapshots_skipped,
-                        "drive_errors": self.drive_errors}
+                        "drive_errors": self.drive_errors,
+                        "stalls": self.stalls, "stalled_s": round(self.stalled_s, 3)}
         doc["inbox"] = {"posted": dict(self.inbox.posted), "dropped": dict(self.inbox.dropped),
                         "backlog": self.inbox.backlog()}
         if self.last_command is not None:

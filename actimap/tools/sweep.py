@@ -34,6 +34,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="world file (repeat for several; default: the paper's apartment)")
     parser.add_argument("--loss", type=float, default=0.0,
                         help="radio frame loss per node, 0..1 (default: 0)")
+    parser.add_argument("--faults", metavar="FILE",
+                        help="inject this fault file's faults into every run (docs/faults.md)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="worker processes (default: one per core)")
     parser.add_argument("--out", default=None,
@@ -59,21 +61,21 @@ def parse_seeds(text: str) -> list[int]:
     return list(range(first, last + 1))
 
 
-def _one_run(task: tuple[str, int, float, str]) -> dict[str, Any]:
+def _one_run(task: tuple[str, int, float, str | None, str]) -> dict[str, Any]:
     """A worker: one simulated run, scored (DESIGN §4.5's run object)."""
     from actimap.host.commands import run as run_command
     from actimap.tools.emulators.world import World
 
-    world_path, seed, loss, out = task
+    world_path, seed, loss, faults, out = task
     parser = argparse.ArgumentParser()
     run_command.add_arguments(parser)
     args = parser.parse_args(["--seed", str(seed), "--out", out, "--quiet", "--no-advertise",
-                              "--loss", repr(loss)])
+                              "--loss", repr(loss)] + (["--faults", faults] if faults else []))
     started = time.monotonic()     # measurement only: the run itself never reads it
     summary = run_command.simulate(args, World.load(world_path), lambda line: None)
     truth = summary["truth"]
     return {"world": os.path.basename(world_path), "seed": seed,
-            "faults": None, "loss": loss,
+            "faults": os.path.basename(faults) if faults else None, "loss": loss,
             "correct": truth["correct"], "total": truth["total"],
             "world_s": summary["world_s"], "wall_s": round(time.monotonic() - started, 2),
             "pieces": truth["pieces"], "visits": summary["visits"]}
@@ -108,13 +110,20 @@ def run(args: argparse.Namespace) -> int:
         World.load(path)                      # every file checked before any run starts
     if not 0.0 <= args.loss < 1.0:
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
+    faults = None
+    if args.faults:
+        from actimap.tools.simtime.faults import FaultPlan
+
+        FaultPlan.load(args.faults)           # checked before any run starts, as the worlds
+        faults = os.path.abspath(args.faults)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     keep = args.out is not None
     root = args.out if keep else tempfile.mkdtemp(prefix="actimap-sweep-")
-    tasks = [(w, s, args.loss, os.path.join(root, f"{os.path.splitext(os.path.basename(w))[0]}"
-                                           f"-{s}")) for w in worlds for s in seeds]
+    tasks = [(w, s, args.loss, faults,
+              os.path.join(root, f"{os.path.splitext(os.path.basename(w))[0]}-{s}"))
+             for w in worlds for s in seeds]
     started = time.monotonic()
     runs = []
     try:

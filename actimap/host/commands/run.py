@@ -53,6 +53,9 @@ def add_arguments(parser):
                         help="emulated rig: seed of the person and sensor noise (default: 0)")
     parser.add_argument("--loss", type=float, default=0.0,
                         help="emulated rig: radio frame loss per node, 0..1 (default: 0)")
+    parser.add_argument("--faults", metavar="FILE",
+                        help="simulated rig: inject the faults of this TOML file "
+                             "(docs/faults.md), seeded by --seed")
     parser.add_argument("--record", help="record every input message to this file "
                                          "(docs/recording.md), for `actimap replay`")
     parser.add_argument("--bind", default=None, metavar="ADDRESS",
@@ -80,6 +83,9 @@ def run(args):
     if args.config and (args.world or args.loss or args.live):
         raise InputError("--world, --loss and --live are for the emulated rig; drop them "
                          "with --config")
+    if args.faults and (args.config or args.live):
+        raise InputError("--faults is for the emulated rig in simulated time; drop it with "
+                         "--config or --live")
 
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr,
                                                                     flush=True))
@@ -123,20 +129,26 @@ def run(args):
 def simulate(args, world, say, on_rig=None):
     """The emulated rig in simulated time, the agent below as a kernel process; returns the
     run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
+    from actimap.tools.simtime.faults import FaultPlan
     from actimap.tools.simtime.kernel import ORDER
     from actimap.tools.simtime.rig import SimulatedRig
 
-    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say)
+    faults = FaultPlan.load(args.faults) if args.faults else None
+    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say, faults=faults)
     if on_rig is not None:          # a benchmark reads the kernel's counters afterwards
         on_rig(rig)
     done = {}
+
+    def on_agent(agent):
+        done["agent"] = agent
+        rig.attach_agent(agent)
 
     def agent_main():
         done["status"] = _run_agent(args, rig.config, rig.clock, 0.0, rig, say,
                                     runtime=rig.runtime.with_order(ORDER["agent"]),
                                     progress_period_s=SIM_PROGRESS_PERIOD_S,
                                     write_period_s=SIM_WRITE_PERIOD_S,
-                                    on_agent=lambda agent: done.__setitem__("agent", agent))
+                                    on_agent=on_agent)
 
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:

@@ -23,9 +23,14 @@ instead of a socket (docs/camera.md, "Simulated time"): a device process reads t
 request off the link and answers it with the same routing, rendering, JPEG encoding and
 multipart framing (:meth:`CameraEmulator.serve`), each part leaving ``latency_s`` after its
 exposure, the link's rate modelling the camera's Ethernet.
+
+``set_drop(fraction, seed)`` makes the camera drop that share of its frames, never sending
+them (a fault file's ``camera_drop``: a camera whose encoder or network cannot keep up);
+``frames_dropped`` counts them.
 """
 
 import math
+import random
 import socket
 import threading
 from collections import deque
@@ -448,6 +453,9 @@ class CameraEmulator:
         subject = getattr(sim.person, "subject", None)
         self.person_scale = getattr(subject, "height_m", NOMINAL_HEIGHT_M) / NOMINAL_HEIGHT_M
         self.frames_served = 0
+        self.frames_dropped = 0
+        self._drop_fraction = 0.0
+        self._drop_rng = random.Random(0)
         self._cache_lock = threading.Lock()
         self._cached = (None, None)
         self._server = None
@@ -484,6 +492,19 @@ class CameraEmulator:
             data = encoded.tobytes()
             self._cached = (frame_index, data)
             return data
+
+    def set_drop(self, fraction: float, seed: int = 0) -> None:
+        """Drop about ``fraction`` of the frames from now on (0: none), each drawn from a
+        generator seeded with ``seed``, so a simulated run drops the same frames."""
+        self._drop_fraction = float(fraction)
+        self._drop_rng = random.Random(seed)
+
+    def _drops(self):
+        """Whether the frame being exposed now is dropped (counted in ``frames_dropped``)."""
+        if not self._drop_fraction or self._drop_rng.random() >= self._drop_fraction:
+            return False
+        self.frames_dropped += 1
+        return True
 
     def _index_now(self):
         """The newest frame exposed by now."""
@@ -599,8 +620,9 @@ class CameraEmulator:
                 if not wait_until(exposure):
                     return
                 index = max(next_index, self._index_now())
-                in_flight.append((index / self.rate_hz + latency_s, self.jpeg(index)))
                 next_index = index + 1
+                if not self._drops():
+                    in_flight.append((index / self.rate_hz + latency_s, self.jpeg(index)))
 
     # ------------------------------------------------------------------ simulated link
 

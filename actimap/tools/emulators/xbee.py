@@ -22,7 +22,8 @@ Each radio is a Digi XBee 802.15.4 (S1) module as seen on its UART (hardware.md 
   broadcast or ``disable ACK`` frame reports success regardless.  Every delivery takes
   ``latency_s`` plus uniform jitter up to ``jitter_s`` (world seconds).  Loss is drawn from
   one seeded generator per sending radio, so a run is reproducible whatever the thread
-  interleaving.
+  interleaving.  On top of it, a node's link may lose frames in bursts
+  (:class:`BurstLoss`, added with ``add_burst_loss``: a fault file's ``radio_loss``).
 * **Baud.**  The coordinator checks the speed its host opened the pty at (``check_baud``):
   at a speed other than ``BD`` its input is garbled (discarded) and its output is garbage,
   as with a real UART.  Node radios skip the check by default, because the firmware's unix
@@ -75,6 +76,51 @@ AT_COMMAND_QUEUE = 0x09
 AT_PROCESSING_S = 0.002
 MODEM_HARDWARE_RESET = 0
 WAKE_S = {1: 0.0132, 2: 0.0026}
+
+
+class BurstLoss:
+    """Frame loss in bursts on one link: a two-state (Gilbert–Elliott) channel.
+
+    Real 802.15.4 loss comes in bursts (a person's body between node and robot, a microwave
+    oven), which a per-frame coin cannot show: a burst outlasts the MAC's and the
+    firmware's retries, where independent losses mostly do not.  In the *bad* state every
+    frame is lost, in the *good* none; the state is drawn afresh for each frame, leaving
+    *bad* with probability ``1 / burst`` (so bursts last ``burst`` frames on average) and
+    entering it at the rate that makes the long-run share of lost frames ``probability``.
+    ``burst=None`` is independent loss (mean burst ``1 / (1 - probability)``).  A mean
+    burst of ``burst`` frames needs at least one good frame between bursts on average, so
+    ``probability`` may be at most ``burst / (burst + 1)``, or 1 (every frame lost).
+    """
+
+    def __init__(self, probability: float, burst: float | None, rng: random.Random) -> None:
+        self.enter, self.leave = self.rates(probability, burst)
+        self.rng = rng
+        self.bad = rng.random() < probability    # the chain starts in its long-run state
+
+    @staticmethod
+    def rates(probability: float, burst: float | None) -> tuple[float, float]:
+        """(enter, leave): the chance per frame of entering and of leaving the bad state;
+        ValueError for a pair no such channel has."""
+        if not 0.0 <= probability <= 1.0:
+            raise ValueError(f"the loss probability must be in [0, 1], got {probability!r}")
+        if probability == 1.0:
+            return 1.0, 0.0
+        if burst is not None and not burst >= 1.0:
+            raise ValueError(f"a mean burst is at least 1 frame, got {burst!r}")
+        leave = 1.0 - probability if burst is None else 1.0 / burst
+        enter = probability * leave / (1.0 - probability)
+        if enter > 1.0 + 1e-9:
+            raise ValueError(f"a loss of {probability:g} cannot come in bursts of {burst:g} "
+                             f"frames on average: with that burst the loss is at most "
+                             f"{burst / (burst + 1):.4g} (or 1); raise burst or lower the "
+                             "probability")
+        return min(enter, 1.0), leave
+
+    def lost(self) -> bool:
+        """Whether the next frame on this link is lost."""
+        draw = self.rng.random()
+        self.bad = draw >= self.leave if self.bad else draw < self.enter
+        return self.bad
 
 
 class XBeeRadio:
@@ -380,7 +426,11 @@ class XBeeNetworkEmulator:
             self.radios[node_id] = XBeeRadio(self, "node %d" % node_id, 0x40B00001 + index,
                                              spec, link=link, rssi_dbm=rssi,
                                              seed=seed * 1000 + index)
-        self.stats = dict(sent=0, delivered=0, lost=0, lost_asleep=0, unreachable=0)
+        self.stats = dict(sent=0, delivered=0, lost=0, lost_asleep=0, unreachable=0,
+                          burst_lost=0)
+        #: node id -> the BurstLoss models on that node's link (a fault's, while it lasts)
+        self.burst_losses = {}
+        self._node_of = {radio: node_id for node_id, radio in self.radios.items()}
         self._tmpdir = None
         self._sleep_lines = {}
         if sleep_sockets:
@@ -494,6 +544,24 @@ class XBeeNetworkEmulator:
             self._wakeup.clear()
 
     # -- the air -------------------------------------------------------------------------
+    def add_burst_loss(self, node_id, model):
+        """Lose frames to and from node ``node_id``'s radio as ``model`` (a BurstLoss) says,
+        besides ``loss``, until :meth:`remove_burst_loss`."""
+        with self._lock:
+            self.burst_losses.setdefault(node_id, []).append(model)
+
+    def remove_burst_loss(self, node_id, model):
+        with self._lock:
+            self.burst_losses[node_id].remove(model)
+
+    def _burst_lost(self, sender, targets):
+        """Whether a burst-loss model of a node link this frame crosses loses it (each
+        model on those links draws once per frame, so its chain sees every frame)."""
+        nodes = sorted({self._node_of[radio] for radio in (sender, *targets)
+                        if radio in self._node_of})
+        models = [model for node_id in nodes for model in self.burst_losses.get(node_id, ())]
+        return any([model.lost() for model in models])
+
     def _destinations(self, sender, mode, address):
         broadcast = (address == codec.BROADCAST16 if mode == "16"
                      else address == codec.BROADCAST64)
@@ -518,6 +586,9 @@ class XBeeNetworkEmulator:
             return
         targets, broadcast = self._destinations(sender, mode, address)
         lost = sender.rng.random() < self.loss
+        if self._burst_lost(sender, targets):
+            self.stats["burst_lost"] += 1
+            lost = True
         arrive = now + self.latency_s + sender.rng.uniform(0.0, self.jitter_s)
         acked = not broadcast and not options & codec.OPTION_DISABLE_ACK
 
