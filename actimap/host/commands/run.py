@@ -150,25 +150,35 @@ def simulate(args, world, say, on_rig=None):
                                     write_period_s=SIM_WRITE_PERIOD_S,
                                     on_agent=on_agent)
 
-    previous = signal.signal(signal.SIGTERM, _interrupt)
+    # Ctrl-C and SIGTERM only raise a flag: every process runs in this thread, and an
+    # exception raised into whichever one was running would end that device's loop.  The
+    # kernel checks the flag after each event; the agent then stops, drains and writes.
+    interrupted = []
+
+    def on_signal(signum, frame):
+        interrupted.append(signum)
+
+    def stop():
+        if interrupted and "agent" in done and not done["agent"].stopping:
+            done["agent"].stop()
+        return "status" in done or (interrupted and "agent" not in done)
+
+    previous = {sig: signal.signal(sig, on_signal) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         rig.start()
         if args.speed is not None:
             rig.pace(args.speed)
         rig.kernel.spawn(agent_main, "agent", ORDER["agent"])
-        while "status" not in done:
-            try:
-                rig.kernel.run(stop=lambda: "status" in done)
-            except KeyboardInterrupt:   # Ctrl-C: the agent finishes and writes its outputs
-                if "agent" not in done:
-                    raise
-                done["agent"].stop()
-            if rig.kernel.next_due() is None and "status" not in done:
-                raise RuntimeError("simulated rig: no event left before the agent finished")
+        rig.kernel.run(stop=stop)
+        if "status" not in done:
+            if interrupted:
+                raise KeyboardInterrupt
+            raise RuntimeError("simulated rig: no event left before the agent finished")
         return done["status"]
     finally:
         rig.stop()
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
 
 
 def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_s=1.0,

@@ -22,9 +22,10 @@ from __future__ import annotations
 
 import heapq
 import itertools
-import threading
 import time
 from typing import Callable
+
+import greenlet
 
 #: Equal-time order per component kind (lower runs first).
 ORDER = {"world": 0, "device": 10, "firmware": 20, "driver": 30, "agent": 40, "writer": 50}
@@ -63,7 +64,7 @@ class Kernel:
         self._heap: list[Timer] = []
         self._seq = itertools.count()
         self._current: SimProcess | None = None
-        self._back = threading.Semaphore(0)
+        self._greenlet = greenlet.getcurrent()      # the kernel's own (the caller's)
         self._processes: list[SimProcess] = []
         self._failure: tuple[str, BaseException] | None = None
         self._closing = False
@@ -127,14 +128,14 @@ class Kernel:
     def current(self) -> "SimProcess":
         """The process running now; a blocking call outside any process is a bug."""
         process = self._current
-        if process is None or threading.current_thread() is not process._thread:
+        if process is None or greenlet.getcurrent() is not process._greenlet:
             raise RuntimeError("a simulated-time wait was called outside a simulated "
                                "process (start the code with Kernel.spawn)")
         return process
 
     def in_process(self) -> bool:
         process = self._current
-        return process is not None and threading.current_thread() is process._thread
+        return process is not None and greenlet.getcurrent() is process._greenlet
 
     def sleep_until(self, t: float) -> None:
         """Block the calling process until world time ``t``."""
@@ -157,13 +158,12 @@ class Kernel:
         self._closing = True
         for process in self._processes:
             if not process.done:
-                process._resume.release()
-                self._back.acquire()
+                process._greenlet.switch()
         self._heap.clear()        # the processes stay listed: their CPU times are read after
 
 
 class SimProcess:
-    """Blocking code on a thread of its own that runs only when the kernel resumes it."""
+    """Blocking code on a stack of its own that runs only when the kernel resumes it."""
 
     def __init__(self, kernel: Kernel, target: Callable[[], None], name: str,
                  order: int) -> None:
@@ -171,19 +171,17 @@ class SimProcess:
         self.name = name
         self.order = order
         self.done = False
-        #: CPU seconds this process has run (its thread's time between resume and yield):
-        #: measurement for ``actimap bench sim``, never an input to the simulation
+        #: CPU seconds this process has run (between resume and yield): measurement for
+        #: ``actimap bench sim``, never an input to the simulation
         self.cpu_s = 0.0
         self._cpu0 = 0.0
         self._target = target
-        self._resume = threading.Semaphore(0)
+        # its parent is the kernel's: when it ends, control goes back to the kernel, whoever
+        # spawned it
+        self._greenlet = greenlet.greenlet(self._main, parent=kernel._greenlet)
         self._wake: Timer | None = kernel.call_at(kernel.now, self._step, order)
-        self._thread = threading.Thread(target=self._main, name=f"sim:{name}", daemon=True)
-        self._thread.start()
 
     def _main(self) -> None:
-        self._resume.acquire()
-        self._cpu0 = time.thread_time()
         try:
             if not self.kernel._closing:
                 self._target()
@@ -192,10 +190,7 @@ class SimProcess:
         except BaseException as err:  # handed to the kernel, which raises it in run()
             self.kernel._failure = (self.name, err)
         finally:
-            self.cpu_s += time.thread_time() - self._cpu0
             self.done = True
-            self.kernel._current = None
-            self.kernel._back.release()
 
     def _step(self) -> None:
         """Kernel side: run the process until it blocks again or ends."""
@@ -205,18 +200,16 @@ class SimProcess:
         kernel = self.kernel
         kernel._current = self
         kernel.switches += 1
-        self._resume.release()
-        kernel._back.acquire()
+        self._cpu0 = time.process_time()
+        self._greenlet.switch()
+        self.cpu_s += time.process_time() - self._cpu0
         kernel._current = None
 
     def _yield(self) -> None:
         """Process side: give control back to the kernel until resumed."""
         kernel = self.kernel
-        self.cpu_s += time.thread_time() - self._cpu0
         kernel._current = None
-        kernel._back.release()
-        self._resume.acquire()
-        self._cpu0 = time.thread_time()
+        kernel._greenlet.switch()
         if kernel._closing:
             raise _Killed()
         kernel._current = self
