@@ -113,12 +113,17 @@ class Agent:
     :class:`~host.recording.Recorder` or None.  ``progress(line)``: where the one-line
     progress report goes every ``progress_period_s`` of wall time (None: nowhere).
     ``extra_status()``: more fields for the status document (driver and link counters).
+    ``observers``: objects told what the pipeline did — ``on_record(message, records)``
+    after each message (its input and the records it produced), ``on_finish(records)``
+    after the final ``pipeline.finish()`` — on the pipeline thread, outside the pipeline's
+    lock, so they may read the pipeline and call :meth:`status`; the live view and the
+    ROS 2 bag writer are observers, and one must return promptly (it delays the robot).
     """
 
     def __init__(self, pipeline, out_dir, clock, drive=None, follower=None, recorder=None,
                  write_period_s=5.0, tick_period_s=0.5, tick_lag_s=0.5, progress=None,
                  progress_period_s=1.0,
-                 extra_status=None, agent_id="actimap", runtime=None):
+                 extra_status=None, agent_id="actimap", runtime=None, observers=()):
         self.pipeline = pipeline
         self.out_dir = out_dir
         self.clock = clock
@@ -132,6 +137,7 @@ class Agent:
         self.progress = progress
         self.progress_period_s = float(progress_period_s)
         self.extra_status = extra_status
+        self.observers = list(observers)
         self.agent_id = agent_id
         #: the write and progress periods, the writer thread and the inbox's waits run on
         #: it: the wall clock, or world time on the simulated rig (then a run writes its
@@ -210,7 +216,9 @@ class Agent:
             self._drive(0.0, 0.0)
             self._drain()
             with self._lock:
-                self.pipeline.finish()
+                records = self.pipeline.finish()
+            for observer in self.observers:
+                observer.on_finish(records)
             self._hand_over(None)                 # the writer finishes and stops
             self._writer.join()
             self.write_outputs()
@@ -233,6 +241,8 @@ class Agent:
             self.recorder.write(message)
         with self._lock:
             out = self.pipeline.process(message)
+        for observer in self.observers:
+            observer.on_record(message, out)
         if self.follower is None:
             return
         for record in out:

@@ -34,6 +34,7 @@ COMMANDS = {
     "probe": "actimap.host.commands.probe",
     "power": "actimap.tools.power",
     "replay": "actimap.host.commands.replay",
+    "export": "actimap.host.commands.export",
     "bench": "actimap.tools.bench",
     "discover": "actimap.host.commands.discover",
     "sweep": "actimap.tools.sweep",

@@ -308,3 +308,27 @@ class Recording:
                 except (ValueError, TypeError, KeyError) as err:
                     raise InputError(f"{self.path}: line {number} is damaged ({err})") from None
                 yield message
+
+
+#: The first bytes of an MCAP file: a ROS 2 bag recording (``host.rosbag``).
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+
+
+def open_recording(path):
+    """A recording opened for reading, whichever kind it is: a ROS 2 bag (an MCAP file, by
+    its first bytes whatever its name, or a rosbag2 folder; ``host.rosbag.BagRecording``)
+    or JSON Lines (:class:`Recording`).  Both give ``header`` and the messages in order."""
+    path = os.fspath(path)
+    if os.path.isdir(path) and os.path.exists(os.path.join(path, "metadata.yaml")):
+        is_bag = True
+    else:
+        try:
+            with open(path, "rb") as f:
+                is_bag = f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
+        except OSError:
+            is_bag = False   # Recording names the problem
+    if is_bag:
+        from actimap.host.rosbag import BagRecording
+
+        return BagRecording(path)
+    return Recording(path)

@@ -7,9 +7,15 @@ run's.  A recording cut off by a crash replays up to the crash and says so: a li
 stderr and ``"truncated": true`` in the summary.  Progress goes to stderr, a one-line JSON
 summary (messages, world seconds, real-time factor) to stdout.  A damaged or hostile
 recording is one line naming the file and the line (docs/limits.md), exit 2.
+
+A recording is JSON Lines or a ROS 2 bag (``actimap run --record FILE.mcap``,
+docs/ros2.md), told apart by its first bytes.  ``--view [PORT]`` serves the replay to
+Foxglove as ``actimap run --view`` does, paced to world time (``--speed``, default 1x with
+a view: a replay at full speed is over before a viewer has connected).
 """
 
 import json
+import math
 import os
 import sys
 import time
@@ -18,8 +24,16 @@ HELP = "rerun the pipeline on a recorded session, as fast as it can, determinist
 
 
 def add_arguments(parser):
-    parser.add_argument("log", help="a recording made with `actimap run --record FILE`")
+    parser.add_argument("log", help="a recording made with `actimap run --record FILE` "
+                                    "(JSON Lines or a ROS 2 bag)")
     parser.add_argument("--out", default="actimap-replay", help="output folder (default: %(default)s)")
+    parser.add_argument("--view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                        help="serve a live Foxglove view on PORT (default 8765)")
+    parser.add_argument("--bind", default=None, metavar="ADDRESS",
+                        help="serve the view on ADDRESS instead of 127.0.0.1")
+    parser.add_argument("--speed", type=float, default=None,
+                        help="pace the replay to this many world seconds per wall second "
+                             "(default: as fast as it runs; 1 with --view)")
 
 
 def pipeline_for(header):
@@ -52,38 +66,58 @@ def _camera(camera):
                          f"({err})") from None
 
 
-def replay(path, progress=None):
+def replay(path, progress=None, observers_for=None, speed=None):
     """Feed every message of the recording at ``path`` through a fresh pipeline.
 
+    ``observers_for(pipeline, header)``: the observers (``on_record(message, records)``,
+    ``on_finish(records)``, as an agent's) to tell what the pipeline does, e.g. the live
+    view; ``speed``: pace to this many world seconds per wall second (None: flat out).
     Returns ``(pipeline, messages, seconds, truncated)``: the finished pipeline, how many
     messages it took, the CPU seconds it spent (reading the recording included), and
     whether the recording ended in a torn line.
     """
     from actimap.host.errors import InputError
     from actimap.host.mapping.grid import MapTooLarge
-    from actimap.host.recording import Recording
+    from actimap.host.recording import Recording, open_recording
 
-    recording = Recording(path)
+    recording = open_recording(path)
+    jsonl = isinstance(recording, Recording)
+
+    def where(n):
+        """Where message ``n`` (from 1) is: JSON Lines put it on line n + 1, after the header."""
+        return f"line {n + 1}" if jsonl else f"message {n}"
+
     try:
         pipeline = pipeline_for(recording.header)
     except ValueError as err:
-        raise InputError(f"{path}: line 1: {err}") from None
+        raise InputError(f"{path}: {'line 1' if jsonl else 'header'}: {err}") from None
+    observers = list(observers_for(pipeline, recording.header)) if observers_for else []
     count = 0
     started = time.process_time()
     next_report = time.monotonic() + 1.0
+    paced_from = None
     for message in recording:
+        if speed is not None:
+            if paced_from is None:
+                paced_from = (message.t, time.monotonic())
+            ahead = (message.t - paced_from[0]) / speed - (time.monotonic() - paced_from[1])
+            if ahead > 0:
+                time.sleep(ahead)
         try:
-            pipeline.process(message)
+            records = pipeline.process(message)
         except MapTooLarge as err:
-            # Line 1 is the header, so message n is on line n + 1.
-            raise InputError(f"{path}: line {count + 2}: {err}; the recording is damaged "
+            raise InputError(f"{path}: {where(count + 1)}: {err}; the recording is damaged "
                              "there") from None
+        for observer in observers:
+            observer.on_record(message, records)
         count += 1
         if progress is not None and time.monotonic() >= next_report:
             progress(f"replay: {count} messages, t={pipeline.t:.1f}s, "
                      f"{len(pipeline.semantic_map.places)} places")
             next_report = time.monotonic() + 1.0
-    pipeline.finish()
+    records = pipeline.finish()
+    for observer in observers:
+        observer.on_finish(records)
     return pipeline, count, time.process_time() - started, recording.truncated
 
 
@@ -94,7 +128,31 @@ def run(args):
     def report(line):
         print(line, file=sys.stderr, flush=True)
 
-    pipeline, count, seconds, truncated = replay(args.log, progress=report)
+    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
+        raise InputError(f"--speed must be a positive number, got {args.speed}")
+    if args.view is not None and not 0 <= args.view <= 65535:
+        raise InputError(f"--view port must be 0-65535, got {args.view}")
+    views = []
+
+    def observers_for(pipeline, header):
+        if args.view is None:
+            return []
+        from actimap.host.agent import pipeline_status
+        from actimap.host.view import LiveView
+
+        view = LiveView(pipeline, host=args.bind or "127.0.0.1", port=args.view,
+                        status=lambda: pipeline_status(pipeline))
+        views.append(view)
+        report(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
+        return [view]
+
+    speed = args.speed if args.speed is not None else (1.0 if args.view is not None else None)
+    try:
+        pipeline, count, seconds, truncated = replay(args.log, progress=report,
+                                                     observers_for=observers_for, speed=speed)
+    finally:
+        for view in views:
+            view.close()
     if count == 0:
         raise InputError(f"{args.log}: the recording holds no messages")
     if truncated:

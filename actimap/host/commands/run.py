@@ -56,8 +56,12 @@ def add_arguments(parser):
     parser.add_argument("--faults", metavar="FILE",
                         help="simulated rig: inject the faults of this TOML file "
                              "(docs/faults.md), seeded by --seed")
-    parser.add_argument("--record", help="record every input message to this file "
-                                         "(docs/recording.md), for `actimap replay`")
+    parser.add_argument("--record", help="record every input message to this file, for "
+                                         "`actimap replay`: a ROS 2 bag if it ends in .mcap "
+                                         "(docs/ros2.md), else JSON Lines (docs/recording.md)")
+    parser.add_argument("--view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
+                        help="serve a live Foxglove view on PORT (default 8765), on 127.0.0.1 "
+                             "unless --bind (docs/ros2.md)")
     parser.add_argument("--bind", default=None, metavar="ADDRESS",
                         help="serve the status endpoint on ADDRESS instead of 127.0.0.1")
     parser.add_argument("--status-port", type=int, default=None,
@@ -78,6 +82,8 @@ def run(args):
         raise InputError(f"--speed must be a positive number, got {args.speed}")
     if not 0.0 <= args.loss < 1.0:
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
+    if args.view is not None and not 0 <= args.view <= 65535:
+        raise InputError(f"--view port must be 0-65535, got {args.view}")
     if args.duration is not None and not args.duration > 0:
         raise InputError(f"--duration must be positive, got {args.duration}")
     if args.config and (args.world or args.loss or args.live):
@@ -201,13 +207,31 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
                            runtime=runtime)
     pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model))
     recorder = None
+    observers = []
+    view = None
+    if args.view is not None:
+        from actimap.host.view import LiveView
+
+        view = LiveView(pipeline, host=args.bind or "127.0.0.1", port=args.view,
+                        status=lambda: holder["agent"].status(),
+                        laser_pose=pipeline.slam.config.laser_pose)
+        observers.append(view)
+        say(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
     if args.record:
-        recorder = Recorder(args.record, metadata={
+        metadata = {
             "actimap": __version__, "config": config.source,
             "world": (rig.world.source if rig is not None else None),
             "seed": args.seed if rig is not None else None,
             "camera": {"width": config.camera.width, "height": config.camera.height,
-                       "hfov_deg": config.camera.hfov_deg}})
+                       "hfov_deg": config.camera.hfov_deg}}
+        if args.record.endswith(".mcap"):
+            from actimap.host.rosbag import BagRecorder
+
+            recorder = BagRecorder(args.record, pipeline, metadata,
+                                   laser_pose=pipeline.slam.config.laser_pose)
+            observers.append(recorder)
+        else:
+            recorder = Recorder(args.record, metadata=metadata)
 
     def extra_status():
         doc = devices.status()
@@ -224,7 +248,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
                   recorder=recorder, progress=say, extra_status=extra_status,
                   agent_id=config.agent.id, runtime=runtime,
-                  progress_period_s=progress_period_s, write_period_s=write_period_s)
+                  progress_period_s=progress_period_s, write_period_s=write_period_s,
+                  observers=observers)
     holder["agent"] = agent
     if on_agent is not None:
         on_agent(agent)
@@ -259,6 +284,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     finally:
         devices.stop()
         server.stop()
+        if view is not None:
+            view.close()
         if advertiser is not None:
             advertiser.stop()
     summary = {"out": os.path.abspath(args.out),

@@ -1,0 +1,564 @@
+"""Recordings as ROS 2 bags: one MCAP file (rosbag2 storage, ROS 2 Jazzy types) via ``rosbags``.
+
+``actimap run --record FILE.mcap`` writes one (docs/ros2.md), ``actimap replay FILE.mcap``
+reads it, ``actimap export RECORDING --ros2 OUT.mcap`` makes one from any recording.
+
+Two audiences read the same file, so it holds two things:
+
+- **What ROS tools show** — ``/scan`` (sensor_msgs/msg/LaserScan), ``/odom``
+  (nav_msgs/msg/Odometry), ``/tf`` and ``/tf_static`` (tf2_msgs/msg/TFMessage, REP-105:
+  ``map → odom`` at each scan SLAM matched, ``odom → base_link`` at each odometry,
+  ``base_link → laser``, ``camera_link`` static), ``/imu/<location>`` (sensor_msgs/msg/Imu),
+  ``/camera/image_raw`` (sensor_msgs/msg/Image, bgr8: the exact pixels),
+  ``/camera/image/compressed`` (sensor_msgs/msg/CompressedImage, JPEG, for viewers), ``/map``
+  (nav_msgs/msg/OccupancyGrid when it changed, at most once a world second, and at the end),
+  ``/semantic/places`` (visualization_msgs/msg/MarkerArray at each observation and at the
+  end) and ``/activity`` (actimap_msgs/msg/Activity: each body and daily activity decided).
+- **What replay needs, exactly** — ROS types round times to nanoseconds and angles, ranges
+  and scan timing to float32, and turn an attitude into a quaternion; a replay fed those
+  would not reach the same ``semantic.json`` bit for bit.  So every input message the
+  pipeline consumed is also under ``/actimap/input/<kind>`` in an ``actimap_msgs`` type that
+  keeps each field as the pipeline saw it (float64 time and values), and ``/actimap/header``
+  (std_msgs/msg/String) holds the recording's header as JSON.  Exact camera images are
+  stored once: ``/actimap/input/frame`` carries the frame's exact time and the index of its
+  image on ``/camera/image_raw``, written just before it.  Raw rather than PNG: the camera's
+  noisy pixels barely compress (133 KB PNG of 230 KB), and a PNG costs ~25 ms to encode on
+  the pipeline thread and ~5 ms to decode in a replay, where a raw image costs a copy.
+
+Order: the pipeline takes messages in its own order (odometry, scans and frames before
+motion samples when both wait), not in time order, and a bag reader returns messages in
+log-time order.  So the log time of every message is its own time in nanoseconds, pushed
+on to one more than the previous message's when that would go backwards: strictly
+increasing over the whole file, the bag reads back in exactly the order it was written.
+
+Crash safety is the JSON Lines format's strength, not MCAP's: the file is written to
+``FILE.mcap.partial/`` and moved into place on close; a run killed mid-way leaves that
+folder, whose MCAP lacks its summary and footer (``mcap recover`` can salvage it).
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import os
+import shutil
+from pathlib import Path
+from typing import Any, Iterator, Optional
+
+import numpy as np
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+from actimap.host.errors import InputError
+from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample,
+                                   LaserScan, NodeStatus, Odometry, Pose2D, PlaceBelief, Tick)
+
+#: The actimap message types (package ``actimap_msgs``), as ROS 2 .msg text; the bag
+#: carries these definitions, so any rosbag2 reader can decode them.
+ACTIMAP_MSGS = {
+    "actimap_msgs/msg/ImuSample": """\
+float64 t
+int32 node_id
+string location
+float64[3] accel_mps2
+float64[3] gyro_rps
+float64[3] mag_t
+float64[3] attitude_rad
+int32 seq
+int64 node_t_ms
+bool accel_only
+""",
+    "actimap_msgs/msg/NodeStatus": """\
+float64 t
+int32 node_id
+string location
+string power_state
+int32 battery_mv
+int32 wake_latency_ms
+float64[] attitude_rad
+float64[] gravity_mps2
+""",
+    "actimap_msgs/msg/LaserScan": """\
+float64 t
+float64 angle_min
+float64 angle_increment
+float64 time_increment
+float64 scan_time
+float64 range_min
+float64 range_max
+string ranges_dtype
+float64[] ranges
+""",
+    "actimap_msgs/msg/Odometry": """\
+float64 t
+float64 x
+float64 y
+float64 yaw
+float64 v_mps
+float64 w_rps
+bool bumped
+""",
+    "actimap_msgs/msg/CameraFrame": """\
+float64 t
+uint32 image_index
+""",
+    "actimap_msgs/msg/Tick": """\
+float64 t
+""",
+    "actimap_msgs/msg/Activity": """\
+std_msgs/Header header
+string kind
+string label
+float64 t_start
+string[] labels
+float64[] posterior
+""",
+}
+
+#: Input message class -> (topic, actimap type).
+INPUT_TOPICS = {
+    ImuSample: ("/actimap/input/imu", "actimap_msgs/msg/ImuSample"),
+    NodeStatus: ("/actimap/input/node_status", "actimap_msgs/msg/NodeStatus"),
+    LaserScan: ("/actimap/input/scan", "actimap_msgs/msg/LaserScan"),
+    Odometry: ("/actimap/input/odom", "actimap_msgs/msg/Odometry"),
+    CameraFrame: ("/actimap/input/frame", "actimap_msgs/msg/CameraFrame"),
+    Tick: ("/actimap/input/tick", "actimap_msgs/msg/Tick"),
+}
+HEADER_TOPIC = "/actimap/header"
+IMAGE_TOPIC = "/camera/image_raw"
+COMPRESSED_TOPIC = "/camera/image/compressed"
+#: JPEG quality of /camera/image/compressed (viewing only; replay uses the raw image).
+JPEG_QUALITY = 90
+LOCATIONS = ("waist", "thigh", "hand")
+#: World seconds between two /map messages at most.
+MAP_PERIOD_S = 1.0
+
+_MARKER_SPHERE = 2
+_MARKER_TEXT = 9
+_MARKER_ADD = 0
+_MARKER_DELETEALL = 3
+
+
+def typestore():
+    """ROS 2 Jazzy's types plus ``actimap_msgs``."""
+    store = get_typestore(Stores.ROS2_JAZZY)
+    types = {}
+    for name, text in ACTIMAP_MSGS.items():
+        types.update(get_types_from_msg(text, name))
+    store.register(types)
+    return store
+
+
+class _Stamps:
+    """Log times: each message's own time in ns, strictly increasing over the file."""
+
+    def __init__(self):
+        self.last = -1
+
+    def __call__(self, t: float) -> int:
+        ns = max(int(round(t * 1e9)), self.last + 1, 0)
+        self.last = ns
+        return ns
+
+
+class BagRecorder:
+    """Writes a ROS 2 bag of a session: ``write(message)`` before the pipeline takes it (the
+    :class:`~host.recording.Recorder` interface), ``on_record`` / ``on_finish`` with what
+    it produced (an agent observer), ``close()`` at the end.  See the module docstring.
+
+    ``pipeline``: the pipeline whose grid, poses and places the derived topics show.
+    ``metadata``: the header fields (world, seed, camera model...), as the JSON Lines header.
+    ``laser_pose``: the laser in ``base_link`` (x, y, yaw), for ``/tf_static``.
+    """
+
+    def __init__(self, path: str, pipeline: Any, metadata: Optional[dict] = None,
+                 laser_pose: tuple = (0.0, 0.0, 0.0)):
+        from actimap.host.recording import FORMAT, VERSION
+
+        self.path = os.fspath(path)
+        if os.path.exists(self.path):
+            raise InputError(f"{self.path}: exists already; a bag is never overwritten")
+        self._partial = Path(self.path + ".partial")
+        if self._partial.exists():
+            shutil.rmtree(self._partial)
+        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+        self.pipeline = pipeline
+        self.store = typestore()
+        self._types = self.store.types
+        self._writer = Writer(self._partial, version=9, storage_plugin=StoragePlugin.MCAP)
+        self._writer.open()
+        self._connections = {}
+        self._stamp = _Stamps()
+        self.count = 0              # input messages written (the JSON Lines recorder's count)
+        self._images = 0
+        self._last_grid = None
+        self._map_t = -math.inf
+        self._closed = False
+        header = {"format": FORMAT, "version": VERSION, **(metadata or {})}
+        t0 = 0.0
+        self._put(HEADER_TOPIC, "std_msgs/msg/String", t0,
+                  self._types["std_msgs/msg/String"](data=json.dumps(header)))
+        lx, ly, lyaw = laser_pose
+        self._put("/tf_static", "tf2_msgs/msg/TFMessage", t0, self._tf_message(t0, [
+            ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0.0, 0.0, 0.0)]))
+
+    # ------------------------------------------------------------------ plumbing
+
+    def _connection(self, topic: str, msgtype: str):
+        connection = self._connections.get(topic)
+        if connection is None:
+            connection = self._writer.add_connection(topic, msgtype, typestore=self.store)
+            self._connections[topic] = connection
+        return connection
+
+    def _put(self, topic: str, msgtype: str, t: float, msg: Any) -> None:
+        self._writer.write(self._connection(topic, msgtype), self._stamp(t),
+                           self.store.serialize_cdr(msg, msgtype))
+
+    def _time(self, t: float):
+        sec = math.floor(t)
+        return self._types["builtin_interfaces/msg/Time"](
+            sec=int(sec), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+    def _header(self, t: float, frame: str):
+        return self._types["std_msgs/msg/Header"](stamp=self._time(t), frame_id=frame)
+
+    def _pose(self, x: float, y: float, yaw: float):
+        T = self._types
+        return T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=_quaternion(T, 0.0, 0.0, yaw))
+
+    def _tf_message(self, t: float, frames: list):
+        T = self._types
+        return T["tf2_msgs/msg/TFMessage"](transforms=[
+            T["geometry_msgs/msg/TransformStamped"](
+                header=self._header(t, parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
+                    rotation=_quaternion(T, 0.0, 0.0, yaw)))
+            for parent, child, x, y, yaw in frames])
+
+    # ------------------------------------------------------------------ inputs
+
+    def write(self, message: Any) -> None:
+        """One input message, before the pipeline takes it: its ROS form and its exact form."""
+        T = self._types
+        t = message.t
+        topic, msgtype = INPUT_TOPICS[type(message)]
+        if isinstance(message, ImuSample):
+            self._put(f"/imu/{message.location}", "sensor_msgs/msg/Imu", t, self._imu(message))
+            exact = T[msgtype](
+                t=t, node_id=message.node_id, location=message.location,
+                accel_mps2=np.array(message.accel_mps2, np.float64),
+                gyro_rps=np.array(message.gyro_rps, np.float64),
+                mag_t=np.array(message.mag_t, np.float64),
+                attitude_rad=np.array(message.attitude_rad, np.float64),
+                seq=message.seq, node_t_ms=message.node_t_ms, accel_only=message.accel_only)
+        elif isinstance(message, LaserScan):
+            ranges = np.asarray(message.ranges)
+            self._put("/scan", "sensor_msgs/msg/LaserScan", t, T["sensor_msgs/msg/LaserScan"](
+                header=self._header(t, "laser"), angle_min=message.angle_min,
+                angle_max=message.angle_min + message.angle_increment * (len(ranges) - 1),
+                angle_increment=message.angle_increment, time_increment=message.time_increment,
+                scan_time=message.scan_time, range_min=message.range_min,
+                range_max=message.range_max, ranges=ranges.astype(np.float32),
+                intensities=np.zeros(0, np.float32)))
+            exact = T[msgtype](
+                t=t, angle_min=message.angle_min, angle_increment=message.angle_increment,
+                time_increment=message.time_increment, scan_time=message.scan_time,
+                range_min=message.range_min, range_max=message.range_max,
+                ranges_dtype=ranges.dtype.str, ranges=ranges.astype(np.float64))
+        elif isinstance(message, Odometry):
+            self._put("/odom", "nav_msgs/msg/Odometry", t, self._odometry(message))
+            self._put("/tf", "tf2_msgs/msg/TFMessage", t, self._tf_message(
+                t, [("odom", "base_link", message.x, message.y, message.yaw)]))
+            exact = T[msgtype](t=t, x=message.x, y=message.y, yaw=message.yaw,
+                               v_mps=message.v_mps, w_rps=message.w_rps, bumped=message.bumped)
+        elif isinstance(message, CameraFrame):
+            image = np.ascontiguousarray(message.image, np.uint8)
+            height, width = image.shape[:2]
+            self._put(IMAGE_TOPIC, "sensor_msgs/msg/Image", t, T["sensor_msgs/msg/Image"](
+                header=self._header(t, "camera_link"), height=height, width=width,
+                encoding="bgr8", is_bigendian=0, step=width * 3, data=image.reshape(-1)))
+            self._put(COMPRESSED_TOPIC, "sensor_msgs/msg/CompressedImage", t,
+                      T["sensor_msgs/msg/CompressedImage"](
+                          header=self._header(t, "camera_link"), format="jpeg",
+                          data=np.frombuffer(_jpeg(image), np.uint8)))
+            exact = T[msgtype](t=t, image_index=self._images)
+            self._images += 1
+        elif isinstance(message, NodeStatus):
+            exact = T[msgtype](
+                t=t, node_id=message.node_id, location=message.location,
+                power_state=message.power_state, battery_mv=message.battery_mv,
+                wake_latency_ms=message.wake_latency_ms,
+                attitude_rad=np.array(message.attitude_rad or (), np.float64),
+                gravity_mps2=np.array(message.gravity_mps2 or (), np.float64))
+        else:
+            exact = T[msgtype](t=t)
+        self._put(topic, msgtype, t, exact)
+        self.count += 1
+
+    def _imu(self, sample: ImuSample):
+        T = self._types
+        roll, pitch, yaw = sample.attitude_rad
+        absent = np.zeros(9)
+        absent[0] = -1.0          # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"
+        unknown = np.zeros(9)
+        ax, ay, az = sample.accel_mps2
+        gx, gy, gz = sample.gyro_rps
+        return T["sensor_msgs/msg/Imu"](
+            header=self._header(sample.t, f"imu_{sample.location}"),
+            orientation=_quaternion(T, roll, pitch, yaw),
+            orientation_covariance=absent if sample.accel_only else unknown,
+            angular_velocity=T["geometry_msgs/msg/Vector3"](x=gx, y=gy, z=gz),
+            angular_velocity_covariance=absent if sample.accel_only else unknown,
+            linear_acceleration=T["geometry_msgs/msg/Vector3"](x=ax, y=ay, z=az),
+            linear_acceleration_covariance=unknown)
+
+    def _odometry(self, odom: Odometry):
+        T = self._types
+        return T["nav_msgs/msg/Odometry"](
+            header=self._header(odom.t, "odom"), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=self._pose(odom.x, odom.y, odom.yaw), covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](
+                    linear=T["geometry_msgs/msg/Vector3"](x=odom.v_mps, y=0.0, z=0.0),
+                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=odom.w_rps)),
+                covariance=np.zeros(36)))
+
+    # ------------------------------------------------------------------ outputs
+
+    def on_record(self, message: Any, records: list) -> None:
+        """What the pipeline produced from ``message``: map → odom, the map, places, activities."""
+        t = message.t
+        placed = False
+        for record in records:
+            if isinstance(record, Pose2D):
+                mx, my, myaw = self.pipeline.slam.map_to_odom
+                self._put("/tf", "tf2_msgs/msg/TFMessage", t,
+                          self._tf_message(t, [("map", "odom", mx, my, myaw)]))
+            elif isinstance(record, (BodyActivity, DailyActivity)):
+                self._activity(t, record)
+            elif isinstance(record, PlaceBelief):
+                placed = True
+        if placed:
+            self._places(t)
+        if t - self._map_t >= MAP_PERIOD_S and self.pipeline.counts["scans"]:
+            self._map(t)
+
+    def on_finish(self, records: list) -> None:
+        """The session's end: the last activities, the final places and map."""
+        t = self.pipeline.t if self.pipeline.t is not None else 0.0
+        for record in records:
+            if isinstance(record, (BodyActivity, DailyActivity)):
+                self._activity(t, record)
+        self._places(t)
+        if self.pipeline.counts["scans"]:
+            self._map(t, force=True)
+
+    def _map(self, t: float, force: bool = False) -> None:
+        grid = self.pipeline.grid
+        self._map_t = t
+        data = np.ascontiguousarray(grid.to_msg_data(), dtype=np.int8).ravel()
+        if not force and self._last_grid is not None and np.array_equal(data, self._last_grid):
+            return
+        self._last_grid = data
+        T = self._types
+        self._put("/map", "nav_msgs/msg/OccupancyGrid", t, T["nav_msgs/msg/OccupancyGrid"](
+            header=self._header(t, "map"),
+            info=T["nav_msgs/msg/MapMetaData"](
+                map_load_time=self._time(t), resolution=grid.resolution, width=grid.width,
+                height=grid.height, origin=self._pose(grid.origin[0], grid.origin[1], 0.0)),
+            data=data))
+
+    def _places(self, t: float) -> None:
+        from actimap.host.mapping.semantic_io import type_colour
+        from actimap.host.view import place_text
+
+        T = self._types
+        header = self._header(t, "map")
+        markers = [self._marker(header, "places", 0, _MARKER_DELETEALL)]
+        for place in self.pipeline.semantic_map.places:
+            r, g, b = (c / 255.0 for c in type_colour(place.label))
+            probability = float(place.belief.as_dict()[place.label])
+            markers.append(self._marker(header, "places", place.id, _MARKER_SPHERE,
+                                        pose=self._pose(place.x, place.y, 0.0),
+                                        scale=(0.3, 0.3, 0.3), color=(r, g, b, 0.8)))
+            markers.append(self._marker(
+                header, "labels", place.id, _MARKER_TEXT,
+                pose=self._pose(place.x, place.y + 0.0, 0.0), scale=(0.0, 0.0, 0.2),
+                color=(1.0, 1.0, 1.0, 1.0),
+                text=place_text(place.label, probability, float(place.belief.entropy_bits))))
+        self._put("/semantic/places", "visualization_msgs/msg/MarkerArray", t,
+                  T["visualization_msgs/msg/MarkerArray"](markers=markers))
+
+    def _marker(self, header, ns, marker_id, kind, pose=None, scale=(0.0, 0.0, 0.0),
+                color=(0.0, 0.0, 0.0, 0.0), text=""):
+        T = self._types
+        action = _MARKER_DELETEALL if kind == _MARKER_DELETEALL else _MARKER_ADD
+        return T["visualization_msgs/msg/Marker"](
+            header=header, ns=ns, id=int(marker_id), type=kind if action == _MARKER_ADD else 0,
+            action=action, pose=pose or self._pose(0.0, 0.0, 0.0),
+            scale=T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
+            color=T["std_msgs/msg/ColorRGBA"](r=color[0], g=color[1], b=color[2], a=color[3]),
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+            frame_locked=False, points=[], colors=[], texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=header, format="", data=np.zeros(0, np.uint8)),
+            uv_coordinates=[], text=text, mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                           data=np.zeros(0, np.uint8)),
+            mesh_use_embedded_materials=False)
+
+    def _activity(self, t: float, record: Any) -> None:
+        labels = sorted(record.posterior)
+        self._put("/activity", "actimap_msgs/msg/Activity", t,
+                  self._types["actimap_msgs/msg/Activity"](
+                      header=self._header(record.t, "map"),
+                      kind="daily" if isinstance(record, DailyActivity) else "body",
+                      label=record.label, t_start=float(getattr(record, "t_start", record.t)),
+                      labels=labels,
+                      posterior=np.array([record.posterior[k] for k in labels], np.float64)))
+
+    # ------------------------------------------------------------------ end
+
+    def close(self) -> None:
+        """Write the bag's summary and move the MCAP file into place."""
+        if self._closed:
+            return
+        self._closed = True
+        self._writer.close()
+        inner = self._partial / f"{self._partial.name}.mcap"
+        os.replace(inner, self.path)
+        shutil.rmtree(self._partial)
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.close()
+        return False
+
+
+class BagRecording:
+    """A ROS 2 bag recording opened for reading: ``header`` plus the input messages, in the
+    order the recording pipeline took them (the :class:`~host.recording.Recording`
+    interface).  ``path``: an MCAP file, or a rosbag2 folder holding one."""
+
+    truncated = False
+
+    def __init__(self, path: str):
+        self.path = os.fspath(path)
+        self.store = typestore()
+        self.header = None
+        try:
+            with Reader(self.path) as reader:
+                topics = {c.topic: c for c in reader.connections}
+                header = topics.get(HEADER_TOPIC)
+                if header is None:
+                    raise InputError(f"{self.path}: a ROS 2 bag, but not an actimap recording "
+                                     f"(no {HEADER_TOPIC} topic); `actimap map BAG --format "
+                                     "ros2` is for other bags")
+                for _, _, raw in reader.messages(connections=[header]):
+                    self.header = json.loads(self.store.deserialize_cdr(
+                        raw, "std_msgs/msg/String").data)
+                    break
+        except InputError:
+            raise
+        except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
+            raise InputError(f"{self.path}: not a readable ROS 2 bag ({err})") from None
+        from actimap.host.recording import VERSION
+
+        if not isinstance(self.header, dict) or self.header.get("version") != VERSION:
+            raise InputError(f"{self.path}: recording version "
+                             f"{self.header.get('version') if isinstance(self.header, dict) else None}"
+                             f" is not supported (this actimap reads version {VERSION})")
+
+    def __iter__(self) -> Iterator[Any]:
+        decode = {"actimap_msgs/msg/ImuSample": self._imusample,
+                  "actimap_msgs/msg/NodeStatus": self._nodestatus,
+                  "actimap_msgs/msg/LaserScan": self._laserscan,
+                  "actimap_msgs/msg/Odometry": self._odometry,
+                  "actimap_msgs/msg/Tick": self._tick}
+        deserialize = self.store.deserialize_cdr
+        images = 0
+        image = None
+        with Reader(self.path) as reader:
+            wanted = [c for c in reader.connections
+                      if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")]
+            for connection, _, raw in reader.messages(connections=wanted):
+                if connection.topic == IMAGE_TOPIC:
+                    image = (images, raw)
+                    images += 1
+                    continue
+                msg = deserialize(raw, connection.msgtype)
+                if connection.msgtype == "actimap_msgs/msg/CameraFrame":
+                    if image is None or image[0] != msg.image_index:
+                        raise InputError(f"{self.path}: camera frame at t={msg.t} has no image "
+                                         f"{msg.image_index} before it; the bag is damaged")
+                    yield CameraFrame(t=msg.t, image=_image(
+                        self.path, deserialize(image[1], "sensor_msgs/msg/Image")))
+                    continue
+                yield decode[connection.msgtype](msg)
+
+    @staticmethod
+    def _imusample(m) -> ImuSample:
+        return ImuSample(t=m.t, node_id=m.node_id, location=m.location,
+                         accel_mps2=tuple(m.accel_mps2.tolist()),
+                         gyro_rps=tuple(m.gyro_rps.tolist()), mag_t=tuple(m.mag_t.tolist()),
+                         attitude_rad=tuple(m.attitude_rad.tolist()), seq=m.seq,
+                         node_t_ms=m.node_t_ms, accel_only=m.accel_only)
+
+    @staticmethod
+    def _nodestatus(m) -> NodeStatus:
+        return NodeStatus(t=m.t, node_id=m.node_id, location=m.location,
+                          power_state=m.power_state, battery_mv=m.battery_mv,
+                          wake_latency_ms=m.wake_latency_ms,
+                          attitude_rad=tuple(m.attitude_rad.tolist()) or None,
+                          gravity_mps2=tuple(m.gravity_mps2.tolist()) or None)
+
+    @staticmethod
+    def _laserscan(m) -> LaserScan:
+        return LaserScan(t=m.t, angle_min=m.angle_min, angle_increment=m.angle_increment,
+                         time_increment=m.time_increment, scan_time=m.scan_time,
+                         range_min=m.range_min, range_max=m.range_max,
+                         ranges=m.ranges.astype(np.dtype(m.ranges_dtype)))
+
+    @staticmethod
+    def _odometry(m) -> Odometry:
+        return Odometry(t=m.t, x=m.x, y=m.y, yaw=m.yaw, v_mps=m.v_mps, w_rps=m.w_rps,
+                        bumped=m.bumped)
+
+    @staticmethod
+    def _tick(m) -> Tick:
+        return Tick(t=m.t)
+
+
+def _quaternion(T, roll: float, pitch: float, yaw: float):
+    """geometry_msgs/Quaternion of ZYX Euler angles (REP-103)."""
+    cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+    cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+    cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+    return T["geometry_msgs/msg/Quaternion"](x=sr * cp * cy - cr * sp * sy,
+                                             y=cr * sp * cy + sr * cp * sy,
+                                             z=cr * cp * sy - sr * sp * cy,
+                                             w=cr * cp * cy + sr * sp * sy)
+
+
+def _jpeg(image: np.ndarray) -> bytes:
+    import cv2
+
+    ok, jpeg = cv2.imencode(".jpg", image, [cv2.IMWRITE_JPEG_QUALITY, JPEG_QUALITY])
+    if not ok:
+        raise ValueError("could not JPEG-encode a camera frame")
+    return jpeg.tobytes()
+
+
+def _image(path: str, msg: Any) -> np.ndarray:
+    """The BGR pixels of a sensor_msgs/Image as the recorder wrote it (bgr8, packed rows)."""
+    if msg.encoding != "bgr8" or msg.step != msg.width * 3 or len(msg.data) != msg.step * msg.height:
+        raise InputError(f"{path}: a camera image is not packed bgr8 of its size; the bag is "
+                         "damaged")
+    return msg.data.reshape(msg.height, msg.width, 3).copy()
