@@ -84,7 +84,7 @@ def main(argv=None):
         return err.exit_status
     except KeyboardInterrupt:
         return 0
-    except Exception as err:   # the last resort: a defect, never a traceback on screen
+    except Exception as err:  # noqa: BLE001 - the last resort: a defect, no traceback on screen
         print(f"actimap {args.command}: internal error ({type(err).__name__}: "
               f"{_one_line(err)[:200]}); please report it with {_save_traceback(argv)}",
               file=sys.stderr)

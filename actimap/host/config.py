@@ -12,7 +12,8 @@ been tried.
 
 import re
 from dataclasses import dataclass, field
-from typing import Callable, Optional, Tuple
+from collections.abc import Callable
+from typing import Optional, Tuple
 
 from actimap.host import validate
 from actimap.host.errors import InputError

@@ -12,12 +12,11 @@ exits 2 with something the user can act on instead of a traceback.
 import math
 import os
 import stat
-from typing import Optional, Union
 
 from actimap.host.errors import InputError
 
 
-def open_regular(path: Union[str, os.PathLike], kind: str, hint: str):
+def open_regular(path: str | os.PathLike, kind: str, hint: str):
     """``path`` opened for binary reading, after checking it is an ordinary file.
 
     ``kind`` names what the file should be ("world file"), ``hint`` says what to do
@@ -42,7 +41,7 @@ def _unreadable(path: str, kind: str, hint: str, reason: str) -> InputError:
     return InputError(f"{path}: cannot read {kind} ({reason}); {hint}")
 
 
-def read_text(path: Union[str, os.PathLike], kind: str, hint: str, max_bytes: int) -> str:
+def read_text(path: str | os.PathLike, kind: str, hint: str, max_bytes: int) -> str:
     """The whole of a small UTF-8 input file (a world, a config), at most ``max_bytes``."""
     with open_regular(path, kind, hint) as handle:
         try:
@@ -55,7 +54,7 @@ def read_text(path: Union[str, os.PathLike], kind: str, hint: str, max_bytes: in
     return decode_utf8(os.fspath(path), data, kind)
 
 
-def decode_utf8(source: str, data: bytes, kind: str, line: Optional[int] = None) -> str:
+def decode_utf8(source: str, data: bytes, kind: str, line: int | None = None) -> str:
     """``data`` as text; bytes that are not UTF-8 are an InputError naming where they are."""
     try:
         return data.decode("utf-8")
@@ -70,7 +69,7 @@ class Invalid(ValueError):
 
 
 def number(value: object, low: float, high: float, *, integer: bool = False,
-           above_low: bool = False) -> Union[int, float]:
+           above_low: bool = False) -> int | float:
     """``value`` checked to be a finite number (an int if ``integer``) in ``[low, high]``.
 
     ``above_low`` makes the lower bound exclusive (a field of view of 0 degrees is not a

@@ -26,8 +26,8 @@ def add_arguments(parser):
                         default=None, help="log format (default: guessed from the file)")
     parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
     parser.add_argument("--resolution", type=float, default=0.05,
-                        help="map cell size in metres, %g to %g (default: %%(default)s)"
-                        % RESOLUTION_RANGE_M)
+                        help=f"map cell size in metres, {RESOLUTION_RANGE_M[0]:g} to "
+                             f"{RESOLUTION_RANGE_M[1]:g} (default: %(default)s)")
 
 
 def run(args):
