@@ -4,8 +4,9 @@ time (the default world, seed 0), and where the CPU goes.
 The shares come from each kernel process's own thread CPU time (``SimProcess.cpu_s``) and
 the pipeline's stage timers: emulators (the device loops), the node firmware, the host
 drivers (their reader loops; the camera's includes JPEG decoding), the agent (its loop,
-net of the pipeline stages, listed on their own) and the output writer; "kernel" is the
-calling thread (event callbacks, line deliveries, resuming processes).
+net of the pipeline stages, listed on their own) and the output writer; "kernel" is what
+is left of the calling thread's time (event callbacks, line deliveries, switching), since
+every process runs in that thread.
 """
 
 from __future__ import annotations
@@ -55,7 +56,7 @@ def measure(quick: bool = False) -> list[Figure]:
     stages = summary["stage_cpu_s"]
     by_group["agent"] = by_group.get("agent", 0.0) - sum(stages.values())
     by_group.update({f"pipeline {k}": v for k, v in stages.items()})
-    by_group["kernel"] = kernel_cpu_s
+    by_group["kernel"] = kernel_cpu_s - sum(rig.kernel.cpu_by_process().values())
     total = sum(by_group.values())
     world_s = summary["world_s"]
     figures = [Figure("simulated world s per wall s (default world)", world_s / wall_s, "x",

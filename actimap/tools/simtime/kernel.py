@@ -200,9 +200,9 @@ class SimProcess:
         kernel = self.kernel
         kernel._current = self
         kernel.switches += 1
-        self._cpu0 = time.process_time()
+        self._cpu0 = time.thread_time()
         self._greenlet.switch()
-        self.cpu_s += time.process_time() - self._cpu0
+        self.cpu_s += time.thread_time() - self._cpu0
         kernel._current = None
 
     def _yield(self) -> None:
