@@ -1,0 +1,133 @@
+"""ROS 2 bags: ``actimap run --record FILE.mcap`` and ``actimap export RECORDING --ros2 OUT``
+read back with ``rosbags``' own reader (``AnyReader``, types from the definitions stored in
+the bag, not actimap's): every message deserialises, counts equal the recording's, ranges
+equal the recorded ranges, the last OccupancyGrid is ``map.pgm`` under the ROS convention,
+and ``actimap replay`` of either bag gives the run's ``semantic.json``."""
+
+import collections
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from PIL import Image
+from rosbags.highlevel import AnyReader
+
+from actimap.host.cli import main
+from actimap.host.recording import Recording, open_recording
+
+DURATION_S = "30"
+
+
+def _run(out, record):
+    proc = subprocess.run(
+        [sys.executable, "-m", "actimap.host.cli", "run", "--duration", DURATION_S,
+         "--out", str(out), "--record", str(record), "--no-advertise", "--quiet"],
+        capture_output=True, text=True, timeout=240)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+
+
+@pytest.fixture(scope="module")
+def session(tmp_path_factory):
+    """One seed, two runs: one recording a bag, one JSON Lines (then exported)."""
+    folder = tmp_path_factory.mktemp("bag")
+    _run(folder / "bag-run", folder / "run.mcap")
+    _run(folder / "jsonl-run", folder / "run.jsonl")
+    assert main(["export", str(folder / "run.jsonl"), "--ros2", str(folder / "export.mcap")]) == 0
+    return folder
+
+
+def _read_bag(path):
+    """Every message of the bag, deserialised with the bag's own definitions."""
+    topics = collections.defaultdict(list)
+    with AnyReader([Path(path)]) as reader:
+        for connection, _, raw in reader.messages():
+            topics[connection.topic].append(reader.deserialize(raw, connection.msgtype))
+    return topics
+
+
+def _ros_grid(out):
+    """map.pgm's cells as nav_msgs/OccupancyGrid data: 0 free, 100 occupied, -1 unknown,
+    row 0 at the origin (the PGM's bottom row)."""
+    with Image.open(out / "map.pgm") as pgm:
+        pixels = np.flipud(np.asarray(pgm))
+    cells = np.full(pixels.shape, -1, np.int8)
+    cells[pixels == 254] = 0
+    cells[pixels == 0] = 100
+    return cells
+
+
+@pytest.mark.parametrize("bag", ["run.mcap", "export.mcap"])
+def test_bag_reads_back_with_rosbags(session, bag):
+    topics = _read_bag(session / bag)
+    recorded = collections.Counter(type(m).__name__ for m in Recording(session / "run.jsonl"))
+    assert len(topics["/scan"]) == len(topics["/actimap/input/scan"]) == recorded["LaserScan"]
+    assert len(topics["/odom"]) == len(topics["/actimap/input/odom"]) == recorded["Odometry"]
+    assert (len(topics["/camera/image_raw"]) == len(topics["/camera/image/compressed"])
+            == len(topics["/actimap/input/frame"]) == recorded["CameraFrame"])
+    assert (sum(len(topics[f"/imu/{loc}"]) for loc in ("waist", "thigh", "hand"))
+            == len(topics["/actimap/input/imu"]) == recorded["ImuSample"])
+    assert len(topics["/actimap/input/node_status"]) == recorded["NodeStatus"]
+    assert len(topics["/actimap/input/tick"]) == recorded["Tick"]
+    assert len(topics["/tf_static"]) == 1 and topics["/activity"]
+
+    scans = [m for m in Recording(session / "run.jsonl") if type(m).__name__ == "LaserScan"]
+    for scan, ros, exact in zip(scans, topics["/scan"], topics["/actimap/input/scan"]):
+        assert np.array_equal(exact.ranges, scan.ranges, equal_nan=True)
+        assert np.array_equal(ros.ranges, scan.ranges.astype(np.float32), equal_nan=True)
+        assert ros.header.frame_id == "laser"
+        assert ros.header.stamp.sec + ros.header.stamp.nanosec * 1e-9 == pytest.approx(scan.t)
+
+    grid = topics["/map"][-1]
+    meta = yaml.safe_load((session / "bag-run" / "map.yaml").read_text())
+    assert grid.header.frame_id == "map"
+    assert grid.info.resolution == pytest.approx(meta["resolution"])
+    assert [grid.info.origin.position.x, grid.info.origin.position.y] == \
+        pytest.approx(meta["origin"][:2])
+    cells = grid.data.reshape(grid.info.height, grid.info.width)
+    assert np.array_equal(cells, _ros_grid(session / "bag-run"))
+
+    markers = topics["/semantic/places"][-1].markers
+    texts = [m.text for m in markers if m.ns == "labels"]
+    places = json.loads((session / "bag-run" / "semantic.json").read_text())["places"]
+    assert len(texts) == len(places) and markers[0].action == 3     # DELETEALL first
+    assert all(t.startswith(p["label"] + " p=") for t, p in zip(texts, places))
+
+
+@pytest.mark.parametrize("bag", ["run.mcap", "export.mcap"])
+def test_replay_of_a_bag_gives_the_runs_semantic_json(session, bag, tmp_path):
+    assert main(["replay", str(session / bag), "--out", str(tmp_path)]) == 0
+    run = (session / "bag-run" / "semantic.json").read_bytes()
+    assert (session / "jsonl-run" / "semantic.json").read_bytes() == run   # one seed, one run
+    assert (tmp_path / "semantic.json").read_bytes() == run
+    assert (tmp_path / "map.pgm").read_bytes() == (session / "bag-run" / "map.pgm").read_bytes()
+
+
+def test_a_bag_holds_the_messages_of_the_jsonl_recording_exactly(session):
+    from actimap.host.recording import encode_message
+
+    jsonl = [encode_message(m) for m in Recording(session / "run.jsonl")]
+    assert [encode_message(m) for m in open_recording(session / "export.mcap")] == jsonl
+
+
+def test_bags_are_never_overwritten_and_strangers_are_one_line(session, tmp_path, capsys):
+    assert main(["export", str(session / "run.jsonl"), "--ros2",
+                 str(session / "export.mcap")]) == 2
+    assert "never overwritten" in capsys.readouterr().err
+    stranger = tmp_path / "other.mcap"
+    with AnyReader([session / "run.mcap"]) as reader:     # a ROS 2 bag without our header
+        from rosbags.rosbag2 import StoragePlugin, Writer
+        from rosbags.typesys import Stores, get_typestore
+
+        store = get_typestore(Stores.ROS2_JAZZY)
+        scans = [c for c in reader.connections if c.topic == "/scan"]
+        with Writer(tmp_path / "other", version=9, storage_plugin=StoragePlugin.MCAP) as out:
+            conn = out.add_connection("/scan", "sensor_msgs/msg/LaserScan", typestore=store)
+            for _, t, raw in reader.messages(connections=scans):
+                out.write(conn, t, raw)
+    (tmp_path / "other" / "other.mcap").rename(stranger)
+    assert main(["replay", str(stranger), "--out", str(tmp_path / "o")]) == 2
+    assert "not an actimap recording" in capsys.readouterr().err
