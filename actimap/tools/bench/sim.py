@@ -32,6 +32,14 @@ def _group(name: str) -> str:
     return GROUPS.get(name, name)
 
 
+def _measured(captured: dict):
+    """The rig hook: keep the rig, and have its kernel time each process's CPU."""
+    def hook(rig) -> None:
+        rig.kernel.measure = True
+        captured["rig"] = rig
+    return hook
+
+
 def measure(quick: bool = False) -> list[Figure]:
     from actimap.host.commands import run as run_command
     from actimap.tools.emulators.world import World
@@ -46,7 +54,7 @@ def measure(quick: bool = False) -> list[Figure]:
         args = parser.parse_args(argv)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
         summary = run_command.simulate(args, World.default(), lambda line: None,
-                                       on_rig=lambda rig: captured.setdefault("rig", rig))
+                                       on_rig=_measured(captured))
         wall_s = time.perf_counter() - wall0
         kernel_cpu_s = time.thread_time() - cpu0
     rig = captured["rig"]

@@ -43,25 +43,25 @@ class _Killed(BaseException):
 class Timer:
     """One scheduled callback; ``cancel()`` before it is due and it never runs."""
 
-    __slots__ = ("t", "order", "seq", "fn", "cancelled")
+    __slots__ = ("t", "fn", "cancelled")
 
-    def __init__(self, t: float, order: int, seq: int, fn: Callable[[], None]) -> None:
-        self.t, self.order, self.seq, self.fn = t, order, seq, fn
+    def __init__(self, t: float, fn: Callable[[], None]) -> None:
+        self.t, self.fn = t, fn
         self.cancelled = False
 
     def cancel(self) -> None:
         self.cancelled = True
 
-    def __lt__(self, other: "Timer") -> bool:
-        return (self.t, self.order, self.seq) < (other.t, other.order, other.seq)
-
 
 class Kernel:
     """World time, the event queue and the processes of one simulated rig."""
 
-    def __init__(self, start_s: float = 0.0) -> None:
+    def __init__(self, start_s: float = 0.0, measure: bool = False) -> None:
         self.now = float(start_s)
-        self._heap: list[Timer] = []
+        #: (t, order, seq, timer): the tuple orders the heap (seq breaks every tie)
+        self._heap: list[tuple[float, int, int, Timer]] = []
+        #: time each process's CPU (``SimProcess.cpu_s``; ``actimap bench sim``)
+        self.measure = bool(measure)
         self._seq = itertools.count()
         self._current: SimProcess | None = None
         self._greenlet = greenlet.getcurrent()      # the kernel's own (the caller's)
@@ -75,8 +75,9 @@ class Kernel:
 
     def call_at(self, t: float, fn: Callable[[], None], order: int = ORDER["world"]) -> Timer:
         """Run ``fn()`` at world time ``t`` (not before now)."""
-        timer = Timer(max(float(t), self.now), order, next(self._seq), fn)
-        heapq.heappush(self._heap, timer)
+        t = max(float(t), self.now)
+        timer = Timer(t, fn)
+        heapq.heappush(self._heap, (t, order, next(self._seq), timer))
         return timer
 
     def call_later(self, delay_s: float, fn: Callable[[], None],
@@ -85,9 +86,9 @@ class Kernel:
 
     def next_due(self) -> float | None:
         """World time of the earliest pending event (None: nothing left)."""
-        while self._heap and self._heap[0].cancelled:
+        while self._heap and self._heap[0][3].cancelled:
             heapq.heappop(self._heap)
-        return self._heap[0].t if self._heap else None
+        return self._heap[0][0] if self._heap else None
 
     def run(self, until_s: float | None = None,
             stop: Callable[[], bool] | None = None) -> None:
@@ -96,10 +97,9 @@ class Kernel:
         here as :class:`SimulationError`."""
         heap = self._heap
         while heap:
-            timer = heap[0]
-            if until_s is not None and timer.t > until_s:
+            if until_s is not None and heap[0][0] > until_s:
                 break
-            heapq.heappop(heap)
+            timer = heapq.heappop(heap)[3]
             if timer.cancelled:
                 continue
             self.now = timer.t
@@ -200,9 +200,12 @@ class SimProcess:
         kernel = self.kernel
         kernel._current = self
         kernel.switches += 1
-        self._cpu0 = time.thread_time()
-        self._greenlet.switch()
-        self.cpu_s += time.thread_time() - self._cpu0
+        if kernel.measure:
+            self._cpu0 = time.thread_time()
+            self._greenlet.switch()
+            self.cpu_s += time.thread_time() - self._cpu0
+        else:
+            self._greenlet.switch()
         kernel._current = None
 
     def _yield(self) -> None:
