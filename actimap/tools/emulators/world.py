@@ -68,6 +68,8 @@ MAX_WORLD_BYTES = 1 << 20
 
 #: Points ``World.nearest`` takes at a time (near one another when they come in order).
 _NEAREST_BLOCK = 256
+#: Queries of at most this many points compare every point with every edge directly.
+_SMALL_QUERY = 16
 
 _TOP_KEYS = {"name", "description", "room", "furniture", "script", "person", "robot"}
 _ROOM_KEYS = {"width", "depth", "walls"}
@@ -245,6 +247,11 @@ class World:
         # to some point of the block and the rectangles that can hold one: a person's
         # floor plan of a large room (10^6 cells, hundreds of edges) stays within seconds
         # and megabytes.  The answer is the same as comparing every point with everything.
+        if len(flat) <= _SMALL_QUERY:
+            # a handful of points (the robot's bumpers, every Create tick): pruning costs
+            # more than it saves there
+            dist, closest = self._nearest_block(flat, seg, polygons)
+            return dist.reshape(pts.shape[:-1]), closest.reshape(pts.shape)
         dist, closest = np.empty(len(flat)), np.empty((len(flat), 2))
         for start in range(0, len(flat), _NEAREST_BLOCK):
             part = slice(start, start + _NEAREST_BLOCK)
