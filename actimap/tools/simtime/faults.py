@@ -25,8 +25,9 @@ import hashlib
 import math
 import os
 import random
+from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any, Callable
+from typing import TYPE_CHECKING, Any
 
 from actimap.host import validate
 from actimap.host.errors import InputError
@@ -152,7 +153,7 @@ def _fault(index: int, table: object) -> Fault:
     for key in table:
         if key != "kind" and key not in allowed:
             hint = "; a reboot lasts off_s" if key == "t1" and kind == "reboot" else ""
-            raise _Problem(f"{where}: unknown key {key!r} (a {kind} takes: "
+            raise _Problem(f"{where}: unknown key {validate.show(key)} (a {kind} takes: "
                            f"{', '.join(allowed)}){hint}")
     params = {}
     for key, (check, default) in spec.items():
@@ -218,18 +219,18 @@ class FaultPlan:
         self.applied = [0] * len(self.faults)
 
     @classmethod
-    def load(cls, path: str | os.PathLike) -> "FaultPlan":
+    def load(cls, path: str | os.PathLike) -> FaultPlan:
         """Read and check a fault file; an :class:`InputError` line for anything wrong."""
         text = validate.read_text(path, "fault file", "check the --faults path",
                                   MAX_FILE_BYTES)
         return cls.loads(text, os.fspath(path))
 
     @classmethod
-    def loads(cls, text: str, source: str = "(faults)") -> "FaultPlan":
+    def loads(cls, text: str, source: str = "(faults)") -> FaultPlan:
         return cls.from_dict(validate.parse_toml(text, source), source)
 
     @classmethod
-    def from_dict(cls, data: dict, source: str = "(faults)") -> "FaultPlan":
+    def from_dict(cls, data: dict, source: str = "(faults)") -> FaultPlan:
         """Check a decoded file: every fault is checked, the first problem raised with
         how many more there are."""
         problems = [f"unknown top-level key {key!r} (a fault file holds only [[fault]] "
@@ -257,7 +258,7 @@ class FaultPlan:
 
     # -- on the rig ------------------------------------------------------------------------
 
-    def apply(self, rig: "SimulatedRig") -> None:
+    def apply(self, rig: SimulatedRig) -> None:
         """Schedule every fault on ``rig``'s kernel (world order: before the devices and
         everything else due at the same moment).
 
@@ -301,7 +302,7 @@ def fault_seed(run_seed: int, index: int, *salt: object) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big")
 
 
-def _radio_loss(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _radio_loss(fault: Fault, rig: SimulatedRig) -> Schedule:
     network = rig.devices.network
     node = fault.params["node"]
     models = {node_id: BurstLoss(fault.params["probability"], fault.params["burst"],
@@ -319,7 +320,7 @@ def _radio_loss(fault: Fault, rig: "SimulatedRig") -> Schedule:
     return start, end, None
 
 
-def _corrupt(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _corrupt(fault: Fault, rig: SimulatedRig) -> Schedule:
     lines = rig.lines()[fault.params["link"]]
 
     def start() -> None:
@@ -339,31 +340,31 @@ _PLUGS = {"xbee": lambda d: d.network.coordinator.link, "hokuyo": lambda d: d.la
           "create": lambda d: d.base, "camera": lambda d: d.camera.link}
 
 
-def _unplug(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _unplug(fault: Fault, rig: SimulatedRig) -> Schedule:
     device = _PLUGS[fault.params["device"]](rig.devices)
     return device.unplug, device.replug, None
 
 
-def _reboot(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _reboot(fault: Fault, rig: SimulatedRig) -> Schedule:
     node = next(n for n in rig.devices.nodes if n.node_id == fault.params["node"])
     return node.stop, node.start, None
 
 
-def _camera_drop(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _camera_drop(fault: Fault, rig: SimulatedRig) -> Schedule:
     camera = rig.devices.camera
     seed = fault_seed(rig.seed, fault.index)
     return (lambda: camera.set_drop(fault.params["fraction"], seed),
             lambda: camera.set_drop(0.0), None)
 
 
-def _pipeline_stall(fault: Fault, rig: "SimulatedRig") -> Schedule:
+def _pipeline_stall(fault: Fault, rig: SimulatedRig) -> Schedule:
     seconds = fault.params["seconds"]
     return lambda: rig.stall_agent(seconds), None, fault.params["every"]
 
 
 #: Per kind: the fault's (start at t0, end at t1 or None, repeat period of the start or
 #: None) on a rig.
-_ACTIONS: dict[str, Callable[[Fault, "SimulatedRig"], Schedule]] = {
+_ACTIONS: dict[str, Callable[[Fault, SimulatedRig], Schedule]] = {
     "radio_loss": _radio_loss, "corrupt": _corrupt, "unplug": _unplug, "reboot": _reboot,
     "camera_drop": _camera_drop, "pipeline_stall": _pipeline_stall,
 }
