@@ -39,6 +39,7 @@ import foxglove
 import numpy as np
 from foxglove.channels import (FrameTransformsChannel, GridChannel, LaserScanChannel,
                                PosesInFrameChannel, SceneUpdateChannel)
+from foxglove.websocket import ServerListener
 from foxglove.messages import (Color, FrameTransform, FrameTransforms, Grid, LaserScan,
                                PackedElementField, PackedElementFieldNumericType, Pose,
                                PosesInFrame, Quaternion, SceneEntity, SceneEntityDeletion,
@@ -84,7 +85,7 @@ def place_text(label: str, probability: float, entropy: float) -> str:
     return f"{label} p={probability:.2f} H={entropy:.2f} bits"
 
 
-class _Resubscribed:
+class _Resubscribed(ServerListener):
     """Server listener: notes that a client subscribed to a latched topic (``/map``,
     ``/places``), so the view sends it again; called on the server's thread."""
 
