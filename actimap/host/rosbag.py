@@ -130,6 +130,8 @@ COMPRESSED_TOPIC = "/camera/image/compressed"
 #: JPEG quality of /camera/image/compressed (viewing only; replay uses the raw image).
 JPEG_QUALITY = 90
 LOCATIONS = ("waist", "thigh", "hand")
+#: The scan range types a recorder writes (``ranges_dtype``).
+_RANGE_TYPES = ("<f8", "<f4")
 #: World seconds between two /map messages at most.
 MAP_PERIOD_S = 1.0
 
@@ -519,8 +521,10 @@ class BagRecording:
                           attitude_rad=tuple(m.attitude_rad.tolist()) or None,
                           gravity_mps2=tuple(m.gravity_mps2.tolist()) or None)
 
-    @staticmethod
-    def _laserscan(m) -> LaserScan:
+    def _laserscan(self, m) -> LaserScan:
+        if m.ranges_dtype not in _RANGE_TYPES:   # np.dtype parses far more than it should
+            raise InputError(f"{self.path}: a scan's ranges_dtype {m.ranges_dtype!r} is not "
+                             f"one the recorder writes ({', '.join(_RANGE_TYPES)})")
         return LaserScan(t=m.t, angle_min=m.angle_min, angle_increment=m.angle_increment,
                          time_increment=m.time_increment, scan_time=m.scan_time,
                          range_min=m.range_min, range_max=m.range_max,
