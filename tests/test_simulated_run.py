@@ -24,7 +24,7 @@ def _run(out, hash_seed, *extra):
 @pytest.fixture(scope="module")
 def two_runs(tmp_path_factory):
     base = tmp_path_factory.mktemp("sim")
-    first = _run(base / "a", 1)
+    first = _run(base / "a", 1, "--record", str(base / "a.jsonl"))
     second = _run(base / "b", 4242)
     return base, first, second
 
@@ -49,3 +49,12 @@ def test_a_simulated_run_drops_nothing_and_hears_every_node(two_runs):
     nodes = status["xbee"]["nodes"]
     assert sorted(int(n) for n in nodes) == [1, 2, 3]
     assert all(node["lost_batches"] == 0 for node in nodes.values())
+
+
+def test_replay_of_a_simulated_run_gives_its_semantic_map(two_runs, tmp_path):
+    base, _, _ = two_runs
+    proc = subprocess.run([sys.executable, "-m", "actimap.host.cli", "replay",
+                           str(base / "a.jsonl"), "--out", str(tmp_path)],
+                          capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert (tmp_path / "semantic.json").read_bytes() == (base / "a" / "semantic.json").read_bytes()
