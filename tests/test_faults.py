@@ -137,8 +137,8 @@ def test_each_bad_fault_is_one_input_error_line_naming_the_file_and_the_fault(
     (toml({"kind": "camera_drop", "fraction": 0.1},
           {"kind": "camera_drop", "fraction": 0.2, "t0": 50}), "overlaps fault[0]"),
     (toml({"kind": "meteor"}, {"kind": "comet"}),
-     "unknown kind 'meteor' (kinds: radio_loss, corrupt, unplug, reboot, camera_drop, "
-     "pipeline_stall) (and 1 more problem after it)"),
+     ("unknown kind 'meteor' (kinds: radio_loss, corrupt, unplug, reboot, camera_drop, "
+      "pipeline_stall) (and 1 more problem after it)")),
 ], ids=["top-level", "single table", "not a list", "not a table", "bad toml", "too many",
         "overlap", "reboot overlap", "drop overlap", "more"])
 def test_file_level_problems_are_one_input_error_line(tmp_path, text, expected):
@@ -394,7 +394,7 @@ def test_a_faulted_run_reproduces_byte_for_byte(tmp_path):
     proc = subprocess.run(
         [sys.executable, "-m", "actimap.host.cli", "run", "--duration", DURATION_S,
          "--out", str(tmp_path / "b"), "--quiet", "--no-advertise", "--faults", str(faults)],
-        capture_output=True, text=True, timeout=300,
+        capture_output=True, text=True, timeout=300, check=False,
         env=dict(os.environ, PYTHONHASHSEED="4242"))
     assert proc.returncode == 0, proc.stderr[-3000:]
     assert all(f["events"] > 0 for f in status["rig"]["faults"]["applied"])

@@ -13,7 +13,7 @@ the events, and so the outputs, are the same.
 
 ``faults`` (a :class:`~actimap.tools.simtime.faults.FaultPlan`, ``--faults FILE``) are
 scheduled on the kernel when the rig starts; the status shows what they did: every
-cable's bytes sent, dropped and corrupted, the radio's losses, the camera's dropped frames
+cable's bytes dropped and corrupted, the radio's losses, the camera's dropped frames
 (and, in the drivers' and the agent's parts, disconnects, node restarts, stalls, drops).
 """
 
@@ -104,9 +104,10 @@ class SimulatedRig(RigView):
     def status(self) -> dict:
         doc = dict(self.devices.status(), simulated=True,
                    events=self.kernel.events_run, switches=self.kernel.switches)
+        # (not bytes sent: the camera's HTTP request names its line, whose number grows with
+        # every rig this process has built, so that count is not a function of the run)
         doc["links"] = {name: {counter: sum(getattr(line, counter) for line in lines)
-                               for counter in ("bytes_sent", "bytes_dropped",
-                                               "bytes_corrupted")}
+                               for counter in ("bytes_dropped", "bytes_corrupted")}
                         for name, lines in self.lines().items()}
         camera = self.devices.camera
         doc["camera"] = {"frames_served": camera.frames_served,
