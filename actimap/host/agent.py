@@ -191,14 +191,15 @@ class Agent:
         self._writer = self.runtime.spawn(self._write_loop, "output-writer")
         try:
             while not self._stop.is_set():
+                now_t = self.clock()
+                if until is not None and until(now_t):
+                    break
                 if self._stall_s:
                     seconds, self._stall_s = self._stall_s, 0.0
                     self.stalls += 1
                     self.stalled_s += seconds
                     self.runtime.sleep(seconds)
-                now_t = self.clock()
-                if until is not None and until(now_t):
-                    break
+                    continue                      # the clock has moved on: look again
                 if next_tick is None or now_t >= next_tick:
                     self.inbox.post(Tick(t=now_t - self.tick_lag_s))
                     next_tick = now_t + self.tick_period_s

@@ -559,8 +559,8 @@ class XBeeNetworkEmulator:
         model on those links draws once per frame, so its chain sees every frame)."""
         nodes = sorted({self._node_of[radio] for radio in (sender, *targets)
                         if radio in self._node_of})
-        models = [model for node_id in nodes for model in self.burst_losses.get(node_id, ())]
-        return any([model.lost() for model in models])
+        draws = [model.lost() for node_id in nodes for model in self.burst_losses.get(node_id, ())]
+        return any(draws)
 
     def _destinations(self, sender, mode, address):
         broadcast = (address == codec.BROADCAST16 if mode == "16"
