@@ -134,6 +134,8 @@ def test_sleeping_nodes_keep_the_bout_and_its_label(recording, clean_run):
 
 
 def test_losing_the_hand_node_keeps_body_activities(recording):
+    """Without the hand no gesture is spotted; daily activities still come, from body
+    activity and posture alone, and say so (issue 15's degraded modes)."""
     recognizer = ActivityRecognizer()
     records = []
     from actimap.tools.recognition_data import sample_stream
@@ -141,7 +143,9 @@ def test_losing_the_hand_node_keeps_body_activities(recording):
         if s.location != "hand":
             records += recognizer.push(s)
     records += recognizer.flush()
-    assert not [r for r in records if isinstance(r, (Gesture, DailyActivity))]
+    assert not [r for r in records if isinstance(r, Gesture)]
+    daily = [r for r in records if isinstance(r, DailyActivity)]
+    assert daily and {r.mode for r in daily} == {"waist+thigh"}
     pairs, _ = score_subject(recording, [(r.t, r) for r in records], recognizer.window_s)
     assert accuracy(pairs["body"]) >= 0.95
 

@@ -79,13 +79,18 @@ class DailyActivity:
     """A daily activity (DESIGN §3 vocabulary) performed over [t_start, t].
 
     ``posterior`` is the recognizer's soft evidence over the whole vocabulary; the semantic
-    map can use it instead of the hard ``label``.
+    map can use it instead of the hard ``label``.  ``mode`` names the nodes whose data the
+    decision rests on ("waist+thigh+hand" when every node delivered, "waist+thigh" with the
+    hand missing, "waist", ...): a degraded decision is weaker evidence, and the semantic map
+    weighs it by that mode's own confusion matrix.  Records from before the degraded modes
+    had every node, hence the default.
     """
 
     t: float
     label: str
     t_start: float = 0.0
     posterior: Mapping[str, float] = field(default_factory=dict)
+    mode: str = "waist+thigh+hand"
 
 
 @dataclass(frozen=True, slots=True, eq=False)

@@ -14,18 +14,35 @@ No network: each data set ships inside a package of the ``dev`` extra.
   resampled to 20 Hz and fed sample by sample to the online recogniser with the *shipped*
   synthetic-trained body model — the check that the synthesis transfers to a real gait.
   The recording starts with about 23 s of quiet standing before the walk; its ankle
-  sensor, which the recogniser never sees, marks where the walking starts.
+  sensor, which the recogniser never sees, marks where the walking starts.  With
+  ``sensors`` one of the two alone, only that node's samples reach the recogniser (its
+  degraded mode); the quiet start is scored as standing for the per-class recall.
+
+Every check returns, besides its ``accuracy``, the ``recall`` of each class and the
+``balanced_accuracy`` (their mean), and the ``sensors``/``mode`` it ran with: BasicMotions
+and the watch set have one wrist-worn sensor, which stands for the hand node.
 """
 
 import warnings
 
 import numpy as np
 
+from actimap.host.errors import InputError
 from actimap.host.recognition.features import (G_MPS2, body_features, hand_frame_vectors,
                                        short_frame_statistics, sliding_windows)
 
 #: The checks' thresholds (issue 6).
 THRESHOLDS = {"basicmotions": 0.95, "watch": 0.87, "daphnet": 0.90}
+#: The nodes each set has sensors for (the wrist sensors stand for the hand node).
+SENSORS = {"basicmotions": ("hand",), "watch": ("hand",), "daphnet": ("waist", "thigh")}
+
+
+def recall_scores(truth, predicted):
+    """{"recall": {class: recall}, "balanced_accuracy": their mean} over the classes
+    present in ``truth``."""
+    truth, predicted = np.asarray(truth), np.asarray(predicted)
+    recall = {str(c): float(np.mean(predicted[truth == c] == c)) for c in np.unique(truth)}
+    return {"recall": recall, "balanced_accuracy": float(np.mean(list(recall.values())))}
 
 
 def _quiet():
@@ -67,7 +84,8 @@ def check_basic_motions(seed=0):
                           for i in range(len(x_test))])
     return {"dataset": "basicmotions", "check": "test-split accuracy after retraining",
             "accuracy": {"body": float(np.mean(predicted == y_test))},
-            "series": int(len(y_test)), "threshold": THRESHOLDS["basicmotions"]}
+            "series": int(len(y_test)), "threshold": THRESHOLDS["basicmotions"],
+            **recall_scores(y_test, predicted)}
 
 
 # --------------------------------------------------------------------- watch
@@ -131,6 +149,7 @@ def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, win
     people = np.unique(subjects)
     correct = 0
     confusion = np.zeros((len(names), len(names)), int)
+    truth, predicted = [], []
     for k in range(folds):
         held_out = people[k::folds]
         train = ~np.isin(subjects, held_out)
@@ -141,9 +160,12 @@ def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, win
             label, _ = model.classify_segment(series[i], window, hop)
             confusion[label, labels[i]] += 1
             correct += label == labels[i]
+            truth.append(names[labels[i]])
+            predicted.append(names[label])
     return {"dataset": "watch", "check": f"leave-subjects-out ({folds} folds) accuracy",
             "accuracy": {"gesture": correct / len(series)}, "classes": names,
-            "confusion": confusion.tolist(), "threshold": THRESHOLDS["watch"]}
+            "confusion": confusion.tolist(), "threshold": THRESHOLDS["watch"],
+            **recall_scores(truth, predicted)}
 
 
 # --------------------------------------------------------------------- Daphnet
@@ -187,7 +209,7 @@ def walking_onset(ankle, rate_hz=20.0, log_var_threshold=-1.0):
     return float("inf")
 
 
-def check_daphnet(models_dir=None):
+def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
     from actimap.host.messages import BodyActivity, ImuSample
     from actimap.host.recognition import ActivityRecognizer
     accel, t = load_daphnet()
@@ -200,6 +222,8 @@ def check_daphnet(models_dir=None):
     records = []
     for k, tk in enumerate(t):
         for node, loc in ((1, "waist"), (2, "thigh")):
+            if loc not in sensors:
+                continue
             records += recognizer.push(ImuSample(t=float(tk), node_id=node, location=loc,
                                                  accel_mps2=tuple(accel[loc][k]), gyro_rps=zero,
                                                  mag_t=zero, attitude_rad=zero, seq=k))
@@ -207,17 +231,28 @@ def check_daphnet(models_dir=None):
     body = [r for r in records if isinstance(r, BodyActivity)]
     onset = walking_onset(accel["ankle"])
     walk = [r.label == "walking" for r in body if r.t - recognizer.window_s >= onset]
+    # The quiet start (windows ending before the onset) is standing; the walk is walking.
+    scored = [("standing" if r.t <= onset else "walking", r.label) for r in body
+              if r.t <= onset or r.t - recognizer.window_s >= onset]
     return {"dataset": "daphnet", "check": "shipped model: windows labelled walking during the walk",
             "accuracy": {"body": float(np.mean(walk))},
             "all_windows_walking": float(np.mean([r.label == "walking" for r in body])),
-            "walk_onset_s": onset, "windows": len(walk), "threshold": THRESHOLDS["daphnet"]}
+            "walk_onset_s": onset, "windows": len(walk), "threshold": THRESHOLDS["daphnet"],
+            **recall_scores(*zip(*scored))}
 
 
-def evaluate(name, models_dir=None):
+def evaluate(name, models_dir=None, sensors=None):
+    """The check of data set ``name`` with the nodes ``sensors`` (default: all it has);
+    InputError when the set has no sensor for one of them."""
+    from actimap.host.recognition.vocabulary import mode_name
+    have = SENSORS[name]
+    sensors = have if sensors is None else tuple(sensors)
+    if not set(sensors) <= set(have):
+        raise InputError(f"--sensors: {name} has sensors for {', '.join(have)} only")
     if name == "basicmotions":
-        return check_basic_motions()
-    if name == "watch":
-        return check_watch()
-    if name == "daphnet":
-        return check_daphnet(models_dir)
-    raise ValueError(name)
+        result = check_basic_motions()
+    elif name == "watch":
+        result = check_watch()
+    else:
+        result = check_daphnet(models_dir, sensors)
+    return dict(result, sensors=list(sensors), mode=mode_name(sensors))

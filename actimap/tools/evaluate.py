@@ -10,6 +10,12 @@ timeline like the paper's Fig. 8.
 
 Real data sets (``--dataset basicmotions|watch|daphnet``) run the checks of
 ``tools.datasets`` and print their accuracy.
+
+``--sensors waist[,thigh[,hand]]`` evaluates a degraded mode: only those nodes' samples
+reach the recogniser, as when the others' batteries ran out, and the confusion matrix is
+that mode's ``P(O|A)`` (the semantic model's ``observation_given_activity_by_mode``).
+Every result has, besides its accuracy, ``recall`` per class and ``balanced_accuracy``
+(the mean recall over the classes present), which a rare class cannot hide behind.
 """
 
 import json
@@ -32,7 +38,23 @@ def add_arguments(parser):
     parser.add_argument("--models", default=None, help="model folder (default: the shipped models)")
     parser.add_argument("--plot", default=None, metavar="FILE",
                         help="draw a Fig. 8 style timeline of the first subject (PNG)")
+    parser.add_argument("--sensors", default=None, metavar="NODES",
+                        help="the nodes that deliver, comma-separated of waist, thigh, hand "
+                             "(default: every node the data set has)")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
+
+
+def parse_sensors(text):
+    """The locations (``LOCATIONS`` order) of a ``--sensors`` list; InputError if bad."""
+    from actimap.host.recognition.vocabulary import mode_locations
+    names = [n.strip() for n in text.split(",") if n.strip()]
+    try:
+        locations = mode_locations("+".join(names)) if names else ()
+    except ValueError as err:
+        raise InputError(f"--sensors {text!r}: {err}") from None
+    if not locations:
+        raise InputError("--sensors: name at least one of waist, thigh, hand")
+    return locations
 
 
 def load_models(folder):
@@ -45,19 +67,21 @@ def load_models(folder):
             DailyModel.load(modelfile.model_path("daily", folder)))
 
 
-def replay(recognizer, rec, lost=None):
+def replay(recognizer, rec, lost=None, locations=None):
     """Feed a recording sample by sample; returns [(arrival time, record), ...].
 
     ``lost`` (n,) marks sample instants the radio lost at every node: the host clock still
-    ticks then (``advance``), as the agent's timer does.
+    ticks then (``advance``), as the agent's timer does.  ``locations``: the nodes that
+    send (default all; the others are silent throughout).
     """
-    from actimap.tools.recognition_data import samples_at
+    from actimap.tools.recognition_data import LOCATIONS, samples_at
+    locations = LOCATIONS if locations is None else locations
     out = []
     for k, t in enumerate(rec.t):
         if lost is not None and lost[k]:
             out.extend((float(t), r) for r in recognizer.advance(t))
             continue
-        for sample in samples_at(rec, k):
+        for sample in samples_at(rec, k, locations):
             out.extend((sample.t, r) for r in recognizer.push(sample))
     out.extend((float(rec.t[-1]), r) for r in recognizer.flush())
     return out
@@ -177,18 +201,29 @@ def precision_recall(truth, predicted, names):
     return out
 
 
-def evaluate_synthetic(seed, subjects, models_dir=None, plot=None):
+def recall_summary(truth, predicted, names):
+    """(recall per class present in ``truth``, balanced accuracy: their mean; nan if none)."""
+    table = precision_recall(truth, predicted, names)
+    recall = {n: row["recall"] for n, row in table.items() if row["support"]}
+    return recall, float(np.mean(list(recall.values()))) if recall else float("nan")
+
+
+def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None):
+    """Held-out subjects ``seed``.. replayed with only the nodes ``sensors`` sending
+    (default all three); see the module docstring for the result's keys."""
     from actimap.host.recognition import ActivityRecognizer
-    from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
+    from actimap.host.recognition.vocabulary import (BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES,
+                                                     LOCATIONS, mode_name)
     from actimap.tools.recognition_data import record_subject
     models = load_models(models_dir) if models_dir else (None, None, None)
+    sensors = LOCATIONS if sensors is None else tuple(sensors)
     all_pairs = {"body": ([], []), "gesture": ([], []), "daily": ([], [])}
     latency = 0.0
     seeds = list(range(seed, seed + subjects))
     for i, s in enumerate(seeds):
         rec = record_subject(s)
         recognizer = ActivityRecognizer(*models)
-        records = replay(recognizer, rec)
+        records = replay(recognizer, rec, locations=sensors)
         pairs, lat = score_subject(rec, records, recognizer.window_s)
         latency = max(latency, lat)
         for level in all_pairs:
@@ -201,23 +236,29 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None):
                 for level, (t, p) in all_pairs.items()}
     names = list(DAILY_ACTIVITIES)
     p_o_a, counts = confusion(*all_pairs["daily"], names)
+    vocabularies = {"body": list(BODY_ACTIVITIES), "gesture": list(GESTURES), "daily": names}
+    summaries = {level: recall_summary(*all_pairs[level], vocabularies[level])
+                 for level in all_pairs}
     return {
         "dataset": "synthetic", "seeds": seeds, "accuracy": accuracy,
+        "sensors": list(sensors), "mode": mode_name(sensors),
+        "balanced_accuracy": {level: b for level, (_, b) in summaries.items()},
+        "recall": {level: r for level, (r, _) in summaries.items()},
         "decisions": {level: len(t) for level, (t, _) in all_pairs.items()},
         "max_latency_s": latency,
         "activities": names, "confusion": p_o_a.round(4).tolist(),
         "confusion_counts": counts.astype(int).tolist(),
-        "per_class": {
-            "body": precision_recall(*all_pairs["body"], list(BODY_ACTIVITIES)),
-            "gesture": precision_recall(*all_pairs["gesture"], list(GESTURES)),
-            "daily": precision_recall(*all_pairs["daily"], names)},
+        "per_class": {level: precision_recall(*all_pairs[level], vocabularies[level])
+                      for level in all_pairs},
     }
 
 
 def print_report(result, out=sys.stdout):
-    print(f"held-out synthetic subjects, seeds {result['seeds'][0]}..{result['seeds'][-1]}", file=out)
+    print(f"held-out synthetic subjects, seeds {result['seeds'][0]}..{result['seeds'][-1]}, "
+          f"nodes {result['mode']}", file=out)
     for level, acc in result["accuracy"].items():
-        print(f"  {level:<8} accuracy {acc:.3f}  ({result['decisions'][level]} decisions)", file=out)
+        print(f"  {level:<8} accuracy {acc:.3f}  balanced {result['balanced_accuracy'][level]:.3f}"
+              f"  ({result['decisions'][level]} decisions)", file=out)
     print(f"  worst decision latency {result['max_latency_s']:.2f} s", file=out)
     for level, table in result["per_class"].items():
         print(f"\n{level}: class              precision  recall  support", file=out)
@@ -235,16 +276,20 @@ def print_report(result, out=sys.stdout):
 def run(args):
     if args.subjects < 1:
         raise InputError("--subjects: need at least one subject")
+    sensors = None if args.sensors is None else parse_sensors(args.sensors)
     if args.dataset != "synthetic":
         from actimap.tools import datasets
-        result = datasets.evaluate(args.dataset, models_dir=args.models)
+        result = datasets.evaluate(args.dataset, models_dir=args.models, sensors=sensors)
         if args.json:
             print(json.dumps(result))
         else:
-            print(f"{args.dataset}: {result['check']}: accuracy {result['accuracy']['body' if 'body' in result['accuracy'] else 'gesture']:.3f}"
-                  f" (threshold {result['threshold']})")
+            (level, acc), = result["accuracy"].items()
+            print(f"{args.dataset} ({result['mode']}): {result['check']}: accuracy {acc:.3f}"
+                  f" (threshold {result['threshold']}), balanced accuracy "
+                  f"{result['balanced_accuracy']:.3f}; recall "
+                  + ", ".join(f"{n} {r:.3f}" for n, r in result["recall"].items()))
         return 0
-    result = evaluate_synthetic(args.seed, args.subjects, args.models, args.plot)
+    result = evaluate_synthetic(args.seed, args.subjects, args.models, args.plot, sensors)
     if args.json:
         print(json.dumps(result))
     else:

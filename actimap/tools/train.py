@@ -4,12 +4,18 @@ Subjects come from the emulator's motion synthesis (``tools.recognition_data``),
 seed.  The stages are trained in the order the recogniser runs them, each on the outputs
 of the stages before it, so what a later stage learns from is what it will see:
 
-1. per-sensor coarse networks (waist, thigh) and the fusion network — scikit-learn
+1. per-sensor coarse networks (waist, thigh) and one fusion network per set of body nodes
+   (waist + thigh, waist alone, thigh alone: the degraded modes) — scikit-learn
    ``MLPClassifier`` (Adam, early stopping), exported to numpy weights;
 2. the body HMM's transition probabilities — counted from the label sequences;
 3. the gesture stage: spotter network, k-means codebook (scikit-learn ``KMeans``) and one
    discrete HMM per gesture by Baum–Welch (hmmlearn ``CategoricalHMM``);
-4. the daily network, on the body decoder's and gesture tracker's actual outputs.
+4. one daily network per recognition mode (``DAILY_MODES``: each body-node set with and
+   without the hand), on the outputs the body decoder and gesture tracker give *in that
+   mode*, each with its own output calibration.
+
+The full mode's networks are trained exactly as before the degraded modes (same seeds and
+inputs), so the same arguments still give the same full-mode models.
 
 Writes ``body.npz``, ``gesture.npz`` and ``daily.npz`` (format ``modelfile.FORMAT_VERSION``)
 to ``--out`` (default: the package's shipped models folder).
@@ -23,6 +29,9 @@ import warnings
 
 import numpy as np
 
+from actimap.host.recognition.body import BODY_SUBSETS
+from actimap.host.recognition.vocabulary import BODY_LOCATIONS, mode_locations, mode_name
+
 HELP = "train the activity recognition models from synthetic subjects"
 
 #: Seeds of the training subjects; evaluation uses seeds from EVAL_SEED_BASE up.
@@ -31,6 +40,10 @@ EVAL_SEED_BASE = 90000
 #: The recogniser's shipped window and hop (20 and 5 samples at 20 Hz).
 WINDOW_S = 1.0
 HOP_S = 0.25
+#: The recognition modes a daily network is trained for: each body-node set, with and
+#: without the hand (the full mode first).
+DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS
+                    for hand in (("hand",), ()))
 
 
 def add_arguments(parser):
@@ -91,14 +104,19 @@ def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
 def train_body(tables, seed, max_delay=2):
     from actimap.host.recognition.body import BodyModel, fusion_inputs
     from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, BODY_TO_COARSE, COARSE_CLASSES
-    fw = np.concatenate([t["waist"] for t in tables])
-    ft = np.concatenate([t["thigh"] for t in tables])
+    feats = {loc: np.concatenate([t[loc] for t in tables]) for loc in BODY_LOCATIONS}
     body = np.concatenate([t["body"] for t in tables])
-    coarse = [BODY_TO_COARSE[b] for b in body]
-    nn_w = fit_mlp(fw, coarse, COARSE_CLASSES, (16,), seed, balance=True)
-    nn_t = fit_mlp(ft, coarse, COARSE_CLASSES, (16,), seed + 1, balance=True)
-    x = fusion_inputs(nn_w.predict_proba(fw), nn_t.predict_proba(ft), fw, ft)
-    fusion = fit_mlp(x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2, balance=True)
+    coarse_labels = [BODY_TO_COARSE[b] for b in body]
+    nets = {loc: fit_mlp(feats[loc], coarse_labels, COARSE_CLASSES, (16,), seed + i, balance=True)
+            for i, loc in enumerate(BODY_LOCATIONS)}
+    coarse = {loc: nets[loc].predict_proba(feats[loc]) for loc in BODY_LOCATIONS}
+    fusions, effective = {}, {}
+    for i, subset in enumerate(BODY_SUBSETS):
+        x = fusion_inputs(coarse, feats, subset)
+        fusions[subset] = fit_mlp(x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2 + i,
+                                  balance=True)
+        # Fitted under (partly) balanced weights: the network's effective prior.
+        effective[subset] = fusions[subset].predict_proba(x).mean(axis=0)
     idx = np.array([BODY_ACTIVITIES.index(b) for b in body])
     prior = np.bincount(idx, minlength=6) / len(idx)
     counts = np.full((6, 6), 0.5)
@@ -106,9 +124,7 @@ def train_body(tables, seed, max_delay=2):
         s = np.array([BODY_ACTIVITIES.index(b) for b in t["body"]])
         np.add.at(counts, (s[:-1], s[1:]), 1.0)
     trans = counts / counts.sum(axis=1, keepdims=True)
-    # The fusion network was fitted under (partly) balanced weights: its effective prior.
-    effective = fusion.predict_proba(x).mean(axis=0)
-    return BodyModel(nn_w, nn_t, fusion, prior, trans, effective, max_delay,
+    return BodyModel(nets["waist"], nets["thigh"], fusions, prior, trans, effective, max_delay,
                      {"windows": int(len(body))})
 
 
@@ -186,9 +202,10 @@ def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_seq
                                      emits / emits.sum(axis=2, keepdims=True))
 
 
-def run_body_decoder(body_model, table):
-    """Filtered posteriors (W, 6) of the body decoder over one recording's windows."""
-    lik = body_model.likelihood(table["waist"], table["thigh"])
+def run_body_decoder(body_model, table, subset=BODY_LOCATIONS):
+    """Filtered posteriors (W, 6) of the body decoder over one recording's windows, decided
+    from the body nodes ``subset`` only."""
+    lik = body_model.likelihood(*(table[loc] if loc in subset else None for loc in BODY_LOCATIONS))
     viterbi = body_model.decoder()
     out = np.empty_like(lik)
     for i, row in enumerate(lik):
@@ -208,46 +225,64 @@ def gesture_trace(gesture_model, table, filtered, window_s, hop_s):
     return spot, post
 
 
-def daily_windows(table, filtered, trace):
-    """Per-window daily inputs (W, F) of one recording, their postures and the tracker's
-    window tuples' pieces, exactly as the online tracker builds them."""
+def daily_windows(table, filtered, trace, mode):
+    """Per-window daily inputs (W, F) of one recording in recognition ``mode`` and their
+    postures, exactly as the online tracker builds them (``filtered`` and ``trace``: the body
+    decoder's and gesture tracker's outputs in that mode)."""
     from actimap.host.recognition.daily import bout_postures, contexts, daily_inputs, tilts
     from actimap.host.recognition.vocabulary import GESTURES
-    spot, gpost = trace
+    locations = mode_locations(mode)
+    feats = {loc: table[loc] for loc in BODY_LOCATIONS if loc in locations}
     postures = bout_postures(filtered)
-    ctx = contexts(postures, spot, gpost, table["hand"], len(GESTURES))
-    tilt = tilts(filtered, table["waist"], table["thigh"])
-    x = daily_inputs(filtered, table["waist"], table["thigh"], table["hand"], gpost, spot,
-                     tilt, ctx)
-    return x, postures
+    hand = None
+    if "hand" in locations:
+        spot, gpost = trace
+        ctx = contexts(postures, spot, gpost, table["hand"], len(GESTURES))
+        hand = (table["hand"], gpost, spot, ctx)
+    return daily_inputs(filtered, feats, tilts(filtered, feats), hand), postures
 
 
-def train_daily(tables, filtered, traces, seed, calibration=()):
-    """The daily network on every table but those indexed in ``calibration``, whose
-    filtered emissions then fit the output calibration (temperature, floor)."""
-    from actimap.host.recognition.daily import DailyModel
+def body_subset(mode):
+    """The body-node set (a ``BODY_SUBSETS`` entry) of a recognition mode."""
+    return tuple(loc for loc in BODY_LOCATIONS if loc in mode_locations(mode))
+
+
+def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODES):
+    """One daily head per mode on every table but those indexed in ``calibration``, whose
+    filtered emissions then fit each head's output calibration (temperature, floor).
+    ``filtered``/``traces``: body-node subset -> per-table body posteriors / gesture traces
+    in that subset's mode."""
+    from actimap.host.recognition.daily import DailyHead, DailyModel
     from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES, STATIONARY
-    xs, ys = [], []
-    for i, (table, post, trace) in enumerate(zip(tables, filtered, traces)):
-        if i in calibration:
-            continue
-        x, postures = daily_windows(table, post, trace)
-        keep = np.array([d != "" and b in STATIONARY for d, b in zip(table["daily"], table["body"])])
-        keep &= postures >= 0
-        xs.append(x[keep])
-        ys.extend(table["daily"][keep])
-    x = np.concatenate(xs)
-    net = fit_mlp(x, ys, list(DAILY_ACTIVITIES), (32,), seed, alpha=1e-2)
-    idx = np.array([DAILY_ACTIVITIES.index(y) for y in ys])
-    prior = np.bincount(idx, minlength=len(DAILY_ACTIVITIES)) / len(idx)
-    model = DailyModel(net, prior, meta={"windows": int(len(ys))}, floor=DEFAULT_FLOOR)
+    heads, windows = {}, {}
+    for k, mode in enumerate(modes):
+        subset = body_subset(mode)
+        xs, ys = [], []
+        for i, (table, post, trace) in enumerate(zip(tables, filtered[subset], traces[subset])):
+            if i in calibration:
+                continue
+            x, postures = daily_windows(table, post, trace, mode)
+            keep = np.array([d != "" and b in STATIONARY
+                             for d, b in zip(table["daily"], table["body"])])
+            keep &= postures >= 0
+            xs.append(x[keep])
+            ys.extend(table["daily"][keep])
+        net = fit_mlp(np.concatenate(xs), ys, list(DAILY_ACTIVITIES), (32,), seed + k, alpha=1e-2)
+        idx = np.array([DAILY_ACTIVITIES.index(y) for y in ys])
+        heads[mode] = DailyHead(net, np.bincount(idx, minlength=len(DAILY_ACTIVITIES)) / len(idx),
+                                floor=DEFAULT_FLOOR)
+        windows[mode] = int(len(ys))
+    model = DailyModel(heads, meta={"windows": windows})
     if calibration:
-        beliefs, truth = [], []
-        for i in calibration:
-            b, t = filter_beliefs(model, tables[i], filtered[i], traces[i])
-            beliefs.append(b)
-            truth.append(t)
-        fit_calibration(model, np.concatenate(beliefs), np.concatenate(truth))
+        for mode in modes:
+            subset = body_subset(mode)
+            beliefs, truth = [], []
+            for i in calibration:
+                b, t = filter_beliefs(model, tables[i], filtered[subset][i], traces[subset][i],
+                                      mode)
+                beliefs.append(b)
+                truth.append(t)
+            fit_calibration(model, mode, np.concatenate(beliefs), np.concatenate(truth))
     return model
 
 
@@ -255,33 +290,36 @@ def train_daily(tables, filtered, traces, seed, calibration=()):
 DEFAULT_FLOOR = 0.01
 
 
-def filter_beliefs(model, table, filtered, trace):
-    """Raw filter beliefs (E, A) at the emissions of one recording and the true activity
-    index (E,) at each (emissions outside an activity are left out)."""
+def filter_beliefs(model, table, filtered, trace, mode):
+    """Raw filter beliefs (E, A) at the emissions of one recording in ``mode`` and the true
+    activity index (E,) at each (emissions outside an activity are left out)."""
     from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES
-    x, postures = daily_windows(table, filtered, trace)
-    lik = model.likelihood(x)
+    x, postures = daily_windows(table, filtered, trace, mode)
+    lik = model.likelihood(x, mode)
     tracker = model.tracker(WINDOW_S)
     beliefs, truth = [], []
     for i, (end, posture) in enumerate(zip(table["end"], postures)):
         # The tracker's own filter, fed the likelihood computed above for this window.
-        if tracker.step_likelihood(end, int(posture), lik[i]) and table["daily"][i] != "":
+        if tracker.step_likelihood(end, int(posture), lik[i], mode) and table["daily"][i] != "":
             beliefs.append(tracker.belief.copy())
             truth.append(DAILY_ACTIVITIES.index(table["daily"][i]))
     return np.array(beliefs).reshape(-1, len(DAILY_ACTIVITIES)), np.array(truth, int)
 
 
-def fit_calibration(model, beliefs, truth):
-    """Temperature and floor minimising the emissions' negative log-likelihood."""
+def fit_calibration(model, mode, beliefs, truth):
+    """The mode head's temperature and floor minimising its emissions' negative
+    log-likelihood."""
     best = None
     for temperature in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
         for floor in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
-            p = model.calibrate(beliefs, temperature, floor)[np.arange(len(truth)), truth]
+            p = model.calibrate(beliefs, mode, temperature, floor)[np.arange(len(truth)), truth]
             nll = -np.log(p).mean()
             if best is None or nll < best[0]:
                 best = (nll, temperature, floor)
-    _, model.temperature, model.floor = best
-    model.meta["calibration"] = {"emissions": int(len(truth)), "nll": float(best[0])}
+    head = model.heads[mode]
+    _, head.temperature, head.floor = best
+    model.meta.setdefault("calibration", {})[mode] = {"emissions": int(len(truth)),
+                                                      "nll": float(best[0])}
 
 
 def train_all(seeds, out_dir, steps=12, augment=2, log=print):
@@ -302,16 +340,19 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print):
     log(f"synthesised {len(seeds)} subjects x {augment + 1} mountings, "
         f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)")
     body = train_body(tables, seed)
-    filtered = [run_body_decoder(body, t) for t in tables]
+    filtered = {s: [run_body_decoder(body, t, s) for t in tables] for s in BODY_SUBSETS}
     log(f"body model trained ({time.perf_counter() - t0:.0f} s)")
-    gesture = train_gesture(recordings, tables, filtered, seed)
-    traces = [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, filtered)]
+    gesture = train_gesture(recordings, tables, filtered[BODY_LOCATIONS], seed)
+    traces = {s: [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, posts)]
+              for s, posts in filtered.items()}
     log(f"gesture model trained ({time.perf_counter() - t0:.0f} s)")
     # Every sixth subject (all its mountings) calibrates the daily output instead.
     held = {i for i, o in enumerate(owner) if len(seeds) >= 6 and o % 6 == 5}
     daily = train_daily(tables, filtered, traces, seed, calibration=held)
-    log(f"daily model trained ({time.perf_counter() - t0:.0f} s): temperature "
-        f"{daily.temperature:g}, floor {daily.floor:g}")
+    calibration = ", ".join(f"{mode} {head.temperature:g}/{head.floor:g}"
+                            for mode, head in daily.heads.items())
+    log(f"daily model trained ({time.perf_counter() - t0:.0f} s): temperature/floor "
+        f"{calibration}")
     provenance = {"model_version": 2, "train_seeds": [int(seeds[0]), int(seeds[-1])],
                   "subjects": len(seeds), "steps": int(steps), "augment": int(augment)}
     for model in (body, gesture, daily):

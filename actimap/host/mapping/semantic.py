@@ -47,7 +47,8 @@ SUM_TOLERANCE = 0.011
 _MODEL_KEYS = {
     "version", "name", "description", "furniture", "activities", "observations",
     "location_types", "activity_given_furniture", "location_given_furniture",
-    "observation_given_activity", "activity_prior", "footprint",
+    "observation_given_activity", "observation_given_activity_by_mode", "activity_prior",
+    "footprint",
 }
 
 
@@ -69,6 +70,9 @@ class SemanticModel:
     - ``activity_given_furniture[a, f]`` = P(A=a | F=f)           (activities × furniture)
     - ``location_given_furniture[l, f]`` = P(LT=l | F=f)          (location types × furniture)
     - ``observation_given_activity[o, a]`` = P(O=o | A=a) or None  (observations × activities)
+    - ``observation_given_activity_by_mode[mode]``: the same for observations the recogniser
+      made in a degraded mode (a node missing: ``DailyActivity.mode``), measured in that
+      mode; an observation whose mode is not listed uses ``observation_given_activity``
 
     The observed labels ``observations`` are the recogniser's vocabulary; by default the
     same as ``activities``, but a recogniser may know activities the model does not (their
@@ -80,7 +84,7 @@ class SemanticModel:
     def __init__(self, furniture, activities, activity_given_furniture,
                  location_given_furniture, observation_given_activity=None, observations=None,
                  location_types=LOCATION_TYPES, activity_prior=None, footprints=None,
-                 name="custom", description=""):
+                 name="custom", description="", observation_given_activity_by_mode=None):
         self.name = str(name)
         self.description = str(description)
         self.furniture = tuple(furniture)
@@ -92,6 +96,9 @@ class SemanticModel:
         self.observation_given_activity = (
             None if observation_given_activity is None
             else np.array(observation_given_activity, dtype=np.float64))
+        self.observation_given_activity_by_mode = {
+            str(mode): np.array(matrix, dtype=np.float64)
+            for mode, matrix in dict(observation_given_activity_by_mode or {}).items()}
         if activity_prior is None:
             activity_prior = np.full(len(self.activities), 1.0 / len(self.activities))
         self.activity_prior = np.array(activity_prior, dtype=np.float64)
@@ -114,6 +121,8 @@ class SemanticModel:
                     (self.location_given_furniture, (n_l, n_f), "P(LT|F)")]
         if self.observation_given_activity is not None:
             expected.append((self.observation_given_activity, (n_o, n_a), "P(O|A)"))
+        for mode, matrix in self.observation_given_activity_by_mode.items():
+            expected.append((matrix, (n_o, n_a), f"P(O|A) of mode {mode!r}"))
         for array, shape, what in expected:
             if array.shape != shape:
                 raise ValueError(f"{what} has shape {array.shape}, expected {shape}")
@@ -175,6 +184,13 @@ class SemanticModel:
         if "observation_given_activity" in data:
             p_o_a = _conditional(data, "observation_given_activity", activities, observations,
                                  fail)
+        by_mode = data.get("observation_given_activity_by_mode", {})
+        if not isinstance(by_mode, Mapping):
+            fail("observation_given_activity_by_mode must be a table of modes")
+        by_mode = {mode: _conditional({f"observation_given_activity_by_mode.{mode}": tables},
+                                      f"observation_given_activity_by_mode.{mode}",
+                                      activities, observations, fail)
+                   for mode, tables in by_mode.items()}
         prior = None
         if "activity_prior" in data:
             prior = _distribution(data["activity_prior"], activities, "activity_prior", fail)
@@ -193,9 +209,10 @@ class SemanticModel:
             footprints[ftype] = (width, depth)
         return cls(furniture, activities, p_a_f, p_l_f, p_o_a, observations, location_types,
                    prior, footprints, name=data.get("name", os.path.basename(str(source))),
-                   description=data.get("description", ""))
+                   description=data.get("description", ""),
+                   observation_given_activity_by_mode=by_mode)
 
-    def with_observation_model(self, confusion, labels=None, source="confusion"):
+    def with_observation_model(self, confusion, labels=None, source="confusion", mode=None):
         """A copy of this model with ``P(O|A)`` taken from the recogniser's own evaluation.
 
         ``confusion`` is what ``actimap evaluate --json`` prints: a square matrix with
@@ -203,7 +220,9 @@ class SemanticModel:
         lists, or the whole JSON object with keys ``confusion`` and ``labels``, or a
         ``{true: {observed: p}}`` mapping).  ``labels`` names the rows/columns; without it
         they are this model's activities in order.  Every activity of the model must be
-        among the labels; extra labels stay possible observations.
+        among the labels; extra labels stay possible observations.  ``mode`` (e.g. "waist",
+        the evaluation's ``mode``) stores it as that degraded mode's ``P(O|A)`` instead of the
+        default one; the observation labels must then be the model's ``observations``.
         """
         if isinstance(confusion, Mapping) and "confusion" in confusion:
             labels = labels or confusion.get("labels") or confusion.get("activities")
@@ -231,10 +250,19 @@ class SemanticModel:
         sums = p_o_a.sum(axis=0)
         if (p_o_a < 0).any() or (np.abs(sums - 1.0) > SUM_TOLERANCE).any():
             raise InputError(f"{source}: confusion columns (true activities) must sum to 1")
+        p_o_a = p_o_a / sums
+        default, by_mode = p_o_a, dict(self.observation_given_activity_by_mode)
+        if mode is not None:
+            if labels != list(self.observations):
+                raise InputError(f"{source}: a mode's confusion must be over the model's "
+                                 f"observations ({', '.join(self.observations)})")
+            default, by_mode[str(mode)], labels = (self.observation_given_activity, p_o_a,
+                                                   self.observations)
         return SemanticModel(self.furniture, self.activities, self.activity_given_furniture,
-                             self.location_given_furniture, p_o_a / sums, labels,
+                             self.location_given_furniture, default, labels,
                              self.location_types, self.activity_prior, self.footprints,
-                             name=self.name, description=self.description)
+                             name=self.name, description=self.description,
+                             observation_given_activity_by_mode=by_mode)
 
     def to_dict(self):
         """The model in the model-file layout (round-trips through :meth:`from_dict`)."""
@@ -256,6 +284,10 @@ class SemanticModel:
         if self.observation_given_activity is not None:
             data["observation_given_activity"] = table(self.observation_given_activity,
                                                        self.activities, self.observations)
+        if self.observation_given_activity_by_mode:
+            data["observation_given_activity_by_mode"] = {
+                mode: table(matrix, self.activities, self.observations)
+                for mode, matrix in self.observation_given_activity_by_mode.items()}
         return data
 
     # -- indices and derived models ----------------------------------------------------
@@ -279,16 +311,18 @@ class SemanticModel:
         except KeyError:
             raise ValueError(f"unknown {what} {name!r} (model has: {', '.join(index)})") from None
 
-    def observation_given_furniture(self):
-        """Eq. 1: ``P(O|F) = Σ_A P(O|A) P(A|F)`` (observations × furniture).
+    def observation_given_furniture(self, mode=None):
+        """Eq. 1: ``P(O|F) = Σ_A P(O|A) P(A|F)`` (observations × furniture), with the
+        ``P(O|A)`` of recognition ``mode`` when the model has one for it.
 
         The recogniser's output depends on the furniture only through the true activity
         (paper §3.2), which is why the sum drops F from ``P(O|A, F)``.
         """
-        if self.observation_given_activity is None:
+        p_o_a = self.observation_given_activity_by_mode.get(mode, self.observation_given_activity)
+        if p_o_a is None:
             raise ValueError(f"model {self.name!r} has no P(O|A): supply the recogniser's "
                              "confusion matrix (with_observation_model) or use soft evidence")
-        return self.observation_given_activity @ self.activity_given_furniture
+        return p_o_a @ self.activity_given_furniture
 
     def footprint(self, furniture_type):
         """Typical (width_m, depth_m) of a furniture type, or None if the model has none."""
@@ -388,24 +422,27 @@ class FurnitureBelief:
     def as_dict(self):
         return {f: float(p) for f, p in zip(self.model.furniture, self.probabilities)}
 
-    def update(self, evidence, location_type=None):
+    def update(self, evidence, location_type=None, mode=None):
         """One update from a hard label (str) or the recogniser's posterior (mapping).
 
         ``location_type`` (a name of the model's location types, or None when no grid
-        was available) adds the ``P(LT|F)`` factor.
+        was available) adds the ``P(LT|F)`` factor; ``mode`` is the recognition mode the
+        label was observed in (see :meth:`update_hard`).
         """
         if isinstance(evidence, str):
-            return self.update_hard(evidence, location_type)
+            return self.update_hard(evidence, location_type, mode)
         return self.update_soft(evidence, location_type)
 
-    def update_hard(self, observed, location_type=None):
+    def update_hard(self, observed, location_type=None, mode=None):
         """Eq. 2's update with a hard label: ``P_t(F) ∝ P(O|F) P(LT|F) P_{t−1}(F)``.
 
-        ``P(O|F)`` comes from eq. 1 with the model's ``P(O|A)``, so a label the recogniser
-        often confuses moves the belief less than a label it rarely gets wrong.
+        ``P(O|F)`` comes from eq. 1 with the model's ``P(O|A)`` for the recognition
+        ``mode`` the label came from, so a label the recogniser often confuses — in
+        general, or because a node was missing — moves the belief less than a label it
+        rarely gets wrong.
         """
         row = self.model.observation_index(observed)
-        likelihood = self.model.observation_given_furniture()[row]
+        likelihood = self.model.observation_given_furniture(mode)[row]
         return self._apply(likelihood, location_type)
 
     def update_soft(self, activity_posterior, location_type=None):
@@ -431,7 +468,10 @@ class FurnitureBelief:
         repeated revisions would not accumulate evidence across visits, which is the
         point of incremental map learning; virtual evidence multiplies in like any other
         observation.  It assumes ``q`` is calibrated; for an over-confident recogniser
-        the hard update with its measured ``P(O|A)`` is the safer choice.
+        the hard update with its measured ``P(O|A)`` is the safer choice.  A degraded
+        observation (``DailyActivity.mode`` with a node missing) needs nothing extra here:
+        the recogniser calibrates each mode's posterior on held-out subjects of that mode,
+        so its posterior is already the flatter one.
 
         ``activity_posterior`` maps labels to probabilities (it need not be normalised);
         labels the model does not know carry no evidence for any furniture type.
@@ -538,8 +578,9 @@ class SemanticMap:
     def observe(self, t, x, y, activity, grid=None):
         """Fold one activity observation at person position (x, y) into the map.
 
-        ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``), a
-        label string, or a posterior mapping.  ``grid``: the current occupancy grid (an
+        ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``, and
+        optionally ``mode``: hard evidence then uses that mode's ``P(O|A)``), a label
+        string, or a posterior mapping.  ``grid``: the current occupancy grid (an
         ``OccupancyGrid``, or anything ``host.mapping.location_type.as_occupancy``
         accepts) or None.  Returns the place's new :class:`~host.messages.PlaceBelief`.
         """
@@ -554,7 +595,8 @@ class SemanticMap:
             place.y = (place.y * n + y) / (n + 1)
         if grid is not None:
             place.location_type = self.location_classifier(grid, place.x, place.y)
-        update = place.belief.update(evidence, place.location_type if grid is not None else None)
+        update = place.belief.update(evidence, place.location_type if grid is not None else None,
+                                     getattr(activity, "mode", None))
         place.observations += 1
         place.history.append({
             "t": float(t),

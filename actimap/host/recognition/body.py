@@ -9,6 +9,13 @@ six body activities — the coarse classes say *whether* the body moves, the pos
 activities whose transitions encode the order of daily life (one stands up before walking),
 decoded online by :class:`~host.recognition.viterbi.BoundedViterbi`; the fusion posterior
 divided by the class prior is its observation likelihood (the hybrid network/HMM rule).
+
+Degraded modes: a node whose battery ran out or that fell off must not stop recognition,
+so there is one fusion network per non-empty set of body nodes (waist + thigh, waist
+alone, thigh alone), each trained on the same windows with the other node's inputs left
+out.  The coarse networks are per sensor already, and the HMM is shared: each window is
+decided from whichever nodes delivered it, and the decoder's likelihoods stay on one scale
+(each network's posterior divided by its own training prior).
 """
 
 import numpy as np
@@ -17,64 +24,103 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.features import BODY_DRIFT, BODY_MEAN
 from actimap.host.recognition.mlp import Mlp
 from actimap.host.recognition.viterbi import BoundedViterbi
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, COARSE_CLASSES
+from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, BODY_LOCATIONS, COARSE_CLASSES
+
+#: Every non-empty set of body nodes a fusion network can decide from, the full one first.
+BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))
 
 
-def fusion_inputs(coarse_waist, coarse_thigh, feat_waist, feat_thigh):
-    """Fusion network input (W, 18): both coarse posteriors, postures and posture changes."""
-    return np.concatenate([coarse_waist, coarse_thigh,
-                           feat_waist[:, BODY_MEAN], feat_thigh[:, BODY_MEAN],
-                           feat_waist[:, BODY_DRIFT], feat_thigh[:, BODY_DRIFT]], axis=1)
+def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS):
+    """Fusion network input (W, 9 per node) of the nodes in ``subset``: their coarse
+    posteriors, postures and posture changes (``coarse``/``feats``: location -> (W, ·))."""
+    return np.concatenate([coarse[loc] for loc in subset]
+                          + [feats[loc][:, BODY_MEAN] for loc in subset]
+                          + [feats[loc][:, BODY_DRIFT] for loc in subset], axis=1)
+
+
+def _suffix(subset):
+    """Model-file key suffix of a subset's fusion network: "" for the pair (the name every
+    model file has had), "_waist" or "_thigh" for one node."""
+    return "" if tuple(subset) == BODY_LOCATIONS else "_" + "_".join(subset)
 
 
 class BodyModel:
     """The trained body recogniser; see the module docstring.
 
-    ``start``/``trans`` are the HMM's probabilities over ``BODY_ACTIVITIES`` per hop,
-    ``prior`` the class frequencies the fusion network was trained under, ``max_delay``
-    the decoder's bound in hops.
+    ``fusions`` maps each body-node subset (a tuple of ``BODY_LOCATIONS``) the model can
+    decide from to its fusion network, ``priors`` to the class frequencies that network
+    was trained under (its likelihoods divide by them); ``fusion`` is the waist + thigh
+    network.  ``start``/``trans`` are the HMM's probabilities over ``BODY_ACTIVITIES`` per
+    hop, shared by every subset (the order of daily life does not depend on the sensors),
+    ``max_delay`` the decoder's bound in hops.
     """
 
     kind = "body"
 
-    def __init__(self, nn_waist, nn_thigh, fusion, start, trans, prior, max_delay, meta=None):
-        self.nn_waist = nn_waist
-        self.nn_thigh = nn_thigh
-        self.fusion = fusion
+    def __init__(self, nn_waist, nn_thigh, fusions, start, trans, priors, max_delay, meta=None):
+        self.coarse_nets = {"waist": nn_waist, "thigh": nn_thigh}
+        self.fusions = {tuple(k): v for k, v in fusions.items()}
         self.start = np.asarray(start, float)
         self.trans = np.asarray(trans, float)
-        self.prior = np.asarray(prior, float)
+        self.priors = {tuple(k): np.asarray(v, float) for k, v in priors.items()}
         self.max_delay = int(max_delay)
         self.meta = dict(meta or {})
 
-    def coarse(self, feat_waist, feat_thigh):
-        """Coarse-class posteriors (W, 3) of each sensor."""
-        return self.nn_waist.predict_proba(feat_waist), self.nn_thigh.predict_proba(feat_thigh)
+    @property
+    def fusion(self):
+        return self.fusions[BODY_LOCATIONS]
 
-    def posterior(self, feat_waist, feat_thigh):
-        """Fusion posterior over body activities (W, 6) of window features (W, 11) each."""
-        cw, ct = self.coarse(feat_waist, feat_thigh)
-        return self.fusion.predict_proba(fusion_inputs(cw, ct, feat_waist, feat_thigh))
+    @property
+    def prior(self):
+        return self.priors[BODY_LOCATIONS]
 
-    def likelihood(self, feat_waist, feat_thigh):
+    @property
+    def subsets(self):
+        """The body-node subsets this model decides from (older model files: the pair)."""
+        return tuple(self.fusions)
+
+    def subset_of(self, locations):
+        """The largest subset of the nodes ``locations`` this model has a network for, or
+        () when it has none (the decoder then gets a flat likelihood)."""
+        present = tuple(loc for loc in BODY_LOCATIONS if loc in locations)
+        return present if present in self.fusions else ()
+
+    def posterior(self, feat_waist=None, feat_thigh=None):
+        """Fusion posterior over body activities (W, 6) of window features (W, 11) of the
+        nodes that delivered (None for one that did not)."""
+        feats = {loc: f for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
+                 if f is not None}
+        subset = tuple(feats)
+        coarse = {loc: self.coarse_nets[loc].predict_proba(f) for loc, f in feats.items()}
+        return self.fusions[subset].predict_proba(fusion_inputs(coarse, feats, subset))
+
+    def likelihood(self, feat_waist=None, feat_thigh=None):
         """HMM observation likelihoods (W, 6), up to a constant per window."""
-        return self.posterior(feat_waist, feat_thigh) / self.prior
+        subset = tuple(loc for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
+                       if f is not None)
+        return self.posterior(feat_waist, feat_thigh) / self.priors[subset]
 
     def decoder(self):
         return BoundedViterbi(self.start, self.trans, self.max_delay)
 
     def save(self, path):
-        arrays = {"start": self.start, "trans": self.trans, "prior": self.prior}
-        arrays.update(self.nn_waist.to_arrays("nn_waist"))
-        arrays.update(self.nn_thigh.to_arrays("nn_thigh"))
-        arrays.update(self.fusion.to_arrays("fusion"))
-        modelfile.save(path, self.kind, arrays, dict(self.meta, max_delay=self.max_delay,
-                                                     classes=list(BODY_ACTIVITIES)))
+        arrays = {"start": self.start, "trans": self.trans}
+        arrays.update(self.coarse_nets["waist"].to_arrays("nn_waist"))
+        arrays.update(self.coarse_nets["thigh"].to_arrays("nn_thigh"))
+        for subset, net in self.fusions.items():
+            arrays["prior" + _suffix(subset)] = self.priors[subset]
+            arrays.update(net.to_arrays("fusion" + _suffix(subset)))
+        modelfile.save(path, self.kind, arrays, dict(
+            self.meta, max_delay=self.max_delay, classes=list(BODY_ACTIVITIES),
+            subsets=["+".join(s) for s in self.fusions]))
 
     @classmethod
     def load(cls, path=None):
         arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
+        present = [s for s in BODY_SUBSETS if f"fusion{_suffix(s)}.layers" in arrays]
         return cls(Mlp.from_arrays(arrays, "nn_waist", COARSE_CLASSES),
                    Mlp.from_arrays(arrays, "nn_thigh", COARSE_CLASSES),
-                   Mlp.from_arrays(arrays, "fusion", BODY_ACTIVITIES),
-                   arrays["start"], arrays["trans"], arrays["prior"], meta["max_delay"], meta)
+                   {s: Mlp.from_arrays(arrays, "fusion" + _suffix(s), BODY_ACTIVITIES)
+                    for s in present},
+                   arrays["start"], arrays["trans"],
+                   {s: arrays["prior" + _suffix(s)] for s in present}, meta["max_delay"], meta)

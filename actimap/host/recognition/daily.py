@@ -16,6 +16,16 @@ the bed's edge after lying is not more of the lying).  Every ``emit_every`` hops
 a :class:`~host.messages.DailyActivity` (``t_start`` = the bout's start) carrying the
 filtered posterior over the whole vocabulary, calibrated (``temperature``, ``floor``,
 fitted on subjects the network never saw): the soft evidence the semantic map consumes.
+
+Degraded modes: a daily activity must still be recognised when a node is missing, so the
+model holds one network (a *head*, with its own class prior and output calibration) per
+recognition mode — the set of nodes whose data a window has: all three; waist + thigh with
+no hand (body activity, postures and tilts only: the hand-bound activities then blur into
+each other); and either body node alone, with or without the hand.  Each window uses the
+head of the nodes it has.  An emission is calibrated by, and names, the mode that gave most
+of its bout's evidence windows (on a tie the one with fewer nodes): a node lost for good
+makes the bout's belief that mode's, while one window a radio dropout cost does not; the
+semantic map weighs the emission by that mode's own ``P(O|A)``.
 """
 
 import numpy as np
@@ -25,17 +35,37 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.features import BODY_MEAN
 from actimap.host.recognition.hmm import TINY
 from actimap.host.recognition.mlp import Mlp
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES, STATIONARY
+from actimap.host.recognition.vocabulary import (BODY_ACTIVITIES, BODY_LOCATIONS, DAILY_ACTIVITIES,
+                                                 FULL_MODE, GESTURES, STATIONARY, mode_locations,
+                                                 mode_name)
 
 _STATIONARY_IDX = [BODY_ACTIVITIES.index(name) for name in STATIONARY]
 
 
-def daily_inputs(body_posterior, feat_waist, feat_thigh, hand_feat, gesture_posterior, spot_p,
-                 tilt, context):
-    """The daily network's input (W, 29 + CONTEXT) from per-window pieces (each (W, ·))."""
-    return np.concatenate([body_posterior, feat_waist[:, BODY_MEAN], feat_thigh[:, BODY_MEAN],
-                           hand_feat, gesture_posterior, np.asarray(spot_p, float)[:, None],
-                           tilt, context], axis=1)
+def daily_inputs(body_posterior, feats, tilt, hand=None):
+    """The daily network's input (W, ·) of one mode, from per-window pieces (each (W, ·)).
+
+    ``feats``/``tilt``: location -> body features (W, F) / tilt (W,) of the body nodes the
+    mode has; ``hand``: (hand features (W, 8), gesture posterior (W, G), spot probability
+    (W,), bout context (W, G + 3)) when it has the hand, else None.  With every node the
+    layout is the one every model file has had: posterior, postures, hand, gestures, spot,
+    tilts, context.
+    """
+    locations = [loc for loc in BODY_LOCATIONS if loc in feats]
+    parts = [body_posterior] + [feats[loc][:, BODY_MEAN] for loc in locations]
+    if hand is not None:
+        hand_feat, gesture_posterior, spot_p, context = hand
+        parts += [hand_feat, gesture_posterior, np.asarray(spot_p, float)[:, None]]
+    parts += [np.asarray(tilt[loc], float)[:, None] for loc in locations]
+    if hand is not None:
+        parts.append(context)
+    return np.concatenate(parts, axis=1)
+
+
+def window_mode(feats, hand):
+    """The mode name of a window with body features ``feats`` (location -> ·) and ``hand``
+    (anything, or None when the hand node delivered nothing)."""
+    return mode_name(list(feats) + ([] if hand is None else ["hand"]))
 
 
 _UPRIGHT_IDX = [BODY_ACTIVITIES.index("standing"), BODY_ACTIVITIES.index("walking")]
@@ -45,30 +75,37 @@ class UprightReference:
     """Each body sensor's gravity direction while the person stands or walks (trunk and
     thigh vertical), and the tilt (rad) of the current window from it: the trunk's lean
     and the thigh's angle whatever way the node is mounted (a reclined sofa seat against
-    an upright chair differs by ~10°, less than the ±15° a node can sit askew)."""
+    an upright chair differs by ~10°, less than the ±15° a node can sit askew).  Each
+    node's reference learns from the windows that node delivered."""
 
     def __init__(self, tau=400):
         self.tau = float(tau)
-        self.ref = np.array([[0.0, 0.0, 1.0], [0.0, 0.0, 1.0]])
-        self.n = 0
+        self.ref = {loc: np.array([0.0, 0.0, 1.0]) for loc in BODY_LOCATIONS}
+        self.n = dict.fromkeys(BODY_LOCATIONS, 0)
 
-    def step(self, body_posterior, mean_waist, mean_thigh):
-        """Update on an upright window, then the tilts (2,) of this window."""
-        g = np.array([mean_waist, mean_thigh], float)
-        g /= np.maximum(np.linalg.norm(g, axis=1, keepdims=True), 1e-9)
-        if body_posterior[_UPRIGHT_IDX].sum() >= 0.9:
-            self.n += 1
-            a = max(1.0 / self.n, 1.0 / self.tau)
-            self.ref += a * (g - self.ref)
-        ref = self.ref / np.maximum(np.linalg.norm(self.ref, axis=1, keepdims=True), 1e-9)
-        return np.arccos(np.clip((g * ref).sum(axis=1), -1.0, 1.0))
+    def step(self, body_posterior, means):
+        """Update on an upright window, then the tilts {location: rad} of this window's
+        nodes (``means``: location -> mean specific force (3,) of the nodes it has)."""
+        upright = body_posterior[_UPRIGHT_IDX].sum() >= 0.9
+        out = {}
+        for loc, mean in means.items():
+            g = np.asarray(mean, float)
+            g = g / max(np.linalg.norm(g), 1e-9)
+            if upright:
+                self.n[loc] += 1
+                self.ref[loc] += max(1.0 / self.n[loc], 1.0 / self.tau) * (g - self.ref[loc])
+            ref = self.ref[loc] / max(np.linalg.norm(self.ref[loc]), 1e-9)
+            out[loc] = float(np.arccos(np.clip(g @ ref, -1.0, 1.0)))
+        return out
 
 
-def tilts(body_posterior, feat_waist, feat_thigh):
-    """``UprightReference`` tilts (W, 2) over a recording's windows, as online."""
+def tilts(body_posterior, feats):
+    """``UprightReference`` tilts {location: (W,)} over a recording's windows, as online
+    (``feats``: location -> body features (W, F) of the nodes the mode has)."""
     upright = UprightReference()
-    return np.array([upright.step(p, w, t) for p, w, t in
-                     zip(body_posterior, feat_waist[:, BODY_MEAN], feat_thigh[:, BODY_MEAN])])
+    rows = [upright.step(p, {loc: f[i, BODY_MEAN] for loc, f in feats.items()})
+            for i, p in enumerate(body_posterior)]
+    return {loc: np.array([r[loc] for r in rows]) for loc in feats}
 
 
 #: Hand-feature columns averaged over the bout: movement and rotation energy.
@@ -127,42 +164,54 @@ def contexts(postures, spot_p, gesture_posterior, hand_feat, n_gestures):
     return out
 
 
+class DailyHead:
+    """One mode's network, the class prior it was trained under and its output
+    calibration (``temperature``, ``floor``; see :meth:`DailyModel.calibrate`)."""
+
+    def __init__(self, network, prior, temperature=1.0, floor=0.0):
+        self.network = network
+        self.prior = np.asarray(prior, float)
+        self.temperature = float(temperature)
+        self.floor = float(floor)
+
+
 class DailyModel:
-    """Context network, class prior and the filter's settings (per hop)."""
+    """One :class:`DailyHead` per recognition mode (``heads``: mode name -> head) and the
+    filter's settings (per hop)."""
 
     kind = "daily"
 
-    def __init__(self, network, prior, stay_prob=0.9999, temper=0.35, emit_every=4, meta=None,
-                 temperature=1.0, floor=0.0):
-        self.network = network
-        self.prior = np.asarray(prior, float)
+    def __init__(self, heads, stay_prob=0.9999, temper=0.35, emit_every=4, meta=None):
+        self.heads = dict(heads)
         self.stay_prob = float(stay_prob)
         self.temper = float(temper)
         self.emit_every = int(emit_every)
-        self.temperature = float(temperature)
-        self.floor = float(floor)
         self.meta = dict(meta or {})
+        first = self.heads.get(FULL_MODE) or next(iter(self.heads.values()))
+        self.classes = first.network.classes
+        #: The filter starts each bout from the class frequencies of training.
+        self.prior = first.prior
         n = len(self.prior)
         self.trans = np.full((n, n), (1.0 - self.stay_prob) / (n - 1))
         np.fill_diagonal(self.trans, self.stay_prob)
 
     @property
-    def classes(self):
-        return self.network.classes
+    def modes(self):
+        return tuple(self.heads)
 
-    def posterior(self, inputs):
-        return self.network.predict_proba(inputs)
+    def likelihood(self, inputs, mode=FULL_MODE):
+        """Tempered observation likelihoods (W, A) of one mode's context inputs (W, F)."""
+        head = self.heads[mode]
+        return (head.network.predict_proba(inputs) / head.prior) ** self.temper
 
-    def likelihood(self, inputs):
-        """Tempered observation likelihoods (W, A) of context inputs (W, F)."""
-        return (self.posterior(inputs) / self.prior) ** self.temper
-
-    def calibrate(self, belief, temperature=None, floor=None):
-        """The emitted posterior (..., A) of filter beliefs: flattened by ``temperature``
-        and mixed with ``floor`` of the uniform distribution, so evidence piled up over a
-        long bout never claims more certainty than the recogniser has earned."""
-        temperature = self.temperature if temperature is None else temperature
-        floor = self.floor if floor is None else floor
+    def calibrate(self, belief, mode=FULL_MODE, temperature=None, floor=None):
+        """The emitted posterior (..., A) of filter beliefs: flattened by the mode's
+        ``temperature`` and mixed with its ``floor`` of the uniform distribution, so
+        evidence piled up over a long bout never claims more certainty than the recogniser
+        has earned in that mode."""
+        head = self.heads[mode]
+        temperature = head.temperature if temperature is None else temperature
+        floor = head.floor if floor is None else floor
         log_b = np.log(np.maximum(belief, TINY)) / temperature
         p = np.exp(log_b - log_b.max(axis=-1, keepdims=True))
         p /= p.sum(axis=-1, keepdims=True)
@@ -171,21 +220,35 @@ class DailyModel:
     def tracker(self, window_s):
         return DailyTracker(self, window_s)
 
+    @staticmethod
+    def _prefix(name, mode):
+        """Model-file key of a head's array: the full mode keeps the keys every model file
+        has had (``network.*``, ``prior``)."""
+        return name if mode == FULL_MODE else f"{name}[{mode}]"
+
     def save(self, path):
-        arrays = {"prior": self.prior}
-        arrays.update(self.network.to_arrays("network"))
+        arrays, modes = {}, {}
+        for mode, head in self.heads.items():
+            arrays[self._prefix("prior", mode)] = head.prior
+            arrays.update(head.network.to_arrays(self._prefix("network", mode)))
+            modes[mode] = {"temperature": head.temperature, "floor": head.floor}
+        full = modes.get(FULL_MODE, {})
         modelfile.save(path, self.kind, arrays, dict(
             self.meta, classes=list(self.classes), stay_prob=self.stay_prob,
-            temper=self.temper, emit_every=self.emit_every, temperature=self.temperature,
-            floor=self.floor))
+            temper=self.temper, emit_every=self.emit_every, modes=modes, **full))
 
     @classmethod
     def load(cls, path=None):
         arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
         classes = meta.get("classes", list(DAILY_ACTIVITIES))
-        return cls(Mlp.from_arrays(arrays, "network", classes), arrays["prior"],
-                   meta["stay_prob"], meta["temper"], meta["emit_every"], meta,
-                   meta.get("temperature", 1.0), meta.get("floor", 0.0))
+        # Files from before the degraded modes hold the full mode only, its calibration
+        # at the top level.
+        modes = meta.get("modes") or {FULL_MODE: {"temperature": meta.get("temperature", 1.0),
+                                                  "floor": meta.get("floor", 0.0)}}
+        heads = {mode: DailyHead(Mlp.from_arrays(arrays, cls._prefix("network", mode), classes),
+                                 arrays[cls._prefix("prior", mode)], c["temperature"], c["floor"])
+                 for mode, c in modes.items()}
+        return cls(heads, meta["stay_prob"], meta["temper"], meta["emit_every"], meta)
 
 
 class DailyTracker:
@@ -198,6 +261,8 @@ class DailyTracker:
         self.belief = None
         self.posture = -1
         self.t_start = 0.0
+        self.mode = None          # the mode that gave most of this bout's evidence
+        self._mode_windows = {}
         self._since_emit = 0
         self._evidence = 0
 
@@ -209,16 +274,21 @@ class DailyTracker:
         self.belief = self.model.prior.copy()
         self.posture = posture
         self.t_start = t_end - self.window_s
+        self.mode = None
+        self._mode_windows = {}
         self._since_emit = 0
         self._evidence = 0
         self.context.reset()
 
-    def _filter(self, likelihood):
+    def _filter(self, likelihood, mode):
         """One forward step; True when an emission is due."""
         belief = self.belief @ self.model.trans
         if likelihood is not None:
             belief = belief * likelihood
             self._evidence += 1
+            counts = self._mode_windows
+            counts[mode] = counts.get(mode, 0) + 1
+            self.mode = max(counts, key=lambda m: (counts[m], -len(mode_locations(m))))
         self.belief = belief / max(belief.sum(), TINY)
         self._since_emit += 1
         if self._since_emit < self.model.emit_every or not self._evidence:
@@ -226,21 +296,22 @@ class DailyTracker:
         self._since_emit = 0
         return True
 
-    def step_likelihood(self, t_end, posture, likelihood):
-        """``step`` with the window's likelihood (A,) already computed (training replays a
-        whole recording's windows in one batch); True when an emission is due."""
+    def step_likelihood(self, t_end, posture, likelihood, mode=FULL_MODE):
+        """``step`` with the window's likelihood (A,) of ``mode`` already computed (training
+        replays a whole recording's windows in one batch); True when an emission is due."""
         if posture < 0:
             self.reset()
             return False
         if self.belief is None or posture != self.posture:
             self._start(t_end, posture)
-        return self._filter(likelihood)
+        return self._filter(likelihood, mode)
 
     def step(self, t_end, posture, window):
         """Feed one hop.  ``posture``: the still posture held (``bout_postures``; -1 when
-        not stationary); ``window``: the per-window pieces of ``daily_inputs`` but the
-        context — (body posterior (1, 6), waist (1, F), thigh (1, F), hand (1, 8), gesture
-        posterior (1, G), [spot_p], tilt (1, 2)) — or None when the samples were lost.
+        not stationary); ``window``: (body posterior (1, 6), body features {location:
+        (1, F)}, tilts {location: rad}, hand) with hand = (hand features (1, 8), gesture
+        posterior (1, G), [spot_p]) or None — or None altogether when the window has no
+        evidence (samples lost, or no head for the nodes it has).
 
         With no evidence yet in a bout nothing is emitted (a prior is not an observation);
         once there is, lost windows only widen the posterior.
@@ -251,16 +322,21 @@ class DailyTracker:
         m = self.model
         if self.belief is None or posture != self.posture:
             self._start(t_end, posture)
-        likelihood = None
+        likelihood = mode = None
         if window is not None:
-            body, waist, thigh, hand, gesture, spot, tilt = window
-            ctx = self.context.step(spot[0], gesture[0], hand[0])
-            likelihood = m.likelihood(daily_inputs(body, waist, thigh, hand, gesture, spot,
-                                                   tilt, ctx[None]))[0]
-        if not self._filter(likelihood):
+            body, feats, tilt, hand = window
+            mode = window_mode(feats, hand)
+            if hand is not None:
+                hand_feat, gesture, spot = hand
+                ctx = self.context.step(spot[0], gesture[0], hand_feat[0])
+                hand = (hand_feat, gesture, spot, ctx[None])
+            likelihood = m.likelihood(daily_inputs(body, feats, {k: [v] for k, v in tilt.items()},
+                                                   hand), mode)[0]
+        if not self._filter(likelihood, mode):
             return []   # not due, or nothing observed in this bout yet
         names = m.classes
-        post = m.calibrate(self.belief)
+        post = m.calibrate(self.belief, self.mode)
         return [DailyActivity(t=t_end, label=names[int(np.argmax(post))],
                               t_start=self.t_start,
-                              posterior={n: float(p) for n, p in zip(names, post)})]
+                              posterior={n: float(p) for n, p in zip(names, post)},
+                              mode=self.mode)]

@@ -22,7 +22,19 @@ its inactivity time (``sleep_after_s``, referenced to ``still_mps2``; the ADXL36
 on motion).  A node that falls silent after being still that long is taken to be asleep,
 not lost: its last ``window_s`` of samples stand for every window until it sends again
 (the body has not moved, or the node would have woken), so a lying bout keeps its
-evidence and its confidence.  Silence after movement is radio loss, as above.
+evidence and its confidence.  Silence after movement is radio loss, as above.  A node's
+own report that it went to sleep (``status(NodeStatus)``, power state "sleep") says the
+same without waiting for the stillness rule; its next sample ends it.
+
+Degraded modes: each window is decided from the nodes that delivered it (or stand in for
+it while asleep) — the body stage from waist + thigh, the waist alone or the thigh alone,
+the daily stage with or without the hand — each by the models trained for exactly those
+nodes.  So when a node's battery runs out or it falls off, recognition carries on with
+what is left, and when it sends again the full models take over from its first window.
+``stats["mode"]`` names the nodes the last window used, ``stats["nodes"]`` each node's
+state (live, asleep, silent), ``stats["mode_changes"]`` and ``stats["mode_windows"]``
+count the switches and the windows per mode; every DailyActivity carries the mode its
+evidence came from so the semantic map can weigh it.
 
 Nothing here raises on odd input: late, duplicate or unroutable samples are counted in
 ``stats`` and dropped.
@@ -33,12 +45,13 @@ from functools import lru_cache
 
 import numpy as np
 
-from actimap.host.messages import BodyActivity
+from actimap.host.messages import BodyActivity, ImuSample, NodeStatus
 from actimap.host.recognition.body import BodyModel
-from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures
+from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures, window_mode
 from actimap.host.recognition.features import BODY_MEAN, body_features, hand_features, hand_frame_vectors
 from actimap.host.recognition.gesture import GestureModel
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DEFAULT_NODE_LOCATIONS, LOCATIONS
+from actimap.host.recognition.vocabulary import (BODY_ACTIVITIES, BODY_LOCATIONS,
+                                                 DEFAULT_NODE_LOCATIONS, LOCATIONS, mode_name)
 
 SAMPLE_PERIOD_S = 0.05   # the nodes sample at 20 Hz (paper §4.1)
 
@@ -100,12 +113,15 @@ class ActivityRecognizer:
         self.sleep_after_s = 0.8 * float(sleep_after_s)
         self.still_mps2 = float(still_mps2)
         self._still = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}  # ref, since, last
+        self._sleep_reported = dict.fromkeys(LOCATIONS)   # host time of a "sleep" NodeStatus
         self.min_samples = max(2, int(round(min_fill * self.window_s / SAMPLE_PERIOD_S)))
         capacity = int(4 * (self.window_s + self.slack_s) / SAMPLE_PERIOD_S) + 16
         self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
         self.stats = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
                       "missing": {loc: 0 for loc in LOCATIONS},
-                      "asleep": {loc: 0 for loc in LOCATIONS}, "restarts": 0}
+                      "asleep": {loc: 0 for loc in LOCATIONS}, "restarts": 0,
+                      "mode": None, "mode_since": None, "mode_changes": 0, "mode_windows": {},
+                      "nodes": dict.fromkeys(LOCATIONS, "silent")}
         self._now = -math.inf
         self._next_end = None
         self._start_decoders()
@@ -124,9 +140,26 @@ class ActivityRecognizer:
 
     # ----------------------------------------------------------------- input
 
-    def push(self, sample):
-        loc = sample.location if sample.location in self._rings else \
-            self.node_locations.get(sample.node_id)
+    def _route(self, message):
+        """The body location of a sample's or status's node, or None."""
+        if message.location in self._rings:
+            return message.location
+        loc = self.node_locations.get(message.node_id)
+        return loc if loc in self._rings else None
+
+    def status(self, message: NodeStatus) -> None:
+        """A node's status report: a "sleep" power state marks it asleep (its last still
+        second stands in for it) until it sends a sample again."""
+        loc = self._route(message)
+        if loc is None:
+            self.stats["unroutable"] += 1
+        elif message.power_state == "sleep":
+            self._sleep_reported[loc] = float(message.t)
+        else:
+            self._sleep_reported[loc] = None
+
+    def push(self, sample: ImuSample) -> list:
+        loc = self._route(sample)
         t = float(sample.t)
         if loc not in self._rings or not math.isfinite(t):
             self.stats["unroutable"] += 1
@@ -137,6 +170,9 @@ class ActivityRecognizer:
         self.stats["samples"] += 1
         accel = sample.accel_mps2
         self._rings[loc].push(t, accel, sample.gyro_rps)
+        reported = self._sleep_reported[loc]
+        if reported is not None and t > reported:
+            self._sleep_reported[loc] = None   # a sample after its sleep report: awake
         still = self._still[loc]
         ref = still[0]
         if ref is None or max(abs(accel[0] - ref[0]), abs(accel[1] - ref[1]),
@@ -190,20 +226,25 @@ class ActivityRecognizer:
         t1 = end - SAMPLE_PERIOD_S / 2
         t0 = t1 - self.window_s
         data = {}
+        nodes = self.stats["nodes"]
         for loc, ring in self._rings.items():
             accel, gyro = ring.window(t0, t1)
+            nodes[loc] = "live"
             if len(accel) < self.min_samples and self._asleep(loc, t0):
                 last = self._still[loc][2]
                 accel, gyro = ring.window(last - self.window_s + SAMPLE_PERIOD_S / 2,
                                           last + SAMPLE_PERIOD_S / 2)
                 self.stats["asleep"][loc] += 1
+                nodes[loc] = "asleep"
             if len(accel) >= self.min_samples:
                 data[loc] = (accel[None], gyro[None])
             else:
                 self.stats["missing"][loc] += 1
-        feats = {loc: body_features(data[loc][0]) for loc in ("waist", "thigh") if loc in data}
-        body_ok = len(feats) == 2
-        lik = self.body.likelihood(feats["waist"], feats["thigh"])[0] if body_ok \
+                nodes[loc] = "silent"
+        self._count_mode(mode_name(data), end)
+        feats = {loc: body_features(data[loc][0]) for loc in BODY_LOCATIONS if loc in data}
+        feats = {loc: feats[loc] for loc in self.body.subset_of(feats)}
+        lik = self.body.likelihood(*(feats.get(loc) for loc in BODY_LOCATIONS))[0] if feats \
             else np.ones(len(BODY_ACTIVITIES))
         self._pending_ends.append(end)
         out = self._body_records(self._viterbi.step(lik))
@@ -218,19 +259,28 @@ class ActivityRecognizer:
         out.extend(self._gestures.step(end, spot_p, loglik))
 
         window = None
-        if body_ok:
-            tilt = self._upright.step(filtered[0], feats["waist"][0, BODY_MEAN],
-                                      feats["thigh"][0, BODY_MEAN])
-            if hand is not None:
-                window = (filtered, feats["waist"], feats["thigh"], hand,
-                          self._gestures.posterior[None], [spot_p], tilt[None])
+        if feats:
+            tilt = self._upright.step(filtered[0], {loc: f[0, BODY_MEAN] for loc, f in feats.items()})
+            hand_part = None if hand is None else (hand, self._gestures.posterior[None], [spot_p])
+            if window_mode(feats, hand_part) in self.daily.heads:
+                window = (filtered, feats, tilt, hand_part)
         out.extend(self._daily.step(end, int(bout_postures(filtered)[0]), window))
         return out
 
+    def _count_mode(self, mode, end):
+        stats = self.stats
+        if mode != stats["mode"]:
+            if stats["mode"] is not None:
+                stats["mode_changes"] += 1
+            stats["mode"], stats["mode_since"] = mode, end
+        stats["mode_windows"][mode] = stats["mode_windows"].get(mode, 0) + 1
+
     def _asleep(self, loc, t0):
-        """The node has been silent since before ``t0`` after staying still long enough."""
+        """The node has been silent since before ``t0`` after staying still long enough,
+        or said it went to sleep."""
         _, since, last = self._still[loc]
-        return last < t0 and last - since >= self.sleep_after_s
+        return last < t0 and (last - since >= self.sleep_after_s
+                              or self._sleep_reported[loc] is not None)
 
     def _body_records(self, decisions):
         out = []

@@ -37,3 +37,27 @@ GESTURES = tuple(ACTIVITY_GESTURE.values())
 #: Body locations of the three nodes, and the default node id of each (DESIGN §5).
 LOCATIONS = ("waist", "thigh", "hand")
 DEFAULT_NODE_LOCATIONS = {1: "waist", 2: "thigh", 3: "hand"}
+
+#: The body-worn nodes the body stage reads (the hand node only feeds gestures and daily).
+BODY_LOCATIONS = ("waist", "thigh")
+
+
+def mode_name(locations) -> str:
+    """A recognition mode's name: the nodes whose samples a decision used, in ``LOCATIONS``
+    order joined by ``+`` ("waist+thigh+hand", "waist", ...), or "none"."""
+    return "+".join(loc for loc in LOCATIONS if loc in locations) or "none"
+
+
+def mode_locations(name: str) -> tuple:
+    """The nodes of a mode name (``mode_name``'s inverse); ValueError on an unknown node."""
+    if name == "none":
+        return ()
+    locations = tuple(name.split("+"))
+    unknown = set(locations) - set(LOCATIONS)
+    if unknown or len(set(locations)) != len(locations):
+        raise ValueError(f"mode {name!r}: nodes must be distinct ones of {', '.join(LOCATIONS)}")
+    return tuple(loc for loc in LOCATIONS if loc in locations)
+
+
+#: The mode with every node delivering: what the models were first built for.
+FULL_MODE = mode_name(LOCATIONS)
