@@ -122,3 +122,25 @@ def test_per_mode_confusions_round_trip_and_old_files_load():
     waist = model.with_observation_model(np.eye(n), mode="waist")
     np.testing.assert_array_equal(waist.observation_given_activity_by_mode["waist"], np.eye(n))
     np.testing.assert_array_equal(waist.observation_given_activity, model.observation_given_activity)
+
+
+def mean_information_bits(recordings, nodes, evidence):
+    """Mean entropy drop (bits) one bout's last emission gives a fresh place."""
+    model = SemanticModel.household()
+    drops = []
+    for rec in recordings:
+        bouts = {r.t_start: r for _, r in replay(ActivityRecognizer(), rec, locations=nodes)
+                 if isinstance(r, DailyActivity)}
+        for r in bouts.values():
+            belief = SemanticMap(model=model, evidence=evidence).observe(1.0, 0.0, 0.0, r)
+            drops.append(np.log2(len(model.furniture)) - belief.entropy_bits)
+    return float(np.mean(drops))
+
+
+@pytest.mark.parametrize("evidence", ["soft", "hard"])
+def test_recognised_waist_only_bouts_are_weaker_evidence(recordings, evidence):
+    """What the agent does (soft evidence: each mode's own calibration) and the hard update
+    (each mode's P(O|A)): a waist-only bout tells the map less than a full one."""
+    full = mean_information_bits(recordings, LOCATIONS, evidence)
+    waist = mean_information_bits(recordings, ("waist",), evidence)
+    assert waist < 0.75 * full
