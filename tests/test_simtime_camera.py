@@ -27,7 +27,7 @@ from actimap.tools.emulators.rig import CAMERA
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
 from actimap.tools.simtime.kernel import ORDER, Kernel, SimRuntime
-from actimap.tools.simtime.line import BITS_PER_BYTE, LINES
+from actimap.tools.simtime.line import BITS_PER_BYTE
 
 RATE = CAMERA["rate_hz"]
 SECONDS = 10.0
@@ -49,7 +49,6 @@ def run_camera(reader, schedule=None):
         kernel.run(until_s=SECONDS + 1.0)
     finally:
         kernel.close()
-        LINES.remove(camera.link.line)
     return camera
 
 

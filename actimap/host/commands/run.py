@@ -136,7 +136,8 @@ def simulate(args, world, say, on_rig=None):
     """The emulated rig in simulated time, the agent below as a kernel process; returns the
     run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
     from actimap.tools.simtime.faults import FaultPlan
-    from actimap.tools.simtime.kernel import ORDER
+    from actimap.host.errors import ActimapError
+    from actimap.tools.simtime.kernel import ORDER, SimulationError
     from actimap.tools.simtime.rig import SimulatedRig
 
     faults = FaultPlan.load(args.faults) if args.faults else None
@@ -175,7 +176,14 @@ def simulate(args, world, say, on_rig=None):
         if args.speed is not None:
             rig.pace(args.speed)
         rig.kernel.spawn(agent_main, "agent", ORDER["agent"])
-        rig.kernel.run(stop=stop)
+        try:
+            rig.kernel.run(stop=stop)
+        except SimulationError as err:
+            # a device missing at start, a bad input: the one line the driver or the
+            # check wrote, as on a robot, not a wrapped internal error
+            if isinstance(err.__cause__, ActimapError):
+                raise err.__cause__ from None
+            raise
         if "status" not in done:
             if interrupted:
                 raise KeyboardInterrupt

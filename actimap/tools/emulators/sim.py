@@ -56,11 +56,9 @@ class DeviceLoops:
             from actimap.tools.emulators.pty_link import PtyLink
 
             return PtyLink(link)
-        from actimap.tools.simtime.line import LINES, DeviceEnd, SimLine
+        from actimap.tools.simtime.line import DeviceEnd, register
 
-        line = SimLine(self.kernel, LINES.unique(name + "-"), baud=baud, usb=usb)
-        LINES.add(line)
-        return DeviceEnd(line)
+        return DeviceEnd(register(self.kernel, name + "-", baud=baud, usb=usb))
 
     def event(self):
         """A ``threading.Event`` for a device loop (one in world time when simulated)."""

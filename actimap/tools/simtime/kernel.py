@@ -56,6 +56,10 @@ class Timer:
 class Kernel:
     """World time, the event queue and the processes of one simulated rig."""
 
+    #: The kernel whose ``run`` is executing (one at a time per thread): what ``sim://``
+    #: URLs resolve in.
+    active: "Kernel | None" = None
+
     def __init__(self, start_s: float = 0.0, measure: bool = False) -> None:
         self.now = float(start_s)
         #: (t, order, seq, timer): the tuple orders the heap (seq breaks every tie)
@@ -68,6 +72,8 @@ class Kernel:
         self._processes: list[SimProcess] = []
         self._failure: tuple[str, BaseException] | None = None
         self._closing = False
+        #: this rig's simulated lines by name (actimap.tools.simtime.line.register)
+        self.lines: dict[str, object] = {}
         self.events_run = 0
         self.switches = 0
 
@@ -95,6 +101,13 @@ class Kernel:
         """Run events in order until none is left, the next is after ``until_s``, or
         ``stop()`` says so (checked after every event).  A failed process is re-raised
         here as :class:`SimulationError`."""
+        previous, Kernel.active = Kernel.active, self
+        try:
+            self._run(until_s, stop)
+        finally:
+            Kernel.active = previous
+
+    def _run(self, until_s: float | None, stop: Callable[[], bool] | None) -> None:
         heap = self._heap
         while heap:
             if until_s is not None and heap[0][0] > until_s:

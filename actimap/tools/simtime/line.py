@@ -217,27 +217,14 @@ class HostEnd:
         return self.line.send(self.line.host, data)
 
 
-class Registry:
-    """``sim://NAME`` URLs of one process's simulated lines, for the pyserial handler."""
+def register(kernel: Kernel, stem: str, baud: int = 115200, usb: bool = False) -> SimLine:
+    """A new line of ``kernel`` named ``stem`` + its number among that kernel's lines.
 
-    def __init__(self) -> None:
-        self._lines: dict[str, SimLine] = {}
-        self._counter = 0
-
-    def add(self, line: SimLine) -> str:
-        self._lines[line.name] = line
-        return "sim://" + line.name
-
-    def unique(self, stem: str) -> str:
-        self._counter += 1
-        return f"{stem}{self._counter}"
-
-    def get(self, name: str) -> SimLine | None:
-        return self._lines.get(name)
-
-    def remove(self, line: SimLine) -> None:
-        self._lines.pop(line.name, None)
-
-
-#: The lines of every kernel in this process (names are unique per rig).
-LINES = Registry()
+    Lines are numbered per kernel, not per process: a name is part of the bytes on some
+    wires (the camera's HTTP ``Host:``), so a rig's bytes must not depend on how many rigs
+    this process built before it.  ``sim://NAME`` resolves in the kernel that is running.
+    """
+    name = f"{stem}{len(kernel.lines) + 1}"
+    line = SimLine(kernel, name, baud=baud, usb=usb)
+    kernel.lines[name] = line
+    return line

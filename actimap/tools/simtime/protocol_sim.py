@@ -17,7 +17,8 @@ import urllib.parse as urlparse
 
 from serial import SerialBase, SerialException
 
-from actimap.tools.simtime.line import LINES, LineClosed, SimLine, read_blocking
+from actimap.tools.simtime.kernel import Kernel
+from actimap.tools.simtime.line import LineClosed, SimLine, read_blocking
 
 
 class Serial(SerialBase):
@@ -41,7 +42,8 @@ class Serial(SerialBase):
         parts = urlparse.urlsplit(url)
         if parts.scheme != "sim":
             raise SerialException(f"expected sim://NAME, got {url!r}")
-        line = LINES.get(parts.netloc + parts.path)
+        kernel = Kernel.active
+        line = kernel.lines.get(parts.netloc + parts.path) if kernel is not None else None
         if line is None:
             raise SerialException(f"could not open port {url}: [Errno 2] No such file "
                                   "or directory")
