@@ -128,6 +128,7 @@ class Pipeline:
         if isinstance(message, NodeStatus):
             self.counts["status"] += 1
             self.node_status[message.node_id] = message
+            self.recognizer.status(message)     # a node gone to sleep is not a lost node
             return []
         return []
 
