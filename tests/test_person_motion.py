@@ -8,7 +8,8 @@ import pytest
 from actimap.host.errors import InputError
 from actimap.tools.emulators.motion import EARTH_FIELD_NED_GAUSS, G_MPS2, MotionConfig
 from actimap.tools.emulators.person import BODY_RADIUS_M, TICK_S, Person
-from actimap.tools.emulators.world import (BODY_ACTIVITIES, DAILY_ACTIVITIES, WORLDS_DIR, World)
+from actimap.tools.emulators.world import WORLDS_DIR, World
+from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 
 LEVEL = MotionConfig(mount_angle_deg=0.0)   # sensors mounted square: axes = body axes
 

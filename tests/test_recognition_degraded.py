@@ -8,7 +8,8 @@ import pytest
 from actimap.host.mapping.semantic import SemanticMap, SemanticModel
 from actimap.host.messages import BodyActivity, DailyActivity, NodeStatus
 from actimap.host.recognition import ActivityRecognizer
-from actimap.host.recognition.vocabulary import FULL_MODE, LOCATIONS
+from actimap.host.recognition.vocabulary import FULL_MODE
+from actimap.vocabulary import LOCATIONS
 from actimap.tools.evaluate import replay, score_subject
 from actimap.tools.recognition_data import record_subject, samples_at
 from actimap.tools.train import EVAL_SEED_BASE

@@ -14,7 +14,8 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.body import BodyModel
 from actimap.host.recognition.daily import DailyModel
 from actimap.host.recognition.gesture import GestureModel
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
+from actimap.host.recognition.vocabulary import GESTURES
+from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 
 REPO = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
 

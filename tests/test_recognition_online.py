@@ -8,7 +8,8 @@ import pytest
 
 from actimap.host.messages import BodyActivity, DailyActivity, Gesture, ImuSample
 from actimap.host.recognition import ActivityRecognizer
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES
+from actimap.host.recognition.vocabulary import GESTURES
+from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 from actimap.tools.evaluate import replay, score_subject
 from actimap.tools.recognition_data import record_subject
 from actimap.tools.train import EVAL_SEED_BASE

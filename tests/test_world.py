@@ -9,7 +9,8 @@ import pytest
 from hypothesis import assume, given, settings, strategies as st
 
 from actimap.host.errors import InputError
-from actimap.tools.emulators.world import (DAILY_ACTIVITIES, FURNITURE_TYPES, WORLDS_DIR, World)
+from actimap.tools.emulators.world import WORLDS_DIR, World
+from actimap.vocabulary import DAILY_ACTIVITIES, FURNITURE_TYPES
 
 SHIPPED = sorted(WORLDS_DIR.glob("*.toml"))
 

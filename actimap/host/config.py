@@ -17,9 +17,9 @@ from typing import Optional, Tuple
 
 from actimap.host import validate
 from actimap.host.errors import InputError
+from actimap.vocabulary import LOCATIONS
 
 EMULATED = "emulated"
-LOCATIONS = ("waist", "thigh", "hand")
 #: The Create driver's models (``host.drivers.create.MODELS``, not imported: it pulls in
 #: pycreate2 and numpy, and a config is read before any driver is needed).
 CREATE_MODELS = ("create1", "create2")

@@ -129,7 +129,6 @@ IMAGE_TOPIC = "/camera/image_raw"
 COMPRESSED_TOPIC = "/camera/image/compressed"
 #: JPEG quality of /camera/image/compressed (viewing only; replay uses the raw image).
 JPEG_QUALITY = 90
-LOCATIONS = ("waist", "thigh", "hand")
 #: The scan range types a recorder writes (``ranges_dtype``).
 _RANGE_TYPES = ("<f8", "<f4")
 #: World seconds between two /map messages at most.

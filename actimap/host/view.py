@@ -50,6 +50,7 @@ from actimap.host.errors import InputError
 from actimap.host.mapping.semantic_io import type_colour
 from actimap.host.messages import (BodyActivity, DailyActivity, ImuSample,
                                    LaserScan as ScanMessage, Odometry, PersonFix, PlaceBelief)
+from actimap.vocabulary import LOCATIONS
 
 DEFAULT_PORT = 8765
 #: World seconds between two /map, /robot/path and /status messages at most.
@@ -141,7 +142,7 @@ class LiveView:
         self.beliefs = foxglove.Channel("/places/beliefs", context=context)
         self.status_channel = foxglove.Channel("/status", context=context)
         self.imu = {location: foxglove.Channel(f"/imu/{location}", context=context)
-                    for location in ("waist", "thigh", "hand")}
+                    for location in LOCATIONS}
         self._track: deque = deque(maxlen=TRACK_FIXES)
         self._odom: Optional[Odometry] = None
         self._last_grid: Optional[bytes] = None

@@ -74,7 +74,8 @@ def replay(recognizer, rec, lost=None, locations=None):
     ticks then (``advance``), as the agent's timer does.  ``locations``: the nodes that
     send (default all; the others are silent throughout).
     """
-    from actimap.tools.recognition_data import LOCATIONS, samples_at
+    from actimap.tools.recognition_data import samples_at
+    from actimap.vocabulary import LOCATIONS
     locations = LOCATIONS if locations is None else locations
     out = []
     for k, t in enumerate(rec.t):
@@ -91,7 +92,8 @@ def replay_nodes(recognizer, rec, asleep=None):
     """Feed a recording as power-managed nodes send it: ``asleep`` {location: (n,) bool}
     marks samples a sleeping node does not send; the host clock ticks (``advance``) at every
     sample instant, as the agent's timer does.  Returns [(arrival time, record), ...]."""
-    from actimap.tools.recognition_data import LOCATIONS, samples_at
+    from actimap.tools.recognition_data import samples_at
+    from actimap.vocabulary import LOCATIONS
     asleep = asleep or {}
     out = []
     for k, t in enumerate(rec.t):
@@ -134,7 +136,8 @@ def evaluate_worlds(worlds, seeds, models_dir=None, sleep=True, tail_s=15.0):
     from actimap.host.recognition import ActivityRecognizer
     from actimap.tools.emulators.person import Person
     from actimap.tools.emulators.world import World
-    from actimap.tools.recognition_data import LOCATIONS, node_asleep, record_person
+    from actimap.tools.recognition_data import node_asleep, record_person
+    from actimap.vocabulary import LOCATIONS
     models = load_models(models_dir) if models_dir else (None, None, None)
     rows = []
     for path in worlds:
@@ -212,8 +215,8 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None)
     """Held-out subjects ``seed``.. replayed with only the nodes ``sensors`` sending
     (default all three); see the module docstring for the result's keys."""
     from actimap.host.recognition import ActivityRecognizer
-    from actimap.host.recognition.vocabulary import (BODY_ACTIVITIES, DAILY_ACTIVITIES, GESTURES,
-                                                     LOCATIONS, mode_name)
+    from actimap.host.recognition.vocabulary import GESTURES, mode_name
+    from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
     from actimap.tools.recognition_data import record_subject
     models = load_models(models_dir) if models_dir else (None, None, None)
     sensors = LOCATIONS if sensors is None else tuple(sensors)

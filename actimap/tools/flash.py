@@ -20,13 +20,13 @@ import tempfile
 from pathlib import Path
 
 from actimap.host.errors import DeviceError, InputError
+from actimap.vocabulary import LOCATIONS
 
 HELP = "compile the node firmware with mpy-cross and copy it to a board with mpremote"
 
 PACKAGE_DIR = Path(__file__).resolve().parents[1]  # the actimap package folder
 FIRMWARE = PACKAGE_DIR / "firmware"
 PROTOCOL = PACKAGE_DIR / "protocol"
-LOCATIONS = ("waist", "thigh", "hand")
 #: unix-only modules that stay off the board
 HOST_ONLY = ("board_unix.py",)
 MPREMOTE_TIMEOUT_S = 30

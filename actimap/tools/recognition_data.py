@@ -17,7 +17,8 @@ from actimap.host.recognition.features import (body_features, hand_features, han
                                        sliding_windows)
 from actimap.host.recognition.frames import vn100_to_rep103
 from actimap.host.recognition.recognizer import SAMPLE_PERIOD_S
-from actimap.host.recognition.vocabulary import DEFAULT_NODE_LOCATIONS, LOCATIONS
+from actimap.host.recognition.vocabulary import DEFAULT_NODE_LOCATIONS
+from actimap.vocabulary import LOCATIONS
 from actimap.tools.emulators.person import Person
 
 WINDOW = 20   # samples: 1 s at 20 Hz

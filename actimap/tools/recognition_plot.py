@@ -6,7 +6,7 @@ from PIL import Image, ImageDraw, ImageFont
 
 from actimap.host.atomic import write_bytes
 from actimap.host.messages import BodyActivity, DailyActivity
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
+from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 
 WIDTH, LEFT, RIGHT = 1400, 130, 20
 PANELS = ((20, 200), (240, 440), (480, 560))   # accel, body, daily (top, bottom) px

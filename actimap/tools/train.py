@@ -103,7 +103,8 @@ def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
 
 def train_body(tables, seed, max_delay=2):
     from actimap.host.recognition.body import BodyModel, fusion_inputs
-    from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, BODY_TO_COARSE, COARSE_CLASSES
+    from actimap.host.recognition.vocabulary import BODY_TO_COARSE, COARSE_CLASSES
+    from actimap.vocabulary import BODY_ACTIVITIES
     feats = {loc: np.concatenate([t[loc] for t in tables]) for loc in BODY_LOCATIONS}
     body = np.concatenate([t["body"] for t in tables])
     coarse_labels = [BODY_TO_COARSE[b] for b in body]
@@ -253,7 +254,8 @@ def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODE
     ``filtered``/``traces``: body-node subset -> per-table body posteriors / gesture traces
     in that subset's mode."""
     from actimap.host.recognition.daily import DailyHead, DailyModel
-    from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES, STATIONARY
+    from actimap.host.recognition.vocabulary import STATIONARY
+    from actimap.vocabulary import DAILY_ACTIVITIES
     heads, windows = {}, {}
     for k, mode in enumerate(modes):
         subset = body_subset(mode)
@@ -293,7 +295,7 @@ DEFAULT_FLOOR = 0.01
 def filter_beliefs(model, table, filtered, trace, mode):
     """Raw filter beliefs (E, A) at the emissions of one recording in ``mode`` and the true
     activity index (E,) at each (emissions outside an activity are left out)."""
-    from actimap.host.recognition.vocabulary import DAILY_ACTIVITIES
+    from actimap.vocabulary import DAILY_ACTIVITIES
     x, postures = daily_windows(table, filtered, trace, mode)
     lik = model.likelihood(x, mode)
     tracker = model.tracker(WINDOW_S)

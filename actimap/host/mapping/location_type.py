@@ -39,7 +39,7 @@ import math
 import cv2
 import numpy as np
 
-from actimap.host.mapping.semantic import LOCATION_TYPES
+from actimap.vocabulary import LOCATION_TYPES
 
 #: Parts of one outline closer than this are one piece (a break in what the laser saw).
 JOIN_GAP_M = 0.1

@@ -29,9 +29,7 @@ import numpy as np
 
 from actimap.host.errors import InputError
 from actimap.host.messages import PlaceBelief
-
-#: The five location types of paper Fig. 3 (l1–l5), canonical names (DESIGN §3).
-LOCATION_TYPES = ("free", "wall", "corner", "between_walls", "enclosed")
+from actimap.vocabulary import LOCATION_TYPES
 
 #: The shipped default model: the paper's Tables 1–3.
 DEFAULT_MODEL_PATH = os.path.join(os.path.dirname(__file__), "models", "paper.toml")

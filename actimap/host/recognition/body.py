@@ -24,7 +24,8 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.features import BODY_DRIFT, BODY_MEAN
 from actimap.host.recognition.mlp import Mlp
 from actimap.host.recognition.viterbi import BoundedViterbi
-from actimap.host.recognition.vocabulary import BODY_ACTIVITIES, BODY_LOCATIONS, COARSE_CLASSES
+from actimap.host.recognition.vocabulary import BODY_LOCATIONS, COARSE_CLASSES
+from actimap.vocabulary import BODY_ACTIVITIES
 
 #: Every non-empty set of body nodes a fusion network can decide from, the full one first.
 BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))

@@ -1,11 +1,13 @@
-"""The names the recogniser speaks, canonical across model files and records (DESIGN §3).
+"""The recogniser's own names, built on the canonical lists of ``actimap.vocabulary``.
 
-Body activities are the paper's Fig. 8 labels plus lying; the coarse classes are what the
-per-sensor networks of §4.2.1 tell apart; the gestures are the right-hand motions that make
-the hand-bound daily activities recognisable (§4.2.2, experiment 2).
+The activities and body locations every layer shares live in ``actimap.vocabulary``; what
+stays here only the recogniser needs: the coarse classes the per-sensor networks of §4.2.1
+tell apart, the gestures (the right-hand motions that make the hand-bound daily activities
+recognisable, §4.2.2, experiment 2), which nodes feed the body stage, and the names of the
+recognition modes (which nodes delivered a decision).
 """
 
-BODY_ACTIVITIES = ("lying", "sitting", "standing", "walking", "sit_to_stand", "stand_to_sit")
+from actimap.vocabulary import LOCATIONS
 
 #: Coarse classes of the first (neural network) stage, paper §4.2.1.
 COARSE_CLASSES = ("zero_displacement", "transitional", "strong_displacement")
@@ -20,9 +22,6 @@ BODY_TO_COARSE = {
 #: Body activities during which the person stays at one place (daily activities happen).
 STATIONARY = ("lying", "sitting", "standing")
 
-DAILY_ACTIVITIES = ("lying", "using_sink", "opening_fridge", "eating", "sitting_on_sofa",
-                    "sitting_on_chair", "cooking", "reading", "using_computer")
-
 #: The hand gesture that characterises each hand-bound daily activity.
 ACTIVITY_GESTURE = {
     "eating": "hand_to_mouth",
@@ -34,8 +33,7 @@ ACTIVITY_GESTURE = {
 }
 GESTURES = tuple(ACTIVITY_GESTURE.values())
 
-#: Body locations of the three nodes, and the default node id of each (DESIGN §5).
-LOCATIONS = ("waist", "thigh", "hand")
+#: The default node id of each body location (DESIGN §5).
 DEFAULT_NODE_LOCATIONS = {1: "waist", 2: "thigh", 3: "hand"}
 
 #: The body-worn nodes the body stage reads (the hand node only feeds gestures and daily).

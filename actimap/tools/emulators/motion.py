@@ -22,11 +22,12 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actimap.vocabulary import LOCATIONS
+
 G_MPS2 = 9.80665
 #: Earth's field in NED near the paper's lab (Stillwater, Oklahoma: about 0.24 G horizontal,
 #: 0.43 G down); declination is taken as zero, so magnetic and map north agree.
 EARTH_FIELD_NED_GAUSS = np.array([0.24, 0.0, 0.43])
-LOCATIONS = ("waist", "thigh", "hand")
 
 # Channel columns of a (n, 13) channel array.
 PX, PY, YAW, HIP_Z, TRUNK_PITCH, TRUNK_ROLL, THIGH_PITCH = range(7)

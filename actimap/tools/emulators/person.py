@@ -27,7 +27,8 @@ from actimap.tools.emulators import gestures
 from actimap.tools.emulators.motion import (N_CHANNELS, PX, PY, TRUNK_PITCH, YAW, Hold, ImuReading,
                                     MotionConfig, Subject, Sway, Transition, Turn, Walk,
                                     adxl_readings, posture_pose, sensor_readings, wrap_angle)
-from actimap.tools.emulators.world import DAILY_ACTIVITIES, WORLDS_DIR, ScriptStep, World
+from actimap.tools.emulators.world import WORLDS_DIR, ScriptStep, World
+from actimap.vocabulary import DAILY_ACTIVITIES
 
 #: The posture each daily activity is done in (on a seat, "standing" becomes sitting).
 ACTIVITY_POSTURE = {

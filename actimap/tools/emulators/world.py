@@ -26,14 +26,7 @@ import numpy as np
 
 from actimap.host import validate
 from actimap.host.errors import InputError
-
-#: Canonical names (DESIGN §3); world files, model files and semantic.json use these.
-FURNITURE_TYPES = ("bed", "bath_sink", "refrigerator", "table", "sofa", "chair", "shelf",
-                   "desk", "kitchen_counter")
-DAILY_ACTIVITIES = ("lying", "using_sink", "opening_fridge", "eating", "sitting_on_sofa",
-                    "sitting_on_chair", "cooking", "reading", "using_computer")
-BODY_ACTIVITIES = ("lying", "sitting", "standing", "walking", "sit_to_stand", "stand_to_sit")
-LOCATION_TYPES = ("free", "wall", "corner", "between_walls", "enclosed")
+from actimap.vocabulary import DAILY_ACTIVITIES, FURNITURE_TYPES
 
 #: Furniture the laser and the robot see only by its legs (square, side LEG_SIZE_M, inset).
 LEGGED_TYPES = frozenset(("table", "desk", "chair"))
