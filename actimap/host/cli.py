@@ -38,6 +38,7 @@ COMMANDS = {
     "bench": "actimap.tools.bench",
     "discover": "actimap.host.commands.discover",
     "sweep": "actimap.tools.sweep",
+    "world": "actimap.tools.world_cli",
 }
 
 

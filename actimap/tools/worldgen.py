@@ -28,12 +28,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from actimap.host.errors import ActimapError, InputError
-from actimap.tools.emulators.person import Person
 from actimap.tools.emulators.world import FURNITURE_TYPES, Furniture, World
+
+if TYPE_CHECKING:
+    from actimap.tools.emulators.person import Person
 
 #: ``P(activity | furniture type)`` of each habit population.  ``default`` is the typical
 #: activity of each type (the pairs of the shipped semantic model and worlds); the others
@@ -389,23 +392,37 @@ def _draw(seed: int, rooms: int, habits: str, attempt: int) -> str:
                                                     f"--habits {habits}")
 
 
-def generate(seed: int, rooms: int = 3, habits: str = "default") -> str:
-    """The world file text of the home (seed, rooms, habits); the same arguments always give
-    the same text.  InputError for arguments out of range; ActimapError if no draw passes
-    (not seen in practice; MAX_TRIES draws are tried)."""
+@dataclass(frozen=True)
+class GeneratedHome:
+    """A generated world file, the world it loads as and the person whose day was planned
+    on it (the proof that every furniture front is reachable)."""
+
+    text: str
+    world: World
+    person: Person
+
+
+def generate(seed: int, rooms: int = 3, habits: str = "default") -> GeneratedHome:
+    """The home (seed, rooms, habits); the same arguments always give the same text.
+
+    InputError for arguments out of range; ActimapError if no draw passes (not seen in
+    practice; MAX_TRIES draws are tried).
+    """
     if not MIN_ROOMS <= rooms <= MAX_ROOMS:
         raise InputError(f"--rooms must be {MIN_ROOMS} to {MAX_ROOMS}, got {rooms}")
     if habits not in HABITS:
         raise InputError(f"--habits {habits!r} is not known (known: {', '.join(sorted(HABITS))})")
     if seed < 0:
         raise InputError(f"--seed must be 0 or more, got {seed}")
+    from actimap.tools.emulators.person import Person   # its planner: only when generating
+
     for attempt in range(MAX_TRIES):
         try:
             text = _draw(seed, rooms, habits, attempt)
-            Person(World.loads(text, source="<generated>"), seed=0)
+            world = World.loads(text, source="<generated>")
+            return GeneratedHome(text, world, Person(world, seed=0))
         except (_Failed, InputError):
             continue
-        return text
     raise ActimapError(f"no valid home for --seed {seed} --rooms {rooms} in {MAX_TRIES} draws")
 
 
