@@ -17,6 +17,7 @@ import pytest
 from actimap.host.control.follower import Follower, free_travel_m
 from actimap.host.drivers.create import CreateDriver
 from actimap.host.drivers.scip import ScanGeometry
+from actimap.host.geometry import wrap
 from actimap.host.messages import LaserScan, PersonFix
 from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.tools.emulators.camera import CameraEmulator
@@ -356,7 +357,7 @@ def follow(world, walk_speed_mps, seed=2):
                 bearing = math.atan2(state.y - y, state.x - x) - yaw
                 records.append(dict(t=t, walking=state.body_activity == "walking",
                                     distance=math.hypot(state.x - x, state.y - y),
-                                    bearing=math.atan2(math.sin(bearing), math.cos(bearing)),
+                                    bearing=wrap(bearing),
                                     bumped=any(sim.robot.bumps), state=command.state))
     return records
 

@@ -9,7 +9,8 @@ from hypothesis import given, settings, strategies as st
 
 from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.mapping.logs import open_log
-from actimap.host.mapping.slam import Slam, SlamConfig, between, compose, inverse, thin, wrap
+from actimap.host.geometry import between, compose, inverse, wrap
+from actimap.host.mapping.slam import Slam, SlamConfig, thin
 from actimap.host.messages import LaserScan, Odometry
 from actimap.tools.bench.slam import (DATA_DIR, emulated_drive, laser_sightings, run_emulated,
                               seen_walls_in_map, trajectory_errors, wall_offsets)

@@ -27,8 +27,9 @@ stage was running) — measurement only, never an input to a decision — for
 import math
 import time
 
+from actimap.host.geometry import compose, wrap
 from actimap.host.mapping.semantic import SemanticMap, SemanticModel
-from actimap.host.mapping.slam import Slam, compose
+from actimap.host.mapping.slam import Slam
 from actimap.host.mapping.visits import VisitSegmenter
 from actimap.host.mapping.walls import near_walls
 from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample, LaserScan,
@@ -150,7 +151,7 @@ class Pipeline:
             return False
         t0, odom0 = self._slam_at
         odom = self._odom
-        turned = abs(math.atan2(math.sin(odom.yaw - odom0.yaw), math.cos(odom.yaw - odom0.yaw)))
+        turned = abs(wrap(odom.yaw - odom0.yaw))
         return (t - t0 < STILL_REFRESH_S and turned < STILL_RAD
                 and math.hypot(odom.x - odom0.x, odom.y - odom0.y) < STILL_M)
 

@@ -45,6 +45,7 @@ from typing import NamedTuple
 
 import numpy as np
 
+from actimap.host.geometry import to_parent, wrap
 from actimap.host.perception.legs import leg_clusters, scan_points
 
 
@@ -198,8 +199,6 @@ class Follower:
         since = t - fix.t
         if since <= self.leg_after_s or since > self.leg_memory_s:
             return
-        rx, ry, yaw = self._pose
-        c, s = math.cos(yaw), math.sin(yaw)
         wearer = self._wearer
         if self._leg_goal is not None and (wearer is None or t - self._leg_t <= 1.0):
             gx, gy = self._leg_goal
@@ -213,7 +212,7 @@ class Follower:
             gate = self.leg_gate_m + self.walk_speed_mps * since
         best, best_d = None, min(gate, self.leg_gate_max_m)
         for lx, ly in leg_clusters(x, y):
-            mx, my = rx + c * lx - s * ly, ry + s * lx + c * ly
+            mx, my = to_parent(self._pose, lx, ly)
             d = math.hypot(mx - gx, my - gy)
             if d < best_d and (self.wall_at is None or not self.wall_at(mx, my)):
                 best, best_d = (mx, my), d
@@ -289,7 +288,7 @@ class Follower:
         walled_off = self.clearance_m < self.slow_clearance_m and range_m < 2 * self.seek_reach_m
         if range_m > self.seek_reach_m and not walled_off:
             cx, cy = self._carrot(t, x, y, gx, gy)
-            bearing = _wrap(math.atan2(cy - y, cx - x) - yaw)
+            bearing = wrap(math.atan2(cy - y, cx - x) - yaw)
             facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
             v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1, self.v_max_mps) * facing
             return v_goal, self.gain_w * bearing, "seeking"
@@ -297,7 +296,7 @@ class Follower:
         if self._search_sign is None:
             # The way the robot was turning to keep them in view, else the side last seen.
             self._search_sign = math.copysign(1.0, self._w if abs(self._w) > 0.1
-                                              else (_wrap(fix.bearing_rad) or 1.0))
+                                              else (wrap(fix.bearing_rad) or 1.0))
         turn = self._search_sign * self.search_w_rps
         if self._searched_rad < 2 * math.pi:
             return 0.0, turn, "searching"
@@ -333,7 +332,7 @@ class Follower:
 
     def _chase(self, fix):
         error_m = fix.range_m - self.distance_m
-        bearing = math.atan2(math.sin(fix.bearing_rad), math.cos(fix.bearing_rad))
+        bearing = wrap(fix.bearing_rad)
         w_goal = self.gain_w * bearing
         walking_away = max(self.person_away_mps, 0.0)
         if error_m >= 0 or walking_away > 0:
@@ -346,8 +345,6 @@ class Follower:
         return v_goal, w_goal
 
 
-def _wrap(angle):
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 def free_travel_m(x, y, radius_m):

@@ -34,6 +34,7 @@ from pycreate2.packets import SensorPacketDecoder
 
 from actimap.host.drivers.port import ReconnectingPort, open_port
 from actimap.host.errors import DeviceError
+from actimap.host.geometry import wrap_mod
 from actimap.host.messages import Odometry
 from actimap.host.runtime import WALL
 
@@ -359,7 +360,7 @@ class CreateDriver:
         dt = now - t0
         v = (math.hypot(x - x0, y - y0) * _sign_forward(x - x0, y - y0, yaw) / dt) if dt > 0 else 0.0
         w = ((yaw - yaw0) / dt) if dt > 0 else 0.0
-        odom = Odometry(t=now, x=x, y=y, yaw=_wrap(yaw), v_mps=v, w_rps=w,
+        odom = Odometry(t=now, x=x, y=y, yaw=wrap_mod(yaw), v_mps=v, w_rps=w,
                         bumped=bool(self._bumped))
         self.latest = odom
         if self.on_odometry:
@@ -384,8 +385,6 @@ class CreateDriver:
         self._pose[2] += turn
 
 
-def _wrap(angle):
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def _sign_forward(dx, dy, yaw):

@@ -39,6 +39,7 @@ import math
 import cv2
 import numpy as np
 
+from actimap.host.geometry import to_parent
 from actimap.vocabulary import LOCATION_TYPES
 
 #: Parts of one outline closer than this are one piece (a break in what the laser saw).
@@ -577,6 +578,4 @@ def _box_corners(box, half, res, theta, x, y):
     i0, i1, j0, j1 = box
     u0, u1 = (i0 - half - 0.5) * res, (i1 - half - 0.5) * res
     v0, v1 = (j0 - half - 0.5) * res, (j1 - half - 0.5) * res
-    c, s = math.cos(theta), math.sin(theta)
-    return [(x + c * u - s * v, y + s * u + c * v)
-            for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))]
+    return [to_parent((x, y, theta), u, v) for u, v in ((u0, v0), (u1, v0), (u1, v1), (u0, v1))]

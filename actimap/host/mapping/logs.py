@@ -18,6 +18,7 @@ import numpy as np
 from actimap.host import validate
 from actimap.host.atomic import write_text
 from actimap.host.errors import InputError
+from actimap.host.geometry import wrap
 from actimap.host.messages import LaserScan, Odometry
 
 FORMATS = ("mines", "actimap")
@@ -133,7 +134,7 @@ class WheelOdometry:
             heading = self.yaw + 0.5 * turn
             self.x += distance * math.cos(heading)
             self.y += distance * math.sin(heading)
-            self.yaw = math.atan2(math.sin(self.yaw + turn), math.cos(self.yaw + turn))
+            self.yaw = wrap(self.yaw + turn)
             dt = t - t0
             if dt > 0:
                 v, w = distance / dt, turn / dt

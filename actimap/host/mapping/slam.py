@@ -31,32 +31,9 @@ from dataclasses import dataclass
 import cv2
 import numpy as np
 
+from actimap.host.geometry import between, compose, inverse, wrap
 from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.messages import LaserScan, Odometry, Pose2D
-
-
-# -- planar poses (x, y, yaw) -----------------------------------------------------------
-
-def compose(a, b):
-    """Pose ``a ⊕ b``: ``b`` expressed in ``a``'s frame, taken to ``a``'s parent frame."""
-    ca, sa = math.cos(a[2]), math.sin(a[2])
-    return (a[0] + ca * b[0] - sa * b[1], a[1] + sa * b[0] + ca * b[1], wrap(a[2] + b[2]))
-
-
-def inverse(a):
-    """The pose ``a⁻¹`` such that ``a ⊕ a⁻¹`` is the identity."""
-    ca, sa = math.cos(a[2]), math.sin(a[2])
-    return (-ca * a[0] - sa * a[1], sa * a[0] - ca * a[1], wrap(-a[2]))
-
-
-def between(a, b):
-    """The pose of ``b`` in ``a``'s frame: ``a⁻¹ ⊕ b``."""
-    return compose(inverse(a), b)
-
-
-def wrap(angle):
-    """Angle in (−π, π]."""
-    return math.atan2(math.sin(angle), math.cos(angle))
 
 
 # -- configuration ----------------------------------------------------------------------

@@ -13,6 +13,8 @@ import math
 
 import numpy as np
 
+from actimap.host.geometry import wrap
+
 
 def leg_clusters(x, y, split_m=0.08, min_width_m=0.03, max_width_m=0.25, pair_m=0.4):
     """Centres (robot frame) of leg-sized clusters of consecutive scan points, legs closer
@@ -61,8 +63,7 @@ def refine_range(fix, scan, bearing_gate_rad=0.12, slack_m=0.5, min_range_m=0.3)
     best, best_gap = None, math.inf
     for lx, ly in leg_clusters(x, y):
         r = math.hypot(lx, ly)
-        bearing_error = math.atan2(math.sin(math.atan2(ly, lx) - fix.bearing_rad),
-                                   math.cos(math.atan2(ly, lx) - fix.bearing_rad))
+        bearing_error = wrap(math.atan2(ly, lx) - fix.bearing_rad)
         if abs(bearing_error) > bearing_gate_rad or not min_range_m <= r <= fix.range_m + slack_m:
             continue
         gap = abs(r - fix.range_m)

@@ -39,6 +39,8 @@ from typing import NamedTuple
 
 import numpy as np
 
+from actimap.host.geometry import wrap
+
 
 class WearerEstimate(NamedTuple):
     """The wearer's dead-reckoned map position ``x``, ``y`` (m) at ``t`` (s).
@@ -121,7 +123,7 @@ class WearerDeadReckoning:
             step = self.pace_mps * dt
             self._step(heading, step)
             self._walked_m += step
-            self._heading = math.atan2(math.sin(heading), math.cos(heading))
+            self._heading = wrap(heading)
         self._imu_t = t
         self._yaw = yaw
 

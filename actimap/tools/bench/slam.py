@@ -20,7 +20,8 @@ import numpy as np
 
 from actimap.host.drivers.scip import ScanGeometry
 from actimap.host.mapping.logs import WheelOdometry, open_log
-from actimap.host.mapping.slam import Slam, SlamConfig, between, compose, wrap
+from actimap.host.geometry import between, compose, to_parent, wrap
+from actimap.host.mapping.slam import Slam, SlamConfig
 from actimap.host.messages import LaserScan
 from actimap.tools.bench import Figure, Stopwatch, rate
 from actimap.tools.emulators.hokuyo import Urg04lx, UrgSensor
@@ -134,8 +135,7 @@ def _wall_cells_in_world(grid, start):
     start pose in the world, i.e. where SLAM's ``map`` frame sits."""
     ix, iy = grid.occupied_cells()
     mx, my = grid.cell_to_world(ix, iy)
-    c, s = math.cos(start[2]), math.sin(start[2])
-    return np.stack([start[0] + c * mx - s * my, start[1] + s * mx + c * my], axis=1)
+    return np.stack(to_parent(start, mx, my), axis=1)
 
 
 def wall_offsets(grid, world, start):

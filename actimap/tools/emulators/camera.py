@@ -41,6 +41,7 @@ from typing import Callable, Iterable
 import cv2
 import numpy as np
 
+from actimap.host.geometry import to_parent
 from actimap.host.perception.camera import ETHERNET_BAUD, CameraModel
 
 CEILING_M = 2.5
@@ -173,10 +174,9 @@ def person_parts(state, scale=1.0):
     the person's height relative to ``NOMINAL_HEIGHT_M``.
     """
     x, y, yaw = state.x, state.y, state.yaw
-    c, s = math.cos(yaw), math.sin(yaw)
 
     def at(forward, left):
-        return x + c * forward - s * left, y + s * forward + c * left
+        return to_parent((x, y, yaw), forward, left)
 
     k = scale
     posture = state.body_activity

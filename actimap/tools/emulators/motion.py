@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actimap.host.geometry import wrap_degrees, wrap_mod
 from actimap.vocabulary import LOCATIONS
 
 G_MPS2 = 9.80665
@@ -191,8 +192,6 @@ def envelope(tau, duration, ramp_s):
     return min_jerk(tau / ramp) * min_jerk((duration - tau) / ramp)
 
 
-def wrap_angle(a):
-    return (a + np.pi) % (2 * np.pi) - np.pi
 
 
 # ----------------------------------------------------------------------- postures
@@ -338,7 +337,7 @@ class Turn(Movement):
 
     def __init__(self, pose, yaw_to):
         self.pose = np.asarray(pose, float)
-        self.delta = float(wrap_angle(yaw_to - self.pose[YAW]))
+        self.delta = float(wrap_mod(yaw_to - self.pose[YAW]))
         self.duration = max(0.6, abs(self.delta) / self.RATE_RPS)
 
     def channels(self, tau):
@@ -364,7 +363,7 @@ class Transition(Movement):
         self.start = np.asarray(start, float)
         self.end = np.asarray(end, float)
         self.delta = self.end - self.start
-        self.delta[YAW] = wrap_angle(self.delta[YAW])
+        self.delta[YAW] = wrap_mod(self.delta[YAW])
         self.duration = float(duration)
         self.lean = lean
 
@@ -620,5 +619,3 @@ def adxl_readings(channel_fn, times, subject, seed, location):
     return g + subject.adxl_offset[location] + cfg.adxl_noise_g * noise
 
 
-def wrap_degrees(a):
-    return (np.asarray(a) + 180.0) % 360.0 - 180.0

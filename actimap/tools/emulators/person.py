@@ -23,10 +23,11 @@ from dataclasses import dataclass
 import numpy as np
 
 from actimap.host.errors import InputError
+from actimap.host.geometry import wrap_mod
 from actimap.tools.emulators import gestures
 from actimap.tools.emulators.motion import (N_CHANNELS, PX, PY, TRUNK_PITCH, YAW, Hold, ImuReading,
                                     MotionConfig, Subject, Sway, Transition, Turn, Walk,
-                                    adxl_readings, posture_pose, sensor_readings, wrap_angle)
+                                    adxl_readings, posture_pose, sensor_readings)
 from actimap.tools.emulators.world import WORLDS_DIR, ScriptStep, World
 from actimap.vocabulary import DAILY_ACTIVITIES
 
@@ -294,7 +295,7 @@ class Person:
         if posture == "sitting" and item.type == "sofa":
             posture = "sitting_reclined"
         on = item.type in SEATS and posture != "standing"
-        facing_in = wrap_angle(item.yaw + math.pi)
+        facing_in = wrap_mod(item.yaw + math.pi)
         if posture == "standing":
             return posture, on, (*item.front_point(STAND_OFF_M), facing_in), None
         if not on:
@@ -349,7 +350,7 @@ class Person:
         self._add(t, Hold(pose, 1e9), "standing")
 
     def _turn(self, t, pose, yaw_to):
-        if abs(wrap_angle(yaw_to - pose[YAW])) < math.radians(3):
+        if abs(wrap_mod(yaw_to - pose[YAW])) < math.radians(3):
             return t
         return self._add(t, Turn(pose, yaw_to), "standing")
 
@@ -390,8 +391,8 @@ class Person:
     def _lying_spot(item, on, seat):
         """Lying: pelvis mid-furniture, feet toward its local -y (head at its +y end)."""
         if on:
-            return item.x, item.y, wrap_angle(item.yaw - math.pi / 2)
-        return seat[0], seat[1], wrap_angle(item.yaw - math.pi / 2)
+            return item.x, item.y, wrap_mod(item.yaw - math.pi / 2)
+        return seat[0], seat[1], wrap_mod(item.yaw - math.pi / 2)
 
     # ----------------------------------------------------------------- kinematics
 
@@ -494,7 +495,7 @@ class Person:
         ch = self.channels(np.array([float(t)]))[0]
         step = self.step_at(t)
         daily = step.activity if step is not None and step.t_start <= t < step.t_end else None
-        return PersonState(x=float(ch[PX]), y=float(ch[PY]), yaw=float(wrap_angle(ch[YAW])),
+        return PersonState(x=float(ch[PX]), y=float(ch[PY]), yaw=float(wrap_mod(ch[YAW])),
                            body_activity=str(self.body_activities(np.array([float(t)]))[0]),
                            daily_activity=daily,
                            furniture_index=None if step is None else step.furniture_index,

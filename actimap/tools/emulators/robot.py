@@ -22,6 +22,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from actimap.host.geometry import wrap
 from actimap.tools.emulators.motion import hashed_normals, noise_key
 
 
@@ -156,7 +157,7 @@ class Robot:
                 t1, x1, y1, a1 = history[k] if k < len(history) else (self._t, *self._pose)
                 u = (t - t0) / (t1 - t0) if t1 > t0 else 1.0
                 x, y, yaw = x0 + u * (x1 - x0), y0 + u * (y1 - y0), a0 + u * (a1 - a0)
-            return (x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
+            return (x, y, wrap(yaw))
 
     # ----------------------------------------------------------------- state
 
@@ -169,7 +170,7 @@ class Robot:
         """True (x, y, yaw) in the map frame (m, m, rad in (-pi, pi])."""
         with self._lock:
             x, y, yaw = self._pose
-            return (x, y, math.atan2(math.sin(yaw), math.cos(yaw)))
+            return (x, y, wrap(yaw))
 
     @property
     def wheel_speeds(self):
@@ -282,7 +283,7 @@ class Robot:
             return (False, False)
         x, y, yaw = self._pose
         ahead = math.atan2(point[1] - y, point[0] - x) - yaw
-        bearing = math.atan2(math.sin(ahead), math.cos(ahead))
+        bearing = wrap(ahead)
         if abs(bearing) > math.pi / 2:
             return (False, False)   # the bumper covers the front half only
         return (bearing > -BOTH_BUMPERS_RAD, bearing < BOTH_BUMPERS_RAD)

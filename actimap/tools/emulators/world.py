@@ -26,6 +26,7 @@ import numpy as np
 
 from actimap.host import validate
 from actimap.host.errors import InputError
+from actimap.host.geometry import to_frame, to_parent
 from actimap.vocabulary import DAILY_ACTIVITIES, FURNITURE_TYPES
 
 #: Furniture the laser and the robot see only by its legs (square, side LEG_SIZE_M, inset).
@@ -87,9 +88,8 @@ class Furniture:
     def to_map(self, local_xy):
         """Map-frame points of furniture-frame points (x toward the front, y to its left)."""
         local = np.asarray(local_xy, dtype=float)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        return np.stack([self.x + c * local[..., 0] - s * local[..., 1],
-                         self.y + s * local[..., 0] + c * local[..., 1]], axis=-1)
+        x, y = to_parent((self.x, self.y, self.yaw), local[..., 0], local[..., 1])
+        return np.stack([x, y], axis=-1)
 
     def corners(self):
         """Footprint polygon (4, 2), counter-clockwise, starting front-right."""
@@ -103,9 +103,7 @@ class Furniture:
     def contains(self, points, margin_m=0.0):
         """Boolean array: which (..., 2) points lie inside the footprint grown by margin."""
         pts = np.asarray(points, dtype=float)
-        c, s = math.cos(self.yaw), math.sin(self.yaw)
-        dx, dy = pts[..., 0] - self.x, pts[..., 1] - self.y
-        u, v = c * dx + s * dy, -s * dx + c * dy
+        u, v = to_frame((self.x, self.y, self.yaw), pts[..., 0], pts[..., 1])
         return (np.abs(u) <= self.depth / 2 + margin_m) & (np.abs(v) <= self.width / 2 + margin_m)
 
     def leg_polygons(self):
