@@ -33,7 +33,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from actimap.host.errors import ActimapError, InputError
-from actimap.tools.emulators.world import FURNITURE_TYPES, Furniture, World
+from actimap.tools.emulators.world import Furniture, World
+from actimap.vocabulary import FURNITURE_TYPES
 
 if TYPE_CHECKING:
     from actimap.tools.emulators.person import Person
@@ -384,12 +385,15 @@ def _toml(home: _Home, script: list[tuple[str, int, int]], starts: tuple, title:
 
 
 def _draw(seed: int, rooms: int, habits: str, attempt: int) -> str:
-    rng = np.random.default_rng([seed, rooms, sorted(HABITS).index(habits), attempt])
+    """One draw.  The home comes from (seed, rooms, attempt) alone and the person's script
+    from its own stream, so the habits change what is done, not the furniture."""
+    rng = np.random.default_rng([seed, rooms, attempt])
     home = _Home(rng, rooms)
     home.furnish()
-    script = _script(rng, home.pieces, HABITS[habits])
-    return _toml(home, script, _starts(rng, home), f"--seed {seed} --rooms {rooms} "
-                                                    f"--habits {habits}")
+    starts = _starts(rng, home)
+    script_rng = np.random.default_rng([seed, rooms, attempt, sorted(HABITS).index(habits)])
+    script = _script(script_rng, home.pieces, HABITS[habits])
+    return _toml(home, script, starts, f"--seed {seed} --rooms {rooms} --habits {habits}")
 
 
 @dataclass(frozen=True)
