@@ -93,6 +93,7 @@ def _pairs(world):
 
 
 def test_habits_draw_each_visit_from_their_population(homes):
+    assert all(set(table) == set(FURNITURE_TYPES) for table in worldgen.HABITS.values())
     for home in homes.values():
         assert all(worldgen.HABITS["default"][kind] == {activity: 1.0}
                    for kind, activity in _pairs(home.world))

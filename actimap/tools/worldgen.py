@@ -34,7 +34,6 @@ import numpy as np
 
 from actimap.host.errors import ActimapError, InputError
 from actimap.tools.emulators.world import Furniture, World
-from actimap.vocabulary import FURNITURE_TYPES
 
 if TYPE_CHECKING:
     from actimap.tools.emulators.person import Person
@@ -418,7 +417,8 @@ def generate(seed: int, rooms: int = 3, habits: str = "default") -> GeneratedHom
         raise InputError(f"--habits {habits!r} is not known (known: {', '.join(sorted(HABITS))})")
     if seed < 0:
         raise InputError(f"--seed must be 0 or more, got {seed}")
-    from actimap.tools.emulators.person import Person   # its planner: only when generating
+    # the person's planner, imported only when generating (not for `actimap --help`)
+    from actimap.tools.emulators.person import Person
 
     for attempt in range(MAX_TRIES):
         try:
@@ -429,5 +429,3 @@ def generate(seed: int, rooms: int = 3, habits: str = "default") -> GeneratedHom
             continue
     raise ActimapError(f"no valid home for --seed {seed} --rooms {rooms} in {MAX_TRIES} draws")
 
-
-assert set(HABITS["default"]) == set(FURNITURE_TYPES)
