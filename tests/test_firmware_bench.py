@@ -1,7 +1,6 @@
 """``actimap bench firmware --quick`` reports every figure, each in a plausible range."""
 
 from actimap.host.cli import main
-from actimap.tools.bench import firmware  # noqa: F401 (the area module the verb imports)
 
 
 def _value(out, name):

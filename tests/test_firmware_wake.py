@@ -4,7 +4,7 @@ has kept its FIFO in stream mode at 100 Hz, so the host gets samples from before
 the VN-100 streams again, no two more than one sample period (50 ms at 20 Hz) apart
 (docs/firmware.md, "Wake").
 
-The rig is ``tools.bench.firmware.wake_rig`` (the same run ``actimap bench firmware``
+The rig is ``tools.firmware_wake.wake_rig`` (the same run ``actimap bench firmware``
 measures): one node, the XBee network emulator and the real ``XBeeCoordinator`` at the
 host end, a person whose VN-100 and ADXL362 views agree.  Times are world seconds; the
 node clock is world time on the rig.
@@ -15,7 +15,7 @@ import pytest
 
 from actimap.protocol import motion
 from tests.mpy import micropython_binary
-from actimap.tools.bench.firmware import G_MPS2, onset_coverage, wake_latencies_ms, wake_rig
+from actimap.tools.firmware_wake import G_MPS2, onset_coverage, wake_latencies_ms, wake_rig
 
 PERIOD_MS = 50
 #: m/s² the accelerometer-only samples may differ from the wearer's motion averaged

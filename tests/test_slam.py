@@ -12,9 +12,9 @@ from actimap.host.mapping.logs import open_log
 from actimap.host.geometry import between, compose, inverse, wrap
 from actimap.host.mapping.slam import Slam, SlamConfig, thin
 from actimap.host.messages import LaserScan, Odometry
-from actimap.tools.bench.slam import (DATA_DIR, emulated_drive, laser_sightings, run_emulated,
-                              seen_walls_in_map, trajectory_errors, wall_offsets)
 from actimap.tools.emulators.world import World, segment_distances
+from actimap.tools.slam_drive import (DATA_DIR, emulated_drive, laser_sightings, run_emulated,
+                                      seen_walls_in_map, trajectory_errors, wall_offsets)
 
 poses = st.tuples(st.floats(-10, 10), st.floats(-10, 10), st.floats(-math.pi, math.pi))
 

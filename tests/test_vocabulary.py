@@ -16,8 +16,8 @@ from actimap.host.recognition.vocabulary import BODY_TO_COARSE, STATIONARY, mode
 from actimap.protocol import motion
 from actimap.tools.emulators.person import ACTIVITY_FURNITURE, ACTIVITY_POSTURE, POSTURE_LABEL
 from actimap.tools.emulators.world import WORLDS_DIR, World
-from actimap.vocabulary import (BODY_ACTIVITIES, DAILY_ACTIVITIES, FURNITURE_TYPES, LOCATIONS,
-                                LOCATION_TYPES)
+from actimap.vocabulary import (BODY_ACTIVITIES, DAILY_ACTIVITIES, FURNITURE_TYPES,
+                                LOCATION_TYPES, LOCATIONS)
 
 MODEL_FILES = sorted(Path(semantic.__file__).with_name("models").glob("*.toml"))
 WORLD_FILES = sorted(WORLDS_DIR.glob("*.toml"))

@@ -34,9 +34,7 @@ import numpy as np
 from actimap.host import validate
 from actimap.host.errors import InputError
 from actimap.host.messages import MESSAGE_TYPES
-
-FORMAT = "actimap-recording"
-VERSION = 1
+from actimap.host.recording_header import FORMAT, VERSION
 
 #: Limits (docs/limits.md).  A camera frame of the largest image, incompressible, is a
 #: 48 MiB PNG, 64 MiB in base64: the longest line a recording needs.

@@ -50,6 +50,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from actimap.host.errors import InputError
+from actimap.host.recording_header import FORMAT, VERSION
 from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample,
                                    LaserScan, NodeStatus, Odometry, Pose2D, PlaceBelief, Tick)
 
@@ -174,8 +175,6 @@ class BagRecorder:
 
     def __init__(self, path: str, pipeline: Any, metadata: Optional[dict] = None,
                  laser_pose: tuple = (0.0, 0.0, 0.0)):
-        from actimap.host.recording import FORMAT, VERSION
-
         self.path = os.fspath(path)
         if os.path.exists(self.path):
             raise InputError(f"{self.path}: exists already; a bag is never overwritten")
@@ -470,8 +469,6 @@ class BagRecording:
             raise
         except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
             raise InputError(f"{self.path}: not a readable ROS 2 bag ({err})") from None
-        from actimap.host.recording import VERSION
-
         if not isinstance(self.header, dict) or self.header.get("version") != VERSION:
             raise InputError(f"{self.path}: recording version "
                              f"{self.header.get('version') if isinstance(self.header, dict) else None}"

@@ -215,7 +215,7 @@ def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
     accel, t = load_daphnet()
     models = (None, None, None)
     if models_dir:
-        from actimap.tools.evaluate import load_models
+        from actimap.host.recognition.recognizer import load_models
         models = load_models(models_dir)
     recognizer = ActivityRecognizer(*models)
     zero = (0.0, 0.0, 0.0)

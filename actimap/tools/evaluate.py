@@ -57,16 +57,6 @@ def parse_sensors(text):
     return locations
 
 
-def load_models(folder):
-    from actimap.host.recognition import modelfile
-    from actimap.host.recognition.body import BodyModel
-    from actimap.host.recognition.daily import DailyModel
-    from actimap.host.recognition.gesture import GestureModel
-    return (BodyModel.load(modelfile.model_path("body", folder)),
-            GestureModel.load(modelfile.model_path("gesture", folder)),
-            DailyModel.load(modelfile.model_path("daily", folder)))
-
-
 def replay(recognizer, rec, lost=None, locations=None):
     """Feed a recording sample by sample; returns [(arrival time, record), ...].
 
@@ -134,6 +124,7 @@ def evaluate_worlds(worlds, seeds, models_dir=None, sleep=True, tail_s=15.0):
     """Per-step results of every (world, seed): a person follows the world's script while
     the three nodes (sleeping when still, if ``sleep``) feed the online recogniser."""
     from actimap.host.recognition import ActivityRecognizer
+    from actimap.host.recognition.recognizer import load_models
     from actimap.tools.emulators.person import Person
     from actimap.tools.emulators.world import World
     from actimap.tools.recognition_data import node_asleep, record_person
@@ -215,6 +206,7 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None)
     """Held-out subjects ``seed``.. replayed with only the nodes ``sensors`` sending
     (default all three); see the module docstring for the result's keys."""
     from actimap.host.recognition import ActivityRecognizer
+    from actimap.host.recognition.recognizer import load_models
     from actimap.host.recognition.vocabulary import GESTURES, mode_name
     from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
     from actimap.tools.recognition_data import record_subject

@@ -17,7 +17,7 @@ PROBES = {
     "hokuyo": "actimap.host.drivers.scip",
     "create": "actimap.host.drivers.create",
     "vn100": "actimap.host.drivers.vn100",
-    "camera": "actimap.host.perception.camera",
+    "camera": "actimap.host.perception.camera_probe",
 }
 
 

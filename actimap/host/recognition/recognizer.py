@@ -46,6 +46,7 @@ from functools import lru_cache
 import numpy as np
 
 from actimap.host.messages import BodyActivity, ImuSample, NodeStatus
+from actimap.host.recognition import modelfile
 from actimap.host.recognition.body import BodyModel
 from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures, window_mode
 from actimap.host.recognition.features import BODY_MEAN, body_features, hand_features, hand_frame_vectors
@@ -57,10 +58,18 @@ from actimap.vocabulary import BODY_ACTIVITIES, LOCATIONS
 SAMPLE_PERIOD_S = 0.05   # the nodes sample at 20 Hz (paper §4.1)
 
 
+def load_models(folder: str | None = None) -> tuple[BodyModel, GestureModel, DailyModel]:
+    """(body, gesture, daily) models from ``folder`` (``actimap train``'s output), by
+    default the shipped ones in ``host/recognition/models``."""
+    return (BodyModel.load(modelfile.model_path("body", folder)),
+            GestureModel.load(modelfile.model_path("gesture", folder)),
+            DailyModel.load(modelfile.model_path("daily", folder)))
+
+
 @lru_cache(maxsize=1)
 def shipped_models():
-    """(body, gesture, daily) models shipped in ``host/recognition/models``, loaded once."""
-    return BodyModel.load(), GestureModel.load(), DailyModel.load()
+    """The shipped (body, gesture, daily) models, loaded once."""
+    return load_models()
 
 
 class _Ring:

@@ -209,7 +209,7 @@ class _Rig:
     """``actimap emulate rig`` as a child process, its endpoints read from its ready lines."""
 
     def __init__(self, speed, camera, seed):
-        from actimap.tools.emulators.cli import repo_env
+        from actimap.tools.emulators.process import repo_env
 
         self.folder = tempfile.mkdtemp(prefix="actimap-bench-rig-")
         command = [sys.executable, "-m", "actimap.host.cli", "emulate", "rig", "--speed", repr(speed),

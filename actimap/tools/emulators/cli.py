@@ -25,6 +25,7 @@ import tempfile
 import time
 
 from actimap.host.errors import InputError
+from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
 
 HELP = "run a device emulator (or the whole emulated rig) on the simulated world"
 
@@ -120,7 +121,6 @@ def _node_link(args, node_id):
     return f"{args.link}-node{node_id}"
 
 
-REPO = os.path.dirname(os.path.dirname(os.path.dirname(os.path.dirname(os.path.abspath(__file__)))))
 WORN_READY_TIMEOUT_S = 120.0
 
 
@@ -240,15 +240,6 @@ class WornProcess:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
-def repo_env():
-    """This environment with this checkout first on ``PYTHONPATH``, so a child process
-    runs the same code as its parent whatever its working directory."""
-    env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([REPO] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
-                                                  else []))
-    return env
-
-
 class Served:
     """One endpoint of a :class:`WornProcess`: started with it, stopping it stops it."""
 
@@ -301,12 +292,6 @@ def _startable(emulator):
 
 def _interrupt(signum, frame):
     raise KeyboardInterrupt
-
-
-#: Longest a busy thread keeps the interpreter lock before another may run (s).  Python's
-#: default, 5 ms, is more than the Create's stream tolerates at 10x (a frame every 1.5 ms,
-#: dropped when two are late): the emulators are many small real-time loops.
-SWITCH_INTERVAL_S = 0.0005
 
 
 def run(args):

@@ -24,7 +24,6 @@ exactly as it opens a real robot's ports; ``rig.status()`` is the child's last c
 """
 
 import json
-import math
 import os
 import shutil
 import signal
@@ -36,6 +35,8 @@ import time
 
 from actimap.host.config import (AgentConfig, CameraConfig, CreateConfig, DeviceConfig, NodeConfig,
                          RobotConfig)
+from actimap.host.geometry import to_parent
+from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
 
@@ -71,9 +72,7 @@ class RigView:
 
     def map_to_world(self, x, y):
         """A point of the agent's map (origin = where the robot started) in world axes."""
-        x0, y0, yaw0 = self.world.robot_start
-        c, s = math.cos(yaw0), math.sin(yaw0)
-        return x0 + c * x - s * y, y0 + s * x + c * y
+        return to_parent(self.world.robot_start, x, y)
 
     def robot_config(self, endpoints, agent_id):
         """The robot config naming this rig's endpoints, as the agent opens a robot's."""
@@ -128,8 +127,6 @@ class EmulatedRig(RigView):
                 "ready": self._path("ready.json"), "status": self._path("status.json")}
         with open(self._path("spec.json"), "w") as f:
             json.dump(spec, f)
-        from actimap.tools.emulators.cli import repo_env
-
         self._console = open(self._path("console.txt"), "wb")
         self._process = subprocess.Popen(
             [sys.executable, "-m", "actimap.tools.emulators.rig", self._path("spec.json")],
@@ -286,7 +283,6 @@ def _write_json(path, doc):
 
 def _serve(spec_path):
     """The child of :class:`EmulatedRig`: serve every device until stdin closes."""
-    from actimap.tools.emulators.cli import SWITCH_INTERVAL_S
     from actimap.tools.emulators.clock import SimClock
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop

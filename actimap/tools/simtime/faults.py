@@ -27,7 +27,7 @@ import os
 import random
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import TYPE_CHECKING, Any
+from typing import Any, Protocol
 
 from actimap.host import validate
 from actimap.host.errors import InputError
@@ -35,8 +35,23 @@ from actimap.tools.emulators.rig import NODES
 from actimap.tools.emulators.xbee import BurstLoss
 from actimap.tools.simtime.kernel import ORDER, Kernel
 
-if TYPE_CHECKING:
-    from actimap.tools.simtime.rig import SimulatedRig
+
+
+class FaultTarget(Protocol):
+    """What a fault plan acts on: :class:`~actimap.tools.simtime.rig.SimulatedRig` is one.
+    Spelled out here because the rig imports this module to run its plan; naming the rig
+    back would make the two modules a circle."""
+
+    seed: int
+    kernel: Kernel
+    #: ``simtime.rig.RigDevices``: the network, the nodes, the camera and the pluggable ports.
+    devices: Any
+
+    def lines(self) -> dict[str, list]:
+        """The rig's cables by the names fault files give them."""
+
+    def stall_agent(self, seconds: float) -> None:
+        """Hold the agent's pipeline for ``seconds`` of world time."""
 
 #: Limits (docs/faults.md): a fault file is a short list written by hand or by a script.
 MAX_FILE_BYTES = 256 * 1024
@@ -258,7 +273,7 @@ class FaultPlan:
 
     # -- on the rig ------------------------------------------------------------------------
 
-    def apply(self, rig: SimulatedRig) -> None:
+    def apply(self, rig: FaultTarget) -> None:
         """Schedule every fault on ``rig``'s kernel (world order: before the devices and
         everything else due at the same moment).
 
@@ -302,7 +317,7 @@ def fault_seed(run_seed: int, index: int, *salt: object) -> int:
     return int.from_bytes(hashlib.sha256(text.encode()).digest()[:8], "big")
 
 
-def _radio_loss(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _radio_loss(fault: Fault, rig: FaultTarget) -> Schedule:
     network = rig.devices.network
     node = fault.params["node"]
     models = {node_id: BurstLoss(fault.params["probability"], fault.params["burst"],
@@ -320,7 +335,7 @@ def _radio_loss(fault: Fault, rig: SimulatedRig) -> Schedule:
     return start, end, None
 
 
-def _corrupt(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _corrupt(fault: Fault, rig: FaultTarget) -> Schedule:
     lines = rig.lines()[fault.params["link"]]
 
     def start() -> None:
@@ -340,31 +355,31 @@ _PLUGS = {"xbee": lambda d: d.network.coordinator.link, "hokuyo": lambda d: d.la
           "create": lambda d: d.base, "camera": lambda d: d.camera.link}
 
 
-def _unplug(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _unplug(fault: Fault, rig: FaultTarget) -> Schedule:
     device = _PLUGS[fault.params["device"]](rig.devices)
     return device.unplug, device.replug, None
 
 
-def _reboot(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _reboot(fault: Fault, rig: FaultTarget) -> Schedule:
     node = next(n for n in rig.devices.nodes if n.node_id == fault.params["node"])
     return node.stop, node.start, None
 
 
-def _camera_drop(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _camera_drop(fault: Fault, rig: FaultTarget) -> Schedule:
     camera = rig.devices.camera
     seed = fault_seed(rig.seed, fault.index)
     return (lambda: camera.set_drop(fault.params["fraction"], seed),
             lambda: camera.set_drop(0.0), None)
 
 
-def _pipeline_stall(fault: Fault, rig: SimulatedRig) -> Schedule:
+def _pipeline_stall(fault: Fault, rig: FaultTarget) -> Schedule:
     seconds = fault.params["seconds"]
     return lambda: rig.stall_agent(seconds), None, fault.params["every"]
 
 
 #: Per kind: the fault's (start at t0, end at t1 or None, repeat period of the start or
 #: None) on a rig.
-_ACTIONS: dict[str, Callable[[Fault, SimulatedRig], Schedule]] = {
+_ACTIONS: dict[str, Callable[[Fault, FaultTarget], Schedule]] = {
     "radio_loss": _radio_loss, "corrupt": _corrupt, "unplug": _unplug, "reboot": _reboot,
     "camera_drop": _camera_drop, "pipeline_stall": _pipeline_stall,
 }
