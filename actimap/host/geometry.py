@@ -26,7 +26,7 @@ Scalar = Any
 
 
 def wrap(angle: float) -> float:
-    """``angle`` in ``(−π, π]``, as ``atan2(sin, cos)``: exact at ±π/2 multiples, no loop."""
+    """``angle`` in ``(−π, π]``, as ``atan2(sin, cos)``: the host's wrap, for floats only."""
     return math.atan2(math.sin(angle), math.cos(angle))
 
 
