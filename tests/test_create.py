@@ -1,5 +1,6 @@
 """The Create emulator: pycreate2 and raw Open Interface bytes over a real pty."""
 
+import functools
 import gc
 import math
 import struct
@@ -13,7 +14,9 @@ from hypothesis import strategies as st
 from pycreate2 import Create2
 from actimap.tools.emulators.create import FULL, OFF, PASSIVE, SAFE, CreateEmulator, OpenInterface
 
+from actimap.tools.emulators.robot import Robot
 from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 
 def read_exactly(port, count, timeout_s=2.0):
@@ -171,11 +174,17 @@ def test_reset_prints_boot_text_and_song_play_is_reported(create2):
     assert emu.oi.mode == OFF
 
 
+@functools.cache
+def _world():
+    return World.default()
+
+
 @settings(max_examples=200, deadline=None)
 @given(st.binary(max_size=400))
 def test_any_bytes_are_parsed_or_ignored_never_a_crash(garbage):
-    sim = Simulation(seed=2)
-    oi = OpenInterface("create2", sim.robot)
+    # a fresh robot per example, in a world loaded once (planning a person's day for each of
+    # 200 examples took half a minute and the OI never reads the person)
+    oi = OpenInterface("create2", Robot(_world(), seed=2))
     oi.feed(bytes([128]) + garbage, 0.0)
     oi.tick(0.1)
     oi.stream_frame()
