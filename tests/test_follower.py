@@ -8,8 +8,6 @@ every time and as fast as the machine allows.
 """
 
 import math
-import threading
-import time
 
 import numpy as np
 import pytest
@@ -21,13 +19,14 @@ from actimap.host.geometry import wrap
 from actimap.host.messages import LaserScan, PersonFix
 from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.tools.emulators.camera import CameraEmulator
-from actimap.tools.emulators.clock import SimClock
 from actimap.tools.emulators.create import CreateEmulator
 from actimap.tools.emulators.hokuyo import UrgSensor
 from actimap.tools.emulators.motion import MotionConfig
 from actimap.tools.emulators.person import Person
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
+from actimap.tools.simtime import install
+from actimap.tools.simtime.kernel import ORDER, Kernel, SimRuntime
 
 URG_STEPS = 683
 URG_ANGLE_MIN = -120.0 * math.pi / 180.0
@@ -286,41 +285,22 @@ URG_PP = {"MODL": "URG-04LX", "DMIN": "20", "DMAX": "5600", "ARES": "1024", "AMI
           "AMAX": "725", "AFRT": "384", "SCAN": "600"}
 CAMERA_PERIOD_S = 1.0 / 15.0
 LASER_PERIOD_S = 0.1
-
-
-class SteppedClock(SimClock):
-    """World time that moves only when the test says (``step``): a deterministic rig.
-
-    Emulator threads that sleep on it wake when the time they wait for is reached.
-    """
-
-    def __init__(self):
-        SimClock.__init__(self, speed=1.0)
-        self._t = 0.0
-        self._moved = threading.Condition()
-
-    def now(self):
-        return self._t
-
-    def step(self, t):
-        with self._moved:
-            self._t = float(t)
-            self._moved.notify_all()
-
-    def sleep(self, world_s):
-        end = self._t + world_s
-        with self._moved:
-            while self._t < end and not self.stopped:
-                self._moved.wait(0.01)
-        return not self.stopped
+#: Drive Direct (5 bytes) at 115200 baud is 0.43 ms on the wire; 1 ms covers it.
+COMMAND_WIRE_S = 0.001
 
 
 def follow(world, walk_speed_mps, seed=2):
-    """Run the loop over the person's whole script; returns per-frame records."""
+    """Run the loop over the person's whole script in simulated time; per-frame records.
+
+    The Create emulator and the Create driver run as kernel processes over a simulated
+    115200-baud line (the bytes of every drive command and stream frame cross it); the
+    camera and the laser are rendered and measured at their frame and sweep times.  The
+    run is the same on any machine, so the bounds below are exact outcomes of seed 2.
+    """
     person = Person(world, seed=seed, config=MotionConfig(walk_speed_mps=walk_speed_mps))
-    sim = Simulation(world, seed=seed, person=person)
-    clock = SteppedClock()
-    sim.clock = sim.robot.clock = clock  # every emulator of this rig reads the stepped time
+    install()
+    kernel = Kernel()
+    sim = Simulation(world, seed=seed, person=person, kernel=kernel)
     camera = CameraEmulator(sim, seed=seed)
     tracker = ColourTracker(camera.model)
     laser = UrgSensor(sim, seed=seed)
@@ -328,37 +308,45 @@ def follow(world, walk_speed_mps, seed=2):
     angles = geometry.angle_rad(np.arange(44, 726))
     follower = Follower()
     records = []
-    with CreateEmulator(sim, model="create2") as base:
-        with CreateDriver(base.endpoint, clock=clock.now) as driver:
-            driver.connect()
-            next_scan = 0.0
-            for k in range(int(person.duration_s / CAMERA_PERIOD_S) + 1):
-                t = k * CAMERA_PERIOD_S
-                clock.step(t)
-                follower.on_person(tracker.track(camera.render(t), t))
-                if t >= next_scan:   # the sweep that ended at t, stamped at its first ray
-                    ranges = geometry.ranges_m(laser.measure(t - LASER_PERIOD_S)[44:726])
-                    first_ray_t = t - LASER_PERIOD_S + 44 * LASER_PERIOD_S / 1024
-                    follower.on_scan(LaserScan(t=first_ray_t, angle_min=angles[0],
-                                               angle_increment=angles[1] - angles[0],
-                                               time_increment=LASER_PERIOD_S / 1024,
-                                               scan_time=LASER_PERIOD_S, range_min=0.02,
-                                               range_max=5.6, ranges=ranges))
-                    next_scan += LASER_PERIOD_S
-                command = follower.command(t)
-                sent = base.oi.commands
-                driver.drive(command.v_mps, command.w_rps)
-                deadline = time.monotonic() + 2.0
-                while base.oi.commands == sent and time.monotonic() < deadline:
-                    time.sleep(0.0005)  # the command reaches the emulated robot at time t
-                assert base.oi.commands > sent, "the Create emulator never got the command"
-                x, y, yaw = sim.robot.pose
-                state = person.state(t)
-                bearing = math.atan2(state.y - y, state.x - x) - yaw
-                records.append(dict(t=t, walking=state.body_activity == "walking",
-                                    distance=math.hypot(state.x - x, state.y - y),
-                                    bearing=wrap(bearing),
-                                    bumped=any(sim.robot.bumps), state=command.state))
+    base = CreateEmulator(sim, model="create2").start()
+
+    def loop():
+        driver = CreateDriver(base.endpoint, runtime=SimRuntime(kernel))
+        driver.connect()
+        first = int(math.ceil(kernel.now / CAMERA_PERIOD_S))   # the frames after set-up
+        next_scan = first * CAMERA_PERIOD_S
+        for k in range(first, int(person.duration_s / CAMERA_PERIOD_S) + 1):
+            t = k * CAMERA_PERIOD_S
+            kernel.sleep_until(t)
+            follower.on_person(tracker.track(camera.render(t), t))
+            if t >= next_scan:   # the sweep that ended at t, stamped at its first ray
+                ranges = geometry.ranges_m(laser.measure(t - LASER_PERIOD_S)[44:726])
+                first_ray_t = t - LASER_PERIOD_S + 44 * LASER_PERIOD_S / 1024
+                follower.on_scan(LaserScan(t=first_ray_t, angle_min=angles[0],
+                                           angle_increment=angles[1] - angles[0],
+                                           time_increment=LASER_PERIOD_S / 1024,
+                                           scan_time=LASER_PERIOD_S, range_min=0.02,
+                                           range_max=5.6, ranges=ranges))
+                next_scan += LASER_PERIOD_S
+            command = follower.command(t)
+            sent = base.oi.commands
+            driver.drive(command.v_mps, command.w_rps)
+            kernel.sleep(COMMAND_WIRE_S)     # Drive Direct's 5 bytes reach the robot
+            assert base.oi.commands > sent, "the Create emulator never got the command"
+            x, y, yaw = sim.robot.pose
+            state = person.state(t)
+            bearing = math.atan2(state.y - y, state.x - x) - yaw
+            records.append(dict(t=t, walking=state.body_activity == "walking",
+                                distance=math.hypot(state.x - x, state.y - y),
+                                bearing=wrap(bearing),
+                                bumped=any(sim.robot.bumps), state=command.state))
+        driver.close()
+
+    kernel.spawn(loop, "follower-loop", ORDER["agent"])
+    try:
+        kernel.run(until_s=person.duration_s + 1.0)
+    finally:
+        kernel.close()
     return records
 
 
