@@ -17,7 +17,8 @@ Threads and why:
   recording (if any) *before* processing it — so ``actimap replay`` feeds a fresh
   :class:`~host.pipeline.Pipeline` exactly what this one saw, in the same order — and after
   each scan asks the follower for a drive command.  Every ``write_period_s`` of wall time
-  it takes an :class:`OutputSnapshot` (copies, a millisecond or two) and hands it over.
+  it takes an :class:`~actimap.host.outputs.OutputSnapshot` (copies, a millisecond or two)
+  and hands it over.
 - **The writer thread** renders and writes the snapshot's files, each atomically.  Drawing
   and encoding the PNGs takes ~0.1 s; done on the pipeline thread it held up the drive
   commands long enough for the base's 0.5 s watchdog to stop the wheels at 4x.  A snapshot
@@ -31,14 +32,9 @@ fatal error reaches it; the final outputs are written in every case.
 """
 
 import collections
-import json
-import math
-import os
 import threading
-from types import SimpleNamespace
 
-from actimap.host.atomic import write_text
-from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
+from actimap.host.outputs import OutputSnapshot
 from actimap.host.messages import (CameraFrame, ImuSample, LaserScan, NodeStatus, Odometry,
                                    PersonFix, Tick)
 from actimap.host.runtime import WALL
@@ -309,7 +305,7 @@ class Agent:
     def status(self):
         """The status document (JSON-able) the HTTP endpoint serves."""
         with self._lock:
-            doc = pipeline_status(self.pipeline)
+            doc = self.pipeline.status()
         doc["agent"] = {"id": self.agent_id, "uptime_s": round(self.runtime.monotonic() -
                                                                self.started_wall, 1),
                         "outputs_written": self.outputs_written,
@@ -330,95 +326,8 @@ class Agent:
 
     def progress_line(self):
         with self._lock:
-            return progress_line(self.pipeline, self.follower and self.last_command)
-
-
-def _plain(value):
-    """JSON for the odd numpy scalar in counters."""
-    if hasattr(value, "item"):
-        return value.item()
-    return str(value)
+            return self.pipeline.progress_line(self.follower and self.last_command)
 
 
 #: What ``_hand_over(None)`` queues: the writer thread's signal to stop.
 _STOP_WRITER = object()
-
-
-class OutputSnapshot:
-    """Every output of the session at one moment, copied out of the pipeline, so the files
-    can be drawn and written on another thread while the pipeline goes on.
-
-    ``grid``: a copy of the SLAM grid (None before the first scan: no map yet);
-    ``trajectory``: the robot's (x, y) path; ``document``: the ``semantic.json`` object;
-    ``status``: the status document, or None (then no ``status.json``).
-    """
-
-    def __init__(self, grid, trajectory, document, status=None):
-        self.grid = grid
-        self.trajectory = trajectory
-        self.document = document
-        self.status = status
-
-    @classmethod
-    def of(cls, pipeline):
-        grid = pipeline.grid.copy() if pipeline.counts["scans"] else None
-        return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
-                   to_document(pipeline.semantic_map))
-
-    def write(self, out_dir):
-        """Write the files (each atomically) into ``out_dir``."""
-        os.makedirs(out_dir, exist_ok=True)
-        if self.grid is not None:
-            self.grid.save(os.path.join(out_dir, "map.yaml"))
-            self.grid.save_png(os.path.join(out_dir, "map.png"), trajectory=self.trajectory)
-        save_document(os.path.join(out_dir, "semantic.json"), self.document)
-        places = [SimpleNamespace(label=p["label"], posterior=p["posterior"],
-                                  x=p["position"][0], y=p["position"][1])
-                  for p in self.document["places"]]
-        save_semantic_png(os.path.join(out_dir, "semantic.png"), self.grid, places)
-        if self.status is not None:
-            write_text(os.path.join(out_dir, "status.json"),
-                       json.dumps(self.status, indent=1, default=_plain) + "\n")
-
-
-def write_outputs(out_dir, pipeline):
-    """Every output file of the session from the pipeline's current state (atomic writes)."""
-    OutputSnapshot.of(pipeline).write(out_dir)
-
-
-def pipeline_status(pipeline):
-    """The pipeline's part of the status document."""
-    x, y, yaw = pipeline.robot_pose
-    places = [{"id": p.id, "position": [round(p.x, 3), round(p.y, 3)], "label": p.label,
-               "probability": round(float(p.belief.as_dict()[p.label]), 4),
-               "observations": p.observations, "location_type": p.location_type}
-              for p in pipeline.semantic_map.places]
-    nodes = {str(node_id): {"power_state": s.power_state, "battery_mv": s.battery_mv,
-                            "wake_latency_ms": s.wake_latency_ms}
-             for node_id, s in sorted(pipeline.node_status.items())}
-    return {
-        "t": pipeline.t,
-        "robot_pose": {"x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 4)},
-        "body_activity": pipeline.last_body.label if pipeline.last_body else None,
-        "daily_activity": pipeline.visits.open_activity,
-        "places": places,
-        "nodes": nodes,
-        "counts": dict(pipeline.counts),
-        # bouts not made observations: too short, or never seen by the camera (unplaced)
-        "visits": {"dropped_short": pipeline.visits.dropped_short,
-                   "unplaced": pipeline.visits.unplaced},
-        "recognizer": {k: v for k, v in pipeline.recognizer.stats.items()},
-    }
-
-
-def progress_line(pipeline, command=None):
-    """One line a person can follow: world time, pose, what the person does, the places."""
-    t = pipeline.t if pipeline.t is not None else 0.0
-    x, y, yaw = pipeline.robot_pose
-    doing = pipeline.visits.open_activity or (pipeline.last_body.label if pipeline.last_body
-                                              else "-")
-    places = " ".join(f"#{p.id}:{p.label}({p.belief.as_dict()[p.label]:.2f})"
-                      for p in pipeline.semantic_map.places) or "none yet"
-    follow = f" follow={command.state}" if command else ""
-    return (f"t={t:7.1f}s robot=({x:5.2f},{y:5.2f},{math.degrees(yaw):4.0f}°) "
-            f"person={doing}{follow} places: {places}")

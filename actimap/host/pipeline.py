@@ -140,6 +140,37 @@ class Pipeline:
         out.extend(self._observe(self.visits.finish(t)))
         return out
 
+    # ----------------------------------------------------------------- reports
+
+    def status(self):
+        """The pipeline's part of the status document: each stage reports its own part."""
+        x, y, yaw = self.robot_pose
+        nodes = {str(node_id): {"power_state": s.power_state, "battery_mv": s.battery_mv,
+                                "wake_latency_ms": s.wake_latency_ms}
+                 for node_id, s in sorted(self.node_status.items())}
+        return {
+            "t": self.t,
+            "robot_pose": {"x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 4)},
+            "body_activity": self.last_body.label if self.last_body else None,
+            "daily_activity": self.visits.open_activity,
+            "places": self.semantic_map.status(),
+            "nodes": nodes,
+            "counts": dict(self.counts),
+            "visits": self.visits.status(),
+            "recognizer": dict(self.recognizer.stats),
+        }
+
+    def progress_line(self, command=None):
+        """One line a person can follow: world time, pose, what the person does, the places."""
+        t = self.t if self.t is not None else 0.0
+        x, y, yaw = self.robot_pose
+        doing = self.visits.open_activity or (self.last_body.label if self.last_body else "-")
+        places = " ".join(f"#{p['id']}:{p['label']}({p['probability']:.2f})"
+                          for p in self.semantic_map.status()) or "none yet"
+        follow = f" follow={command.state}" if command else ""
+        return (f"t={t:7.1f}s robot=({x:5.2f},{y:5.2f},{math.degrees(yaw):4.0f}°) "
+                f"person={doing}{follow} places: {places}")
+
     # ----------------------------------------------------------------- stages
 
     def _base_still(self, t):

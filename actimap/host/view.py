@@ -46,6 +46,7 @@ from foxglove.messages import (Color, FrameTransform, FrameTransforms, Grid, Las
                                SceneEntityDeletionType, SceneUpdate, SpherePrimitive,
                                TextPrimitive, Timestamp, Vector2, Vector3)
 
+from actimap.host.outputs import json_plain
 from actimap.host.errors import InputError
 from actimap.host.mapping.semantic_io import type_colour
 from actimap.host.messages import (BodyActivity, DailyActivity, ImuSample,
@@ -191,7 +192,7 @@ class LiveView:
         if self.status is not None and t - self._status_t >= SLOW_PERIOD_S:
             self._status_t = t
             if self.status_channel.has_sinks():
-                self.status_channel.log(json.dumps(self.status(), default=_plain),
+                self.status_channel.log(json.dumps(self.status(), default=json_plain),
                                         log_time=nanoseconds(t))
                 self.sent["status"] += 1
 
@@ -349,7 +350,3 @@ class LiveView:
             log_time=nanoseconds(sample.t))
         self.sent["imu"] += 1
 
-
-def _plain(value: Any) -> Any:
-    """JSON for the odd numpy scalar in the status counters."""
-    return value.item() if hasattr(value, "item") else str(value)

@@ -122,7 +122,7 @@ def replay(path, progress=None, observers_for=None, speed=None):
 
 
 def run(args):
-    from actimap.host.agent import write_outputs
+    from actimap.host.outputs import write_outputs
     from actimap.host.errors import InputError
 
     def report(line):
@@ -137,11 +137,10 @@ def run(args):
     def observers_for(pipeline, header):
         if args.view is None:
             return []
-        from actimap.host.agent import pipeline_status
         from actimap.host.view import LiveView
 
         view = LiveView(pipeline, host=args.bind or "127.0.0.1", port=args.view,
-                        status=lambda: pipeline_status(pipeline))
+                        status=pipeline.status)
         views.append(view)
         report(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
         return [view]

@@ -573,6 +573,14 @@ class SemanticMap:
                 best, best_d = place, d
         return best
 
+    def status(self):
+        """Each place as the status document shows it (id, position, label, its
+        probability, observations, location type)."""
+        return [{"id": p.id, "position": [round(p.x, 3), round(p.y, 3)], "label": p.label,
+                 "probability": round(float(p.belief.as_dict()[p.label]), 4),
+                 "observations": p.observations, "location_type": p.location_type}
+                for p in self.places]
+
     def observe(self, t, x, y, activity, grid=None):
         """Fold one activity observation at person position (x, y) into the map.
 

@@ -93,6 +93,10 @@ class VisitSegmenter:
         """End of the session: close the open visit, if any."""
         return self._close(t) if self._open is not None else []
 
+    def status(self) -> dict:
+        """Bouts not made observations: too short, or never seen by the camera."""
+        return {"dropped_short": self.dropped_short, "unplaced": self.unplaced}
+
     @property
     def open_activity(self) -> Optional[str]:
         """Label of the bout under way (for progress output), or None."""

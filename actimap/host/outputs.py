@@ -1,0 +1,59 @@
+"""The session's outputs (DESIGN §4.3): a snapshot copied out of the pipeline, drawn and
+written atomically — used by the live agent (on its writer thread), ``actimap replay`` and
+anything else that writes a session's files, so every writer writes the same files."""
+
+import json
+import os
+from types import SimpleNamespace
+
+from actimap.host.atomic import write_text
+from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
+
+
+def json_plain(value):
+    """JSON for the odd numpy scalar in counters."""
+    if hasattr(value, "item"):
+        return value.item()
+    return str(value)
+
+
+class OutputSnapshot:
+    """Every output of the session at one moment, copied out of the pipeline, so the files
+    can be drawn and written on another thread while the pipeline goes on.
+
+    ``grid``: a copy of the SLAM grid (None before the first scan: no map yet);
+    ``trajectory``: the robot's (x, y) path; ``document``: the ``semantic.json`` object;
+    ``status``: the status document, or None (then no ``status.json``).
+    """
+
+    def __init__(self, grid, trajectory, document, status=None):
+        self.grid = grid
+        self.trajectory = trajectory
+        self.document = document
+        self.status = status
+
+    @classmethod
+    def of(cls, pipeline):
+        grid = pipeline.grid.copy() if pipeline.counts["scans"] else None
+        return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
+                   to_document(pipeline.semantic_map))
+
+    def write(self, out_dir):
+        """Write the files (each atomically) into ``out_dir``."""
+        os.makedirs(out_dir, exist_ok=True)
+        if self.grid is not None:
+            self.grid.save(os.path.join(out_dir, "map.yaml"))
+            self.grid.save_png(os.path.join(out_dir, "map.png"), trajectory=self.trajectory)
+        save_document(os.path.join(out_dir, "semantic.json"), self.document)
+        places = [SimpleNamespace(label=p["label"], posterior=p["posterior"],
+                                  x=p["position"][0], y=p["position"][1])
+                  for p in self.document["places"]]
+        save_semantic_png(os.path.join(out_dir, "semantic.png"), self.grid, places)
+        if self.status is not None:
+            write_text(os.path.join(out_dir, "status.json"),
+                       json.dumps(self.status, indent=1, default=json_plain) + "\n")
+
+
+def write_outputs(out_dir, pipeline):
+    """Every output file of the session from the pipeline's current state (atomic writes)."""
+    OutputSnapshot.of(pipeline).write(out_dir)
