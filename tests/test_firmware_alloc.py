@@ -15,7 +15,7 @@ from pathlib import Path
 
 import pytest
 
-from tests.mpy import PACKAGE_DIR, REPO, micropython_binary
+from tests.mpy import PACKAGE_DIR, micropython_binary
 from tests.scripted_person import scripted_simulation
 from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
