@@ -1,11 +1,16 @@
 """The status endpoint: JSON status and map files over loopback HTTP, read-only."""
 
 import json
+import socket
+import struct
+import threading
+import time
 import urllib.error
 import urllib.request
 
 import pytest
 
+from actimap.host import status_server
 from actimap.host.errors import InputError
 from actimap.host.status_server import StatusServer
 
@@ -42,3 +47,87 @@ def test_refuses_to_bind_beyond_loopback_without_explicit_bind(tmp_path):
         StatusServer(lambda: {}, str(tmp_path), host="0.0.0.0")
     server = StatusServer(lambda: {}, str(tmp_path), host="0.0.0.0", allow_remote=True)
     server.stop()
+
+
+def _raw(server):
+    return socket.create_connection(server.address, timeout=5)
+
+
+def _read_all(sock):
+    chunks = []
+    while True:
+        chunk = sock.recv(65536)
+        if not chunk:
+            return b"".join(chunks)
+        chunks.append(chunk)
+
+
+def _wait_for_threads(baseline, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while threading.active_count() > baseline and time.monotonic() < deadline:
+        time.sleep(0.02)
+
+
+def test_clients_that_hang_up_early_leave_no_traceback(tmp_path, capfd):
+    big = {"blob": "x" * 4_000_000}      # a reply far larger than the socket buffers
+    with StatusServer(lambda: big, str(tmp_path)) as server:
+        baseline = threading.active_count()
+        for _ in range(5):
+            sock = _raw(server)
+            sock.sendall(b"GET /status HTTP/1.0\r\n\r\n")
+            # close with a reset, before reading a byte of the reply
+            sock.setsockopt(socket.SOL_SOCKET, socket.SO_LINGER, struct.pack("ii", 1, 0))
+            sock.close()
+        sock = _raw(server)
+        sock.sendall(b"GET /stat")          # half a request line, then gone
+        sock.close()
+        _wait_for_threads(baseline)
+        status, body = _get(server.url + "/status")
+        assert status == 200 and len(body) > 4_000_000
+    err = capfd.readouterr().err
+    assert "Traceback" not in err and "BrokenPipe" not in err and "ConnectionReset" not in err
+
+
+def test_idle_connections_are_closed(tmp_path, monkeypatch):
+    monkeypatch.setattr(status_server, "IDLE_TIMEOUT_S", 0.5)
+    with StatusServer(lambda: {}, str(tmp_path)) as server:
+        silent = _raw(server)
+        partial = _raw(server)
+        partial.sendall(b"GET /status HTTP/1.0\r\n")    # headers never finished
+        start = time.monotonic()
+        assert _read_all(silent) == b""
+        _read_all(partial)
+        assert time.monotonic() - start < 3
+        silent.close()
+        partial.close()
+
+
+def test_the_limits_are_a_few_seconds_and_a_few_connections():
+    assert 1 <= status_server.IDLE_TIMEOUT_S <= 10
+    assert 4 <= status_server.MAX_CONNECTIONS <= 64
+
+
+def test_connections_beyond_the_cap_are_refused_politely(tmp_path, monkeypatch):
+    monkeypatch.setattr(status_server, "IDLE_TIMEOUT_S", 10.0)
+    with StatusServer(lambda: {"ok": 1}, str(tmp_path)) as server:
+        held = [_raw(server) for _ in range(status_server.MAX_CONNECTIONS)]
+        time.sleep(0.3)                     # all accepted and holding a slot
+        extra = _raw(server)
+        reply = _read_all(extra)
+        extra.close()
+        assert reply.startswith(b"HTTP/1.0 503 ")
+        assert json.loads(reply.split(b"\r\n\r\n", 1)[1])["error"].startswith("too many")
+        held.pop().close()                  # a slot frees: the next client is served
+        deadline = time.monotonic() + 3
+        while True:
+            sock = _raw(server)
+            sock.sendall(b"GET /status HTTP/1.0\r\n\r\n")
+            reply = _read_all(sock)
+            sock.close()
+            if reply.startswith(b"HTTP/1.0 200") or time.monotonic() > deadline:
+                break
+            time.sleep(0.05)
+        assert reply.startswith(b"HTTP/1.0 200")
+        assert json.loads(reply.split(b"\r\n\r\n", 1)[1]) == {"ok": 1}
+        for sock in held:
+            sock.close()

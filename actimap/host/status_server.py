@@ -5,11 +5,17 @@
 every other method is answered 405.  The server binds to loopback unless the caller passes
 ``allow_remote=True`` (the CLI does so only for an explicit ``--bind``), so starting an agent
 never exposes it to the network by accident.
+
+A client cannot tie the agent up: a connection that sends nothing for ``IDLE_TIMEOUT_S`` is
+closed, at most ``MAX_CONNECTIONS`` are served at once (one thread each) and the next one is
+answered 503 and closed at once, and a client that hangs up early is simply forgotten (no
+traceback: a dropped connection is the client's business, not an agent failure).
 """
 
 import ipaddress
 import json
 import os
+import sys
 import threading
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
@@ -22,6 +28,16 @@ FILES = {
     "/semantic.png": "image/png",
 }
 
+#: Seconds a connection may stay silent (no request byte, or a reply not read) before it
+#: is closed; a status GET from loopback takes milliseconds.
+IDLE_TIMEOUT_S = 5.0
+#: Connections served at once; one thread each, so the cap bounds the agent's threads.
+MAX_CONNECTIONS = 16
+
+_BUSY = (b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+         b"Retry-After: 1\r\nConnection: close\r\nContent-Length: 48\r\n\r\n"
+         b'{"error": "too many connections; retry shortly"}')
+
 
 def _is_loopback(host):
     if host == "localhost":
@@ -30,6 +46,48 @@ def _is_loopback(host):
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+class _CappedServer(ThreadingHTTPServer):
+    """A threading HTTP server with a bound on concurrent connections, quiet about clients
+    that hang up or time out."""
+
+    daemon_threads = True
+    #: the listen backlog: room for a burst of clients beyond the cap to get their 503
+    #: rather than wait in SYN retries
+    request_queue_size = 4 * MAX_CONNECTIONS
+
+    def __init__(self, address, handler):
+        super().__init__(address, handler)
+        self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
+
+    def process_request(self, request, client_address):
+        if not self._slots.acquire(blocking=False):
+            # refused on the accepting thread: a short reply that fits any socket buffer,
+            # sent with a timeout so a client that never reads cannot stall accept()
+            try:
+                request.settimeout(1.0)
+                request.sendall(_BUSY)
+            except OSError:
+                pass
+            self.shutdown_request(request)
+            return
+        try:
+            super().process_request(request, client_address)
+        except BaseException:
+            self._slots.release()
+            raise
+
+    def process_request_thread(self, request, client_address):
+        try:
+            super().process_request_thread(request, client_address)
+        finally:
+            self._slots.release()
+
+    def handle_error(self, request, client_address):
+        if isinstance(sys.exc_info()[1], (ConnectionError, TimeoutError)):
+            return
+        super().handle_error(request, client_address)
 
 
 class StatusServer:
@@ -42,8 +100,7 @@ class StatusServer:
         self._status = status
         self._out_dir = out_dir
         handler = self._handler()
-        self._httpd = ThreadingHTTPServer((host, port), handler)
-        self._httpd.daemon_threads = True
+        self._httpd = _CappedServer((host, port), handler)
         self._thread = None
 
     @property
@@ -60,6 +117,8 @@ class StatusServer:
         server = self
 
         class Handler(BaseHTTPRequestHandler):
+            timeout = IDLE_TIMEOUT_S
+
             def log_message(self, fmt, *args):
                 pass
 
