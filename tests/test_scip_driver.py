@@ -6,10 +6,13 @@ import time
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from actimap.host.cli import main
 from actimap.host.drivers.scip import ScipDriver, ScanGeometry
-from actimap.tools.emulators.hokuyo import UrgEmulator, range_sigma_mm
+from actimap.host.errors import DeviceError
+from actimap.tools.emulators.hokuyo import UrgEmulator, Urg04lx, range_sigma_mm
 from actimap.tools.emulators.pty_link import PtyLink
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
@@ -183,3 +186,39 @@ def test_probe_of_a_missing_port_or_silent_device_is_one_line_and_exit_1(capsys,
         status, out, err = run_probe(capsys, silent.name)
     assert status == 1 and len(err.strip().splitlines()) == 1
     assert "no reply" in err and "silent" in err
+
+
+_URG_PP = {"DMIN": "20", "DMAX": "5600", "ARES": "1024", "AMIN": "44", "AMAX": "725",
+           "AFRT": "384", "SCAN": "600"}
+
+
+@settings(max_examples=200, deadline=None)
+@given(st.fixed_dictionaries({key: st.integers(-10**12, 10**12) | st.sampled_from([0, 1, -1])
+                              for key in _URG_PP}))
+def test_pp_figures_give_a_valid_geometry_or_a_value_error(values):
+    try:
+        g = ScanGeometry({key: str(value) for key, value in values.items()})
+    except ValueError as err:
+        assert "PP reply" in str(err)
+        return
+    assert 0 < g.scan_time_s < math.inf and 0 <= g.amin <= g.amax
+    assert math.isfinite(g.angle_rad(g.amin)) and math.isfinite(g.angle_rad(g.amax))
+    assert g.ranges_m([g.dmin_mm, g.dmax_mm]).shape == (2,)
+
+
+@pytest.mark.parametrize("field, figures", [("SCAN", {"scan_rpm": 0}), ("ARES", {"ares": 0}),
+                                            ("AMIN", {"amin": 700, "amax": 100})])
+def test_absurd_pp_reply_is_a_device_error_naming_port_and_field(tmp_path, field, figures):
+    class Lying(Urg04lx):
+        scan_period_s = 0.1          # the emulator's own clock stays sane; PP lies
+
+    for name, value in figures.items():
+        setattr(Lying, name, value)
+    sim = simulation()
+    with UrgEmulator(sim, link=str(tmp_path / "ttyACM0"), seed=4) as emu:
+        emu.sensor.spec = Lying()
+        driver = ScipDriver(emu.url, clock=sim.clock.now)
+        with pytest.raises(DeviceError) as failed:
+            driver.connect()
+        driver.close()
+    assert emu.url in str(failed.value) and field in str(failed.value)

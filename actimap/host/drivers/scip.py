@@ -119,8 +119,19 @@ def parse_info(lines):
 NO_RETURN_CODES = (0, 1, 2)
 
 
+#: The largest step number a scan request can carry (4 decimal digits).
+MAX_STEP = 9999
+#: The fastest mirror PP may report (a scan per millisecond; real URGs turn at 600-2400).
+MAX_SCAN_RPM = 60_000
+
+
 class ScanGeometry:
-    """What ``PP`` says about the scanner, and the step ↔ angle and timing maps it implies."""
+    """What ``PP`` says about the scanner, and the step ↔ angle and timing maps it implies.
+
+    A reply with valid framing but figures no scanner has (``SCAN:0``, ``ARES:0``,
+    ``AMIN > AMAX``, …) is a ValueError naming the field, so the driver reports the port
+    and the field instead of failing later in arithmetic.
+    """
 
     def __init__(self, params):
         try:
@@ -134,7 +145,24 @@ class ScanGeometry:
             self.scan_rpm = int(params["SCAN"])
         except (KeyError, ValueError) as err:
             raise ValueError(f"PP reply lacks or garbles {err}") from err
+        self._check()
         self.scan_time_s = 60.0 / self.scan_rpm
+
+    def _check(self):
+        """Refuse figures no scanner has, which would otherwise divide by zero or ask for
+        steps a SCIP request cannot name (4 decimal digits) once scans arrive."""
+        if not 1 <= self.ares <= MAX_STEP:
+            raise ValueError(f"PP reply: ARES {self.ares} is not 1 to {MAX_STEP} steps a turn")
+        if not 0 <= self.amin <= self.amax <= MAX_STEP:
+            raise ValueError(f"PP reply: AMIN {self.amin} and AMAX {self.amax} are not "
+                             f"0 <= AMIN <= AMAX <= {MAX_STEP}")
+        if not 0 <= self.afrt <= MAX_STEP:
+            raise ValueError(f"PP reply: AFRT {self.afrt} is not 0 to {MAX_STEP}")
+        if not 0 <= self.dmin_mm < self.dmax_mm:
+            raise ValueError(f"PP reply: DMIN {self.dmin_mm} and DMAX {self.dmax_mm} are not "
+                             "0 <= DMIN < DMAX mm")
+        if not 1 <= self.scan_rpm <= MAX_SCAN_RPM:
+            raise ValueError(f"PP reply: SCAN {self.scan_rpm} is not 1 to {MAX_SCAN_RPM} rpm")
 
     def angle_rad(self, step):
         """Angle of ``step`` (may be fractional), counter-clockwise from the front."""
