@@ -170,3 +170,43 @@ def test_missing_world_file_exits_2(tmp_path, capsys):
 def test_bad_usage_exits_2_with_a_reason(argv, words, capsys):
     assert main(["emulate", *argv]) == 2
     assert words in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("device", ["xbee", "vn100", "create", "hokuyo"])
+@pytest.mark.parametrize("kind", ["file", "directory"])
+def test_link_refuses_a_path_that_is_not_a_symlink(tmp_path, capsys, device, kind):
+    victim = tmp_path / "victim"
+    if kind == "file":
+        victim.write_text("mine")
+    else:
+        victim.mkdir()
+    assert main(["emulate", device, "--link", str(victim)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert err == f"actimap emulate: {victim} exists and is not a symlink; choose another --link"
+    assert sorted(os.listdir(tmp_path)) == ["victim"]        # no link, no temporary link
+    if kind == "file":
+        assert victim.read_text() == "mine"
+    else:
+        assert os.listdir(victim) == []
+
+
+def test_xbee_node_link_in_the_way_leaves_no_other_link(tmp_path, capsys):
+    (tmp_path / "xb-node2").write_text("mine")
+    assert main(["emulate", "xbee", "--link", str(tmp_path / "xb")]) == 2
+    assert "xb-node2 exists and is not a symlink" in capsys.readouterr().err
+    assert sorted(os.listdir(tmp_path)) == ["xb-node2"]
+
+
+def test_link_replaces_a_symlink_and_removes_only_its_own(tmp_path):
+    link = tmp_path / "create"
+    os.symlink("/nonexistent/old-device", link)           # stale: replaced
+    done = subprocess.run(["actimap", "emulate", "create", "--link", str(link),
+                           "--duration", "1", "--speed", "5"],
+                          capture_output=True, text=True, timeout=60)
+    assert done.returncode == 0 and done.stdout.startswith(f"create ready: {link}")
+    assert not os.path.lexists(link) and os.listdir(tmp_path) == []
+    proc, lines = launch("create", "--link", str(link))
+    os.unlink(link)
+    os.symlink("/dev/null", link)                           # someone else's now: kept
+    assert interrupt(proc, signal.SIGTERM) == 0
+    assert os.readlink(link) == "/dev/null"

@@ -26,6 +26,7 @@ import time
 
 from actimap.host.errors import InputError
 from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
+from actimap.tools.emulators.pty_link import check_link
 
 HELP = "run a device emulator (or the whole emulated rig) on the simulated world"
 
@@ -71,6 +72,9 @@ def _check(args):
         raise InputError(f"--fs is for board, not {args.device}")
     if args.device == "camera" and args.link:
         raise InputError("--link is for serial devices; the camera listens on --port")
+    if args.device != "board":
+        for path in _link_paths(args):
+            check_link(path)
     if args.camera is not None:
         if args.device not in ("camera", "rig"):
             raise InputError(f"--camera is for camera and rig, not {args.device}")
@@ -119,6 +123,25 @@ def _node_link(args, node_id):
     if args.device == "rig":
         return os.path.join(args.link, f"xbee-node{node_id}")
     return f"{args.link}-node{node_id}"
+
+
+def _link_paths(args) -> list:
+    """Every symlink ``args`` makes, checked before any is made, so a refused path never
+    leaves the ones made before it behind."""
+    if not args.link:
+        return []
+    device = args.device
+    paths = []
+    if device in ("vn100", "rig"):
+        paths += [_link(args, f"vn100-{location}") for location in NODES.values()
+                  if device == "rig" or location == args.location]
+    if device in ("xbee", "rig"):
+        paths += [_link(args, "xbee")] + [_node_link(args, node_id) for node_id in NODES]
+    if device in ("hokuyo", "rig") and not (device == "hokuyo" and args.port is not None):
+        paths.append(_link(args, "hokuyo"))
+    if device in ("create", "rig"):
+        paths.append(_link(args, "create"))
+    return paths
 
 
 WORN_READY_TIMEOUT_S = 120.0

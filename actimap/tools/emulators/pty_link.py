@@ -8,6 +8,10 @@ points the symlink at it, as a re-enumerated USB device would appear again.
 The emulator keeps its own descriptor on the slave side open so the master never reports a
 hang-up while no driver has the port open; bytes written then are kept by the kernel up to
 its buffer size and dropped beyond it, like a device talking to an unopened port.
+
+A link never destroys anything: :func:`place_link` refuses a path that holds anything but
+a symlink (a file, a directory), and :func:`remove_link` removes the link only while it
+still points at the pty it was made for (another emulator may have taken the name since).
 """
 
 import errno
@@ -17,9 +21,41 @@ import termios
 import threading
 import tty
 
+from actimap.host.errors import InputError
+
 #: termios speed constant -> bit/s.
 _SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
            if name[:1] == "B" and name[1:].isdigit()}
+
+
+def check_link(path: str) -> None:
+    """InputError unless ``path`` is free or a symlink: a link only ever replaces a link."""
+    if os.path.lexists(path) and not os.path.islink(path):
+        raise InputError(f"{path} exists and is not a symlink; choose another --link")
+
+
+def place_link(target: str, path: str) -> None:
+    """Point the symlink ``path`` at ``target`` atomically (a driver never sees it missing),
+    after :func:`check_link`; a failure leaves no temporary link behind."""
+    check_link(path)
+    tmp = f"{path}.tmp{os.getpid()}"
+    if os.path.islink(tmp):
+        os.unlink(tmp)
+    os.symlink(target, tmp)
+    try:
+        os.replace(tmp, path)
+    except OSError:
+        os.unlink(tmp)
+        raise
+
+
+def remove_link(path: str, target: str) -> None:
+    """Remove the symlink ``path`` if it still points at ``target``; leave anything else."""
+    try:
+        if os.path.islink(path) and os.readlink(path) == target:
+            os.unlink(path)
+    except OSError:
+        pass
 
 
 class PtyLink:
@@ -44,11 +80,11 @@ class PtyLink:
         self._master, self._slave = master, slave
         self.path = os.ttyname(slave)
         if self.link:
-            tmp = f"{self.link}.tmp{os.getpid()}"
-            if os.path.lexists(tmp):
-                os.unlink(tmp)
-            os.symlink(self.path, tmp)
-            os.replace(tmp, self.link)
+            try:
+                place_link(self.path, self.link)
+            except BaseException:
+                self.unplug()
+                raise
 
     @property
     def name(self):
@@ -128,12 +164,10 @@ class PtyLink:
             self._open()
 
     def close(self):
+        """Unplug and remove the symlink, if it is still this pty's."""
         self.unplug()
-        if self.link and os.path.islink(self.link):
-            try:
-                os.unlink(self.link)
-            except OSError:
-                pass
+        if self.link and self.path:
+            remove_link(self.link, self.path)
 
     def __enter__(self):
         return self
