@@ -284,26 +284,32 @@ def _serve_worn(spec_path):
     from actimap.tools.emulators.world import World
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    # a SIGTERM to the whole process group (a supervisor, a shell) reaches this child too:
+    # stop as when stdin closes, so its links and sockets' folders go with it
+    signal.signal(signal.SIGTERM, _interrupt)
     with open(spec_path) as f:
         spec = json.load(f)
     world = World.load(spec["world"]) if spec["world"] else World.default()
     sim = Simulation(world, seed=spec["seed"], clock=SimClock.from_mapping(*spec["mapping"]))
     args = argparse.Namespace(device="rig", link=spec["link"], seed=spec["seed"])
-    built = _worn_devices(args, sim)
-    started = []
+    built = []
     try:
+        built = _worn_devices(args, sim)
         for label, emulator in built:
             if _startable(emulator):
                 emulator.start()
-                started.append(emulator)
         tmp = spec["ready"] + ".tmp"
         with open(tmp, "w") as f:
             json.dump([(label, emulator.endpoint) for label, emulator in built], f)
         os.replace(tmp, spec["ready"])
         sys.stdin.buffer.read()
+    except KeyboardInterrupt:
+        pass
     finally:
-        for emulator in reversed(started):
-            emulator.stop()
+        # every device built, started or not: one made its link or folder when built
+        for label, emulator in reversed(built):
+            if _startable(emulator):
+                emulator.stop()
         sim.stop()
     return 0
 
