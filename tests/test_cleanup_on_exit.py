@@ -1,6 +1,6 @@
-"""No temp folder or pty link outlives ``actimap emulate rig`` (stopped by SIGINT, or by a
-SIGTERM to the whole process group as a supervisor or a shell sends) or ``actimap run
---live`` run to its ``--duration``: each run gets a fresh TMPDIR, empty afterwards."""
+"""No temp folder or pty link outlives ``actimap emulate rig`` or ``actimap run --live``,
+stopped by SIGINT, by a SIGTERM to the whole process group (as a supervisor or a shell
+sends it) or by ``--duration``: each run gets a fresh TMPDIR, empty afterwards."""
 
 import os
 import signal
@@ -44,11 +44,17 @@ def test_emulate_rig_leaves_nothing(tmp_path, sig):
     assert _left(tmp) == [] and _left(links) == []
 
 
-def test_live_run_to_its_duration_leaves_nothing(tmp_path):
+@pytest.mark.parametrize("stop", ["duration", signal.SIGINT, signal.SIGTERM])
+def test_live_run_leaves_nothing(tmp_path, stop):
     tmp = tmp_path / "tmp"
     tmp.mkdir()
     argv = ["run", "--live", "--duration", "5", "--out", str(tmp_path / "out")]
-    done = subprocess.run(["actimap", *argv], env=dict(os.environ, TMPDIR=str(tmp)),
-                          capture_output=True, timeout=60)
-    assert done.returncode == 0
+    proc = subprocess.Popen(["actimap", *argv], env=dict(os.environ, TMPDIR=str(tmp)),
+                            stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL,
+                            start_new_session=True, preexec_fn=_as_in_a_terminal)
+    if stop != "duration":
+        time.sleep(3)                   # the rig is up and the nodes are running
+        os.killpg(proc.pid, stop)       # as a terminal (Ctrl-C) or a supervisor does
+    assert proc.wait(timeout=60) == 0
+    time.sleep(0.5)
     assert _left(tmp) == []

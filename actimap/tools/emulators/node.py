@@ -21,6 +21,7 @@ import json
 import os
 import pickle
 import shutil
+import signal
 import subprocess
 import sys
 import tempfile
@@ -130,6 +131,15 @@ class FirmwareNode:
 
     # -- lifecycle -----------------------------------------------------------------------
     def start(self):
+        """Start the node; interrupted or failed part-way (a SIGTERM while the device
+        process boots), it stops what it made, its folder too, before passing it on."""
+        try:
+            return self._start()
+        except BaseException:
+            self.stop()
+            raise
+
+    def _start(self):
         if self.workdir is None:
             self.workdir = Path(tempfile.mkdtemp(prefix="actimap-node%d-" % self.node_id))
         self.workdir.mkdir(parents=True, exist_ok=True)
@@ -263,7 +273,7 @@ class FirmwareNode:
                 self.devices.wait(timeout=5)
             self._devices_log.close()
             self.devices = None
-        if self.process is not None and not self._workdir_given and self.workdir:
+        if not self._workdir_given and self.workdir:
             shutil.rmtree(self.workdir, ignore_errors=True)
 
     def __enter__(self):
@@ -354,12 +364,37 @@ def _serve_devices(spec_path):
     """Child process: one node's VN-100 and ADXL362 emulators until stdin closes."""
     from actimap.tools.emulators.clock import SimClock
 
+    # a SIGTERM to the whole process group (a supervisor, a shell) reaches this child too:
+    # stop as when stdin closes, so the emulators' socket folders go with it
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     with open(spec_path, "rb") as f:
         spec = pickle.load(f)
     world = _DeviceWorld(SimClock.from_mapping(*spec["mapping"]), spec["person"])
+    made = []
+    try:
+        return _serve_devices_until_stdin_closes(world, spec, made)
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        world.clock.stop()
+        for emulator in made:
+            emulator.stop()
+
+
+def _stop_on_sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
+def _serve_devices_until_stdin_closes(world, spec, made):
+    """Start the VN-100 and the ADXL362 (each into ``made`` as soon as it exists, so the
+    caller stops what was made however this ends) and serve until stdin closes."""
     vn = _tolerate_lag(Vn100Emulator(world, spec["location"], **spec["vn100_options"]),
-                       world.clock.speed).start()
-    adxl = Adxl362Emulator(world, spec["location"], seed=spec["node_id"]).start()
+                       world.clock.speed)
+    made.append(vn)
+    vn.start()
+    adxl = Adxl362Emulator(world, spec["location"], seed=spec["node_id"])
+    made.append(adxl)
+    adxl.start()
     ready = Path(spec["ready"])
     tmp = ready.with_suffix(".tmp")
     tmp.write_text(json.dumps({"vn100_uart": vn.endpoint, "vn100_power": vn.power_socket,
@@ -376,12 +411,7 @@ def _serve_devices(spec_path):
             world.clock.sleep(world.clock.speed * 0.02)    # every 20 ms of wall time
 
     threading.Thread(target=publish, daemon=True).start()
-    try:
-        sys.stdin.buffer.read()
-    finally:
-        world.clock.stop()
-        vn.stop()
-        adxl.stop()
+    sys.stdin.buffer.read()
     return 0
 
 

@@ -281,11 +281,18 @@ def _write_json(path, doc):
     os.replace(tmp, path)
 
 
+def _stop_on_sigterm(signum, frame):
+    raise KeyboardInterrupt
+
+
 def _serve(spec_path):
     """The child of :class:`EmulatedRig`: serve every device until stdin closes."""
     from actimap.tools.emulators.clock import SimClock
 
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    # a SIGTERM to the whole process group reaches this child too: stop cleanly, as when
+    # stdin closes, so the nodes' folders and sockets go with it
+    signal.signal(signal.SIGTERM, _stop_on_sigterm)
     sys.setswitchinterval(SWITCH_INTERVAL_S)       # many small real-time loops, as emulate's
     with open(spec_path) as f:
         spec = json.load(f)
@@ -306,6 +313,8 @@ def _serve(spec_path):
         _write_json(spec["ready"], devices.endpoints())
         while not closed.wait(STATUS_PERIOD_S):
             _write_json(spec["status"], devices.status())
+    except KeyboardInterrupt:
+        pass
     finally:
         devices.stop()
     return 0
