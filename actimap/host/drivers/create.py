@@ -32,7 +32,7 @@ from pycreate2.createSerial import SerialCommandInterface
 from pycreate2.OI import ROBOT
 from pycreate2.packets import SensorPacketDecoder
 
-from actimap.host.drivers.port import ReconnectingPort, open_port
+from actimap.host.drivers.port import LINE_LOST, ReconnectingPort, hung_up, open_port
 from actimap.host.errors import DeviceError
 from actimap.host.geometry import wrap_mod
 from actimap.host.messages import Odometry
@@ -430,5 +430,7 @@ def probe(port_url, out, baudrate=None):
             line += (f"; encoders left {left} right {right}; bumpers pressed: "
                      f"{', '.join(bumpers) or 'none'}")
         out.write(line + "\n")
+    except LINE_LOST as err:
+        raise hung_up("create", port_url, err) from err
     finally:
         port.close()

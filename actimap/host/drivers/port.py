@@ -14,6 +14,8 @@ deadlock a non-reentrant one (it stopped the Create driver, and so the robot, in
 Every driver here has a reader thread, so the reader is where the port comes back.
 """
 
+import termios
+
 import serial
 
 from actimap.host.errors import DeviceError
@@ -27,6 +29,18 @@ def open_port(url, baudrate=115200, timeout=0.1, device="device", **kwargs):
     except (serial.SerialException, OSError, ValueError) as err:
         hint = _hint(url)
         raise DeviceError(f"{device}: cannot open port {url!r} ({_reason(err)}); {hint}") from err
+
+
+#: What a port raises when the device goes away under an open port (a pulled cable, a
+#: hang-up): pyserial's SerialException, the OSError of a read or write, or the
+#: termios.error of a flush or a baud change (not an OSError).
+LINE_LOST = (serial.SerialException, OSError, termios.error)
+
+
+def hung_up(device: str, url: str, err: BaseException) -> DeviceError:
+    """The one-line DeviceError for a line that went away part-way through a probe."""
+    return DeviceError(f"{device}: {url} hung up mid-probe ({_reason(err)}); check the cable "
+                       "and the device's power, then probe again")
 
 
 def _reason(err):

@@ -14,7 +14,7 @@ import math
 import time
 from array import array
 
-from actimap.host.drivers.port import open_port
+from actimap.host.drivers.port import LINE_LOST, hung_up, open_port
 from actimap.host.errors import DeviceError
 from actimap.protocol import motion, vn100 as codec
 
@@ -62,12 +62,20 @@ class Vn100:
         """Send one command; its reply Sentence, or None on timeout.
 
         Async output lines in between are skipped; ``$VNERR`` raises ``Vn100SensorError``.
+        A line that sends back exactly what was sent is an echo (a loopback, RX tied to TX,
+        a terminal echoing), not a sensor: a DeviceError, since a reply to a read always
+        carries the register's values after its number.
         """
-        self.port.write(codec.command(body))
+        sent = codec.command(body)
+        self.port.write(sent)
         header = body.split(",")[0]
         deadline = time.monotonic() + (timeout_s or self.reply_timeout_s)
         while time.monotonic() < deadline:
             for line in self.reader.feed(self.port.read(256)):
+                if bytes(line).rstrip(b"\r\n") == sent.rstrip(b"\r\n"):
+                    raise DeviceError(f"vn100: {self.url} sends back what it is sent (an "
+                                      "echo, not a sensor); check that TX and RX are not "
+                                      "tied together")
                 try:
                     sentence = codec.parse(line)
                 except codec.Vn100Error:
@@ -128,8 +136,8 @@ def ymr_to_si(ypr_deg, mag_gauss, accel_mps2, gyro_rps):
 def probe(port_url, out, baudrate=None, readings=3):
     """``actimap probe vn100 PORT``: identity and a few YMR readings; DeviceError if not."""
     sensor = Vn100(port_url, baudrate)
-    sensor.open()
     try:
+        sensor.open()
         ident = sensor.identity()
         note = ""
         if baudrate is None and sensor.baudrate != DEFAULT_BAUD:
@@ -145,5 +153,7 @@ def probe(port_url, out, baudrate=None, readings=3):
                       f"({gyro[0]:+.3f}, {gyro[1]:+.3f}, {gyro[2]:+.3f}) rad/s\n")
     except codec.Vn100SensorError as err:
         raise DeviceError(f"vn100 on {port_url}: {err}") from err
+    except LINE_LOST as err:
+        raise hung_up("vn100", port_url, err) from err
     finally:
         sensor.close()
