@@ -257,8 +257,7 @@ class RigDevices:
     def endpoints(self):
         return {"xbee": self.network.endpoint, "hokuyo": self.laser.url,
                 "create": self.base.endpoint, "camera": self.camera.url,
-                "interpreter": getattr(self.nodes[0], "interpreter_name",
-                                       "cpython (simulation board)")}
+                "interpreter": self.nodes[0].interpreter_name}
 
     def status(self):
         return {"world_t": round(self.sim.now(), 2), "radio": dict(self.network.stats),

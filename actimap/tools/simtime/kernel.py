@@ -90,12 +90,6 @@ class Kernel:
                    order: int = ORDER["world"]) -> Timer:
         return self.call_at(self.now + max(0.0, delay_s), fn, order)
 
-    def next_due(self) -> float | None:
-        """World time of the earliest pending event (None: nothing left)."""
-        while self._heap and self._heap[0][3].cancelled:
-            heapq.heappop(self._heap)
-        return self._heap[0][0] if self._heap else None
-
     def run(self, until_s: float | None = None,
             stop: Callable[[], bool] | None = None) -> None:
         """Run events in order until none is left, the next is after ``until_s``, or

@@ -36,6 +36,10 @@ class SimNode:
     ``Node``) are there to inspect.
     """
 
+    #: What runs the firmware (the rig's start-up line and endpoints say it, as the live
+    #: rig's FirmwareNode does).
+    interpreter_name = "cpython (simulation board)"
+
     def __init__(self, sim, network, node_id: int, location: str,
                  config: dict[str, Any] | None = None, *,
                  vn100_options: dict[str, Any] | None = None,
