@@ -16,6 +16,7 @@ from PIL import Image
 
 from actimap.host.agent import Agent, Inbox
 from actimap.host.cli import main
+from actimap.host.errors import OutputError
 from actimap.host.messages import CameraFrame, ImuSample, LaserScan, Tick
 from actimap.host.pipeline import Pipeline
 from actimap.host.recording import Recorder, Recording
@@ -197,7 +198,7 @@ def test_an_output_folder_that_cannot_be_written_is_counted_not_fatal_until_the_
                   write_period_s=0.05)
     holder["feed"] = feeder = FeedThread(agent, SimFeed(seed=4), 0.0, 12.0)
     feeder.start()
-    with pytest.raises(OSError):
+    with pytest.raises(OutputError, match="not-a-folder"):
         agent.run()
     assert feeder.done.is_set()                       # the pipeline took the whole session
     assert agent.write_errors > 0 and "not-a-folder" in agent.last_write_error

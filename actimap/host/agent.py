@@ -24,6 +24,12 @@ Threads and why:
   commands long enough for the base's 0.5 s watchdog to stop the wheels at 4x.  A snapshot
   not yet written when a newer one comes is replaced.  At shutdown the writer is joined and
   the final outputs are written once more, so the last files are the final state.
+  A write that fails (a full disk, an I/O error, a read-only folder) leaves the previous
+  files whole, is counted and shown in the progress line and the status, and the run goes
+  on; the next write that succeeds replaces them.  A recording that fails stops there
+  (readable up to the failure) and the run goes on without it.  If the final outputs or
+  the recording could not be written, ``run`` raises that one OutputError at the very end,
+  after everything else is done, so the exit status says the files are not the final state.
 - **Status** (read-only HTTP, loopback unless told) and the zeroconf advert run in their own
   library threads and read a snapshot under a lock.
 
@@ -34,6 +40,7 @@ fatal error reaches it; the final outputs are written in every case.
 import collections
 import threading
 
+from actimap.host.errors import OutputError
 from actimap.host.outputs import OutputSnapshot
 from actimap.host.messages import (CameraFrame, ImuSample, LaserScan, NodeStatus, Odometry,
                                    PersonFix, Tick)
@@ -143,6 +150,12 @@ class Agent:
         self.outputs_written = 0
         self.write_errors = 0
         self.last_write_error = None
+        self._last_write_reason = None            # its few words, for the progress line
+        #: False while the latest write of the outputs failed (the files are older)
+        self.outputs_current = True
+        #: why the recording stopped, or None while it goes on (or there is none)
+        self.recording_error = None
+        self._recording_reason = None
         self.drive_errors = 0
         self.last_command = None
         self._stop = threading.Event()
@@ -218,11 +231,15 @@ class Agent:
                 observer.on_finish(records)
             self._hand_over(None)                 # the writer finishes and stops
             self._writer.join()
-            self.write_outputs()
+            final = self._write_counted(self.snapshot())
             if self.recorder is not None:
-                self.recorder.close()
+                self._record(self.recorder.close)
             if self.progress is not None:
                 self.progress(self.progress_line())
+        if final is not None:
+            raise final
+        if self.recording_error is not None:
+            raise OutputError(self.recording_error, self._recording_reason)
         return self.pipeline
 
     def _drain(self):
@@ -235,7 +252,7 @@ class Agent:
 
     def _process(self, message):
         if self.recorder is not None:
-            self.recorder.write(message)
+            self._record(self.recorder.write, message)
         with self._lock:
             out = self.pipeline.process(message)
         for observer in self.observers:
@@ -252,6 +269,21 @@ class Agent:
             command = self.follower.command(message.t)
             self.last_command = command
             self._drive(command.v_mps, command.w_rps)
+
+    def _record(self, call, *args):
+        """``call(*args)`` on the recorder; a recording that cannot be written stops there
+        (the recorder leaves it readable up to the failure, and counts what it loses) and
+        the run goes on.  The first failure is the one kept."""
+        try:
+            call(*args)
+            return
+        except OutputError as err:
+            failure = err
+        except OSError as err:     # a ROS 2 bag's writer says it this way
+            reason = err.strerror or str(err)
+            failure = OutputError(f"recording stopped ({reason})", reason)
+        if self.recording_error is None:
+            self.recording_error, self._recording_reason = str(failure), failure.reason
 
     def _drive(self, v_mps, w_rps):
         if self.drive is None:
@@ -270,15 +302,26 @@ class Agent:
         snap.status = self.status()
         return snap
 
-    def write_outputs(self):
-        """``map.pgm``, ``map.yaml``, ``map.png``, ``semantic.json``, ``semantic.png`` and
-        ``status.json`` (the status document, link and loss counters included) — each
-        written atomically (temp file + rename), so a kill never leaves a torn file."""
-        self._write(self.snapshot())
-
     def _write(self, snap):
+        """``map.pgm``, ``map.yaml``, ``map.png``, ``semantic.json``, ``semantic.png`` and
+        ``status.json`` (the status document, link and loss counters included) — written
+        together and atomically, so a kill or a full disk never leaves a torn file."""
         snap.write(self.out_dir)
         self.outputs_written += 1
+
+    def _write_counted(self, snap):
+        """Write ``snap``; a failure (OutputError: the previous files are kept) is counted,
+        kept for the status and returned, not raised."""
+        try:
+            self._write(snap)
+        except OutputError as err:
+            self.write_errors += 1
+            self.last_write_error = str(err)
+            self._last_write_reason = err.reason
+            self.outputs_current = False
+            return err
+        self.outputs_current = True
+        return None
 
     def _hand_over(self, snap):
         """Give the writer thread ``snap`` (None: finish and stop), replacing one unwritten."""
@@ -296,11 +339,7 @@ class Agent:
                 snap, self._pending = self._pending, None
             if snap is _STOP_WRITER:
                 return
-            try:
-                self._write(snap)
-            except Exception as err:   # a full disk: say so in the status, try again next time
-                self.write_errors += 1
-                self.last_write_error = f"cannot write the outputs to {self.out_dir}: {err}"
+            self._write_counted(snap)   # a full disk: in the status; the next one tries again
 
     def status(self):
         """The status document (JSON-able) the HTTP endpoint serves."""
@@ -311,6 +350,8 @@ class Agent:
                         "outputs_written": self.outputs_written,
                         "write_errors": self.write_errors,
                         "last_write_error": self.last_write_error,
+                        "outputs_current": self.outputs_current,
+                        "recording_error": self.recording_error,
                         "snapshots_skipped": self.snapshots_skipped,
                         "drive_errors": self.drive_errors,
                         "stalls": self.stalls, "stalled_s": round(self.stalled_s, 3)}
@@ -325,8 +366,16 @@ class Agent:
         return doc
 
     def progress_line(self):
+        """The pipeline's line, and what could not be written, while it matters."""
         with self._lock:
-            return self.pipeline.progress_line(self.follower and self.last_command)
+            line = self.pipeline.progress_line(self.follower and self.last_command)
+        if self.write_errors:
+            line += (f" | outputs: {self.write_errors} write(s) failed, "
+                     + ("the latest succeeded" if self.outputs_current else
+                        f"kept from the last good one ({self._last_write_reason})"))
+        if self.recording_error is not None:
+            line += f" | recording stopped ({self._recording_reason})"
+        return line
 
 
 #: What ``_hand_over(None)`` queues: the writer thread's signal to stop.

@@ -22,3 +22,16 @@ class DeviceError(ActimapError):
     """A device or port failed at run time (missing, silent, unplugged): exit status 1."""
 
     exit_status = 1
+
+
+class OutputError(ActimapError):
+    """An output file or a recording could not be written (a full disk, an I/O error, a
+    read-only folder): exit status 1.  The files written before it are kept whole.
+    ``reason`` is the system's few words ("No space left on device"), for a progress line
+    that has no room for the whole message."""
+
+    exit_status = 1
+
+    def __init__(self, message: str, reason: str) -> None:
+        super().__init__(message)
+        self.reason = reason

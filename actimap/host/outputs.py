@@ -1,12 +1,18 @@
 """The session's outputs (DESIGN §4.3): a snapshot copied out of the pipeline, drawn and
 written atomically — used by the live agent (on its writer thread), ``actimap replay`` and
-anything else that writes a session's files, so every writer writes the same files."""
+anything else that writes a session's files, so every writer writes the same files.
+
+The files of one snapshot land together (:func:`actimap.host.atomic.together`): a write
+that fails part-way — the disk full, an I/O error, a read-only folder — leaves the previous
+snapshot's files, all of them, and is one :class:`~actimap.host.errors.OutputError`.
+"""
 
 import json
 import os
 from types import SimpleNamespace
 
-from actimap.host.atomic import write_text
+from actimap.host.atomic import together, write_text
+from actimap.host.errors import OutputError
 from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
 
 
@@ -38,8 +44,18 @@ class OutputSnapshot:
         return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
                    to_document(pipeline.semantic_map))
 
-    def write(self, out_dir):
-        """Write the files (each atomically) into ``out_dir``."""
+    def write(self, out_dir: str) -> None:
+        """Write the files into ``out_dir``, all or none (the previous ones stay); an
+        OSError on the way is an OutputError naming the folder."""
+        try:
+            with together():
+                self._write(out_dir)
+        except OSError as err:
+            reason = err.strerror or str(err)
+            raise OutputError(f"cannot write the outputs to {out_dir} ({reason}); the "
+                              "previous outputs there are kept", reason) from None
+
+    def _write(self, out_dir):
         os.makedirs(out_dir, exist_ok=True)
         if self.grid is not None:
             self.grid.save(os.path.join(out_dir, "map.yaml"))

@@ -31,8 +31,8 @@ import typing
 
 import numpy as np
 
-from actimap.host import validate
-from actimap.host.errors import InputError
+from actimap.host import atomic, validate
+from actimap.host.errors import InputError, OutputError
 from actimap.host.messages import MESSAGE_TYPES
 from actimap.host.recording_header import FORMAT, VERSION
 
@@ -213,33 +213,72 @@ def _type_name(hint):
 
 
 class Recorder:
-    """Appends messages to a recording file, flushing often enough to survive a crash."""
+    """Appends messages to a recording file, flushing often enough to survive a crash.
 
-    def __init__(self, path, metadata=None, flush_s=0.5):
+    The file is always a prefix of the stream of lines: the recorder keeps its own buffer
+    and hands it to the kernel with ``os.write``, and after the first write that fails (the
+    disk full, an I/O error) it writes nothing more, so the recording ends at the failure
+    — at worst in a torn last line, which the reader reports as truncated — and is never
+    followed by lines that would make the torn one a damaged line in the middle.  That
+    write's OSError is raised once, as an :class:`OutputError` naming the file; ``error``
+    keeps its line; ``count`` counts the messages in the file (or on their way to it) and
+    ``lost`` those handed in that never reached it.
+    """
+
+    def __init__(self, path: str | os.PathLike, metadata: dict | None = None,
+                 flush_s: float = 0.5) -> None:
         self.path = os.fspath(path)
         folder = os.path.dirname(os.path.abspath(self.path))
-        os.makedirs(folder, exist_ok=True)
-        self._file = open(self.path, "w", encoding="utf-8")
-        header = {"format": FORMAT, "version": VERSION, **(metadata or {})}
-        self._file.write(json.dumps(header) + "\n")
-        self._file.flush()
+        try:
+            os.makedirs(folder, exist_ok=True)
+            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        except OSError as err:
+            raise InputError(f"{self.path}: cannot record there ({err.strerror or err}); "
+                             "check the --record path") from None
+        self._pending: list[bytes] = []
+        self._unflushed = 0             # messages in _pending
         self._flush_s = flush_s
         self._last_flush = time.monotonic()
         self.count = 0
+        self.error: str | None = None
+        self.lost = 0
+        header = {"format": FORMAT, "version": VERSION, **(metadata or {})}
+        self._pending.append(json.dumps(header).encode("utf-8") + b"\n")
+        self._flush()
 
-    def write(self, message):
-        self._file.write(encode_message(message) + "\n")
+    def write(self, message) -> None:
+        """Append ``message``; an OutputError the first time the file cannot take it."""
+        if self._fd is None:
+            self.lost += 1
+            return
+        self._pending.append(encode_message(message).encode("utf-8") + b"\n")
+        self._unflushed += 1
         self.count += 1
         now = time.monotonic()
         if now - self._last_flush >= self._flush_s:
-            self._file.flush()
+            self._flush()
             self._last_flush = now
 
-    def close(self):
-        if not self._file.closed:
-            self._file.flush()
-            os.fsync(self._file.fileno())
-            self._file.close()
+    def _flush(self, sync: bool = False) -> None:
+        data, self._pending = b"".join(self._pending), []
+        unflushed, self._unflushed = self._unflushed, 0
+        try:
+            atomic.write_fd(self._fd, data, sync)
+        except OSError as err:
+            self.count -= unflushed
+            self.lost += unflushed
+            reason = err.strerror or str(err)
+            self.error = f"recording to {self.path} stopped ({reason}); it replays up to there"
+            os.close(self._fd)
+            self._fd = None
+            raise OutputError(self.error, reason) from None
+
+    def close(self) -> None:
+        """Write what is buffered and close; an OutputError if that write fails."""
+        if self._fd is not None:
+            self._flush(sync=True)
+            os.close(self._fd)
+            self._fd = None
 
     def __enter__(self):
         return self
