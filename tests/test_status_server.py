@@ -1,6 +1,7 @@
 """The status endpoint: JSON status and map files over loopback HTTP, read-only."""
 
 import json
+import select
 import socket
 import struct
 import threading
@@ -131,3 +132,36 @@ def test_connections_beyond_the_cap_are_refused_politely(tmp_path, monkeypatch):
         assert json.loads(reply.split(b"\r\n\r\n", 1)[1]) == {"ok": 1}
         for sock in held:
             sock.close()
+
+
+def test_a_client_that_trickles_bytes_is_closed_at_the_deadline(tmp_path, monkeypatch):
+    """A header byte every 0.2 s keeps a 0.5 s idle timeout at bay forever; the 1 s
+    deadline on the whole connection closes it anyway, unanswered, and the server serves
+    others meanwhile."""
+    monkeypatch.setattr(status_server, "IDLE_TIMEOUT_S", 0.5)
+    monkeypatch.setattr(status_server, "REQUEST_DEADLINE_S", 1.0)
+    with StatusServer(lambda: {"ok": 1}, str(tmp_path)) as server:
+        drip = _raw(server)
+        start = time.monotonic()
+        served_meanwhile = None
+        for k in range(50):                      # 10 s of trickle, unless it is closed
+            try:
+                drip.sendall(b"a" if k else b"GET /status HTTP/1.0\r\nX-Slow: ")
+            except OSError:
+                break
+            if select.select([drip], [], [], 0.2)[0]:
+                break                            # readable: the server closed it
+            if k == 2:
+                served_meanwhile = _get(server.url + "/status")
+        closed_after_s = time.monotonic() - start
+        try:
+            reply = drip.recv(4096)
+        except ConnectionResetError:
+            reply = b""
+        drip.close()
+        assert reply == b"" and 0.9 <= closed_after_s < 2.0
+        assert served_meanwhile == (200, b'{"ok": 1}')
+
+
+def test_the_deadline_outlasts_the_idle_timeout_by_a_reply_or_two():
+    assert status_server.IDLE_TIMEOUT_S < status_server.REQUEST_DEADLINE_S <= 60

@@ -7,16 +7,21 @@ every other method is answered 405.  The server binds to loopback unless the cal
 never exposes it to the network by accident.
 
 A client cannot tie the agent up: a connection that sends nothing for ``IDLE_TIMEOUT_S`` is
-closed, at most ``MAX_CONNECTIONS`` are served at once (one thread each) and the next one is
+closed, and one that trickles (a byte every few seconds, each within the idle timeout) is
+closed ``REQUEST_DEADLINE_S`` after it was accepted, whatever it has sent or read by then;
+at most ``MAX_CONNECTIONS`` are served at once (one thread each) and the next one is
 answered 503 and closed at once, and a client that hangs up early is simply forgotten (no
 traceback: a dropped connection is the client's business, not an agent failure).
 """
 
+import io
 import ipaddress
 import json
 import os
+import socket
 import sys
 import threading
+import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
 
 from actimap.host.errors import InputError
@@ -31,6 +36,11 @@ FILES = {
 #: Seconds a connection may stay silent (no request byte, or a reply not read) before it
 #: is closed; a status GET from loopback takes milliseconds.
 IDLE_TIMEOUT_S = 5.0
+#: Seconds a connection may last in all, request and reply: a client that keeps the idle
+#: timeout at bay by trickling bytes still lets go of its slot.  A loopback GET takes
+#: milliseconds; the largest file (semantic.png, a few hundred KB) crosses a slow Wi-Fi
+#: link in a second or two.
+REQUEST_DEADLINE_S = 15.0
 #: Connections served at once; one thread each, so the cap bounds the agent's threads.
 MAX_CONNECTIONS = 16
 
@@ -46,6 +56,29 @@ def _is_loopback(host):
         return ipaddress.ip_address(host).is_loopback
     except ValueError:
         return False
+
+
+class _DeadlineIO(socket.SocketIO):
+    """A connection's socket as a raw file whose every read and write waits at most the
+    idle timeout and never past the connection's deadline (then TimeoutError)."""
+
+    def __init__(self, sock: socket.socket, mode: str, deadline: float) -> None:
+        super().__init__(sock, mode)
+        self._deadline = deadline
+
+    def _arm(self) -> None:
+        remaining_s = self._deadline - time.monotonic()
+        if remaining_s <= 0:
+            raise TimeoutError("the connection's deadline has passed")
+        self._sock.settimeout(min(IDLE_TIMEOUT_S, remaining_s))
+
+    def readinto(self, buffer) -> int:
+        self._arm()
+        return super().readinto(buffer)
+
+    def write(self, data) -> int:
+        self._arm()
+        return super().write(data)
 
 
 class _CappedServer(ThreadingHTTPServer):
@@ -118,6 +151,13 @@ class StatusServer:
 
         class Handler(BaseHTTPRequestHandler):
             timeout = IDLE_TIMEOUT_S
+
+            def setup(self):
+                # StreamRequestHandler.setup's files, on sockets that keep the deadline
+                self.connection = self.request
+                deadline = time.monotonic() + REQUEST_DEADLINE_S
+                self.rfile = io.BufferedReader(_DeadlineIO(self.connection, "rb", deadline))
+                self.wfile = io.BufferedWriter(_DeadlineIO(self.connection, "wb", deadline))
 
             def log_message(self, fmt, *args):
                 pass
