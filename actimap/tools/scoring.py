@@ -54,7 +54,7 @@ def score_places(places: Iterable[dict], steps, world,
 
     ``places``: ``semantic.json``'s places; ``steps``: the person's :class:`StepTruth`
     list; ``map_to_world``: the agent's map frame to world axes.  Returns
-    ``{"correct", "total", "pieces": [{furniture, type, label, correct, error_m,
+    ``{"correct", "total", "pieces": [{furniture, type, label, place (its id), correct, error_m,
     location_type, location_type_correct}]}`` (DESIGN §4.5).
     """
     places = list(places)
@@ -74,6 +74,7 @@ def score_places(places: Iterable[dict], steps, world,
         label = best["label"] if best else None
         pieces.append({
             "furniture": step.furniture_name, "type": step.furniture_type, "label": label,
+            "place": best["id"] if best else None,
             "correct": label == step.furniture_type,
             "error_m": round(best_d, 3) if best else None,
             "location_type": truth_type,

@@ -53,6 +53,17 @@ HABITS: dict[str, dict[str, dict[str, float]]] = {
 HABITS["reading_in_bed"] = {**HABITS["default"], "bed": {"lying": 0.5, "reading": 0.5}}
 HABITS["lying_on_sofa"] = {**HABITS["default"],
                            "sofa": {"sitting_on_sofa": 0.5, "lying": 0.5}}
+#: A population unlike the shipped model on several types at once, the homes a fleet learns
+#: ``P(A|F)`` from (docs/fleet.md): reading in bed, lying and eating on the sofa, working and
+#: reading at the dining table, eating at the kitchen counter.  Each borrowed activity is
+#: another type's typical one, so the shipped model reads such a visit as that other type.
+HABITS["relaxed"] = {
+    **HABITS["default"],
+    "bed": {"lying": 0.6, "reading": 0.4},
+    "sofa": {"sitting_on_sofa": 0.5, "lying": 0.3, "eating": 0.2},
+    "table": {"eating": 0.5, "using_computer": 0.3, "reading": 0.2},
+    "kitchen_counter": {"cooking": 0.7, "eating": 0.3},
+}
 
 MIN_ROOMS, MAX_ROOMS = 2, 6
 #: Layouts drawn per file before giving up (failures are rare; see the module docstring).

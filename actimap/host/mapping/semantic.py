@@ -326,6 +326,25 @@ class SemanticModel:
         """Typical (width_m, depth_m) of a furniture type, or None if the model has none."""
         return self.footprints.get(furniture_type)
 
+    def activity_likelihood(self, evidence, mode=None):
+        """``λ(A) ∝ p(data | A)`` over :attr:`activities` for one observation: the row
+        ``P(O=label | A)`` of a hard label (recognised in ``mode``), or ``q(A|x) / π(A)`` of
+        a posterior (see :meth:`FurnitureBelief.update_soft`).  It is everything an
+        observation says about the furniture — ``P(O|F) ∝ λ · P(A|F)`` — without the
+        recogniser's own ``P(O|A)``, which is why a fleet shares it (docs/fleet.md)."""
+        if isinstance(evidence, str):
+            p_o_a = self.observation_given_activity_by_mode.get(
+                mode, self.observation_given_activity)
+            if p_o_a is None:
+                raise ValueError(f"model {self.name!r} has no P(O|A) for a hard label")
+            return p_o_a[self.observation_index(evidence)].copy()
+        ratios = np.zeros(len(self.activities))
+        for name, q in dict(evidence).items():
+            index = self._activity_index.get(name)
+            if index is not None:
+                ratios[index] = max(0.0, float(q)) / self.activity_prior[index]
+        return ratios
+
 
 def _name_list(data, key, fail, default=None):
     if key not in data:
@@ -474,13 +493,8 @@ class FurnitureBelief:
         ``activity_posterior`` maps labels to probabilities (it need not be normalised);
         labels the model does not know carry no evidence for any furniture type.
         """
-        model = self.model
-        ratios = np.zeros(len(model.activities))
-        for name, q in dict(activity_posterior).items():
-            index = model._activity_index.get(name)
-            if index is not None:
-                ratios[index] = max(0.0, float(q)) / model.activity_prior[index]
-        likelihood = ratios @ model.activity_given_furniture
+        likelihood = (self.model.activity_likelihood(activity_posterior)
+                      @ self.model.activity_given_furniture)
         return self._apply(likelihood, location_type)
 
     def _apply(self, likelihood, location_type):
@@ -520,6 +534,8 @@ class Place:
         self.location_type = None
         self.observations = 0
         self.history = []
+        #: every update's (evidence, location type or None, mode): re-scoring replays them
+        self.evidence = []
 
     @property
     def position(self):
@@ -604,6 +620,8 @@ class SemanticMap:
         update = place.belief.update(evidence, place.location_type if grid is not None else None,
                                      getattr(activity, "mode", None))
         place.observations += 1
+        place.evidence.append((evidence, place.location_type if grid is not None else None,
+                               getattr(activity, "mode", None)))
         place.history.append({
             "t": float(t),
             "activity": _activity_label(activity, evidence),
@@ -628,6 +646,38 @@ class SemanticMap:
     def beliefs(self, t):
         """Every place as a ``PlaceBelief`` at time t."""
         return [place.to_message(t) for place in self.places]
+
+    def rescore(self, model):
+        """Use ``model`` from now on, and give every place the belief it would have had under
+        it from the start: its kept evidence replayed in order (exact, not approximate; the
+        history's entropies follow).  ``model`` must share this model's activities and
+        location types (a fleet model does: docs/fleet.md)."""
+        if (model.activities, model.location_types) != (self.model.activities,
+                                                       self.model.location_types):
+            raise ValueError("a re-scoring model must have the same activities and "
+                             "location types")
+        self.model = model
+        for place in self.places:
+            if len(place.evidence) != len(place.history):
+                continue            # read from a file without its evidence: kept as read
+            place.belief = FurnitureBelief(model)
+            for (evidence, location_type, mode), entry in zip(place.evidence, place.history):
+                entry["entropy_bits"] = place.belief.update(evidence, location_type,
+                                                            mode).entropy_bits
+
+    def evidence_records(self, place):
+        """A place's kept evidence as documents: ``{"t", "likelihood": [λ over the model's
+        activities, summing to 1], "location_type"}`` (what a fleet agent publishes and
+        ``semantic.json`` keeps; docs/fleet.md)."""
+        records = []
+        for (evidence, location_type, mode), entry in zip(place.evidence, place.history):
+            likelihood = self.model.activity_likelihood(evidence, mode)
+            total = likelihood.sum()
+            if total > 0:
+                records.append({"t": entry["t"],
+                                "likelihood": [float(v) for v in likelihood / total],
+                                "location_type": location_type})
+        return records
 
 
 def _activity_label(activity, evidence):

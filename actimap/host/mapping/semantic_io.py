@@ -4,7 +4,8 @@
 "position": [x, y], "label", "posterior": {furniture: p}, "entropy_bits", "observations",
 "location_type", "history": [{"t", "activity", "location_type", "entropy_bits"}]}]}``.
 This module adds (never renames) ``"model"`` (the model's name and furniture list, so a
-reader knows what the posteriors range over) and, per place, ``"label_probability"``.
+reader knows what the posteriors range over) and, per place, ``"label_probability"`` and
+``"evidence"`` (each update's activity likelihood and location type, docs/fleet.md).
 
 ``semantic.png`` is the map as a person wants to see it: the occupancy grid, each place a
 coloured disc (one colour per furniture type) with its name and probability beside it, and
@@ -77,6 +78,7 @@ def to_document(semantic_map, map_name="map.yaml"):
             "observations": place.observations,
             "location_type": place.location_type,
             "history": [dict(entry) for entry in place.history],
+            "evidence": semantic_map.evidence_records(place),
         })
     return {"version": VERSION, "map": map_name,
             "model": {"name": model.name, "furniture": list(model.furniture)},
