@@ -1,13 +1,21 @@
 """No temp folder or pty link outlives ``actimap emulate rig`` or ``actimap run --live``,
 stopped by SIGINT, by a SIGTERM to the whole process group (as a supervisor or a shell
-sends it) or by ``--duration``: each run gets a fresh TMPDIR, empty afterwards."""
+sends it) or by ``--duration``: each run gets a fresh TMPDIR, empty afterwards.  The narrow
+windows — a signal while a link is being placed, or while the rig is being stopped — are
+reproduced in-process by landing the signal exactly there."""
 
 import os
 import signal
 import subprocess
+import sys
+import threading
 import time
 
 import pytest
+
+from actimap.host.signals import uninterrupted
+from actimap.tools.emulators import pty_link
+from actimap.tools.emulators.rig import EmulatedRig
 
 
 def _as_in_a_terminal():
@@ -58,3 +66,59 @@ def test_live_run_leaves_nothing(tmp_path, stop):
     assert proc.wait(timeout=60) == 0
     time.sleep(0.5)
     assert _left(tmp) == []
+
+
+# -- the narrow windows, reproduced in-process: a signal landing exactly there -----------
+
+def _raise_keyboard_interrupt(signum, frame):
+    raise KeyboardInterrupt
+
+
+def test_a_signal_in_an_uninterrupted_block_is_acted_on_after_it(monkeypatch):
+    done = []
+    previous = signal.signal(signal.SIGTERM, _raise_keyboard_interrupt)
+    try:
+        with pytest.raises(KeyboardInterrupt):
+            with uninterrupted():
+                os.kill(os.getpid(), signal.SIGTERM)
+                os.kill(os.getpid(), signal.SIGINT)
+                done.append("the rest of the clean-up")
+        assert done == ["the rest of the clean-up"]
+        assert signal.getsignal(signal.SIGTERM) is _raise_keyboard_interrupt
+        assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def test_a_ctrl_c_while_the_live_rig_stops_leaves_no_folder_nor_child(tmp_path):
+    """A second Ctrl-C (or a supervisor's SIGTERM) while ``EmulatedRig.stop`` waits for its
+    child used to escape from the wait and leave the actimap-rig- folder."""
+    rig = EmulatedRig()
+    folder = rig._folder = str(tmp_path / "actimap-rig-x")
+    os.mkdir(folder)
+    # a child that takes a moment to stop once its stdin closes, as the rig's does
+    child = subprocess.Popen([sys.executable, "-c",
+                              "import sys, time; sys.stdin.read(); time.sleep(0.5)"],
+                             stdin=subprocess.PIPE)
+    rig._process = child
+    threading.Timer(0.2, os.kill, (os.getpid(), signal.SIGINT)).start()
+    with pytest.raises(KeyboardInterrupt):
+        rig.stop()
+    assert not os.path.exists(folder)
+    assert child.returncode == 0                       # it stopped on its own, and was reaped
+
+
+def test_a_signal_while_a_link_is_placed_leaves_no_link(tmp_path, monkeypatch):
+    """Between making the temporary link and renaming it into place: held back until the
+    link is placed, then the pty (and its link) is taken down as the signal unwinds."""
+    link = tmp_path / "ttyEMU"
+    real_replace = os.replace
+
+    def replace_after_a_ctrl_c(src, dst):
+        os.kill(os.getpid(), signal.SIGINT)
+        real_replace(src, dst)
+
+    monkeypatch.setattr(pty_link.os, "replace", replace_after_a_ctrl_c)
+    with pytest.raises(KeyboardInterrupt):
+        pty_link.PtyLink(str(link))
+    assert os.listdir(tmp_path) == []

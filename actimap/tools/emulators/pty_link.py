@@ -22,6 +22,7 @@ import threading
 import tty
 
 from actimap.host.errors import InputError
+from actimap.host.signals import uninterrupted
 
 #: termios speed constant -> bit/s.
 _SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
@@ -36,17 +37,19 @@ def check_link(path: str) -> None:
 
 def place_link(target: str, path: str) -> None:
     """Point the symlink ``path`` at ``target`` atomically (a driver never sees it missing),
-    after :func:`check_link`; a failure leaves no temporary link behind."""
+    after :func:`check_link`; a failure leaves no temporary link behind, nor does a Ctrl-C
+    or SIGTERM (held back until the link is in place)."""
     check_link(path)
     tmp = f"{path}.tmp{os.getpid()}"
-    if os.path.islink(tmp):
-        os.unlink(tmp)
-    os.symlink(target, tmp)
-    try:
-        os.replace(tmp, path)
-    except OSError:
-        os.unlink(tmp)
-        raise
+    with uninterrupted():
+        if os.path.islink(tmp):
+            os.unlink(tmp)
+        os.symlink(target, tmp)
+        try:
+            os.replace(tmp, path)
+        except OSError:
+            os.unlink(tmp)
+            raise
 
 
 def remove_link(path: str, target: str) -> None:
@@ -82,7 +85,8 @@ class PtyLink:
         if self.link:
             try:
                 place_link(self.path, self.link)
-            except BaseException:
+            except BaseException:    # a refusal, or a Ctrl-C acted on once the link was made
+                remove_link(self.link, self.path)
                 self.unplug()
                 raise
 

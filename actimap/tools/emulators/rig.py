@@ -36,6 +36,7 @@ import time
 from actimap.host.config import (AgentConfig, CameraConfig, CreateConfig, DeviceConfig, NodeConfig,
                          RobotConfig)
 from actimap.host.geometry import to_parent
+from actimap.host.signals import uninterrupted
 from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
@@ -119,19 +120,25 @@ class EmulatedRig(RigView):
 
     def start(self):
         """Start the child and wait until every device is serving; a child that fails to
-        start is a RuntimeError carrying the end of its output."""
-        self._folder = tempfile.mkdtemp(prefix="actimap-rig-")
+        start is a RuntimeError carrying the end of its output.
+
+        The folder and the child are made and noted with Ctrl-C held back (a signal
+        between making one and noting it would leave it for :meth:`stop` to miss); the
+        wait for the child is interruptible."""
+        with uninterrupted():
+            self._folder = tempfile.mkdtemp(prefix="actimap-rig-")
         spec = {"world": os.path.abspath(self.world.source), "seed": self.seed,
                 "loss": self.loss, "mapping": self.sim.clock.mapping(),
                 "node_config": self._node_config, "interpreter": self._interpreter,
                 "ready": self._path("ready.json"), "status": self._path("status.json")}
         with open(self._path("spec.json"), "w") as f:
             json.dump(spec, f)
-        self._console = open(self._path("console.txt"), "wb")
-        self._process = subprocess.Popen(
-            [sys.executable, "-m", "actimap.tools.emulators.rig", self._path("spec.json")],
-            stdin=subprocess.PIPE, stdout=self._console, stderr=subprocess.STDOUT,
-            env=repo_env())
+        with uninterrupted():
+            self._console = open(self._path("console.txt"), "wb")
+            self._process = subprocess.Popen(
+                [sys.executable, "-m", "actimap.tools.emulators.rig", self._path("spec.json")],
+                stdin=subprocess.PIPE, stdout=self._console, stderr=subprocess.STDOUT,
+                env=repo_env())
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not os.path.exists(spec["ready"]):
             if self._process.poll() is not None or time.monotonic() > deadline:
@@ -154,7 +161,14 @@ class EmulatedRig(RigView):
             return ""
 
     def stop(self):
-        """Stop the child (it stops its devices when its stdin closes); idempotent."""
+        """Stop the child (it stops its devices when its stdin closes) and remove the
+        folder; idempotent.  A Ctrl-C or SIGTERM meanwhile (a second one, a supervisor's
+        after the shell's) is acted on once everything is removed, so it cannot leave the
+        folder or the child behind; the wait is bounded (then the child is killed)."""
+        with uninterrupted():
+            self._stop()
+
+    def _stop(self):
         self.sim.clock.stop()
         if self._process is not None:
             try:
@@ -280,40 +294,36 @@ def _write_json(path, doc):
     os.replace(tmp, path)
 
 
-def _stop_on_sigterm(signum, frame):
-    raise KeyboardInterrupt
-
-
 def _serve(spec_path):
     """The child of :class:`EmulatedRig`: serve every device until stdin closes."""
     from actimap.tools.emulators.clock import SimClock
 
+    closed = threading.Event()
     signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
-    # a SIGTERM to the whole process group reaches this child too: stop cleanly, as when
-    # stdin closes, so the nodes' folders and sockets go with it
-    signal.signal(signal.SIGTERM, _stop_on_sigterm)
+    # A SIGTERM to the whole process group reaches this child too: stop cleanly, as when
+    # stdin closes, so the nodes' folders and sockets go with it.  It only raises the flag:
+    # raised as an exception it could land while the devices are built (before anything
+    # could stop them: an xbee- folder left) or half-way through stopping them.
+    signal.signal(signal.SIGTERM, lambda signum, frame: closed.set())
     sys.setswitchinterval(SWITCH_INTERVAL_S)       # many small real-time loops, as emulate's
     with open(spec_path) as f:
         spec = json.load(f)
     sim = Simulation(World.load(spec["world"]), seed=spec["seed"],
                      clock=SimClock.from_mapping(*spec["mapping"]))
-    devices = RigDevices(sim, spec["seed"], spec["loss"], spec["node_config"],
-                         spec["interpreter"])
-    closed = threading.Event()
 
     def watch_stdin():
         sys.stdin.buffer.read()
         closed.set()
 
     threading.Thread(target=watch_stdin, name="rig-stdin", daemon=True).start()
+    devices = RigDevices(sim, spec["seed"], spec["loss"], spec["node_config"],
+                         spec["interpreter"])
     try:
         devices.start()
         _write_json(spec["status"], devices.status())
         _write_json(spec["ready"], devices.endpoints())
         while not closed.wait(STATUS_PERIOD_S):
             _write_json(spec["status"], devices.status())
-    except KeyboardInterrupt:
-        pass
     finally:
         devices.stop()
     return 0
