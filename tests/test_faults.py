@@ -55,6 +55,7 @@ VALID = [
     {"kind": "unplug", "device": "camera", "t0": 4, "t1": 9},
     {"kind": "reboot", "node": 3, "t0": 6, "off_s": 0.5},
     {"kind": "camera_drop", "fraction": 0.25},
+    {"kind": "node_loss", "node": 2, "t0": 8},
     {"kind": "pipeline_stall", "seconds": 1, "every": 4, "t0": 3},
 ]
 
@@ -70,7 +71,8 @@ def test_valid_faults_load_with_their_defaults(tmp_path):
     assert (every_node.t0, every_node.t1, every_node.params["node"]) == (0.0, math.inf, None)
     assert plan.faults[4].t1 == 6.5                   # a reboot's window is its power-off
     assert FaultPlan.loads("").faults == ()
-    assert len(FaultPlan.load(EXAMPLE).faults) == 6
+    assert plan.faults[6].t1 == math.inf              # a lost node stays lost
+    assert len(FaultPlan.load(EXAMPLE).faults) == 7
     assert sorted({f.kind for f in FaultPlan.load(EXAMPLE).faults}) == sorted(
         {v["kind"] for v in VALID})
 
@@ -88,6 +90,7 @@ BAD = [
     ({"kind": 3}, "unknown kind 3"),
     ({"kind": "unplug", "device": "hokuyo", "when": 3}, "unknown key 'when'"),
     ({"kind": "reboot", "node": 1, "t1": 9}, "a reboot lasts off_s"),
+    ({"kind": "node_loss", "node": 2, "t1": 9}, "a lost node stays lost"),
     ({"kind": "corrupt", "link": "xbee"}, "'corrupt': needs bytes_per_s"),
     ({"kind": "camera_drop", "fraction": "half"}, "fraction: expected a number, got 'half'"),
     ({"kind": "camera_drop", "fraction": True}, "fraction: expected a number, got True"),
@@ -137,8 +140,8 @@ def test_each_bad_fault_is_one_input_error_line_naming_the_file_and_the_fault(
     (toml({"kind": "camera_drop", "fraction": 0.1},
           {"kind": "camera_drop", "fraction": 0.2, "t0": 50}), "overlaps fault[0]"),
     (toml({"kind": "meteor"}, {"kind": "comet"}),
-     ("unknown kind 'meteor' (kinds: radio_loss, corrupt, unplug, reboot, camera_drop, "
-      "pipeline_stall) (and 1 more problem after it)")),
+     ("unknown kind 'meteor' (kinds: radio_loss, corrupt, unplug, reboot, node_loss, "
+      "camera_drop, pipeline_stall) (and 1 more problem after it)")),
 ], ids=["top-level", "single table", "not a list", "not a table", "bad toml", "too many",
         "overlap", "reboot overlap", "drop overlap", "more"])
 def test_file_level_problems_are_one_input_error_line(tmp_path, text, expected):
@@ -354,6 +357,16 @@ def test_a_rebooted_node_restarts_and_is_heard_again(base, run):
     assert status["xbee"]["nodes"]["3"]["lost_batches"] == 0
     assert status["rig"]["nodes_alive"] == [True, True, True]
     assert status["rig"]["faults"]["applied"] == [{"kind": "reboot", "events": 2}]
+
+
+def test_a_lost_node_is_never_heard_again_and_recognition_carries_on(base, run):
+    status = run({"kind": "node_loss", "node": 2, "t0": 6})
+    assert base["rig"]["nodes_alive"] == [True, True, True]
+    assert status["rig"]["nodes_alive"] == [True, False, True]
+    assert status["xbee"]["nodes"]["2"]["restarts"] == 0
+    assert status["recognizer"]["nodes"]["thigh"] == "silent"
+    assert status["recognizer"]["mode"] == "waist+hand"
+    assert status["rig"]["faults"]["applied"] == [{"kind": "node_loss", "events": 1}]
 
 
 def test_camera_drop_never_sends_the_dropped_frames(base, run):

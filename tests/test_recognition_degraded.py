@@ -95,6 +95,33 @@ def test_a_sleep_report_makes_a_node_asleep_until_it_sends_again(recordings):
     assert recognizer.stats["nodes"]["thigh"] == "live"
 
 
+def test_a_node_gone_while_still_is_lost_once_the_body_moves_without_it(recordings):
+    """The thigh falls silent 12 s into a seated or lying hold, as a sleeping node would,
+    and never sends again: while the body stays still its last second stands in for it;
+    once the wearer gets up and it has not woken within the grace, it is gone."""
+    rec = recordings[0]
+    held = (rec.body == "sitting") | (rec.body == "lying")
+    start = next(k for k in np.flatnonzero(held) if held[k:k + 400].all())
+    end = start + int(np.argmin(held[start:]))           # the hold's last sample + 1
+    gone = start + 240
+    walk = into_a_walk(rec, rec.t[end])
+    recognizer = ActivityRecognizer()
+    seen, out = {}, []
+    for k in range(len(rec.t)):
+        nodes = [loc for loc in LOCATIONS if loc != "thigh" or k < gone]
+        for sample in samples_at(rec, k, nodes):
+            out += recognizer.push(sample)
+        out += recognizer.advance(rec.t[k])
+        seen[k] = (recognizer.stats["mode"], recognizer.stats["nodes"]["thigh"])
+    assert {seen[k] for k in range(gone + 40, end - 20)} == {(FULL_MODE, "asleep")}
+    assert {seen[k] for k in range(walk, len(rec.t))} == {("waist+hand", "silent")}
+    assert recognizer.stats["gone"]["thigh"] > 0 == recognizer.stats["gone"]["waist"]
+    # The walk is walking, from the waist alone (the stale seated thigh would say still).
+    t0, t1 = rec.t[walk] + 1.0, rec.t[walk] + 3.0
+    assert {r.label for r in out if isinstance(r, BodyActivity) and t0 <= r.t <= t1} \
+        == {"walking"}
+
+
 def observed_entropy(model, mode, label="eating"):
     semantic = SemanticMap(model=model, evidence="hard")
     belief = semantic.observe(1.0, 0.0, 0.0, DailyActivity(t=1.0, label=label, mode=mode))

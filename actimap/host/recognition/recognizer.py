@@ -24,7 +24,12 @@ not lost: its last ``window_s`` of samples stand for every window until it sends
 (the body has not moved, or the node would have woken), so a lying bout keeps its
 evidence and its confidence.  Silence after movement is radio loss, as above.  A node's
 own report that it went to sleep (``status(NodeStatus)``, power state "sleep") says the
-same without waiting for the stillness rule; its next sample ends it.
+same without waiting for the stillness rule; its next sample ends it.  But a sleeping node
+wakes when the body moves: once another body node's window moves by more than the wake
+threshold (``wake_mps2``, the ADXL362's activity level) and the sleeper has still not sent
+within ``wake_grace_s``, it is taken to be gone (a battery run flat while the wearer sat
+still, a node fallen off in bed), not asleep, and the windows are decided without it
+(``stats["gone"]`` counts those windows per node).
 
 Degraded modes: each window is decided from the nodes that delivered it (or stand in for
 it while asleep) — the body stage from waist + thigh, the waist alone or the thigh alone,
@@ -109,7 +114,7 @@ class ActivityRecognizer:
 
     def __init__(self, body=None, gesture=None, daily=None, node_locations=None,
                  window_s=1.0, hop_s=0.25, slack_s=0.25, min_fill=0.4, max_gap_s=30.0,
-                 sleep_after_s=10.0, still_mps2=1.47):
+                 sleep_after_s=10.0, still_mps2=1.47, wake_mps2=2.45, wake_grace_s=3.0):
         if body is None or gesture is None or daily is None:
             shipped = shipped_models()
             body, gesture, daily = (body or shipped[0], gesture or shipped[1],
@@ -124,12 +129,17 @@ class ActivityRecognizer:
         self.still_mps2 = float(still_mps2)
         self._still = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}  # ref, since, last
         self._sleep_reported = dict.fromkeys(LOCATIONS)   # host time of a "sleep" NodeStatus
+        self.wake_mps2, self.wake_grace_s = float(wake_mps2), float(wake_grace_s)
+        # Per node: the end of the first window, since its last sample, in which another
+        # body node moved enough to wake it (None: none yet).
+        self._should_wake = dict.fromkeys(LOCATIONS)
         self.min_samples = max(2, int(round(min_fill * self.window_s / SAMPLE_PERIOD_S)))
         capacity = int(4 * (self.window_s + self.slack_s) / SAMPLE_PERIOD_S) + 16
         self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
         self.stats = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
                       "missing": {loc: 0 for loc in LOCATIONS},
-                      "asleep": {loc: 0 for loc in LOCATIONS}, "restarts": 0,
+                      "asleep": {loc: 0 for loc in LOCATIONS},
+                      "gone": {loc: 0 for loc in LOCATIONS}, "restarts": 0,
                       "mode": None, "mode_since": None, "mode_changes": 0, "mode_windows": {},
                       "nodes": dict.fromkeys(LOCATIONS, "silent")}
         self._now = -math.inf
@@ -180,6 +190,7 @@ class ActivityRecognizer:
         self.stats["samples"] += 1
         accel = sample.accel_mps2
         self._rings[loc].push(t, accel, sample.gyro_rps)
+        self._should_wake[loc] = None
         reported = self._sleep_reported[loc]
         if reported is not None and t > reported:
             self._sleep_reported[loc] = None   # a sample after its sleep report: awake
@@ -237,10 +248,14 @@ class ActivityRecognizer:
         t0 = t1 - self.window_s
         data = {}
         nodes = self.stats["nodes"]
+        windows = {loc: ring.window(t0, t1) for loc, ring in self._rings.items()}
+        moved = any(len(windows[loc][0]) >= self.min_samples
+                    and np.ptp(windows[loc][0], axis=0).max() > self.wake_mps2
+                    for loc in BODY_LOCATIONS)
         for loc, ring in self._rings.items():
-            accel, gyro = ring.window(t0, t1)
+            accel, gyro = windows[loc]
             nodes[loc] = "live"
-            if len(accel) < self.min_samples and self._asleep(loc, t0):
+            if len(accel) < self.min_samples and self._asleep(loc, t0, end, moved):
                 last = self._still[loc][2]
                 accel, gyro = ring.window(last - self.window_s + SAMPLE_PERIOD_S / 2,
                                           last + SAMPLE_PERIOD_S / 2)
@@ -285,12 +300,21 @@ class ActivityRecognizer:
             stats["mode"], stats["mode_since"] = mode, end
         stats["mode_windows"][mode] = stats["mode_windows"].get(mode, 0) + 1
 
-    def _asleep(self, loc, t0):
+    def _asleep(self, loc, t0, end, moved):
         """The node has been silent since before ``t0`` after staying still long enough,
-        or said it went to sleep."""
+        or said it went to sleep, and has not missed ``wake_grace_s`` of a body movement
+        (``moved``: a body node's window ending at ``end`` moved enough to wake it)."""
         _, since, last = self._still[loc]
-        return last < t0 and (last - since >= self.sleep_after_s
-                              or self._sleep_reported[loc] is not None)
+        if not (last < t0 and (last - since >= self.sleep_after_s
+                               or self._sleep_reported[loc] is not None)):
+            return False
+        if moved and self._should_wake[loc] is None:
+            self._should_wake[loc] = end
+        woke = self._should_wake[loc]
+        if woke is None or end - woke < self.wake_grace_s:
+            return True
+        self.stats["gone"][loc] += 1
+        return False
 
     def _body_records(self, decisions):
         out = []

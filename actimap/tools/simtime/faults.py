@@ -109,7 +109,7 @@ def _time(value: object) -> float:
 
 
 #: kind -> parameter -> (check, default).  ``t0``/``t1`` are every kind's but a reboot's,
-#: which happens at ``t0`` and lasts ``off_s``.
+#: which happens at ``t0`` and lasts ``off_s``, and a node loss's, which is for good.
 PARAMETERS: dict[str, dict[str, tuple[Callable[[object], Any], Any]]] = {
     "radio_loss": {"node": (_node, None), "probability": (_fraction, REQUIRED),
                    "burst": (lambda v: float(validate.number(v, 1.0, MAX_BURST_FRAMES)), None)},
@@ -117,6 +117,7 @@ PARAMETERS: dict[str, dict[str, tuple[Callable[[object], Any], Any]]] = {
                 "bytes_per_s": (_positive(MAX_BYTES_PER_S), REQUIRED)},
     "unplug": {"device": (_choice(DEVICES), REQUIRED)},
     "reboot": {"node": (_node, REQUIRED), "off_s": (_positive(MAX_OFF_S), 1.0)},
+    "node_loss": {"node": (_node, REQUIRED)},
     "camera_drop": {"fraction": (_fraction, REQUIRED)},
     "pipeline_stall": {"seconds": (_positive(MAX_STALL_S), REQUIRED),
                        "every": (_positive(MAX_T_S), REQUIRED)},
@@ -126,7 +127,10 @@ WINDOW_KEYS = ("t0", "t1")
 #: Kinds that hold one setting of one target: two of them at once on the same target
 #: would fight (the first's end undoing the second), so their windows may not overlap.
 #: kind -> the parameter naming the target (None: the rig has one).
-EXCLUSIVE = {"unplug": "device", "corrupt": "link", "camera_drop": None, "reboot": "node"}
+EXCLUSIVE = {"unplug": "device", "corrupt": "link", "camera_drop": None, "reboot": "node",
+             "node_loss": "node"}
+#: Kinds that happen once at ``t0`` and take no ``t1``.
+NO_T1 = ("reboot", "node_loss")
 
 
 @dataclass(frozen=True)
@@ -164,10 +168,12 @@ def _fault(index: int, table: object) -> Fault:
                        f"(kinds: {', '.join(PARAMETERS)})")
     where = f"{where} {kind!r}"
     spec = PARAMETERS[kind]
-    allowed = [*spec, "t0"] + (["t1"] if kind != "reboot" else [])
+    allowed = [*spec, "t0"] + (["t1"] if kind not in NO_T1 else [])
     for key in table:
         if key != "kind" and key not in allowed:
-            hint = "; a reboot lasts off_s" if key == "t1" and kind == "reboot" else ""
+            hint = {"reboot": "; a reboot lasts off_s",
+                    "node_loss": "; a lost node stays lost (a reboot comes back)"}.get(
+                        kind, "") if key == "t1" else ""
             raise _Problem(f"{where}: unknown key {validate.show(key)} (a {kind} takes: "
                            f"{', '.join(allowed)}){hint}")
     params = {}
@@ -360,9 +366,20 @@ def _unplug(fault: Fault, rig: FaultTarget) -> Schedule:
     return device.unplug, device.replug, None
 
 
+def _sim_node(fault: Fault, rig: FaultTarget) -> Any:
+    """The rig's node the fault names."""
+    return next(n for n in rig.devices.nodes if n.node_id == fault.params["node"])
+
+
 def _reboot(fault: Fault, rig: FaultTarget) -> Schedule:
-    node = next(n for n in rig.devices.nodes if n.node_id == fault.params["node"])
+    node = _sim_node(fault, rig)
     return node.stop, node.start, None
+
+
+def _node_loss(fault: Fault, rig: FaultTarget) -> Schedule:
+    """The node is gone from ``t0``: a battery run flat or a node fallen off the body
+    sends nothing again (the recogniser's degraded modes carry on without it)."""
+    return _sim_node(fault, rig).stop, None, None
 
 
 def _camera_drop(fault: Fault, rig: FaultTarget) -> Schedule:
@@ -381,5 +398,5 @@ def _pipeline_stall(fault: Fault, rig: FaultTarget) -> Schedule:
 #: None) on a rig.
 _ACTIONS: dict[str, Callable[[Fault, FaultTarget], Schedule]] = {
     "radio_loss": _radio_loss, "corrupt": _corrupt, "unplug": _unplug, "reboot": _reboot,
-    "camera_drop": _camera_drop, "pipeline_stall": _pipeline_stall,
+    "node_loss": _node_loss, "camera_drop": _camera_drop, "pipeline_stall": _pipeline_stall,
 }
