@@ -8,7 +8,7 @@ from actimap.tools import power
 
 
 def test_default_day_table_cites_every_current_and_beats_the_paper(capsys):
-    assert main(["power"]) == 0
+    assert main(["power", "--analytic"]) == 0
     out = capsys.readouterr().out
     for current in power.CURRENTS.values():
         assert current.part in out and current.source in out
@@ -22,7 +22,9 @@ def test_default_day_table_cites_every_current_and_beats_the_paper(capsys):
 
 def test_a_day_of_moving_gains_nothing_and_a_still_day_gains_most(tmp_path):
     moving = power.simulate([("walking", 8 * 3600.0, False)])
-    assert moving["ratio"] == pytest.approx(1.0)
+    # moving, only duty cycling the radio and the MCU saves (the VN-100 stays on)
+    assert moving["ratio"] == pytest.approx(power.active_ma(duty=False) / power.active_ma())
+    assert 1.5 < moving["ratio"] < 2.5
     still = power.simulate([("lying", 8 * 3600.0, True)])
     assert still["ratio"] > 10
     # a longer inactivity time keeps the node awake longer
@@ -35,7 +37,7 @@ def test_trace_file(tmp_path, capsys):
     trace = tmp_path / "day.csv"
     trace.write_text("activity,duration_s,still\n# night\nlying,28800\nwalking,3600\n"
                      "juggling,600,0\n")
-    assert main(["power", "--trace", str(trace)]) == 0
+    assert main(["power", "--analytic", "--trace", str(trace)]) == 0
     out = capsys.readouterr().out
     assert "9.2 h" in out and str(trace) in out
     rows = power.load_trace(trace)
@@ -50,3 +52,34 @@ def test_bad_trace_is_one_line_exit_2(tmp_path, capsys, text):
     assert main(["power", "--trace", str(trace)]) == 2
     err = capsys.readouterr().err.strip()
     assert len(err.splitlines()) == 1 and "bad.csv" in err
+
+
+def test_measured_day_agrees_with_the_model_part_by_part(tmp_path, capsys):
+    """The firmware in simulated time over a short trace (a still stretch long enough to
+    fall asleep and beat twice, then movement): its measured charge is the model's within
+    5 %, and the report has every part."""
+    trace = tmp_path / "short.csv"
+    trace.write_text("walking,60\nlying,200\nwalking,60\n")
+    assert main(["power", "--trace", str(trace)]) == 0
+    out = capsys.readouterr().out
+    measured = out.split("measured (the firmware")[1]
+    assert "model vs measured" in measured
+    gap = float(measured.split("model vs measured (with power management):")[1].split("%")[0])
+    assert abs(gap) < 5.0
+    for part in ("VN-100 total", "XBee 802.15.4 (S1) total", "RP2040 (Pico) total",
+                 "ADXL362 total", "pin doze (SM=2)", "light sleep"):
+        assert part in measured
+
+
+def test_measured_seconds_add_up_and_follow_the_firmware():
+    """Each part's states cover the stretch exactly; asleep, the VN-100 is off and the
+    radio dozes but for its heartbeats."""
+    from actimap.tools import power_measured
+
+    seconds = power_measured.measure([(200.0, False), (5.0, True)])
+    for part in ("vn100", "xbee", "mcu", "adxl362"):
+        total = sum(s for (p, _), s in seconds.items() if p == part)
+        assert total == pytest.approx(205.0, abs=1e-6)
+    assert 60.0 < seconds[("vn100", "on")] < 70.0          # inactivity_s, then the wake
+    assert seconds[("xbee", "doze")] > 180.0
+    assert seconds[("adxl362", "measure")] == pytest.approx(205.0)

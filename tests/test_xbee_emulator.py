@@ -213,13 +213,15 @@ def test_pin_sleep_loses_frames_both_ways_until_woken(net):
     try:
         node.send(codec.at_command(1, "SM", b"\x01"))
         assert node.wait_frames(1)[-1] == codec.AtResponse(1, b"SM", 0, b"")
+        host.send(codec.at_command(9, "SP", b"\x00\x00"))     # direct messaging only
+        assert host.wait_frames(1)[-1] == codec.AtResponse(9, b"SP", 0, b"")
         pin = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
         pin.connect(network.sleep_socket(2))
         pin.sendall(b"1")  # SLEEP_RQ high: hibernate
         time.sleep(0.05)
         node.send(codec.tx16(2, 0, b"while asleep"))
         host.send(codec.tx16(3, 2, b"to a sleeper"))
-        host.wait_frames(1)
+        host.wait_frames(2)
         host.pump(0.1)
         assert [f for f in host.frames if f.frame_type == codec.RX16] == []
         assert host.frames[-1] == codec.TxStatus(3, codec.TX_STATUS_NO_ACK)
@@ -227,7 +229,7 @@ def test_pin_sleep_loses_frames_both_ways_until_woken(net):
         pin.sendall(b"0")
         time.sleep(0.05)
         node.send(codec.tx16(4, 0, b"awake"))
-        host.wait_frames(2)
+        host.wait_frames(3)
         assert host.frames[-1].data == b"awake"
         assert network.stats["lost_asleep"] == 1
         pin.close()

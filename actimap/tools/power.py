@@ -19,40 +19,20 @@ estimates; the ratio mostly depends on how much of the day is still.
 """
 
 import csv
-from dataclasses import dataclass
 from pathlib import Path
 
 from actimap.host.errors import InputError
+from actimap.tools.emulators import energy
 
 HELP = "battery life of a sensor node with and without power management over a day"
 
 
-@dataclass(frozen=True)
-class Current:
-    part: str
-    state: str
-    ma: float
-    source: str
-
-
-CURRENTS = {
-    "vn100_on": Current("VN-100", "on (streaming)", 45.0,
-                        "[U] hardware.md §1: no confirmed figure ('tens of mA'); 45 mA at 3.3 V assumed"),
-    "xbee_rx": Current("XBee 802.15.4 (S1)", "awake, receiving", 50.0,
-                       "[U] hardware.md §4: XBee S1 RX ~50 mA at 3.3 V"),
-    "xbee_tx": Current("XBee 802.15.4 (S1)", "transmitting", 45.0,
-                       "[U] hardware.md §4: XBee S1 TX ~45 mA at 3.3 V"),
-    "xbee_sleep": Current("XBee 802.15.4 (S1)", "pin hibernate (SM=1)", 0.010,
-                          "[S] hardware.md §4, 802.15.4 manual Table 9: < 10 µA"),
-    "mcu_run": Current("RP2040 (Pico)", "running", 20.0,
-                       "[U] Raspberry Pi Pico datasheet, typical idle-loop figure ~20 mA"),
-    "mcu_sleep": Current("RP2040 (Pico)", "light sleep", 1.3,
-                         "[U] Raspberry Pi Pico datasheet, SLEEP ~1.3 mA"),
-    "adxl_measure": Current("ADXL362", "100 Hz, FIFO streaming", 0.0018,
-                            "[S] hardware.md §5, ADXL362 Rev D: 1.8 µA at 100 Hz ODR "
-                            "(2.0 V supply; not its 270 nA wake-up mode, whose ~6 Hz "
-                            "would leave the FIFO too coarse for a wake)"),
-}
+#: the currents of the model and of the measurement (tools.emulators.energy), by name
+CURRENTS = {name: energy.CURRENTS[key] for name, key in (
+    ("vn100_on", ("vn100", "on")), ("xbee_rx", ("xbee", "receiving")),
+    ("xbee_tx", ("xbee", "transmitting")), ("xbee_wake", ("xbee", "waking")),
+    ("xbee_sleep", ("xbee", "doze")), ("mcu_run", ("mcu", "run")),
+    ("mcu_sleep", ("mcu", "light sleep")), ("adxl_measure", ("adxl362", "measure")))}
 
 #: The paper's activities (and walking) that leave the waist node still.
 STILL = {"lying", "sitting_on_sofa", "sitting_on_chair", "reading", "using_computer", "eating",
@@ -71,14 +51,22 @@ DEFAULT_DAY = (
     ("using_sink", 10), ("lying", 47),
 )
 
-#: Radio figures: 802.15.4 at 250 kbit/s [S hardware.md §4]; per frame 6 PHY + 9 MAC
-#: header + 2 FCS bytes, an 11-byte ACK back, ~1 ms of turnaround and CSMA back-off.
-AIR_BPS = 250000
-FRAME_OVERHEAD_BYTES = 17
-ACK_BYTES = 11
+#: The firmware's radio cycle per batch (docs/power.md): the pin-doze wake (2.6 ms, 802.15.4
+#: manual "Sleep Mode"; the firmware waits WAKE_MS = 3), the TX16 frame over the 115200-baud
+#: UART (10 bits a byte), the hop to the coordinator and back (the emulated network's
+#: 4 ms, [U]), the TX status over the UART; on the air the frame and the wake's poll.
 MOTION_PAYLOAD = 14 + 24 * 3
 STATUS_PAYLOAD = 44
-HEARTBEAT_AWAKE_S = 0.03     # radio wake 13.2 ms + one status and its TX status
+TX16_FRAMING_BYTES = 9          # 7E, length, type, id, dest16, options ... checksum
+TX_STATUS_BYTES = 7
+UART_BPS = 115200
+HOP_S = 0.004
+RADIO_WAKE_S = 0.0026
+FIRMWARE_WAKE_S = 0.003
+POLL_BYTES = 10
+#: the MCU is awake this long before each VN-100 sample (firmware _NAP_GUARD_MS)
+NAP_GUARD_S = 0.014
+HEARTBEAT_AWAKE_S = 0.03     # radio wake + the MY check + one status and its TX status
 VN100_BOOT_S = 1.0           # counted active after each wake (the emulator's boot time, [U])
 
 
@@ -122,15 +110,32 @@ def default_trace():
     return [(a, minutes * 60.0, a in STILL) for a, minutes in DEFAULT_DAY]
 
 
-def _tx_duty(frames_per_s, payload):
-    return frames_per_s * ((payload + FRAME_OVERHEAD_BYTES + ACK_BYTES) * 8 / AIR_BPS + 0.001)
+def _uart_s(nbytes):
+    return nbytes * 10 / UART_BPS
 
 
-def active_ma(rate_hz=20):
+def radio_cycle_s(payload=MOTION_PAYLOAD):
+    """(awake after the wake, on the air) seconds per batch of a duty-cycled radio."""
+    awake = _uart_s(payload + TX16_FRAMING_BYTES) + HOP_S + _uart_s(TX_STATUS_BYTES)
+    return awake, energy.air_time_s(payload) + energy.air_time_s(POLL_BYTES)
+
+
+def active_ma(rate_hz=20, duty=True):
+    """Average current while ACTIVE: VN-100 on; with ``duty`` the radio dozes between
+    batches and the MCU naps between samples, without it both stay up."""
     c = {k: v.ma for k, v in CURRENTS.items()}
-    duty = min(1.0, _tx_duty(rate_hz / 3.0, MOTION_PAYLOAD))
-    radio = c["xbee_rx"] * (1 - duty) + c["xbee_tx"] * duty
-    return c["vn100_on"] + radio + c["mcu_run"] + c["adxl_measure"]
+    batches = rate_hz / 3.0
+    awake, air = radio_cycle_s()
+    if not duty:
+        air_duty = batches * energy.air_time_s(MOTION_PAYLOAD)
+        return (c["vn100_on"] + c["xbee_rx"] * (1 - air_duty) + c["xbee_tx"] * air_duty
+                + c["mcu_run"] + c["adxl_measure"])
+    radio = batches * (RADIO_WAKE_S * c["xbee_wake"] + (awake - air) * c["xbee_rx"]
+                       + air * c["xbee_tx"])
+    asleep = 1 - batches * (RADIO_WAKE_S + awake)
+    run = min(1.0, rate_hz * NAP_GUARD_S + batches * (FIRMWARE_WAKE_S + awake))
+    mcu = run * c["mcu_run"] + (1 - run) * c["mcu_sleep"]
+    return c["vn100_on"] + radio + asleep * c["xbee_sleep"] + mcu + c["adxl_measure"]
 
 
 def sleep_ma(heartbeat_s):
@@ -166,8 +171,8 @@ def simulate(trace, inactivity_s=60.0, heartbeat_s=10.0, fidget_s=900.0, fidget_
     asleep -= boot
     active += boot
     total = active + asleep
-    on = active_ma(rate_hz)
-    with_pm = (active * on + asleep * sleep_ma(heartbeat_s)) / total
+    on = active_ma(rate_hz, duty=False)
+    with_pm = (active * active_ma(rate_hz) + asleep * sleep_ma(heartbeat_s)) / total
     return {"total_s": total, "active_s": active, "asleep_s": asleep, "wakes": wakes,
             "without_ma": on, "with_ma": with_pm, "ratio": on / with_pm}
 
@@ -182,25 +187,57 @@ def add_arguments(parser):
     parser.add_argument("--heartbeat-s", type=float, default=10.0)
     parser.add_argument("--fidget-s", type=float, default=900.0,
                         help="a still stretch is broken by a movement this often (900 s)")
+    parser.add_argument("--analytic", action="store_true",
+                        help="the model only: skip the measurement (the firmware in "
+                        "simulated time, about a minute for the default day)")
+
+
+def _life(name, ma, capacity_mah):
+    print("  %-34s %9.2f mA %12.1f h" % (name, ma, capacity_mah / ma))
 
 
 def run(args):
     if args.capacity_mah <= 0 or args.heartbeat_s <= 0 or args.inactivity_s < 0:
         raise InputError("capacity, heartbeat and inactivity must be positive")
+    if not 1 <= args.inactivity_s <= 600 or args.heartbeat_s != int(args.heartbeat_s):
+        raise InputError("--inactivity-s must be 1..600 s (the ADXL362's timer) and "
+                         "--heartbeat-s whole seconds")
     trace = load_trace(args.trace) if args.trace else default_trace()
     result = simulate(trace, args.inactivity_s, args.heartbeat_s, args.fidget_s)
     print("currents (3.3 V):")
-    for current in CURRENTS.values():
-        print("  %-20s %-26s %9.4f mA  %s" % (current.part, current.state, current.ma,
+    for current in energy.CURRENTS.values():
+        print("  %-20s %-26s %9.5f mA  %s" % (current.part, current.state, current.ma,
                                               current.source))
     hours = result["total_s"] / 3600.0
     still = sum(d for _, d, s in trace if s) / result["total_s"]
-    print("trace: %s, %.1f h, still %.0f %%, node asleep %.0f %%, %d wakes"
+    print("trace: %s, %.1f h, still %.0f %%, node asleep %.0f %% (model), %d wakes"
           % (args.trace or "default day", hours, 100 * still,
              100 * result["asleep_s"] / result["total_s"], result["wakes"]))
-    print("  %-28s %12s %14s" % ("", "avg current", "battery life"))
-    for name, ma in (("without power management", result["without_ma"]),
-                     ("with power management", result["with_ma"])):
-        print("  %-28s %9.2f mA %12.1f h" % (name, ma, args.capacity_mah / ma))
-    print("  %-28s %27.2fx  (paper: 5 h -> 14 h, 2.8x)" % ("ratio", result["ratio"]))
+    print("model (tools/power.py):             avg current  battery life")
+    _life("without power management", result["without_ma"], args.capacity_mah)
+    _life("with power management", result["with_ma"], args.capacity_mah)
+    print("  %-34s %27.2fx  (paper: 5 h -> 14 h, 2.8x)" % ("ratio", result["ratio"]))
+    if args.analytic:
+        return 0
+    from actimap.tools import power_measured
+
+    config = {"inactivity_s": int(args.inactivity_s), "heartbeat_s": int(args.heartbeat_s)}
+    day = power_measured.measure_day(trace, config, args.fidget_s)
+    on = power_measured.always_on_ma()
+    print("measured (the firmware in simulated time, %.0f world s lived, %.0f s wall):"
+          % (day["simulated_s"] + power_measured.MOVING_S + power_measured.SETTLE_S,
+             day["wall_s"]))
+    _life("without power management", on["avg_ma"], args.capacity_mah)
+    _life("with power management", day["avg_ma"], args.capacity_mah)
+    ratio = on["avg_ma"] / day["avg_ma"]
+    print("  %-34s %27.2fx" % ("ratio", ratio))
+    print("  model vs measured (with power management): %+.1f %%"
+          % (100 * (result["with_ma"] / day["avg_ma"] - 1)))
+    print("  per part, with power management:   time     avg current")
+    for current, seconds, mas in day["rows"]:
+        print("    %-20s %-26s %6.2f %%  %9.4f mA"
+              % (current.part, current.state, 100 * seconds / day["total_s"],
+                 mas / day["total_s"]))
+    for part, mas in energy.by_part(day["rows"]).items():
+        print("    %-47s %9.4f mA" % (part + " total", mas / day["total_s"]))
     return 0

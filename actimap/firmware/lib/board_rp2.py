@@ -69,6 +69,17 @@ class Board:
         if ms > 0:
             time.sleep_ms(ms)
 
+    def ticks_add(self, ticks, ms):
+        return time.ticks_add(ticks, ms)
+
+    def ticks_diff(self, a, b):
+        return time.ticks_diff(a, b)
+
+    def nap(self, ms):
+        """Light sleep between samples (clocks stopped: the UARTs receive nothing)."""
+        if ms > 0:
+            machine.lightsleep(ms)
+
     def wait(self, ms):
         deadline = time.ticks_add(time.ticks_ms(), ms)
         while True:

@@ -171,6 +171,17 @@ class Board:
             _sleep_us(world_ms * 1000000 // self._speed_milli)
 
     # -- waiting -------------------------------------------------------------------------
+    def ticks_add(self, ticks, ms):
+        return (ticks + ms) & _CLOCK_MASK
+
+    def ticks_diff(self, a, b):
+        return ((a - b + 0x20000000) & _CLOCK_MASK) - 0x20000000
+
+    def nap(self, world_ms):
+        """Light sleep between samples; a pty keeps what arrives meanwhile (the simulation
+        board models the RP2040's loss)."""
+        self.sleep_ms(world_ms)
+
     def wait(self, world_ms):
         """Block up to ``world_ms`` for input; a mask of READY_VN100 | READY_XBEE | READY_INT1."""
         mask = 0
@@ -194,9 +205,9 @@ class Board:
 
     def lightsleep(self, world_ms):
         """The MCU's light sleep: return when INT1 goes high or after ``world_ms``."""
-        deadline = self.ticks_ms() + world_ms
+        deadline = self.ticks_add(self.ticks_ms(), world_ms)
         while not self.int1:
-            left = deadline - self.ticks_ms()
+            left = self.ticks_diff(deadline, self.ticks_ms())
             if left <= 0:
                 break
             ready = False

@@ -17,6 +17,13 @@ WAKING   INT1 rose (movement above ``activity_threshold_mg``): radio awake, VN-1
          first VN-100 sample, world ms); the VN-100 is re-initialised (bounded retries,
          power cycles).
 
+Duty cycling while ACTIVE (docs/power.md): with ``radio_duty`` the XBee dozes between
+batches — each ``send`` wakes it, and ``step`` puts it back once every frame has its TX
+status (``xbee_drv.rest``); a host message for the node is held by the coordinator until
+the radio polls on that wake (docs/protocol.md §2).  With ``mcu_nap`` the MCU then
+light-sleeps until ``_NAP_GUARD_MS`` before the next VN-100 sample is due (the UARTs
+receive nothing meanwhile on the RP2040), so it is awake for the sample's bytes.
+
 Everything in ``step()`` while ACTIVE allocates nothing (tests run 1,000+ samples under
 ``micropython.heap_lock()``), nor does the FIFO path of a wake (``_fifo_begin``,
 ``_listen``, ``_fifo_end``); state changes and set-up may allocate.  All times are the
@@ -51,11 +58,14 @@ _VN_RETRY_S = const(30)
 _PRE_ROLL_MS = const(1000)
 #: a VN-100 with saved settings streams within this long of power-up (vn100_drv's listen).
 _LISTEN_MS = const(1500)
+#: the MCU wakes from a nap this long before the next sample is due: a $VNYMR sentence
+#: (~120 bytes) takes 10.4 ms at 115200 baud and must find the UART clocked
+_NAP_GUARD_MS = const(14)
 
 DEFAULTS = {
     "node_id": 1, "location": "waist", "rate_hz": 20, "inactivity_s": 60,
     "activity_threshold_mg": 150, "inactivity_threshold_mg": 100, "heartbeat_s": 10,
-    "dest16": 0, "boot_timeout_ms": 3000,
+    "dest16": 0, "boot_timeout_ms": 3000, "radio_duty": 1, "mcu_nap": 1,
 }
 
 
@@ -133,6 +143,8 @@ class Node:
         self.activity_mg = int(config["activity_threshold_mg"])
         self.inactivity_mg = int(config["inactivity_threshold_mg"])
         self.heartbeat_ms = int(config["heartbeat_s"]) * 1000
+        self.radio.duty = bool(config.get("radio_duty", 1))
+        self.nap = bool(config.get("mcu_nap", 1))
 
     # -- start-up ------------------------------------------------------------------------
     def start(self):
@@ -243,6 +255,10 @@ class Node:
             self.sleep()
         elif diff(now, self.last_sample_t) > _VN_SILENT_MS:
             self._vn_silent()
+        elif self.radio.rest() and self.nap:
+            left = self.period_ms - diff(board.ticks_ms(), self.last_sample_t) - _NAP_GUARD_MS
+            if left > 0:
+                board.nap(left)
 
     def _vn_silent(self):
         """No samples for a while: count it, re-initialise (bounded), never loop fast.
@@ -263,7 +279,8 @@ class Node:
         board = self.board
         deadline = (board.ticks_ms() + ms) & _CLOCK_MASK
         while diff(deadline, board.ticks_ms()) > 0:
-            board.wait(100)
+            if board.wait(100) & hal.READY_INT1:
+                board.service_int1()             # the edge flag, or every wait returns at once
             self.radio.service()
             self.vn.drain()
             now = board.ticks_ms()

@@ -107,11 +107,11 @@ class Vn100:
         Samples that arrive meanwhile are parsed (they prove the sensor is up) and dropped.
         """
         board = self.board
-        deadline = board.ticks_ms() + timeout_ms
+        deadline = board.ticks_add(board.ticks_ms(), timeout_ms)
         reader = self.reader
         buf = self._rx
         k = len(prefix)
-        while board.ticks_ms() < deadline:
+        while board.ticks_diff(deadline, board.ticks_ms()) > 0:
             board.wait(10)
             while True:
                 n = board.vn_read(buf, _CHUNK)
@@ -179,7 +179,7 @@ class Vn100:
         self.ready_by_sample = False
         if self._await_echo(b"\xff", min(listen_ms, timeout_ms), accept_sample=True):
             return True
-        while board.ticks_ms() - start < timeout_ms:
+        while board.ticks_diff(board.ticks_ms(), start) < timeout_ms:
             self._send("VNRRG,01")
             if self._await_echo(b"VNRRG,01", 250, accept_sample=True):
                 return True

@@ -3,8 +3,16 @@
 
 Set-up: if the radio already answers API-2 AT frames it is used as it is; otherwise (a
 factory radio in transparent mode) the driver enters command mode the real way (1 s of
-silence, ``+++``, 1 s, ``OK``) and sends ``ATAP2,MY<id>,SM1,BD7,WR,CN``, then switches
-its UART to 115200.  It then reads ``NP``, ``SH`` and ``SL`` with AT frames.
+silence, ``+++``, 1 s, ``OK``) and sends ``ATAP2,MY<id>,SM2,A18,BD7,WR,CN``, then
+switches its UART to 115200.  It then reads ``NP``, ``SH`` and ``SL`` with AT frames.
+``SM=2`` is pin doze: it wakes in 2.6 ms (pin hibernate, SM=1, takes 13.2 ms) for 40 µA
+more while asleep (802.15.4 manual, "Sleep Mode"; docs/power.md), which suits a radio
+woken for every batch; ``A1`` bit 3 makes it poll the coordinator on each pin wake, so a
+host message held for it arrives then (docs/protocol.md §2).
+
+Duty cycling (``duty``): ``send`` wakes a dozing radio (``WAKE_MS``) and writes; ``rest``
+puts it back to doze once every frame has its TX status (retries included) and what the
+poll brought has been read, or ``AWAKE_MAX_MS`` after the last frame written at the latest.
 
 Sending: ``send(payload, n)`` frames the payload as TX16 (``protocol.xbee.tx16_into``)
 into one of ``SLOTS`` preallocated frame buffers, keyed by frame id, and writes it.  A TX
@@ -25,6 +33,11 @@ except ImportError:
 
 SLOTS = const(4)
 MAX_RETRIES = const(2)
+#: pin doze wake-up, 2.6 ms, rounded up (802.15.4 manual, "Sleep Mode")
+WAKE_MS = const(3)
+#: a duty-cycled radio goes back to doze this long after its last frame even without
+#: every TX status (a frame the radio never took): the node must not listen for ever
+AWAKE_MAX_MS = const(100)
 _MAX_WIRE = const(1 + 2 * (100 + 8))
 _CHUNK = const(128)
 _FRAME_ID_PERIOD = const(252)       # a multiple of SLOTS: frame id & 3 is its slot
@@ -59,6 +72,9 @@ class XBee:
         self.address64 = 0
         self.asleep = False
         self.wake_failures = 0
+        self.duty = False
+        self.sent_t = 0
+        self.wakes = 0
 
     # -- set-up (allocates; runs at boot) ------------------------------------------------
     def _write_bytes(self, data):
@@ -71,8 +87,8 @@ class XBee:
         self.at_status = -1
         self._write_bytes(xbee.encode(xbee.at_command(frame_id, command, parameter)))
         board = self.board
-        deadline = board.ticks_ms() + timeout_ms
-        while board.ticks_ms() < deadline:
+        deadline = board.ticks_add(board.ticks_ms(), timeout_ms)
+        while board.ticks_diff(deadline, board.ticks_ms()) > 0:
             board.wait(10)
             self.service()
             if self.at_status >= 0 and self.at_id == frame_id:
@@ -89,8 +105,9 @@ class XBee:
         """
         board = self.board
         got = bytearray()
-        deadline = board.ticks_ms() + timeout_ms
-        while board.ticks_ms() < deadline and bytes(got).count(b"OK\r") < want_ok:
+        deadline = board.ticks_add(board.ticks_ms(), timeout_ms)
+        while board.ticks_diff(deadline, board.ticks_ms()) > 0 \
+                and bytes(got).count(b"OK\r") < want_ok:
             board.wait(20)
             n = board.xb_read(self._rx, _CHUNK)
             if n > 0:
@@ -103,15 +120,16 @@ class XBee:
         self._write_bytes(b"+++")
         if self._read_text(2500, 1) < 1:
             return False
-        line = "ATAP2,MY%X,SM1,BD7,WR,CN\r" % self.my16
+        line = "ATAP2,MY%X,SM2,A18,BD7,WR,CN\r" % self.my16
         self._write_bytes(line.encode())
-        replies = self._read_text(1000, 6)
+        replies = self._read_text(1000, 7)
         board.xb_baud(115200)
         self.reader = xbee.FrameReader(escaped=True)
-        return replies >= 6
+        return replies >= 7
 
     def setup(self, attempts=3):
-        """Bring the radio into API mode 2 with MY and pin sleep; True when it answers."""
+        """Bring the radio into API mode 2 with MY, pin doze and poll-on-wake; True when it
+        answers."""
         self.board.xbee_sleep_rq(False)
         for _ in range(attempts):
             if self.at("AP") is None:
@@ -120,7 +138,8 @@ class XBee:
             if self.at("AP") is None:
                 continue
             self.at("MY", bytes(((self.my16 >> 8) & 0xFF, self.my16 & 0xFF)))
-            self.at("SM", b"\x01")
+            self.at("SM", b"\x02")
+            self.at("A1", b"\x08")
             np = self.at("NP")
             sh = self.at("SH")
             sl = self.at("SL")
@@ -190,9 +209,13 @@ class XBee:
         self.board.xb_write(self._frames[slot], n)
         self.tx_frames += 1
         self.tx_bytes += n
+        self.sent_t = self.board.ticks_ms()
 
     def send(self, payload, n):
-        """Frame ``payload[:n]`` as TX16 to ``dest16`` and write it; returns the frame id."""
+        """Frame ``payload[:n]`` as TX16 to ``dest16`` and write it (waking a dozing radio
+        first); returns the frame id."""
+        if self.asleep:
+            self._wake()
         self._next_id = self._next_id % _FRAME_ID_PERIOD + 1
         frame_id = self._next_id
         slot = frame_id & (SLOTS - 1)
@@ -212,17 +235,39 @@ class XBee:
             count += self._pending[i]
         return count
 
+    def _wake(self):
+        """Pin low and the doze wake-up time: the radio takes UART input again."""
+        board = self.board
+        board.xbee_sleep_rq(False)
+        self.asleep = False
+        board.sleep_ms(WAKE_MS)
+        self.wakes += 1
+
+    def rest(self):
+        """Duty cycling: back to doze when nothing is in flight (or after AWAKE_MAX_MS);
+        True while the radio dozes."""
+        if self.asleep:
+            return True
+        if not self.duty:
+            return False
+        board = self.board
+        if self.in_flight() and board.ticks_diff(board.ticks_ms(), self.sent_t) < AWAKE_MAX_MS:
+            return False
+        board.xbee_sleep_rq(True)
+        self.asleep = True
+        return True
+
     def flush(self, timeout_ms):
         """Wait (bounded) for the TX status of every frame in flight."""
         board = self.board
-        deadline = board.ticks_ms() + timeout_ms
-        while self.in_flight() and board.ticks_ms() < deadline:
+        deadline = board.ticks_add(board.ticks_ms(), timeout_ms)
+        while self.in_flight() and board.ticks_diff(deadline, board.ticks_ms()) > 0:
             board.wait(5)
             self.service()
         return not self.in_flight()
 
     def sleep(self, asleep, attempts=5):
-        """Pin hibernate (SM=1): SLEEP_RQ high sleeps, low wakes (13.2 ms, datasheet).
+        """Pin doze (SM=2): SLEEP_RQ high sleeps, low wakes (2.6 ms, manual).
 
         On waking, the radio is asked for ``MY`` until it answers (bounded): a frame sent
         before it is awake would be dropped, and the pin and the UART are separate paths.
@@ -233,7 +278,7 @@ class XBee:
         self.asleep = bool(asleep)
         if asleep or not was_asleep:
             return True
-        self.board.sleep_ms(15)
+        self.board.sleep_ms(WAKE_MS)
         for _ in range(attempts):
             if self.at("MY", timeout_ms=50) is not None:
                 return True

@@ -73,6 +73,8 @@ import threading
 
 import numpy as np
 
+from actimap.tools.emulators.energy import StateMeter
+
 #: register addresses (datasheet Table "Register Summary").
 DEVID_AD, DEVID_MST, PARTID, REVID = 0x00, 0x01, 0x02, 0x03
 XDATA, YDATA, ZDATA, STATUS = 0x08, 0x09, 0x0A, 0x0B
@@ -131,6 +133,8 @@ class Adxl362:
         self._rng = np.random.default_rng(seed)
         self.temperature_c = temperature_c
         self.samples_taken = 0
+        #: time in each POWER_CTL mode (tools.emulators.energy)
+        self.meter = StateMeter("adxl362", "standby")
         self._reset(0.0)
 
     # -- state -------------------------------------------------------------------------
@@ -146,6 +150,12 @@ class Adxl362:
         self._block = None      # (first sample time, period, lsb, codes) ahead of sampling
         self._restart_detection()
         self._last_t = t
+        self._metered(t)
+
+    def _metered(self, t):
+        power = self.regs[POWER_CTL]
+        mode = "standby" if not self.measuring else "wake-up" if power & WAKEUP else "measure"
+        self.meter.set(mode, t)
 
     def _restart_detection(self):
         self._act_count = self._inact_count = 0
@@ -429,6 +439,8 @@ class Adxl362:
             return
         before = self.regs[addr]
         self.regs[addr] = value
+        if addr == POWER_CTL:
+            self._metered(t)
         if addr == ACT_INACT_CTL and value != before:
             self._restart_detection()
             if not self.link_mode:

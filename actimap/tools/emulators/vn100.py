@@ -45,6 +45,7 @@ from collections import deque
 import numpy as np
 
 from actimap.protocol import vn100 as codec
+from actimap.tools.emulators.energy import StateMeter
 from actimap.tools.emulators.line import LineSocket
 from actimap.tools.emulators.motion import ImuReading
 from actimap.tools.emulators.person import TICK_S
@@ -130,6 +131,8 @@ class Vn100Emulator:
                              async_sent=0, binary_sent=0, skipped_outputs=0)
         self._reader = codec.SentenceReader()
         self._powered = False
+        #: time on and off (tools.emulators.energy): what the supply delivered
+        self.meter = StateMeter("vn100", "off", sim.clock.now())
         self._ready_at = None
         self._async_paused = False
         self._next_async = None
@@ -190,6 +193,7 @@ class Vn100Emulator:
             elif not on:
                 self._ready_at = None
             self._powered = bool(on)
+            self.meter.set("on" if on else "off", self.sim.clock.now())
 
     @property
     def powered(self):

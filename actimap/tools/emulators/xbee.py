@@ -14,9 +14,23 @@ Each radio is a Digi XBee 802.15.4 (S1) module as seen on its UART (hardware.md 
   radio's configured level plus seeded jitter, in −dBm as on the module; ``ATDB`` reads it.
   Radios only hear each other on the same channel (``CH``) and PAN (``ID``).
 * **Pin sleep.**  With ``SM=1`` (pin hibernate) or ``SM=2`` (pin doze) the radio sleeps
-  while SLEEP_RQ is high: UART input is discarded and frames addressed to it are lost, as on
-  the real module; it wakes 13.2 ms (hibernate) or 2.6 ms (doze) after the pin falls
-  [S: XBee 802.15.4 manual, sleep-mode table; U: exact wake times].
+  while SLEEP_RQ is high: UART input is discarded and frames sent to it directly are lost,
+  as on the real module; it wakes 13.2 ms (hibernate) or 2.6 ms (doze) after the pin falls
+  [S: 802.15.4 manual 90000982, "Sleep Mode": 13.2 ms for pin hibernate; U: the 2.6 ms of
+  pin doze].  A pin asserted while the radio is receiving what its coordinator held for it
+  takes effect once that is done ("finishes any transmit, receive or association
+  activities", same section).
+* **Indirect messaging.**  A coordinator (``CE=1``) with ``SP`` ≠ 0 holds a unicast for an
+  end device (a radio with ``SM`` ≠ 0) until that device polls, for at most 2.5 × SP, and
+  at most two at once [S: 802.15.4 manual, "Direct and indirect transmission": "retain up
+  to two indirect messages"; U: that a third pushes out the oldest, purged]; the TX status
+  (0 once delivered, 3 = purged) comes only then.  It sends directly to a device it heard
+  from within ``ST`` ms (same section).  An end device with ``A1`` bit 3 polls when it
+  wakes from pin sleep [S: S2C 802.15.4 guide, "Indirect addressing"; U: on the S1
+  firmware].  Broadcasts are never held (a sleeping radio misses them).
+* **Energy.**  Each radio's :class:`~tools.emulators.energy.StateMeter` (``.meter``)
+  integrates its time asleep (hibernate / doze), waking and awake, and its air time
+  (each attempt of a frame, a poll) as transmitting.
 * **Loss and latency.**  ``loss`` is the probability that a frame is not delivered after the
   MAC's retries; an acknowledged unicast that is lost gets TX status 1 (no ACK), a
   broadcast or ``disable ACK`` frame reports success regardless.  Every delivery takes
@@ -42,8 +56,10 @@ import os
 import random
 import tempfile
 import threading
+from typing import Callable, NamedTuple
 
 from actimap.protocol import xbee as codec
+from actimap.tools.emulators.energy import MAC_RETRIES, StateMeter, air_time_s
 from actimap.tools.emulators.line import LineSocket
 
 #: BD code -> bit/s (802.15.4 firmware; codes above 7 are taken as a literal rate).
@@ -58,7 +74,7 @@ NUMERIC_PARAMS = {
     "DL": (4, range(0, 1 << 32)), "GT": (2, range(2, 0x10000)), "CT": (2, range(2, 0x10000)),
     "RO": (1, range(0, 256)), "DB": (1, None), "PL": (1, range(0, 5)),
     "MM": (1, range(0, 4)), "RR": (1, range(0, 7)), "A1": (1, range(0, 16)),
-    "A2": (1, range(0, 16)),
+    "A2": (1, range(0, 16)), "SP": (2, range(0, 0x10000)), "ST": (2, range(1, 0x10000)),
 }
 READ_ONLY = {"SH", "SL", "NP", "HV", "VR", "DB"}
 #: Commands that act rather than hold a value.
@@ -66,8 +82,11 @@ ACTIONS = {"WR", "RE", "AC", "CN", "FR"}
 
 FACTORY = {"AP": 0, "BD": 3, "MY": 0, "SM": 0, "CH": 0x0C, "ID": 0x3332, "CE": 0,
            "DH": 0, "DL": 0, "GT": 0x3E8, "CT": 0x64, "RO": 3, "NP": 100, "HV": 0x1746,
-           "VR": 0x10EF, "DB": 0, "PL": 4, "MM": 0, "RR": 0, "A1": 0, "A2": 0, "NI": " "}
-COORDINATOR = {"AP": 2, "BD": 7, "CE": 1, "NI": "COORDINATOR"}
+           "VR": 0x10EF, "DB": 0, "PL": 4, "MM": 0, "RR": 0, "A1": 0, "A2": 0, "NI": " ", "SP": 0, "ST": 0x1388}
+#: the coordinator as set once in XCTU: SP = 10 s keeps a held message 25 s, past a
+#: sleeping node's heartbeat; ST = 1 ms: a node radio is awake only around its own
+#: transmissions, so everything for it is held for its next poll (docs/protocol.md §2).
+COORDINATOR = {"AP": 2, "BD": 7, "CE": 1, "NI": "COORDINATOR", "SP": 0x3E8, "ST": 0x1}
 SH_DIGI = 0x0013A200
 
 AT_OK, AT_ERROR, AT_INVALID_COMMAND, AT_INVALID_PARAMETER = 0, 1, 2, 3
@@ -76,6 +95,14 @@ AT_COMMAND_QUEUE = 0x09
 AT_PROCESSING_S = 0.002
 MODEM_HARDWARE_RESET = 0
 WAKE_S = {1: 0.0132, 2: 0.0026}
+SLEEP_STATE = {1: "hibernate", 2: "doze"}
+#: A1 bit 3: poll the coordinator on a pin wake
+A1_POLL_ON_PIN_WAKE = 0x08
+TX_STATUS_PURGED = 3
+#: indirect messages a coordinator holds at once
+INDIRECT_SLOTS = 2
+#: a MAC data request (poll): 10 bytes of MAC command, on the air like a data frame
+POLL_BYTES = 10
 
 
 class BurstLoss:
@@ -123,6 +150,14 @@ class BurstLoss:
         return self.bad
 
 
+class HeldFrame(NamedTuple):
+    """A frame an indirect-messaging coordinator keeps for an end device's poll."""
+
+    nbytes: int
+    deliver: Callable[[float], None]
+    purge: Callable[..., None]
+
+
 class XBeeRadio:
     """One module: its settings, its UART (a pty) and its modes.  Driven by the network."""
 
@@ -139,9 +174,16 @@ class XBeeRadio:
         self.rng = random.Random(seed)
         self.sleep_rq = False
         self.awake_at = 0.0
+        #: receiving what the coordinator held for it until then (pin sleep waits)
+        self.busy_until = 0.0
+        #: the last time this radio was heard (the coordinator's direct-or-indirect choice)
+        self.heard_t = -1e9
+        #: frames held for it (on the coordinator's side): [(expiry t, deliver), ...]
+        self.held = []
+        self.meter = StateMeter("xbee", "receiving", network.sim.clock.now())
         self.counters = dict(uart_frames=0, bad_uart_bytes=0, lost_asleep_uart_bytes=0,
                              tx=0, rx=0, lost_asleep_rx=0, baud_garbled_bytes=0,
-                             unsupported_frames=0)
+                             unsupported_frames=0, polls=0, held=0, purged=0)
         self._reset_uart(0.0)
 
     # -- identity and state ------------------------------------------------------------
@@ -159,9 +201,25 @@ class XBeeRadio:
         return BAUD_CODES.get(bd, bd)
 
     def asleep(self, now):
-        if self.settings["SM"] not in WAKE_S:
+        if self.settings["SM"] not in WAKE_S or now < self.busy_until:
             return False
         return self.sleep_rq or now < self.awake_at
+
+    def metered(self, now):
+        """Tell the meter the state the pin, SM and the wake-up put the radio in."""
+        sm = self.settings["SM"]
+        if sm not in WAKE_S:
+            self.meter.set("receiving", now)
+        elif self.sleep_rq and now >= self.busy_until:
+            self.meter.set(SLEEP_STATE[sm], now)
+        elif self.sleep_rq:
+            self.meter.set("receiving", now, until=self.busy_until, then=SLEEP_STATE[sm])
+        else:
+            self.meter.set("waking", now, until=self.awake_at, then="receiving")
+
+    def on_air(self, seconds):
+        """``seconds`` of this radio's awake time spent transmitting."""
+        self.meter.borrow("transmitting", seconds, "receiving")
 
     def _reset_uart(self, now):
         self.reader = codec.FrameReader(escaped=self.settings["AP"] == 2)
@@ -306,6 +364,8 @@ class XBeeRadio:
             self.settings[name] = value
             if name == "AP":
                 self.reader = codec.FrameReader(escaped=value == 2)
+            elif name == "SM":
+                self.metered(now)
             return AT_OK, None
         value = self.settings[name]
         if text:
@@ -498,15 +558,66 @@ class XBeeNetworkEmulator:
 
     # -- pins ----------------------------------------------------------------------------
     def set_sleep_rq(self, node_id, asserted):
-        """Drive a node radio's SLEEP_RQ pin (high = sleep when SM is 1 or 2)."""
+        """Drive a node radio's SLEEP_RQ pin (high = sleep when SM is 1 or 2).  A radio
+        with ``A1`` bit 3 polls its coordinator once awake."""
         radio = self.radios[node_id]
         with self._lock:
             now = self.sim.clock.now()
-            if radio.sleep_rq and not asserted:
+            woke = radio.sleep_rq and not asserted
+            if woke:
                 radio.awake_at = now + WAKE_S.get(radio.settings["SM"], 0.0)
             radio.sleep_rq = bool(asserted)
             if asserted:
                 radio.transparent.clear()
+            radio.metered(now)
+            if woke and radio.settings["SM"] in WAKE_S \
+                    and radio.settings["A1"] & A1_POLL_ON_PIN_WAKE:
+                self.after(radio.awake_at, lambda t: self._poll(radio, t))
+
+    def _poll(self, radio, now):
+        """An end device's data request: the coordinator sends what it holds for it; the
+        radio stays awake until the last of it has landed."""
+        if radio.asleep(now):
+            return                                   # slept again before it was awake
+        radio.counters["polls"] += 1
+        radio.on_air(air_time_s(POLL_BYTES))
+        radio.heard_t = now
+        held, radio.held = radio.held, []
+        arrive = now + self.latency_s
+        for entry in held:
+            arrive += air_time_s(entry.nbytes)
+            radio.busy_until = max(radio.busy_until, arrive)
+            self.after(arrive, entry.deliver)
+        radio.metered(now)
+
+    def _indirect(self, sender, targets, broadcast):
+        """The one sleeping end device a coordinator holds this frame for, or None."""
+        if broadcast or len(targets) != 1 or not sender.settings["CE"] \
+                or not sender.settings["SP"]:
+            return None
+        radio = targets[0]
+        if radio.settings["SM"] not in WAKE_S:
+            return None
+        if self.sim.clock.now() - radio.heard_t < sender.settings["ST"] / 1000.0:
+            return None
+        return radio
+
+    def _hold(self, sender, radio, frame_id, kind, nbytes, deliver, now):
+        """Keep ``deliver`` for ``radio``'s next poll; purged (TX status 3) after 2.5 × SP
+        or when a third comes."""
+
+        def purge(t=None):
+            if entry in radio.held:
+                radio.held.remove(entry)
+                radio.counters["purged"] += 1
+                self._status(sender, frame_id, kind, TX_STATUS_PURGED)
+
+        entry = HeldFrame(nbytes, deliver, purge)
+        if len(radio.held) >= INDIRECT_SLOTS:
+            radio.held[0].purge()
+        radio.held.append(entry)
+        radio.counters["held"] += 1
+        self.after(now + 2.5 * sender.settings["SP"] / 100.0, purge)
 
     # -- threads -------------------------------------------------------------------------
     def _serve_radio(self, radio):
@@ -580,6 +691,7 @@ class XBeeNetworkEmulator:
     def transmit(self, sender, mode, address, data, frame_id, options, kind, now):
         """Send ``data`` over the air; schedule delivery and the sender's TX status."""
         sender.counters["tx"] += 1
+        sender.heard_t = now
         self.stats["sent"] += 1
         if len(data) > sender.settings["NP"]:
             self._status_later(sender, frame_id, kind, TX_PAYLOAD_TOO_LARGE, now)
@@ -609,9 +721,15 @@ class XBeeNetworkEmulator:
             if delivered:
                 self.stats["delivered"] += 1
             status = codec.TX_STATUS_SUCCESS if delivered or not acked else codec.TX_STATUS_NO_ACK
+            sender.on_air(air_time_s(len(data)) * (1 if status == codec.TX_STATUS_SUCCESS
+                                                   or not acked else 1 + MAC_RETRIES))
             self._status(sender, frame_id, kind, status)
 
-        self.after(arrive, land)
+        held_for = self._indirect(sender, targets, broadcast)
+        if held_for is not None:
+            self._hold(sender, held_for, frame_id, kind, len(data), land, now)
+        else:
+            self.after(arrive, land)
 
     def _status_later(self, sender, frame_id, kind, status, now):
         self.after(now, lambda t: self._status(sender, frame_id, kind, status))

@@ -16,6 +16,12 @@ by :mod:`.firmware_loader`) runs as a kernel process in this interpreter:
 * **SPI** calls the ADXL362 core (``tools.emulators.adxl362.Adxl362.transfer``) at the
   moment CS goes low; the transaction then takes its bus time at ``board_rp2``'s 5 MHz
   (1.6 ms for a full FIFO read), which the FIFO stamps in the firmware see.
+* **MCU light sleep**: ``lightsleep`` (the SLEEP state's, until INT1 or a deadline) and
+  ``nap`` (between samples, for a fixed time) stop the clocks the UARTs run from, as
+  ``machine.lightsleep`` does on the RP2040 [U: the UART receive path in light sleep not
+  measured on a board], so bytes that arrive during a nap are lost (``napped_bytes``): the
+  firmware must be awake before its next input is due.  The board's
+  :class:`~tools.emulators.energy.StateMeter` (``.meter``) integrates run and light sleep.
 * **Clock**: ``ticks_ms`` is world milliseconds since the board was powered (built),
   wrapping at 2**30 like ``board_unix``: on a rig started at world time 0 the same clock
   as the live rig's, and like an MCU's it starts again from 0 after a reboot.
@@ -36,6 +42,7 @@ from __future__ import annotations
 from typing import Callable
 
 from actimap.tools.emulators.adxl362 import Adxl362
+from actimap.tools.emulators.energy import StateMeter
 from actimap.tools.simtime.kernel import ORDER, Kernel, SimCondition, Timer
 from actimap.tools.simtime.line import HostEnd, SimLine
 
@@ -44,6 +51,7 @@ READY_XBEE = 2
 READY_INT1 = 4
 
 _CLOCK_MASK = 0x3FFFFFFF
+_CLOCK_HALF = 0x20000000
 #: board_rp2's UART and SPI set-up: speeds at power-on and receive ring buffers
 VN100_BAUD, XBEE_BAUD = 115200, 9600
 VN100_RXBUF, XBEE_RXBUF = 1024, 512
@@ -81,6 +89,11 @@ class SimBoard:
         self._t0_us = round(kernel.now * 1e6)
         #: bytes lost at a full receive buffer, per UART
         self.overruns = {"vn100": 0, "xbee": 0}
+        #: bytes that arrived while the MCU napped (lost, see the module docstring)
+        self.napped_bytes = {"vn100": 0, "xbee": 0}
+        self._napping = False
+        self._kept = {"vn100": 0, "xbee": 0}
+        self.meter = StateMeter("mcu", "run", kernel.now)
         vn100_line.host_baud = VN100_BAUD
         xbee_line.host_baud = XBEE_BAUD
         vn100_line.host.on_data = lambda: self._received("vn100", vn100_line, VN100_RXBUF)
@@ -121,6 +134,28 @@ class SimBoard:
         if ms > 0:
             self._block(ms / 1000.0)
 
+    def ticks_add(self, ticks: int, ms: int) -> int:
+        """``ticks + ms`` on the node clock (MicroPython's ``time.ticks_add``)."""
+        return (ticks + ms) & _CLOCK_MASK
+
+    def ticks_diff(self, a: int, b: int) -> int:
+        """``a - b`` on the node clock, right across a wrap (``time.ticks_diff``)."""
+        return ((a - b + _CLOCK_HALF) & _CLOCK_MASK) - _CLOCK_HALF
+
+    def nap(self, ms: int) -> None:
+        """The MCU light-sleeps ``ms``: UART input meanwhile is lost; INT1 edges are kept
+        (a GPIO wake source) for the next ``wait``."""
+        if ms <= 0:
+            return
+        self.meter.set("light sleep", self.kernel.now)
+        self._kept = {"vn100": len(self._vn_line.host.rx), "xbee": len(self._xb_line.host.rx)}
+        self._napping = True
+        try:
+            self._block(ms / 1000.0)
+        finally:
+            self._napping = False
+            self.meter.set("run", self.kernel.now)
+
     # -- waiting -------------------------------------------------------------------------
     def _mask(self) -> int:
         mask = 0
@@ -146,6 +181,14 @@ class SimBoard:
     def lightsleep(self, ms: int) -> int:
         """The MCU's light sleep: return when INT1 goes high or after ``ms``; INT1."""
         deadline = self.kernel.now + ms / 1000.0
+        self.meter.set("light sleep", self.kernel.now)
+        try:
+            self._sleep_until(deadline)
+        finally:
+            self.meter.set("run", self.kernel.now)
+        return self.int1
+
+    def _sleep_until(self, deadline: float) -> None:
         while not self.int1:
             left = deadline - self.kernel.now
             if left <= 0:
@@ -154,11 +197,15 @@ class SimBoard:
                 self._block_for_input(left)
             if self._edge:
                 self.service_int1()
-        return self.int1
 
     # -- UARTs ---------------------------------------------------------------------------
     def _received(self, uart: str, line: SimLine, capacity: int) -> None:
         rx = line.host.rx
+        if self._napping:
+            kept = self._kept[uart]
+            self.napped_bytes[uart] += len(rx) - kept
+            del rx[kept:]
+            return
         if len(rx) > capacity:
             self.overruns[uart] += len(rx) - capacity
             del rx[capacity:]
