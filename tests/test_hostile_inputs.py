@@ -475,6 +475,37 @@ def test_fuzz_actimap_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
     assert status in (0, 2) and "Traceback" not in capsys.readouterr().err
 
 
+# -- command-line flags --------------------------------------------------------------------
+
+@pytest.mark.parametrize("flags, needle", [
+    (["--speed", "inf"], "--speed must be a positive number, got inf"),
+    (["--duration", "inf"], "--duration must be a positive number of seconds, got inf"),
+    (["--duration", "nan"], "--duration must be a positive number of seconds, got nan"),
+    (["--out", "{file}"], "exists and is not a folder; name a folder for the outputs"),
+    (["--out", "{file}/below"], "cannot make the folder (Not a directory)"),
+    (["--record", "{folder}"], "cannot record there (Is a directory)"),
+])
+def test_run_flags_out_of_their_range_are_one_line(tmp_path, capsys, flags, needle):
+    (tmp_path / "file").write_text("a file where a folder belongs\n")
+    flags = [f.format(file=tmp_path / "file", folder=tmp_path) for f in flags]
+    argv = ["run", "--out", tmp_path / "out", "--duration", "1", "--quiet",
+            "--no-advertise", *flags]
+    assert needle in cli_error(capsys, argv)
+
+
+def test_status_endpoints_that_cannot_be_served_are_one_line(tmp_path):
+    from actimap.host.status_server import StatusServer
+
+    with pytest.raises(InputError, match=r"port 70000 is not 0-65535"):
+        StatusServer(dict, str(tmp_path), port=70000)
+    with pytest.raises(InputError, match=r"cannot listen on 203\.0\.113\.7:0 \(Cannot "
+                                         r"assign requested address\); choose another --bind"):
+        StatusServer(dict, str(tmp_path), host="203.0.113.7", allow_remote=True)
+    with StatusServer(dict, str(tmp_path)) as taken:
+        with pytest.raises(InputError, match=r"Address already in use"):
+            StatusServer(dict, str(tmp_path), port=taken.address[1])
+
+
 # -- the CLI's last resort -----------------------------------------------------------------
 
 def test_an_unexpected_error_is_one_line_with_the_traceback_saved(tmp_path, capsys,

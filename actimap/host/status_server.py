@@ -130,10 +130,18 @@ class StatusServer:
         if not _is_loopback(host) and not allow_remote:
             raise InputError(f"status endpoint: refusing to bind {host!r} beyond loopback; "
                              "pass --bind ADDRESS to expose it on purpose")
+        if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
+            raise InputError(f"status endpoint: port {port!r} is not 0-65535 (0: any free "
+                             "port); fix --status-port or [agent] status_port")
         self._status = status
         self._out_dir = out_dir
         handler = self._handler()
-        self._httpd = _CappedServer((host, port), handler)
+        try:
+            self._httpd = _CappedServer((host, port), handler)
+        except OSError as err:   # an address this machine lacks, a port in use or reserved
+            raise InputError(f"status endpoint: cannot listen on {host}:{port} "
+                             f"({err.strerror or err}); choose another --bind address or "
+                             "--status-port") from None
         self._thread = None
 
     @property

@@ -37,6 +37,21 @@ def open_regular(path: str | os.PathLike, kind: str, hint: str):
         raise _unreadable(path, kind, hint, err.strerror or str(err)) from None
 
 
+def output_folder(path: str | os.PathLike, flag: str) -> str:
+    """``path`` as a folder outputs can go into: made if missing; an InputError naming
+    ``flag`` if a file is in the way or it cannot be made, before anything is started."""
+    path = os.fspath(path)
+    try:
+        os.makedirs(path, exist_ok=True)
+    except FileExistsError:
+        raise InputError(f"{flag} {path}: exists and is not a folder; name a folder for "
+                         "the outputs") from None
+    except OSError as err:
+        raise InputError(f"{flag} {path}: cannot make the folder ({err.strerror or err}); "
+                         "name a folder you can write") from None
+    return path
+
+
 def _unreadable(path: str, kind: str, hint: str, reason: str) -> InputError:
     return InputError(f"{path}: cannot read {kind} ({reason}); {hint}")
 
