@@ -28,7 +28,7 @@ WORLD_S = 30.0
 PERIOD_MS = 50          # the firmware's default 20 Hz
 
 
-def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=()):
+def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=(), host_script=()):
     """Network, the nodes ``where`` (id -> location) with ``config`` and the host driver
     for ``world_s``, doing ``script``'s ``(world t, action(nodes))`` on the way; what the
     host got and the nodes' counters."""
@@ -39,11 +39,16 @@ def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=()):
     nodes = [SimNode(sim, network, node_id, location, config).start()
              for node_id, location in where.items()]
     records = []
+    arrivals = []
     host = {}
+
+    def received(message):
+        records.append(message)
+        arrivals.append(kernel.now)
 
     def read_coordinator():
         coordinator = XBeeCoordinator(network.coordinator.link.name, nodes=where,
-                                      runtime=SimRuntime(kernel), on_message=records.append)
+                                      runtime=SimRuntime(kernel), on_message=received)
         host["coordinator"] = coordinator.open()
         while True:
             coordinator.poll()
@@ -51,9 +56,11 @@ def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=()):
     kernel.spawn(read_coordinator, "host xbee", ORDER["driver"])
     wall0 = time.perf_counter()
     try:
-        for t, action in script:
+        for t, action in sorted([(t, lambda a=a: a(nodes)) for t, a in script]
+                                + [(t, lambda a=a: a(host["coordinator"]))
+                                   for t, a in host_script], key=lambda item: item[0]):
             kernel.run(until_s=t)
-            action(nodes)
+            action()
         kernel.run(until_s=world_s)
         wall_s = time.perf_counter() - wall0
         alive = [node.alive for node in nodes]
@@ -61,10 +68,11 @@ def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=()):
         kernel.close()
     print("\n%d nodes, %.0f world s in %.2f wall s (%d events, %d process switches)"
           % (len(nodes), world_s, wall_s, kernel.events_run, kernel.switches))
-    return {"records": records, "stats": host["coordinator"].stats(),
+    return {"records": records, "arrivals": arrivals, "stats": host["coordinator"].stats(),
             "counters": {node.node_id: node.counters() for node in nodes},
             "radio": dict(network.stats), "alive": alive,
-            "wake_t": {node.node_id: node.node.wake_t for node in nodes}}
+            "wake_t": {node.node_id: node.node.wake_t for node in nodes},
+            "radio_wakes": sum(node.node.radio.wakes for node in nodes)}
 
 
 @pytest.fixture(scope="module")
@@ -185,3 +193,40 @@ def test_simulation_board_has_the_firmware_hal_interface():
     assert names <= set(vars(board.SimBoard))
     for name in ("READY_VN100", "READY_XBEE", "READY_INT1"):
         assert getattr(board, name) == unix[name]
+
+
+def test_ten_minutes_duty_cycled_lose_nothing_and_stay_prompt():
+    """Issue 16's acceptance run: ten simulated minutes of the waist node with the radio
+    dozing between batches and the MCU napping between samples.  Every batch arrives (one
+    sequence, none lost), a sample reaches the host within 300 ms (p99), and a unicast
+    configuration sent at 300 s — held by the coordinator until the radio's next poll —
+    is in force on the node within 1 s."""
+    from actimap.protocol import motion
+
+    applied = {}
+
+    def send(coordinator):
+        coordinator.send_config(motion.NodeConfig(node_id=1, seq=7, sample_rate_hz=20,
+                                                  inactivity_s=60, heartbeat_s=5), dest16=1)
+
+    def check(nodes):
+        applied["seq"] = nodes[0].node.status.config_seq
+        applied["heartbeat_ms"] = nodes[0].node.heartbeat_ms
+
+    run = run_rig(world_s=600.0, where={1: "waist"}, host_script=[(300.0, send)],
+                  script=[(301.0, check)])
+    assert applied == {"seq": 7, "heartbeat_ms": 5000}
+    counters = run["counters"][1]
+    assert counters["tx_dropped"] == 0 and counters["wake_failures"] == 0
+    samples = [(r, t) for r, t in zip(run["records"], run["arrivals"])
+               if isinstance(r, ImuSample)]
+    seqs = _batch_seqs([r for r, _ in samples])
+    assert seqs == list(range(len(seqs)))
+    assert run["stats"]["nodes"][1]["lost_batches"] == 0
+    latency_ms = sorted(1000 * t - r.node_t_ms for r, t in samples)
+    p99 = latency_ms[int(0.99 * (len(latency_ms) - 1))]
+    print("samples %d, latency p50 %.0f ms p99 %.0f ms max %.0f ms"
+          % (len(latency_ms), latency_ms[len(latency_ms) // 2], p99, latency_ms[-1]))
+    assert 0 < latency_ms[0] and p99 <= 300
+    # the radio dozed between batches: it woke about once a batch
+    assert counters["batches"] <= run["radio_wakes"] <= counters["tx_frames"] + 5
