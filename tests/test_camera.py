@@ -18,7 +18,8 @@ from hypothesis import strategies as st
 
 from actimap.host.cli import main
 from actimap.host.errors import DeviceError
-from actimap.host.perception.camera import CameraCapture, CameraModel, parse_source
+from actimap.host.drivers.camera import CameraCapture, parse_source
+from actimap.host.perception.camera import CameraModel
 from actimap.host.perception.camera_probe import probe
 from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.tools.emulators.camera import CameraEmulator, SceneRenderer

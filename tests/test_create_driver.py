@@ -47,7 +47,7 @@ def rig(request, tmp_path):
 
 def test_odometry_follows_the_robot_straight_and_turning(rig):
     sim, emu, driver = rig
-    driver.connect()
+    driver.open().start()
     assert wait_for(lambda: driver.latest is not None)
     assert emu.oi.mode == SAFE
     x0, y0, yaw0 = sim.robot.pose
@@ -68,7 +68,7 @@ def test_odometry_follows_the_robot_straight_and_turning(rig):
 
 def test_velocity_is_reported_in_si(rig):
     sim, emu, driver = rig
-    driver.connect()
+    driver.open().start()
     end = sim.clock.now() + 0.8
     seen = []
     while sim.clock.now() < end:
@@ -81,7 +81,7 @@ def test_velocity_is_reported_in_si(rig):
 
 def test_watchdog_stops_the_wheels_when_commands_stop(rig):
     sim, emu, driver = rig
-    driver.connect()
+    driver.open().start()
     driver.drive(0.2, 0.0)
     start = sim.robot.pose
     assert wait_for(lambda: emu.oi.wheels_mm_s == (200, 200))
@@ -95,7 +95,7 @@ def test_bump_stops_the_robot_and_refuses_forward_motion(tmp_path):
     sim = Simulation(seed=3, speed=2.0, robot_start=(3.6, 0.45, -math.pi / 2))
     with CreateEmulator(sim, "create2", link=str(tmp_path / "tty")) as emu:
         driver = CreateDriver(emu.endpoint, clock=sim.clock.now)
-        driver.connect()
+        driver.open().start()
         end = sim.clock.now() + 2.0
         while sim.clock.now() < end and not driver.safety_stops:
             driver.drive(0.3, 0.0)  # towards the south wall
@@ -115,7 +115,7 @@ def test_wheel_drop_stops_the_robot(tmp_path):
     sim = Simulation(seed=3, speed=2.0)
     with CreateEmulator(sim, "create2", link=str(tmp_path / "tty")) as emu:
         driver = CreateDriver(emu.endpoint, clock=sim.clock.now, mode="full")
-        driver.connect()
+        driver.open().start()
         driver.drive(0.1, 0.5)
         assert wait_for(lambda: emu.oi.wheels_mm_s != (0, 0))
         emu.lift()  # in Full mode the OI keeps driving; the driver must stop it
@@ -160,7 +160,7 @@ def test_parser_finds_every_frame_between_garbage_in_any_chunking(items, chunk):
 
 def test_garbage_on_the_link_is_skipped_and_no_frame_is_lost(rig):
     sim, emu, driver = rig
-    driver.connect()
+    driver.open().start()
     assert wait_for(lambda: driver.frames > 5)
     size = 80 if driver.model == "create2" else 52
     group = 100 if driver.model == "create2" else 6
@@ -184,7 +184,7 @@ def test_unplug_is_reported_and_the_robot_is_set_up_again_on_replug(rig):
     sim, emu, driver = rig
     lines = []
     driver.port._log = lines.append
-    driver.connect()
+    driver.open().start()
     assert wait_for(lambda: driver.frames > 3)
     emu.unplug()
     assert wait_for(lambda: driver.port.disconnects == 1)

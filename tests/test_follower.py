@@ -312,7 +312,7 @@ def follow(world, walk_speed_mps, seed=2):
 
     def loop():
         driver = CreateDriver(base.endpoint, runtime=SimRuntime(kernel))
-        driver.connect()
+        driver.open().start()
         first = int(math.ceil(kernel.now / CAMERA_PERIOD_S))   # the frames after set-up
         next_scan = first * CAMERA_PERIOD_S
         for k in range(first, int(person.duration_s / CAMERA_PERIOD_S) + 1):
@@ -469,3 +469,76 @@ def test_a_leg_sized_cluster_on_a_mapped_wall_is_not_the_person():
     follower.on_scan(scan(1.6, obstacles=[(2.0, 0.95), (2.0, 1.05)]))
     follower.command(1.6)
     assert follower._last_seen == pytest.approx((2.0, 0.0), abs=0.1)
+
+
+def _drive_lost(follower, t, seconds, wall_points=(), x=0.0, y=0.0, yaw=0.0):
+    """Nobody in view: integrate the commands for ``seconds`` with map-frame obstacle
+    points ``wall_points`` in the scans; returns the states and the final pose."""
+    states = []
+    for _ in range(int(round(seconds / 0.1))):
+        t += 0.1
+        follower.on_pose(x, y, yaw)
+        c, s = math.cos(yaw), math.sin(yaw)
+        local = [(c * (px - x) + s * (py - y), -s * (px - x) + c * (py - y))
+                 for px, py in wall_points]
+        follower.on_scan(scan(t, local))
+        command = follower.command(t)
+        states.append(command.state)
+        x += command.v_mps * 0.1 * math.cos(yaw)
+        y += command.v_mps * 0.1 * math.sin(yaw)
+        yaw += command.w_rps * 0.1
+    return states, (x, y, yaw)
+
+
+def _seen_standing_at(follower, px, py):
+    for k in range(10):
+        t = 0.1 * (k + 1)
+        follower.on_pose(0.0, 0.0, 0.0)
+        follower.on_scan(scan(t))
+        follower.on_person(PersonFix(t=t, bearing_rad=math.atan2(py, px),
+                                     range_m=math.hypot(px, py), confidence=0.9, x=px, y=py))
+        follower.command(t)
+    return 1.0
+
+
+def test_a_goal_behind_an_obstacle_is_given_up_not_waited_on():
+    """Lost behind a low cabinet 0.25 m in front of the robot (no planner): nose to it the
+    robot turns out rather than stand still, and once the goal has had its time budget it
+    is searched for from where the robot got to, not waited on forever (seeds 30, 32, 34,
+    44 of the default world stood 'seeking' for minutes)."""
+    follower = Follower(lost_after_s=1.0, seek_slack_s=5.0)
+    t = _seen_standing_at(follower, 2.5, 0.0)
+    cabinet = [(0.42, y) for y in np.linspace(-0.6, 0.6, 25)]
+    states, _ = _drive_lost(follower, t, 40.0, cabinet)
+    assert "searching" in states
+    budget_s = 2.5 / (0.5 * follower.v_max_mps) + follower.seek_slack_s
+    assert states.index("searching") * 0.1 <= budget_s + 2.0
+    assert states[-1] in ("searching", "scanning")
+
+
+def test_a_plan_that_stops_short_of_the_goal_means_search_from_here():
+    """The planner's path ends a cell from the robot (the goal lies beyond what it can
+    reach): the robot is as close as it gets and searches at once."""
+    follower = Follower(lost_after_s=1.0,
+                        planner=lambda start, goal: [start, (start[0] + 0.1, start[1])])
+    t = _seen_standing_at(follower, 2.5, 0.0)
+    states, _ = _drive_lost(follower, t, 3.0)
+    lost = states[states.index("searching"):]
+    assert "following" not in lost and "seeking" not in lost and len(lost) >= 15
+
+
+def test_when_search_fails_the_robot_goes_where_the_map_gives_a_line_of_sight():
+    """Not found where last seen, no way on: the follower asks for a viewpoint of the
+    person's last position and drives there to look again; each spot is tried once."""
+    asked = []
+
+    def viewpoint(start, person, tried):
+        asked.append((person, tried))
+        return (0.0, 2.0) if not tried else None
+
+    follower = Follower(lost_after_s=1.0, viewpoint=viewpoint)
+    t = _seen_standing_at(follower, 1.2, 0.0)
+    states, (x, y, _) = _drive_lost(follower, t, 60.0)
+    assert asked[0] == ((1.2, 0.0), ()) and asked[-1][1] == ((0.0, 2.0),)
+    assert math.hypot(x, y - 2.0) <= follower.seek_reach_m + 0.1
+    assert states[-1] == "scanning"

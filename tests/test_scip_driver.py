@@ -51,7 +51,7 @@ def rig(request, tmp_path):
 
 def test_geometry_from_pp_and_ranges_in_metres_match_the_world(rig):
     sim, emu, driver, scans = rig
-    driver.connect().start()
+    driver.open().start()
     assert wait_for(lambda: len(scans) >= 3)
     g = driver.geometry
     assert (g.amin, g.amax, g.afrt, g.ares, g.dmin_mm, g.dmax_mm) == (44, 725, 384, 1024, 20, 5600)
@@ -73,7 +73,7 @@ def test_geometry_from_pp_and_ranges_in_metres_match_the_world(rig):
 
 def test_scan_time_is_the_first_ray_on_the_host_clock(rig):
     sim, emu, driver, scans = rig
-    driver.connect().start()
+    driver.open().start()
     assert wait_for(lambda: len(scans) >= 3)
     boot = emu.sensor.boot_t
     for scan in scans:
@@ -93,7 +93,7 @@ def test_rep117_special_values():
 
 def test_single_gd_scan(rig):
     sim, emu, driver, scans = rig
-    driver.connect()
+    driver.open()
     scan = driver.single_scan()
     assert scan is not None and len(scan.ranges) == 682
     assert np.isfinite(scan.ranges).sum() > 600
@@ -103,13 +103,13 @@ def test_connect_recovers_from_scip11_and_from_time_adjust_mode(tmp_path):
     sim = simulation()
     with UrgEmulator(sim, link=str(tmp_path / "tty"), boot_scip1=True) as emu:
         driver = ScipDriver(emu.url, clock=sim.clock.now)
-        driver.connect()
+        driver.open()
         assert emu.sensor.scip2 and driver.geometry.amax == 725
         driver.close()
         emu.feed(b"TM0\n")  # left in time-adjust mode by an earlier client
         assert emu.sensor.time_adjust
         driver = ScipDriver(emu.url, clock=sim.clock.now)
-        driver.connect()
+        driver.open()
         assert not emu.sensor.time_adjust and driver.geometry.afrt == 384
         driver.close()
 
@@ -124,7 +124,7 @@ GARBAGE = [
 
 def test_garbage_is_skipped_and_counted_and_no_scan_is_lost(rig):
     sim, emu, driver, scans = rig
-    driver.connect().start()
+    driver.open().start()
     assert wait_for(lambda: len(scans) >= 2)
     assert wait_for(lambda: driver.scans == emu.sensor.scans_sent)  # in step (between scans)
     start = driver.scans
@@ -140,7 +140,7 @@ def test_garbage_is_skipped_and_counted_and_no_scan_is_lost(rig):
 
 def test_a_stalled_stream_is_restarted(rig):
     sim, emu, driver, scans = rig
-    driver.connect().start()
+    driver.open().start()
     assert wait_for(lambda: len(scans) >= 2)
     emu.feed(b"QT\n")  # the stream stops as if the sensor had hit an error
     count = len(scans)
@@ -152,7 +152,7 @@ def test_unplug_is_reported_and_the_driver_reconnects_with_backoff(rig):
     lines = []
     driver._log = lines.append
     driver.port._log = lines.append
-    driver.connect().start()
+    driver.open().start()
     assert wait_for(lambda: len(scans) >= 2)
     emu.unplug()
     assert wait_for(lambda: driver.port.disconnects >= 1)
@@ -219,6 +219,6 @@ def test_absurd_pp_reply_is_a_device_error_naming_port_and_field(tmp_path, field
         emu.sensor.spec = Lying()
         driver = ScipDriver(emu.url, clock=sim.clock.now)
         with pytest.raises(DeviceError) as failed:
-            driver.connect()
+            driver.open()
         driver.close()
     assert emu.url in str(failed.value) and field in str(failed.value)

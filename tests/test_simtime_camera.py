@@ -19,7 +19,7 @@ from hypothesis import strategies as st
 
 from actimap.host.drivers.mjpeg import MjpegError, MjpegParser, request
 from actimap.host.errors import DeviceError
-from actimap.host.perception.camera import ETHERNET_BAUD, CameraCapture
+from actimap.host.drivers.camera import ETHERNET_BAUD, CameraCapture
 from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.tools import simtime
 from actimap.tools.emulators.camera import BOUNDARY, LATENCY_S, CameraEmulator, mjpeg_part

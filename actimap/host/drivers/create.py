@@ -32,6 +32,7 @@ from pycreate2.createSerial import SerialCommandInterface
 from pycreate2.OI import ROBOT
 from pycreate2.packets import SensorPacketDecoder
 
+from actimap.host.drivers.driver import Driver
 from actimap.host.drivers.port import LINE_LOST, ReconnectingPort, hung_up, open_port
 from actimap.host.errors import DeviceError
 from actimap.host.geometry import wrap_mod
@@ -176,7 +177,7 @@ class Reading:
         return self.drop_left or self.drop_right
 
 
-class CreateDriver:
+class CreateDriver(Driver):
     """A Create 1 or 2: ``drive(v_mps, w_rps)`` in, :class:`Odometry` out.
 
     ``clock`` gives host seconds (world time on the emulated rig): odometry timestamps and
@@ -184,6 +185,8 @@ class CreateDriver:
     frame; ``latest`` holds the last one.  ``mode`` is ``"safe"`` (the OI's own cliff and
     wheel-drop reflexes stay on) or ``"full"``.
     """
+
+    name = "create"
 
     def __init__(self, url, model="create2", baudrate=None, clock=None,
                  on_odometry=None, watchdog_s=0.5, mode="safe", log=None, runtime=None):
@@ -264,9 +267,13 @@ class CreateDriver:
             with self._write_lock:
                 step()
 
-    def connect(self):
-        """Open the port (DeviceError naming it if missing), set the robot up, start reading."""
+    def open(self):
+        """Open the port (DeviceError naming it if missing) and set the robot up."""
         self.port.open()
+        return self
+
+    def start(self):
+        """Read the sensor stream, and watch the drive commands, on a thread of its own."""
         self._stop.clear()
         self._thread = self._rt.spawn(self._run, "create-driver")
         return self
@@ -284,12 +291,11 @@ class CreateDriver:
             self._write(bytes([150, 0]))
         self.port.close()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
+    def stats(self):
+        """Frames, safety stops and the port's losses, for the status document."""
+        return {"frames": self.frames, "watchdog_stops": self.watchdog_stops,
+                "safety_stops": self.safety_stops, "disconnects": self.port.disconnects,
+                "reconnects": self.port.reconnects}
 
     # -- commands ------------------------------------------------------------------------
 

@@ -13,6 +13,10 @@ Every reply is a block ending in LF LF; a block that fails its line sums, has th
 length or does not start with the expected echo is counted and skipped, and the stream goes
 on with the next block.  When the stream stalls (errors, a sensor reset, an unplugged cable),
 the driver runs the connect sequence again; the port reopens itself with backoff.
+
+Line framing, sums and the 6-bit encoding are :mod:`actimap.protocol.scip`, which the
+URG-04LX emulator speaks too; this module adds the connect sequence, the time sync and the
+conversion to SI.
 """
 
 import math
@@ -21,93 +25,13 @@ import threading
 import numpy as np
 import serial
 
+from actimap.host.drivers.driver import Driver
 from actimap.host.drivers.port import ReconnectingPort
 from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
 from actimap.host.messages import LaserScan
-
-LF = b"\n"
-
-# ---------------------------------------------------------------------------------------
-# SCIP 2.0 codec (spec C-42-03320B §5–7): shared by this driver and the emulator.
-
-
-def scip_sum(body):
-    """The sum character of a line: low 6 bits of the byte sum, plus 0x30 (one byte)."""
-    return bytes(((sum(body) & 0x3F) + 0x30,))
-
-
-def line_ok(line):
-    """True if ``line`` (without LF) ends with the right sum character of what precedes it."""
-    return len(line) >= 2 and line[-1] == (sum(line[:-1]) & 0x3F) + 0x30
-
-
-def encode_int(value, chars):
-    """``value`` in SCIP's ``chars``-character 6-bit encoding (most significant first)."""
-    return bytes((((value >> (6 * (chars - 1 - i))) & 0x3F) + 0x30) for i in range(chars))
-
-
-def decode_int(text):
-    """The integer carried by SCIP-encoded characters ``text`` (bytes)."""
-    value = 0
-    for char in text:
-        value = (value << 6) | ((char - 0x30) & 0x3F)
-    return value
-
-
-def encode_values(values, chars):
-    """A numpy array of non-negative ints → the concatenated ``chars``-character encodings."""
-    values = np.asarray(values, dtype=np.int64)
-    shifts = 6 * np.arange(chars - 1, -1, -1)
-    digits = ((values[:, None] >> shifts) & 0x3F) + 0x30
-    return digits.astype(np.uint8).tobytes()
-
-
-def decode_values(data, chars):
-    """Concatenated ``chars``-character encodings (bytes) → numpy int array."""
-    digits = (np.frombuffer(data, dtype=np.uint8).reshape(-1, chars).astype(np.int64) - 0x30) & 0x3F
-    value = digits[:, 0]
-    for i in range(1, chars):
-        value = (value << 6) | digits[:, i]
-    return value
-
-
-def data_lines(encoded):
-    """Split encoded scan data into SCIP data lines: ≤64 characters, each with its sum and LF."""
-    out = bytearray()
-    for i in range(0, len(encoded), 64):
-        chunk = encoded[i:i + 64]
-        out += chunk + scip_sum(chunk) + LF
-    return bytes(out)
-
-
-def status_line(status):
-    """A 2-character status (bytes) with its sum and LF, e.g. ``b"00P\\n"``."""
-    return status + scip_sum(status) + LF
-
-
-def info_line(key, value):
-    """A ``KEY:value;S`` line of VV/PP/II: the sum excludes the ``;`` (hardware.md §2)."""
-    body = f"{key}:{value}".encode("ascii")
-    return body + b";" + scip_sum(body) + LF
-
-
-def parse_info(lines):
-    """``KEY:value;S`` lines → dict of str → str; lines with a bad sum are left out.
-
-    urg_library also accepts the sum computed with the ``;``, so both forms pass here.
-    """
-    info = {}
-    for line in lines:
-        if len(line) < 4 or b":" not in line:
-            continue
-        body = line[:-2] if line[-2:-1] == b";" else line[:-1]
-        if line[-1] not in ((sum(body) & 0x3F) + 0x30, (sum(line[:-1]) & 0x3F) + 0x30):
-            continue
-        key, _, value = body.partition(b":")
-        info[key.decode("ascii", "replace")] = value.rstrip(b";").decode("ascii", "replace")
-    return info
-
+from actimap.protocol.scip import (LF, ScanRequest, decode_block, decode_int, decode_values,
+                                   line_ok, parse_info)
 
 # ---------------------------------------------------------------------------------------
 # Scan geometry and range conversion.
@@ -178,62 +102,11 @@ class ScanGeometry:
         return ranges
 
 
-class ScanRequest:
-    """One MD/MS/GD/GS request: which steps, grouped by how many, with how many chars each."""
-
-    def __init__(self, start, end, cluster=1, command="MD", interval=0, scans=0):
-        if command not in ("MD", "MS", "GD", "GS"):
-            raise ValueError(f"not a SCIP scan command: {command!r}")
-        self.start, self.end = start, end
-        self.cluster = max(1, cluster)
-        self.command = command
-        self.interval, self.scans = interval, scans
-        self.chars = 3 if command[1] == "D" else 2
-        self.points = -(-(end - start + 1) // self.cluster)
-
-    def line(self):
-        text = f"{self.command}{self.start:04d}{self.end:04d}{self.cluster:02d}"
-        if self.command[0] == "M":
-            text += f"{self.interval:d}{self.scans:02d}"
-        return text.encode("ascii")
-
-    def echo_prefix(self):
-        """What every streamed scan's echo starts with (the last 2 digits count down)."""
-        line = self.line()
-        return line[:-2] if self.command[0] == "M" else line
-
-
-def decode_block(block, request):
-    """A reply block (lines without the final LF LF) → (timestamp_ms, raw values) or a reason.
-
-    Returns ``(None, reason)`` for a block that is not a good scan for ``request``:
-    ``"status XX"`` for a well-formed non-scan status, ``"garbled"`` otherwise.
-    """
-    lines = block.split(LF)
-    if len(lines) < 2:
-        return None, "garbled"
-    status = lines[1]
-    if not line_ok(status) or len(status) != 3:
-        return None, "garbled"
-    if status[:2] not in (b"99", b"00") or len(lines) == 2:
-        return None, "status " + status[:2].decode("ascii", "replace")
-    if len(lines) < 4 or not line_ok(lines[2]) or len(lines[2]) != 5:
-        return None, "garbled"
-    payload = bytearray()
-    for line in lines[3:]:
-        if not line_ok(line) or len(line) > 65:
-            return None, "garbled"
-        payload += line[:-1]
-    if len(payload) != request.points * request.chars:
-        return None, "garbled"
-    return decode_int(lines[2][:4]), decode_values(bytes(payload), request.chars)
-
-
 # ---------------------------------------------------------------------------------------
 # The driver.
 
 
-class ScipDriver:
+class ScipDriver(Driver):
     """A SCIP 2.0 range finder as a stream of :class:`LaserScan` records.
 
     ``clock`` gives host time in seconds (world time on the emulated rig); every scan's
@@ -246,6 +119,7 @@ class ScipDriver:
 
     #: A stream with no good scan for this many scan periods is restarted (urg_library: 16).
     STALL_PERIODS = 16
+    name = "hokuyo"
 
     def __init__(self, url, baudrate=115200, clock=None, on_scan=None, cluster=1,
                  steps=None, reply_timeout_s=1.0, tm_samples=5, log=None, runtime=None):
@@ -351,7 +225,7 @@ class ScipDriver:
 
     # -- connect sequence (hardware.md §2) --------------------------------------------
 
-    def connect(self):
+    def open(self):
         """Open the port (DeviceError names it if missing) and run the connect sequence."""
         self.port.open()
         self._initialise()
@@ -450,11 +324,11 @@ class ScipDriver:
         reply = self._command(request.line())
         if reply is None:
             return None
-        ts_ms, values = decode_block(LF.join(reply), request)
+        ts_ms, encoded = decode_block(LF.join(reply), request)
         if ts_ms is None:
-            self._count_failure(values)
+            self._count_failure(encoded)
             return None
-        return self._scan(ts_ms, values, request)
+        return self._scan(ts_ms, decode_values(encoded, request.chars), request)
 
     def _count_failure(self, reason):
         if reason.startswith("status"):
@@ -500,12 +374,12 @@ class ScipDriver:
             self.garbage_bytes += len(block) + 2
             return None
         self.garbage_bytes += at
-        ts_ms, values = decode_block(block[at:], self.request)
+        ts_ms, encoded = decode_block(block[at:], self.request)
         if ts_ms is None:
-            if values != "status 00":  # the stream's acknowledgement
-                self._count_failure(values)
+            if encoded != "status 00":  # the stream's acknowledgement
+                self._count_failure(encoded)
             return None
-        scan = self._scan(ts_ms, values, self.request)
+        scan = self._scan(ts_ms, decode_values(encoded, self.request.chars), self.request)
         self.scans += 1
         self.latest = scan
         if self.on_scan:
@@ -542,7 +416,7 @@ class ScipDriver:
             return False
 
     def start(self):
-        """Stream in a background thread (``connect()`` first)."""
+        """Stream in a background thread (``open()`` first)."""
         self._running.clear()
         self._thread = self._rt.spawn(lambda: self.stream(self._running), "scip-driver")
         return self
@@ -556,19 +430,18 @@ class ScipDriver:
             self.port.write(b"QT\n")
         self.port.close()
 
-    def __enter__(self):
-        return self
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
+    def stats(self):
+        """Stream counters and the port's losses, for the status document."""
+        return {"scans": self.scans, "garbage_bytes": self.garbage_bytes,
+                "bad_blocks": self.bad_blocks, "restarts": self.restarts,
+                "disconnects": self.port.disconnects, "reconnects": self.port.reconnects}
 
 
 def probe(port_url, out, baudrate=None):
     """``actimap probe hokuyo PORT``: identity, geometry and one live scan; DeviceError if not."""
     driver = ScipDriver(port_url, baudrate or 115200, reply_timeout_s=1.0, tm_samples=3)
     try:
-        driver.connect()
+        driver.open()
         g = driver.geometry
         ident = driver.identity
         out.write(f"hokuyo on {port_url}: {ident.get('PROD', g.model)} firmware "

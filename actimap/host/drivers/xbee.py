@@ -34,6 +34,7 @@ import threading
 import time
 from array import array
 
+from actimap.host.drivers.driver import Driver
 from actimap.host.drivers.port import ReconnectingPort, open_port
 from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
@@ -228,7 +229,7 @@ def _reader_counter(name, doc):
     return property(lambda self: getattr(self.reader, name), doc=doc)
 
 
-class XBeeCoordinator:
+class XBeeCoordinator(Driver):
     """The coordinator radio as a stream of :class:`ImuSample` and :class:`NodeStatus`.
 
     ``nodes``: the allowlist, node id → expected location name (or an iterable of ids;
@@ -239,6 +240,8 @@ class XBeeCoordinator:
     reader), ``bad_payloads`` (payloads that are not actimap v1, from an unknown address),
     ``unknown_senders``, ``other_frames``; the port's ``disconnects``/``reconnects``.
     """
+
+    name = "xbee"
 
     def __init__(self, url, baudrate=115200, nodes=None, clock=None,
                  on_message=None, log=None, reply_timeout_s=1.0, backoff_s=(0.1, 5.0),
@@ -498,13 +501,6 @@ class XBeeCoordinator:
             self._thread.join(timeout=2.0)
             self._thread = None
         self.port.close()
-
-    def __enter__(self):
-        return self.open()
-
-    def __exit__(self, *exc):
-        self.close()
-        return False
 
 
 def _status_vectors(status):

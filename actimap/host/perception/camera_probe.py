@@ -1,14 +1,15 @@
 """``actimap probe camera SOURCE``: open a camera and track the person in a few frames.
 
-Apart from ``perception/camera.py`` because it needs the colour tracker, which itself
-needs the camera model: in one module the two would import each other.
+Here in perception, not beside the capture in ``drivers/camera.py``, because it tracks the
+person with the colour tracker, and drivers sit below perception.
 """
 
 import math
 import time
 
 from actimap.host.errors import DeviceError
-from actimap.host.perception.camera import CameraCapture, CameraModel
+from actimap.host.drivers.camera import CameraCapture
+from actimap.host.perception.camera import CameraModel
 from actimap.host.perception.colour_tracker import ColourTracker
 
 #: How many frames ``actimap probe camera`` reads, and how long it waits for them (s).

@@ -161,9 +161,9 @@ def _consumers(clock, endpoints, camera_rate_hz):
     for location in NODES.values():
         label = f"vn100 {location}"
         streams.append(_serial(label, endpoints[label], 115200, 1.0 / FACTORY[7], b"\n"))
-    driver = ScipDriver(endpoints["hokuyo"], clock=clock.now).connect().start()
+    driver = ScipDriver(endpoints["hokuyo"], clock=clock.now).open().start()
     streams.append(_Stream("hokuyo", 0.1, lambda d=driver: d.scans, driver.close))
-    base = CreateDriver(endpoints["create"], clock=clock.now).connect()
+    base = CreateDriver(endpoints["create"], clock=clock.now).open().start()
     streams.append(_Stream("create", 0.015, lambda d=base: d.frames, base.close))
     stop_senders = _xbee_senders(clock, [endpoints[f"xbee node {n}"] for n in NODES])
     coordinator = _serial("xbee", endpoints["xbee"], 115200, XBEE_PERIOD_S / len(NODES), b"\x7e")

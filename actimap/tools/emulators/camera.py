@@ -42,7 +42,8 @@ import cv2
 import numpy as np
 
 from actimap.host.geometry import to_parent
-from actimap.host.perception.camera import ETHERNET_BAUD, CameraModel
+from actimap.host.drivers.camera import ETHERNET_BAUD
+from actimap.host.perception.camera import CameraModel
 
 CEILING_M = 2.5
 

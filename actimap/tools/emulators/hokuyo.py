@@ -23,8 +23,8 @@ from collections import deque
 
 import numpy as np
 
-from actimap.host.drivers.scip import (LF, data_lines, encode_int, encode_values, info_line, scip_sum,
-                               status_line)
+from actimap.protocol.scip import (LF, STRING_CHARS, data_lines, encode_int, encode_values,
+                                   info_line, parse_scan_params, scip_sum, status_line)
 
 
 class Urg04lx:
@@ -53,9 +53,6 @@ NON_MEASURABLE = 19  # steps outside AMIN..AMAX (the housing) and random dropout
 def range_sigma_mm(true_mm):
     """1-σ range error: the URG-04LX's stated accuracy, ±10 mm below 1 m, ±1 % beyond."""
     return np.maximum(10.0, 0.01 * np.asarray(true_mm, dtype=np.float64))
-
-
-STRING_CHARS = set(b"ABCDEFGHIJKLMNOPQRSTUVWXYZabcdefghijklmnopqrstuvwxyz0123456789 ._+@")
 
 
 class UrgSensor:
@@ -249,28 +246,8 @@ class UrgSensor:
             return self._status(line, b"00")
         return self._status(line, b"01")
 
-    def _scan_params(self, params, multi):
-        """(start, end, cluster, interval, scans) or the status bytes of the first fault."""
-        want = 13 if multi else 10
-        if len(params) != want:
-            return b"0C"
-        fields = [(params[0:4], b"01"), (params[4:8], b"02"), (params[8:10], b"03")]
-        if multi:
-            fields += [(params[10:11], b"06"), (params[11:13], b"07")]
-        for text, status in fields:
-            if not text.isdigit():
-                return status
-        start, end, cluster = int(params[0:4]), int(params[4:8]), int(params[8:10])
-        if end > self.spec.max_step:
-            return b"04"
-        if end < start:
-            return b"05"
-        if multi:
-            return start, end, max(1, cluster), int(params[10:11]), int(params[11:13])
-        return start, end, max(1, cluster), 0, 0
-
     def _single(self, line, command):
-        parsed = self._scan_params(command[2:], multi=False)
+        parsed = parse_scan_params(command[2:], False, self.spec.max_step)
         if isinstance(parsed, bytes):
             return self._status(line, parsed)
         if not self.laser_on:
@@ -288,7 +265,7 @@ class UrgSensor:
         return echo + LF + status_line(status) + stamp + scip_sum(stamp) + LF + data + LF
 
     def _multi(self, line, command):
-        parsed = self._scan_params(command[2:], multi=True)
+        parsed = parse_scan_params(command[2:], True, self.spec.max_step)
         if isinstance(parsed, bytes):
             return self._status(line, parsed)
         now = self.sim.clock.now()
