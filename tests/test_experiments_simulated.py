@@ -16,7 +16,7 @@ EXPECTED = {
     "experiment2.toml": {"table": "table", "bench": "bed", "kitchen_counter": "kitchen_counter",
                          "bookshelf": "shelf", "chair": "chair", "computer_desk": "desk"},
 }
-UNPLACED = {"experiment1.toml": 2, "experiment2.toml": 0}
+UNPLACED = {"experiment1.toml": 0, "experiment2.toml": 0}
 
 
 @pytest.mark.parametrize("world_file", sorted(EXPECTED))
@@ -30,7 +30,8 @@ def test_the_experiment_labels_every_piece(world_file, tmp_path):
     pieces = summary["truth"]["pieces"]
     assert {p["furniture"]: p["label"] for p in pieces} == EXPECTED[world_file]
     assert all(p["error_m"] is not None and p["error_m"] < 1.0 for p in pieces)
-    # experiment 1 leaves two bouts unplaced (no camera fix while they lasted: the robot
-    # lost sight at the chairs; the person-tracking issue's to mend) — exact, as all here
+    # every bout placed: the follower no longer stands 'seeking' where it lost sight at
+    # experiment 1's chairs (it gives up an unreachable goal and goes to a viewpoint) —
+    # exact, as all here
     assert summary["visits"]["unplaced"] == UNPLACED[world_file]
     assert all(n == 0 for n in summary["dropped"].values())

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from actimap.host.control.planner import plan_path
+from actimap.host.control.planner import plan_path, view_point
 from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.mapping.walls import near_wall
 
@@ -93,3 +93,45 @@ def test_a_goal_beyond_an_outer_wall_is_reached_round_its_end():
     path = plan_path(grid, (1.0, 1.0), (1.0, 3.15))
     assert path is not None
     assert path[-1][1] > 3.0 and max(px for px, _ in path) > 5.0
+
+
+def _sight_clear(grid, a, b, skip_m=0.4):
+    d = math.hypot(b[0] - a[0], b[1] - a[1])
+    for f in np.linspace(0.0, max(1.0 - skip_m / d, 0.0), 60):
+        x, y = a[0] + f * (b[0] - a[0]), a[1] + f * (b[1] - a[1])
+        if grid.classes()[int(y / grid.resolution), int(x / grid.resolution)] == 100:
+            return False
+    return True
+
+
+def test_a_viewpoint_sees_a_person_behind_the_wall_through_the_door():
+    """The person stands beyond the wall, left of the door; the robot below it.  The spot
+    offered is reachable (through the door), in range and in sight; a second ask, with the
+    first spot tried, gives another."""
+    grid = _room_with_door()
+    person = (1.0, 3.0)
+    spot = view_point(grid, (1.0, 1.0), person)
+    assert spot is not None and spot[1] > 2.0
+    assert 0.7 <= math.hypot(spot[0] - person[0], spot[1] - person[1]) <= 2.0
+    assert _sight_clear(grid, spot, person)
+    other = view_point(grid, (1.0, 1.0), person, tried=(spot,))
+    assert other is not None and math.hypot(other[0] - spot[0], other[1] - spot[1]) >= 0.6
+    assert _sight_clear(grid, other, person)
+
+
+def test_no_viewpoint_through_a_closed_wall():
+    grid = _room_with_door(door=(7.0, 7.0))
+    assert view_point(grid, (1.0, 1.0), (1.0, 3.0)) is None
+
+
+def test_a_place_is_in_mapped_space_only_where_the_grid_knows_the_floor():
+    """The scorer's check (issue 13: the bed placed in a room never mapped): known cells
+    within a person's half-width count; a grid unknown round the place does not."""
+    from actimap.tools.scoring import in_mapped_space
+
+    grid = _room_with_door()
+    grid.log_odds[:, int(4.0 / grid.resolution):] = 0.0      # x > 4 m never seen
+    assert in_mapped_space(grid, 1.0, 1.0)
+    assert in_mapped_space(grid, 4.2, 1.0)                  # 0.2 m from the known floor
+    assert not in_mapped_space(grid, 5.0, 1.0)
+    assert not in_mapped_space(grid, 30.0, 30.0)            # off the grid

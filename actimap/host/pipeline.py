@@ -7,11 +7,16 @@
   silence.
 - ``Odometry`` → SLAM's motion prior; ``LaserScan`` → SLAM → the robot's pose in ``map``
   and the occupancy grid.
-- ``CameraFrame`` → colour tracker → ``PersonFix`` (bearing, range; the range taken from
-  the person's legs in the newest scan where they lie along the camera's bearing) placed in
-  the map from the robot's pose at that moment (SLAM's ``map → odom`` and the newest
-  odometry); the waist node's samples carry the wearer on from the last fix while out of
-  view (:class:`~host.perception.wearer.WearerDeadReckoning`, ``wearer.estimate(t)``).
+- ``CameraFrame`` → colour tracker → the person tracker
+  (:class:`~host.perception.person_tracker.PersonTracker`: one Kalman filter over the
+  camera's bearing, the range of the person's legs in the newest scan where they lie along
+  that bearing — apparent size when there are none — and the waist node's gait and dead
+  reckoning, from the robot's map pose at that moment: SLAM's ``map → odom`` and the
+  newest odometry) → ``PersonFix`` at the filtered position; the waist node's samples
+  carry the wearer on from the last fix while out of view
+  (:class:`~host.perception.wearer.WearerDeadReckoning`, ``wearer.estimate(t)``), and
+  every fix's filtered position and covariance is kept in ``tracked`` (how calibrated the
+  filter is: ``actimap sweep``).
 - Daily activities → :class:`~host.mapping.visits.VisitSegmenter` → one observation per
   activity bout → :class:`~host.mapping.semantic.SemanticMap` (soft evidence: the
   recogniser's posterior) with the place's location type from the current grid.
@@ -24,6 +29,7 @@ stage was running) — measurement only, never an input to a decision — for
 ``actimap bench pipeline`` and the run summary.
 """
 
+import dataclasses
 import math
 import time
 
@@ -34,8 +40,8 @@ from actimap.host.mapping.visits import VisitSegmenter
 from actimap.host.mapping.walls import near_walls
 from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample, LaserScan,
                            NodeStatus, Odometry, PersonFix, Tick)
-from actimap.host.perception.colour_tracker import ColourTracker, person_in_map
-from actimap.host.perception.legs import refine_range
+from actimap.host.perception.colour_tracker import ColourTracker
+from actimap.host.perception.person_tracker import PersonTracker
 from actimap.host.perception.wearer import WearerDeadReckoning
 from actimap.host.recognition.recognizer import ActivityRecognizer
 
@@ -45,20 +51,11 @@ STILL_RAD = math.radians(0.5)
 STILL_REFRESH_S = 1.0
 
 
-class _MapPose:
-    """A map-frame pose for :func:`person_in_map` (anything with x, y, yaw)."""
-
-    __slots__ = ("x", "y", "yaw")
-
-    def __init__(self, pose):
-        self.x, self.y, self.yaw = pose
-
-
 class Pipeline:
     """Recognition, tracking, SLAM and the semantic map over one message stream."""
 
     def __init__(self, recognizer=None, slam=None, tracker=None, semantic_map=None,
-                 visits=None, model=None, wearer=None):
+                 visits=None, model=None, wearer=None, person=None):
         self.recognizer = recognizer or ActivityRecognizer()
         self.slam = slam or Slam()
         self.tracker = tracker or ColourTracker()
@@ -66,6 +63,9 @@ class Pipeline:
         self.visits = visits or VisitSegmenter()
         self.wearer = wearer or WearerDeadReckoning(
             walls_at=lambda xs, ys: near_walls(self.slam.grid, xs, ys))
+        self.person = person or PersonTracker()
+        #: every camera fix's filtered position (TrackedFix), in order
+        self.tracked = []
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
         self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
                        "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
@@ -202,12 +202,22 @@ class Pipeline:
     def _track(self, frame):
         started = time.thread_time()
         fix = self.tracker.track(frame.image, frame.t)
-        self.stage_seconds["tracking"] += time.thread_time() - started
+        walking = self.wearer.walking
         if fix is None:
+            self.person.on_wearer(frame.t, self.wearer.estimate(frame.t), walking)
+            self.stage_seconds["tracking"] += time.thread_time() - started
             return []
-        fix = person_in_map(refine_range(fix, self.last_scan), _MapPose(self.robot_pose))
+        pose = self.robot_pose
+        tracked = self.person.on_camera(fix, pose, self.last_scan, walking)
+        self.stage_seconds["tracking"] += time.thread_time() - started
+        # The follower steers by the camera's bearing and keeps its distance by the
+        # filtered range; the map gets the filtered position.
+        fix = dataclasses.replace(fix, range_m=math.hypot(tracked.x - pose[0],
+                                                          tracked.y - pose[1]),
+                                  x=tracked.x, y=tracked.y)
+        self.tracked.append(tracked)
         self.counts["fixes"] += 1
-        self.visits.on_fix(fix)
+        self.visits.on_fix(fix, tracked.sigma_m)
         self.wearer.on_fix(fix)
         return [fix]
 
@@ -216,7 +226,7 @@ class Pipeline:
         for visit in visits:
             started = time.thread_time()
             out.append(self.semantic_map.observe(visit.t, visit.x, visit.y, visit.activity,
-                                                 self.slam.grid))
+                                                 self.slam.grid, sigma_m=visit.sigma_m))
             self.stage_seconds["semantic"] += time.thread_time() - started
             self.counts["visits"] += 1
         return out

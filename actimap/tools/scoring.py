@@ -47,6 +47,19 @@ def true_location_type(world, furniture) -> str:
     return location_type_of_sides(walled)
 
 
+def in_mapped_space(grid, x: float, y: float, radius_m: float = 0.25) -> bool:
+    """True when the map knows the floor at (x, y): a free or occupied cell of ``grid``
+    within ``radius_m`` (a person's half-width: a place on a bed lies on cells the laser
+    only sees the edge of).  A place in unknown space is one the robot watched from a
+    door without mapping the room (issue 13)."""
+    ix, iy = grid.world_to_cell(x, y)
+    reach = int(math.ceil(radius_m / grid.resolution))
+    classes = grid.classes()
+    i0, j0 = max(int(iy) - reach, 0), max(int(ix) - reach, 0)
+    window = classes[i0:max(int(iy) + reach + 1, 0), j0:max(int(ix) + reach + 1, 0)]
+    return bool((window >= 0).any())
+
+
 def score_places(places: Iterable[dict], steps, world,
                  map_to_world: Callable[[float, float], tuple[float, float]]) -> dict:
     """Per furniture piece the person used: the label, place error and location type of
@@ -55,7 +68,9 @@ def score_places(places: Iterable[dict], steps, world,
     ``places``: ``semantic.json``'s places; ``steps``: the person's :class:`StepTruth`
     list; ``map_to_world``: the agent's map frame to world axes.  Returns
     ``{"correct", "total", "pieces": [{furniture, type, label, place (its id), correct, error_m,
-    location_type, location_type_correct}]}`` (DESIGN §4.5).
+    location_type, location_type_correct, in_mapped_space}]}`` (DESIGN §4.5;
+    ``in_mapped_space`` is the place's ``"mapped"``, see :func:`in_mapped_space`, None
+    when there is no place or it does not say).
     """
     places = list(places)
     pieces, seen = [], set()
@@ -78,6 +93,7 @@ def score_places(places: Iterable[dict], steps, world,
             "correct": label == step.furniture_type,
             "error_m": round(best_d, 3) if best else None,
             "location_type": truth_type,
-            "location_type_correct": bool(best) and best.get("location_type") == truth_type})
+            "location_type_correct": bool(best) and best.get("location_type") == truth_type,
+            "in_mapped_space": best.get("mapped") if best else None})
     return {"correct": sum(p["correct"] for p in pieces), "total": len(pieces),
             "pieces": pieces}

@@ -21,6 +21,8 @@ import tempfile
 import time
 from typing import Any
 
+from actimap.tools.calibration import merge_calibration
+
 HELP = "many simulated runs in parallel processes; totals and per-run scores (--json)"
 
 #: The most runs one sweep takes (a typo like 0..1000000 is an input error, not a week).
@@ -78,7 +80,8 @@ def _one_run(task: tuple[str, int, float, str | None, str]) -> dict[str, Any]:
             "faults": os.path.basename(faults) if faults else None, "loss": loss,
             "correct": truth["correct"], "total": truth["total"],
             "world_s": summary["world_s"], "wall_s": round(time.monotonic() - started, 2),
-            "pieces": truth["pieces"], "visits": summary["visits"]}
+            "pieces": truth["pieces"], "visits": summary["visits"],
+            "tracking": truth.get("tracking")}
 
 
 def _totals(runs: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
@@ -97,6 +100,9 @@ def _totals(runs: list[dict[str, Any]], wall_s: float) -> dict[str, Any]:
             "place_error_m": place,
             "location_type_correct": sum(lt), "unlabelled": sum(
                 1 for r in runs for p in r["pieces"] if p["label"] is None),
+            "places_unmapped": sum(1 for r in runs for p in r["pieces"]
+                                   if p.get("in_mapped_space") is False),
+            "tracking": merge_calibration(r["tracking"] for r in runs if r["tracking"]),
             "wall_s": round(wall_s, 1)}
 
 
@@ -146,5 +152,14 @@ def run(args: argparse.Namespace) -> int:
               f"({doc['fraction_correct']:.1%}) in {len(runs)} runs; place error median "
               f"{place['median']} m, p95 {place['p95']} m, max {place['max']} m; location "
               f"type right {doc['location_type_correct']} of {doc['total']}; "
+              f"places in unmapped space {doc['places_unmapped']}; "
+              f"tracker fixes inside their 95% ellipse {_fraction(doc['tracking'])}; "
               f"{doc['wall_s']:.0f} s wall")
     return 0
+
+
+def _fraction(tracking: dict[str, Any]) -> str:
+    """``tracking``'s calibration as a person reads it: "93.1% of 8123 fixes"."""
+    if not tracking["fixes"]:
+        return "(no fixes)"
+    return f"{tracking['fraction_inside_95']:.1%} of {tracking['fixes']} fixes"

@@ -200,7 +200,7 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     from actimap.host import __version__
     from actimap.host.agent import Agent
     from actimap.host.control.follower import Follower
-    from actimap.host.control.planner import plan_path
+    from actimap.host.control.planner import plan_path, view_point
     from actimap.host.mapping.walls import near_wall
     from actimap.host.devices import RobotDevices
     from actimap.host.discovery import Advertiser
@@ -208,6 +208,7 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     from actimap.host.pipeline import Pipeline
     from actimap.host.recording import Recorder
     from actimap.host.status_server import StatusServer
+    from actimap.tools.scoring import in_mapped_space
 
     os.makedirs(args.out, exist_ok=True)
     holder = {}
@@ -252,6 +253,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     follower = Follower(distance_m=config.agent.follow_distance_m, w_max_rps=1.0,
                         search_w_rps=0.4,
                         planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
+                        viewpoint=lambda start, person, tried: view_point(
+                            pipeline.grid, start, person, tried),
                         wall_at=lambda x, y: near_wall(pipeline.grid, x, y))
     agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
                   recorder=recorder, progress=say, extra_status=extra_status,
@@ -299,7 +302,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     summary = {"out": os.path.abspath(args.out),
                "places": [{"id": p.id, "label": p.label, "position": [round(p.x, 2),
                                                                        round(p.y, 2)],
-                           "location_type": p.location_type}
+                           "location_type": p.location_type,
+                           "mapped": in_mapped_space(pipeline.grid, p.x, p.y)}
                           for p in pipeline.semantic_map.places],
                "counts": dict(pipeline.counts),
                "visits": {"placed": pipeline.counts["visits"],
@@ -309,10 +313,15 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
                "dropped": dict(agent.inbox.dropped),
                "stage_cpu_s": {k: round(v, 2) for k, v in pipeline.stage_seconds.items()}}
     if rig is not None:
+        from actimap.host.geometry import to_frame
+        from actimap.tools.calibration import track_calibration
         from actimap.tools.scoring import score_places
 
         summary["truth"] = score_places(summary["places"], rig.sim.person.steps, rig.world,
                                         rig.map_to_world)
+        summary["truth"]["tracking"] = track_calibration(
+            pipeline.tracked,
+            lambda t: to_frame(rig.world.robot_start, *rig.sim.person.floor_xy(t)))
         say(f"emulated rig: {summary['truth']['correct']} of {summary['truth']['total']} "
             "furniture pieces labelled correctly")
     return summary

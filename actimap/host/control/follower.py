@@ -70,7 +70,8 @@ class Follower:
                  carrot_m=0.5, carrot_near_m=0.2, lead_s=1.5, lead_m=1.5, leg_gate_m=0.5,
                  leg_gate_max_m=2.5,
                  walk_speed_mps=1.2, leg_memory_s=30.0, press_on_m=1.5, press_on_times=2,
-                 watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None):
+                 watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None,
+                 seek_slack_s=10.0, goal_moved_m=0.5, viewpoint=None, viewpoint_tries=3):
         self.distance_m = distance_m
         self.v_max_mps, self.w_max_rps = v_max_mps, w_max_rps
         self.a_max_mps2, self.alpha_max_rps2 = a_max_mps2, alpha_max_rps2
@@ -98,6 +99,18 @@ class Follower:
         #: leg-sized cluster at that point is a door jamb or a corner, not the person.
         self.wall_at = wall_at
         self.press_on_m, self.press_on_times = press_on_m, press_on_times
+        #: A seek goal not reached within its straight-line distance at half speed plus
+        #: ``seek_slack_s`` is given up (searched for from where the robot is), so a goal
+        #: behind furniture is never waited on forever; a goal moving by more than
+        #: ``goal_moved_m`` is a new goal with a fresh budget.
+        self.seek_slack_s, self.goal_moved_m = seek_slack_s, goal_moved_m
+        self._goal_since = None     # (t, gx, gy, budget_s) of the current seek goal
+        #: ``viewpoint((x, y) robot, (x, y) person, tried) -> (x, y) | None`` (map frame):
+        #: a reachable spot with a line of sight to the person; once searching and pressing
+        #: on have failed the robot goes there (up to ``viewpoint_tries`` spots) rather
+        #: than turning where it stands while the person sits out of view next door.
+        self.viewpoint, self.viewpoint_tries = viewpoint, viewpoint_tries
+        self._viewpoints = []       # spots tried since the person was last seen
         self.watch_chase_m = watch_chase_m
         self.leg_after_s = leg_after_s   # camera silent this long: look for legs instead
         self._fix = None
@@ -148,6 +161,7 @@ class Follower:
         self._searched_rad = 0.0
         self._search_sign = None
         self._path_t = None   # a fresh sighting: plan anew if it is lost again
+        self._viewpoints = []
         self._leg_goal = None
         last = self._fix
         dt = fix.t - last.t if last is not None else 0.0
@@ -271,6 +285,10 @@ class Follower:
                 state = "blocked" if seen else state
             v_goal = min(v_goal, 0.0)
             self._v = min(self._v, 0.0)  # safety stop: at once, not ramped
+            if state == "seeking" and abs(w_goal) < self.search_w_rps:
+                # Nose to an obstacle with the way on straight ahead: standing there would
+                # wait forever, so turn out (away from the nearer side) until it is clear.
+                w_goal = math.copysign(self.search_w_rps, w_goal or 1.0)
         elif clearance < self.slow_clearance_m:
             scale = (clearance - self.stop_clearance_m) / (self.slow_clearance_m - self.stop_clearance_m)
             v_goal = min(v_goal, self.v_max_mps * scale)
@@ -286,12 +304,15 @@ class Follower:
         range_m = math.hypot(gx - x, gy - y)
         # Close enough — or as close as the furniture in the way lets it get.
         walled_off = self.clearance_m < self.slow_clearance_m and range_m < 2 * self.seek_reach_m
-        if range_m > self.seek_reach_m and not walled_off:
-            cx, cy = self._carrot(t, x, y, gx, gy)
-            bearing = wrap(math.atan2(cy - y, cx - x) - yaw)
-            facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-            v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1, self.v_max_mps) * facing
-            return v_goal, self.gain_w * bearing, "seeking"
+        if range_m > self.seek_reach_m and not walled_off and not self._overdue(t, gx, gy, range_m):
+            carrot = self._carrot(t, x, y, gx, gy)
+            if carrot is not None:
+                cx, cy = carrot
+                bearing = wrap(math.atan2(cy - y, cx - x) - yaw)
+                facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
+                v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1,
+                             self.v_max_mps) * facing
+                return v_goal, self.gain_w * bearing, "seeking"
         self._searched_rad += abs(self._w) * dt
         if self._search_sign is None:
             # The way the robot was turning to keep them in view, else the side last seen.
@@ -303,15 +324,48 @@ class Follower:
         if self._pressed_on < self.press_on_times and self._heading != (0.0, 0.0):
             # Not here: they went on (through a door, round a corner); so does the robot.
             self._pressed_on += 1
-            self._last_seen = (gx + self._heading[0] * self.press_on_m,
-                               gy + self._heading[1] * self.press_on_m)
-            self._searched_rad, self._path_t = 0.0, None
+            self._new_goal((gx + self._heading[0] * self.press_on_m,
+                            gy + self._heading[1] * self.press_on_m))
+            return 0.0, 0.0, "seeking"
+        spot = self._next_viewpoint(x, y)
+        if spot is not None:
+            # Still not in view: go where the map gives a line of sight to where they are
+            # thought to be (round the table, into the room they went into), and look again.
+            self._viewpoints.append(spot)
+            self._new_goal(spot)
             return 0.0, 0.0, "seeking"
         # Not found in a full turn: keep looking round, slowly, until they walk into view.
         return 0.0, turn / 2.0, "scanning"
 
+    def _new_goal(self, goal):
+        self._last_seen = goal
+        self._searched_rad, self._path_t = 0.0, None
+
+    def _next_viewpoint(self, x, y):
+        """A spot with a line of sight to the person's best known position, or None."""
+        if self.viewpoint is None or len(self._viewpoints) >= self.viewpoint_tries:
+            return None
+        wearer, fix = self._wearer, self._last_seen_fix
+        if wearer is not None and fix is not None and wearer.fix_t >= fix.t:
+            person = (wearer.x, wearer.y)
+        elif fix is not None and fix.x is not None:
+            person = (fix.x, fix.y)
+        else:
+            return None
+        return self.viewpoint((x, y), person, tuple(self._viewpoints))
+
+    def _overdue(self, t, gx, gy, range_m):
+        """True once the seek goal has had its time budget (see ``seek_slack_s``)."""
+        since = self._goal_since
+        if since is None or math.hypot(gx - since[1], gy - since[2]) > self.goal_moved_m:
+            budget = range_m / (0.5 * self.v_max_mps) + self.seek_slack_s
+            self._goal_since = since = (t, gx, gy, budget)
+        return t - since[0] > since[3]
+
     def _carrot(self, t, x, y, gx, gy):
-        """The point to head for: ``carrot_m`` along the planned path, or the goal itself.
+        """The point to head for: ``carrot_m`` along the planned path, or the goal itself;
+        None when the plan's end, short of the goal, is already reached (the goal lies
+        beyond what the robot can get to: it is as close as it gets).
 
         Close to an obstacle the look-ahead shrinks to ``carrot_near_m``: a far carrot
         cuts the corner round a door jamb, and the turn toward it and the push away from
@@ -328,6 +382,9 @@ class Follower:
         for px, py in self._path[nearest:]:
             if math.hypot(px - x, py - y) >= ahead:
                 return px, py
+        ex, ey = self._path[-1]
+        if math.hypot(ex - gx, ey - gy) > self.seek_reach_m:
+            return None
         return gx, gy
 
     def _chase(self, fix):

@@ -28,38 +28,24 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
               max_cells=60000, inflate_m=0.5, inflation_cost=4.0, escape_m=0.3,
               goal_reach=8):
     """Waypoints (x, y) from ``start_xy`` to ``goal_xy`` over ``grid``, or None."""
-    classes = grid.classes()
-    pool = max(1, int(round(cell_m / grid.resolution)))
-    h, w = classes.shape[0] // pool, classes.shape[1] // pool
-    if h < 2 or w < 2:
+    pooled = _pooled(grid, robot_radius_m + margin_m, cell_m)
+    if pooled is None:
         return None
-    blocks = classes[:h * pool, :w * pool].reshape(h, pool, w, pool)
-    wall = (blocks == 100).any(axis=(1, 3)).astype(np.uint8)
-    known = (blocks == 0).any(axis=(1, 3))
-    res = grid.resolution * pool
-    grow = int(math.ceil((robot_radius_m + margin_m) / res))
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
-    blocked = cv2.dilate(wall, kernel).astype(bool)
+    wall, known, blocked, res = pooled
+    h, w = wall.shape
     cost = np.where(known, 1.0, _UNKNOWN_COST)
     clear_m = cv2.distanceTransform((1 - wall).astype(np.uint8), cv2.DIST_L2, 3) * res
     cost = cost + inflation_cost * np.clip((inflate_m - clear_m) / inflate_m, 0.0, 1.0)
-
-    def cell(x, y):
-        return (int(math.floor((y - grid.origin[1]) / res)),
-                int(math.floor((x - grid.origin[0]) / res)))
-
-    start, goal = cell(*start_xy), cell(*goal_xy)
+    start, goal = _cell(grid, res, start_xy), _cell(grid, res, goal_xy)
     if not (0 <= goal[0] < h and 0 <= goal[1] < w and 0 <= start[0] < h and 0 <= start[1] < w):
         return None
     # Where the robot can get to: the open space it stands in (or, grazing a wall, the
     # open space next to it).  A goal in a wall, in furniture or behind a wall it cannot
     # get round becomes the nearest cell of that space.
-    _, regions = cv2.connectedComponents((~blocked).astype(np.uint8), connectivity=8)
     reach = int(math.ceil(escape_m / res))
-    exit_cell = _nearest_cell(regions > 0, start, reach)
-    if exit_cell is None:
+    space = _robot_space(blocked, start, reach)
+    if space is None:
         return None
-    space = regions == regions[exit_cell]
     if not space[goal]:
         goal = _nearest_cell(space, goal, goal_reach)
         if goal is None:
@@ -97,6 +83,91 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
     path.reverse()
     return [(grid.origin[0] + (j + 0.5) * res, grid.origin[1] + (i + 0.5) * res)
             for i, j in path]
+
+
+def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
+               robot_radius_m=0.17, margin_m=0.06, cell_m=0.10, escape_m=0.3,
+               skip_m=0.4, tried_m=0.6):
+    """A spot (x, y) the robot can reach from ``start_xy`` between ``near_m`` and ``far_m``
+    from ``target_xy`` with no mapped wall on the line of sight to it, nearest the robot
+    and at least ``tried_m`` from every spot in ``tried``; None if there is none.
+
+    The last ``skip_m`` of the sight line is not checked: a person sits on a sofa or at a
+    table whose outline the grid holds, and the camera looks over it.  Unknown cells do
+    not block the view (the room the person went into may not be mapped yet: going to
+    look is how it gets mapped)."""
+    pooled = _pooled(grid, robot_radius_m + margin_m, cell_m)
+    if pooled is None:
+        return None
+    wall, _, blocked, res = pooled
+    h, w = wall.shape
+    start, target = _cell(grid, res, start_xy), _cell(grid, res, target_xy)
+    if not (0 <= start[0] < h and 0 <= start[1] < w):
+        return None
+    space = _robot_space(blocked, start, int(math.ceil(escape_m / res)))
+    if space is None:
+        return None
+    ring = int(math.ceil(far_m / res))
+    i0, j0 = max(0, target[0] - ring), max(0, target[1] - ring)
+    cells = np.argwhere(space[i0:target[0] + ring + 1, j0:target[1] + ring + 1])
+    if len(cells) == 0:
+        return None
+    cells = cells + (i0, j0)
+    xs = grid.origin[0] + (cells[:, 1] + 0.5) * res
+    ys = grid.origin[1] + (cells[:, 0] + 0.5) * res
+    tx, ty = target_xy
+    dist = np.hypot(xs - tx, ys - ty)
+    keep = (dist >= near_m) & (dist <= far_m)
+    for px, py in tried:
+        keep &= np.hypot(xs - px, ys - py) >= tried_m
+    xs, ys, dist = xs[keep], ys[keep], dist[keep]
+    if len(xs) == 0:
+        return None
+    # Sight lines sampled every half cell, from the spot to ``skip_m`` short of the person.
+    steps = int(math.ceil(far_m / (0.5 * res))) + 1
+    frac = np.linspace(0.0, 1.0, steps)[None, :] * np.maximum(1.0 - skip_m / dist, 0.0)[:, None]
+    lx = xs[:, None] + (tx - xs)[:, None] * frac
+    ly = ys[:, None] + (ty - ys)[:, None] * frac
+    li = np.clip(np.floor((ly - grid.origin[1]) / res).astype(int), 0, h - 1)
+    lj = np.clip(np.floor((lx - grid.origin[0]) / res).astype(int), 0, w - 1)
+    clear = ~wall.astype(bool)[li, lj].any(axis=1)
+    if not clear.any():
+        return None
+    sx, sy = start_xy
+    k = int(np.argmin(np.where(clear, np.hypot(xs - sx, ys - sy), np.inf)))
+    return float(xs[k]), float(ys[k])
+
+
+def _pooled(grid, grow_m, cell_m):
+    """The grid pooled to ``cell_m`` cells: (wall uint8, known bool, blocked bool — walls
+    grown by ``grow_m`` — and the pooled cell size), or None for a grid too small."""
+    classes = grid.classes()
+    pool = max(1, int(round(cell_m / grid.resolution)))
+    h, w = classes.shape[0] // pool, classes.shape[1] // pool
+    if h < 2 or w < 2:
+        return None
+    blocks = classes[:h * pool, :w * pool].reshape(h, pool, w, pool)
+    wall = (blocks == 100).any(axis=(1, 3)).astype(np.uint8)
+    known = (blocks == 0).any(axis=(1, 3))
+    res = grid.resolution * pool
+    grow = int(math.ceil(grow_m / res))
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * grow + 1, 2 * grow + 1))
+    return wall, known, cv2.dilate(wall, kernel).astype(bool), res
+
+
+def _cell(grid, res, xy):
+    return (int(math.floor((xy[1] - grid.origin[1]) / res)),
+            int(math.floor((xy[0] - grid.origin[0]) / res)))
+
+
+def _robot_space(blocked, start, reach):
+    """The open space the robot at cell ``start`` stands in (or, grazing a wall, the open
+    space within ``reach`` cells of it), as a boolean mask; None if there is none."""
+    _, regions = cv2.connectedComponents((~blocked).astype(np.uint8), connectivity=8)
+    exit_cell = _nearest_cell(regions > 0, start, reach)
+    if exit_cell is None:
+        return None
+    return regions == regions[exit_cell]
 
 
 def _nearest_cell(mask, target, reach):

@@ -534,6 +534,8 @@ class Place:
         self.location_type = None
         self.observations = 0
         self.history = []
+        #: 1-sigma uncertainty of the position (m), None when an observation came without
+        self.position_sigma_m = None
         #: every update's (evidence, location type or None, mode): re-scoring replays them
         self.evidence = []
 
@@ -597,24 +599,34 @@ class SemanticMap:
                  "observations": p.observations, "location_type": p.location_type}
                 for p in self.places]
 
-    def observe(self, t, x, y, activity, grid=None):
+    def observe(self, t, x, y, activity, grid=None, sigma_m=None):
         """Fold one activity observation at person position (x, y) into the map.
 
         ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``, and
         optionally ``mode``: hard evidence then uses that mode's ``P(O|A)``), a label
         string, or a posterior mapping.  ``grid``: the current occupancy grid (an
         ``OccupancyGrid``, or anything ``host.mapping.location_type.as_occupancy``
-        accepts) or None.  Returns the place's new :class:`~host.messages.PlaceBelief`.
+        accepts) or None.  ``sigma_m``: the position's 1-sigma uncertainty (m); while every
+        observation of a place has one, its position is their inverse-variance weighted
+        mean and ``position_sigma_m`` that mean's uncertainty, else the plain mean.
+        Returns the place's new :class:`~host.messages.PlaceBelief`.
         """
         evidence = self._evidence(activity)
         place = self.nearest_place(x, y)
         if place is None:
             place = Place(len(self.places) + 1, x, y, self.model)
             self.places.append(place)
+            place.position_sigma_m = None if sigma_m is None else max(float(sigma_m), 1e-3)
+        elif sigma_m is not None and place.position_sigma_m is not None:
+            held, weight = place.position_sigma_m ** -2, max(sigma_m, 1e-3) ** -2
+            place.x = (place.x * held + x * weight) / (held + weight)
+            place.y = (place.y * held + y * weight) / (held + weight)
+            place.position_sigma_m = math.sqrt(1.0 / (held + weight))
         else:
             n = place.observations
             place.x = (place.x * n + x) / (n + 1)
             place.y = (place.y * n + y) / (n + 1)
+            place.position_sigma_m = None
         if grid is not None:
             place.location_type = self.location_classifier(grid, place.x, place.y)
         update = place.belief.update(evidence, place.location_type if grid is not None else None,

@@ -4,8 +4,10 @@
 "position": [x, y], "label", "posterior": {furniture: p}, "entropy_bits", "observations",
 "location_type", "history": [{"t", "activity", "location_type", "entropy_bits"}]}]}``.
 This module adds (never renames) ``"model"`` (the model's name and furniture list, so a
-reader knows what the posteriors range over) and, per place, ``"label_probability"`` and
-``"evidence"`` (each update's activity likelihood and location type, docs/fleet.md).
+reader knows what the posteriors range over) and, per place, ``"label_probability"``,
+``"position_sigma_m"`` (the position's 1-sigma uncertainty, m, from the person tracker;
+null when unknown) and ``"evidence"`` (each update's activity likelihood and location
+type, docs/fleet.md).
 
 ``semantic.png`` is the map as a person wants to see it: the occupancy grid, each place a
 coloured disc (one colour per furniture type) with its name and probability beside it, and
@@ -71,6 +73,7 @@ def to_document(semantic_map, map_name="map.yaml"):
         places.append({
             "id": place.id,
             "position": [place.x, place.y],
+            "position_sigma_m": place.position_sigma_m,
             "label": place.label,
             "label_probability": posterior[place.label],
             "posterior": posterior,
@@ -122,6 +125,8 @@ def load_semantic_json(path, semantic_map):
             place.belief = FurnitureBelief(
                 model, [float(posterior.get(f, 0.0)) for f in model.furniture])
             place.observations = int(entry["observations"])
+            sigma = entry.get("position_sigma_m")
+            place.position_sigma_m = None if sigma is None else float(sigma)
             place.location_type = entry.get("location_type")
             place.history = [dict(h) for h in entry.get("history", [])]
         except InputError:

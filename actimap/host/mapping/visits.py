@@ -12,12 +12,16 @@ into a *visit* and, when the bout ends, yields a single :class:`Visit` with
   so this is normally one of the last; but a bout can end in a different posture — a
   person sitting up on the bed edge before getting up — whose few seconds should not
   outvote a minute of lying), and
-- the person's **position** over the bout: the confidence-weighted mean of the tracker's
-  map-frame fixes (weak ones count too, with their low weight: a person lying on a bed is
-  a wide, low blob the follower will not chase but whose position is still right to a few
-  decimetres).  With no fix at all in the bout (the camera never saw them) the visit is
-  *not* placed — counted in ``unplaced`` — since any guess would merge unrelated activities
-  into one place and corrupt its belief.
+- the person's **position** over the bout: the person tracker's filtered positions at
+  the bout's fixes, each weighted by the inverse of its variance (weak fixes count too,
+  with their grown variance: a person lying on a bed is a wide, low blob the follower will
+  not chase but whose position is still right to a few decimetres), and its uncertainty
+  ``sigma_m``: the fixes' variances' harmonic mean, not their sum's inverse — successive
+  filtered positions share their errors, so a hundred of them know no more than the last
+  few.  Fixes without a variance fall back to the confidence-weighted mean.  With no fix
+  at all in the bout (the camera never saw them) the visit is *not* placed — counted in
+  ``unplaced`` — since any guess would merge unrelated activities into one place and
+  corrupt its belief.
 
 A bout ends when a new one starts (another ``t_start``), when the person has been seen
 walking for ``walk_end_s``, or at :meth:`finish`.  Bouts shorter than ``min_duration_s``
@@ -25,6 +29,7 @@ walking for ``walk_end_s``, or at :meth:`finish`.  Bouts shorter than ``min_dura
 timestamped records, like every pipeline stage.
 """
 
+import math
 from dataclasses import dataclass
 from typing import Optional
 
@@ -41,6 +46,7 @@ class Visit:
     y: float
     activity: DailyActivity       # the bout's final recogniser output (label + posterior)
     fixes: int                    # how many camera fixes the position is the mean of
+    sigma_m: Optional[float] = None   # the position's 1-sigma uncertainty (m), if known
 
 
 class VisitSegmenter:
@@ -52,17 +58,19 @@ class VisitSegmenter:
         self.min_confidence = float(min_confidence)
         self._open = None           # {"t_start", "last": DailyActivity}
         self._walking_since = None
-        self._fixes = []            # recent (t, x, y, confidence) map-frame fixes
+        self._fixes = []            # recent (t, x, y, weight, sigma_m) map-frame fixes
         self.dropped_short = 0
         self.unplaced = 0
 
     # ----------------------------------------------------------------- inputs
 
-    def on_fix(self, fix):
-        """A tracker fix with a map position (``fix.x``/``fix.y`` set)."""
+    def on_fix(self, fix, sigma_m: Optional[float] = None):
+        """A tracker fix with a map position (``fix.x``/``fix.y`` set) and, from the
+        person tracker, the position's 1-sigma uncertainty ``sigma_m``."""
         if fix is None or fix.x is None or fix.confidence < self.min_confidence:
             return
-        self._fixes.append((fix.t, fix.x, fix.y, fix.confidence))
+        weight = fix.confidence if sigma_m is None else 1.0 / max(sigma_m, 1e-3) ** 2
+        self._fixes.append((fix.t, fix.x, fix.y, weight, sigma_m))
         if len(self._fixes) > 4000:
             del self._fixes[:2000]
 
@@ -118,8 +126,11 @@ class VisitSegmenter:
         weight = sum(f[3] for f in inside)
         x = sum(f[1] * f[3] for f in inside) / weight
         y = sum(f[2] * f[3] for f in inside) / weight
+        sigma_m = None
+        if all(f[4] is not None for f in inside):
+            sigma_m = math.sqrt(len(inside) / weight)
         return [Visit(t=float(t), t_start=visit["t_start"], x=x, y=y, activity=visit["best"],
-                      fixes=len(inside))]
+                      fixes=len(inside), sigma_m=sigma_m)]
 
 
 def _confidence(daily):

@@ -1,19 +1,18 @@
 """The person's legs in a laser scan: the 240° sense the camera's narrow view lacks.
 
 :func:`leg_clusters` finds leg-sized runs of consecutive scan points (robot frame) and merges
-legs that stand together into one person; :func:`refine_range` uses them to correct the
-colour tracker's range, which comes from the shirt's apparent height and overestimates badly
-when furniture hides the shirt's lower part (a person seated at a table seen across it).
-Table and chair legs are leg-sized too, so both functions leave the choosing to a gate: near
-where the person is expected, or along the camera's bearing.
+legs that stand together into one person; the person tracker
+(:mod:`host.perception.person_tracker`) ranges the camera's bearing with them, since the
+colour tracker's range comes from the shirt's apparent height and overestimates badly when
+furniture hides the shirt's lower part (a person seated at a table seen across it), and the
+follower looks for them out of the camera's view.  Table and chair legs are leg-sized too,
+so the callers leave the choosing to a gate: near where the person is expected, or along
+the camera's bearing.
 """
 
-import dataclasses
 import math
 
 import numpy as np
-
-from actimap.host.geometry import wrap
 
 
 def leg_clusters(x, y, split_m=0.08, min_width_m=0.03, max_width_m=0.25, pair_m=0.4):
@@ -51,22 +50,3 @@ def scan_points(scan):
     angles = scan.angle_min + scan.angle_increment * np.arange(len(ranges))
     ok = np.isfinite(ranges) & (ranges >= scan.range_min)
     return ranges[ok] * np.cos(angles[ok]), ranges[ok] * np.sin(angles[ok])
-
-
-def refine_range(fix, scan, bearing_gate_rad=0.12, slack_m=0.5, min_range_m=0.3):
-    """``fix`` with its range replaced by the laser's where a leg cluster lies along its
-    bearing (within ``bearing_gate_rad``) no further than the camera's range plus
-    ``slack_m``; the cluster nearest the camera's range wins.  Otherwise ``fix`` unchanged."""
-    if scan is None:
-        return fix
-    x, y = scan_points(scan)
-    best, best_gap = None, math.inf
-    for lx, ly in leg_clusters(x, y):
-        r = math.hypot(lx, ly)
-        bearing_error = wrap(math.atan2(ly, lx) - fix.bearing_rad)
-        if abs(bearing_error) > bearing_gate_rad or not min_range_m <= r <= fix.range_m + slack_m:
-            continue
-        gap = abs(r - fix.range_m)
-        if gap < best_gap:
-            best, best_gap = r, gap
-    return fix if best is None else dataclasses.replace(fix, range_m=best)

@@ -154,6 +154,13 @@ class WearerDeadReckoning:
     def calibrated(self):
         return self.calibrations >= self.min_calibrations
 
+    @property
+    def walking(self):
+        """The gait test on the newest samples: True walking, False still, None before
+        the waist node has sent anything (the person tracker's motion model needs it
+        before dead reckoning is calibrated)."""
+        return None if self._imu_t is None else self._walking
+
     def estimate(self, t):
         """Where the wearer is now, or None (never seen, not calibrated, or too long ago)."""
         if self._origin is None or not self.calibrated or t - self._origin[0] > self.max_age_s:
