@@ -53,6 +53,7 @@ from actimap.host.errors import InputError
 from actimap.host.recording_header import FORMAT, VERSION
 from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample,
                                    LaserScan, NodeStatus, Odometry, Pose2D, PlaceBelief, Tick)
+from actimap.vocabulary import LOCATIONS
 
 #: The actimap message types (package ``actimap_msgs``), as ROS 2 .msg text; the bag
 #: carries these definitions, so any rosbag2 reader can decode them.
@@ -163,6 +164,243 @@ class _Stamps:
         return ns
 
 
+#: The standard topics (what ROS tools show) and their ROS 2 Jazzy types: what the bag and
+#: the live ROS 2 node (host/ros2_zenoh.py) both carry.
+ROS_TOPICS = {
+    "/tf_static": "tf2_msgs/msg/TFMessage",
+    "/tf": "tf2_msgs/msg/TFMessage",
+    "/scan": "sensor_msgs/msg/LaserScan",
+    "/odom": "nav_msgs/msg/Odometry",
+    **{f"/imu/{location}": "sensor_msgs/msg/Imu" for location in LOCATIONS},
+    IMAGE_TOPIC: "sensor_msgs/msg/Image",
+    COMPRESSED_TOPIC: "sensor_msgs/msg/CompressedImage",
+    "/map": "nav_msgs/msg/OccupancyGrid",
+    "/semantic/places": "visualization_msgs/msg/MarkerArray",
+    "/activity": "actimap_msgs/msg/Activity",
+}
+
+
+def _everything(topic: str) -> bool:
+    return True
+
+
+class RosTopics:
+    """A session in ROS 2 form: the standard topics of :data:`ROS_TOPICS` built from the
+    messages the pipeline takes and what it produced.  One builder serves every sink — the
+    bag (:class:`BagRecorder`) and the live ROS 2 node — so both say exactly the same.
+
+    Each method returns ``(topic, t, msg)`` triples in the order they are to be written.
+    ``wanted(topic)``: whether anyone will read the topic; a message for an unwanted topic
+    is never built (a live node skips what no subscriber matched; a bag wants everything).
+    ``pipeline``: the pipeline whose grid, poses and places the derived topics show.
+    """
+
+    def __init__(self, pipeline: Any, store: Any, laser_pose: tuple = (0.0, 0.0, 0.0)):
+        self.pipeline = pipeline
+        self.store = store
+        self._types = store.types
+        self.laser_pose = tuple(float(v) for v in laser_pose)
+        self._last_grid = None
+        self._map_t = -math.inf
+
+    # ------------------------------------------------------------------ building blocks
+
+    def _time(self, t: float):
+        sec = math.floor(t)
+        return self._types["builtin_interfaces/msg/Time"](
+            sec=int(sec), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+
+    def header(self, t: float, frame: str):
+        """std_msgs/Header stamped ``t`` (host seconds) in ``frame``."""
+        return self._types["std_msgs/msg/Header"](stamp=self._time(t), frame_id=frame)
+
+    def _pose(self, x: float, y: float, yaw: float):
+        T = self._types
+        return T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
+            orientation=_quaternion(T, 0.0, 0.0, yaw))
+
+    def _tf_message(self, t: float, frames: list):
+        T = self._types
+        return T["tf2_msgs/msg/TFMessage"](transforms=[
+            T["geometry_msgs/msg/TransformStamped"](
+                header=self.header(t, parent), child_frame_id=child,
+                transform=T["geometry_msgs/msg/Transform"](
+                    translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
+                    rotation=_quaternion(T, 0.0, 0.0, yaw)))
+            for parent, child, x, y, yaw in frames])
+
+    # ------------------------------------------------------------------ topics
+
+    def static(self, t: float = 0.0) -> list:
+        """``/tf_static``: the laser and the camera on the robot."""
+        lx, ly, lyaw = self.laser_pose
+        return [("/tf_static", t, self._tf_message(t, [
+            ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0.0, 0.0, 0.0)]))]
+
+    def inputs(self, message: Any, wanted=_everything) -> list:
+        """The standard topics of one input message (before or after the pipeline took it)."""
+        T = self._types
+        t = message.t
+        out = []
+        if isinstance(message, ImuSample):
+            topic = f"/imu/{message.location}"
+            if wanted(topic):
+                out.append((topic, t, self._imu(message)))
+        elif isinstance(message, LaserScan):
+            if wanted("/scan"):
+                ranges = np.asarray(message.ranges)
+                out.append(("/scan", t, T["sensor_msgs/msg/LaserScan"](
+                    header=self.header(t, "laser"), angle_min=message.angle_min,
+                    angle_max=message.angle_min + message.angle_increment * (len(ranges) - 1),
+                    angle_increment=message.angle_increment,
+                    time_increment=message.time_increment, scan_time=message.scan_time,
+                    range_min=message.range_min, range_max=message.range_max,
+                    ranges=ranges.astype(np.float32), intensities=np.zeros(0, np.float32))))
+        elif isinstance(message, Odometry):
+            if wanted("/odom"):
+                out.append(("/odom", t, self._odometry(message)))
+            if wanted("/tf"):
+                out.append(("/tf", t, self._tf_message(
+                    t, [("odom", "base_link", message.x, message.y, message.yaw)])))
+        elif isinstance(message, CameraFrame):
+            image = np.ascontiguousarray(message.image, np.uint8)
+            height, width = image.shape[:2]
+            if wanted(IMAGE_TOPIC):
+                out.append((IMAGE_TOPIC, t, T["sensor_msgs/msg/Image"](
+                    header=self.header(t, "camera_link"), height=height, width=width,
+                    encoding="bgr8", is_bigendian=0, step=width * 3, data=image.reshape(-1))))
+            if wanted(COMPRESSED_TOPIC):
+                out.append((COMPRESSED_TOPIC, t, T["sensor_msgs/msg/CompressedImage"](
+                    header=self.header(t, "camera_link"), format="jpeg",
+                    data=np.frombuffer(_jpeg(image), np.uint8))))
+        return out
+
+    def _imu(self, sample: ImuSample):
+        T = self._types
+        roll, pitch, yaw = sample.attitude_rad
+        absent = np.zeros(9)
+        absent[0] = -1.0          # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"
+        unknown = np.zeros(9)
+        ax, ay, az = sample.accel_mps2
+        gx, gy, gz = sample.gyro_rps
+        return T["sensor_msgs/msg/Imu"](
+            header=self.header(sample.t, f"imu_{sample.location}"),
+            orientation=_quaternion(T, roll, pitch, yaw),
+            orientation_covariance=absent if sample.accel_only else unknown,
+            angular_velocity=T["geometry_msgs/msg/Vector3"](x=gx, y=gy, z=gz),
+            angular_velocity_covariance=absent if sample.accel_only else unknown,
+            linear_acceleration=T["geometry_msgs/msg/Vector3"](x=ax, y=ay, z=az),
+            linear_acceleration_covariance=unknown)
+
+    def _odometry(self, odom: Odometry):
+        T = self._types
+        return T["nav_msgs/msg/Odometry"](
+            header=self.header(odom.t, "odom"), child_frame_id="base_link",
+            pose=T["geometry_msgs/msg/PoseWithCovariance"](
+                pose=self._pose(odom.x, odom.y, odom.yaw), covariance=np.zeros(36)),
+            twist=T["geometry_msgs/msg/TwistWithCovariance"](
+                twist=T["geometry_msgs/msg/Twist"](
+                    linear=T["geometry_msgs/msg/Vector3"](x=odom.v_mps, y=0.0, z=0.0),
+                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=odom.w_rps)),
+                covariance=np.zeros(36)))
+
+    def outputs(self, message: Any, records: list, wanted=_everything) -> list:
+        """What the pipeline produced from ``message``: map → odom, activities, places, the
+        map (when it changed, at most once every :data:`MAP_PERIOD_S`)."""
+        t = message.t
+        out = []
+        placed = False
+        for record in records:
+            if isinstance(record, Pose2D):
+                if wanted("/tf"):
+                    mx, my, myaw = self.pipeline.slam.map_to_odom
+                    out.append(("/tf", t, self._tf_message(t, [("map", "odom", mx, my, myaw)])))
+            elif isinstance(record, (BodyActivity, DailyActivity)):
+                if wanted("/activity"):
+                    out.append(("/activity", t, self._activity(record)))
+            elif isinstance(record, PlaceBelief):
+                placed = True
+        if placed and wanted("/semantic/places"):
+            out.append(("/semantic/places", t, self._places(t)))
+        if t - self._map_t >= MAP_PERIOD_S and self.pipeline.counts["scans"] and wanted("/map"):
+            out.extend(self._map(t))
+        return out
+
+    def finish(self, records: list, wanted=_everything) -> list:
+        """The session's end: the last activities, the final places and map."""
+        t = self.pipeline.t if self.pipeline.t is not None else 0.0
+        out = [("/activity", t, self._activity(record)) for record in records
+               if isinstance(record, (BodyActivity, DailyActivity)) and wanted("/activity")]
+        if wanted("/semantic/places"):
+            out.append(("/semantic/places", t, self._places(t)))
+        if self.pipeline.counts["scans"] and wanted("/map"):
+            out.extend(self._map(t, force=True))
+        return out
+
+    def _map(self, t: float, force: bool = False) -> list:
+        grid = self.pipeline.grid
+        self._map_t = t
+        data = np.ascontiguousarray(grid.to_msg_data(), dtype=np.int8).ravel()
+        if not force and self._last_grid is not None and np.array_equal(data, self._last_grid):
+            return []
+        self._last_grid = data
+        T = self._types
+        return [("/map", t, T["nav_msgs/msg/OccupancyGrid"](
+            header=self.header(t, "map"),
+            info=T["nav_msgs/msg/MapMetaData"](
+                map_load_time=self._time(t), resolution=grid.resolution, width=grid.width,
+                height=grid.height, origin=self._pose(grid.origin[0], grid.origin[1], 0.0)),
+            data=data))]
+
+    def _places(self, t: float):
+        from actimap.host.mapping.semantic_io import type_colour
+        from actimap.host.view import place_text
+
+        T = self._types
+        header = self.header(t, "map")
+        markers = [self._marker(header, "places", 0, _MARKER_DELETEALL)]
+        for place in self.pipeline.semantic_map.places:
+            r, g, b = (c / 255.0 for c in type_colour(place.label))
+            probability = float(place.belief.as_dict()[place.label])
+            markers.append(self._marker(header, "places", place.id, _MARKER_SPHERE,
+                                        pose=self._pose(place.x, place.y, 0.0),
+                                        scale=(0.3, 0.3, 0.3), color=(r, g, b, 0.8)))
+            markers.append(self._marker(
+                header, "labels", place.id, _MARKER_TEXT,
+                pose=self._pose(place.x, place.y + 0.0, 0.0), scale=(0.0, 0.0, 0.2),
+                color=(1.0, 1.0, 1.0, 1.0),
+                text=place_text(place.label, probability, float(place.belief.entropy_bits))))
+        return T["visualization_msgs/msg/MarkerArray"](markers=markers)
+
+    def _marker(self, header, ns, marker_id, kind, pose=None, scale=(0.0, 0.0, 0.0),
+                color=(0.0, 0.0, 0.0, 0.0), text=""):
+        T = self._types
+        action = _MARKER_DELETEALL if kind == _MARKER_DELETEALL else _MARKER_ADD
+        return T["visualization_msgs/msg/Marker"](
+            header=header, ns=ns, id=int(marker_id), type=kind if action == _MARKER_ADD else 0,
+            action=action, pose=pose or self._pose(0.0, 0.0, 0.0),
+            scale=T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
+            color=T["std_msgs/msg/ColorRGBA"](r=color[0], g=color[1], b=color[2], a=color[3]),
+            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
+            frame_locked=False, points=[], colors=[], texture_resource="",
+            texture=T["sensor_msgs/msg/CompressedImage"](
+                header=header, format="", data=np.zeros(0, np.uint8)),
+            uv_coordinates=[], text=text, mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
+                                                           data=np.zeros(0, np.uint8)),
+            mesh_use_embedded_materials=False)
+
+    def _activity(self, record: Any):
+        labels = sorted(record.posterior)
+        return self._types["actimap_msgs/msg/Activity"](
+            header=self.header(record.t, "map"),
+            kind="daily" if isinstance(record, DailyActivity) else "body",
+            label=record.label, t_start=float(getattr(record, "t_start", record.t)),
+            labels=labels,
+            posterior=np.array([record.posterior[k] for k in labels], np.float64))
+
+
 class BagRecorder:
     """Writes a ROS 2 bag of a session: ``write(message)`` before the pipeline takes it (the
     :class:`~host.recording.Recorder` interface), ``on_record`` / ``on_finish`` with what
@@ -185,24 +423,18 @@ class BagRecorder:
         self.pipeline = pipeline
         self.store = typestore()
         self._types = self.store.types
+        self.topics = RosTopics(pipeline, self.store, laser_pose)
         self._writer = Writer(self._partial, version=9, storage_plugin=StoragePlugin.MCAP)
         self._writer.open()
         self._connections = {}
         self._stamp = _Stamps()
         self.count = 0              # input messages written (the JSON Lines recorder's count)
         self._images = 0
-        self._last_grid = None
-        self._map_t = -math.inf
         self._closed = False
         header = {"format": FORMAT, "version": VERSION, **(metadata or {})}
-        t0 = 0.0
-        self._put(HEADER_TOPIC, "std_msgs/msg/String", t0,
+        self._put(HEADER_TOPIC, "std_msgs/msg/String", 0.0,
                   self._types["std_msgs/msg/String"](data=json.dumps(header)))
-        lx, ly, lyaw = laser_pose
-        self._put("/tf_static", "tf2_msgs/msg/TFMessage", t0, self._tf_message(t0, [
-            ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0.0, 0.0, 0.0)]))
-
-    # ------------------------------------------------------------------ plumbing
+        self._put_all(self.topics.static(0.0))
 
     def _connection(self, topic: str, msgtype: str):
         connection = self._connections.get(topic)
@@ -215,39 +447,17 @@ class BagRecorder:
         self._writer.write(self._connection(topic, msgtype), self._stamp(t),
                            self.store.serialize_cdr(msg, msgtype))
 
-    def _time(self, t: float):
-        sec = math.floor(t)
-        return self._types["builtin_interfaces/msg/Time"](
-            sec=int(sec), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
-
-    def _header(self, t: float, frame: str):
-        return self._types["std_msgs/msg/Header"](stamp=self._time(t), frame_id=frame)
-
-    def _pose(self, x: float, y: float, yaw: float):
-        T = self._types
-        return T["geometry_msgs/msg/Pose"](
-            position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-            orientation=_quaternion(T, 0.0, 0.0, yaw))
-
-    def _tf_message(self, t: float, frames: list):
-        T = self._types
-        return T["tf2_msgs/msg/TFMessage"](transforms=[
-            T["geometry_msgs/msg/TransformStamped"](
-                header=self._header(t, parent), child_frame_id=child,
-                transform=T["geometry_msgs/msg/Transform"](
-                    translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
-                    rotation=_quaternion(T, 0.0, 0.0, yaw)))
-            for parent, child, x, y, yaw in frames])
-
-    # ------------------------------------------------------------------ inputs
+    def _put_all(self, messages: list) -> None:
+        for topic, t, msg in messages:
+            self._put(topic, ROS_TOPICS[topic], t, msg)
 
     def write(self, message: Any) -> None:
         """One input message, before the pipeline takes it: its ROS form and its exact form."""
         T = self._types
         t = message.t
         topic, msgtype = INPUT_TOPICS[type(message)]
+        self._put_all(self.topics.inputs(message))
         if isinstance(message, ImuSample):
-            self._put(f"/imu/{message.location}", "sensor_msgs/msg/Imu", t, self._imu(message))
             exact = T[msgtype](
                 t=t, node_id=message.node_id, location=message.location,
                 accel_mps2=np.array(message.accel_mps2, np.float64),
@@ -257,34 +467,15 @@ class BagRecorder:
                 seq=message.seq, node_t_ms=message.node_t_ms, accel_only=message.accel_only)
         elif isinstance(message, LaserScan):
             ranges = np.asarray(message.ranges)
-            self._put("/scan", "sensor_msgs/msg/LaserScan", t, T["sensor_msgs/msg/LaserScan"](
-                header=self._header(t, "laser"), angle_min=message.angle_min,
-                angle_max=message.angle_min + message.angle_increment * (len(ranges) - 1),
-                angle_increment=message.angle_increment, time_increment=message.time_increment,
-                scan_time=message.scan_time, range_min=message.range_min,
-                range_max=message.range_max, ranges=ranges.astype(np.float32),
-                intensities=np.zeros(0, np.float32)))
             exact = T[msgtype](
                 t=t, angle_min=message.angle_min, angle_increment=message.angle_increment,
                 time_increment=message.time_increment, scan_time=message.scan_time,
                 range_min=message.range_min, range_max=message.range_max,
                 ranges_dtype=ranges.dtype.str, ranges=ranges.astype(np.float64))
         elif isinstance(message, Odometry):
-            self._put("/odom", "nav_msgs/msg/Odometry", t, self._odometry(message))
-            self._put("/tf", "tf2_msgs/msg/TFMessage", t, self._tf_message(
-                t, [("odom", "base_link", message.x, message.y, message.yaw)]))
             exact = T[msgtype](t=t, x=message.x, y=message.y, yaw=message.yaw,
                                v_mps=message.v_mps, w_rps=message.w_rps, bumped=message.bumped)
         elif isinstance(message, CameraFrame):
-            image = np.ascontiguousarray(message.image, np.uint8)
-            height, width = image.shape[:2]
-            self._put(IMAGE_TOPIC, "sensor_msgs/msg/Image", t, T["sensor_msgs/msg/Image"](
-                header=self._header(t, "camera_link"), height=height, width=width,
-                encoding="bgr8", is_bigendian=0, step=width * 3, data=image.reshape(-1)))
-            self._put(COMPRESSED_TOPIC, "sensor_msgs/msg/CompressedImage", t,
-                      T["sensor_msgs/msg/CompressedImage"](
-                          header=self._header(t, "camera_link"), format="jpeg",
-                          data=np.frombuffer(_jpeg(image), np.uint8)))
             exact = T[msgtype](t=t, image_index=self._images)
             self._images += 1
         elif isinstance(message, NodeStatus):
@@ -299,130 +490,13 @@ class BagRecorder:
         self._put(topic, msgtype, t, exact)
         self.count += 1
 
-    def _imu(self, sample: ImuSample):
-        T = self._types
-        roll, pitch, yaw = sample.attitude_rad
-        absent = np.zeros(9)
-        absent[0] = -1.0          # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"
-        unknown = np.zeros(9)
-        ax, ay, az = sample.accel_mps2
-        gx, gy, gz = sample.gyro_rps
-        return T["sensor_msgs/msg/Imu"](
-            header=self._header(sample.t, f"imu_{sample.location}"),
-            orientation=_quaternion(T, roll, pitch, yaw),
-            orientation_covariance=absent if sample.accel_only else unknown,
-            angular_velocity=T["geometry_msgs/msg/Vector3"](x=gx, y=gy, z=gz),
-            angular_velocity_covariance=absent if sample.accel_only else unknown,
-            linear_acceleration=T["geometry_msgs/msg/Vector3"](x=ax, y=ay, z=az),
-            linear_acceleration_covariance=unknown)
-
-    def _odometry(self, odom: Odometry):
-        T = self._types
-        return T["nav_msgs/msg/Odometry"](
-            header=self._header(odom.t, "odom"), child_frame_id="base_link",
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                pose=self._pose(odom.x, odom.y, odom.yaw), covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                twist=T["geometry_msgs/msg/Twist"](
-                    linear=T["geometry_msgs/msg/Vector3"](x=odom.v_mps, y=0.0, z=0.0),
-                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=odom.w_rps)),
-                covariance=np.zeros(36)))
-
-    # ------------------------------------------------------------------ outputs
-
     def on_record(self, message: Any, records: list) -> None:
-        """What the pipeline produced from ``message``: map → odom, the map, places, activities."""
-        t = message.t
-        placed = False
-        for record in records:
-            if isinstance(record, Pose2D):
-                mx, my, myaw = self.pipeline.slam.map_to_odom
-                self._put("/tf", "tf2_msgs/msg/TFMessage", t,
-                          self._tf_message(t, [("map", "odom", mx, my, myaw)]))
-            elif isinstance(record, (BodyActivity, DailyActivity)):
-                self._activity(t, record)
-            elif isinstance(record, PlaceBelief):
-                placed = True
-        if placed:
-            self._places(t)
-        if t - self._map_t >= MAP_PERIOD_S and self.pipeline.counts["scans"]:
-            self._map(t)
+        """What the pipeline produced from ``message`` (:meth:`RosTopics.outputs`)."""
+        self._put_all(self.topics.outputs(message, records))
 
     def on_finish(self, records: list) -> None:
         """The session's end: the last activities, the final places and map."""
-        t = self.pipeline.t if self.pipeline.t is not None else 0.0
-        for record in records:
-            if isinstance(record, (BodyActivity, DailyActivity)):
-                self._activity(t, record)
-        self._places(t)
-        if self.pipeline.counts["scans"]:
-            self._map(t, force=True)
-
-    def _map(self, t: float, force: bool = False) -> None:
-        grid = self.pipeline.grid
-        self._map_t = t
-        data = np.ascontiguousarray(grid.to_msg_data(), dtype=np.int8).ravel()
-        if not force and self._last_grid is not None and np.array_equal(data, self._last_grid):
-            return
-        self._last_grid = data
-        T = self._types
-        self._put("/map", "nav_msgs/msg/OccupancyGrid", t, T["nav_msgs/msg/OccupancyGrid"](
-            header=self._header(t, "map"),
-            info=T["nav_msgs/msg/MapMetaData"](
-                map_load_time=self._time(t), resolution=grid.resolution, width=grid.width,
-                height=grid.height, origin=self._pose(grid.origin[0], grid.origin[1], 0.0)),
-            data=data))
-
-    def _places(self, t: float) -> None:
-        from actimap.host.mapping.semantic_io import type_colour
-        from actimap.host.view import place_text
-
-        T = self._types
-        header = self._header(t, "map")
-        markers = [self._marker(header, "places", 0, _MARKER_DELETEALL)]
-        for place in self.pipeline.semantic_map.places:
-            r, g, b = (c / 255.0 for c in type_colour(place.label))
-            probability = float(place.belief.as_dict()[place.label])
-            markers.append(self._marker(header, "places", place.id, _MARKER_SPHERE,
-                                        pose=self._pose(place.x, place.y, 0.0),
-                                        scale=(0.3, 0.3, 0.3), color=(r, g, b, 0.8)))
-            markers.append(self._marker(
-                header, "labels", place.id, _MARKER_TEXT,
-                pose=self._pose(place.x, place.y + 0.0, 0.0), scale=(0.0, 0.0, 0.2),
-                color=(1.0, 1.0, 1.0, 1.0),
-                text=place_text(place.label, probability, float(place.belief.entropy_bits))))
-        self._put("/semantic/places", "visualization_msgs/msg/MarkerArray", t,
-                  T["visualization_msgs/msg/MarkerArray"](markers=markers))
-
-    def _marker(self, header, ns, marker_id, kind, pose=None, scale=(0.0, 0.0, 0.0),
-                color=(0.0, 0.0, 0.0, 0.0), text=""):
-        T = self._types
-        action = _MARKER_DELETEALL if kind == _MARKER_DELETEALL else _MARKER_ADD
-        return T["visualization_msgs/msg/Marker"](
-            header=header, ns=ns, id=int(marker_id), type=kind if action == _MARKER_ADD else 0,
-            action=action, pose=pose or self._pose(0.0, 0.0, 0.0),
-            scale=T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
-            color=T["std_msgs/msg/ColorRGBA"](r=color[0], g=color[1], b=color[2], a=color[3]),
-            lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
-            frame_locked=False, points=[], colors=[], texture_resource="",
-            texture=T["sensor_msgs/msg/CompressedImage"](
-                header=header, format="", data=np.zeros(0, np.uint8)),
-            uv_coordinates=[], text=text, mesh_resource="",
-            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
-                                                           data=np.zeros(0, np.uint8)),
-            mesh_use_embedded_materials=False)
-
-    def _activity(self, t: float, record: Any) -> None:
-        labels = sorted(record.posterior)
-        self._put("/activity", "actimap_msgs/msg/Activity", t,
-                  self._types["actimap_msgs/msg/Activity"](
-                      header=self._header(record.t, "map"),
-                      kind="daily" if isinstance(record, DailyActivity) else "body",
-                      label=record.label, t_start=float(getattr(record, "t_start", record.t)),
-                      labels=labels,
-                      posterior=np.array([record.posterior[k] for k in labels], np.float64)))
-
-    # ------------------------------------------------------------------ end
+        self._put_all(self.topics.finish(records))
 
     def close(self) -> None:
         """Write the bag's summary and move the MCAP file into place."""
