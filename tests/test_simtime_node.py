@@ -71,8 +71,7 @@ def run_rig(seed=1, world_s=WORLD_S, where=NODES, config=None, script=(), host_s
     return {"records": records, "arrivals": arrivals, "stats": host["coordinator"].stats(),
             "counters": {node.node_id: node.counters() for node in nodes},
             "radio": dict(network.stats), "alive": alive,
-            "wake_t": {node.node_id: node.node.wake_t for node in nodes},
-            "radio_wakes": sum(node.node.radio.wakes for node in nodes)}
+            "wake_t": {node.node_id: node.node.wake_t for node in nodes}}
 
 
 @pytest.fixture(scope="module")
@@ -228,5 +227,32 @@ def test_ten_minutes_duty_cycled_lose_nothing_and_stay_prompt():
     print("samples %d, latency p50 %.0f ms p99 %.0f ms max %.0f ms"
           % (len(latency_ms), latency_ms[len(latency_ms) // 2], p99, latency_ms[-1]))
     assert 0 < latency_ms[0] and p99 <= 300
-    # the radio dozed between batches: it woke about once a batch
-    assert counters["batches"] <= run["radio_wakes"] <= counters["tx_frames"] + 5
+    # the radio dozed between batches: it woke about once a batch; the MCU napped between
+    # samples and was up for every byte
+    assert counters["batches"] <= counters["radio_wakes"] <= counters["tx_frames"]
+    assert (counters["vn100_napped"], counters["xbee_napped"]) == (0, 0)
+    # the sampling schedule: batch to batch, the first samples' reads are 3 periods apart
+    firsts = {}
+    for r, _ in samples:
+        if not r.accel_only:
+            firsts.setdefault(r.seq, r.node_t_ms)
+    jitter_ms = [b - a - 3 * PERIOD_MS for (s, a), (u, b) in zip(sorted(firsts.items()),
+                                                               sorted(firsts.items())[1:])
+                 if u == s + 1]
+    late = sorted(j for j in jitter_ms if j)
+    print("batch-to-batch jitter: %d pairs, %d off the 150 ms grid: %s ms"
+          % (len(jitter_ms), len(late), late))
+    # on the grid to the millisecond but around the wakes (the VN-100 re-configured while
+    # its samples flow): the same as without naps (a 120 s run with mcu_nap 0 has the
+    # same one outlier as with it)
+    assert len(jitter_ms) > 2000 and len(late) <= 5 and min(jitter_ms) >= 0
+
+
+def test_batch_frames_trades_wakes_for_latency():
+    """``batch_frames`` 2: two motion frames per radio wake, none lost; half the wakes."""
+    one = run_rig(world_s=12.0, where={1: "waist"})["counters"][1]
+    run = run_rig(world_s=12.0, where={1: "waist"}, config={"batch_frames": 2})
+    two = run["counters"][1]
+    seqs = _batch_seqs(_samples(run, 1))
+    assert seqs == list(range(len(seqs))) and two["tx_dropped"] == 0
+    assert two["radio_wakes"] < 0.6 * one["radio_wakes"]

@@ -13,7 +13,7 @@ from digi.xbee.packets.factory import build_frame
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from actimap.protocol import xbee as codec
-from scripted_person import scripted_simulation
+from scripted_person import ScriptedPerson, scripted_simulation
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 SPEED = 20.0  # world seconds per wall second: guard times of 1 s take 50 ms
@@ -314,3 +314,90 @@ def test_garbage_never_stops_a_radio(net, garbage):
             pytest.fail("AT SL after garbage was not answered")
     finally:
         host.close()
+
+
+class SimUart:
+    """One radio's UART in simulated time (the host end of its line), API 2 frames."""
+
+    def __init__(self, radio):
+        from actimap.tools.simtime.line import HostEnd
+
+        radio.link.line.host_baud = radio.baud     # the UART opened at the radio's BD
+        self.end = HostEnd(radio.link.line)
+        self.reader = codec.FrameReader(escaped=True)
+
+    def send(self, frame_data):
+        self.end.write(codec.encode(frame_data))
+
+    def frames(self):
+        buf = bytearray(512)
+        n = self.end.read_into(buf, len(buf))
+        return [codec.decode(f) for f in self.reader.feed(bytes(buf[:n]))]
+
+
+def _sim_network(**coordinator):
+    from actimap.tools.emulators.sim import Simulation
+    from actimap.tools.simtime import install
+    from actimap.tools.simtime.kernel import Kernel
+
+    install()
+    kernel = Kernel()
+    sim = Simulation(kernel=kernel, person=ScriptedPerson())
+    network = XBeeNetworkEmulator(sim, nodes=[{"node_id": 2, "AP": 2, "MY": 2, "SM": 2,
+                                               "A1": 8}], coordinator=coordinator).start()
+    return kernel, network
+
+
+def test_indirect_messaging_holds_for_the_poll_and_purges_after_2_5_sp():
+    """A unicast to a dozing end device waits at the coordinator (no TX status yet); the
+    device's pin wake polls and gets it (TX status 0); a third held frame pushes out the
+    oldest (status 3); an unpolled one is purged after 2.5 × SP (status 3).  Meanwhile the
+    radio's meter counts its doze, its wake-ups and its awake time exactly."""
+    kernel, network = _sim_network(SP=0x64)          # 1 s: held for 2.5 s
+    radio = network.radios[2]
+    node, host = SimUart(radio), SimUart(network.coordinator)
+    try:
+        kernel.run(until_s=0.5)
+        node.frames(), host.frames()                  # modem statuses at start
+        network.set_sleep_rq(2, True)
+        host.send(codec.tx16(1, 2, b"config"))
+        kernel.run(until_s=1.0)
+        assert host.frames() == [] and radio.counters["held"] == 1
+        network.set_sleep_rq(2, False)                # pin wake at 1.0 s: poll at +2.6 ms
+        kernel.run(until_s=1.1)
+        assert [f.data for f in node.frames()] == [b"config"]
+        assert host.frames() == [codec.TxStatus(1, codec.TX_STATUS_SUCCESS)]
+        network.set_sleep_rq(2, True)
+        for frame_id in (2, 3, 4):
+            host.send(codec.tx16(frame_id, 2, b"#%d" % frame_id))
+        kernel.run(until_s=1.5)
+        assert host.frames() == [codec.TxStatus(2, 3)]      # two held at most
+        kernel.run(until_s=4.2)                             # 2.5 × SP after they came
+        assert host.frames() == [codec.TxStatus(3, 3), codec.TxStatus(4, 3)]
+        assert node.frames() == [] and radio.counters["purged"] == 3
+        seconds = radio.meter.seconds(4.2)
+        assert seconds["waking"] == pytest.approx(0.0026)
+        assert seconds["doze"] == pytest.approx(0.5 + 3.1, abs=0.01)
+        assert sum(seconds.values()) == pytest.approx(4.2)
+    finally:
+        kernel.close()
+        network.stop()
+
+
+def test_a_direct_coordinator_loses_frames_to_a_dozing_radio():
+    """SP = 0 (XCTU's default): no holding, the frame is lost and the host told so."""
+    kernel, network = _sim_network(SP=0)
+    node, host = SimUart(network.radios[2]), SimUart(network.coordinator)
+    try:
+        kernel.run(until_s=0.5)
+        node.frames(), host.frames()
+        network.set_sleep_rq(2, True)
+        host.send(codec.tx16(1, 2, b"config"))
+        kernel.run(until_s=1.0)
+        assert host.frames() == [codec.TxStatus(1, codec.TX_STATUS_NO_ACK)]
+        network.set_sleep_rq(2, False)
+        kernel.run(until_s=1.1)
+        assert node.frames() == [] and network.stats["lost_asleep"] == 1
+    finally:
+        kernel.close()
+        network.stop()

@@ -65,7 +65,7 @@ _NAP_GUARD_MS = const(14)
 DEFAULTS = {
     "node_id": 1, "location": "waist", "rate_hz": 20, "inactivity_s": 60,
     "activity_threshold_mg": 150, "inactivity_threshold_mg": 100, "heartbeat_s": 10,
-    "dest16": 0, "boot_timeout_ms": 3000, "radio_duty": 1, "mcu_nap": 1,
+    "dest16": 0, "boot_timeout_ms": 3000, "radio_duty": 1, "mcu_nap": 1, "batch_frames": 1,
 }
 
 
@@ -144,6 +144,8 @@ class Node:
         self.inactivity_mg = int(config["inactivity_threshold_mg"])
         self.heartbeat_ms = int(config["heartbeat_s"]) * 1000
         self.radio.duty = bool(config.get("radio_duty", 1))
+        # motion frames per radio wake: 1..3 (one of the 4 slots stays free for a status)
+        self.radio.batch_frames = max(1, min(3, int(config.get("batch_frames", 1))))
         self.nap = bool(config.get("mcu_nap", 1))
 
     # -- start-up ------------------------------------------------------------------------
@@ -228,7 +230,7 @@ class Node:
             n = motion.encode_motion_into(self.payload, 0, self.node_id, self.location,
                                           self.state, self.seq, self.batch_t,
                                           self.period_ms, batch, k)
-            self.radio.send(self.payload, n)
+            self.radio.send(self.payload, n, True)
             self.seq = (self.seq + 1) & 0xFFFF
             self.batches += 1
             k = 0

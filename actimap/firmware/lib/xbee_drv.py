@@ -10,7 +10,9 @@ more while asleep (802.15.4 manual, "Sleep Mode"; docs/power.md), which suits a 
 woken for every batch; ``A1`` bit 3 makes it poll the coordinator on each pin wake, so a
 host message held for it arrives then (docs/protocol.md §2).
 
-Duty cycling (``duty``): ``send`` wakes a dozing radio (``WAKE_MS``) and writes; ``rest``
+Duty cycling (``duty``): ``send`` wakes a dozing radio (``WAKE_MS``) and writes (a
+``hold`` frame, a motion batch, waits in its slot until ``batch_frames`` of them are
+there, so one wake carries them all: fewer wakes for more latency); ``rest``
 puts it back to doze once every frame has its TX status (retries included) and what the
 poll brought has been read, or ``AWAKE_MAX_MS`` after the last frame written at the latest.
 
@@ -75,6 +77,8 @@ class XBee:
         self.duty = False
         self.sent_t = 0
         self.wakes = 0
+        self.batch_frames = 1
+        self.queued = 0             # held frames (the slots before the next one's)
 
     # -- set-up (allocates; runs at boot) ------------------------------------------------
     def _write_bytes(self, data):
@@ -211,11 +215,10 @@ class XBee:
         self.tx_bytes += n
         self.sent_t = self.board.ticks_ms()
 
-    def send(self, payload, n):
+    def send(self, payload, n, hold=False):
         """Frame ``payload[:n]`` as TX16 to ``dest16`` and write it (waking a dozing radio
-        first); returns the frame id."""
-        if self.asleep:
-            self._wake()
+        first, and writing the frames held before it); a ``hold`` frame to a dozing radio
+        is only kept while fewer than ``batch_frames`` are.  Returns the frame id."""
         self._next_id = self._next_id % _FRAME_ID_PERIOD + 1
         frame_id = self._next_id
         slot = frame_id & (SLOTS - 1)
@@ -226,6 +229,14 @@ class XBee:
         self._pending[slot] = 1
         self._lens[slot] = xbee.tx16_into(self._frames[slot], frame_id, self.dest16, 0,
                                           payload, n)
+        if hold and self.duty and self.asleep and self.queued + 1 < self.batch_frames:
+            self.queued += 1
+            return frame_id
+        if self.asleep:
+            self._wake()
+        for k in range(self.queued, 0, -1):       # the held ones first, oldest first
+            self._write_slot((slot - k) & (SLOTS - 1))
+        self.queued = 0
         self._write_slot(slot)
         return frame_id
 

@@ -120,7 +120,7 @@ class SimNode:
 
     def counters(self) -> dict[str, int]:
         """The firmware's own counters (samples, batches, power states, radio, drivers)
-        and the board's UART overruns."""
+        and the board's UART overruns and bytes lost to a nap."""
         node, radio, vn, adxl = self.node, self.node.radio, self.node.vn, self.node.adxl
         return {
             "samples": node.samples, "batches": node.batches,
@@ -133,4 +133,6 @@ class SimNode:
             "vn100_garbage": vn.reader.garbage_bytes, "fifo_lost": adxl.fifo_lost,
             "vn100_overruns": self.board.overruns["vn100"],
             "xbee_overruns": self.board.overruns["xbee"],
+            "vn100_napped": self.board.napped_bytes["vn100"],
+            "xbee_napped": self.board.napped_bytes["xbee"], "radio_wakes": radio.wakes,
         }
