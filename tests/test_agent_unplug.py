@@ -1,122 +1,99 @@
 """The agent keeps running while its devices are unplugged and plugged back in.
 
 The robot's real drivers (RobotDevices: XBee coordinator, URG-04LX, Create, camera) and the
-agent's pipeline thread, against the emulators on real ptys and a real HTTP stream.  Midway
-the laser's, the base's and the coordinator's cables are pulled and the camera goes off the
-network; after a while everything comes back.  The agent must not stop: its drivers report
-the loss, reopen with backoff, and scans, odometry and frames flow again into the same run.
+agent, against the emulators, in simulated time (DESIGN §5.1): the same driver code, SCIP,
+OI, XBee API and MJPEG-over-HTTP bytes as on the live rig, on simulated cables.  A fault
+file pulls all four cables at once at 5 s (the laser and the base lose power with them;
+the camera drops off its network) and puts them back at 9 s.  The agent must not stop:
+every driver reports the loss, reopens with backoff, and scans, odometry, frames and motion
+samples flow again into the same run.  The run is a function of its inputs, so the test
+asserts exactly when each kind of message stopped and came back, and how many arrived.
+
+Each driver's own unplug test over a real pty or TCP socket stays in its test file
+(test_scip_driver, test_create_driver, test_xbee_driver, test_camera): those prove the
+wall-clock path, the OS's errors on a vanished device included; this one proves the agent
+rides through all of them at once.  (It ran on the live rig: ~20 s of wall time, with
+waits sized for a loaded machine; this is one 14-world-second simulated run, about 5 s of
+CPU with its imports.)
 """
 
-import threading
-import time
+import argparse
 
 import pytest
 
-from actimap.host.agent import Agent
-from actimap.host.config import CameraConfig, CreateConfig, DeviceConfig, RobotConfig
-from actimap.host.devices import RobotDevices
-from actimap.host.pipeline import Pipeline
-from actimap.tools.emulators.camera import CameraEmulator
-from actimap.tools.emulators.create import CreateEmulator
-from actimap.tools.emulators.hokuyo import UrgEmulator
-from actimap.tools.emulators.sim import Simulation
+from actimap.host.commands import run as run_command
 from actimap.tools.emulators.world import World
-from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
-CAMERA = {"width": 320, "height": 240, "hfov_deg": 90.0}
-SPEED = 2.0
+PULLED_S, BACK_S, DURATION_S = 5.0, 9.0, 14.0
+DEVICES = ("xbee", "hokuyo", "create", "camera")
+#: world time of the last post before the pull and the first after the replug, per kind,
+#: and how many posts came after it
+#: (each comes back when its driver's reconnect backoff next tries the port; the laser then
+#: runs its connect sequence and time sync before it streams again)
+EXPECTED = {
+    "LaserScan": (4.901781, 12.201781, 20),
+    "Odometry": (4.987292, 11.75, 170),
+    "CameraFrame": (4.880831, 9.081319, 26),
+    "ImuSample": (4.878787, 11.612294, 153),
+}
 
 
-def wait_for(condition, wall_s, what, extra=None):
-    """Poll ``condition`` for up to ``wall_s``; on time-out say what, with ``extra()``."""
-    deadline = time.monotonic() + wall_s
-    while not condition():
-        if time.monotonic() > deadline:
-            raise AssertionError(f"timed out waiting for {what}: {extra() if extra else ''}")
-        time.sleep(0.05)
-
-
-@pytest.fixture
-def robot(tmp_path):
-    sim = Simulation(World.default(), seed=0, speed=SPEED)
-    # Symlinked ports, as udev's /dev/serial/by-id names are: a replugged pty (like a
-    # re-enumerated USB device) may come back under another device's old number.
-    emulators = {"xbee": XBeeNetworkEmulator(sim, nodes=[1, 2, 3], seed=0,
-                                             coordinator_link=str(tmp_path / "ttyUSB0")),
-                 "hokuyo": UrgEmulator(sim, seed=0, link=str(tmp_path / "ttyACM0")),
-                 "create": CreateEmulator(sim, model="create2", link=str(tmp_path / "ttyUSB1")),
-                 "camera": CameraEmulator(sim, port=0, seed=0, height_m=1.0, rate_hz=5.0,
-                                          **CAMERA)}
-    for emulator in emulators.values():
-        emulator.start()
-    config = RobotConfig(
-        xbee=DeviceConfig(port=emulators["xbee"].endpoint, baud=115200),
-        hokuyo=DeviceConfig(port=emulators["hokuyo"].url, baud=115200),
-        create=CreateConfig(port=emulators["create"].endpoint, model="create2", baud=115200),
-        camera=CameraConfig(port=emulators["camera"].url, **CAMERA))
+@pytest.fixture(scope="module")
+def unplugged(tmp_path_factory):
+    """A seed-0 simulated run with every cable out from PULLED_S to BACK_S: the summary,
+    the world time of every message posted to the agent (by kind) and the log lines."""
+    folder = tmp_path_factory.mktemp("unplug")
+    faults = folder / "faults.toml"
+    faults.write_text("".join(f'[[fault]]\nkind = "unplug"\ndevice = "{device}"\n'
+                              f"t0 = {PULLED_S}\nt1 = {BACK_S}\n" for device in DEVICES))
+    parser = argparse.ArgumentParser()
+    run_command.add_arguments(parser)
+    args = parser.parse_args(["--out", str(folder / "out"), "--no-advertise", "--seed", "0",
+                              "--duration", str(DURATION_S), "--faults", str(faults)])
+    posted = {}
     log = []
+
+    def on_rig(rig):
+        attach = rig.attach_agent
+
+        def attach_agent(agent):
+            post = agent.post
+
+            def noted(message):
+                posted.setdefault(type(message).__name__, []).append(rig.kernel.now)
+                post(message)
+
+            agent.post = noted
+            attach(agent)
+
+        rig.attach_agent = attach_agent
+        holder["rig"] = rig
+
     holder = {}
-    out = tmp_path / "out"
-    out.mkdir()
-    devices = RobotDevices(config, sim.clock.now, lambda m: holder["agent"].post(m),
-                           log=log.append)
-    agent = Agent(Pipeline(), str(out), sim.clock.now, drive=devices.drive,
-                  extra_status=devices.status, write_period_s=1.0)
-    holder["agent"] = agent
-    devices.start()
-    runner = threading.Thread(target=agent.run, name="agent-under-test", daemon=True)
-    runner.start()
-    yield sim, emulators, devices, agent, runner, log
-    agent.stop()
-    runner.join(timeout=30)
-    devices.stop()
-    for emulator in emulators.values():
-        emulator.stop()
-    sim.stop()
+    summary = run_command.simulate(args, World.default(), log.append, on_rig=on_rig)
+    return summary, holder["rig"].agent.status(), posted, log
 
 
-def test_the_agent_runs_on_through_unplugged_devices_and_picks_them_up_again(robot):
-    sim, emulators, devices, agent, runner, log = robot
-    posted = agent.inbox.posted
-    wait_for(lambda: posted["scan"] >= 5 and posted["odometry"] >= 50 and posted["frame"] >= 2,
-             20.0, "the first scans, odometry and frames")
-    assert devices.xbee.identity.get("AP") == 2
+def test_every_driver_loses_its_device_once_and_reopens_it_once(unplugged):
+    summary, status, posted, log = unplugged
+    for device in DEVICES:
+        assert (status[device]["disconnects"], status[device]["reconnects"]) == (1, 1), device
+    assert status["rig"]["faults"]["applied"] == [{"kind": "unplug", "events": 2}] * 4
+    assert summary["world_s"] == pytest.approx(DURATION_S, abs=0.2)    # it ran to the end
+    assert any(line.startswith("hokuyo: lost") for line in log), log
+    assert {line.split(":")[0] for line in log if "reconnected" in line} == set(DEVICES), log
 
-    emulators["hokuyo"].unplug()
-    emulators["create"].unplug()
-    emulators["xbee"].coordinator.link.unplug()
-    camera_port = emulators["camera"].port
-    emulators["camera"].stop()
-    wait_for(lambda: (devices.laser.port.disconnects and devices.base.port.disconnects
-                      and devices.xbee.port.disconnects and devices.camera.disconnects),
-             10.0, "every driver to notice its device gone")
-    before = dict(posted)
-    time.sleep(1.0)
-    assert runner.is_alive() and not agent.stopping
-    # Nothing new arrives while the cables are out (a message or two was in flight).
-    assert posted["scan"] - before["scan"] <= 1 and posted["frame"] - before["frame"] <= 1
 
-    emulators["hokuyo"].replug()
-    emulators["create"].replug()
-    emulators["xbee"].coordinator.link.replug()
-    emulators["camera"] = CameraEmulator(sim, port=camera_port, seed=0, height_m=1.0,
-                                         rate_hz=5.0, **CAMERA).start()
-    back = dict(posted)
-    wait_for(lambda: (posted["scan"] >= back["scan"] + 5
-                      and posted["odometry"] >= back["odometry"] + 50
-                      and posted["frame"] >= back["frame"] + 2),
-             30.0, "scans, odometry and frames after the replug",
-             lambda: (dict(posted), back, devices.status(), log))
-    wait_for(lambda: devices.xbee.connected and devices.xbee.port.reconnects == 1, 10.0,
-             "the coordinator to reopen")
-    assert runner.is_alive() and not agent.stopping
-
-    status = agent.status()
-    for device in ("hokuyo", "create", "camera"):
-        assert status[device]["disconnects"] == 1 and status[device]["reconnects"] == 1, device
-    assert status["xbee"]["disconnects"] == 1 and status["xbee"]["reconnects"] == 1
-    assert any("hokuyo" in line and "lost" in line for line in log), log
-    assert any("reconnected" in line for line in log), log
-    # The pipeline took the new scans into the same map: SLAM counted them.
-    wait_for(lambda: agent.status()["counts"].get("scans", 0) >= back["scan"] + 3, 10.0,
-             "the pipeline to process the new scans")
+def test_nothing_arrives_while_the_cables_are_out_and_everything_comes_back(unplugged):
+    summary, status, posted, log = unplugged
+    seen = {}
+    for kind in EXPECTED:
+        times = posted[kind]
+        before = [t for t in times if t < PULLED_S]
+        after = [t for t in times if t >= BACK_S]
+        assert len(before) + len(after) == len(times), (kind, "posted while unplugged")
+        seen[kind] = (round(before[-1], 6), round(after[0], 6), len(after))
+    assert seen == EXPECTED
+    # The pipeline took the new scans into the same map: SLAM counted the 48 from before
+    # the pull and 19 of the 20 after (the last was posted as the run reached its end).
+    assert len(posted["LaserScan"]) == 68 and summary["counts"]["scans"] == 67
