@@ -14,8 +14,9 @@ of the power figures is this body's.
 A day is measured stretch by stretch: the node firmware, started afresh and settled
 moving, lives each *distinct* still stretch (its fall asleep after ``inactivity_s``, its
 heartbeats, the wake at the movement that ends it) once, and a minute of movement; the
-day's charge is the sum over its stretches.  On two cores the default day takes about
-a minute of wall time (``actimap power`` prints it).
+day's charge is the sum over its stretches (docs/power.md: a whole simulated day would
+take 15–20 minutes).  On two cores the default day takes about a minute of wall time
+(``actimap power`` prints it).
 """
 
 from __future__ import annotations
