@@ -191,6 +191,13 @@ class Agent:
     def stopping(self):
         return self._stop.is_set()
 
+    def locked(self, call, *args):
+        """``call(*args)`` holding the pipeline's lock: how an observer changes the pipeline
+        (the fleet link re-scores the map with a new model) without a reader of the status
+        or a snapshot seeing it half done."""
+        with self._lock:
+            return call(*args)
+
     # ----------------------------------------------------------------- main loop
 
     def run(self, until=None):

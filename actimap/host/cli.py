@@ -39,6 +39,7 @@ COMMANDS = {
     "discover": "actimap.host.commands.discover",
     "sweep": "actimap.tools.sweep",
     "world": "actimap.tools.world_cli",
+    "fleet": "actimap.tools.fleet_cli",
 }
 
 

@@ -64,6 +64,14 @@ def add_arguments(parser):
                              "unless --bind (docs/ros2.md)")
     parser.add_argument("--bind", default=None, metavar="ADDRESS",
                         help="serve the status endpoint on ADDRESS instead of 127.0.0.1")
+    parser.add_argument("--fleet", default=None, metavar="ENDPOINT",
+                        help="join the fleet at this Zenoh endpoint: publish places and "
+                             "status, answer semantic queries (docs/fleet.md)")
+    parser.add_argument("--home", default="home", metavar="NAME",
+                        help="this home's name in the fleet's key space (default: home)")
+    parser.add_argument("--model", choices=("own", "fleet"), default="own",
+                        help="fleet: use the fleet's latest model, re-scoring the places "
+                             "when a new one arrives (needs --fleet; default: own)")
     parser.add_argument("--status-port", type=int, default=None,
                         help="status endpoint port (default: the config's, else any free one)")
     parser.add_argument("--no-advertise", action="store_true",
@@ -89,6 +97,14 @@ def run(args):
     if args.config and (args.world or args.loss or args.live):
         raise InputError("--world, --loss and --live are for the emulated rig; drop them "
                          "with --config")
+    if args.fleet is not None:
+        from actimap.host.fleet.schema import check_name
+        from actimap.host.fleet.session import check_endpoint
+
+        check_endpoint(args.fleet, "--fleet")
+        check_name(args.home, "home")
+    elif args.model == "fleet":
+        raise InputError("--model fleet needs --fleet ENDPOINT")
     if args.faults and (args.config or args.live):
         raise InputError("--faults is for the emulated rig in simulated time; drop it with "
                          "--config or --live")
@@ -242,10 +258,20 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
         else:
             recorder = Recorder(args.record, metadata=metadata)
 
+    fleet = None
+    if args.fleet is not None:
+        from actimap.host.fleet.link import FleetLink
+
+        fleet = FleetLink(args.fleet, args.home, config.agent.id,
+                          use_model=args.model == "fleet", log=say)
+        observers.append(fleet)
+
     def extra_status():
         doc = devices.status()
         if rig is not None:
             doc.update(rig.status())
+        if fleet is not None and fleet.agent is not None:
+            doc["fleet"] = fleet.status()
         return doc
 
     # Turns are kept gentle (1 rad/s, 0.4 rad/s when searching): the URG-04LX sweeps for
@@ -276,6 +302,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     else:
         end_t = None
     try:
+        if fleet is not None:
+            fleet.start(agent)
         devices.start()
         server.start()
         say(f"status: {server.url}/status")
@@ -297,6 +325,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
         server.stop()
         if view is not None:
             view.close()
+        if fleet is not None:
+            fleet.close()
         if advertiser is not None:
             advertiser.stop()
     summary = {"out": os.path.abspath(args.out),

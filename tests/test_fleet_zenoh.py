@@ -1,0 +1,197 @@
+"""The fleet over real Zenoh sessions on loopback (peer mode, multicast scouting off, a
+pinned free port): an agent's link publishes its places, the service learns and publishes a
+versioned model, the agent re-scores with it; faults are counted and survived."""
+
+import json
+import socket
+import threading
+import time
+
+import pytest
+
+from actimap.host.cli import main
+from actimap.host.fleet import schema
+from actimap.host.fleet.link import FleetLink
+from actimap.host.fleet.service import STATUS_KEY, FleetService, FleetState
+from actimap.host.fleet.session import open_session
+from actimap.host.mapping.semantic import SemanticMap, SemanticModel
+from actimap.host.messages import DailyActivity
+
+
+def _free_port():
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def _wait(condition, timeout_s=5.0):
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            return False
+        time.sleep(0.02)
+    return True
+
+
+class _Pipeline:
+    def __init__(self, semantic_map):
+        self.semantic_map = semantic_map
+        self.t = 0.0
+
+
+class _Agent:
+    """The three things a link uses of :class:`host.agent.Agent`."""
+
+    def __init__(self, semantic_map):
+        self.pipeline = _Pipeline(semantic_map)
+        self._lock = threading.Lock()
+
+    def status(self):
+        return {"places": len(self.pipeline.semantic_map.places)}
+
+    def locked(self, call, *args):
+        with self._lock:
+            return call(*args)
+
+
+def _home(model, places=((("reading", "reading", "lying"), (1.0, 2.0)),)):
+    """A semantic map of places (activities done there, position); by default one where
+    someone read twice, then lay down: a shelf to the shipped model."""
+    semantic = SemanticMap(model, location_classifier=lambda grid, x, y: "wall")
+    records, t = [], 0.0
+    for labels, (x, y) in places:
+        for label in labels:
+            posterior = {a: (0.96 if a == label else 0.005) for a in model.activities}
+            records.append(semantic.observe(t, x, y, DailyActivity(
+                t=t, label=label, posterior=posterior), grid=object()))
+            t += 40.0
+    return semantic, records
+
+
+#: Homes where people read in bed: a bed (lay down, read) and a shelf (read).
+BED_AND_SHELF = ((("lying", "reading"), (1.0, 2.0)), (("reading", "reading"), (4.0, 1.0)))
+
+
+class _Message:
+    def __init__(self, t):
+        self.t = t
+
+
+@pytest.fixture(scope="module")
+def household():
+    return SemanticModel.household()
+
+
+@pytest.fixture
+def service(tmp_path, household):
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    state = FleetState(household, str(tmp_path / "state"))
+    service = FleetService(state, listen=[endpoint])
+    service.start()
+    yield service, endpoint
+    service.close()
+
+
+def test_agents_publish_the_service_learns_and_agents_rescore(service, household):
+    service, endpoint = service
+    links = []
+    try:
+        for n in range(10):   # homes where people read in bed
+            semantic, records = _home(household, () if n == 0 else BED_AND_SHELF)
+            if n == 0:
+                semantic, records = _home(household)
+            link = FleetLink(endpoint, f"flat-{n}", "robot", use_model=(n == 0))
+            link.start(_Agent(semantic))
+            links.append(link)
+            assert _wait(lambda: link.status()["connected"])
+            link.on_record(_Message(80.0), records)
+            link.on_record(_Message(81.0), records)        # the same places, re-sent
+        assert _wait(lambda: service.state.counts["accepted"] == 20)
+        assert service.state.counts["stale"] == 0           # a re-send has a new seq...
+        assert service.state.learned_from()["observations"] == 3 + 9 * 4   # ...counted once
+        message = service.learn_once()
+        assert message["model_version"] == 1
+        first = links[0]
+        assert links[0].agent.pipeline.semantic_map.places[0].label == "shelf"
+        # the new version reaches the agent that follows the fleet model at its next record
+        assert _wait(lambda: first._pending_model is not None)
+        first.on_record(_Message(82.0), [])
+        assert first.model_version == 1
+        assert first.agent.pipeline.semantic_map.places[0].label == "bed"
+        assert links[1].model_version is None           # --model own: not followed
+        # queryables: semantic.json of one agent, model by version, status of the service
+        session = open_session(connect=[endpoint], mode="client")
+        try:
+            semantic = [json.loads(r.ok.payload.to_bytes()) for r in session.get(
+                schema.agent_key("flat-0", "robot", "semantic"), timeout=3.0) if r.ok]
+            assert semantic[0]["places"][0]["label"] == "bed"
+            models = [json.loads(r.ok.payload.to_bytes()) for r in session.get(
+                schema.MODEL_KEY + "?version=1", timeout=3.0) if r.ok]
+            assert models[0]["model_version"] == 1
+            assert not [r for r in session.get(schema.MODEL_KEY + "?version=9", timeout=1.0)
+                        if r.ok]
+            status = [json.loads(r.ok.payload.to_bytes())
+                      for r in session.get(STATUS_KEY, timeout=3.0) if r.ok][0]
+            assert status["model_version"] == 1 and len(status["homes"]) == 10
+            # malformed and out-of-range messages are counted and ignored
+            session.put("actimap/flat-9/robot/places", b"{not json")
+            session.put("actimap/flat-9/robot/places", json.dumps(
+                {"schema": "actimap.places", "version": 1, "home": "flat-9", "agent": "robot",
+                 "seq": 1, "t": 0.0, "activities": ["lying"], "places": []}).encode())
+            assert _wait(lambda: service.state.counts["malformed"] == 2)
+            # a model that is not a probability model is never loaded
+            bad = dict(models[0], model_version=2)
+            bad["model"] = dict(bad["model"], activity_given_furniture={
+                **bad["model"]["activity_given_furniture"], "bed": {"lying": 2.0}})
+            session.put(schema.MODEL_KEY, json.dumps(bad).encode())
+            assert _wait(lambda: first._pending_model is not None)
+            first.on_record(_Message(83.0), [])
+            assert first.models_refused == 1 and first.model_version == 1
+        finally:
+            session.close()
+    finally:
+        for link in links:
+            link.close()
+
+
+def test_a_restarted_service_resumes_with_the_same_version_and_counts(tmp_path, household):
+    state = FleetState(household, str(tmp_path))
+    semantic, _ = _home(household)
+    payload = schema.encode({**schema.places_message("flat-1", "robot", 1, 80.0, semantic),
+                             "run": "r1"})
+    key = schema.agent_key("flat-1", "robot", "places")
+    assert state.receive_places(key, payload)
+    assert not state.receive_places(key, payload)            # re-sent: stale
+    assert state.learn()["model_version"] == 1
+    again = FleetState(household, str(tmp_path))
+    assert again.counts == state.counts == {"received": 2, "accepted": 1, "stale": 1,
+                                            "malformed": 0}
+    assert again.latest_model() == state.latest_model()
+    assert again.learned_from() == state.learned_from()
+    assert again.learn() is None                             # nothing new: no new version
+    assert not again.receive_places(key, payload)            # still counted once
+
+
+def test_an_unreachable_fleet_leaves_the_agent_running_and_says_so(household):
+    semantic, records = _home(household)
+    link = FleetLink(f"tcp/127.0.0.1:{_free_port()}", "flat-1", "robot", use_model=True)
+    try:
+        link.start(_Agent(semantic))
+        link.on_record(_Message(80.0), records)
+        status = link.status()
+        assert status["connected"] is False and status["model_version"] is None
+        assert semantic.places[0].label == "shelf"            # its own model, unchanged
+    finally:
+        link.close()
+
+
+@pytest.mark.parametrize("argv, says", [
+    (["run", "--fleet", "localhost"], "--fleet 'localhost': expected a Zenoh endpoint"),
+    (["run", "--model", "fleet"], "--model fleet needs --fleet"),
+    (["run", "--fleet", "tcp/127.0.0.1:7447", "--home", "a/b"], "--home 'a/b'"),
+    (["fleet", "serve", "--listen", "tcp/127.0.0.1:99999"], "--listen"),
+])
+def test_bad_fleet_options_are_one_line_and_exit_2(capsys, argv, says):
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert says in err and len(err.strip().splitlines()) == 1
