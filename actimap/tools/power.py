@@ -1,19 +1,25 @@
 """``actimap power``: the node's battery life with and without power management.
 
 The firmware's power state machine (docs/firmware.md) over a day-long activity trace:
-while the wearer moves the node is ACTIVE (VN-100 on, radio listening and sending 20 Hz
-batches, MCU running); after ``inactivity_s`` of stillness it SLEEPs (VN-100 supply off,
-XBee pin hibernate, MCU light sleep) with a short radio wake every ``heartbeat_s``; a
-movement wakes it (VN-100 boot ~1 s, counted as active, while the node sends what the
-ADXL362's FIFO holds).  The ADXL362 measures at 100 Hz all the time, asleep too: its FIFO
-in stream mode is what covers the motion from before the interrupt to the first VN-100
-sample (docs/firmware.md), at 1.8 µA instead of the 270 nA of its wake-up mode.  Without
-power management everything stays on all day.  Still stretches are broken every
-``--fidget-s`` by a short movement (a shift of posture), which wakes the node.
+while the wearer moves the node is ACTIVE (VN-100 on; the radio dozing between the 20 Hz
+batches and the MCU napping between samples, docs/power.md); after ``inactivity_s`` of
+stillness it SLEEPs (VN-100 supply off, XBee pin doze, MCU light sleep) with a short
+radio wake every ``heartbeat_s``; a movement wakes it (VN-100 boot ~1 s, counted as
+active, while the node sends what the ADXL362's FIFO holds).  The ADXL362 measures at
+100 Hz all the time, asleep too: its FIFO in stream mode is what covers the motion from
+before the interrupt to the first VN-100 sample (docs/firmware.md), at 1.8 µA instead of
+the 270 nA of its wake-up mode.  Without power management everything stays on all day.
+Still stretches are broken every ``--fidget-s`` by a short movement (a shift of
+posture), which wakes the node.
+
+Beside this analytic model the command prints the *measured* day: the firmware itself
+in simulated time, each emulated part integrating its time per state
+(``tools.power_measured``; ``--analytic`` skips it).  Both use the one current table,
+``tools.emulators.energy.CURRENTS``.
 
 The trace is CSV ``activity,duration_s[,still]`` (``still`` 1/0 overrides the default for
 the activity; ``#`` starts a comment).  Default: a plausible day of the paper's activities.
-Currents are listed with their source; [S] = from a cited datasheet (hardware.md), [U] =
+Currents are listed with their source; [S] = from a cited datasheet or manual, [U] =
 not confirmed (hardware.md says so, or a typical figure), so the absolute hours are
 estimates; the ratio mostly depends on how much of the day is still.
 """
@@ -56,7 +62,6 @@ DEFAULT_DAY = (
 #: UART (10 bits a byte), the hop to the coordinator and back (the emulated network's
 #: 4 ms, [U]), the TX status over the UART; on the air the frame and the wake's poll.
 MOTION_PAYLOAD = 14 + 24 * 3
-STATUS_PAYLOAD = 44
 TX16_FRAMING_BYTES = 9          # 7E, length, type, id, dest16, options ... checksum
 TX_STATUS_BYTES = 7
 UART_BPS = 115200
@@ -199,9 +204,11 @@ def _life(name, ma, capacity_mah):
 def run(args):
     if args.capacity_mah <= 0 or args.heartbeat_s <= 0 or args.inactivity_s < 0:
         raise InputError("capacity, heartbeat and inactivity must be positive")
-    if not 1 <= args.inactivity_s <= 600 or args.heartbeat_s != int(args.heartbeat_s):
-        raise InputError("--inactivity-s must be 1..600 s (the ADXL362's timer) and "
-                         "--heartbeat-s whole seconds")
+    if not args.analytic and (not 1 <= args.inactivity_s <= 600
+                              or args.heartbeat_s != int(args.heartbeat_s)):
+        raise InputError("measured, --inactivity-s must be 1..600 s (the ADXL362's timer) "
+                         "and --heartbeat-s whole seconds (the firmware's); --analytic "
+                         "takes any")
     trace = load_trace(args.trace) if args.trace else default_trace()
     result = simulate(trace, args.inactivity_s, args.heartbeat_s, args.fidget_s)
     print("currents (3.3 V):")

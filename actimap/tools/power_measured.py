@@ -166,8 +166,9 @@ def measure_day(trace, config: dict[str, Any] | None = None, fidget_s: float = 9
     minute = measure([(MOVING_S, True)], config)
     add(minute, max(moving_s, 0.0) / MOVING_S)
     simulated += MOVING_S + SETTLE_S
-    total_s = sum(d for d, _ in stretches) if moving_s >= 0 else \
-        sum(d for d, _ in stretches) - moving_s
+    # a wake's movement the trace did not have (a still stretch at its end, or before
+    # another still activity) is lived all the same: the day is that much longer
+    total_s = sum(d for d, _ in stretches) + max(-moving_s, 0.0)
     rows = _rows(seconds)
     return {"total_s": total_s, "seconds": seconds, "rows": rows,
             "avg_ma": sum(mas for _, _, mas in rows) / total_s,

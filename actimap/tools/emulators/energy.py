@@ -85,7 +85,6 @@ class StateMeter:
         self._until: float | None = None
         self._then = state
         self._seconds: dict[str, float] = {}
-        self.changes = 0
 
     def _settle(self, now: float) -> None:
         if self._until is not None and now >= self._until:
@@ -103,8 +102,6 @@ class StateMeter:
         self._settle(now)
         if until is not None and until <= now:
             state, until = then or state, None
-        if state != self.state:
-            self.changes += 1
         self.state = state
         self._until = until
         self._then = then or state
