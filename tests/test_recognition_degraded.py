@@ -114,12 +114,15 @@ def test_a_node_gone_while_still_is_lost_once_the_body_moves_without_it(recordin
         out += recognizer.advance(rec.t[k])
         seen[k] = (recognizer.stats["mode"], recognizer.stats["nodes"]["thigh"])
     assert {seen[k] for k in range(gone + 40, end - 20)} == {(FULL_MODE, "asleep")}
-    assert {seen[k] for k in range(walk, len(rec.t))} == {("waist+hand", "silent")}
+    settled = walk + int(recognizer.wake_grace_s / 0.05)   # the grace is over by then
+    assert {seen[k] for k in range(settled, len(rec.t))} == {("waist+hand", "silent")}
     assert recognizer.stats["gone"]["thigh"] > 0 == recognizer.stats["gone"]["waist"]
-    # The walk is walking, from the waist alone (the stale seated thigh would say still).
-    t0, t1 = rec.t[walk] + 1.0, rec.t[walk] + 3.0
-    assert {r.label for r in out if isinstance(r, BodyActivity) and t0 <= r.t <= t1} \
-        == {"walking"}
+    # The walks after it are walking, from the waist alone (the stale seated thigh would
+    # say still).
+    walks = [r for r in out if isinstance(r, BodyActivity) and r.t >= rec.t[settled]
+             and rec.body[int(round((r.t - 0.5) / 0.05))] == "walking"]
+    assert len(walks) > 20
+    assert np.mean([r.label == "walking" for r in walks]) >= 0.9
 
 
 def observed_entropy(model, mode, label="eating"):

@@ -114,7 +114,7 @@ class ActivityRecognizer:
 
     def __init__(self, body=None, gesture=None, daily=None, node_locations=None,
                  window_s=1.0, hop_s=0.25, slack_s=0.25, min_fill=0.4, max_gap_s=30.0,
-                 sleep_after_s=10.0, still_mps2=1.47, wake_mps2=2.45, wake_grace_s=3.0):
+                 sleep_after_s=10.0, still_mps2=1.47, wake_mps2=2.45, wake_grace_s=5.0):
         if body is None or gesture is None or daily is None:
             shipped = shipped_models()
             body, gesture, daily = (body or shipped[0], gesture or shipped[1],
