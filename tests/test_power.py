@@ -83,3 +83,10 @@ def test_measured_seconds_add_up_and_follow_the_firmware():
     assert 60.0 < seconds[("vn100", "on")] < 70.0          # inactivity_s, then the wake
     assert seconds[("xbee", "doze")] > 180.0
     assert seconds[("adxl362", "measure")] == pytest.approx(205.0)
+
+
+@pytest.mark.parametrize("flags", [["--inactivity-s", "700"], ["--heartbeat-s", "2.5"]])
+def test_measured_flags_the_firmware_cannot_take_are_one_line_exit_2(capsys, flags):
+    assert main(["power", *flags]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "--analytic" in err

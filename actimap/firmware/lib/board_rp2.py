@@ -11,7 +11,7 @@ ADXL362 SCK / MOSI / MISO  GP18/19/16  SPI0, mode 0, 5 MHz (the part allows 1-8 
 ADXL362 CS                 GP17     active low
 ADXL362 INT1               GP20     input; AWAKE mapped on it (high = moving)
 VN-100 power gate          GP21     high = supply on (P-MOSFET high-side switch driver)
-XBee SLEEP_RQ (pin 9)      GP22     high = pin hibernate (SM=1)
+XBee SLEEP_RQ (pin 9)      GP22     high = pin doze (SM=2)
 Battery sense              GP26     ADC0, 1:2 divider from the LiPo
 =========================  =======  ==========================================================
 

@@ -5,7 +5,7 @@ ACTIVE   VN-100 on at ``rate_hz``; every sample goes into a batch of
          A node status every ``heartbeat_s``.  When the ADXL362's AWAKE (INT1) falls —
          ``inactivity_s`` of stillness below ``inactivity_threshold_mg`` — go to SLEEP.
 SLEEP    Status (power_state sleep, last attitude, gravity) sent and acknowledged, VN-100
-         supply off, XBee pin-hibernated, MCU in light sleep waiting on INT1.  Every
+         supply off, XBee pin-dozing, MCU in light sleep waiting on INT1.  Every
          ``heartbeat_s`` the radio wakes for one status (battery, ADXL362 gravity).
 WAKING   INT1 rose (movement above ``activity_threshold_mg``): radio awake, VN-100 on,
          status.  The ADXL362 has kept its FIFO in stream mode at 100 Hz all along, so the
