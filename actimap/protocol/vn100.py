@@ -447,6 +447,12 @@ def ymr_sentence(ypr_deg, mag_gauss, accel_mps2, gyro_rps, mode=CHECKSUM8):
                    mode)
 
 
+#: The most a YMR value may be, by group: yaw/pitch/roll (deg), magnetic (gauss),
+#: acceleration (m/s^2), angular rate (rad/s) — the VN-100's measuring ranges (+-16 g,
+#: +-2000 deg/s, +-2.5 gauss: the ranges protocol/motion.py's scales cover), with room.
+YMR_LIMITS = (360.0, 2.5 * 1.25, 16 * 9.80665 * 1.25, 2000 * 3.14159265 / 180 * 1.25)
+
+
 def ymr_values(sentence):
     """Host side: (ypr_deg, mag_gauss, accel_mps2, gyro_rps) floats of a YMR / reg-27 reply."""
     fields = sentence.fields
@@ -462,6 +468,11 @@ def ymr_values(sentence):
         v = [float(f) for f in fields[:12]]
     except ValueError:
         raise Vn100FormatError("YMR has a value that is not a number: %r" % (fields[:12],))
+    for i, x in enumerate(v):
+        # x - x is NaN for NaN and +-inf; beyond the sensor's ranges no VN-100 reads
+        if x - x != 0 or abs(x) > YMR_LIMITS[i // 3]:
+            raise Vn100FormatError("YMR value %r is outside what a VN-100 measures: %r"
+                                   % (x, fields[:12]))
     return tuple(v[0:3]), tuple(v[3:6]), tuple(v[6:9]), tuple(v[9:12])
 
 

@@ -31,7 +31,8 @@ import numpy as np
 import serial
 
 from actimap.host.drivers.driver import Driver
-from actimap.host.drivers.mjpeg import MjpegError, MjpegParser, request
+from actimap.host.drivers.mjpeg import (MAX_FRAME_PIXELS, MjpegError, MjpegParser, jpeg_size,
+                                        request)
 from actimap.host.drivers.port import open_port
 from actimap.host.errors import DeviceError
 from actimap.host.messages import CameraFrame
@@ -163,7 +164,11 @@ class _MjpegPortSource:
                     return None
             except (serial.SerialException, OSError, MjpegError):
                 return None
-            frame = cv2.imdecode(np.frombuffer(self._jpegs.popleft(), np.uint8), cv2.IMREAD_COLOR)
+            jpeg = self._jpegs.popleft()
+            size = jpeg_size(jpeg)      # read before decoding: the decoder believes it
+            frame = (cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+                     if size is not None and 0 < size[0] * size[1] <= MAX_FRAME_PIXELS
+                     else None)
             if frame is not None:
                 self._shape = frame.shape[:2]
                 return frame

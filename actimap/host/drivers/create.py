@@ -51,6 +51,11 @@ MODELS = {
 }
 M_PER_COUNT = ROBOT.TICK_TO_DISTANCE / 1000.0
 WHEEL_MAX_MPS = 0.5
+#: The most wheel travel one stream frame may report (m): a second at full speed, ~66
+#: frames of 15 ms lost in a row.  A frame claiming more is a glitch with a valid checksum
+#: (a 16-bit encoder count can jump 14.6 m in one frame, a Create 1's distance 32 m) and
+#: moves nothing: counted in ``implausible_frames``, the encoders taken afresh from it.
+MAX_FRAME_TRAVEL_M = WHEEL_MAX_MPS * 1.0
 
 
 class _Create2(Create2):
@@ -224,6 +229,7 @@ class CreateDriver(Driver):
         self.latest = None
         self.watchdog_stops = 0
         self.safety_stops = 0
+        self.implausible_frames = 0
 
     # -- counters ----------------------------------------------------------------------
 
@@ -293,7 +299,8 @@ class CreateDriver(Driver):
 
     def stats(self):
         """Frames, safety stops and the port's losses, for the status document."""
-        return {"frames": self.frames, "watchdog_stops": self.watchdog_stops,
+        return {"frames": self.frames, "implausible_frames": self.implausible_frames,
+                "watchdog_stops": self.watchdog_stops,
                 "safety_stops": self.safety_stops, "disconnects": self.port.disconnects,
                 "reconnects": self.port.reconnects}
 
@@ -385,6 +392,9 @@ class CreateDriver(Driver):
             distance, turn = (left_m + right_m) / 2.0, (right_m - left_m) / self.wheel_base_m
         else:
             distance, turn = reading.distance_mm / 1000.0, math.radians(reading.angle_deg)
+        if abs(distance) + abs(turn) * self.wheel_base_m / 2.0 > MAX_FRAME_TRAVEL_M:
+            self.implausible_frames += 1       # the faster wheel's travel, beyond reach
+            return
         heading = self._pose[2] + turn / 2.0
         self._pose[0] += distance * math.cos(heading)
         self._pose[1] += distance * math.sin(heading)

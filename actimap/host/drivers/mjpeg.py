@@ -31,6 +31,11 @@ MAX_PART_HEAD_BYTES = 1024
 #: The largest JPEG a part may carry (a 4K frame at high quality is well below).
 MAX_PART_BYTES = 8 * 1024 * 1024
 
+#: The most pixels a frame may have (docs/limits.md: a camera is at most 4096 x 4096).  A
+#: JPEG's frame header states its size and the decoder allocates that much before reading
+#: a pixel: a 16 x 16 JPEG whose header claims 30000 x 30000 cost OpenCV 5 GB and 56 s.
+MAX_FRAME_PIXELS = 4096 * 4096
+
 _STATUS_LINE = re.compile(rb"HTTP/1\.[01] (\d{3})(?: ([^\r\n]*))?")
 _BOUNDARY = re.compile(r'boundary=(?:"([^"]+)"|([^;\s]+))', re.IGNORECASE)
 
@@ -200,3 +205,27 @@ class MjpegParser:
         self.rejected += 1
         self._skip(1)
         return b""
+
+
+def jpeg_size(jpeg: bytes) -> tuple[int, int] | None:
+    """(width, height) as a JPEG's start-of-frame header states them, or None if no frame
+    header comes before the scan (ITU-T T.81 B.2.2: after the SOFn marker, the segment
+    length Lf, precision P, then Y lines and X samples a line, 16-bit big-endian each)."""
+    i, end = 2, len(jpeg)
+    while i + 4 <= end:
+        if jpeg[i] != 0xFF:
+            return None
+        marker = jpeg[i + 1]
+        if marker == 0xFF:                                    # fill byte
+            i += 1
+        elif marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:  # markers with no segment
+            i += 2
+        elif 0xC0 <= marker <= 0xCF and marker not in (0xC4, 0xC8, 0xCC):
+            if i + 9 > end:
+                return None
+            return (jpeg[i + 7] << 8 | jpeg[i + 8], jpeg[i + 5] << 8 | jpeg[i + 6])
+        elif marker == 0xDA:                                  # a scan, no frame header yet
+            return None
+        else:
+            i += 2 + (jpeg[i + 2] << 8 | jpeg[i + 3])
+    return None

@@ -47,6 +47,9 @@ NO_RETURN_CODES = (0, 1, 2)
 MAX_STEP = 9999
 #: The fastest mirror PP may report (a scan per millisecond; real URGs turn at 600-2400).
 MAX_SCAN_RPM = 60_000
+#: The furthest (s) a scan's timestamp may put it from the host clock: a scan is read
+#: within a sweep or two of being taken, seconds late only after a stall.
+MAX_CLOCK_JUMP_S = 5.0
 
 
 class ScanGeometry:
@@ -140,6 +143,7 @@ class ScipDriver(Driver):
         self.geometry = None
         self.request = None
         self.time_offset_s = 0.0
+        self.timestamp_jumps = 0
         self._rx = bytearray()
         self._ts_last = None
         self._ts_wraps = 0
@@ -287,11 +291,21 @@ class ScipDriver(Driver):
         self._ts_wraps = 0
 
     def _host_time(self, ts_ms):
-        """Sensor timestamp (24-bit ms, wrapping) → host seconds."""
+        """Sensor timestamp (24-bit ms, wrapping) → host seconds.
+
+        A timestamp that puts the scan more than ``MAX_CLOCK_JUMP_S`` from the host clock
+        (a valid block whose timer jumped: a glitch, a sensor reset) re-anchors the offset
+        to now instead of stamping the scan hours away; counted in ``timestamp_jumps``."""
         if self._ts_last is not None and ts_ms < self._ts_last - (1 << 23):
             self._ts_wraps += 1
         self._ts_last = ts_ms
-        return self.time_offset_s + (ts_ms + (self._ts_wraps << 24)) / 1000.0
+        t = self.time_offset_s + (ts_ms + (self._ts_wraps << 24)) / 1000.0
+        now = self.clock()
+        if abs(t - now) > MAX_CLOCK_JUMP_S:
+            self.timestamp_jumps += 1
+            self.time_offset_s, self._ts_wraps = now - ts_ms / 1000.0, 0
+            t = now
+        return t
 
     def _request(self, command):
         g = self.geometry
@@ -433,7 +447,8 @@ class ScipDriver(Driver):
     def stats(self):
         """Stream counters and the port's losses, for the status document."""
         return {"scans": self.scans, "garbage_bytes": self.garbage_bytes,
-                "bad_blocks": self.bad_blocks, "restarts": self.restarts,
+                "bad_blocks": self.bad_blocks, "timestamp_jumps": self.timestamp_jumps,
+                "restarts": self.restarts,
                 "disconnects": self.port.disconnects, "reconnects": self.port.reconnects}
 
 

@@ -151,7 +151,7 @@ def probe(port_url, out, baudrate=None, readings=3):
             out.write(f"  roll {roll:+7.2f}° pitch {pitch:+7.2f}° yaw {yaw:+7.2f}°  accel "
                       f"({accel[0]:+.2f}, {accel[1]:+.2f}, {accel[2]:+.2f}) m/s²  gyro "
                       f"({gyro[0]:+.3f}, {gyro[1]:+.3f}, {gyro[2]:+.3f}) rad/s\n")
-    except codec.Vn100SensorError as err:
+    except codec.Vn100Error as err:     # an error reply, or a reading no VN-100 gives
         raise DeviceError(f"vn100 on {port_url}: {err}") from err
     except LINE_LOST as err:
         raise hung_up("vn100", port_url, err) from err

@@ -50,6 +50,12 @@ IDENTITY_COMMANDS = ("SH", "SL", "MY", "NP", "VR", "HV", "AP")
 NODE_CLOCK_PERIOD_MS = 1 << 30
 
 
+#: The furthest (s) a status's node timestamp may place it from its arrival: a status is
+#: sent as it is taken; one stamped further off (a node timestamp of any 32-bit value,
+#: with a valid checksum) is stamped with its arrival instead.
+MAX_STATUS_SKEW_S = 60.0
+
+
 class ClockAlignment:
     """Maps a node's clock onto the host clock: ``host ≈ node + offset + drift·node``.
 
@@ -472,6 +478,8 @@ class XBeeCoordinator(Driver):
         stats.statuses += 1
         node_ms = stats.unwrap_node_ms(status.node_t_ms)
         host_t = stats.clock.to_host(node_ms * 1e-3) if stats.clock.ready else t
+        if abs(host_t - t) > MAX_STATUS_SKEW_S:
+            host_t = t        # a node timestamp no clock alignment explains: when it came
         attitude, gravity = _status_vectors(status)
         return [NodeStatus(t=host_t, node_id=status.node_id, location=stats.location,
                            power_state=stats.power_state, battery_mv=status.battery_mv,
