@@ -131,3 +131,86 @@ def test_bags_are_never_overwritten_and_strangers_are_one_line(session, tmp_path
     (tmp_path / "other" / "other.mcap").rename(stranger)
     assert main(["replay", str(stranger), "--out", str(tmp_path / "o")]) == 2
     assert "not an actimap recording" in capsys.readouterr().err
+
+
+def _map(capsys, *argv):
+    assert main(["map", *map(str, argv)]) == 0, capsys.readouterr().err
+    capsys.readouterr()
+
+
+def _cells(folder):
+    with Image.open(folder / "map.pgm") as pgm:
+        return np.asarray(pgm)
+
+
+def test_actimap_map_gives_one_map_for_a_recording_and_its_export(session, tmp_path, capsys):
+    _map(capsys, session / "run.jsonl", "--out", tmp_path / "jsonl")
+    _map(capsys, session / "export.mcap", "--out", tmp_path / "bag")
+    assert (tmp_path / "bag" / "map.pgm").read_bytes() == \
+        (tmp_path / "jsonl" / "map.pgm").read_bytes()
+
+
+def _stranger_bag(source, path):
+    """Someone else's recording of the same drive: SQLite storage (rosbag2's default), the
+    scan on /robot/laser in frame base_laser, odometry only as tf odom -> base_footprint,
+    the laser's mounting on /tf_static."""
+    from rosbags.rosbag2 import Writer
+    from rosbags.typesys import Stores, get_typestore
+
+    store = get_typestore(Stores.ROS2_JAZZY)
+    T = store.types
+    with AnyReader([source]) as reader, Writer(path, version=8) as out:
+        scan_out = out.add_connection("/robot/laser", "sensor_msgs/msg/LaserScan",
+                                      typestore=store)
+        tf_out = out.add_connection("/tf", "tf2_msgs/msg/TFMessage", typestore=store)
+        static_out = out.add_connection("/tf_static", "tf2_msgs/msg/TFMessage",
+                                        typestore=store, offered_qos_profiles=[])
+        wanted = [c for c in reader.connections if c.topic in ("/scan", "/tf", "/tf_static")]
+        for connection, t, raw in reader.messages(connections=wanted):
+            msg = reader.deserialize(raw, connection.msgtype)
+            if connection.topic == "/scan":
+                msg.header.frame_id = "base_laser"
+                out.write(scan_out, t, store.serialize_cdr(msg, connection.msgtype))
+                continue
+            for transform in msg.transforms:
+                transform.header.frame_id = transform.header.frame_id.replace(
+                    "base_link", "base_footprint")
+                transform.child_frame_id = {"base_link": "base_footprint",
+                                            "laser": "base_laser"}.get(
+                    transform.child_frame_id, transform.child_frame_id)
+            target = static_out if connection.topic == "/tf_static" else tf_out
+            out.write(target, t, store.serialize_cdr(
+                T["tf2_msgs/msg/TFMessage"](transforms=msg.transforms), connection.msgtype))
+
+
+def test_actimap_map_reads_any_ros2_bag(session, tmp_path, capsys):
+    # The standard topics: /odom, or tf when the bag has no odometry topic.
+    _map(capsys, session / "export.mcap", "--format", "ros2", "--out", tmp_path / "odom")
+    _map(capsys, session / "export.mcap", "--format", "ros2", "--odom-topic", "/none",
+         "--out", tmp_path / "tf")
+    assert (tmp_path / "odom" / "map.pgm").read_bytes() == \
+        (tmp_path / "tf" / "map.pgm").read_bytes()
+    # float32 ranges and quaternion headings against the recording's float64: the same
+    # map but for a handful of cells.
+    _map(capsys, session / "run.jsonl", "--out", tmp_path / "exact")
+    ros, exact = _cells(tmp_path / "odom"), _cells(tmp_path / "exact")
+    assert ros.shape == exact.shape and (ros == exact).mean() > 0.999
+
+    stranger = tmp_path / "stranger"
+    _stranger_bag(session / "export.mcap", stranger)
+    _map(capsys, stranger, "--scan-topic", "/robot/laser", "--base-frame", "base_footprint",
+         "--out", tmp_path / "stranger-map")
+    assert (tmp_path / "stranger-map" / "map.pgm").read_bytes() == \
+        (tmp_path / "tf" / "map.pgm").read_bytes()
+
+
+def test_actimap_map_names_what_a_bag_lacks(session, tmp_path, capsys):
+    assert main(["map", str(session / "export.mcap"), "--format", "ros2",
+                 "--scan-topic", "/base_scan", "--out", str(tmp_path)]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "LaserScan topics: /scan" in err
+    assert main(["map", str(session / "export.mcap"), "--format", "ros2", "--odom-topic",
+                 "/none", "--tf-topic", "/none", "--out", str(tmp_path)]) == 2
+    assert "no odometry" in capsys.readouterr().err
+    assert main(["map", str(tmp_path / "missing.mcap"), "--format", "ros2"]) == 2
+    assert "no such bag" in capsys.readouterr().err

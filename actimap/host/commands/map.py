@@ -1,4 +1,10 @@
-"""``actimap map LOG [--format mines|actimap] [--out DIR]``: a map from a recorded log.
+"""``actimap map LOG [--format mines|actimap|ros2] [--out DIR]``: a map from a recorded log.
+
+A ROS 2 bag (``--format ros2``, or guessed from MCAP's magic or a rosbag2 folder) is read
+with ``rosbags``: any bag with a LaserScan topic and odometry or tf, topic and frame names
+as options, so the SLAM runs on other people's recordings.  A recording of actimap's own
+(``--format recording``; JSON Lines or a bag actimap wrote, guessed from its header) gives
+its exact scans and odometry, so a recording and its export map alike.
 
 Replays the log's odometry and laser scans through the SLAM as fast as it can and writes,
 atomically, ``map.pgm`` + ``map.yaml`` (ROS map_server) and ``map.png`` (the map with the
@@ -13,6 +19,8 @@ import os
 import sys
 import time
 
+from actimap.host.mapping.logs import RosTopicNames
+
 HELP = "build an occupancy map offline from a recorded laser + odometry log"
 
 _PROGRESS_EVERY_S = 0.5
@@ -22,8 +30,25 @@ RESOLUTION_RANGE_M = (0.01, 1.0)
 
 def add_arguments(parser):
     parser.add_argument("log", help="the recorded log (docs/logs.md)")
-    parser.add_argument("--format", dest="log_format", choices=("mines", "actimap"),
-                        default=None, help="log format (default: guessed from the file)")
+    parser.add_argument("--format", dest="log_format",
+                        choices=("mines", "actimap", "ros2", "recording"), default=None,
+                        help="log format: ros2 for any ROS 2 bag with a LaserScan and "
+                             "odometry or tf, recording for `actimap run --record` (default: "
+                             "guessed from the file)")
+    defaults = RosTopicNames()
+    ros2 = parser.add_argument_group("ROS 2 bags (--format ros2)")
+    ros2.add_argument("--scan-topic", default=defaults.scan,
+                      help="sensor_msgs/msg/LaserScan topic (default: %(default)s)")
+    ros2.add_argument("--odom-topic", default=defaults.odom,
+                      help="nav_msgs/msg/Odometry topic; if the bag has none, odometry comes "
+                           "from --tf-topic (default: %(default)s)")
+    ros2.add_argument("--tf-topic", default=defaults.tf,
+                      help="tf2_msgs/msg/TFMessage topic (default: %(default)s)")
+    ros2.add_argument("--odom-frame", default=defaults.odom_frame,
+                      help="odometry frame on --tf-topic (default: %(default)s)")
+    ros2.add_argument("--base-frame", default=defaults.base_frame,
+                      help="robot frame; the laser's mounting is read from /tf_static "
+                           "(default: %(default)s)")
     parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
     parser.add_argument("--resolution", type=float, default=0.05,
                         help=f"map cell size in metres, {RESOLUTION_RANGE_M[0]:g} to "
@@ -41,8 +66,10 @@ def run(args):
     if not low <= args.resolution <= high:
         raise InputError(f"--resolution must be {low:g} to {high:g} metres a cell, "
                          f"got {args.resolution:g}")
-    log = open_log(args.log, args.log_format)
-    total = _count_scans(log)
+    log = open_log(args.log, args.log_format, RosTopicNames(
+        scan=args.scan_topic, odom=args.odom_topic, tf=args.tf_topic,
+        odom_frame=args.odom_frame, base_frame=args.base_frame))
+    total = log.scans if log.format in ("ros2", "recording") else _count_scans(log)
     slam = Slam(SlamConfig(resolution_m=args.resolution, laser_pose=log.laser_pose))
     progress = _Progress(total, sys.stderr)
     started = time.perf_counter()

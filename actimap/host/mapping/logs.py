@@ -1,5 +1,6 @@
-"""Recorded laser + odometry logs: the ``mines`` format of the classic URG-04LX logs, and
-actimap's own JSON-lines format (docs/logs.md).
+"""Recorded laser + odometry logs: the ``mines`` format of the classic URG-04LX logs,
+actimap's own JSON-lines format (docs/logs.md), and any ROS 2 bag (``ros2``) with a
+``sensor_msgs/msg/LaserScan`` topic and odometry (``nav_msgs/msg/Odometry``) or ``/tf``.
 
 Both readers stream: a log is read a line at a time and yields host messages
 (:class:`~host.messages.Odometry` and :class:`~host.messages.LaserScan`, SI units, REP-103,
@@ -11,6 +12,7 @@ so is a line longer than ``MAX_LINE_CHARS`` (docs/limits.md), which is read no f
 import json
 import math
 import os
+from contextlib import contextmanager
 from dataclasses import dataclass
 
 import numpy as np
@@ -21,7 +23,7 @@ from actimap.host.errors import InputError
 from actimap.host.geometry import wrap
 from actimap.host.messages import LaserScan, Odometry
 
-FORMATS = ("mines", "actimap")
+FORMATS = ("mines", "actimap", "ros2", "recording")
 #: The longest line either format has a use for: a scan of 683 ranges is ~5 kB.
 MAX_LINE_CHARS = 1 << 20
 
@@ -64,11 +66,17 @@ class LaserLog:
         return reader(self.path)
 
 
-def open_log(path, log_format=None):
-    """Open a log in ``mines`` or ``actimap`` format (guessed from its first byte if None)."""
+def open_log(path, log_format=None, topics=None):
+    """Open a log in ``mines``, ``actimap`` or ``ros2`` format (guessed from its first
+    bytes if None: MCAP's magic or a rosbag2 folder is ``ros2``).  ``topics``: the
+    :class:`RosTopicNames` a ROS 2 bag is read with (default: the REP-105 names)."""
     path = os.fspath(path)
     if log_format is None:
         log_format = _sniff(path)
+    if log_format == "ros2":
+        return RosBagLog.open(path, topics or RosTopicNames())
+    if log_format == "recording":
+        return RecordingLog.open(path)
     if log_format == "mines":
         _must_exist(path)
         return LaserLog(path, "mines", (MINES_LASER_AHEAD_M, 0.0, 0.0))
@@ -82,10 +90,26 @@ def _must_exist(path):
 
 
 def _sniff(path):
+    """``ros2`` for a bag (``recording`` if actimap wrote it), ``recording`` or
+    ``actimap`` for JSON Lines by their headers, else ``mines``."""
+    if os.path.isdir(path) and os.path.exists(os.path.join(path, "metadata.yaml")):
+        return _bag_kind(path)
     _must_exist(path)
     with open(path, "rb") as handle:
         head = handle.read(64).lstrip()
-    return "actimap" if head.startswith(b"{") else "mines"
+    if head.startswith(_MCAP_MAGIC):
+        return _bag_kind(path)
+    if head.startswith(b"{"):
+        return "recording" if head.startswith(_RECORDING_HEAD) else "actimap"
+    return "mines"
+
+
+def _bag_kind(path):
+    from actimap.host.rosbag import HEADER_TOPIC
+
+    with _bag(path) as reader:
+        return ("recording" if any(c.topic == HEADER_TOPIC for c in reader.connections)
+                else "ros2")
 
 
 def mines_scan(t, ranges_mm):
@@ -294,3 +318,198 @@ def write_actimap_log(path, messages, laser_pose=(0.0, 0.0, 0.0), source=""):
     lines = [header_line(laser_pose, source)]
     lines.extend(record_line(message) for message in messages)
     write_text(path, "\n".join(lines) + "\n")
+
+
+# -- ROS 2 bags (rosbags' AnyReader: MCAP or SQLite rosbag2, and ROS 1 bags too) --------
+_MCAP_MAGIC = b"\x89MCAP"
+#: How a JSON Lines recording (host/recording.py) begins.
+_RECORDING_HEAD = b'{"format": "actimap-recording"'
+_SCAN_TYPE = "sensor_msgs/msg/LaserScan"
+_ODOM_TYPE = "nav_msgs/msg/Odometry"
+_TF_TYPE = "tf2_msgs/msg/TFMessage"
+
+
+@dataclass(frozen=True)
+class RosTopicNames:
+    """Where a ROS 2 bag keeps what the SLAM needs: the scan topic; odometry from
+    ``odom`` (nav_msgs/Odometry) if the bag has it, else the ``odom_frame → base_frame``
+    transforms on ``tf``; the laser's mounting from ``tf_static`` (``base_frame`` → the
+    scan's frame), else the laser sits at ``base_frame``."""
+
+    scan: str = "/scan"
+    odom: str = "/odom"
+    tf: str = "/tf"
+    tf_static: str = "/tf_static"
+    odom_frame: str = "odom"
+    base_frame: str = "base_link"
+
+
+def _stamp(header):
+    return header.stamp.sec + header.stamp.nanosec * 1e-9
+
+
+def _yaw(q):
+    """Heading (rad) of a geometry_msgs/Quaternion (REP-103 ZYX)."""
+    return math.atan2(2.0 * (q.w * q.z + q.x * q.y), 1.0 - 2.0 * (q.y * q.y + q.z * q.z))
+
+
+def _frame(name):
+    return name.lstrip("/")
+
+
+@dataclass(frozen=True)
+class RosBagLog:
+    """A ROS 2 bag opened as a log (the :class:`LaserLog` interface): ``scans`` counts
+    the scan topic's messages; iterating yields :class:`Odometry` and :class:`LaserScan`
+    in the bag's order, stamped with their headers' times (REP-117 ranges as they are)."""
+
+    path: str
+    format: str
+    laser_pose: tuple
+    topics: RosTopicNames
+    odometry_topic: str
+    scans: int
+
+    @classmethod
+    def open(cls, path, topics):
+        with _bag(path) as reader:
+            kinds = {c.topic: c.msgtype for c in reader.connections}
+            if kinds.get(topics.scan) != _SCAN_TYPE:
+                found = sorted(t for t, k in kinds.items() if k == _SCAN_TYPE)
+                raise InputError(f"{path}: no {_SCAN_TYPE} topic {topics.scan} (LaserScan "
+                                 f"topics: {', '.join(found) or 'none'}); choose one with "
+                                 "--scan-topic")
+            if kinds.get(topics.odom) == _ODOM_TYPE:
+                odometry_topic = topics.odom
+            elif kinds.get(topics.tf) == _TF_TYPE:
+                odometry_topic = topics.tf
+            else:
+                raise InputError(f"{path}: no odometry: neither {_ODOM_TYPE} on "
+                                 f"{topics.odom} nor {_TF_TYPE} on {topics.tf}; name them "
+                                 "with --odom-topic or --tf-topic")
+            scans = sum(c.msgcount for c in reader.connections if c.topic == topics.scan)
+            laser_pose = _laser_pose(reader, topics)
+        return cls(os.fspath(path), "ros2", laser_pose, topics, odometry_topic, scans)
+
+    def __iter__(self):
+        topics = self.topics
+        odom_frame, base_frame = _frame(topics.odom_frame), _frame(topics.base_frame)
+        with _bag(self.path) as reader:
+            wanted = [c for c in reader.connections
+                      if c.topic in (topics.scan, self.odometry_topic)]
+            last = None
+            for connection, _, raw in reader.messages(connections=wanted):
+                msg = reader.deserialize(raw, connection.msgtype)
+                if connection.topic == topics.scan:
+                    yield LaserScan(t=_stamp(msg.header), angle_min=float(msg.angle_min),
+                                    angle_increment=float(msg.angle_increment),
+                                    time_increment=float(msg.time_increment),
+                                    scan_time=float(msg.scan_time),
+                                    range_min=float(msg.range_min),
+                                    range_max=float(msg.range_max),
+                                    ranges=np.asarray(msg.ranges, dtype=np.float64))
+                elif connection.msgtype == _ODOM_TYPE:
+                    pose, twist = msg.pose.pose, msg.twist.twist
+                    yield Odometry(t=_stamp(msg.header), x=float(pose.position.x),
+                                   y=float(pose.position.y), yaw=_yaw(pose.orientation),
+                                   v_mps=float(twist.linear.x), w_rps=float(twist.angular.z))
+                else:
+                    for transform in msg.transforms:
+                        if (_frame(transform.header.frame_id) != odom_frame
+                                or _frame(transform.child_frame_id) != base_frame):
+                            continue
+                        last = _tf_odometry(transform, last)
+                        yield last
+
+
+@contextmanager
+def _bag(path):
+    """The bag open for reading; one that is missing or unreadable is an InputError."""
+    from pathlib import Path
+
+    from rosbags.highlevel import AnyReader
+
+    if not os.path.exists(path):
+        raise InputError(f"{path}: no such bag")
+    try:
+        reader = AnyReader([Path(path)])
+        reader.open()
+    except Exception as err:    # rosbags' AnyReaderError and friends: not a readable bag
+        raise InputError(f"{path}: not a readable ROS bag ({err})") from None
+    try:
+        yield reader
+    finally:
+        reader.close()
+
+
+def _laser_pose(reader, topics):
+    """The scan frame in ``base_frame`` from the first matching static transform."""
+    scan = next((c for c in reader.connections if c.topic == topics.scan), None)
+    static = [c for c in reader.connections if c.topic == topics.tf_static
+              and c.msgtype == _TF_TYPE]
+    if scan is None or not static:
+        return (0.0, 0.0, 0.0)
+    for _, _, raw in reader.messages(connections=[scan]):
+        laser_frame = _frame(reader.deserialize(raw, scan.msgtype).header.frame_id)
+        break
+    else:
+        return (0.0, 0.0, 0.0)
+    for connection, _, raw in reader.messages(connections=static):
+        for transform in reader.deserialize(raw, connection.msgtype).transforms:
+            if (_frame(transform.header.frame_id) == _frame(topics.base_frame)
+                    and _frame(transform.child_frame_id) == laser_frame):
+                offset = transform.transform.translation
+                return (float(offset.x), float(offset.y), _yaw(transform.transform.rotation))
+    return (0.0, 0.0, 0.0)
+
+
+def _tf_odometry(transform, last):
+    """Odometry of one ``odom → base_link`` transform, its speeds from the previous one."""
+    offset = transform.transform.translation
+    odom = Odometry(t=_stamp(transform.header), x=float(offset.x), y=float(offset.y),
+                    yaw=_yaw(transform.transform.rotation))
+    if last is not None and odom.t > last.t:
+        dt = odom.t - last.t
+        odom = Odometry(t=odom.t, x=odom.x, y=odom.y, yaw=odom.yaw,
+                        v_mps=((odom.x - last.x) * math.cos(last.yaw)
+                               + (odom.y - last.y) * math.sin(last.yaw)) / dt,
+                        w_rps=wrap(odom.yaw - last.yaw) / dt)
+    return odom
+
+
+# -- actimap recordings (``actimap run --record``: JSON Lines or a bag) --------------------
+@dataclass(frozen=True)
+class RecordingLog:
+    """A recording opened as a log: the odometry and scans exactly as the recording
+    pipeline took them (a bag's ``/actimap/input/*``, not its float32 ``/scan``), so
+    ``actimap map`` gives one map for a recording and for its export.  The laser sits
+    where the pipeline's SLAM puts it (its default mounting)."""
+
+    path: str
+    format: str
+    laser_pose: tuple
+    scans: int
+
+    @classmethod
+    def open(cls, path):
+        from actimap.host.mapping.slam import SlamConfig
+        from actimap.host.recording import open_recording
+        from actimap.host.rosbag import BagRecording, INPUT_TOPICS
+
+        recording = open_recording(path)      # checks the header: one line if it is wrong
+        if isinstance(recording, BagRecording):
+            topic = INPUT_TOPICS[LaserScan][0]
+            with _bag(path) as reader:
+                scans = sum(c.msgcount for c in reader.connections if c.topic == topic)
+        else:
+            with open(path, "rb") as handle:
+                scans = sum(line.startswith(b'{"type":"LaserScan"')
+                            for line in iter(lambda: handle.readline(MAX_LINE_CHARS), b""))
+        return cls(os.fspath(path), "recording", SlamConfig().laser_pose, scans)
+
+    def __iter__(self):
+        from actimap.host.recording import open_recording
+
+        for message in open_recording(self.path):
+            if isinstance(message, (LaserScan, Odometry)):
+                yield message
