@@ -482,15 +482,17 @@ def test_fuzz_actimap_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
     (["--duration", "inf"], "--duration must be a positive number of seconds, got inf"),
     (["--duration", "nan"], "--duration must be a positive number of seconds, got nan"),
     (["--out", "{file}"], "exists and is not a folder; name a folder for the outputs"),
-    (["--out", "{file}/below"], "cannot make the folder (Not a directory)"),
-    (["--record", "{folder}"], "cannot record there (Is a directory)"),
+    (["--out", "{file}/below/more"], "cannot make the folder ({file} is a file)"),
+    (["--record", "{folder}"], "is a folder; name the file to write"),
+    (["--record", "{file}/session.jsonl"], "cannot make the file ({file} is a file)"),
 ])
 def test_run_flags_out_of_their_range_are_one_line(tmp_path, capsys, flags, needle):
     (tmp_path / "file").write_text("a file where a folder belongs\n")
     flags = [f.format(file=tmp_path / "file", folder=tmp_path) for f in flags]
     argv = ["run", "--out", tmp_path / "out", "--duration", "1", "--quiet",
             "--no-advertise", *flags]
-    assert needle in cli_error(capsys, argv)
+    assert needle.format(file=tmp_path / "file") in cli_error(capsys, argv)
+    assert not (tmp_path / "out").exists()             # bad input leaves nothing behind
 
 
 def test_status_endpoints_that_cannot_be_served_are_one_line(tmp_path):

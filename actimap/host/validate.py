@@ -38,18 +38,34 @@ def open_regular(path: str | os.PathLike, kind: str, hint: str):
 
 
 def output_folder(path: str | os.PathLike, flag: str) -> str:
-    """``path`` as a folder outputs can go into: made if missing; an InputError naming
-    ``flag`` if a file is in the way or it cannot be made, before anything is started."""
+    """``path`` checked to be a folder outputs can go into, or one that can be made there,
+    before anything starts (and without making it: bad input leaves nothing behind); an
+    InputError naming ``flag`` if a file is in the way."""
     path = os.fspath(path)
-    try:
-        os.makedirs(path, exist_ok=True)
-    except FileExistsError:
+    if os.path.exists(path) and not os.path.isdir(path):
         raise InputError(f"{flag} {path}: exists and is not a folder; name a folder for "
-                         "the outputs") from None
-    except OSError as err:
-        raise InputError(f"{flag} {path}: cannot make the folder ({err.strerror or err}); "
-                         "name a folder you can write") from None
+                         "the outputs")
+    _makeable_below(path, flag, "folder")
     return path
+
+
+def output_file(path: str | os.PathLike, flag: str) -> str:
+    """``path`` checked, as :func:`output_folder`, to be a file that can be written: not a
+    folder, below folders that are or can be made."""
+    path = os.fspath(path)
+    if os.path.isdir(path):
+        raise InputError(f"{flag} {path}: is a folder; name the file to write")
+    _makeable_below(path, flag, "file")
+    return path
+
+
+def _makeable_below(path: str, flag: str, kind: str) -> None:
+    parent = os.path.dirname(os.path.abspath(path))
+    while not os.path.exists(parent):
+        parent = os.path.dirname(parent)
+    if not os.path.isdir(parent):
+        raise InputError(f"{flag} {path}: cannot make the {kind} ({parent} is a file); "
+                         f"name a {kind} you can write")
 
 
 def _unreadable(path: str, kind: str, hint: str, reason: str) -> InputError:
