@@ -293,3 +293,54 @@ def test_floor_position_is_the_pelvis_channels(person):
         kinds.add(type(person._phases[np.searchsorted(person._starts, t, side="right") - 1]
                        .movement).__name__)
     assert {"Hold", "Walk", "Turn", "Transition"} <= kinds
+
+
+# ------------------------------------------------------------------ real bodies (issue 15)
+
+REAL = MotionConfig.real_bodies()
+
+
+@pytest.fixture(scope="module")
+def real_people(apartment):
+    return [Person(apartment, seed=s, config=REAL) for s in range(6)]
+
+
+def transitions(person):
+    from actimap.tools.emulators.motion import Transition
+    return [p.movement for p in person._phases if isinstance(p.movement, Transition)]
+
+
+def test_the_tidy_defaults_draw_none_of_the_real_spread(person):
+    sub = person.subject
+    assert sub.accel_gain is None and sub.lying_side == 0.0 and sub.breathing[0] == 0.0
+    for move in transitions(person):
+        assert move.duration in (sub.transition_s, sub.lie_transition_s) and move.twist == 0.0
+
+
+def test_real_bodies_vary_every_transition_and_lie_on_either_side(real_people):
+    durations = [m.duration for p in real_people for m in transitions(p)]
+    assert min(durations) < 1.5 and max(durations) > 3.5        # quick ones and slow ones
+    assert len(set(np.round(durations, 6))) == len(durations)   # no two alike
+    assert all(0 < abs(m.twist) <= math.radians(12) for p in real_people for m in transitions(p))
+    sides = {np.sign(p.subject.lying_side) for p in real_people}
+    assert sides == {-1.0, 0.0, 1.0}
+
+
+def test_real_bodies_read_like_the_real_recordings_at_rest(real_people):
+    """The still floor (Daphnet's quiet standing: 1 s spread 0.19-0.21 m/s², 4x the tidy
+    body's) and |a| at rest off 1 g by the gain and offset errors (1.02-1.05 g)."""
+    from actimap.host.recognition.features import sliding_windows
+    spreads, norms = [], []
+    for person in real_people:
+        step = step_of(person, "lying")
+        times = step.t_start + 15.0 + np.arange(200) * 0.05
+        accel = person.imu_at(times, "waist").accel_mps2
+        spreads.append(np.median(np.sqrt(sliding_windows(accel, 20, 5).var(axis=1).sum(axis=1))))
+        norms.append(np.linalg.norm(accel, axis=1).mean() / G_MPS2)
+        # In the trunk's own axes (the mounting undone): on the back its x axis points
+        # up, on a side its y axis does.
+        up = person.subject.mounts["waist"] @ accel.mean(axis=0)
+        axis = 1 if person.subject.lying_side else 0
+        assert abs(up[axis]) / np.linalg.norm(up) > 0.9, (person.seed, up)
+    assert 0.17 < min(spreads) and max(spreads) < 0.23
+    assert max(abs(n - 1.0) for n in norms) > 0.015 and 0.96 < min(norms) and max(norms) < 1.07

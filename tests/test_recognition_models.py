@@ -84,6 +84,11 @@ def test_train_then_evaluate_from_the_command_line(tmp_path):
     assert done.returncode == 0, done.stderr
     result = json.loads(done.stdout)
     assert set(result["accuracy"]) == {"body", "gesture", "daily"}
+    assert result["bodies"] == "tidy"
+    coarse = result["coarse"]       # body decisions scored as still / transition / moving
+    assert set(coarse["recall"]) <= {"zero_displacement", "transitional", "strong_displacement"}
+    assert coarse["balanced_accuracy"] == pytest.approx(np.mean(list(coarse["recall"].values())))
+    assert coarse["accuracy"] >= result["accuracy"]["body"]   # coarser classes, fewer errors
     assert result["activities"] == list(DAILY_ACTIVITIES)
     confusion = np.array(result["confusion"])
     assert confusion.shape == (9, 9)
@@ -97,3 +102,6 @@ def test_bad_arguments_exit_2():
     done = run_cli("evaluate", "--subjects", "0")
     assert done.returncode == 2
     assert "--subjects" in done.stderr
+    done = run_cli("evaluate", "--dataset", "daphnet", "--bodies", "real")
+    assert done.returncode == 2
+    assert "--bodies" in done.stderr and len(done.stderr.strip().splitlines()) == 1

@@ -16,6 +16,13 @@ reach the recogniser, as when the others' batteries ran out, and the confusion m
 that mode's ``P(O|A)`` (the semantic model's ``observation_given_activity_by_mode``).
 Every result has, besides its accuracy, ``recall`` per class and ``balanced_accuracy``
 (the mean recall over the classes present), which a rare class cannot hide behind.
+
+``--bodies real`` draws the held-out subjects with the spread of real wearers
+(``MotionConfig.real_bodies``: quick, slow and twisting transitions, a 4x noise floor,
+gain and offset errors, sensors turned on the belt, lying on a side) instead of the
+paper's tidy bodies: how far the models carry beyond what they were trained on.  The
+synthetic result's ``coarse`` scores the body decisions by coarse class (still,
+transition, moving), the classes real recordings are labelled in.
 """
 
 import json
@@ -41,6 +48,9 @@ def add_arguments(parser):
     parser.add_argument("--sensors", default=None, metavar="NODES",
                         help="the nodes that deliver, comma-separated of waist, thigh, hand "
                              "(default: every node the data set has)")
+    parser.add_argument("--bodies", choices=("tidy", "real"), default="tidy",
+                        help="synthetic subjects' bodies: the paper's tidy ones (default) or "
+                             "the spread of real wearers")
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
@@ -202,12 +212,15 @@ def recall_summary(truth, predicted, names):
     return recall, float(np.mean(list(recall.values()))) if recall else float("nan")
 
 
-def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None):
-    """Held-out subjects ``seed``.. replayed with only the nodes ``sensors`` sending
-    (default all three); see the module docstring for the result's keys."""
+def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
+                       bodies="tidy"):
+    """Held-out subjects ``seed``.. with ``bodies`` (``recognition_data.BODIES``) replayed
+    with only the nodes ``sensors`` sending (default all three); see the module docstring
+    for the result's keys."""
     from actimap.host.recognition import ActivityRecognizer
     from actimap.host.recognition.recognizer import load_models
-    from actimap.host.recognition.vocabulary import GESTURES, mode_name
+    from actimap.host.recognition.vocabulary import (BODY_TO_COARSE, COARSE_CLASSES, GESTURES,
+                                                     mode_name)
     from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
     from actimap.tools.recognition_data import record_subject
     models = load_models(models_dir) if models_dir else (None, None, None)
@@ -216,7 +229,7 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None)
     latency = 0.0
     seeds = list(range(seed, seed + subjects))
     for i, s in enumerate(seeds):
-        rec = record_subject(s)
+        rec = record_subject(s, bodies=bodies)
         recognizer = ActivityRecognizer(*models)
         records = replay(recognizer, rec, locations=sensors)
         pairs, lat = score_subject(rec, records, recognizer.window_s)
@@ -234,8 +247,12 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None)
     vocabularies = {"body": list(BODY_ACTIVITIES), "gesture": list(GESTURES), "daily": names}
     summaries = {level: recall_summary(*all_pairs[level], vocabularies[level])
                  for level in all_pairs}
+    coarse = [[BODY_TO_COARSE[b] for b in labels] for labels in all_pairs["body"]]
+    coarse_recall, coarse_balanced = recall_summary(*coarse, list(COARSE_CLASSES))
     return {
-        "dataset": "synthetic", "seeds": seeds, "accuracy": accuracy,
+        "dataset": "synthetic", "seeds": seeds, "bodies": bodies, "accuracy": accuracy,
+        "coarse": {"accuracy": float(np.mean(np.array(coarse[0]) == np.array(coarse[1]))),
+                   "balanced_accuracy": coarse_balanced, "recall": coarse_recall},
         "sensors": list(sensors), "mode": mode_name(sensors),
         "balanced_accuracy": {level: b for level, (_, b) in summaries.items()},
         "recall": {level: r for level, (r, _) in summaries.items()},
@@ -249,11 +266,17 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None)
 
 
 def print_report(result, out=sys.stdout):
-    print(f"held-out synthetic subjects, seeds {result['seeds'][0]}..{result['seeds'][-1]}, "
-          f"nodes {result['mode']}", file=out)
+    print(f"held-out synthetic subjects ({result['bodies']} bodies), seeds "
+          f"{result['seeds'][0]}..{result['seeds'][-1]}, nodes {result['mode']}", file=out)
     for level, acc in result["accuracy"].items():
         print(f"  {level:<8} accuracy {acc:.3f}  balanced {result['balanced_accuracy'][level]:.3f}"
               f"  ({result['decisions'][level]} decisions)", file=out)
+    coarse = result["coarse"]
+    print(f"  coarse   accuracy {coarse['accuracy']:.3f}  balanced "
+          f"{coarse['balanced_accuracy']:.3f}  (still / transition / moving: "
+          + " / ".join(f"{coarse['recall'].get(c, float('nan')):.3f}" for c in
+                       ("zero_displacement", "transitional", "strong_displacement")) + ")",
+          file=out)
     print(f"  worst decision latency {result['max_latency_s']:.2f} s", file=out)
     for level, table in result["per_class"].items():
         print(f"\n{level}: class              precision  recall  support", file=out)
@@ -272,6 +295,9 @@ def run(args):
     if args.subjects < 1:
         raise InputError("--subjects: need at least one subject")
     sensors = None if args.sensors is None else parse_sensors(args.sensors)
+    if args.dataset != "synthetic" and args.bodies != "tidy":
+        raise InputError(f"--bodies: {args.dataset} is a real recording; --bodies draws "
+                         "synthetic subjects only")
     if args.dataset != "synthetic":
         from actimap.tools import datasets
         result = datasets.evaluate(args.dataset, models_dir=args.models, sensors=sensors)
@@ -284,7 +310,8 @@ def run(args):
                   f"{result['balanced_accuracy']:.3f}; recall "
                   + ", ".join(f"{n} {r:.3f}" for n, r in result["recall"].items()))
         return 0
-    result = evaluate_synthetic(args.seed, args.subjects, args.models, args.plot, sensors)
+    result = evaluate_synthetic(args.seed, args.subjects, args.models, args.plot, sensors,
+                                args.bodies)
     if args.json:
         print(json.dumps(result))
     else:

@@ -19,6 +19,7 @@ from actimap.host.recognition.frames import vn100_to_rep103
 from actimap.host.recognition.recognizer import SAMPLE_PERIOD_S
 from actimap.host.recognition.vocabulary import DEFAULT_NODE_LOCATIONS
 from actimap.vocabulary import LOCATIONS
+from actimap.tools.emulators.motion import MotionConfig
 from actimap.tools.emulators.person import Person
 
 WINDOW = 20   # samples: 1 s at 20 Hz
@@ -38,9 +39,16 @@ class Recording:
     daily: np.ndarray
 
 
-def record_subject(seed, steps=12, duration_s=(20.0, 90.0)):
-    """Synthesise one random subject's day (see ``Person.random_subject``)."""
-    return record_person(Person.random_subject(seed, steps=steps, duration_s=duration_s))
+#: The bodies a subject can be drawn with: the paper's tidy ones (the emulated rig's
+#: person) or the spread of real wearers (``MotionConfig.real_bodies``).
+BODIES = {"tidy": MotionConfig(), "real": MotionConfig.real_bodies()}
+
+
+def record_subject(seed, steps=12, duration_s=(20.0, 90.0), bodies="tidy"):
+    """Synthesise one random subject's day (see ``Person.random_subject``) with
+    ``bodies`` (a ``BODIES`` key)."""
+    return record_person(Person.random_subject(seed, steps=steps, duration_s=duration_s,
+                                               config=BODIES[bodies]))
 
 
 def record_person(person, tail_s=0.0):

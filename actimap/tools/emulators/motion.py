@@ -45,7 +45,14 @@ ImuBlock = namedtuple("ImuBlock", "t yaw_deg pitch_deg roll_deg mag_gauss accel_
 
 @dataclass(frozen=True)
 class MotionConfig:
-    """Ranges per-subject parameters are drawn from, and the sensors' noise levels."""
+    """Ranges per-subject parameters are drawn from, and the sensors' noise levels.
+
+    The defaults are the paper's tidy body (smooth 2 s transitions, sensors worn square,
+    a quiet still posture); the emulated rig's person uses them.  ``real_bodies()`` is the
+    spread real wearers show, fitted to real recordings (docs/recognition-data.md): the
+    recogniser is trained and checked on it.  The fields after ``adxl_offset_g`` are
+    neutral by default (no draw changes what the defaults give).
+    """
 
     step_frequency_hz: tuple = (1.6, 2.1)
     walk_speed_mps: tuple = (0.9, 1.35)
@@ -65,6 +72,36 @@ class MotionConfig:
     gyro_bias_rps: float = 0.003
     adxl_noise_g: float = 0.001
     adxl_offset_g: float = 0.03
+    accel_scale_error: tuple = (0.0, 0.0)        # per sensor and axis: gain 1 + error
+    mount_yaw_deg: float = 0.0                   # extra turn about the sensor's z (on a belt)
+    lying_side_deg: float = 0.0                  # lying turned onto a side by up to this
+    transition_spread: tuple = (1.0, 1.0)        # each transition's duration x this
+    transition_vigour: tuple = (1.0, 1.0)        # each transition's trunk lean x this
+    transition_twist_deg: float = 0.0            # trunk roll at mid-transition, ±
+    breathing_deg: tuple = (0.0, 0.0)            # trunk pitch amplitude of breathing
+    breathing_hz: tuple = (0.2, 0.33)
+
+    @classmethod
+    def real_bodies(cls) -> "MotionConfig":
+        """The spread of real wearers (issue 15), each range from a real recording or the
+        issue's held-back figures (docs/recognition-data.md says which):
+
+        - still noise floor about 4x the defaults' (Daphnet quiet standing: 1 s windows'
+          acceleration spread 0.19-0.21 m/s², synthetic 0.045-0.05): white accelerometer
+          noise 0.11 m/s² per axis plus breathing (0.2-0.33 Hz, 0.3-1° of trunk pitch);
+        - gain errors of -2..+5 % per axis and offsets up to 0.3 m/s² (|a| at rest reads
+          1.02-1.05 g; Daphnet's trunk 1.010 g, thigh 0.993 g);
+        - sensors tilted on the body by up to 25° per axis (Daphnet: 17-18° from vertical)
+          and turned on the belt by up to 60° about the vertical;
+        - transitions from 0.8 s to 5 s (quick and vigorous ones, slow 3-5 s ones), trunk
+          lean 0.6-1.8x, twisting up to 12°; lying on the back or turned onto a side.
+        """
+        return cls(transition_s=(1.0, 3.0), lie_transition_s=(1.5, 3.5),
+                   mount_angle_deg=25.0, mount_yaw_deg=60.0, accel_noise_mps2=0.11,
+                   accel_bias_mps2=0.3, accel_scale_error=(-0.02, 0.05),
+                   lying_side_deg=90.0, transition_spread=(0.8, 1.6),
+                   transition_vigour=(0.6, 1.8), transition_twist_deg=12.0,
+                   breathing_deg=(0.3, 1.0))
 
 
 def _uniform(rng, bounds):
@@ -90,6 +127,9 @@ class Subject:
     gyro_bias: dict       # location -> (3,) rad/s
     adxl_offset: dict     # location -> (3,) g
     config: MotionConfig
+    accel_gain: dict = None   # location -> (3,) gain per axis (None: exact)
+    lying_side: float = 0.0   # rad, turn about the spine when lying (0: on the back)
+    breathing: tuple = (0.0, 0.0, 0.0)   # trunk pitch amplitude (rad), frequency (Hz), phase
 
     @classmethod
     def draw(cls, seed, config=None):
@@ -102,6 +142,17 @@ class Subject:
             accel_bias[loc] = rng.uniform(-1, 1, 3) * config.accel_bias_mps2
             gyro_bias[loc] = rng.uniform(-1, 1, 3) * config.gyro_bias_rps
             adxl[loc] = rng.uniform(-1, 1, 3) * config.adxl_offset_g
+        # The real-body spread draws from its own stream, so the defaults stay as they were.
+        extra = np.random.default_rng([int(seed), 0x5B1EC7, 2])
+        gain, yaw = {}, math.radians(config.mount_yaw_deg)
+        for loc in LOCATIONS:
+            gain[loc] = 1.0 + extra.uniform(*config.accel_scale_error, 3)
+            turn = extra.uniform(-yaw, yaw)
+            if yaw > 0:
+                mounts[loc] = mounts[loc] @ euler_matrix(0.0, 0.0, turn)
+        side = math.radians(config.lying_side_deg) * float(extra.choice([-1.0, 0.0, 1.0]))
+        breathing = (math.radians(_uniform(extra, config.breathing_deg)),
+                     _uniform(extra, config.breathing_hz), float(extra.uniform(0, 2 * np.pi)))
         return cls(height_m=_uniform(rng, config.body_height_m),
                    step_hz=_uniform(rng, config.step_frequency_hz),
                    speed_mps=_uniform(rng, config.walk_speed_mps),
@@ -113,7 +164,10 @@ class Subject:
                    lying_roll=math.radians(float(rng.uniform(-12, 12))),
                    gesture_speed=_uniform(rng, config.gesture_speed),
                    mounts=mounts, accel_bias=accel_bias, gyro_bias=gyro_bias,
-                   adxl_offset=adxl, config=config)
+                   adxl_offset=adxl, config=config,
+                   accel_gain=gain if config.accel_scale_error != (0.0, 0.0) else None,
+                   lying_side=side * (1.0 + 0.15 * float(extra.uniform(-1, 1))),
+                   breathing=breathing)
 
     # Body proportions (fractions of height, after anthropometric tables).
     @property
@@ -356,21 +410,26 @@ class Transition(Movement):
 
     Every channel blends by minimum jerk, the yaw the short way round; rising from or
     lowering onto a seat adds the forward trunk lean people use to move their weight over
-    their feet (``lean`` rad at mid-transition).
+    their feet (``lean`` rad at mid-transition) and, in real people, a sideways twist of
+    the trunk (``twist`` rad of roll at mid-transition): real transitions are
+    three-dimensional.
     """
 
-    def __init__(self, start, end, duration, lean=0.0):
+    def __init__(self, start, end, duration, lean=0.0, twist=0.0):
         self.start = np.asarray(start, float)
         self.end = np.asarray(end, float)
         self.delta = self.end - self.start
         self.delta[YAW] = wrap_mod(self.delta[YAW])
         self.duration = float(duration)
         self.lean = lean
+        self.twist = twist
 
     def channels(self, tau):
         u = tau / self.duration
         out = self.start[None] + self.delta[None] * min_jerk(u)[:, None]
         out[:, TRUNK_PITCH] -= self.lean * bump(u)
+        if self.twist:
+            out[:, TRUNK_ROLL] += self.twist * bump(u)
         return out
 
 
@@ -527,15 +586,22 @@ def segment_frames(channels, subject, location):
     psi = np.pi / 2 - ch[:, YAW]
     pelvis = np.column_stack([ch[:, PY], ch[:, PX], -ch[:, HIP_Z]])
     heading = _rz(psi)
+    trunk = heading @ _ry(ch[:, TRUNK_PITCH]) @ _rx(ch[:, TRUNK_ROLL])
+    if subject.lying_side:
+        # Lying on a side: the body turns about its long axis (the segments' z) as the
+        # trunk goes down, none of it while upright.
+        side = _rz(subject.lying_side * min_jerk((ch[:, TRUNK_PITCH] - 0.8) / 0.6))
+        trunk = trunk @ side
     if location == "waist":
-        seg = heading @ _ry(ch[:, TRUNK_PITCH]) @ _rx(ch[:, TRUNK_ROLL])
+        seg = trunk
         pos = pelvis + seg @ np.array([0.12, 0.0, 0.0])
     elif location == "thigh":
         seg = heading @ _ry(ch[:, THIGH_PITCH])
+        if subject.lying_side:
+            seg = seg @ side
         hip_joint = pelvis + heading @ np.array([0.0, 0.09, 0.0])
         pos = hip_joint + seg @ np.array([0.07, 0.0, 0.21])
     elif location == "hand":
-        trunk = heading @ _ry(ch[:, TRUNK_PITCH]) @ _rx(ch[:, TRUNK_ROLL])
         shoulder = pelvis + trunk @ np.array([0.0, 0.18, -subject.shoulder_above_pelvis_m])
         hand = ch[:, HAND]
         pos = shoulder + np.einsum("nij,nj->ni", trunk, hand[:, :3])
@@ -593,6 +659,8 @@ def sensor_readings(channel_fn, times, subject, seed, location):
     t = np.asarray(times, float)
     rot, specific, rate = true_motion(channel_fn, t, subject, location)
     noise = hashed_normals(noise_key(seed, location, "vn100"), t, 12)
+    if subject.accel_gain is not None:
+        specific = specific * subject.accel_gain[location]
     accel = specific + subject.accel_bias[location] + cfg.accel_noise_mps2 * noise[:, 0:3]
     gyro = rate + subject.gyro_bias[location] + cfg.gyro_noise_rps * noise[:, 3:6]
     mag = (np.einsum("nji,j->ni", rot, EARTH_FIELD_NED_GAUSS)

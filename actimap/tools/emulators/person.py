@@ -234,6 +234,9 @@ class Person:
         self.steps = []
         self._cache = {}
         self._cache_lock = threading.Lock()
+        # Each transition's own speed, vigour and twist (MotionConfig.real_bodies); a
+        # stream of its own, so the other draws are the same with or without it.
+        self._transition_rng = np.random.default_rng([self.seed, 0x7EA1])
         self._plan()
         self._starts = np.array([p.t0 for p in self._phases])
         self.body_segments = _merge(self._labels)
@@ -354,6 +357,16 @@ class Person:
             return t
         return self._add(t, Turn(pose, yaw_to), "standing")
 
+    def _transition(self, start, end, duration_s, lean=0.0):
+        """A posture transition of the subject's ``duration_s`` and ``lean``, each varied
+        per transition as the config's spread, vigour and twist say (real people do not
+        stand up the same way twice)."""
+        cfg = self.subject.config
+        rng = self._transition_rng
+        spread, vigour = rng.uniform(*cfg.transition_spread), rng.uniform(*cfg.transition_vigour)
+        twist = math.radians(cfg.transition_twist_deg) * rng.uniform(-1.0, 1.0)
+        return Transition(start, end, duration_s * spread, lean * vigour, twist)
+
     def _sit_down(self, t, posture, on, item, stand, seat, standing_pose):
         """Transitions from standing at ``stand`` into ``posture``; returns (t, held pose)."""
         sub = self.subject
@@ -361,15 +374,15 @@ class Person:
             return t, standing_pose
         if posture != "lying":
             seated = posture_pose(sub, posture, *seat)
-            t = self._add(t, Transition(standing_pose, seated, sub.transition_s, LEAN_RAD),
+            t = self._add(t, self._transition(standing_pose, seated, sub.transition_s, LEAN_RAD),
                           "stand_to_sit")
             return t, seated
         edge = posture_pose(sub, "sitting", *seat)
-        t = self._add(t, Transition(standing_pose, edge, sub.transition_s, LEAN_RAD),
+        t = self._add(t, self._transition(standing_pose, edge, sub.transition_s, LEAN_RAD),
                       "stand_to_sit")
         t = self._add(t, Hold(edge, SETTLE_S), "sitting")
         lying = posture_pose(sub, "lying", *self._lying_spot(item, on, seat))
-        t = self._add(t, Transition(edge, lying, sub.lie_transition_s),
+        t = self._add(t, self._transition(edge, lying, sub.lie_transition_s),
                       [(0.0, "sitting"), (0.5, "lying")])
         return t, lying
 
@@ -380,11 +393,11 @@ class Person:
             return t
         if posture == "lying":
             edge = posture_pose(sub, "sitting", *seat)
-            t = self._add(t, Transition(held_pose, edge, sub.lie_transition_s),
+            t = self._add(t, self._transition(held_pose, edge, sub.lie_transition_s),
                           [(0.0, "lying"), (0.5, "sitting")])
             t = self._add(t, Hold(edge, SETTLE_S), "sitting")
             held_pose = edge
-        return self._add(t, Transition(held_pose, standing, sub.transition_s, LEAN_RAD),
+        return self._add(t, self._transition(held_pose, standing, sub.transition_s, LEAN_RAD),
                          "sit_to_stand")
 
     @staticmethod
@@ -403,12 +416,16 @@ class Person:
                          len(self._phases) - 1)
         if len(t) == 1:   # the emulators' one-instant questions: no grouping by phase
             phase = self._phases[idx[0]]
-            return phase.movement.channels(np.maximum(t - phase.t0, 0.0))
-        out = np.empty((len(t), N_CHANNELS))
-        for k in np.unique(idx):
-            sel = idx == k
-            phase = self._phases[k]
-            out[sel] = phase.movement.channels(np.maximum(t[sel] - phase.t0, 0.0))
+            out = phase.movement.channels(np.maximum(t - phase.t0, 0.0))
+        else:
+            out = np.empty((len(t), N_CHANNELS))
+            for k in np.unique(idx):
+                sel = idx == k
+                phase = self._phases[k]
+                out[sel] = phase.movement.channels(np.maximum(t[sel] - phase.t0, 0.0))
+        amplitude, freq_hz, phase0 = self.subject.breathing
+        if amplitude:   # breathing rocks the trunk all day, whatever else it does
+            out[:, TRUNK_PITCH] += amplitude * np.sin(2 * np.pi * freq_hz * t + phase0)
         return out
 
     def floor_xy(self, t):
