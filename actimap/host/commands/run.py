@@ -62,6 +62,10 @@ def add_arguments(parser):
     parser.add_argument("--view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
                         help="serve a live Foxglove view on PORT (default 8765), on 127.0.0.1 "
                              "unless --bind (docs/ros2.md)")
+    parser.add_argument("--ros2", nargs="?", const="", default=None, metavar="ENDPOINT",
+                        help="publish the ROS 2 topics over Zenoh as an rmw_zenoh node does, "
+                             "connecting to ENDPOINT (default: the local router, "
+                             "tcp/localhost:7447; docs/ros2.md)")
     parser.add_argument("--bind", default=None, metavar="ADDRESS",
                         help="serve the status endpoint on ADDRESS instead of 127.0.0.1")
     parser.add_argument("--fleet", default=None, metavar="ENDPOINT",
@@ -92,8 +96,9 @@ def run(args):
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
-    if args.duration is not None and not args.duration > 0:
-        raise InputError(f"--duration must be positive, got {args.duration}")
+    if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
+        raise InputError(f"--duration must be a positive number of seconds, got "
+                         f"{args.duration} (none: until the script ends, or Ctrl-C)")
     if args.config and (args.world or args.loss or args.live):
         raise InputError("--world, --loss and --live are for the emulated rig; drop them "
                          "with --config")
@@ -109,6 +114,11 @@ def run(args):
         raise InputError("--faults is for the emulated rig in simulated time; drop it with "
                          "--config or --live")
 
+    from actimap.host.validate import output_file, output_folder
+
+    output_folder(args.out, "--out")
+    if args.record:
+        output_file(args.record, "--record")
     say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr,
                                                                     flush=True))
     rig = None
@@ -233,7 +243,7 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model))
     recorder = None
     observers = []
-    view = None
+    view = ros2 = None
     if args.view is not None:
         from actimap.host.view import LiveView
 
@@ -242,6 +252,15 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
                         laser_pose=pipeline.slam.config.laser_pose)
         observers.append(view)
         say(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
+    if args.ros2 is not None:
+        from actimap.host.ros2_zenoh import Ros2Node
+
+        ros2 = Ros2Node(pipeline, endpoint=args.ros2 or None,
+                        listen_host=args.bind or "127.0.0.1",
+                        laser_pose=pipeline.slam.config.laser_pose)
+        observers.append(ros2)
+        say(f"ros2: node /actimap on Zenoh, connecting to {ros2.endpoint} "
+            f"(ROS_DOMAIN_ID {ros2.domain_id}; docs/ros2.md)")
     if args.record:
         metadata = {
             "actimap": __version__, "config": config.source,
@@ -327,6 +346,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
             view.close()
         if fleet is not None:
             fleet.close()
+        if ros2 is not None:
+            ros2.close()
         if advertiser is not None:
             advertiser.stop()
     summary = {"out": os.path.abspath(args.out),
