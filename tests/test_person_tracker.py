@@ -64,10 +64,11 @@ def test_apparent_size_is_the_fallback_with_a_grown_ellipse():
 
 def test_the_filter_averages_a_still_person_and_its_ellipses_hold_the_truth():
     """A person standing still at (2, 1), seen from a robot moving about, 300 fixes with the
-    noise the filter assumes: the estimate converges, and about 95 % of its ellipses hold
-    the truth (seeded: the same count every run)."""
+    noise the filter assumes, independent from frame to frame (so no shared part is added):
+    the estimate converges, and about 95 % of its ellipses hold the truth (seeded: the same
+    count every run)."""
     rng = np.random.default_rng(3)
-    tracker = PersonTracker()
+    tracker = PersonTracker(systematic_m=0.0, size_systematic_fraction=0.0)
     truth = np.array([2.0, 1.0])
     fixes = []
     for k in range(300):
@@ -143,3 +144,17 @@ def test_calibration_counts_truth_inside_the_95_ellipse_exactly():
                       "by_range": {"laser": {"fixes": 4, "inside_95": 2},
                                    "size": {"fixes": 4, "inside_95": 2}}}
     assert near.sigma_m == pytest.approx(0.1) and long_y.sigma_m == pytest.approx(0.3)
+
+
+def test_a_fix_reports_the_error_that_averaging_cannot_remove():
+    """The reported ellipse is the filter's plus the shared part: ``systematic_m`` round,
+    and along the ray a fraction of an apparent-size range."""
+    tracker = PersonTracker()
+    laser = tracker.on_camera(PersonFix(t=0.0, bearing_rad=0.0, range_m=2.0, confidence=1.0),
+                              (0, 0, 0), scan_with_legs([(2.0, 0.0)]), False)
+    assert laser.covariance == pytest.approx(tracker.cov[:2, :2]
+                                             + np.eye(2) * tracker.systematic_m ** 2)
+    size = PersonTracker().on_camera(
+        PersonFix(t=0.0, bearing_rad=0.0, range_m=3.0, confidence=1.0), (0, 0, 0), None, False)
+    along = size.cov_xx - PersonTracker().systematic_m ** 2
+    assert along >= (PersonTracker().size_systematic_fraction * 3.0) ** 2

@@ -29,10 +29,17 @@ frame, a constant-velocity Kalman filter (state ``x, y, vx, vy``, covariance per
   walked since the last fix (``wearer_sigma_m + wearer_drift * walked_m``).
 
 A camera fix whose innovation is beyond ``reset_chi2`` (the person is not where the filter
-thought: it lost them for a while) restarts the track from that fix alone.  Each fix's
-95 % ellipse is the filter's position covariance after the update; ``actimap sweep``
-reports how often the true position lies inside it (calibration).  Pure: all times are
-the messages' own.
+thought: it lost them for a while) restarts the track from that fix alone.
+
+The filter takes each frame's errors as independent, but much of them is not: the robot's
+map pose is off by the same few centimetres for a while, legs are not exactly round a
+pelvis, and a shirt half hidden by a table looks short in every frame alike.  Averaged
+over a minute of a seated person, independent errors would shrink to nothing; these do
+not.  So a fix reports the filter's position covariance plus that shared part:
+``systematic_m`` in every direction and, when apparent size ranged it,
+``size_systematic_fraction`` of the range along the ray.  ``actimap sweep`` reports how
+often the true position lies inside each fix's 95 % ellipse (calibration).  Pure: all
+times are the messages' own.
 """
 
 from __future__ import annotations
@@ -60,6 +67,11 @@ class TrackedFix(NamedTuple):
     ranged_by: str
 
     @property
+    def covariance(self) -> np.ndarray:
+        """The 2×2 position covariance (m²)."""
+        return np.array([[self.cov_xx, self.cov_xy], [self.cov_xy, self.cov_yy]])
+
+    @property
     def sigma_m(self) -> float:
         """The larger axis of the 1-sigma ellipse (m)."""
         half_trace = 0.5 * (self.cov_xx + self.cov_yy)
@@ -70,15 +82,16 @@ class TrackedFix(NamedTuple):
 class PersonTracker:
     """Constant-velocity Kalman filter of the person's map position; see the module doc."""
 
-    def __init__(self, walk_accel_mps2: float = 1.5, still_accel_mps2: float = 0.05,
-                 still_speed_sigma_mps: float = 0.05, bearing_sigma_rad: float = 0.03,
+    def __init__(self, walk_accel_mps2: float = 1.5, still_accel_mps2: float = 0.3,
+                 still_speed_sigma_mps: float = 0.1, bearing_sigma_rad: float = 0.03,
                  pose_sigma_m: float = 0.05, leg_sigma_m: float = 0.08,
                  leg_offset_m: float = 0.045, leg_bearing_gate_rad: float = 0.12,
                  leg_slack_m: float = 0.5, leg_gate_chi2: float = 13.8,
                  size_range_fraction: float = 0.12, weak_range_fraction: float = 0.5,
                  initial_speed_sigma_mps: float = 1.0, reset_chi2: float = 40.0,
                  wearer_after_s: float = 0.5, wearer_sigma_m: float = 0.3,
-                 wearer_drift: float = 0.15, max_step_s: float = 5.0) -> None:
+                 wearer_drift: float = 0.15, max_step_s: float = 5.0,
+                 systematic_m: float = 0.06, size_systematic_fraction: float = 0.08) -> None:
         self.walk_accel_mps2, self.still_accel_mps2 = walk_accel_mps2, still_accel_mps2
         self.still_speed_sigma_mps = still_speed_sigma_mps
         self.bearing_sigma_rad, self.pose_sigma_m = bearing_sigma_rad, pose_sigma_m
@@ -92,6 +105,8 @@ class PersonTracker:
         self.wearer_after_s, self.wearer_sigma_m = wearer_after_s, wearer_sigma_m
         self.wearer_drift = wearer_drift
         self.max_step_s = max_step_s
+        self.systematic_m, self.size_systematic_fraction = (systematic_m,
+                                                            size_systematic_fraction)
         self.state: Optional[np.ndarray] = None     # x, y, vx, vy
         self.cov: Optional[np.ndarray] = None
         self.t: Optional[float] = None
@@ -157,8 +172,12 @@ class PersonTracker:
         self.fix_t = fix.t
         self.counts["fixes"] += 1
         self.counts[ranged_by] += 1
+        reported = self.cov[:2, :2] + np.eye(2) * self.systematic_m ** 2
+        if ranged_by == "size":
+            ray = np.array([math.cos(heading), math.sin(heading)])
+            reported += np.outer(ray, ray) * (self.size_systematic_fraction * fix.range_m) ** 2
         return TrackedFix(fix.t, float(self.state[0]), float(self.state[1]),
-                          float(self.cov[0, 0]), float(self.cov[0, 1]), float(self.cov[1, 1]),
+                          float(reported[0, 0]), float(reported[0, 1]), float(reported[1, 1]),
                           ranged_by)
 
     def on_wearer(self, t: float, estimate, walking: Optional[bool]) -> None:
