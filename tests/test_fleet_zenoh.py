@@ -195,3 +195,37 @@ def test_bad_fleet_options_are_one_line_and_exit_2(capsys, argv, says):
     assert main(argv) == 2
     err = capsys.readouterr().err
     assert says in err and len(err.strip().splitlines()) == 1
+
+
+def test_sweep_fleet_makes_each_run_an_agent_of_the_fleet(monkeypatch, tmp_path):
+    from actimap.host.commands import run as run_command
+    from actimap.tools import sweep
+    from actimap.tools.emulators.world import DEFAULT_WORLD
+
+    seen = []
+
+    def simulate(args, world, say):
+        seen.append((args.fleet, args.home, args.model))
+        return {"truth": {"correct": 1, "total": 1, "pieces": []}, "world_s": 1.0,
+                "visits": {}}
+
+    monkeypatch.setattr(run_command, "simulate", simulate)
+    sweep._one_run(sweep.RunTask(str(DEFAULT_WORLD), 3, 0.0, None,
+                                 str(tmp_path / "apartment-3"), "tcp/127.0.0.1:7447"))
+    assert seen == [("tcp/127.0.0.1:7447", "apartment-3", "own")]
+
+
+def test_a_simulated_run_publishes_to_the_fleet(service, tmp_path, capsys):
+    """The real agent in simulated time (30 world seconds: before its first place), wired
+    by run: its status reaches the service every 5 s and says it is connected, and its
+    places message at the end arrives under its home."""
+    service, endpoint = service
+    assert main(["run", "--duration", "30", "--out", str(tmp_path / "out"), "--quiet",
+                 "--no-advertise", "--fleet", endpoint, "--home", "flat"]) == 0
+    assert _wait(lambda: service.state.counts["accepted"] >= 1)
+    (source,) = service.state.sources.values()
+    assert source["home"] == "flat" and source["seq"] >= 1
+    (key, status), = service.state.statuses.items()
+    assert key.startswith("flat/") and status["seq"] >= 0
+    assert status["status"]["fleet"]["connected"] is True
+    assert status["status"]["fleet"]["model"] == "own"

@@ -106,6 +106,20 @@ def test_habits_draw_each_visit_from_their_population(homes):
                    for k, activity in pairs if k != kind)
 
 
+def test_the_relaxed_population_borrows_on_four_types_at_once():
+    """The fleet's learning homes (docs/fleet.md): every visit drawn from the population,
+    and each borrowed pair done somewhere in a few homes."""
+    population = worldgen.HABITS["relaxed"]
+    pairs = [pair for seed in range(4)
+             for pair in _pairs(worldgen.generate(seed, 3, "relaxed").world)]
+    assert all(activity in population[kind] for kind, activity in pairs)
+    borrowed = {(kind, a) for kind, table in population.items() for a in table
+                if table != worldgen.HABITS["default"][kind]
+                and a not in worldgen.HABITS["default"][kind]}
+    assert len({kind for kind, _ in borrowed}) == 4
+    assert len(borrowed & set(pairs)) >= 4
+
+
 def test_cli_writes_a_file_and_refuses_bad_options(tmp_path, capsys, homes):
     out = tmp_path / "home.toml"
     assert main(["world", "random", "--seed", "3", "--rooms", "2", "--out", str(out)]) == 0

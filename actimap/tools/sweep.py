@@ -19,7 +19,7 @@ import statistics
 import sys
 import tempfile
 import time
-from typing import Any
+from typing import Any, NamedTuple
 
 from actimap.tools.calibration import merge_calibration
 
@@ -43,6 +43,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--out", default=None,
                         help="keep each run's outputs in OUT/<world>-<seed>/ (default: discard)")
     parser.add_argument("--json", action="store_true", help="one JSON object on stdout")
+    parser.add_argument("--fleet", default=None, metavar="ENDPOINT",
+                        help="every run an agent of the fleet at this Zenoh endpoint, home "
+                             "<world>-<seed> (docs/fleet.md)")
 
 
 def parse_seeds(text: str) -> list[int]:
@@ -63,16 +66,29 @@ def parse_seeds(text: str) -> list[int]:
     return list(range(first, last + 1))
 
 
-def _one_run(task: tuple[str, int, float, str | None, str]) -> dict[str, Any]:
+class RunTask(NamedTuple):
+    """One run of a sweep, as a worker receives it."""
+
+    world: str
+    seed: int
+    loss: float
+    faults: str | None
+    out: str
+    fleet: str | None = None      # the Zenoh endpoint the run's agent joins, if any
+
+
+def _one_run(task: RunTask) -> dict[str, Any]:
     """A worker: one simulated run, scored (DESIGN §4.5's run object)."""
     from actimap.host.commands import run as run_command
     from actimap.tools.emulators.world import World
 
-    world_path, seed, loss, faults, out = task
+    world_path, seed, loss, faults, out, fleet = RunTask(*task)
     parser = argparse.ArgumentParser()
     run_command.add_arguments(parser)
     args = parser.parse_args(["--seed", str(seed), "--out", out, "--quiet", "--no-advertise",
-                              "--loss", repr(loss)] + (["--faults", faults] if faults else []))
+                              "--loss", repr(loss)] + (["--faults", faults] if faults else [])
+                             + (["--fleet", fleet, "--home", os.path.basename(out)]
+                                if fleet else []))
     started = time.monotonic()     # measurement only: the run itself never reads it
     summary = run_command.simulate(args, World.load(world_path), lambda line: None)
     truth = summary["truth"]
@@ -127,8 +143,13 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
     keep = args.out is not None
     root = args.out if keep else tempfile.mkdtemp(prefix="actimap-sweep-")
-    tasks = [(w, s, args.loss, faults,
-              os.path.join(root, f"{os.path.splitext(os.path.basename(w))[0]}-{s}"))
+    if args.fleet is not None:
+        from actimap.host.fleet.session import check_endpoint
+
+        check_endpoint(args.fleet, "--fleet")
+    tasks = [RunTask(w, s, args.loss, faults,
+                     os.path.join(root, f"{os.path.splitext(os.path.basename(w))[0]}-{s}"),
+                     args.fleet)
              for w in worlds for s in seeds]
     started = time.monotonic()
     runs = []

@@ -12,7 +12,8 @@ from dataclasses import dataclass
 
 HELP = "print the project's performance figures (rates and ratios, measured now)"
 
-AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline", "sim")
+AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline", "sim",
+         "fleet")
 
 
 @dataclass(frozen=True)
