@@ -249,10 +249,11 @@ class Robot:
             self._gap_bound -= shrink
             self._bumps = (False, False)
             return
-        gap_now, _ = self._clearance(self._pose[0], self._pose[1])
         gap, point = self._clearance(target[0], target[1])
         fraction = 1.0
-        if gap < 0 and gap < gap_now - 1e-9:
+        # (the gap where the robot stands matters only when the target overlaps something:
+        # one world query fewer per substep near obstacles, the same answer)
+        if gap < 0 and gap < self._clearance(self._pose[0], self._pose[1])[0] - 1e-9:
             # Moving into something: go as far as contact (bisection), then the wheels stall.
             low, high = 0.0, 1.0
             first = self._moved(1.0 / 256, d_left, d_right, slip)
