@@ -200,3 +200,38 @@ def test_a_model_is_loaded_only_after_the_model_file_checks(household):
     other["model"]["furniture"][0], other["model"]["furniture"][1] = "bath_sink", "bed"
     with pytest.raises(schema.BadMessage, match="differ"):
         schema.parse_model(json.dumps(other).encode(), household)
+
+
+# -- the offline acceptance check ------------------------------------------------------
+
+
+def _run_doc(model, places, pieces):
+    """A sweep run with its semantic.json: places are (activities, position)."""
+    from actimap.host.mapping import semantic_io
+
+    semantic = SemanticMap(model, location_classifier=lambda grid, x, y: "wall")
+    t = 0.0
+    for labels, (x, y) in places:
+        for label in labels:
+            posterior = {a: (0.96 if a == label else 0.005) for a in model.activities}
+            semantic.observe(t, x, y, DailyActivity(t=t, label=label, posterior=posterior),
+                             grid=object())
+            t += 40.0
+    return {"pieces": pieces, "semantic": semantic_io.to_document(semantic)}
+
+
+def test_evaluate_learns_without_labels_and_scores_by_replaying_evidence(household):
+    from actimap.tools import fleet_eval, worldgen
+
+    bed_and_shelf = ((("lying", "reading"), (1.0, 2.0)), (("reading", "reading"), (4.0, 1.0)))
+    # the training runs' pieces are wrong on purpose: learning must not read them
+    train = [_run_doc(household, bed_and_shelf, [{"type": "sofa", "place": 1}])
+             for _ in range(10)]
+    test = [_run_doc(household, ((("reading", "reading", "lying"), (1.0, 2.0)),),
+                     [{"type": "bed", "place": 1}, {"type": "desk", "place": None}])]
+    population = fleet_eval.population_table(worldgen.HABITS["reading_in_bed"], household)
+    doc = fleet_eval.evaluate(train + test, 10, household, population)
+    assert doc["accuracy"] == {"shipped": 0.0, "fleet": 0.5}    # the unplaced desk: wrong
+    assert doc["replay_mismatches"] == 0        # replaying = what the run itself labelled
+    assert doc["learned_from_places"] == 20 and doc["test_pieces"] == 2
+    assert doc["population_mean_abs_diff"] < doc["shipped_mean_abs_diff"]

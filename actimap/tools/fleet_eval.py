@@ -20,7 +20,7 @@ import numpy as np
 
 from actimap.host.errors import InputError
 from actimap.host.fleet.learn import PRIOR_STRENGTH, PlaceEvidence, learn
-from actimap.host.mapping.semantic import SemanticModel
+from actimap.host.mapping.semantic import FurnitureBelief, SemanticModel
 
 
 def load_runs(sweep_json: str, out_dir: str) -> list[dict[str, Any]]:
@@ -54,15 +54,13 @@ def place_evidence(place: dict[str, Any], model: SemanticModel) -> PlaceEvidence
                   for r in records], dtype=np.int64))
 
 
-def rescore(evidence: PlaceEvidence, p_a_f: np.ndarray, p_l_f: np.ndarray) -> int:
-    """The furniture index a place's filter ends on under these tables: the agent's update
-    ``P_t(F) ∝ (λ·P(A|F)) P(LT|F) P_{t−1}(F)`` from uniform, replayed."""
-    belief = np.full(p_a_f.shape[1], 1.0 / p_a_f.shape[1])
+def rescore(evidence: PlaceEvidence, model: SemanticModel) -> str:
+    """The label a place's filter ends on under ``model``: its updates replayed from
+    uniform, as :meth:`SemanticMap.rescore` does on the robot."""
+    belief = FurnitureBelief(model)
     for likelihood, lt in zip(evidence.likelihood, evidence.location_type):
-        update = likelihood @ p_a_f * (p_l_f[lt] if lt >= 0 else 1.0) * belief
-        if update.sum() > 0:
-            belief = update / update.sum()
-    return int(np.argmax(belief))
+        belief.update_likelihood(likelihood, model.location_types[lt] if lt >= 0 else None)
+    return belief.label
 
 
 def population_table(habits: dict[str, dict[str, float]], model: SemanticModel) -> np.ndarray:
@@ -81,9 +79,11 @@ def evaluate(runs: list[dict[str, Any]], train: int, model: SemanticModel,
                 for p in run["semantic"]["places"]]
     learned = learn(learning, model.activity_given_furniture, model.location_given_furniture,
                     prior_strength=prior_strength)
-    tables = {"shipped": (model.activity_given_furniture, model.location_given_furniture),
-              "fleet": (learned.activity_given_furniture, learned.location_given_furniture)}
-    correct = {name: 0 for name in tables}
+    fleet = SemanticModel(model.furniture, model.activities, learned.activity_given_furniture,
+                          learned.location_given_furniture, location_types=model.location_types,
+                          name="fleet")
+    models = {"shipped": model, "fleet": fleet}
+    correct = {name: 0 for name in models}
     total = replay_mismatch = 0
     for run in runs[train:]:
         places = {p["id"]: p for p in run["semantic"]["places"]}
@@ -93,8 +93,8 @@ def evaluate(runs: list[dict[str, Any]], train: int, model: SemanticModel,
             if place is None:
                 continue
             evidence = place_evidence(place, model)
-            for name, (p_a, p_l) in tables.items():
-                label = model.furniture[rescore(evidence, p_a, p_l)]
+            for name, candidate in models.items():
+                label = rescore(evidence, candidate)
                 correct[name] += label == piece["type"]
                 if name == "shipped" and label != place["label"]:
                     replay_mismatch += 1

@@ -493,9 +493,15 @@ class FurnitureBelief:
         ``activity_posterior`` maps labels to probabilities (it need not be normalised);
         labels the model does not know carry no evidence for any furniture type.
         """
-        likelihood = (self.model.activity_likelihood(activity_posterior)
-                      @ self.model.activity_given_furniture)
-        return self._apply(likelihood, location_type)
+        return self.update_likelihood(self.model.activity_likelihood(activity_posterior),
+                                      location_type)
+
+    def update_likelihood(self, activity_likelihood, location_type=None):
+        """The update from an activity likelihood ``λ(A)`` itself
+        (:meth:`SemanticModel.activity_likelihood`; what a fleet message carries):
+        ``P_t(F) ∝ [Σ_A λ(A) P(A|F)] P(LT|F) P_{t−1}(F)``."""
+        likelihood = np.asarray(activity_likelihood, dtype=np.float64)
+        return self._apply(likelihood @ self.model.activity_given_furniture, location_type)
 
     def _apply(self, likelihood, location_type):
         before = self.entropy_bits
