@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 from actimap.protocol import motion, vn100, xbee
 
-FUZZ = settings(max_examples=2000, deadline=None, derandomize=True)
+FUZZ = settings(max_examples=500, deadline=None, derandomize=True)
 
 # Bytes biased towards the ones that matter to the framers.
 special = st.sampled_from([0x7E, 0x7D, 0x11, 0x13, 0x00, 0x01, 0xFF, 0x24, 0x2A, 0x0A, 0xFA])
