@@ -19,6 +19,12 @@ inputs), so the same arguments still give the same full-mode models.
 
 Writes ``body.npz``, ``gesture.npz`` and ``daily.npz`` (format ``modelfile.FORMAT_VERSION``)
 to ``--out`` (default: the package's shipped models folder).
+
+``--bodies real`` trains on the spread of real wearers (``MotionConfig.real_bodies``)
+instead of the paper's tidy bodies, and ``--features invariant`` trains the body networks
+on features that do not see a constant offset, a few-percent gain error or a turn about
+the sensor's vertical (``features.invariant_body_features``; the body file records which).
+The defaults (tidy, raw) give the shipped models.
 """
 
 import logging
@@ -54,6 +60,11 @@ def add_arguments(parser):
                         help="script steps (activities) per subject (default 12)")
     parser.add_argument("--augment", type=int, default=2,
                         help="re-mounted (rotated) copies of each subject (default 2)")
+    parser.add_argument("--bodies", choices=("tidy", "real"), default="tidy",
+                        help="training subjects' bodies: the paper's tidy ones (default) or "
+                             "the spread of real wearers")
+    parser.add_argument("--features", choices=("raw", "invariant"), default="raw",
+                        help="body network features (default raw; invariant: calibration-free)")
     parser.add_argument("--out", default=None, help="model folder (default: the shipped models)")
 
 
@@ -101,11 +112,13 @@ def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
 
 # --------------------------------------------------------------------- stages
 
-def train_body(tables, seed, max_delay=2):
+def train_body(tables, seed, max_delay=2, features="raw"):
     from actimap.host.recognition.body import BodyModel, fusion_inputs
+    from actimap.host.recognition.features import BODY_FEATURE_SETS
     from actimap.host.recognition.vocabulary import BODY_TO_COARSE, COARSE_CLASSES
     from actimap.vocabulary import BODY_ACTIVITIES
-    feats = {loc: np.concatenate([t[loc] for t in tables]) for loc in BODY_LOCATIONS}
+    transform = BODY_FEATURE_SETS[features][0]
+    feats = {loc: transform(np.concatenate([t[loc] for t in tables])) for loc in BODY_LOCATIONS}
     body = np.concatenate([t["body"] for t in tables])
     coarse_labels = [BODY_TO_COARSE[b] for b in body]
     nets = {loc: fit_mlp(feats[loc], coarse_labels, COARSE_CLASSES, (16,), seed + i, balance=True)
@@ -113,7 +126,7 @@ def train_body(tables, seed, max_delay=2):
     coarse = {loc: nets[loc].predict_proba(feats[loc]) for loc in BODY_LOCATIONS}
     fusions, effective = {}, {}
     for i, subset in enumerate(BODY_SUBSETS):
-        x = fusion_inputs(coarse, feats, subset)
+        x = fusion_inputs(coarse, feats, subset, features)
         fusions[subset] = fit_mlp(x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2 + i,
                                   balance=True)
         # Fitted under (partly) balanced weights: the network's effective prior.
@@ -125,8 +138,11 @@ def train_body(tables, seed, max_delay=2):
         s = np.array([BODY_ACTIVITIES.index(b) for b in t["body"]])
         np.add.at(counts, (s[:-1], s[1:]), 1.0)
     trans = counts / counts.sum(axis=1, keepdims=True)
+    meta = {"windows": int(len(body))}
+    if features != "raw":   # raw: the files as they always were
+        meta["features"] = features
     return BodyModel(nets["waist"], nets["thigh"], fusions, prior, trans, effective, max_delay,
-                     {"windows": int(len(body))})
+                     meta)
 
 
 def _runs(mask):
@@ -324,15 +340,16 @@ def fit_calibration(model, mode, beliefs, truth):
                                                       "nll": float(best[0])}
 
 
-def train_all(seeds, out_dir, steps=12, augment=2, log=print):
-    """Every model from the subjects ``seeds``; ``augment`` re-mounted copies of each."""
+def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies="tidy", features="raw"):
+    """Every model from the subjects ``seeds`` with ``bodies`` (``recognition_data.BODIES``);
+    ``augment`` re-mounted copies of each; body networks on the feature set ``features``."""
     from actimap.host.recognition import modelfile
     from actimap.tools.recognition_data import record_subject, rotate_recording, window_table
     warnings.filterwarnings("ignore", category=UserWarning)
     t0 = time.perf_counter()
     seed = int(seeds[0])
     rng = np.random.default_rng([seed, len(seeds), 0xA11])
-    originals = [record_subject(s, steps=steps) for s in seeds]
+    originals = [record_subject(s, steps=steps, bodies=bodies) for s in seeds]
     recordings, owner = [], []
     for i, rec in enumerate(originals):
         for copy in range(augment + 1):
@@ -341,7 +358,7 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print):
     tables = [window_table(r) for r in recordings]
     log(f"synthesised {len(seeds)} subjects x {augment + 1} mountings, "
         f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)")
-    body = train_body(tables, seed)
+    body = train_body(tables, seed, features=features)
     filtered = {s: [run_body_decoder(body, t, s) for t in tables] for s in BODY_SUBSETS}
     log(f"body model trained ({time.perf_counter() - t0:.0f} s)")
     gesture = train_gesture(recordings, tables, filtered[BODY_LOCATIONS], seed)
@@ -357,6 +374,8 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print):
         f"{calibration}")
     provenance = {"model_version": 2, "train_seeds": [int(seeds[0]), int(seeds[-1])],
                   "subjects": len(seeds), "steps": int(steps), "augment": int(augment)}
+    if bodies != "tidy":
+        provenance["bodies"] = bodies
     for model in (body, gesture, daily):
         model.meta.update(provenance)
         model.save(modelfile.model_path(model.kind, out_dir))
@@ -376,7 +395,8 @@ def run(args):
     if args.augment < 0:
         raise InputError("--augment: cannot be negative")
     started = time.perf_counter()
-    train_all(seeds, args.out, steps=args.steps, augment=args.augment)
+    train_all(seeds, args.out, steps=args.steps, augment=args.augment, bodies=args.bodies,
+              features=args.features)
     print(f"trained in {time.perf_counter() - started:.0f} s")
     from actimap.host.recognition import modelfile
     print(f"models written to {args.out or modelfile.MODEL_DIR}")

@@ -20,8 +20,9 @@ decided from whichever nodes delivered it, and the decoder's likelihoods stay on
 
 import numpy as np
 
+from actimap.host.errors import InputError
 from actimap.host.recognition import modelfile
-from actimap.host.recognition.features import BODY_DRIFT, BODY_MEAN
+from actimap.host.recognition.features import BODY_FEATURE_SETS
 from actimap.host.recognition.mlp import Mlp
 from actimap.host.recognition.viterbi import BoundedViterbi
 from actimap.host.recognition.vocabulary import BODY_LOCATIONS, COARSE_CLASSES
@@ -31,12 +32,14 @@ from actimap.vocabulary import BODY_ACTIVITIES
 BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))
 
 
-def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS):
-    """Fusion network input (W, 9 per node) of the nodes in ``subset``: their coarse
-    posteriors, postures and posture changes (``coarse``/``feats``: location -> (W, ·))."""
+def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS, features="raw"):
+    """Fusion network input of the nodes in ``subset``: their coarse posteriors, postures
+    and posture changes (``coarse``/``feats``: location -> (W, ·), ``feats`` in the
+    feature set ``features`` of ``BODY_FEATURE_SETS``: 9 columns a node raw, 7 invariant)."""
+    _, posture, drift = BODY_FEATURE_SETS[features]
     return np.concatenate([coarse[loc] for loc in subset]
-                          + [feats[loc][:, BODY_MEAN] for loc in subset]
-                          + [feats[loc][:, BODY_DRIFT] for loc in subset], axis=1)
+                          + [feats[loc][:, posture] for loc in subset]
+                          + [feats[loc][:, drift] for loc in subset], axis=1)
 
 
 def _suffix(subset):
@@ -53,7 +56,9 @@ class BodyModel:
     was trained under (its likelihoods divide by them); ``fusion`` is the waist + thigh
     network.  ``start``/``trans`` are the HMM's probabilities over ``BODY_ACTIVITIES`` per
     hop, shared by every subset (the order of daily life does not depend on the sensors),
-    ``max_delay`` the decoder's bound in hops.
+    ``max_delay`` the decoder's bound in hops.  ``meta["features"]`` names the feature
+    set its networks read (``BODY_FEATURE_SETS``; files without it: "raw"); the model
+    takes ``body_features`` rows either way and transforms them itself.
     """
 
     kind = "body"
@@ -66,6 +71,8 @@ class BodyModel:
         self.priors = {tuple(k): np.asarray(v, float) for k, v in priors.items()}
         self.max_delay = int(max_delay)
         self.meta = dict(meta or {})
+        self.features = self.meta.get("features", "raw")
+        self._transform = BODY_FEATURE_SETS[self.features][0]
 
     @property
     def fusion(self):
@@ -89,11 +96,12 @@ class BodyModel:
     def posterior(self, feat_waist=None, feat_thigh=None):
         """Fusion posterior over body activities (W, 6) of window features (W, 11) of the
         nodes that delivered (None for one that did not)."""
-        feats = {loc: f for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
+        feats = {loc: self._transform(f) for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
                  if f is not None}
         subset = tuple(feats)
         coarse = {loc: self.coarse_nets[loc].predict_proba(f) for loc, f in feats.items()}
-        return self.fusions[subset].predict_proba(fusion_inputs(coarse, feats, subset))
+        return self.fusions[subset].predict_proba(
+            fusion_inputs(coarse, feats, subset, self.features))
 
     def likelihood(self, feat_waist=None, feat_thigh=None):
         """HMM observation likelihoods (W, 6), up to a constant per window."""
@@ -117,7 +125,12 @@ class BodyModel:
 
     @classmethod
     def load(cls, path=None):
-        arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
+        path = path or modelfile.model_path(cls.kind)
+        arrays, meta = modelfile.load(path, cls.kind)
+        if meta.get("features", "raw") not in BODY_FEATURE_SETS:
+            raise InputError(f"{path}: body features {meta['features']!r} unknown to this "
+                             f"actimap (it knows {', '.join(BODY_FEATURE_SETS)}); retrain "
+                             "with actimap train")
         present = [s for s in BODY_SUBSETS if f"fusion{_suffix(s)}.layers" in arrays]
         return cls(Mlp.from_arrays(arrays, "nn_waist", COARSE_CLASSES),
                    Mlp.from_arrays(arrays, "nn_thigh", COARSE_CLASSES),

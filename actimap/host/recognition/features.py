@@ -60,6 +60,49 @@ def body_features(accel):
     ], axis=1)
 
 
+#: Column layout of ``invariant_body_features``: the posture (the gravity direction's
+#: component along the sensor's z axis) and the posture change.
+INVARIANT_POSTURE = slice(0, 1)
+INVARIANT_DRIFT = slice(4, 7)
+
+
+def invariant_body_features(feats):
+    """Calibration-free body features (W, 7) from ``body_features`` rows (W, 11).
+
+    Real sensors read a constant offset and a gain error of a few percent, and are worn
+    turned about the body's vertical (a belt clip anywhere round the waist); these features
+    are built not to see them rather than to learn them away:
+
+    - posture: the gravity direction's component along the sensor's z axis (the cosine
+      of its tilt from upright) — a unit vector, so a gain error common to the axes
+      cancels, and a turn about z does not move it;
+    - movement: log variance in the sensor's horizontal plane (x + y: a turn about z
+      mixes them, their sum stays), along z, and of the magnitude; variances do not see
+      an offset, and a gain error shifts their logarithm by 0.02 a percent, far below
+      the decades between still and moving;
+    - posture change: the drift of the mean from the window's first half to its second
+      (a constant offset cancels in the difference) as its size, its part along gravity
+      and its part along z.
+    """
+    f = np.asarray(feats, float)
+    mean, drift = f[:, BODY_MEAN], f[:, BODY_DRIFT]
+    up = mean / np.maximum(_norm(mean), 1e-6)[:, None]
+    var = 10.0 ** f[:, 3:6]
+    return np.column_stack([
+        up[:, 2],
+        np.log10(var[:, 0] + var[:, 1]), f[:, 5], f[:, 7],
+        _norm(drift), np.add.reduce(drift * up, axis=1), drift[:, 2],
+    ])
+
+
+#: Feature sets a body model can be trained on: the name in its file -> (transform of
+#: ``body_features`` rows, posture columns, posture-change columns).
+BODY_FEATURE_SETS = {
+    "raw": (lambda feats: feats, BODY_MEAN, BODY_DRIFT),
+    "invariant": (invariant_body_features, INVARIANT_POSTURE, INVARIANT_DRIFT),
+}
+
+
 def motion_features(accel, gyro):
     """``body_features`` plus rotation features (W, 15) when a gyro is there too."""
     w = np.asarray(gyro, float)
