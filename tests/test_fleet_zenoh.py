@@ -92,7 +92,7 @@ def service(tmp_path, household):
     service.close()
 
 
-def test_agents_publish_the_service_learns_and_agents_rescore(service, household):
+def test_agents_publish_the_service_learns_and_agents_rescore(service, household, capsys):
     service, endpoint = service
     links = []
     try:
@@ -133,6 +133,12 @@ def test_agents_publish_the_service_learns_and_agents_rescore(service, household
             status = [json.loads(r.ok.payload.to_bytes())
                       for r in session.get(STATUS_KEY, timeout=3.0) if r.ok][0]
             assert status["model_version"] == 1 and len(status["homes"]) == 10
+            capsys.readouterr()
+            assert main(["fleet", "status", "--connect", endpoint]) == 0
+            printed = capsys.readouterr().out
+            assert printed.startswith("model version 1; messages 20 (accepted 20")
+            assert "  home flat-3: 1 agents, 2 places" in printed
+            assert "  bed              reading 0.54 (0.08), lying 0.38 (0.55)" in printed
             # malformed and out-of-range messages are counted and ignored
             session.put("actimap/flat-9/robot/places", b"{not json")
             session.put("actimap/flat-9/robot/places", json.dumps(
@@ -229,3 +235,10 @@ def test_a_simulated_run_publishes_to_the_fleet(service, tmp_path, capsys):
     assert key.startswith("flat/") and status["seq"] >= 0
     assert status["status"]["fleet"]["connected"] is True
     assert status["status"]["fleet"]["model"] == "own"
+
+
+def test_fleet_status_without_a_service_is_one_line(capsys):
+    assert main(["fleet", "status", "--connect", f"tcp/127.0.0.1:{_free_port()}"]) == 1
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("actimap fleet: no fleet service answered at tcp/127.0.0.1:")
+    assert len(err.splitlines()) == 1

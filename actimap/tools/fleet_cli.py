@@ -94,14 +94,17 @@ def _status(args: argparse.Namespace) -> int:
     from actimap.host.fleet.session import check_endpoint, open_session
 
     check_endpoint(args.connect, "--connect")
-    session = open_session(connect=[args.connect], mode="client")
+    try:
+        session = open_session(connect=[args.connect], mode="client")
+    except ActimapError:
+        raise ActimapError(f"no fleet service answered at {args.connect}") from None
     try:
         replies = [r.ok.payload.to_bytes() for r in session.get(STATUS_KEY, timeout=3.0)
                    if r.ok is not None]
     finally:
         session.close()
     if not replies:
-        raise ActimapError(f"fleet status: no fleet service answered at {args.connect}")
+        raise ActimapError(f"no fleet service answered at {args.connect}")
     doc = json.loads(replies[0])
     if args.json:
         print(json.dumps(doc, indent=2))

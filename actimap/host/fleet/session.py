@@ -20,7 +20,7 @@ import re
 
 import zenoh
 
-from actimap.host.errors import InputError
+from actimap.host.errors import ActimapError, InputError
 
 #: Where the fleet service listens by default (Zenoh's own default port, on loopback).
 DEFAULT_ENDPOINT = "tcp/127.0.0.1:7447"
@@ -50,8 +50,9 @@ def open_session(connect: list[str] = (), listen: list[str] = (),
         return zenoh.open(config)
     except zenoh.ZError as err:
         where = ", ".join(list(listen) + list(connect))
-        raise InputError(f"fleet: cannot open a Zenoh {mode} session with {where} "
-                         f"({' '.join(str(err).split())[:160]})") from None
+        reason = " ".join(str(err).split(" at /")[0].split())[:160]
+        raise ActimapError(f"cannot open a Zenoh {mode} session with {where} "
+                           f"({reason})") from None
 
 
 def connected(session: zenoh.Session) -> bool:
