@@ -223,18 +223,24 @@ def test_sweep_fleet_makes_each_run_an_agent_of_the_fleet(monkeypatch, tmp_path)
 
 def test_a_simulated_run_publishes_to_the_fleet(service, tmp_path, capsys):
     """The real agent in simulated time (30 world seconds: before its first place), wired
-    by run: its status reaches the service every 5 s and says it is connected, and its
-    places message at the end arrives under its home."""
+    by run: it starts with the fleet's model 1, its status reaches the service every 5 s
+    and says so, and its places message at the end arrives under its home."""
     service, endpoint = service
-    assert main(["run", "--duration", "30", "--out", str(tmp_path / "out"), "--quiet",
-                 "--no-advertise", "--fleet", endpoint, "--home", "flat"]) == 0
-    assert _wait(lambda: service.state.counts["accepted"] >= 1)
-    (source,) = service.state.sources.values()
-    assert source["home"] == "flat" and source["seq"] >= 1
+    semantic, _ = _home(service.state.prior, BED_AND_SHELF)
+    service.state.receive_places(schema.agent_key("other", "robot", "places"), schema.encode(
+        {**schema.places_message("other", "robot", 1, 80.0, semantic), "run": "r"}))
+    assert service.learn_once()["model_version"] == 1
+    out = tmp_path / "out"
+    assert main(["run", "--duration", "30", "--out", str(out), "--quiet", "--no-advertise",
+                 "--fleet", endpoint, "--home", "flat", "--model", "fleet"]) == 0
+    assert _wait(lambda: service.state.counts["accepted"] >= 2)
+    source = next(s for s in service.state.sources.values() if s["home"] == "flat")
+    assert source["seq"] >= 1
     (key, status), = service.state.statuses.items()
     assert key.startswith("flat/") and status["seq"] >= 0
     assert status["status"]["fleet"]["connected"] is True
-    assert status["status"]["fleet"]["model"] == "own"
+    assert status["status"]["fleet"]["model_version"] == 1
+    assert json.loads((out / "semantic.json").read_text())["model"]["name"] == "fleet-1"
 
 
 def test_fleet_status_without_a_service_is_one_line(capsys):
