@@ -495,6 +495,22 @@ def test_run_flags_out_of_their_range_are_one_line(tmp_path, capsys, flags, need
     assert not (tmp_path / "out").exists()             # bad input leaves nothing behind
 
 
+def test_a_power_trace_that_is_not_text_or_not_a_file_is_one_line(tmp_path, capsys):
+    trace = tmp_path / "trace.csv"
+    trace.write_bytes(b"walking,60\n\xff\xfe,1\n")
+    assert cli_error(capsys, ["power", "--trace", trace]).endswith(
+        "line 2: byte 0xff is not UTF-8 text; save the trace as UTF-8")
+    assert "(it is a directory)" in cli_error(capsys, ["power", "--trace", tmp_path])
+
+
+@pytest.mark.parametrize("flags", [["--trials", "1000000000000"], ["--visits", "1000"]])
+def test_paper_simulations_larger_than_their_limit_are_refused(capsys, flags):
+    with pytest.raises(SystemExit) as stop:
+        cli.main(["paper", "table5", *flags])
+    assert stop.value.code == 2
+    assert "is not a whole number from 1 to" in capsys.readouterr().err
+
+
 def test_status_endpoints_that_cannot_be_served_are_one_line(tmp_path):
     from actimap.host.status_server import StatusServer
 

@@ -64,7 +64,7 @@ def add_arguments(parser):
     how = t5.add_mutually_exclusive_group()
     how.add_argument("--exact", action="store_true",
                      help="sum over every visit outcome (the default)")
-    how.add_argument("--trials", type=_positive_int, metavar="N",
+    how.add_argument("--trials", type=_trials, metavar="N",
                      help="Monte Carlo with N trials per furniture type instead")
     t5.add_argument("--visits", type=_positive_int, default=5, metavar="K",
                     help="visits to each piece (default 5, as in the paper)")
@@ -74,7 +74,7 @@ def add_arguments(parser):
     t5.add_argument("--plot", metavar="FILE", help="draw accuracy against visits 1-10 (PNG)")
     t5.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
     soft = tables.add_parser("soft", help="soft evidence vs hard labels on the Table 5 run")
-    soft.add_argument("--trials", type=_positive_int, default=100000, metavar="N",
+    soft.add_argument("--trials", type=_trials, default=100000, metavar="N",
                       help="Monte Carlo trials per furniture type (default 100000)")
     soft.add_argument("--visits", type=_positive_int, default=5, metavar="K")
     soft.add_argument("--votes", type=_positive_int, default=5, metavar="V",
@@ -126,16 +126,27 @@ def run(args):
     return 0
 
 
-def _positive_int(text):
+#: The most ``--trials`` and ``--visits`` (and ``--votes``) may be (docs/limits.md): the
+#: Monte Carlo holds a few (trials x visits) arrays of 8-byte numbers, ~0.5 GB at the most;
+#: the exact method's sequences grow as visits^(|O|·|LT|).
+MAX_TRIALS = 1_000_000
+MAX_VISITS = 20
+
+
+def _positive_int(text, most=MAX_VISITS):
     import argparse
 
     try:
         value = int(text)
     except ValueError:
         value = 0
-    if value < 1:
-        raise argparse.ArgumentTypeError(f"{text!r} is not a positive whole number")
+    if not 1 <= value <= most:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a whole number from 1 to {most}")
     return value
+
+
+def _trials(text):
+    return _positive_int(text, MAX_TRIALS)
 
 
 # -- Table 4 ----------------------------------------------------------------------------

@@ -27,6 +27,7 @@ estimates; the ratio mostly depends on how much of the day is still.
 import csv
 from pathlib import Path
 
+from actimap.host import validate
 from actimap.host.errors import InputError
 from actimap.tools.emulators import energy
 
@@ -66,6 +67,8 @@ TX16_FRAMING_BYTES = 9          # 7E, length, type, id, dest16, options ... chec
 TX_STATUS_BYTES = 7
 UART_BPS = 115200
 HOP_S = 0.004
+#: The largest trace file read (a day at one row a second is ~1 MiB).
+MAX_TRACE_BYTES = 16 << 20
 RADIO_WAKE_S = 0.0026
 FIRMWARE_WAKE_S = 0.003
 POLL_BYTES = 10
@@ -78,10 +81,7 @@ VN100_BOOT_S = 1.0           # counted active after each wake (the emulator's bo
 def load_trace(path):
     """``[(activity, duration_s, still), ...]`` from a CSV trace file."""
     path = Path(path)
-    try:
-        text = path.read_text()
-    except OSError as err:
-        raise InputError("%s: cannot read the trace (%s)" % (path, err.strerror)) from None
+    text = validate.read_text(path, "trace", "check the --trace path", MAX_TRACE_BYTES)
     trace = []
     for number, row in enumerate(csv.reader(text.splitlines()), 1):
         if not row or not row[0].strip() or row[0].strip().startswith("#"):
