@@ -122,3 +122,34 @@ def test_a_signal_while_a_link_is_placed_leaves_no_link(tmp_path, monkeypatch):
     with pytest.raises(KeyboardInterrupt):
         pty_link.PtyLink(str(link))
     assert os.listdir(tmp_path) == []
+
+
+def test_a_signal_while_emulate_builds_its_devices_stops_every_one(monkeypatch):
+    """A group SIGTERM while ``emulate rig`` was still building (its worn child starting)
+    killed it outright and left the child's adxl362- and actimap-worn- folders: now it is
+    acted on once every device is built, and every one is stopped."""
+    from actimap.host.cli import build_parser
+    from actimap.tools.emulators import cli as emulate_cli
+
+    stopped = []
+
+    class Device:
+        endpoint = "/dev/pts/x"
+
+        def start(self):
+            return self
+
+        def stop(self):
+            stopped.append(self)
+
+    def build(args, sim):
+        first = Device()
+        os.kill(os.getpid(), signal.SIGTERM)      # lands between two devices
+        return [("first", first), ("second", Device())]
+
+    monkeypatch.setattr(emulate_cli, "build", build)
+    args = build_parser().parse_args(["emulate", "rig", "--duration", "1"])
+    before = signal.getsignal(signal.SIGTERM)
+    assert emulate_cli.run(args) == 0
+    assert len(stopped) == 2
+    assert signal.getsignal(signal.SIGTERM) is before

@@ -25,6 +25,7 @@ import tempfile
 import time
 
 from actimap.host.errors import InputError
+from actimap.host.signals import uninterrupted
 from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
 from actimap.tools.emulators.pty_link import check_link
 
@@ -294,7 +295,10 @@ def _serve_worn(spec_path):
     args = argparse.Namespace(device="rig", link=spec["link"], seed=spec["seed"])
     built = []
     try:
-        built = _worn_devices(args, sim)
+        # a SIGTERM while they are built is acted on once ``built`` names them all, so
+        # the finally below stops every one (it left their adxl362- folders otherwise)
+        with uninterrupted():
+            built = _worn_devices(args, sim)
         for label, emulator in built:
             if _startable(emulator):
                 emulator.start()
@@ -336,14 +340,17 @@ def run(args):
 
     world = World.load(args.world) if args.world else World.default()
     sim = Simulation(world, seed=args.seed, speed=args.speed)
-    built = build(args, sim)
-    started = []
+    built = []
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
+        # Built with Ctrl-C and SIGTERM held back (bounded: the worn child's start-up is
+        # at most WORN_READY_TIMEOUT_S), so every emulator that made a link or a folder is
+        # in ``built`` when a signal is acted on; then all of them are stopped.
+        with uninterrupted():
+            built = build(args, sim)
         for label, emulator in built:
             if _startable(emulator):
                 emulator.start()
-                started.append(emulator)
         for label, emulator in built:
             print(f"{label} ready: {emulator.endpoint}", flush=True)
         if any(label == "camera" for label, _ in built):
@@ -353,10 +360,14 @@ def run(args):
     except KeyboardInterrupt:
         pass
     finally:
-        for emulator in reversed(started):
-            emulator.stop()
-        sim.clock.stop()
-        signal.signal(signal.SIGTERM, previous)
+        try:
+            with uninterrupted():   # a second signal must not cut the clean-up short
+                for label, emulator in reversed(built):
+                    if _startable(emulator):
+                        emulator.stop()
+                sim.clock.stop()
+        finally:
+            signal.signal(signal.SIGTERM, previous)
     return 0
 
 
