@@ -543,3 +543,28 @@ def test_an_unexpected_error_is_one_line_with_the_traceback_saved(tmp_path, caps
     assert saved.parent == tmp_path
     text = saved.read_text()
     assert "Traceback" in text and "ZeroDivisionError" in text and "x.jsonl" in text
+
+
+def test_a_defect_in_a_thread_is_one_line_with_the_traceback_saved(tmp_path, capsys,
+                                                                  monkeypatch):
+    import threading
+
+    from actimap.host.commands import replay
+
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+
+    def run_with_a_failing_thread(args):
+        def reader():
+            raise KeyError("no such field")
+        thread = threading.Thread(target=reader, name="create-driver")
+        thread.start()
+        thread.join()
+        return 0
+
+    monkeypatch.setattr(replay, "run", run_with_a_failing_thread)
+    hook = threading.excepthook
+    line = cli_error(capsys, ["replay", "x.jsonl"], status=0)
+    assert threading.excepthook is hook                # put back after the verb
+    assert "internal error in thread create-driver (KeyError: 'no such field')" in line
+    saved = Path(line.rsplit(" ", 1)[-1])
+    assert saved.parent == tmp_path and "KeyError" in saved.read_text()

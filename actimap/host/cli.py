@@ -10,13 +10,15 @@ Whatever a verb raises, the user sees one line on stderr: an
 :class:`~actimap.host.errors.ActimapError` as its message (exit 2 for bad input, 1 for a
 device), anything else — a defect — as "internal error ... please report" with the path of
 a file in the temp folder holding the traceback (exit 1).  A traceback is for the report,
-not the terminal.
+not the terminal: one raised in a thread of the verb's (a driver's reader, the output
+writer) is saved and shown as that one line too, naming the thread.
 """
 
 import argparse
 import importlib
 import sys
 import tempfile
+import threading
 import traceback
 
 from actimap.host import __version__
@@ -79,6 +81,8 @@ def main(argv=None):
     if not getattr(args, "_run", None):
         parser.print_help()
         return 2
+    previous_hook = threading.excepthook
+    threading.excepthook = lambda hook: _thread_crash(args.command, argv, hook)
     try:
         status = args._run(args)
     except ActimapError as err:
@@ -88,25 +92,41 @@ def main(argv=None):
         return 0
     except Exception as err:  # noqa: BLE001 - the last resort: a defect, no traceback on screen
         print(f"actimap {args.command}: internal error ({type(err).__name__}: "
-              f"{_one_line(err)[:200]}); please report it with {_save_traceback(argv)}",
-              file=sys.stderr)
+              f"{_one_line(err)[:200]}); please report it with "
+              f"{_save_traceback(argv, traceback.format_exc())}", file=sys.stderr)
         return 1
+    finally:
+        threading.excepthook = previous_hook
     return 0 if status is None else int(status)
+
+
+def _thread_crash(command: str, argv, hook) -> None:
+    """``threading.excepthook`` while a verb runs: a defect in one of its threads is the
+    same one line and saved traceback as one in the verb itself (the verb goes on: the
+    thread's owner reports what its loss costs)."""
+    if issubclass(hook.exc_type, SystemExit):
+        return
+    text = "".join(traceback.format_exception(hook.exc_type, hook.exc_value,
+                                              hook.exc_traceback))
+    name = hook.thread.name if hook.thread is not None else "?"
+    print(f"actimap {command}: internal error in thread {name} ({hook.exc_type.__name__}: "
+          f"{_one_line(hook.exc_value)[:200]}); please report it with "
+          f"{_save_traceback(argv, text)}", file=sys.stderr, flush=True)
 
 
 def _one_line(err: BaseException) -> str:
     return " ".join(str(err).splitlines()) or type(err).__name__
 
 
-def _save_traceback(argv) -> str:
-    """Write the traceback being handled to a new file in the temp folder; its path, or
-    why it could not be written (a full or read-only disk must not raise again here)."""
+def _save_traceback(argv, text: str) -> str:
+    """Write the traceback ``text`` to a new file in the temp folder; its path, or why it
+    could not be written (a full or read-only disk must not raise again here)."""
     try:
         with tempfile.NamedTemporaryFile("w", prefix="actimap-crash-", suffix=".txt",
                                          delete=False, encoding="utf-8") as report:
             arguments = sys.argv[1:] if argv is None else list(argv)
             report.write(f"actimap {__version__}\narguments: {arguments}\n\n")
-            report.write(traceback.format_exc())
+            report.write(text)
         return report.name
     except OSError as err:
         return f"this line (the traceback could not be saved: {err.strerror or err})"
