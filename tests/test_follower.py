@@ -542,3 +542,29 @@ def test_when_search_fails_the_robot_goes_where_the_map_gives_a_line_of_sight():
     assert asked[0] == ((1.2, 0.0), ()) and asked[-1][1] == ((0.0, 2.0),)
     assert math.hypot(x, y - 2.0) <= follower.seek_reach_m + 0.1
     assert states[-1] == "scanning"
+
+
+def test_stopped_out_of_view_the_robot_faces_them_then_looks_from_elsewhere():
+    """The waist node's dead reckoning says the person walked on out of view and stopped at
+    (0, -2), behind the robot's right shoulder: it turns to face that point and, still not
+    seeing them, goes to a viewpoint away from where it stands (not a full search turn)."""
+    from actimap.host.perception.wearer import WearerEstimate
+
+    asked = []
+
+    def viewpoint(start, person, tried):
+        asked.append((start, person, tried))
+        return (1.0, -1.5)
+
+    follower = Follower(lost_after_s=1.0, viewpoint=viewpoint)
+    t = _seen_standing_at(follower, 1.2, 0.0)
+    follower.on_wearer(WearerEstimate(t=t, x=0.0, y=-2.0, walking=False, heading_rad=0.0,
+                                      walked_m=2.5, fix_t=t))
+    states, (x, y, _) = _drive_lost(follower, t, 20.0)
+    first = states.index("searching")
+    assert "seeking" in states[first:]
+    turn_s = 0.1 * (states.index("seeking", first) - first)
+    assert turn_s < math.pi / follower.search_w_rps      # faced them: less than half a turn
+    start, person, tried = asked[0]
+    assert person == (0.0, -2.0) and tried == (start,)
+    assert math.hypot(x - 1.0, y + 1.5) <= follower.seek_reach_m + 0.1

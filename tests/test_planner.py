@@ -124,14 +124,16 @@ def test_no_viewpoint_through_a_closed_wall():
     assert view_point(grid, (1.0, 1.0), (1.0, 3.0)) is None
 
 
-def test_a_place_is_in_mapped_space_only_where_the_grid_knows_the_floor():
-    """The scorer's check (issue 13: the bed placed in a room never mapped): known cells
-    within a person's half-width count; a grid unknown round the place does not."""
+def test_a_place_is_in_mapped_space_only_where_the_map_holds_the_room_round_it():
+    """The scorer's check (issue 13: the bed placed in a room never mapped).  A place on
+    an unknown bed top inside a mapped room counts; one in a room never seen does not."""
     from actimap.tools.scoring import in_mapped_space
 
     grid = _room_with_door()
+    cells = int(1.0 / grid.resolution)
+    grid.log_odds[cells:2 * cells, cells:2 * cells] = 0.0     # a 1 m bed top, never seen
+    assert in_mapped_space(grid, 1.5, 1.5)
     grid.log_odds[:, int(4.0 / grid.resolution):] = 0.0      # x > 4 m never seen
-    assert in_mapped_space(grid, 1.0, 1.0)
-    assert in_mapped_space(grid, 4.2, 1.0)                  # 0.2 m from the known floor
-    assert not in_mapped_space(grid, 5.0, 1.0)
+    assert in_mapped_space(grid, 3.5, 1.0)
+    assert not in_mapped_space(grid, 5.2, 1.0)
     assert not in_mapped_space(grid, 30.0, 30.0)            # off the grid

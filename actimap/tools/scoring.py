@@ -47,17 +47,23 @@ def true_location_type(world, furniture) -> str:
     return location_type_of_sides(walled)
 
 
-def in_mapped_space(grid, x: float, y: float, radius_m: float = 0.25) -> bool:
-    """True when the map knows the floor at (x, y): a free or occupied cell of ``grid``
-    within ``radius_m`` (a person's half-width: a place on a bed lies on cells the laser
-    only sees the edge of).  A place in unknown space is one the robot watched from a
-    door without mapping the room (issue 13)."""
-    ix, iy = grid.world_to_cell(x, y)
-    reach = int(math.ceil(radius_m / grid.resolution))
+def in_mapped_space(grid, x: float, y: float, reach_m: float = 1.5, rays: int = 8,
+                    min_rays: int = 7) -> bool:
+    """True when the map holds the space round (x, y): of ``rays`` directions, at least
+    ``min_rays`` meet a known cell of ``grid`` (free floor, a wall, a piece's outline)
+    within ``reach_m``.  A place's own cell may stay unknown — the laser sees a bed's or a
+    sofa's edge, never the top the person lies or sits on — but in a room the robot only
+    watched through a door, the far side is unknown too (issue 13)."""
     classes = grid.classes()
-    i0, j0 = max(int(iy) - reach, 0), max(int(ix) - reach, 0)
-    window = classes[i0:max(int(iy) + reach + 1, 0), j0:max(int(ix) + reach + 1, 0)]
-    return bool((window >= 0).any())
+    steps = np.arange(0.0, reach_m + 1e-9, grid.resolution)
+    angles = np.arange(rays) * (2.0 * math.pi / rays)
+    xs = x + np.cos(angles)[:, None] * steps[None, :]
+    ys = y + np.sin(angles)[:, None] * steps[None, :]
+    ix, iy = grid.world_to_cell(xs, ys)
+    inside = grid.inside(ix, iy)
+    known = np.zeros(xs.shape, dtype=bool)
+    known[inside] = classes[iy[inside], ix[inside]] >= 0
+    return int(known.any(axis=1).sum()) >= min_rays
 
 
 def score_places(places: Iterable[dict], steps, world,

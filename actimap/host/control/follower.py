@@ -30,7 +30,11 @@ to the same commands.
   wait (``lost``).  While lost, leg-sized clusters in the laser scan near the person's
   last position (gated by walking speed) move that goal onto them.  With the wearer's
   dead-reckoned position (:meth:`on_wearer`, from the waist node), the goal follows it for
-  as long as they walk on out of view, and legs are looked for near it.
+  as long as they walk on out of view, and legs are looked for near it; once it says they
+  stopped there the robot faces that point and, not seeing them from where it stands, goes
+  to a spot the map gives a line of sight from (``viewpoint``) instead of turning full
+  circle.  A goal it cannot reach (the plan ends short of it, or its time budget runs
+  out) is given up, and nose to an obstacle it turns out: nothing is waited on forever.
 - **Obstacles.**  From the newest scan: the free travel ahead of the round base (radius
   ``robot_radius_m``) before it would touch a scan point.  Closer than
   ``stop_clearance_m``: no forward motion (state ``blocked``); turning in place is still
@@ -71,7 +75,8 @@ class Follower:
                  leg_gate_max_m=2.5,
                  walk_speed_mps=1.2, leg_memory_s=30.0, press_on_m=1.5, press_on_times=2,
                  watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None,
-                 seek_slack_s=10.0, goal_moved_m=0.5, viewpoint=None, viewpoint_tries=3):
+                 seek_slack_s=10.0, goal_moved_m=0.5, viewpoint=None, viewpoint_tries=3,
+                 face_rad=0.25):
         self.distance_m = distance_m
         self.v_max_mps, self.w_max_rps = v_max_mps, w_max_rps
         self.a_max_mps2, self.alpha_max_rps2 = a_max_mps2, alpha_max_rps2
@@ -110,6 +115,7 @@ class Follower:
         #: on have failed the robot goes there (up to ``viewpoint_tries`` spots) rather
         #: than turning where it stands while the person sits out of view next door.
         self.viewpoint, self.viewpoint_tries = viewpoint, viewpoint_tries
+        self.face_rad = face_rad    # facing where the person stopped, within this
         self._viewpoints = []       # spots tried since the person was last seen
         self.watch_chase_m = watch_chase_m
         self.leg_after_s = leg_after_s   # camera silent this long: look for legs instead
@@ -313,6 +319,20 @@ class Follower:
                 v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1,
                              self.v_max_mps) * facing
                 return v_goal, self.gain_w * bearing, "seeking"
+        stopped = self._stopped_out_of_view()
+        if stopped is not None and self.viewpoint is not None \
+                and len(self._viewpoints) < self.viewpoint_tries:
+            # The waist node says where they stopped: face that, and if they are not in
+            # view from here, look from a spot the map gives a line of sight from (round
+            # the door frame of the bathroom they went into) rather than turn full circle.
+            bearing = wrap(math.atan2(stopped[1] - y, stopped[0] - x) - yaw)
+            if abs(bearing) > self.face_rad:
+                return 0.0, _clamp(self.gain_w * bearing, self.search_w_rps), "searching"
+            spot = self._next_viewpoint(x, y, here=True)
+            if spot is not None:
+                self._viewpoints.append(spot)
+                self._new_goal(spot)
+                return 0.0, 0.0, "seeking"
         self._searched_rad += abs(self._w) * dt
         if self._search_sign is None:
             # The way the robot was turning to keep them in view, else the side last seen.
@@ -341,8 +361,18 @@ class Follower:
         self._last_seen = goal
         self._searched_rad, self._path_t = 0.0, None
 
-    def _next_viewpoint(self, x, y):
-        """A spot with a line of sight to the person's best known position, or None."""
+    def _stopped_out_of_view(self):
+        """Where the wearer's dead reckoning says the person stopped since the last
+        sighting (they walked on out of view and stand or sit there now), or None."""
+        wearer, fix = self._wearer, self._last_seen_fix
+        if wearer is None or fix is None or wearer.fix_t < fix.t or wearer.walking \
+                or wearer.walked_m <= 0:
+            return None
+        return wearer.x, wearer.y
+
+    def _next_viewpoint(self, x, y, here=False):
+        """A spot with a line of sight to the person's best known position, or None;
+        with ``here``, away from where the robot stands (it does not see them from it)."""
         if self.viewpoint is None or len(self._viewpoints) >= self.viewpoint_tries:
             return None
         wearer, fix = self._wearer, self._last_seen_fix
@@ -352,7 +382,8 @@ class Follower:
             person = (fix.x, fix.y)
         else:
             return None
-        return self.viewpoint((x, y), person, tuple(self._viewpoints))
+        tried = tuple(self._viewpoints) + (((x, y),) if here else ())
+        return self.viewpoint((x, y), person, tried)
 
     def _overdue(self, t, gx, gy, range_m):
         """True once the seek goal has had its time budget (see ``seek_slack_s``)."""
