@@ -130,3 +130,35 @@ def test_a_recording_on_a_full_disk_replays_up_to_the_failure(feed, tmp_path, mo
     assert agent.recorder.count == len(messages)
     handed_in = sum(agent.inbox.posted.values()) - sum(agent.inbox.dropped.values())
     assert agent.recorder.lost == handed_in - len(messages)
+
+
+def test_a_write_that_hangs_does_not_hold_up_the_end_of_the_run(tmp_path, monkeypatch):
+    """A disk that stops answering (a pulled USB stick, a hung network share): the run
+    ends WRITER_STOP_S after it is asked to and says the outputs are not the final ones.
+    (On the wall clock: a write that never returns would hold up a simulated kernel.)"""
+    import threading
+
+    from actimap.host import agent as agent_module
+    from test_agent import FeedThread
+
+    monkeypatch.setattr(agent_module, "WRITER_STOP_S", 0.3)
+    release = threading.Event()
+    real_write_fd = atomic.write_fd
+    writes = []
+
+    def hanging_disk(fd, data, sync=True):
+        writes.append(len(data))
+        if len(writes) > 3:              # the first snapshot's files land, then it hangs
+            release.wait(10)
+        real_write_fd(fd, data, sync)
+
+    monkeypatch.setattr(atomic, "write_fd", hanging_disk)
+    holder = {}
+    agent = Agent(Pipeline(), str(tmp_path / "out"), clock=lambda: holder["feed"].t,
+                  write_period_s=0.05)
+    holder["feed"] = FeedThread(agent, SimFeed(seed=4), 0.0, 2.0)
+    holder["feed"].start()
+    with pytest.raises(OutputError, match=r"a write there has not finished in 0\.3 s"):
+        agent.run()
+    release.set()
+    assert agent.outputs_current is False and agent.write_errors == 1

@@ -59,6 +59,10 @@ INBOX_LIMITS = {
 _KIND = {ImuSample: "imu", NodeStatus: "status", Odometry: "odometry", LaserScan: "scan",
          CameraFrame: "frame", Tick: "tick"}
 
+#: Wall (or world) seconds shutdown waits for the output writer to finish a write: drawing
+#: and writing take ~0.1 s; one still going after this is stuck on its disk.
+WRITER_STOP_S = 30.0
+
 #: Taken before the other kinds when both wait (see the module docstring).
 ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
 
@@ -237,8 +241,14 @@ class Agent:
             for observer in self.observers:
                 observer.on_finish(records)
             self._hand_over(None)                 # the writer finishes and stops
-            self._writer.join()
-            final = self._write_counted(self.snapshot())
+            self._writer.join(timeout=WRITER_STOP_S)
+            if self._writer.is_alive():           # a disk that hangs: do not wait on it
+                final = self._failed(OutputError(
+                    f"cannot write the outputs to {self.out_dir} (a write there has not "
+                    f"finished in {WRITER_STOP_S:g} s); the outputs there are from the last "
+                    "write that did", "a write hangs"))
+            else:
+                final = self._write_counted(self.snapshot())
             if self.recorder is not None:
                 self._record(self.recorder.close)
             if self.progress is not None:
@@ -322,13 +332,17 @@ class Agent:
         try:
             self._write(snap)
         except OutputError as err:
-            self.write_errors += 1
-            self.last_write_error = str(err)
-            self._last_write_reason = err.reason
-            self.outputs_current = False
-            return err
+            return self._failed(err)
         self.outputs_current = True
         return None
+
+    def _failed(self, err):
+        """Count ``err`` (an OutputError) as a failed write of the outputs; return it."""
+        self.write_errors += 1
+        self.last_write_error = str(err)
+        self._last_write_reason = err.reason
+        self.outputs_current = False
+        return err
 
     def _hand_over(self, snap):
         """Give the writer thread ``snap`` (None: finish and stop), replacing one unwritten."""
