@@ -158,3 +158,37 @@ def test_a_fix_reports_the_error_that_averaging_cannot_remove():
         PersonFix(t=0.0, bearing_rad=0.0, range_m=3.0, confidence=1.0), (0, 0, 0), None, False)
     along = size.cov_xx - PersonTracker().systematic_m ** 2
     assert along >= (PersonTracker().size_systematic_fraction * 3.0) ** 2
+
+
+def test_a_place_is_the_bouts_inverse_variance_mean_with_its_sigma_in_semantic_json(tmp_path):
+    """Visits weigh the bout's filtered positions by their variance and report the
+    harmonic mean of those variances (shared errors do not average away); the semantic map
+    combines visits of one place by inverse variance; semantic.json keeps every old key and
+    adds position_sigma_m, and reads it back."""
+    from actimap.host.mapping.semantic import SemanticMap, SemanticModel
+    from actimap.host.mapping.semantic_io import load_semantic_json, save_semantic_json
+    from actimap.host.mapping.visits import VisitSegmenter
+    from actimap.host.messages import DailyActivity
+
+    visits = VisitSegmenter(min_duration_s=1.0)
+    visits.on_daily(DailyActivity(t=1.0, label="eating", t_start=0.0))
+    for t, x, sigma in ((1.0, 1.0, 0.1), (2.0, 1.3, 0.2)):
+        visits.on_fix(PersonFix(t=t, bearing_rad=0.0, range_m=1.0, confidence=0.9, x=x, y=0.0),
+                      sigma)
+    visits.on_daily(DailyActivity(t=3.0, label="eating", t_start=0.0))
+    visit, = visits.finish(3.0)
+    assert visit.x == pytest.approx((1.0 / 0.01 + 1.3 / 0.04) / (1 / 0.01 + 1 / 0.04))
+    assert visit.sigma_m == pytest.approx(math.sqrt(2.0 / (1 / 0.01 + 1 / 0.04)))
+
+    semantic = SemanticMap(model=SemanticModel.household())
+    semantic.observe(1.0, 1.0, 0.0, "eating", sigma_m=0.1)
+    semantic.observe(2.0, 1.3, 0.0, "eating", sigma_m=0.1)
+    place, = semantic.places
+    assert place.x == pytest.approx(1.15)
+    assert place.position_sigma_m == pytest.approx(0.1 / math.sqrt(2.0))
+    save_semantic_json(tmp_path / "semantic.json", semantic)
+    again = load_semantic_json(tmp_path / "semantic.json",
+                               SemanticMap(model=SemanticModel.household()))
+    assert again.places[0].position_sigma_m == pytest.approx(place.position_sigma_m)
+    semantic.observe(3.0, 1.2, 0.0, "eating")        # no sigma: the plain mean, none known
+    assert place.position_sigma_m is None
