@@ -50,7 +50,10 @@ import zenoh
 import zenoh.ext
 
 from actimap.host.errors import InputError
-from actimap.host.rosbag import ROS_TOPICS, RosTopics, typestore
+from actimap.host.fleet.session import check_endpoint
+from actimap.host.rosbag import COMPRESSED_TOPIC, IMAGE_TOPIC, ROS_TOPICS, RosTopics, typestore
+from actimap.host.view import IMU_PERIOD_S, RateLimit
+from actimap.vocabulary import LOCATIONS
 
 #: Where rmw_zenoh's default session config looks for the router.
 DEFAULT_ENDPOINT = "tcp/localhost:7447"
@@ -65,6 +68,12 @@ HEARTBEAT_S = 0.5
 _GID_BYTES = 16
 #: Wall seconds :meth:`Ros2Node.close` waits for the session to close.
 CLOSE_WAIT_S = 2.0
+#: Host seconds between two messages of a fast input stream on the wire (the bag keeps
+#: every one): odometry and its transform at 20 Hz (the Create streams at 66 Hz), the
+#: motion samples at 10 Hz a node, the camera at 2 Hz (230 KB a raw frame, a JPEG encode
+#: a compressed one).  Scans, map → odom and everything the pipeline decides go out whole.
+LIVE_PERIODS_S = {"/odom": 0.05, "/tf": 0.05, IMAGE_TOPIC: 0.5, COMPRESSED_TOPIC: 0.5,
+                  **{f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS}}
 
 # rmw QoS enums (rmw/types.h) and rmw_zenoh's defaults (qos.cpp): RELIABLE, VOLATILE,
 # KEEP_LAST 42, infinite deadline, lifespan and lease, AUTOMATIC liveliness.
@@ -225,12 +234,13 @@ class Ros2Node:
                  listen_host: str = "127.0.0.1", laser_pose: tuple = (0.0, 0.0, 0.0),
                  domain_id: Optional[int] = None):
         self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
-        self.endpoint = endpoint or DEFAULT_ENDPOINT
+        self.endpoint = check_endpoint(endpoint or DEFAULT_ENDPOINT, "--ros2")
         try:
             self.session = zenoh.open(session_config(endpoint, listen_host))
         except zenoh.ZError as err:
+            reason = " ".join(str(err).split(" at /")[0].split())[:160]
             raise InputError(f"--ros2: cannot open a Zenoh session to {self.endpoint} "
-                             f"({err}); an endpoint looks like tcp/HOST:PORT") from None
+                             f"({reason})") from None
         store = typestore()
         self.store = store
         self.topics = RosTopics(pipeline, store, laser_pose)
@@ -243,11 +253,17 @@ class Ros2Node:
                               msgtype, store.hash_rihs01(msgtype))
             for entity_id, (topic, msgtype) in enumerate(ROS_TOPICS.items(), start=1)}
         self.sent = dict.fromkeys(ROS_TOPICS, 0)
+        self._rate = RateLimit(LIVE_PERIODS_S)
         self._closed = False
         self._publish(self.topics.static(0.0))
 
     def _wanted(self, topic: str) -> bool:
         return self.publishers[topic].matched
+
+    def _due(self, t: float):
+        """``wanted`` for an input stamped ``t``: matched, and not within its topic's
+        :data:`LIVE_PERIODS_S` of the last one sent."""
+        return lambda topic: self.publishers[topic].matched and self._rate.due(topic, t)
 
     def _publish(self, messages: list) -> None:
         serialize = self.store.serialize_cdr
@@ -258,7 +274,7 @@ class Ros2Node:
 
     def on_record(self, message: Any, records: list) -> None:
         """Publish the input ``message`` and what the pipeline produced from it."""
-        self._publish(self.topics.inputs(message, self._wanted))
+        self._publish(self.topics.inputs(message, self._due(message.t)))
         self._publish(self.topics.outputs(message, records, self._wanted))
 
     def on_finish(self, records: list) -> None:

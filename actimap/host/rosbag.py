@@ -38,6 +38,7 @@ folder, whose MCAP lacks its summary and footer (``mcap recover`` can salvage it
 
 from __future__ import annotations
 
+import functools
 import json
 import math
 import os
@@ -142,8 +143,10 @@ _MARKER_ADD = 0
 _MARKER_DELETEALL = 3
 
 
+@functools.cache
 def typestore():
-    """ROS 2 Jazzy's types plus ``actimap_msgs``."""
+    """ROS 2 Jazzy's types plus ``actimap_msgs``: one store per process, since a store
+    compiles its (de)serialisers per type on first use (~2 ms a type, ~40 types)."""
     store = get_typestore(Stores.ROS2_JAZZY)
     types = {}
     for name, text in ACTIMAP_MSGS.items():
@@ -527,22 +530,30 @@ class BagRecording:
         self.path = os.fspath(path)
         self.store = typestore()
         self.header = None
+        # Kept open for the first iteration: opening reads the index and parses each
+        # connection's QoS YAML, ~15 ms a time, a tenth of reading a 40 s session.
+        self._reader = None
+        reader = Reader(self.path)
         try:
-            with Reader(self.path) as reader:
-                topics = {c.topic: c for c in reader.connections}
-                header = topics.get(HEADER_TOPIC)
-                if header is None:
-                    raise InputError(f"{self.path}: a ROS 2 bag, but not an actimap recording "
-                                     f"(no {HEADER_TOPIC} topic); `actimap map BAG --format "
-                                     "ros2` is for other bags")
-                for _, _, raw in reader.messages(connections=[header]):
-                    self.header = json.loads(self.store.deserialize_cdr(
-                        raw, "std_msgs/msg/String").data)
-                    break
+            reader.open()
+            topics = {c.topic: c for c in reader.connections}
+            header = topics.get(HEADER_TOPIC)
+            if header is None:
+                raise InputError(f"{self.path}: a ROS 2 bag, but not an actimap recording "
+                                 f"(no {HEADER_TOPIC} topic); `actimap map BAG --format "
+                                 "ros2` is for other bags")
+            for _, _, raw in reader.messages(connections=[header]):
+                self.header = json.loads(self.store.deserialize_cdr(
+                    raw, "std_msgs/msg/String").data)
+                break
+            self._reader, reader = reader, None
         except InputError:
             raise
         except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
             raise InputError(f"{self.path}: not a readable ROS 2 bag ({err})") from None
+        finally:
+            if reader is not None:
+                reader.close()
         if not isinstance(self.header, dict) or self.header.get("version") != VERSION:
             raise InputError(f"{self.path}: recording version "
                              f"{self.header.get('version') if isinstance(self.header, dict) else None}"
@@ -557,7 +568,11 @@ class BagRecording:
         deserialize = self.store.deserialize_cdr
         images = 0
         image = None
-        with Reader(self.path) as reader:
+        reader, self._reader = self._reader, None
+        if reader is None:                 # iterated again: open it anew
+            reader = Reader(self.path)
+            reader.open()
+        try:
             wanted = [c for c in reader.connections
                       if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")]
             for connection, _, raw in reader.messages(connections=wanted):
@@ -574,6 +589,8 @@ class BagRecording:
                         self.path, deserialize(image[1], "sensor_msgs/msg/Image")))
                     continue
                 yield decode[connection.msgtype](msg)
+        finally:
+            reader.close()
 
     @staticmethod
     def _imusample(m) -> ImuSample:

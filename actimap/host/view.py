@@ -63,6 +63,30 @@ PATH_POSES = 2000
 #: Wall seconds :meth:`LiveView.close` lets queued messages go out to subscribed clients
 #: (the final map and places) before it stops the server.
 LINGER_S = 0.5
+#: Host seconds between two samples a live sink sends per motion node (10 Hz: smooth
+#: enough for a plot; each node samples at 20 Hz and the samples were a third of the
+#: view's cost).  Recordings keep every sample.
+IMU_PERIOD_S = 0.1
+
+
+class RateLimit:
+    """At most one message per topic every ``periods_s[topic]`` host seconds (topics not
+    named: every message) — what a live sink sends of a fast stream.  ``due`` is asked
+    before a message is built, so a skipped one costs nothing."""
+
+    def __init__(self, periods_s: dict):
+        self.periods_s = dict(periods_s)
+        self._last: dict = {}
+
+    def due(self, topic: str, t: float) -> bool:
+        period = self.periods_s.get(topic)
+        if period is None:
+            return True
+        last = self._last.get(topic)
+        if last is not None and t - last < period:
+            return False
+        self._last[topic] = t
+        return True
 
 
 def stamp(t: float) -> Timestamp:
@@ -145,6 +169,8 @@ class LiveView:
         self.imu = {location: foxglove.Channel(f"/imu/{location}", context=context)
                     for location in LOCATIONS}
         self._track: deque = deque(maxlen=TRACK_FIXES)
+        self._rate = RateLimit({f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS})
+        self._path_poses: list = []     # trajectory poses converted so far (it only grows)
         self._odom: Optional[Odometry] = None
         self._last_grid: Optional[bytes] = None
         self._grid_t = self._path_t = self._status_t = -math.inf
@@ -269,9 +295,10 @@ class LiveView:
         if not self.path.has_sinks():
             return
         trajectory = self.pipeline.slam.trajectory
-        step = max(1, math.ceil(len(trajectory) / PATH_POSES))
-        poses = [planar_pose(p.x, p.y, p.yaw) for p in trajectory[::step]]
-        self.path.log(PosesInFrame(timestamp=stamp(t), frame_id="map", poses=poses),
+        converted = self._path_poses
+        converted.extend(planar_pose(p.x, p.y, p.yaw) for p in trajectory[len(converted):])
+        step = max(1, math.ceil(len(converted) / PATH_POSES))
+        self.path.log(PosesInFrame(timestamp=stamp(t), frame_id="map", poses=converted[::step]),
                       log_time=nanoseconds(t))
         self.sent["path"] += 1
 
@@ -337,7 +364,8 @@ class LiveView:
 
     def _imu(self, sample: ImuSample) -> None:
         channel = self.imu.get(sample.location)
-        if channel is None or not channel.has_sinks():
+        if (channel is None or not channel.has_sinks()
+                or not self._rate.due(f"/imu/{sample.location}", sample.t)):
             return
         roll, pitch, yaw = sample.attitude_rad
         ax, ay, az = sample.accel_mps2

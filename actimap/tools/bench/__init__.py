@@ -53,10 +53,18 @@ def add_arguments(parser):
     parser.add_argument("area", nargs="*", choices=AREAS,
                         help="areas to measure (default: all)")
     parser.add_argument("--quick", action="store_true", help="short runs, rough figures")
+    parser.add_argument("--view", action="store_true",
+                        help="pipeline: also the live Foxglove view's cost, one client "
+                             "subscribed to every topic")
+    parser.add_argument("--ros2", action="store_true",
+                        help="pipeline: also the ROS 2 node's cost, one Zenoh peer "
+                             "subscribed to every topic")
 
 
-def _measure(area, quick):
+def _measure(area, quick, watch=None):
     module = importlib.import_module(f"actimap.tools.bench.{area}")
+    if watch:
+        return module.measure(quick=quick, **watch)
     return module.measure(quick=quick)
 
 
@@ -64,7 +72,8 @@ def run(args):
     areas = args.area or AREAS
     for area in areas:
         try:
-            figures = _measure(area, args.quick)
+            watch = ({"view": args.view, "ros2": args.ros2} if area == "pipeline" else None)
+            figures = _measure(area, args.quick, watch)
         except ModuleNotFoundError as err:
             if err.name == f"actimap.tools.bench.{area}":
                 print(f"{area}: not built yet")
