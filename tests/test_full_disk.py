@@ -162,3 +162,50 @@ def test_a_write_that_hangs_does_not_hold_up_the_end_of_the_run(tmp_path, monkey
         agent.run()
     release.set()
     assert agent.outputs_current is False and agent.write_errors == 1
+
+
+def test_a_bag_recorder_whose_disk_fails_stops_the_recording_not_the_run(feed, tmp_path,
+                                                                          monkeypatch):
+    """A ROS 2 bag recorder is an observer as well (its derived topics): an OSError from
+    any of its calls stops the recording, once, and the run and its outputs go on."""
+    calls = []
+
+    class FailingBag:
+        path = str(tmp_path / "session.mcap")
+
+        def _disk(self, name):
+            calls.append(name)
+            if len(calls) > 5:
+                raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+        def write(self, message):
+            self._disk("write")
+
+        def on_record(self, message, records):
+            self._disk("on_record")
+
+        def on_finish(self, records):
+            self._disk("on_finish")
+
+        def close(self):
+            self._disk("close")
+
+    bag = FailingBag()
+    kernel = Kernel()
+    agent = Agent(Pipeline(), str(tmp_path / "out"), clock=lambda: kernel.now, recorder=bag,
+                  observers=[bag], runtime=SimRuntime(kernel, ORDER["agent"]))
+
+    def feeder():
+        for message in feed.messages(0.0, 2.0):
+            kernel.sleep_until(message.t)
+            agent.post(message)
+
+    kernel.spawn(feeder, "feed", ORDER["driver"])
+    kernel.spawn(lambda: agent.run(until=lambda t: t >= 2.0), "agent", ORDER["agent"])
+    with pytest.raises(SimulationError) as failed:
+        kernel.run()
+    kernel.close()
+    assert str(failed.value.__cause__) == "recording stopped (No space left on device)"
+    assert calls[-1] == "close" and "on_finish" in calls     # every call made, none fatal
+    assert json.loads((tmp_path / "out" / "status.json").read_text())["agent"][
+        "recording_error"] == "recording stopped (No space left on device)"

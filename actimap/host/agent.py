@@ -239,7 +239,7 @@ class Agent:
             with self._lock:
                 records = self.pipeline.finish()
             for observer in self.observers:
-                observer.on_finish(records)
+                self._observe(observer, observer.on_finish, records)
             self._hand_over(None)                 # the writer finishes and stops
             self._writer.join(timeout=WRITER_STOP_S)
             if self._writer.is_alive():           # a disk that hangs: do not wait on it
@@ -273,7 +273,7 @@ class Agent:
         with self._lock:
             out = self.pipeline.process(message)
         for observer in self.observers:
-            observer.on_record(message, out)
+            self._observe(observer, observer.on_record, message, out)
         if self.follower is None:
             return
         for record in out:
@@ -286,6 +286,14 @@ class Agent:
             command = self.follower.command(message.t)
             self.last_command = command
             self._drive(command.v_mps, command.w_rps)
+
+    def _observe(self, observer, call, *args):
+        """``call(*args)``; when ``observer`` is the recorder too (a ROS 2 bag writes its
+        derived topics from here), its disk failing stops the recording, not the run."""
+        if observer is self.recorder:
+            self._record(call, *args)
+        else:
+            call(*args)
 
     def _record(self, call, *args):
         """``call(*args)`` on the recorder; a recording that cannot be written stops there
