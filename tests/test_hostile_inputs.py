@@ -495,6 +495,15 @@ def test_run_flags_out_of_their_range_are_one_line(tmp_path, capsys, flags, need
     assert not (tmp_path / "out").exists()             # bad input leaves nothing behind
 
 
+@pytest.mark.parametrize("flags, needle", [
+    (["--speed", "inf"], "--speed must be > 0 and finite, got inf"),
+    (["--speed", "nan"], "--speed must be > 0 and finite, got nan"),
+    (["--duration", "nan"], "--duration must be > 0 and finite, got nan"),
+])
+def test_emulate_flags_out_of_their_range_are_one_line(capsys, flags, needle):
+    assert needle in cli_error(capsys, ["emulate", "xbee", *flags])
+
+
 def test_a_power_trace_that_is_not_text_or_not_a_file_is_one_line(tmp_path, capsys):
     trace = tmp_path / "trace.csv"
     trace.write_bytes(b"walking,60\n\xff\xfe,1\n")

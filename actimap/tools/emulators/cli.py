@@ -16,6 +16,7 @@ SIGTERM) stops the emulators and exits 0.  A bad world file exits 2 with its err
 
 import argparse
 import json
+import math
 import os
 import shutil
 import signal
@@ -61,8 +62,10 @@ def add_arguments(parser):
 
 
 def _check(args):
-    if not args.speed > 0:
-        raise InputError(f"--speed must be > 0, got {args.speed}")
+    if not 0 < args.speed < math.inf:      # inf: world time would race the CPU
+        raise InputError(f"--speed must be > 0 and finite, got {args.speed}")
+    if args.duration is not None and not 0 < args.duration < math.inf:
+        raise InputError(f"--duration must be > 0 and finite, got {args.duration}")
     if args.port is not None and not 0 <= args.port <= 65535:
         raise InputError(f"--port must be 0-65535, got {args.port}")
     if args.port is not None and args.device not in ("hokuyo", "camera", "rig"):
