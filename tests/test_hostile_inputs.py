@@ -504,6 +504,23 @@ def test_emulate_flags_out_of_their_range_are_one_line(capsys, flags, needle):
     assert needle in cli_error(capsys, ["emulate", "xbee", *flags])
 
 
+@pytest.mark.parametrize("flags, needle", [
+    (["--timeout", "nan"], "--timeout must be > 0 and <= 600 s, got nan"),
+    (["--interface", "notanaddress"], "--interface 'notanaddress' is not an IP address"),
+    (["--timeout", "0.1", "--interface", "203.0.113.7"], "cannot browse on 203.0.113.7 (No "
+                                                         "such device)"),
+])
+def test_discover_flags_out_of_their_range_are_one_line(capsys, flags, needle):
+    assert needle in cli_error(capsys, ["discover", *flags])
+
+
+def test_a_camera_that_cannot_be_opened_is_one_line_without_opencvs_warnings(capfd):
+    """OpenCV wrote its own two warnings straight onto the terminal beside our line."""
+    assert cli.main(["probe", "camera", "99"]) == 1
+    err = capfd.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("actimap probe: camera: cannot open 99")
+
+
 def test_a_power_trace_that_is_not_text_or_not_a_file_is_one_line(tmp_path, capsys):
     trace = tmp_path / "trace.csv"
     trace.write_bytes(b"walking,60\n\xff\xfe,1\n")

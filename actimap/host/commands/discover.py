@@ -1,5 +1,6 @@
 """``actimap discover``: list the actimap agents advertising on the network."""
 
+import ipaddress
 import json
 
 HELP = "list actimap agents found by zeroconf"
@@ -12,10 +13,28 @@ def add_arguments(parser):
     parser.add_argument("--json", action="store_true", help="one JSON array on stdout")
 
 
+#: The longest browse (s): an answer takes milliseconds on a LAN.
+MAX_TIMEOUT_S = 600.0
+
+
 def run(args):
     from actimap.host.discovery import discover
+    from actimap.host.errors import InputError
 
-    agents = discover(args.timeout, interfaces=args.interface)
+    if not 0 < args.timeout <= MAX_TIMEOUT_S:     # NaN too
+        raise InputError(f"--timeout must be > 0 and <= {MAX_TIMEOUT_S:g} s, got "
+                         f"{args.timeout}")
+    for address in args.interface or ():
+        try:
+            ipaddress.ip_address(address)
+        except ValueError:
+            raise InputError(f"--interface {address!r} is not an IP address") from None
+    try:
+        agents = discover(args.timeout, interfaces=args.interface)
+    except OSError as err:                    # an address no interface here has
+        where = ", ".join(args.interface or ["every interface"])
+        raise InputError(f"cannot browse on {where} ({err.strerror or err}); name an address "
+                         "of this machine with --interface") from None
     if args.json:
         print(json.dumps(agents))
         return 0

@@ -76,7 +76,11 @@ class _OpenCvSource:
     @classmethod
     def open(cls, source, timeout_s: float) -> _OpenCvSource | None:
         import cv2
+        import cv2.utils.logging
 
+        # OpenCV's own warnings ("can't open camera by index") went to the terminal beside
+        # our one line; errors still show
+        cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         if _is_url(source):
             timeout_ms = int(timeout_s * 1000)
             cap = cv2.VideoCapture(source, cv2.CAP_FFMPEG,
