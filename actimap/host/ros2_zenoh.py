@@ -52,7 +52,7 @@ import zenoh.ext
 from actimap.host.errors import InputError
 from actimap.host.fleet.session import check_endpoint
 from actimap.host.rosbag import COMPRESSED_TOPIC, IMAGE_TOPIC, ROS_TOPICS, RosTopics, typestore
-from actimap.host.view import IMU_PERIOD_S, RateLimit
+from actimap.host.view import IMU_PERIOD_S, MAP_PERIOD_S, RateLimit
 from actimap.vocabulary import LOCATIONS
 
 #: Where rmw_zenoh's default session config looks for the router.
@@ -71,7 +71,8 @@ CLOSE_WAIT_S = 2.0
 #: Host seconds between two messages of a fast input stream on the wire (the bag keeps
 #: every one): odometry and its transform at 20 Hz (the Create streams at 66 Hz), the
 #: motion samples at 10 Hz a node, the camera at 2 Hz (230 KB a raw frame, a JPEG encode
-#: a compressed one).  Scans, map → odom and everything the pipeline decides go out whole.
+#: a compressed one).  Scans, map → odom and everything the pipeline decides go out whole;
+#: the map at most every two world seconds, as in the live view (the bag: every second).
 LIVE_PERIODS_S = {"/odom": 0.05, "/tf": 0.05, IMAGE_TOPIC: 0.5, COMPRESSED_TOPIC: 0.5,
                   **{f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS}}
 
@@ -243,7 +244,7 @@ class Ros2Node:
                              f"({reason})") from None
         store = typestore()
         self.store = store
-        self.topics = RosTopics(pipeline, store, laser_pose)
+        self.topics = RosTopics(pipeline, store, laser_pose, map_period_s=MAP_PERIOD_S)
         self.zid = str(self.session.zid())
         self.node_keyexpr = node_token(self.domain_id, self.zid)
         self._node_token = self.session.liveliness().declare_token(self.node_keyexpr)

@@ -198,8 +198,10 @@ class RosTopics:
     ``pipeline``: the pipeline whose grid, poses and places the derived topics show.
     """
 
-    def __init__(self, pipeline: Any, store: Any, laser_pose: tuple = (0.0, 0.0, 0.0)):
+    def __init__(self, pipeline: Any, store: Any, laser_pose: tuple = (0.0, 0.0, 0.0),
+                 map_period_s: float = MAP_PERIOD_S):
         self.pipeline = pipeline
+        self.map_period_s = float(map_period_s)
         self.store = store
         self._types = store.types
         self.laser_pose = tuple(float(v) for v in laser_pose)
@@ -310,7 +312,7 @@ class RosTopics:
 
     def outputs(self, message: Any, records: list, wanted=_everything) -> list:
         """What the pipeline produced from ``message``: map → odom, activities, places, the
-        map (when it changed, at most once every :data:`MAP_PERIOD_S`)."""
+        map (when it changed, at most once every ``map_period_s``)."""
         t = message.t
         out = []
         placed = False
@@ -326,7 +328,8 @@ class RosTopics:
                 placed = True
         if placed and wanted("/semantic/places"):
             out.append(("/semantic/places", t, self._places(t)))
-        if t - self._map_t >= MAP_PERIOD_S and self.pipeline.counts["scans"] and wanted("/map"):
+        if (t - self._map_t >= self.map_period_s and self.pipeline.counts["scans"]
+                and wanted("/map")):
             out.extend(self._map(t))
         return out
 

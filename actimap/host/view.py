@@ -9,7 +9,7 @@ well-known schemas (docs/ros2.md lists the topics):
 - ``/tf`` (FrameTransforms, REP-105: ``map → odom → base_link → laser``, ``camera_link``;
   ``map → person``), ``/scan`` (LaserScan in ``laser``), ``/map`` (Grid in ``map``, ROS
   ``OccupancyGrid`` values −1/0/100, row 0 at the origin; sent when it changed, at most once
-  a world second), ``/robot/path`` and ``/person`` (PosesInFrame), ``/places`` (SceneUpdate:
+  every two world seconds), ``/robot/path`` and ``/person`` (PosesInFrame), ``/places`` (SceneUpdate:
   one entity per place, coloured by its label as in ``semantic.png``, text
   ``"label p=… H=… bits"``; sent at each observation);
 - JSON channels where Foxglove has no schema: ``/activity`` (body and daily activity now),
@@ -56,6 +56,10 @@ from actimap.vocabulary import LOCATIONS
 DEFAULT_PORT = 8765
 #: World seconds between two /map, /robot/path and /status messages at most.
 SLOW_PERIOD_S = 1.0
+#: World seconds between two /map messages at most: drawing the trinary grid (its wall
+#: mask) costs ~4 ms, a fifth of a world second's pipeline work, so a live view draws it
+#: every other second (the bag keeps the 1 Hz map).
+MAP_PERIOD_S = 2.0
 #: The person's recent track on /person: this many fixes.
 TRACK_FIXES = 50
 #: /robot/path carries at most this many poses (evenly thinned beyond).
@@ -169,6 +173,7 @@ class LiveView:
         self.imu = {location: foxglove.Channel(f"/imu/{location}", context=context)
                     for location in LOCATIONS}
         self._track: deque = deque(maxlen=TRACK_FIXES)
+        self._track_poses: deque = deque(maxlen=TRACK_FIXES)   # the same fixes as Poses
         self._rate = RateLimit({f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS})
         self._path_poses: list = []     # trajectory poses converted so far (it only grows)
         self._odom: Optional[Odometry] = None
@@ -203,6 +208,7 @@ class LiveView:
         for record in records:
             if isinstance(record, PersonFix) and record.x is not None:
                 self._track.append(record)
+                self._track_poses.append(planar_pose(record.x, record.y))
                 self._person(record)
             elif isinstance(record, PlaceBelief):
                 self._places_dirty = True
@@ -210,7 +216,7 @@ class LiveView:
                 self._activity(t, record)
         if self._places_dirty or "/places" in latched:
             self._places(t)
-        if t - self._grid_t >= SLOW_PERIOD_S or "/map" in latched:
+        if t - self._grid_t >= MAP_PERIOD_S or "/map" in latched:
             self._map(t, force="/map" in latched)
         if t - self._path_t >= SLOW_PERIOD_S:
             self._path_t = t
@@ -306,7 +312,7 @@ class LiveView:
         if not self.person.has_sinks():
             return
         self.person.log(PosesInFrame(timestamp=stamp(fix.t), frame_id="map",
-                                     poses=[planar_pose(f.x, f.y) for f in self._track]),
+                                     poses=list(self._track_poses)),
                         log_time=nanoseconds(fix.t))
         self.sent["person"] += 1
 

@@ -14,12 +14,14 @@ recording back, opening it included.
 ``--view`` replays once more with the live Foxglove view attached and one WebSocket client
 subscribed to every topic; ``--ros2`` with the ROS 2 node on Zenoh and one peer subscribed
 to every topic.  Their cost is the pipeline thread's extra CPU as a share of the pipeline's
-own (the SDK and Zenoh send from their own threads); the goal is 10 %.  All passes are
+own (the SDK and Zenoh send from their own threads), each the fastest of three alternating
+passes; the goal is 10 %.  All passes are
 timed on the pipeline thread (``time.thread_time``), so the other threads' work — sending,
 the client — is not counted as the pipeline's.
 """
 
 import json
+import math
 import os
 import tempfile
 import threading
@@ -31,6 +33,8 @@ from actimap.tools.bench import Figure
 GOAL = 50.0
 #: The most the view or the ROS 2 node may add to the pipeline thread's CPU (%).
 WATCH_GOAL_PERCENT = 10.0
+#: Passes with and without the view or node, each figure the fastest of them.
+WATCH_REPEATS = 3
 
 
 def _record(path, world_s):
@@ -163,19 +167,24 @@ def measure(quick=False, view=False, ros2=False):
         messages = list(recording)
         decode_s = time.thread_time() - started
         pipeline, pure_s = _replay(recording.header, messages)
-        watched = {}
-        if view:
-            watched["view"] = _replay(recording.header, messages, [_view])[1]
-        if ros2:
-            watched["ROS 2 node"] = _replay(recording.header, messages, [_Ros2Watched])[1]
+        read_share = pure_s / (pure_s + decode_s)     # of two passes run side by side
+        watches = {name: make for name, make, asked in
+                   (("view", _view, view), ("ROS 2 node", _Ros2Watched, ros2)) if asked}
+        watched = dict.fromkeys(watches, math.inf)
+        # On a shared machine one pass can take twice another's CPU (caches, frequency):
+        # alternate the passes and keep each one's fastest.
+        for _ in range(WATCH_REPEATS if watches else 0):
+            pure_s = min(pure_s, _replay(recording.header, messages)[1])
+            for name, make in watches.items():
+                watched[name] = min(watched[name], _replay(recording.header, messages,
+                                                           [make])[1])
     span = pipeline.t - pipeline.first_t
     kind = "bag" if path.endswith(".mcap") or os.path.isdir(path) else "JSON Lines"
     figures = [
         Figure("real-time factor, full pipeline (one core)", span / pure_s, "x",
                f"goal >= {GOAL:g}x; {span:.0f} world s, {len(messages)} messages"),
-        Figure("real-time factor incl. reading the recording", span / (pure_s + decode_s), "x",
-               f"{100.0 * pure_s / (pure_s + decode_s):.0f} % of the pipeline alone "
-               f"(goal >= 80 %); {kind}"),
+        Figure("real-time factor incl. reading the recording", read_share * span / pure_s, "x",
+               f"{100.0 * read_share:.0f} % of the pipeline alone (goal >= 80 %); {kind}"),
     ]
     for stage, cpu in pipeline.stage_seconds.items():
         figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / pure_s, "%",
