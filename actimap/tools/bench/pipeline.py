@@ -53,7 +53,8 @@ def _record(path, world_s):
 
 
 def _replay(header, messages, observers=()):
-    """Pipeline-thread CPU seconds to process ``messages`` with ``observers`` attached."""
+    """(pipeline, its thread's CPU seconds, messages the observers sent) for processing
+    ``messages`` with ``observers`` (factories taking the pipeline) attached."""
     from actimap.host.commands.replay import pipeline_for
 
     pipeline = pipeline_for(header)
@@ -67,9 +68,11 @@ def _replay(header, messages, observers=()):
     for observer in attached:
         observer.on_finish(records)
     seconds = max(time.thread_time() - started, 1e-9)
+    sent = 0
     for observer in attached:
         observer.close()
-    return pipeline, seconds
+        sent += sum(observer.sent.values())
+    return pipeline, seconds, sent
 
 
 def _view(pipeline):
@@ -140,6 +143,10 @@ class _Ros2Watched:
     def on_finish(self, records):
         self.node.on_finish(records)
 
+    @property
+    def sent(self):
+        return self.node.sent
+
     def close(self):
         self.node.close()
         self.peer.kill()
@@ -166,18 +173,19 @@ def measure(quick=False, view=False, ros2=False):
         recording = open_recording(path)
         messages = list(recording)
         decode_s = time.thread_time() - started
-        pipeline, pure_s = _replay(recording.header, messages)
+        pipeline, pure_s, _ = _replay(recording.header, messages)
         read_share = pure_s / (pure_s + decode_s)     # of two passes run side by side
+        alone_s = pure_s
         watches = {name: make for name, make, asked in
                    (("view", _view, view), ("ROS 2 node", _Ros2Watched, ros2)) if asked}
-        watched = dict.fromkeys(watches, math.inf)
+        watched = {name: (math.inf, 0) for name in watches}
         # On a shared machine one pass can take twice another's CPU (caches, frequency):
         # alternate the passes and keep each one's fastest.
         for _ in range(WATCH_REPEATS if watches else 0):
-            pure_s = min(pure_s, _replay(recording.header, messages)[1])
+            alone_s = min(alone_s, _replay(recording.header, messages)[1])
             for name, make in watches.items():
-                watched[name] = min(watched[name], _replay(recording.header, messages,
-                                                           [make])[1])
+                _, seconds, sent = _replay(recording.header, messages, [make])
+                watched[name] = min(watched[name], (seconds, sent))
     span = pipeline.t - pipeline.first_t
     kind = "bag" if path.endswith(".mcap") or os.path.isdir(path) else "JSON Lines"
     figures = [
@@ -190,9 +198,9 @@ def measure(quick=False, view=False, ros2=False):
         figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / pure_s, "%",
                               f"{cpu:.2f} s"))
     figures.append(Figure("  decode CPU", decode_s, "s", f"{len(messages)} messages"))
-    for name, seconds in watched.items():
+    for name, (seconds, sent) in watched.items():
         figures.append(Figure(f"{name} cost, every topic subscribed",
-                              100.0 * (seconds - pure_s) / pure_s, "%",
-                              f"goal <= {WATCH_GOAL_PERCENT:g} %; {seconds - pure_s:.2f} s "
-                              f"over {span:.0f} world s"))
+                              100.0 * (seconds - alone_s) / alone_s, "%",
+                              f"goal <= {WATCH_GOAL_PERCENT:g} %; {seconds - alone_s:.2f} s "
+                              f"over {span:.0f} world s, {sent} messages sent"))
     return figures
