@@ -536,9 +536,11 @@ class BagRecording:
         # Kept open for the first iteration: opening reads the index and parses each
         # connection's QoS YAML, ~15 ms a time, a tenth of reading a 40 s session.
         self._reader = None
-        reader = Reader(self.path)
+        reader = None                  # once open: closed below unless kept
         try:
-            reader.open()
+            opening = Reader(self.path)
+            opening.open()             # a truncated bag fails here, with nothing to close
+            reader = opening
             topics = {c.topic: c for c in reader.connections}
             header = topics.get(HEADER_TOPIC)
             if header is None:
