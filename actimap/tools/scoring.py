@@ -48,12 +48,13 @@ def true_location_type(world, furniture) -> str:
 
 
 def in_mapped_space(grid, x: float, y: float, reach_m: float = 1.5, rays: int = 8,
-                    min_rays: int = 7) -> bool:
+                    min_rays: int = 5) -> bool:
     """True when the map holds the space round (x, y): of ``rays`` directions, at least
     ``min_rays`` meet a known cell of ``grid`` (free floor, a wall, a piece's outline)
     within ``reach_m``.  A place's own cell may stay unknown — the laser sees a bed's or a
-    sofa's edge, never the top the person lies or sits on — but in a room the robot only
-    watched through a door, the far side is unknown too (issue 13)."""
+    sofa's edge, never the top the person lies or sits on, nor the wall behind it, so the
+    three directions toward that wall may all be unknown — but in a room the robot only
+    watched through a door, most directions are (issue 13)."""
     classes = grid.classes()
     steps = np.arange(0.0, reach_m + 1e-9, grid.resolution)
     angles = np.arange(rays) * (2.0 * math.pi / rays)
