@@ -39,7 +39,10 @@ MAX_RETRIES = const(2)
 WAKE_MS = const(3)
 #: a duty-cycled radio goes back to doze this long after its last frame even without
 #: every TX status (a frame the radio never took): the node must not listen for ever
-AWAKE_MAX_MS = const(100)
+AWAKE_MAX_MS = const(1000)
+#: the wake probe: ATMY with a frame id ``send`` never uses (they run 1..252)
+_PROBE_ID = const(253)
+_PROBE_MS = const(50)
 _MAX_WIRE = const(1 + 2 * (100 + 8))
 _CHUNK = const(128)
 _FRAME_ID_PERIOD = const(252)       # a multiple of SLOTS: frame id & 3 is its slot
@@ -77,6 +80,7 @@ class XBee:
         self.duty = False
         self.sent_t = 0
         self.wakes = 0
+        self._probe = xbee.encode(xbee.at_command(_PROBE_ID, "MY"))
         self.batch_frames = 1
         self.queued = 0             # held frames (the slots before the next one's)
 
@@ -246,13 +250,29 @@ class XBee:
             count += self._pending[i]
         return count
 
-    def _wake(self):
-        """Pin low and the doze wake-up time: the radio takes UART input again."""
+    def _wake(self, attempts=5):
+        """Pin low, the doze wake-up time, then ``ATMY`` (the prebuilt probe, frame id
+        ``_PROBE_ID``) until it answers, bounded: no CTS is wired, the pin and the UART are
+        separate paths (on the live rig separate sockets), and a frame the radio gets
+        before it is awake is dropped.  False if it never answered (``wake_failures``).
+        Allocates nothing."""
         board = self.board
         board.xbee_sleep_rq(False)
         self.asleep = False
         board.sleep_ms(WAKE_MS)
         self.wakes += 1
+        probe = self._probe
+        for _ in range(attempts):
+            self.at_status = -1
+            board.xb_write(probe, len(probe))
+            deadline = board.ticks_add(board.ticks_ms(), _PROBE_MS)
+            while board.ticks_diff(deadline, board.ticks_ms()) > 0:
+                board.wait(2)
+                self.service()
+                if self.at_status >= 0 and self.at_id == _PROBE_ID:
+                    return True
+        self.wake_failures += 1
+        return False
 
     def rest(self):
         """Duty cycling: back to doze when nothing is in flight (or after AWAKE_MAX_MS);
@@ -284,14 +304,8 @@ class XBee:
         before it is awake would be dropped, and the pin and the UART are separate paths.
         Returns False if it never answered (counted in ``wake_failures``).
         """
-        self.board.xbee_sleep_rq(asleep)
-        was_asleep = self.asleep
-        self.asleep = bool(asleep)
-        if asleep or not was_asleep:
+        if asleep or not self.asleep:
+            self.board.xbee_sleep_rq(asleep)
+            self.asleep = bool(asleep)
             return True
-        self.board.sleep_ms(WAKE_MS)
-        for _ in range(attempts):
-            if self.at("MY", timeout_ms=50) is not None:
-                return True
-        self.wake_failures += 1
-        return False
+        return self._wake(attempts)
