@@ -59,7 +59,8 @@ DEFAULT_DAY = (
 )
 
 #: The firmware's radio cycle per batch (docs/power.md): the pin-doze wake (2.6 ms, 802.15.4
-#: manual "Sleep Mode"; the firmware waits WAKE_MS = 3), the TX16 frame over the 115200-baud
+#: manual "Sleep Mode"; the firmware waits WAKE_MS = 3), its ATMY probe and answer (the
+#: emulator's 2 ms of AT processing, [U]), the TX16 frame over the 115200-baud
 #: UART (10 bits a byte), the hop to the coordinator and back (the emulated network's
 #: 4 ms, [U]), the TX status over the UART; on the air the frame and the wake's poll.
 MOTION_PAYLOAD = 14 + 24 * 3
@@ -67,6 +68,7 @@ TX16_FRAMING_BYTES = 9          # 7E, length, type, id, dest16, options ... chec
 TX_STATUS_BYTES = 7
 UART_BPS = 115200
 HOP_S = 0.004
+PROBE_BYTES, PROBE_ANSWER_BYTES, AT_PROCESSING_S = 8, 11, 0.002
 #: The largest trace file read (a day at one row a second is ~1 MiB).
 MAX_TRACE_BYTES = 16 << 20
 RADIO_WAKE_S = 0.0026
@@ -121,7 +123,8 @@ def _uart_s(nbytes):
 
 def radio_cycle_s(payload=MOTION_PAYLOAD):
     """(awake after the wake, on the air) seconds per batch of a duty-cycled radio."""
-    awake = _uart_s(payload + TX16_FRAMING_BYTES) + HOP_S + _uart_s(TX_STATUS_BYTES)
+    awake = (_uart_s(PROBE_BYTES) + AT_PROCESSING_S + _uart_s(PROBE_ANSWER_BYTES)
+             + _uart_s(payload + TX16_FRAMING_BYTES) + HOP_S + _uart_s(TX_STATUS_BYTES))
     return awake, energy.air_time_s(payload) + energy.air_time_s(POLL_BYTES)
 
 
