@@ -72,6 +72,8 @@ def test_valid_faults_load_with_their_defaults(tmp_path):
     assert plan.faults[4].t1 == 6.5                   # a reboot's window is its power-off
     assert FaultPlan.loads("").faults == ()
     assert plan.faults[6].t1 == math.inf              # a lost node stays lost
+    thigh_loss, = FaultPlan.load(EXAMPLE.with_name("faults.thigh-loss.toml")).faults
+    assert (thigh_loss.kind, thigh_loss.params, thigh_loss.t0) == ("node_loss", {"node": 2}, 170)
     assert len(FaultPlan.load(EXAMPLE).faults) == 7
     assert sorted({f.kind for f in FaultPlan.load(EXAMPLE).faults}) == sorted(
         {v["kind"] for v in VALID})
