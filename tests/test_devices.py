@@ -58,3 +58,23 @@ def test_a_missing_camera_is_one_error_and_the_opened_drivers_are_closed():
     assert len(devices.drivers) == 4           # the camera was tried, and closed with the rest
     assert not devices.xbee.port.connected and not devices.laser.port.connected
     assert not devices.base.port.connected and not devices.camera.connected
+
+
+def test_a_reader_that_does_not_stop_is_named_and_close_goes_on():
+    """close() waits a bounded time for a driver's reader, then names it in one line; a
+    reader that ends in time is joined without a word (every driver's close uses this)."""
+    import threading
+
+    from actimap.host.drivers.driver import join_reader
+
+    lines = []
+    release = threading.Event()
+    stuck = threading.Thread(target=release.wait, daemon=True)
+    stuck.start()
+    assert join_reader(stuck, 0.05, lines.append, "xbee: the reader on /dev/ttyUSB0") is False
+    assert lines == ["xbee: the reader on /dev/ttyUSB0 did not stop within 0.05 s; "
+                     "closing its port under it"]
+    release.set()
+    assert join_reader(stuck, 2.0, lines.append, "xbee: the reader on /dev/ttyUSB0") is True
+    assert join_reader(None, 2.0, lines.append, "camera") is True
+    assert len(lines) == 1

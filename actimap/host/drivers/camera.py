@@ -30,7 +30,7 @@ from typing import Any, Callable
 import numpy as np
 import serial
 
-from actimap.host.drivers.driver import Driver
+from actimap.host.drivers.driver import Driver, join_reader
 from actimap.host.drivers.mjpeg import (MAX_FRAME_PIXELS, MjpegError, MjpegParser, jpeg_size,
                                         request)
 from actimap.host.drivers.port import open_port
@@ -340,9 +340,9 @@ class CameraCapture(Driver):
     def close(self) -> None:
         """Stop the reader (after the read it is in) and release the source."""
         self._stopping.set()
-        if self._reader is not None:
-            self._reader.join(timeout=CLOSE_TIMEOUT_S)
-            self._reader = None
+        join_reader(self._reader, CLOSE_TIMEOUT_S, self._log,
+                    f"camera: the reader of {self.source}")
+        self._reader = None
         if self._cap is not None:
             self._release()
 

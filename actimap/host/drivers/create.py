@@ -32,7 +32,7 @@ from pycreate2.createSerial import SerialCommandInterface
 from pycreate2.OI import ROBOT
 from pycreate2.packets import SensorPacketDecoder
 
-from actimap.host.drivers.driver import Driver
+from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import LINE_LOST, ReconnectingPort, hung_up, open_port
 from actimap.host.errors import DeviceError
 from actimap.host.geometry import wrap_mod
@@ -41,7 +41,6 @@ from actimap.host.runtime import WALL
 
 STREAM_HEADER = 19
 MODE_SETTLE_S = 0.1  # pause after a mode change before the next command
-CLOSE_TIMEOUT_S = 2.0  # how long close() waits for the reader thread
 
 #: Per model: default baud, axle length (m), streamed packet group and its size (bytes).
 MODELS = {
@@ -287,11 +286,8 @@ class CreateDriver(Driver):
     def close(self):
         """Stop the wheels, stop the stream and the reader, close the port."""
         self._stop.set()
-        if self._thread:
-            self._thread.join(timeout=CLOSE_TIMEOUT_S)
-            if self._thread.is_alive():
-                self._log(f"create: the reader on {self.url} did not stop within "
-                          f"{CLOSE_TIMEOUT_S} s; closing its port under it")
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
+                    f"create: the reader on {self.url}")
         if self.port.connected:
             self._send_wheels(0.0, 0.0)
             self._write(bytes([150, 0]))

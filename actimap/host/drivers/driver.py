@@ -16,9 +16,36 @@ reverse; a driver used on its own is a context manager that closes on leaving::
 from __future__ import annotations
 
 from abc import ABC, abstractmethod
-from typing import Any, TypeVar
+from typing import Any, Callable, Protocol, TypeVar
 
 D = TypeVar("D", bound="Driver")
+
+#: How long ``close`` waits for a driver's reader before naming it and closing the port
+#: under it (a reader is at most one read timeout, 0.1 s on a robot, from seeing the stop).
+CLOSE_TIMEOUT_S = 2.0
+
+
+class _Joinable(Protocol):
+    def join(self, timeout: float | None = None) -> None: ...
+    def is_alive(self) -> bool: ...
+
+
+def join_reader(reader: _Joinable | None, timeout_s: float, log: Callable[[str], None],
+                what: str) -> bool:
+    """Wait at most ``timeout_s`` for a driver's reader to end; True when it did.
+
+    A reader stuck in a read (a device that stopped answering mid-frame, a port the kernel
+    will not release) must not hold up the agent's shutdown, so close waits a bounded time
+    and then says which reader it left behind, one line naming the device and its port,
+    before closing the port under it (which ends the blocked read on a robot).
+    """
+    if reader is None:
+        return True
+    reader.join(timeout=timeout_s)
+    if reader.is_alive():
+        log(f"{what} did not stop within {timeout_s:g} s; closing its port under it")
+        return False
+    return True
 
 
 class Driver(ABC):

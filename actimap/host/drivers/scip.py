@@ -25,7 +25,7 @@ import threading
 import numpy as np
 import serial
 
-from actimap.host.drivers.driver import Driver
+from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort
 from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
@@ -438,8 +438,8 @@ class ScipDriver(Driver):
     def close(self):
         """Stop streaming, switch the laser off, close the port."""
         self._running.set()
-        if self._thread:
-            self._thread.join(timeout=2.0)
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
+                    f"hokuyo: the reader on {self.url}")
         if self.port.connected:
             self.port.write(b"QT\n")
         self.port.close()

@@ -34,7 +34,7 @@ import threading
 import time
 from array import array
 
-from actimap.host.drivers.driver import Driver
+from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort, open_port
 from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
@@ -505,9 +505,9 @@ class XBeeCoordinator(Driver):
 
     def close(self):
         self._running.clear()
-        if self._thread:
-            self._thread.join(timeout=2.0)
-            self._thread = None
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
+                    f"xbee: the reader on {self.url}")
+        self._thread = None
         self.port.close()
 
 
