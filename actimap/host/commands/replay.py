@@ -156,7 +156,7 @@ def run(args):
         raise InputError(f"{args.log}: the recording holds no messages")
     if truncated:
         report(f"replay: {args.log} is truncated (its last line is torn: the recorder was "
-               f"stopped mid-write); replayed the {count} complete messages before it")
+               f"stopped mid-write, or its disk failed); replayed the {count} complete messages before it")
     write_outputs(args.out, pipeline)
     span = (pipeline.t or 0.0) - (pipeline.first_t or 0.0)
     print(json.dumps({"out": os.path.abspath(args.out), "messages": count,
