@@ -4,14 +4,13 @@ versioned model, the agent re-scores with it; faults are counted and survived.""
 
 import json
 import socket
-import threading
 import time
 
 import pytest
 
 from actimap.host.cli import main
 from actimap.host.fleet import schema
-from actimap.host.fleet.link import FleetLink
+from actimap.host.fleet.link import FleetLink, MapAgent
 from actimap.host.fleet.service import STATUS_KEY, FleetService, FleetState
 from actimap.host.fleet.session import open_session
 from actimap.host.mapping.semantic import SemanticMap, SemanticModel
@@ -31,27 +30,6 @@ def _wait(condition, timeout_s=5.0):
             return False
         time.sleep(0.02)
     return True
-
-
-class _Pipeline:
-    def __init__(self, semantic_map):
-        self.semantic_map = semantic_map
-        self.t = 0.0
-
-
-class _Agent:
-    """The three things a link uses of :class:`host.agent.Agent`."""
-
-    def __init__(self, semantic_map):
-        self.pipeline = _Pipeline(semantic_map)
-        self._lock = threading.Lock()
-
-    def status(self):
-        return {"places": len(self.pipeline.semantic_map.places)}
-
-    def locked(self, call, *args):
-        with self._lock:
-            return call(*args)
 
 
 def _home(model, places=((("reading", "reading", "lying"), (1.0, 2.0)),)):
@@ -101,7 +79,7 @@ def test_agents_publish_the_service_learns_and_agents_rescore(service, household
             if n == 0:
                 semantic, records = _home(household)
             link = FleetLink(endpoint, f"flat-{n}", "robot", use_model=(n == 0))
-            link.start(_Agent(semantic))
+            link.start(MapAgent(semantic))
             links.append(link)
             assert _wait(lambda: link.status()["connected"])
             link.on_record(_Message(80.0), records)
@@ -182,7 +160,7 @@ def test_an_unreachable_fleet_leaves_the_agent_running_and_says_so(household):
     semantic, records = _home(household)
     link = FleetLink(f"tcp/127.0.0.1:{_free_port()}", "flat-1", "robot", use_model=True)
     try:
-        link.start(_Agent(semantic))
+        link.start(MapAgent(semantic))
         link.on_record(_Message(80.0), records)
         status = link.status()
         assert status["connected"] is False and status["model_version"] is None

@@ -38,6 +38,31 @@ STATUS_PERIOD_S = 5.0
 FETCH_TIMEOUT_S = 2.0
 
 
+class MapAgent:
+    """The least a :class:`FleetLink` serves: a semantic map with no robot around it, for
+    many simulated homes in one process (``actimap bench fleet``) and the link's tests.
+
+    It has the three things the link uses of :class:`~actimap.host.agent.Agent`: the
+    pipeline's ``semantic_map`` and message time ``t``, ``status()``, and ``locked``."""
+
+    def __init__(self, semantic_map: Any) -> None:
+        self.pipeline = _MapPipeline(semantic_map)
+        self._lock = threading.Lock()
+
+    def status(self) -> dict[str, Any]:
+        return {"places": len(self.pipeline.semantic_map.places)}
+
+    def locked(self, call: Callable[..., Any], *args: Any) -> Any:
+        with self._lock:
+            return call(*args)
+
+
+class _MapPipeline:
+    def __init__(self, semantic_map: Any) -> None:
+        self.semantic_map = semantic_map
+        self.t = 0.0
+
+
 class FleetLink:
     """Publishes one agent's places and status, answers ``semantic``, follows the model.
 

@@ -17,7 +17,6 @@ import os
 import socket
 import subprocess
 import sys
-import threading
 import time
 
 from actimap.tools.bench import Figure
@@ -26,27 +25,6 @@ from actimap.tools.bench import Figure
 VISIT_PERIOD_S = 40.0
 AGENT_COUNTS = (10, 100)
 _ACTIVITIES = ("lying", "reading", "eating", "using_computer", "sitting_on_sofa", "cooking")
-
-
-class _Pipeline:
-    def __init__(self, semantic_map):
-        self.semantic_map = semantic_map
-        self.t = 0.0
-
-
-class _Agent:
-    """What a link reads of an agent: its pipeline, its status, its lock."""
-
-    def __init__(self, semantic_map):
-        self.pipeline = _Pipeline(semantic_map)
-        self._lock = threading.Lock()
-
-    def status(self):
-        return {"places": len(self.pipeline.semantic_map.places)}
-
-    def locked(self, call, *args):
-        with self._lock:
-            return call(*args)
 
 
 class _Tick:
@@ -69,7 +47,7 @@ def _free_port() -> int:
 
 def _one(n_agents: int, seconds: float) -> list[Figure]:
     from actimap.host.fleet import schema
-    from actimap.host.fleet.link import STATUS_PERIOD_S, FleetLink
+    from actimap.host.fleet.link import STATUS_PERIOD_S, FleetLink, MapAgent
     from actimap.host.fleet.session import open_session
     from actimap.host.mapping.semantic import SemanticMap, SemanticModel
     from actimap.host.messages import DailyActivity
@@ -92,7 +70,7 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
         for i in range(n_agents):
             semantic = SemanticMap(model, location_classifier=lambda grid, x, y: "wall")
             link = FleetLink(endpoint, f"home-{i}", "robot")
-            link.start(_Agent(semantic))
+            link.start(MapAgent(semantic))
             links.append(link)
         cpu0, wall0 = _cpu_s(service.pid), time.monotonic()
         # agent i's k-th visit at wall time phase_i + k * period (phases spread evenly)
