@@ -383,3 +383,22 @@ def test_the_node_clock_wraps_at_2_to_the_30_without_a_restart():
     assert stats.unwrap_node_ms(500) == 500       # back from 60 s to 0.5 s: a reboot
     assert stats.unwrap_node_ms(700) == 700       # and its new clock goes on from there
     assert stats.restarts == 1
+
+
+def test_an_api_frame_sent_as_data_is_named_as_a_radio_in_transparent_mode():
+    """A factory node radio (AP=0) sends the firmware's API-mode probe over the air as it
+    is: the coordinator says what that is, skips it and counts it; other junk is still a
+    bad payload."""
+    from actimap.protocol import xbee as xbee_codec
+
+    lines = []
+    coordinator = XBeeCoordinator("loop://", nodes=[1], log=lines.append)
+    probe = xbee_codec.encode(xbee_codec.at_command(1, "AP"))
+    assert coordinator.feed(xbee_codec.encode(xbee_codec.rx16(0x0000, -40, probe)), 1.0) == []
+    assert lines == ["xbee: radio 0 sent an API frame as data (a radio in transparent mode, "
+                     "e.g. a node being set up); skipped"]
+    assert coordinator.bad_payloads == 1
+    garbage = bytes([9, 9, 9, 9])
+    assert coordinator.feed(xbee_codec.encode(xbee_codec.rx16(0x0000, -40, garbage)), 1.1) == []
+    assert lines[1].startswith("xbee: bad payload from 0: ")
+    assert coordinator.bad_payloads == 2

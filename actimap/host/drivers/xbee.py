@@ -416,7 +416,14 @@ class XBeeCoordinator(Driver):
                 self.nodes[node_id].bad_frames += 1
             else:
                 self.bad_payloads += 1
-            self._log(f"xbee: bad payload from {address[1]:X}: {err}")
+            if data[:1] == b"\x7e":
+                # An API frame carried as data: a radio still in transparent mode (a
+                # factory node radio, which a node's firmware probes in API mode first
+                # and then sets up) sends its UART bytes over the air as they are.
+                self._log(f"xbee: radio {address[1]:X} sent an API frame as data (a radio "
+                          "in transparent mode, e.g. a node being set up); skipped")
+            else:
+                self._log(f"xbee: bad payload from {address[1]:X}: {err}")
             return []
         node_id = message.node_id
         if self.allowed is not None and node_id not in self.allowed:
