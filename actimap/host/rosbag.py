@@ -34,6 +34,16 @@ increasing over the whole file, the bag reads back in exactly the order it was w
 Crash safety is the JSON Lines format's strength, not MCAP's: the file is written to
 ``FILE.mcap.partial/`` and moved into place on close; a run killed mid-way leaves that
 folder, whose MCAP lacks its summary and footer (``mcap recover`` can salvage it).
+
+Damage: rosbags' writer leaves the MCAP checksums at 0 ("not computed"), so a flipped bit
+in a bag would replay as a different session with no word said.  Closing a bag therefore
+fills in every chunk's CRC-32 and the summary's (:func:`seal`, the MCAP specification's
+fields); rosbags checks a chunk's as it reads it and :class:`BagRecording` the summary's on
+opening.  A damaged bag is one line naming the file, what is damaged and how many input
+messages cannot be read (docs/recording.md), and a replay of it is refused, as one of a
+damaged JSON Lines recording is.  Bags written before sealing carry no checksums: damage
+to their structure is still found (every input message the index counts must be read),
+damage to a value is not.
 """
 
 from __future__ import annotations
@@ -43,6 +53,8 @@ import json
 import math
 import os
 import shutil
+import struct
+import zlib
 from pathlib import Path
 from typing import Any, Iterator, Optional
 
@@ -505,12 +517,14 @@ class BagRecorder:
         self._put_all(self.topics.finish(records))
 
     def close(self) -> None:
-        """Write the bag's summary and move the MCAP file into place."""
+        """Write the bag's summary, seal it with its checksums and move the MCAP file into
+        place."""
         if self._closed:
             return
         self._closed = True
         self._writer.close()
         inner = self._partial / f"{self._partial.name}.mcap"
+        seal(inner)
         os.replace(inner, self.path)
         shutil.rmtree(self._partial)
 
@@ -551,11 +565,19 @@ class BagRecording:
                 self.header = json.loads(self.store.deserialize_cdr(
                     raw, "std_msgs/msg/String").data)
                 break
+            damage = _damage(self.path, summary_only=True)
+            if damage:
+                raise InputError(f"{self.path}: {damage}; the bag is damaged, none of its "
+                                 "messages can be trusted")
+            self._inputs = sum(c.msgcount for c in reader.connections
+                               if c.topic.startswith("/actimap/input/"))
             self._reader, reader = reader, None
         except InputError:
             raise
         except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
-            raise InputError(f"{self.path}: not a readable ROS 2 bag ({err})") from None
+            raise InputError(f"{self.path}: not a readable ROS 2 bag "
+                             f"({_damage(self.path) or err}); none of its messages can be "
+                             "read") from None
         finally:
             if reader is not None:
                 reader.close()
@@ -577,25 +599,55 @@ class BagRecording:
         if reader is None:                 # iterated again: open it anew
             reader = Reader(self.path)
             reader.open()
+        read = 0                           # input messages yielded
+        t = None
         try:
             wanted = [c for c in reader.connections
                       if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")]
-            for connection, _, raw in reader.messages(connections=wanted):
-                if connection.topic == IMAGE_TOPIC:
-                    image = (images, raw)
-                    images += 1
-                    continue
-                msg = deserialize(raw, connection.msgtype)
-                if connection.msgtype == "actimap_msgs/msg/CameraFrame":
-                    if image is None or image[0] != msg.image_index:
-                        raise InputError(f"{self.path}: camera frame at t={msg.t} has no image "
-                                         f"{msg.image_index} before it; the bag is damaged")
-                    yield CameraFrame(t=msg.t, image=_image(
-                        self.path, deserialize(image[1], "sensor_msgs/msg/Image")))
-                    continue
-                yield decode[connection.msgtype](msg)
+            messages = reader.messages(connections=wanted)
+            while True:
+                try:
+                    connection, _, raw = next(messages)
+                    if connection.topic == IMAGE_TOPIC:
+                        image = (images, raw)
+                        images += 1
+                        continue
+                    msg = deserialize(raw, connection.msgtype)
+                    if connection.msgtype == "actimap_msgs/msg/CameraFrame":
+                        if image is None or image[0] != msg.image_index:
+                            raise InputError(f"{self.path}: camera frame at t={msg.t} has no "
+                                             f"image {msg.image_index} before it; the bag is "
+                                             "damaged")
+                        message = CameraFrame(t=msg.t, image=_image(
+                            self.path, deserialize(image[1], "sensor_msgs/msg/Image")))
+                    else:
+                        message = decode[connection.msgtype](msg)
+                except StopIteration:
+                    break
+                except InputError:
+                    raise
+                except Exception as err:   # rosbags' ReaderError, SerdeError...: damage
+                    raise self._unreadable(read, t, str(err)) from None
+                read += 1
+                t = message.t
+                yield message
         finally:
             reader.close()
+        if read < self._inputs:     # a message whose channel or time was hit is skipped
+            raise self._unreadable(read, t, "input messages its index counts are missing "
+                                            "from its chunks")
+        if read > self._inputs:
+            raise InputError(f"{self.path}: its index counts {self._inputs} input messages, "
+                             f"its chunks hold {read}; the bag is damaged")
+
+    def _unreadable(self, read: int, t: Optional[float], why: str) -> InputError:
+        """The one line for a bag that cannot be read past input message ``read`` (at
+        world time ``t``): what is damaged (the damaged chunk when its checksum names it,
+        else what the reader met) and how many of the index's input messages are lost."""
+        after = f"after input message {read} (t={t:.3f} s)" if read else "before its first message"
+        total = max(self._inputs, read + 1)
+        return InputError(f"{self.path}: damaged {after}: {_damage(self.path) or why}; "
+                          f"{total - read} of its {total} input messages cannot be read")
 
     @staticmethod
     def _imusample(m) -> ImuSample:
@@ -617,10 +669,11 @@ class BagRecording:
         if m.ranges_dtype not in _RANGE_TYPES:   # np.dtype parses far more than it should
             raise InputError(f"{self.path}: a scan's ranges_dtype {m.ranges_dtype!r} is not "
                              f"one the recorder writes ({', '.join(_RANGE_TYPES)})")
+        with np.errstate(over="ignore", invalid="ignore"):   # a hostile range: inf, quietly
+            ranges = m.ranges.astype(np.dtype(m.ranges_dtype))
         return LaserScan(t=m.t, angle_min=m.angle_min, angle_increment=m.angle_increment,
                          time_increment=m.time_increment, scan_time=m.scan_time,
-                         range_min=m.range_min, range_max=m.range_max,
-                         ranges=m.ranges.astype(np.dtype(m.ranges_dtype)))
+                         range_min=m.range_min, range_max=m.range_max, ranges=ranges)
 
     @staticmethod
     def _odometry(m) -> Odometry:
@@ -630,6 +683,113 @@ class BagRecording:
     @staticmethod
     def _tick(m) -> Tick:
         return Tick(t=m.t)
+
+
+#: The MCAP specification's layout, as far as sealing and damage reports read it: the
+#: magic at both ends, a record's opcode and length, a chunk's fixed fields
+#: (message_start_time, message_end_time, uncompressed_size, uncompressed_crc) and the
+#: footer (opcode, length, summary_start, summary_offset_start, summary_crc, magic).
+_MAGIC = b"\x89MCAP0\r\n"
+_RECORD = struct.Struct("<BQ")
+_OP_CHUNK = 0x06
+_CHUNK = struct.Struct("<QQQI")
+_FOOTER = struct.Struct("<BQQQI8s")
+
+
+class _Damage(Exception):
+    """What is damaged in an MCAP file, as the phrase a report line takes."""
+
+
+def _footer(f, size: int) -> tuple:
+    """``(summary_start, summary_crc)`` from the footer of the open MCAP file ``f``."""
+    if size < len(_MAGIC) + _FOOTER.size:
+        raise _Damage(f"it is cut short ({size} bytes)")
+    f.seek(size - _FOOTER.size)
+    opcode, length, summary_start, _, crc, magic = _FOOTER.unpack(f.read(_FOOTER.size))
+    if (opcode, length, magic) != (0x02, 20, _MAGIC) or summary_start > size - _FOOTER.size:
+        raise _Damage(f"it is cut short or its end is damaged (no MCAP footer in its last "
+                      f"{_FOOTER.size} bytes)")
+    return summary_start, crc
+
+
+def _records(f, end: int):
+    """``(offset, opcode, length)`` of each record from the first after the magic up to byte
+    ``end`` of the open MCAP file ``f``; one that runs past ``end`` is damage."""
+    offset = len(_MAGIC)
+    while offset < end:
+        f.seek(offset)
+        head = f.read(_RECORD.size)
+        opcode, length = _RECORD.unpack(head) if len(head) == _RECORD.size else (None, 0)
+        if opcode is None or offset + _RECORD.size + length > end:
+            raise _Damage(f"the record at byte {offset} runs past byte {end}, the end of "
+                          "its data")
+        yield offset, opcode, length
+        offset += _RECORD.size + length
+
+
+def _chunk(f, offset: int, length: int) -> tuple:
+    """``(start_ns, end_ns, crc, data)`` of the chunk record at ``offset``: ``data`` its
+    records as stored (rosbags writes them uncompressed)."""
+    f.seek(offset + _RECORD.size)
+    body = f.read(length)
+    start_ns, end_ns, _, crc = _CHUNK.unpack_from(body)
+    name = struct.unpack_from("<I", body, _CHUNK.size)[0]
+    at = _CHUNK.size + 4 + name
+    if at + 8 > length or body[_CHUNK.size + 4:at] != b"":
+        raise _Damage(f"the chunk at byte {offset} is not an uncompressed MCAP chunk")
+    stored = struct.unpack_from("<Q", body, at)[0]
+    return start_ns, end_ns, crc, body[at + 8:at + 8 + stored]
+
+
+def seal(path) -> None:
+    """Fill in the CRC-32 of every chunk and of the summary of the MCAP file at ``path``,
+    which rosbags' writer leaves at 0: what lets a reader tell a damaged bag from another
+    session.  One pass over the file (a CRC-32 runs at about a GB a second)."""
+    with open(path, "r+b") as f:
+        size = f.seek(0, os.SEEK_END)
+        summary_start, _ = _footer(f, size)
+        for offset, opcode, length in _records(f, summary_start):
+            if opcode == _OP_CHUNK:
+                data = _chunk(f, offset, length)[3]
+                f.seek(offset + _RECORD.size + _CHUNK.size - 4)
+                f.write(struct.pack("<I", zlib.crc32(data)))
+        f.seek(summary_start)
+        crc = zlib.crc32(f.read(size - 12 - summary_start))
+        f.seek(size - 12)
+        f.write(struct.pack("<I", crc))
+
+
+def _damage(path, summary_only: bool = False) -> Optional[str]:
+    """What is damaged in the bag at ``path`` (an MCAP file or a rosbag2 folder of them),
+    as a phrase, or None when nothing is found: the footer, the summary's checksum, and
+    (unless ``summary_only``) each record's length and each chunk's checksum.  A checksum
+    of 0 (a bag written before sealing) is not checked."""
+    files = sorted(Path(path).glob("*.mcap")) if os.path.isdir(path) else [Path(path)]
+    try:
+        for mcap in files:
+            with open(mcap, "rb") as f:
+                size = f.seek(0, os.SEEK_END)
+                summary_start, summary_crc = _footer(f, size)
+                if summary_crc and summary_start:
+                    f.seek(summary_start)
+                    if zlib.crc32(f.read(size - 12 - summary_start)) != summary_crc:
+                        raise _Damage(f"its index (the summary, bytes {summary_start}-{size})"
+                                      " fails its checksum")
+                if summary_only:
+                    continue
+                for offset, opcode, length in _records(f, summary_start or size):
+                    if opcode != _OP_CHUNK:
+                        continue
+                    start_ns, end_ns, crc, data = _chunk(f, offset, length)
+                    if crc and zlib.crc32(data) != crc:
+                        raise _Damage(f"the chunk at bytes {offset}-{offset + 9 + length} "
+                                      f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails "
+                                      "its checksum")
+    except _Damage as damage:
+        return f"{mcap.name}: {damage}" if os.path.isdir(path) else str(damage)
+    except (OSError, struct.error):     # unreadable: the reader's own error says more
+        return None
+    return None
 
 
 def _quaternion(T, roll: float, pitch: float, yaw: float):
