@@ -1,6 +1,7 @@
 """Device replies with valid framing and checksums but absurd figures, for every driver
 (issue 19): the XBee coordinator's motion and status payloads, the URG's scan blocks, the
-Create's sensor stream, the VN-100's YMR readings and the camera's JPEG parts.
+Create's sensor stream, the VN-100's YMR readings and the camera's JPEG parts (on the
+``sim://`` path and from an OpenCV-opened source).
 
 Each driver's sans-I/O part is fed bytes built as the device frames them — the framing
 is right, the numbers are anything the fields can hold — and must keep its output within
@@ -233,6 +234,57 @@ def test_a_jpeg_claiming_a_size_no_camera_has_is_a_bad_frame_not_gigabytes():
     source.release()
     assert frame is not None and frame.shape == (12, 16, 3)
     assert source.bad_frames == 2
+
+
+def _mjpg_video(path, claims):
+    """An MJPG AVI of ``len(claims)`` 16 x 12 frames, frame k's JPEG header claiming
+    ``claims[k]`` (None: its true size) — what OpenCV opens as it opens an IP camera."""
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 15.0, (16, 12))
+    for k in range(len(claims)):
+        writer.write(np.full((12, 16, 3), 40 * k, np.uint8))
+    writer.release()
+    video = bytearray(path.read_bytes())
+    sofs = [i for i in range(len(video) - 1) if video[i:i + 2] == b"\xff\xc0"]
+    assert len(sofs) == len(claims)
+    for sof, claim in zip(sofs, claims):
+        if claim is not None:
+            struct.pack_into(">HH", video, sof + 5, claim[1], claim[0])
+    path.write_bytes(bytes(video))
+    return path
+
+
+def test_a_frame_too_large_from_an_opencv_source_is_dropped_and_counted(tmp_path):
+    """OpenCV decoded an MJPEG source's frames at whatever size their headers claimed
+    (8192 x 8192: a 200 MB frame handed on; 30000 x 30000: FFmpeg refused it, printed a
+    line of its own and the read failed, ending a video there); they are read raw and
+    refused from their headers, as on the sim:// path."""
+    from actimap.host.drivers.camera import CameraCapture
+
+    path = _mjpg_video(tmp_path / "claims.avi", [None, (8192, 8192), None, (30000, 30000),
+                                                 (0, 12), None])
+    with CameraCapture(str(path)).open() as capture:
+        frames = []
+        while not capture.ended:
+            got = capture.read()
+            if got is not None:
+                frames.append(got[1])
+    assert [frame.shape for frame in frames] == [(12, 16, 3)] * 3
+    assert [int(frame[0, 0, 0]) for frame in frames] == [0, 80, 200]
+    assert capture.bad_frames == 3 and capture.stats()["bad_frames"] == 3
+
+
+def test_an_opencv_source_declaring_frames_too_large_is_refused(tmp_path):
+    """A source whose stream is of frames over the limit (8192 x 2064, 17 megapixels; one
+    black frame, 0.5 s to write) is refused on opening, one line saying why."""
+    from actimap.host.drivers.camera import CameraCapture
+    from actimap.host.errors import DeviceError
+
+    path = tmp_path / "wide.avi"
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 1.0, (8192, 2064))
+    writer.write(np.zeros((2064, 8192, 3), np.uint8))
+    writer.release()
+    with pytest.raises(DeviceError, match="declares 8192 x 2064 frames, more than the 16777216"):
+        CameraCapture(str(path)).open()
 
 
 def test_a_status_stamped_days_away_is_stamped_with_its_arrival():

@@ -63,18 +63,43 @@ def _is_simulated(source):
     return isinstance(source, str) and source.startswith("sim://")
 
 
+def _decode_jpeg(jpeg: bytes) -> np.ndarray | None:
+    """A JPEG's BGR pixels, or None when it does not decode or states more than
+    :data:`MAX_FRAME_PIXELS`: its size is read from its frame header before decoding, since
+    a decoder believes the header and allocates that much first (a JPEG claiming
+    30000 x 30000 cost 5 GB)."""
+    import cv2
+
+    size = jpeg_size(jpeg)
+    if size is None or not 0 < size[0] * size[1] <= MAX_FRAME_PIXELS:
+        return None
+    return cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
+
+
 class _OpenCvSource:
-    """A ``cv2.VideoCapture`` (device, file or URL) behind the capture's source interface."""
+    """A ``cv2.VideoCapture`` (device, file or URL) behind the capture's source interface.
 
-    #: OpenCV parses and decodes out of sight: nothing to count.
+    An MJPEG source (an IP camera's stream, an MJPG video, a USB camera in MJPEG mode) is
+    read raw where the backend allows it (``CAP_PROP_FORMAT`` -1: each frame's JPEG as it
+    came) and decoded by :func:`_decode_jpeg` under the limits of the ``sim://`` path; a
+    JPEG stating more than :data:`MAX_FRAME_PIXELS` is dropped and counted in
+    ``bad_frames``, never decoded.  Any other codec is decoded by OpenCV at the size the
+    stream declares, which is checked on opening; a decoded frame over the limit is
+    dropped and counted too.
+    """
+
+    #: OpenCV parses the stream out of sight: no junk bytes to count.
     bytes_skipped = 0
-    bad_frames = 0
 
-    def __init__(self, cap) -> None:
+    def __init__(self, cap, raw_jpeg: bool) -> None:
         self._cap = cap
+        self._raw_jpeg = raw_jpeg
+        self.bad_frames = 0
 
     @classmethod
     def open(cls, source, timeout_s: float) -> _OpenCvSource | None:
+        """The opened source, or None when OpenCV cannot open it; a source declaring
+        frames over :data:`MAX_FRAME_PIXELS` is a :class:`DeviceError`."""
         import cv2
         import cv2.utils.logging
 
@@ -91,11 +116,28 @@ class _OpenCvSource:
         if not cap.isOpened():
             cap.release()
             return None
-        return cls(cap)
+        width = int(cap.get(cv2.CAP_PROP_FRAME_WIDTH))
+        height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
+        if width * height > MAX_FRAME_PIXELS:
+            cap.release()
+            raise DeviceError(f"camera: {source!r} declares {width} x {height} frames, more "
+                              f"than the {MAX_FRAME_PIXELS} pixels a frame may have "
+                              "(docs/limits.md); set the camera to a smaller size")
+        fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little")
+        return cls(cap, raw_jpeg=fourcc == b"MJPG" and cap.set(cv2.CAP_PROP_FORMAT, -1))
 
     def read(self) -> np.ndarray | None:
-        ok, frame = self._cap.read()
-        return frame if ok else None
+        """The next frame within the limits (those over it are counted and skipped), or
+        None when the source has none."""
+        while True:
+            ok, frame = self._cap.read()
+            if not ok:
+                return None
+            if self._raw_jpeg:
+                frame = _decode_jpeg(frame.tobytes())
+            if frame is not None and frame.shape[0] * frame.shape[1] <= MAX_FRAME_PIXELS:
+                return frame
+            self.bad_frames += 1
 
     def properties(self) -> tuple[str, int, int, float]:
         import cv2
@@ -160,19 +202,13 @@ class _MjpegPortSource:
         return True
 
     def read(self) -> np.ndarray | None:
-        import cv2
-
         while True:
             try:
                 if not self._receive(lambda: bool(self._jpegs)):
                     return None
             except (serial.SerialException, OSError, MjpegError):
                 return None
-            jpeg = self._jpegs.popleft()
-            size = jpeg_size(jpeg)      # read before decoding: the decoder believes it
-            frame = (cv2.imdecode(np.frombuffer(jpeg, np.uint8), cv2.IMREAD_COLOR)
-                     if size is not None and 0 < size[0] * size[1] <= MAX_FRAME_PIXELS
-                     else None)
+            frame = _decode_jpeg(self._jpegs.popleft())
             if frame is not None:
                 self._shape = frame.shape[:2]
                 return frame
@@ -199,8 +235,9 @@ class CameraCapture(Driver):
     reconnecting, or a file has ``ended``).  It never raises for a lost live source: it
     counts ``disconnects`` and ``reconnects`` instead.  Backoff, its pauses and a
     ``sim://`` stream's timeouts are on ``runtime`` (:data:`actimap.host.runtime.WALL` on a
-    robot).  A ``sim://`` stream also counts ``bytes_skipped`` (junk between parts) and
-    ``bad_frames`` (parts that would not decode), over all its connections.
+    robot).  Every source counts ``bad_frames`` (frames that would not decode or state more
+    than :data:`MAX_FRAME_PIXELS`, dropped), a ``sim://`` stream also ``bytes_skipped`` (junk
+    between parts), over all its connections.
     ``start()`` reads on a thread of its own and calls ``on_frame(CameraFrame)`` per frame.
     """
 
@@ -272,9 +309,13 @@ class CameraCapture(Driver):
         now = self._runtime.monotonic()
         if now < self._next_try:
             return False
-        cap = self._try_open()
+        try:
+            cap = self._try_open()
+            error = f"camera: cannot reopen {self.source!r}; {self._hint()}"
+        except DeviceError as err:              # it came back declaring frames too large
+            cap, error = None, str(err)
         if cap is None:
-            self.last_error = f"camera: cannot reopen {self.source!r}; {self._hint()}"
+            self.last_error = error
             self._next_try = now + self._backoff_s
             self._backoff_s = min(self._backoff_s * 2, self.backoff_max_s)
             return False
@@ -335,7 +376,7 @@ class CameraCapture(Driver):
     def stats(self) -> dict[str, Any]:
         """Frames read and the source's losses, for the status document."""
         return {"frames": self.frames, "disconnects": self.disconnects,
-                "reconnects": self.reconnects}
+                "reconnects": self.reconnects, "bad_frames": self.bad_frames}
 
     def close(self) -> None:
         """Stop the reader (after the read it is in) and release the source."""
