@@ -8,3 +8,6 @@ from pathlib import Path
 _BIN = str(Path(sys.executable).parent)
 if _BIN not in os.environ.get("PATH", "").split(os.pathsep):
     os.environ["PATH"] = _BIN + os.pathsep + os.environ.get("PATH", "")
+
+# Crash reports into the suite's own folder; a test that leaves one fails (crash_reports.py).
+from crash_reports import crash_report_folder, no_unexpected_crash_report  # noqa: E402,F401

@@ -479,6 +479,7 @@ def test_fuzz_actimap_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
 
 @pytest.mark.parametrize("flags, needle", [
     (["--speed", "inf"], "--speed must be a positive number, got inf"),
+    (["--status-port", "70000"], "--status-port must be 0-65535 (0: any free port), got 70000"),
     (["--duration", "inf"], "--duration must be a positive number of seconds, got inf"),
     (["--duration", "nan"], "--duration must be a positive number of seconds, got nan"),
     (["--out", "{file}"], "exists and is not a folder; name a folder for the outputs"),
@@ -556,7 +557,7 @@ def test_an_unexpected_error_is_one_line_with_the_traceback_saved(tmp_path, caps
                                                                  monkeypatch):
     from actimap.host.commands import replay
 
-    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    monkeypatch.setenv("ACTIMAP_CRASH_DIR", str(tmp_path))
 
     def defect(args):
         raise ZeroDivisionError("division by zero\nsecond line")
@@ -571,13 +572,34 @@ def test_an_unexpected_error_is_one_line_with_the_traceback_saved(tmp_path, caps
     assert "Traceback" in text and "ZeroDivisionError" in text and "x.jsonl" in text
 
 
+def test_crash_reports_go_to_the_state_folder_else_the_temp_folder(tmp_path, capsys,
+                                                                   monkeypatch):
+    """They went to /tmp, where nobody looks and the suite left dozens."""
+    from actimap.host.commands import replay
+
+    def defect(args):
+        raise ZeroDivisionError("division by zero")
+
+    monkeypatch.setattr(replay, "run", defect)
+    monkeypatch.delenv("ACTIMAP_CRASH_DIR")
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "state"))
+    line = cli_error(capsys, ["replay", "x.jsonl"], status=1)
+    assert Path(line.rsplit(" ", 1)[-1]).parent == tmp_path / "state" / "actimap" / "crashes"
+    monkeypatch.setenv("XDG_STATE_HOME", str(tmp_path / "in-the-way"))
+    (tmp_path / "in-the-way").write_text("a file where the folder would go")
+    (tmp_path / "tmp").mkdir()
+    monkeypatch.setattr("tempfile.tempdir", str(tmp_path / "tmp"))
+    line = cli_error(capsys, ["replay", "x.jsonl"], status=1)
+    assert Path(line.rsplit(" ", 1)[-1]).parent == tmp_path / "tmp"
+
+
 def test_a_defect_in_a_thread_is_one_line_with_the_traceback_saved(tmp_path, capsys,
                                                                   monkeypatch):
     import threading
 
     from actimap.host.commands import replay
 
-    monkeypatch.setattr("tempfile.tempdir", str(tmp_path))
+    monkeypatch.setenv("ACTIMAP_CRASH_DIR", str(tmp_path))
 
     def run_with_a_failing_thread(args):
         def reader():

@@ -9,17 +9,25 @@ are reached only from here, which is the one place ``host`` may import ``tools``
 Whatever a verb raises, the user sees one line on stderr: an
 :class:`~actimap.host.errors.ActimapError` as its message (exit 2 for bad input, 1 for a
 device), anything else — a defect — as "internal error ... please report" with the path of
-a file in the temp folder holding the traceback (exit 1).  A traceback is for the report,
-not the terminal: one raised in a thread of the verb's (a driver's reader, the output
-writer) is saved and shown as that one line too, naming the thread.
+a file holding the traceback (exit 1).  A traceback is for the report, not the terminal: one
+raised in a thread of the verb's (a driver's reader, the output writer) is saved and shown
+as that one line too, naming the thread.
+
+Crash reports go to ``$ACTIMAP_CRASH_DIR`` when it is set (the test suite points it at its
+own temporary folder), else to ``$XDG_STATE_HOME/actimap/crashes`` (``~/.local/state/...``
+when unset: the XDG place for logs that outlive a run but are nobody's output; the output
+folder is not it, since many verbs have none and a report must not be taken for a result),
+else — when that cannot be written — the temp folder (docs/troubleshooting.md).
 """
 
 import argparse
 import importlib
+import os
 import sys
 import tempfile
 import threading
 import traceback
+from pathlib import Path
 
 from actimap.host import __version__
 from actimap.host.errors import ActimapError
@@ -118,18 +126,38 @@ def _one_line(err: BaseException) -> str:
     return " ".join(str(err).splitlines()) or type(err).__name__
 
 
+#: The environment variable naming the folder crash reports go to.
+CRASH_DIR_ENV = "ACTIMAP_CRASH_DIR"
+
+
+def crash_folders() -> list[Path]:
+    """Where a crash report may go, in order of preference (see the module docstring)."""
+    chosen = os.environ.get(CRASH_DIR_ENV)
+    if chosen:
+        return [Path(chosen)]
+    state = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"),
+                                                             ".local", "state")
+    return [Path(state) / "actimap" / "crashes", Path(tempfile.gettempdir())]
+
+
 def _save_traceback(argv, text: str) -> str:
-    """Write the traceback ``text`` to a new file in the temp folder; its path, or why it
-    could not be written (a full or read-only disk must not raise again here)."""
-    try:
-        with tempfile.NamedTemporaryFile("w", prefix="actimap-crash-", suffix=".txt",
-                                         delete=False, encoding="utf-8") as report:
-            arguments = sys.argv[1:] if argv is None else list(argv)
-            report.write(f"actimap {__version__}\narguments: {arguments}\n\n")
-            report.write(text)
-        return report.name
-    except OSError as err:
-        return f"this line (the traceback could not be saved: {err.strerror or err})"
+    """Write the traceback ``text`` to a new file in the first crash folder that takes
+    it; its path, or why it could not be written (a full or read-only disk must not raise
+    again here)."""
+    arguments = sys.argv[1:] if argv is None else list(argv)
+    failure = None
+    for folder in crash_folders():
+        try:
+            folder.mkdir(parents=True, exist_ok=True)
+            with tempfile.NamedTemporaryFile("w", dir=folder, prefix="actimap-crash-",
+                                             suffix=".txt", delete=False,
+                                             encoding="utf-8") as report:
+                report.write(f"actimap {__version__}\narguments: {arguments}\n\n")
+                report.write(text)
+            return report.name
+        except OSError as err:
+            failure = err
+    return f"this line (the traceback could not be saved: {failure.strerror or failure})"
 
 
 if __name__ == "__main__":

@@ -96,6 +96,8 @@ def run(args):
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
+    if args.status_port is not None and not 0 <= args.status_port <= 65535:
+        raise InputError(f"--status-port must be 0-65535 (0: any free port), got {args.status_port}")
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise InputError(f"--duration must be a positive number of seconds, got "
                          f"{args.duration} (none: until the script ends, or Ctrl-C)")
