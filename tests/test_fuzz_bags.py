@@ -187,3 +187,18 @@ def test_an_unsealed_bag_that_lost_a_message_says_so(bag, tmp_path, capsys):
     assert line == (f"actimap replay: {target}: damaged after input message 127 (t=2.915 s): "
                     "input messages its index counts are missing from its chunks; 1 of its "
                     "128 input messages cannot be read")
+
+
+@pytest.mark.parametrize("how", [[], ["--format", "ros2"]])
+def test_map_of_a_damaged_bag_is_one_line(bag, tmp_path, capsys, how):
+    """``actimap map BAG --format ros2`` reads any bag through rosbags' AnyReader: the
+    damaged chunk's checksum error was an internal error."""
+    path, raw, _ = bag
+    damaged = bytearray(raw)
+    damaged[_chunks(raw)[1] + 100_000] ^= 0x10
+    target = tmp_path / "flipped.mcap"
+    target.write_bytes(bytes(damaged))
+    assert cli.main(["map", str(target), *how, "--out", str(tmp_path / "out")]) == 2
+    err = capsys.readouterr().err
+    assert "Traceback" not in err and "internal error" not in err
+    assert err.splitlines()[-1].startswith(f"actimap map: {target}: damaged after ")

@@ -616,32 +616,3 @@ def test_a_defect_in_a_thread_is_one_line_with_the_traceback_saved(tmp_path, cap
     assert "internal error in thread create-driver (KeyError: 'no such field')" in line
     saved = Path(line.rsplit(" ", 1)[-1])
     assert saved.parent == tmp_path and "KeyError" in saved.read_text()
-
-
-def test_ros2_bags_truncated_or_bit_flipped_are_replayed_or_one_line(tmp_path, capsys):
-    """A truncated MCAP (its footer gone) was an internal error (ReaderError from closing a
-    reader that never opened)."""
-    from actimap.host.pipeline import Pipeline
-    from actimap.host.rosbag import BagRecorder
-
-    bag = tmp_path / "session.mcap"
-    recorder = BagRecorder(str(bag), Pipeline(), {"world": "test"})
-    for i in range(30):
-        recorder.write(Odometry(i / 10, 0.01 * i, 0.0, 0.0, v_mps=0.1))
-        recorder.write(Tick(i / 10 + 0.02))
-    recorder.close()
-    raw = bag.read_bytes()
-    rng = np.random.default_rng(19)
-    damaged = [raw[:n] for n in (len(raw) // 3, 2 * len(raw) // 3, len(raw) - 1)]
-    for _ in range(3):
-        flipped = bytearray(raw)
-        for at in rng.integers(0, len(raw), 4):
-            flipped[at] ^= 1 << int(rng.integers(0, 8))
-        damaged.append(bytes(flipped))
-    for k, data in enumerate(damaged):
-        path = tmp_path / f"damaged{k}.mcap"
-        path.write_bytes(data)
-        status = cli.main(["replay", str(path), "--out", str(tmp_path / f"out{k}")])
-        err = capsys.readouterr().err
-        assert status in (0, 2) and "Traceback" not in err and "internal error" not in err
-        assert status == 0 or err.count("\n") == 1, err

@@ -398,8 +398,18 @@ class RosBagLog:
             wanted = [c for c in reader.connections
                       if c.topic in (topics.scan, self.odometry_topic)]
             last = None
-            for connection, _, raw in reader.messages(connections=wanted):
-                msg = reader.deserialize(raw, connection.msgtype)
+            messages = reader.messages(connections=wanted)
+            read = 0
+            while True:
+                try:
+                    connection, _, raw = next(messages)
+                    msg = reader.deserialize(raw, connection.msgtype)
+                except StopIteration:
+                    break
+                except Exception as err:    # rosbags' ReaderError, SerdeError: a damaged bag
+                    raise InputError(f"{self.path}: damaged after {read} of the messages "
+                                     f"mapped from it ({err}); the rest cannot be read") from None
+                read += 1
                 if connection.topic == topics.scan:
                     yield LaserScan(t=_stamp(msg.header), angle_min=float(msg.angle_min),
                                     angle_increment=float(msg.angle_increment),
