@@ -283,7 +283,8 @@ def test_an_opencv_source_declaring_frames_too_large_is_refused(tmp_path):
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MJPG"), 1.0, (8192, 2064))
     writer.write(np.zeros((2064, 8192, 3), np.uint8))
     writer.release()
-    with pytest.raises(DeviceError, match="declares 8192 x 2064 frames, more than the 16777216"):
+    with pytest.raises(DeviceError, match=r"declares 8192 x 2064 frames, more than the "
+                                          r"16777216 pixels \(4096 x 4096\)"):
         CameraCapture(str(path)).open()
 
 
