@@ -777,12 +777,14 @@ def _damage(path, summary_only: bool = False) -> Optional[str]:
                                       " fails its checksum")
                 if summary_only:
                     continue
-                for offset, opcode, length in _records(f, summary_start or size):
+                for offset, opcode, length in _records(f, summary_start
+                                                       or size - _FOOTER.size):
                     if opcode != _OP_CHUNK:
                         continue
                     start_ns, end_ns, crc, data = _chunk(f, offset, length)
                     if crc and zlib.crc32(data) != crc:
-                        raise _Damage(f"the chunk at bytes {offset}-{offset + 9 + length} "
+                        end = offset + _RECORD.size + length
+                        raise _Damage(f"the chunk at bytes {offset}-{end} "
                                       f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails "
                                       "its checksum")
     except _Damage as damage:
