@@ -26,7 +26,9 @@ the same maps byte for byte (``actimap replay``).  ``stage_seconds`` accumulates
 time each stage takes on the calling thread (``time.thread_time``: in the live agent the
 drivers' threads share the process, and process time would bill their work to whichever
 stage was running) — measurement only, never an input to a decision — for
-``actimap bench pipeline`` and the run summary.
+``actimap bench pipeline`` and the run summary.  In simulated time every process runs on
+one thread and the thread clock (a system call, slow on a loaded VM) is not needed: the
+rig passes ``stage_clock=time.perf_counter``.
 """
 
 import dataclasses
@@ -55,7 +57,8 @@ class Pipeline:
     """Recognition, tracking, SLAM and the semantic map over one message stream."""
 
     def __init__(self, recognizer=None, slam=None, tracker=None, semantic_map=None,
-                 visits=None, model=None, wearer=None, person=None):
+                 visits=None, model=None, wearer=None, person=None,
+                 stage_clock=time.thread_time):
         self.recognizer = recognizer or ActivityRecognizer()
         self.slam = slam or Slam()
         self.tracker = tracker or ColourTracker()
@@ -67,6 +70,8 @@ class Pipeline:
         #: every camera fix's filtered position (TrackedFix), in order
         self.tracked = []
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
+        #: seconds counter the stage timers read (measurement only)
+        self._stage_clock = stage_clock
         self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
                        "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
         self._slam_at = None           # (t, Odometry) of the last scan SLAM matched
@@ -100,9 +105,9 @@ class Pipeline:
             self.t = max(self.t, message.t)
         if isinstance(message, ImuSample):
             self.counts["imu"] += 1
-            started = time.thread_time()
+            started = self._stage_clock()
             self.wearer.on_imu(message)
-            self.stage_seconds["tracking"] += time.thread_time() - started
+            self.stage_seconds["tracking"] += self._stage_clock() - started
             return self._recognised(self.recognizer.push, message)
         if isinstance(message, Odometry):
             self.counts["odometry"] += 1
@@ -115,9 +120,9 @@ class Pipeline:
             if self._base_still(message.t):
                 self.counts["scans_still"] += 1
                 return []
-            started = time.thread_time()
+            started = self._stage_clock()
             pose = self.slam.add_scan(message)
-            self.stage_seconds["slam"] += time.thread_time() - started
+            self.stage_seconds["slam"] += self._stage_clock() - started
             self._slam_at = (message.t, self._odom)
             return [pose]
         if isinstance(message, CameraFrame):
@@ -187,9 +192,9 @@ class Pipeline:
                 and math.hypot(odom.x - odom0.x, odom.y - odom0.y) < STILL_M)
 
     def _recognised(self, step, argument):
-        started = time.thread_time()
+        started = self._stage_clock()
         records = step(argument)
-        self.stage_seconds["recognition"] += time.thread_time() - started
+        self.stage_seconds["recognition"] += self._stage_clock() - started
         out = list(records)
         for record in records:
             if isinstance(record, BodyActivity):
@@ -200,16 +205,16 @@ class Pipeline:
         return out
 
     def _track(self, frame):
-        started = time.thread_time()
+        started = self._stage_clock()
         fix = self.tracker.track(frame.image, frame.t)
         walking = self.wearer.walking
         if fix is None:
             self.person.on_wearer(frame.t, self.wearer.estimate(frame.t), walking)
-            self.stage_seconds["tracking"] += time.thread_time() - started
+            self.stage_seconds["tracking"] += self._stage_clock() - started
             return []
         pose = self.robot_pose
         tracked = self.person.on_camera(fix, pose, self.last_scan, walking)
-        self.stage_seconds["tracking"] += time.thread_time() - started
+        self.stage_seconds["tracking"] += self._stage_clock() - started
         # The follower steers by the camera's bearing and keeps its distance by the
         # filtered range; the map gets the filtered position.
         fix = dataclasses.replace(fix, range_m=math.hypot(tracked.x - pose[0],
@@ -224,10 +229,10 @@ class Pipeline:
     def _observe(self, visits):
         out = []
         for visit in visits:
-            started = time.thread_time()
+            started = self._stage_clock()
             out.append(self.semantic_map.observe(visit.t, visit.x, visit.y, visit.activity,
                                                  self.slam.grid, sigma_m=visit.sigma_m))
-            self.stage_seconds["semantic"] += time.thread_time() - started
+            self.stage_seconds["semantic"] += self._stage_clock() - started
             self.counts["visits"] += 1
         return out
 

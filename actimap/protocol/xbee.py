@@ -625,11 +625,28 @@ class FrameReader:
         return 0
 
     def feed(self, data):
-        """Take a chunk of bytes; return the complete frames' data (type byte first)."""
+        """Take a chunk of bytes; return the complete frames' data (type byte first).
+
+        The same frames and counters as pushing the bytes one by one, but the held buffer
+        is filled a run at a time and parsed in one ``poll`` loop (the host takes a few
+        hundred bytes per read).  When ``poll`` returns 0 every held byte belongs to one
+        unresolved candidate, shorter than ``MAX_WIRE_BYTES``, so there is always room.
+        """
         frames = []
         frame = self.frame
-        for byte in data:
-            n = self.push(byte)
+        raw = self._raw
+        room = len(raw)
+        i, end = 0, len(data)
+        while i < end:
+            while i < end and self._n == 0 and data[i] != START:
+                self.garbage_bytes += 1
+                i += 1
+            held = self._n
+            k = min(end - i, room - held)
+            raw[held:held + k] = data[i:i + k]
+            self._n = held + k
+            i += k
+            n = self.poll()
             while n:
                 frames.append(bytes(frame[:n]))
                 n = self.poll()

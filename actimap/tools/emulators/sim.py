@@ -187,10 +187,9 @@ class Simulation(DeviceLoops):
         if all(pose == poses[0] for pose in poses):   # still (or no sweep): one cast
             x, y, yaw = poses[0]
             return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
-        ranges = np.empty(n)
-        for a, b, (x, y, yaw) in zip(bounds[:-1], bounds[1:], poses):
-            ranges[a:b] = self.world.raycast(x, y, yaw + angles[a:b], max_range_m, circles=legs)
-        return ranges
+        counts = np.diff(bounds)
+        x, y, yaw = (np.repeat(np.array(axis, dtype=float), counts) for axis in zip(*poses))
+        return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
 
     def stop(self):
         """Wake every emulator sleeping on the clock; the rig is shutting down."""

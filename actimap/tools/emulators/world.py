@@ -64,6 +64,8 @@ MAX_WORLD_BYTES = 1 << 20
 _NEAREST_BLOCK = 256
 #: Queries of at most this many points compare every point with every edge directly.
 _SMALL_QUERY = 16
+#: Side (m) of the cells a one-point ``World.nearest`` query looks up its candidates in.
+_CELL_M = 0.25
 
 _TOP_KEYS = {"name", "description", "room", "furniture", "script", "person", "robot"}
 _ROOM_KEYS = {"width", "depth", "walls"}
@@ -149,6 +151,8 @@ class World:
     _segments: dict = field(init=False, repr=False)
     _polygons: dict = field(init=False, repr=False)
     _recent: dict = field(init=False, repr=False, compare=False, default_factory=dict)
+    #: (body, cell column, cell row) -> the edges and rectangles a point there may meet
+    _cells: dict = field(init=False, repr=False, compare=False, default_factory=dict)
 
     def __post_init__(self):
         robot_polys, person_polys = [], []
@@ -202,10 +206,18 @@ class World:
 
         ``inf`` where nothing lies within ``max_range_m``.  ``circles`` adds round obstacles
         ``(cx, cy, radius)`` — a person's legs — that are not part of the static world.
+        ``x`` and ``y`` may also be arrays, one origin per bearing (a sweeping laser on a
+        moving robot casts its rays from where the robot was as each left).
         """
         angles = np.atleast_1d(np.asarray(angles_rad, dtype=float))
         dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
-        dist = self._last("raycast", (float(x), float(y), angles.shape, angles.tobytes()),
+        if np.ndim(x) or np.ndim(y):
+            x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
+            key = (x.tobytes(), y.tobytes(), angles.shape, angles.tobytes())
+        else:
+            x, y = float(x), float(y)
+            key = (x, y, angles.shape, angles.tobytes())
+        dist = self._last("raycast", key,
                           lambda: segment_distances(self._segments["robot"], x, y, angles))
         for cx, cy, radius in circles:
             ox, oy = cx - x, cy - y
@@ -226,9 +238,62 @@ class World:
         furniture edge (for the robot's bumpers: which side the contact is on).
         """
         pts = np.asarray(points, dtype=float)
+        if pts.shape == (2,) and 0.0 < pts[0] < self.width and 0.0 < pts[1] < self.depth:
+            dist, cx, cy = self._nearest_point(float(pts[0]), float(pts[1]), body)
+            return np.array(dist), np.array([cx, cy])
         dist, closest = self._last(("nearest", body), (pts.shape, pts.tobytes()),
                                    lambda: self._nearest(pts, body))
         return dist.copy(), closest.copy()
+
+    def _nearest_point(self, px, py, body):
+        """``nearest`` for one point inside the room, in plain floats: the robot asks it at
+        every substep (its bumpers), where numpy's per-call cost is most of the work.
+
+        Only the edges and rectangles of the point's cell (:func:`_candidates` over the
+        cell's corners: every point of the cell lies within the reach that function
+        assumes) are compared, in their order, with the same arithmetic as
+        :meth:`_nearest_block`, so the answer is the same float for float.
+        """
+        col, row = int(px // _CELL_M), int(py // _CELL_M)
+        key = (body, col, row)
+        cell = self._cells.get(key)
+        if cell is None:
+            cell = self._cells[key] = self._cell(body, col, row)
+        edges, rectangles = cell
+        best, cx, cy = math.inf, 0.0, 0.0
+        for ax, ay, abx, aby, length2 in edges:
+            frac = ((px - ax) * abx + (py - ay) * aby) / length2
+            frac = 0.0 if frac < 0.0 else (1.0 if frac > 1.0 else frac)
+            qx, qy = ax + frac * abx, ay + frac * aby
+            dx, dy = px - qx, py - qy
+            dist = math.sqrt(dx * dx + dy * dy)
+            if dist < best:
+                best, cx, cy = dist, qx, qy
+        for rectangle in rectangles:
+            if all(ex * (py - ay) - ey * (px - ax) >= 0 for ax, ay, ex, ey in rectangle):
+                return 0.0, cx, cy
+        return best, cx, cy
+
+    def _cell(self, body, col, row):
+        """The candidates of one cell: (edges as (ax, ay, abx, aby, max(|ab|^2, 1e-18)),
+        rectangles as their four (ax, ay, ex, ey) edges), floats from the same arrays
+        :meth:`_nearest_block` computes with."""
+        seg, polygons = self.segments(body), self._polygons[body]
+        x0, y0 = col * _CELL_M, row * _CELL_M
+        corners = np.array([[x0, y0], [x0 + _CELL_M, y0 + _CELL_M]])
+        near_seg, near_poly = _candidates(seg, polygons, corners)
+        ax, ay = seg[:, 0, 0], seg[:, 0, 1]
+        abx, aby = seg[:, 1, 0] - ax, seg[:, 1, 1] - ay
+        length2 = np.maximum(abx * abx + aby * aby, 1e-18)
+        edges = [(float(ax[i]), float(ay[i]), float(abx[i]), float(aby[i]), float(length2[i]))
+                 for i in np.nonzero(near_seg)[0]]
+        rectangles = []
+        for poly in polygons[near_poly]:
+            k = poly.shape[0]
+            rectangles.append([(float(poly[j, 0]), float(poly[j, 1]),
+                                float(poly[(j + 1) % k, 0] - poly[j, 0]),
+                                float(poly[(j + 1) % k, 1] - poly[j, 1])) for j in range(k)])
+        return edges, rectangles
 
     def _nearest(self, pts, body):
         flat = pts.reshape(-1, 2)
@@ -570,10 +635,14 @@ class _Parser:
 
 def segment_distances(segments, x, y, angles_rad):
     """Distance (m) from (x, y) along each map bearing to the first of ``segments``
-    ((n, 2, 2) array of end points), ``inf`` where a ray meets none."""
+    ((n, 2, 2) array of end points), ``inf`` where a ray meets none.  ``x`` and ``y`` are
+    one origin for every ray, or arrays of one per ray."""
     angles = np.atleast_1d(np.asarray(angles_rad, dtype=float))
     dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
     seg = np.asarray(segments, dtype=float)
+    if np.ndim(x) or np.ndim(y):
+        x = np.broadcast_to(np.asarray(x, dtype=float), angles.shape)[:, None]
+        y = np.broadcast_to(np.asarray(y, dtype=float), angles.shape)[:, None]
     ax, ay = seg[:, 0, 0] - x, seg[:, 0, 1] - y
     ex, ey = seg[:, 1, 0] - seg[:, 0, 0], seg[:, 1, 1] - seg[:, 0, 1]
     denom = dx * ey - dy * ex

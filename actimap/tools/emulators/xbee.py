@@ -275,8 +275,16 @@ class XBeeRadio:
             if len(self.transparent) >= self.settings["NP"]:
                 self._send_transparent(now)
             return
+        reader = self.reader
         before = self._reader_counts()
-        frames = self.reader.feed(bytes((byte,)))
+        n = reader.push(byte)
+        if not n:
+            self.counters["bad_uart_bytes"] += self._reader_counts() - before
+            return
+        frames = []
+        while n:
+            frames.append(bytes(reader.frame[:n]))
+            n = reader.poll()
         self.counters["bad_uart_bytes"] += self._reader_counts() - before
         for frame_data in frames:
             self.counters["uart_frames"] += 1
