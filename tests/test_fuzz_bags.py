@@ -5,10 +5,11 @@ summary's), so a damaged bag can no longer replay as another session: every flip
 either lands where replay does not look (the message indexes, the rosbag2 metadata record,
 the standard topics' share of a chunk is checked with the chunk) and the bag reads back
 message for message as it was written, or reading it is one InputError line naming the
-file.  A bag cut short is always that line.  Bounded as ``test_hostile_inputs`` bounds
-every hostile input.
+file.  A bag cut short reads its complete chunks, exactly, and says it is truncated.
+Bounded as ``test_hostile_inputs`` bounds every hostile input.
 """
 
+import json
 import math
 import struct
 
@@ -126,15 +127,20 @@ def test_fuzz_bags_bit_flipped_and_truncated(bag, tmp_path, data):
 
     def read():
         try:
-            outcome.append([encode_message(m) for m in open_recording(target)])
+            recording = open_recording(target)
+            outcome.append(([encode_message(m) for m in recording], recording.truncated))
         except InputError as err:
             outcome.append(err)
             raise
     bounded(read)
     if isinstance(outcome[0], InputError):
         assert str(outcome[0]).startswith(f"{target}: ")
+        return
+    got, truncated = outcome[0]
+    if truncated:                             # its footer gone: the complete chunks, exactly
+        assert got == messages[:len(got)]
     else:                                     # read back whole: exactly what was written
-        assert cut == len(raw) and outcome[0] == messages
+        assert cut == len(raw) and got == messages
 
 
 def _cli_line(capsys, argv):
@@ -161,10 +167,29 @@ def test_replay_of_a_damaged_bag_names_the_chunk_and_the_messages_lost(bag, tmp_
                     "its checksum; 48 of its 128 input messages cannot be read")
     assert not (tmp_path / "out").exists()
     cut = tmp_path / "cut.mcap"
-    cut.write_bytes(raw[:second + 5000])
+    cut.write_bytes(raw[:5000])
     assert _cli_line(capsys, ["replay", cut, "--out", tmp_path / "out"]) == (
-        f"actimap replay: {cut}: not a readable ROS 2 bag (it is cut short or its end is "
-        "damaged (no MCAP footer in its last 37 bytes)); none of its messages can be read")
+        f"actimap replay: {cut}: not a readable ROS 2 bag (it is cut short at byte 5000, "
+        "inside its first chunk); none of its messages can be read")
+
+
+def test_a_bag_cut_short_replays_its_complete_chunks_and_says_so(bag, tmp_path, capsys):
+    """As a torn JSON Lines recording does; a cut bag was one line, nothing replayed (and
+    a killed recorder's .partial MCAP, which has no footer either, could not be read)."""
+    path, raw, messages = bag
+    first, second = _chunks(raw)
+    kept = first + 9 + struct.unpack_from("<Q", raw, first + 1)[0]     # the first chunk's end
+    cut = tmp_path / "cut.mcap"
+    cut.write_bytes(raw[:second + 5000])
+    assert cli.main(["replay", str(cut), "--out", str(tmp_path / "out")]) == 0
+    captured = capsys.readouterr()
+    assert captured.err.splitlines()[-1] == (
+        f"replay: {cut} is truncated (it is cut short at byte {second + 5000}: a bag's index "
+        f"and footer come last and are gone, with whatever followed byte {kept}); replayed "
+        "the 80 complete messages before it")
+    summary = json.loads(captured.out)
+    assert summary["truncated"] is True and summary["messages"] == 80
+    assert [encode_message(m) for m in open_recording(cut)] == messages[:80]
 
 
 def test_an_unsealed_bag_that_lost_a_message_says_so(bag, tmp_path, capsys):

@@ -295,6 +295,9 @@ class Recording:
     ``truncated``; a damaged line elsewhere is an :class:`InputError` naming the line.
     """
 
+    #: What a truncated recording lost, for the report line.
+    truncation = "its last line is torn: the recorder was stopped mid-write, or its disk failed"
+
     def __init__(self, path):
         self.path = os.fspath(path)
         self.truncated = False

@@ -49,6 +49,7 @@ damage to a value is not.
 from __future__ import annotations
 
 import functools
+import io
 import json
 import math
 import os
@@ -541,7 +542,10 @@ class BagRecording:
     order the recording pipeline took them (the :class:`~host.recording.Recording`
     interface).  ``path``: an MCAP file, or a rosbag2 folder holding one."""
 
+    #: Whether the bag was cut short (its footer gone), and what that lost: the complete
+    #: chunks before the cut are read, as a JSON Lines recording's complete lines are.
     truncated = False
+    truncation = None
 
     def __init__(self, path: str):
         self.path = os.fspath(path)
@@ -550,10 +554,14 @@ class BagRecording:
         # Kept open for the first iteration: opening reads the index and parses each
         # connection's QoS YAML, ~15 ms a time, a tenth of reading a 40 s session.
         self._reader = None
+        self._cut = None               # a bag cut short: its complete chunks (_CutBag)
         reader = None                  # once open: closed below unless kept
         try:
-            opening = Reader(self.path)
-            opening.open()             # a truncated bag fails here, with nothing to close
+            if _cut_short(self.path):
+                self._cut = _CutBag(self.path)
+                self.truncated, self.truncation = True, self._cut.truncation
+            opening = self._cut or Reader(self.path)
+            opening.open()             # a damaged bag fails here, with nothing to close
             reader = opening
             topics = {c.topic: c for c in reader.connections}
             header = topics.get(HEADER_TOPIC)
@@ -565,7 +573,7 @@ class BagRecording:
                 self.header = json.loads(self.store.deserialize_cdr(
                     raw, "std_msgs/msg/String").data)
                 break
-            damage = _damage(self.path, summary_only=True)
+            damage = None if self._cut else _damage(self.path, summary_only=True)
             if damage:
                 raise InputError(f"{self.path}: {damage}; the bag is damaged, none of its "
                                  "messages can be trusted")
@@ -574,6 +582,9 @@ class BagRecording:
             self._reader, reader = reader, None
         except InputError:
             raise
+        except _Damage as damage:   # a chunk before the cut
+            raise InputError(f"{self.path}: not a readable ROS 2 bag ({damage}); none of its "
+                             "messages can be read") from None
         except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
             raise InputError(f"{self.path}: not a readable ROS 2 bag "
                              f"({_damage(self.path) or err}); none of its messages can be "
@@ -592,12 +603,16 @@ class BagRecording:
                   "actimap_msgs/msg/LaserScan": self._laserscan,
                   "actimap_msgs/msg/Odometry": self._odometry,
                   "actimap_msgs/msg/Tick": self._tick}
+        # Nine messages in ten are motion samples or odometry: read straight from their
+        # CDR, they cost a third of what rosbags' message objects and arrays cost.
+        direct = {"actimap_msgs/msg/ImuSample": imusample_cdr,
+                  "actimap_msgs/msg/Odometry": odometry_cdr}
         deserialize = self.store.deserialize_cdr
         images = 0
         image = None
         reader, self._reader = self._reader, None
         if reader is None:                 # iterated again: open it anew
-            reader = Reader(self.path)
+            reader = self._cut or Reader(self.path)
             reader.open()
         read = 0                           # input messages yielded
         t = None
@@ -612,16 +627,24 @@ class BagRecording:
                         image = (images, raw)
                         images += 1
                         continue
-                    msg = deserialize(raw, connection.msgtype)
-                    if connection.msgtype == "actimap_msgs/msg/CameraFrame":
+                    read_direct = direct.get(connection.msgtype)
+                    message = read_direct(raw) if read_direct is not None else None
+                    if message is not None:
+                        pass                    # read directly
+                    elif connection.msgtype == "actimap_msgs/msg/CameraFrame":
+                        msg = deserialize(raw, connection.msgtype)
                         if image is None or image[0] != msg.image_index:
                             raise InputError(f"{self.path}: camera frame at t={msg.t} has no "
                                              f"image {msg.image_index} before it; the bag is "
                                              "damaged")
+                        # A memoryview: rosbags slices off the CDR header, and a slice
+                        # of bytes would copy the 230 KB image once more.
                         message = CameraFrame(t=msg.t, image=_image(
-                            self.path, deserialize(image[1], "sensor_msgs/msg/Image")))
-                    else:
-                        message = decode[connection.msgtype](msg)
+                            self.path, deserialize(memoryview(image[1]),
+                                                   "sensor_msgs/msg/Image")))
+                    else:       # what the direct readers turn down, rosbags decodes or names
+                        message = decode[connection.msgtype](
+                            deserialize(raw, connection.msgtype))
                 except StopIteration:
                     break
                 except InputError:
@@ -646,7 +669,8 @@ class BagRecording:
         else what the reader met) and how many of the index's input messages are lost."""
         after = f"after input message {read} (t={t:.3f} s)" if read else "before its first message"
         total = max(self._inputs, read + 1)
-        return InputError(f"{self.path}: damaged {after}: {_damage(self.path) or why}; "
+        what = (None if self._cut else _damage(self.path)) or why
+        return InputError(f"{self.path}: damaged {after}: {what}; "
                           f"{total - read} of its {total} input messages cannot be read")
 
     @staticmethod
@@ -685,6 +709,45 @@ class BagRecording:
         return Tick(t=m.t)
 
 
+#: CDR of ``actimap_msgs`` messages as the recorder writes them (little-endian, offsets from
+#: the start of the message, whose 4-byte encapsulation header puts the data's 8-byte
+#: alignment at 4): ImuSample's t, node_id and location length, then after the location
+#: (NUL-terminated, padded to 8) its four float64[3], seq, 4 bytes of padding, node_t_ms
+#: and accel_only; Odometry's t, x, y, yaw, v_mps, w_rps and bumped.
+_CDR_LE = b"\x00\x01\x00\x00"
+_IMU_HEAD = struct.Struct("<4xdiI")
+_IMU_TAIL = struct.Struct("<12di4xq?")
+_ODOMETRY = struct.Struct("<4x6d?")
+
+
+def imusample_cdr(raw: bytes) -> Optional[ImuSample]:
+    """The motion sample in ``raw``, or None unless it is laid out exactly as the recorder
+    writes one (then rosbags decodes it, or names what is wrong)."""
+    if len(raw) < _IMU_HEAD.size or raw[:4] != _CDR_LE:
+        return None
+    t, node_id, length = _IMU_HEAD.unpack_from(raw)
+    end = _IMU_HEAD.size + length                   # just past the location's NUL
+    tail = 4 + ((end - 4 + 7) & -8)
+    if length < 1 or tail + _IMU_TAIL.size != len(raw) or raw[end - 1] != 0:
+        return None
+    try:
+        location = raw[_IMU_HEAD.size:end - 1].decode()
+    except UnicodeDecodeError:
+        return None
+    v = _IMU_TAIL.unpack_from(raw, tail)
+    return ImuSample(t=t, node_id=node_id, location=location, accel_mps2=v[0:3],
+                     gyro_rps=v[3:6], mag_t=v[6:9], attitude_rad=v[9:12], seq=v[12],
+                     node_t_ms=v[13], accel_only=v[14])
+
+
+def odometry_cdr(raw: bytes) -> Optional[Odometry]:
+    """The odometry in ``raw``, or None unless it is exactly as the recorder writes it."""
+    if len(raw) != _ODOMETRY.size or raw[:4] != _CDR_LE:
+        return None
+    t, x, y, yaw, v_mps, w_rps, bumped = _ODOMETRY.unpack(raw)
+    return Odometry(t=t, x=x, y=y, yaw=yaw, v_mps=v_mps, w_rps=w_rps, bumped=bumped)
+
+
 #: The MCAP specification's layout, as far as sealing and damage reports read it: the
 #: magic at both ends, a record's opcode and length, a chunk's fixed fields
 #: (message_start_time, message_end_time, uncompressed_size, uncompressed_crc) and the
@@ -712,10 +775,10 @@ def _footer(f, size: int) -> tuple:
     return summary_start, crc
 
 
-def _records(f, end: int):
-    """``(offset, opcode, length)`` of each record from the first after the magic up to byte
-    ``end`` of the open MCAP file ``f``; one that runs past ``end`` is damage."""
-    offset = len(_MAGIC)
+def _records(f, end: int, offset: int = len(_MAGIC)):
+    """``(offset, opcode, length)`` of each record from byte ``offset`` (the first after
+    the magic) up to byte ``end`` of ``f``, an open MCAP file or a chunk's records in a
+    BytesIO; one that runs past ``end`` is damage."""
     while offset < end:
         f.seek(offset)
         head = f.read(_RECORD.size)
@@ -792,6 +855,100 @@ def _damage(path, summary_only: bool = False) -> Optional[str]:
     except (OSError, struct.error):     # unreadable: the reader's own error says more
         return None
     return None
+
+
+def _cut_short(path) -> bool:
+    """Whether ``path`` is an MCAP file without its footer: cut short (a copy that did not
+    finish, a disk that filled, the ``.partial`` MCAP of a recorder killed before closing),
+    since MCAP writes its summary and footer last."""
+    if not os.path.isfile(path):
+        return False
+    with open(path, "rb") as f:
+        try:
+            _footer(f, f.seek(0, os.SEEK_END))
+        except _Damage:
+            return True
+    return False
+
+
+class _CutConnection(tuple):
+    """A channel of a cut bag as rosbags names a connection's parts."""
+
+    topic = property(lambda self: self[0])
+    msgtype = property(lambda self: self[1])
+    msgcount = property(lambda self: self[2])
+
+
+class _CutBag:
+    """The complete chunks of an MCAP file cut short, read in file order (our bags' log
+    times only increase, so that is their order) behind the part of rosbags' reader
+    interface :class:`BagRecording` uses.  Opening reads every complete chunk once:
+    its checksum, its channels and how many messages each holds."""
+
+    def __init__(self, path: str):
+        self.path = path
+        self._chunks = []              # (offset, length) of each complete chunk
+        with open(path, "rb") as f:
+            size = f.seek(0, os.SEEK_END)
+            try:
+                for offset, opcode, length in _records(f, size):
+                    if opcode == _OP_CHUNK:
+                        self._chunks.append((offset, length))
+            except _Damage:
+                pass                   # the record the cut fell in: what is lost
+        if not self._chunks:
+            raise _Damage(f"it is cut short at byte {size}, inside its first chunk")
+        kept = self._chunks[-1][0] + _RECORD.size + self._chunks[-1][1]
+        self.truncation = (f"it is cut short at byte {size}: a bag's index and footer come "
+                           f"last and are gone, with whatever followed byte {kept}")
+        self.connections = []
+
+    def open(self) -> None:
+        counts = {}
+        channels = self._channels = {}
+        for channel, _, _ in self._records():
+            counts[channel] = counts.get(channel, 0) + 1
+        self.connections = [_CutConnection((*channels[c], counts.get(c, 0)))
+                            for c in sorted(channels)]
+
+    def _records(self):
+        """``(channel id, log time, raw)`` of each message, noting channels on the way."""
+        schemas = {}
+        with open(self.path, "rb") as f:
+            for offset, length in self._chunks:
+                start_ns, end_ns, crc, data = _chunk(f, offset, length)
+                if crc and zlib.crc32(data) != crc:
+                    raise _Damage(f"the chunk at bytes {offset}-{offset + _RECORD.size + length}"
+                                  f" (t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its "
+                                  "checksum")
+                records = io.BytesIO(data)
+                for at, opcode, size in _records(records, len(data), 0):
+                    body = data[at + _RECORD.size:at + _RECORD.size + size]
+                    if opcode == 0x03:          # Schema: id, name, ...
+                        schemas[struct.unpack_from("<H", body)[0]] = _string(body, 2)
+                    elif opcode == 0x04:        # Channel: id, schema id, topic, ...
+                        key, schema = struct.unpack_from("<HH", body)
+                        self._channels[key] = (_string(body, 4), schemas.get(schema))
+                    elif opcode == 0x05:        # Message: channel, sequence, log time, ...
+                        channel, _, log_ns = struct.unpack_from("<HIQ", body)
+                        yield channel, log_ns, body[22:]
+
+    def messages(self, connections):
+        wanted = {c.topic for c in connections}
+        topics = {key: _CutConnection((*value, 0)) for key, value in self._channels.items()}
+        for channel, log_ns, raw in self._records():
+            connection = topics.get(channel)
+            if connection is not None and connection.topic in wanted:
+                yield connection, log_ns, raw
+
+    def close(self) -> None:
+        """Nothing stays open between reads."""
+
+
+def _string(body: bytes, at: int) -> str:
+    """An MCAP string (u32 length, UTF-8) at byte ``at`` of a record's body."""
+    length = struct.unpack_from("<I", body, at)[0]
+    return bytes(body[at + 4:at + 4 + length]).decode()
 
 
 def _quaternion(T, roll: float, pitch: float, yaw: float):

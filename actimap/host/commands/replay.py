@@ -6,7 +6,8 @@ reaches the same state: the ``semantic.json`` written here is byte-identical to 
 run's.  A recording cut off by a crash replays up to the crash and says so: a line on
 stderr and ``"truncated": true`` in the summary.  Progress goes to stderr, a one-line JSON
 summary (messages, world seconds, real-time factor) to stdout.  A damaged or hostile
-recording is one line naming the file and the line (docs/limits.md), exit 2.
+recording is one line naming the file and the line (docs/limits.md), exit 2; a bag cut
+short replays its complete chunks and says so, as a torn recording does.
 
 A recording is JSON Lines or a ROS 2 bag (``actimap run --record FILE.mcap``,
 docs/ros2.md), told apart by its first bytes.  ``--view [PORT]`` serves the replay to
@@ -118,6 +119,9 @@ def replay(path, progress=None, observers_for=None, speed=None):
     records = pipeline.finish()
     for observer in observers:
         observer.on_finish(records)
+    if recording.truncated and count and progress is not None:
+        progress(f"replay: {path} is truncated ({recording.truncation}); replayed the "
+                 f"{count} complete messages before it")
     return pipeline, count, time.process_time() - started, recording.truncated
 
 
@@ -154,9 +158,6 @@ def run(args):
             view.close()
     if count == 0:
         raise InputError(f"{args.log}: the recording holds no messages")
-    if truncated:
-        report(f"replay: {args.log} is truncated (its last line is torn: the recorder was "
-               f"stopped mid-write, or its disk failed); replayed the {count} complete messages before it")
     write_outputs(args.out, pipeline)
     span = (pipeline.t or 0.0) - (pipeline.first_t or 0.0)
     print(json.dumps({"out": os.path.abspath(args.out), "messages": count,
