@@ -33,7 +33,8 @@ increasing over the whole file, the bag reads back in exactly the order it was w
 
 Crash safety is the JSON Lines format's strength, not MCAP's: the file is written to
 ``FILE.mcap.partial/`` and moved into place on close; a run killed mid-way leaves that
-folder, whose MCAP lacks its summary and footer (``mcap recover`` can salvage it).
+folder, whose MCAP lacks its summary and footer: read as a bag cut short (its complete
+chunks, then ``truncated``).
 
 Damage: rosbags' writer leaves the MCAP checksums at 0 ("not computed"), so a flipped bit
 in a bag would replay as a different session with no word said.  Closing a bag therefore
