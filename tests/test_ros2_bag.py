@@ -6,6 +6,7 @@ and ``actimap replay`` of either bag gives the run's ``semantic.json``."""
 
 import collections
 import json
+import struct
 import subprocess
 import sys
 from pathlib import Path
@@ -210,3 +211,47 @@ def test_actimap_map_names_what_a_bag_lacks(session, tmp_path, capsys):
     assert "no odometry" in capsys.readouterr().err
     assert main(["map", str(tmp_path / "missing.mcap"), "--format", "ros2"]) == 2
     assert "no such bag" in capsys.readouterr().err
+
+
+def test_motion_samples_and_odometry_are_read_from_their_cdr_as_rosbags_reads_them(tmp_path):
+    """Nine input messages in ten are motion samples or odometry, and the bag reader takes
+    them straight from their CDR: what it reads is what rosbags' deserialiser reads, and
+    anything not laid out exactly as the recorder writes it is turned down (None), left to
+    rosbags to decode or to name as damage."""
+    from rosbags.rosbag2 import Reader
+
+    from actimap.host.messages import ImuSample, Odometry
+    from actimap.host.pipeline import Pipeline
+    from actimap.host.rosbag import (BagRecorder, BagRecording, imusample_cdr, odometry_cdr,
+                                     typestore)
+
+    written = [ImuSample(t=0.05 * i + 1e-9, node_id=i + 1, location=location,
+                         accel_mps2=(0.1 * i, -9.81, 1e-300), gyro_rps=(-0.0, 0.5, 1.5),
+                         mag_t=(2e-5, -3e-5, 4.5e-5), attitude_rad=(0.1, -0.2, 3.14),
+                         seq=65535 - i, node_t_ms=2 ** 40 + i, accel_only=bool(i % 2))
+               for i, location in enumerate(("waist", "thigh", "hand"))]   # 3 paddings
+    written += [Odometry(t=0.2 + 0.01 * i, x=1.5, y=-2.25, yaw=-3.0, v_mps=0.3 * i,
+                         w_rps=-0.1, bumped=bool(i)) for i in range(2)]
+    path = tmp_path / "few.mcap"
+    with BagRecorder(str(path), Pipeline(), {"world": "test"}) as recorder:
+        for message in written:
+            recorder.write(message)
+    assert list(BagRecording(str(path))) == written
+
+    store = typestore()
+    direct = {"actimap_msgs/msg/ImuSample": (imusample_cdr, BagRecording._imusample),
+              "actimap_msgs/msg/Odometry": (odometry_cdr, BagRecording._odometry)}
+    reader = Reader(path)
+    reader.open()
+    raws = [(c.msgtype, raw) for c, _, raw in reader.messages() if c.msgtype in direct]
+    reader.close()
+    assert len(raws) == len(written)
+    for msgtype, raw in raws:
+        read, by_rosbags = direct[msgtype]
+        assert read(raw) == by_rosbags(store.deserialize_cdr(raw, msgtype))
+        for damaged in (raw[:-1], raw + bytes(8), b"\x00\x00" + raw[2:], raw[:3]):
+            assert read(damaged) is None
+    imu = raws[0][1]                    # "waist": its length at 16, its NUL at 25
+    assert imusample_cdr(imu[:25] + b"x" + imu[26:]) is None
+    assert imusample_cdr(imu[:20] + b"\xff" + imu[21:]) is None      # not UTF-8
+    assert imusample_cdr(imu[:16] + struct.pack("<I", 2) + imu[20:]) is None
