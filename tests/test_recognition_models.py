@@ -76,7 +76,11 @@ def run_cli(*args):
 
 def test_train_then_evaluate_from_the_command_line(tmp_path):
     out = tmp_path / "models"
-    done = run_cli("train", "--subjects", "2", "--steps", "9", "--out", str(out))
+    # One re-mounted copy per subject (the default is two): the body still needs one to
+    # be right on the evaluation's mountings (none: 0.46), and training takes 22 s of CPU
+    # instead of 56 s.
+    done = run_cli("train", "--subjects", "2", "--steps", "9", "--augment", "1",
+                   "--out", str(out))
     assert done.returncode == 0, done.stderr
     assert sorted(os.listdir(out)) == ["body.npz", "daily.npz", "gesture.npz"]
     done = run_cli("evaluate", "--subjects", "1", "--models", str(out), "--json",
