@@ -13,18 +13,18 @@ recording back, opening it included.
 
 ``--view`` replays once more with the live Foxglove view attached and one WebSocket client
 subscribed to every topic; ``--ros2`` with the ROS 2 node on Zenoh and one peer subscribed
-to every topic.  Their cost is the pipeline thread's extra CPU as a share of the pipeline's
-own (the SDK and Zenoh send from their own threads), each the fastest of three alternating
-passes; the goal is 10 %.  All passes are
-timed on the pipeline thread (``time.thread_time``), so the other threads' work — sending,
-the client — is not counted as the pipeline's.
+to every topic, each client in a process of its own, as Foxglove or a ROS tool is.  Their
+cost is the pipeline thread's extra CPU as a share of the pipeline's own (the SDK and Zenoh
+send from their own threads); the goal is 10 %.  All passes are timed on the pipeline
+thread (``time.thread_time``), so the other threads' work — sending, the client — is not
+counted as the pipeline's; every figure is the fastest of three alternating passes.
 """
 
-import json
 import math
 import os
+import subprocess
+import sys
 import tempfile
-import threading
 import time
 
 from actimap.host.recording import open_recording
@@ -33,8 +33,9 @@ from actimap.tools.bench import Figure
 GOAL = 50.0
 #: The most the view or the ROS 2 node may add to the pipeline thread's CPU (%).
 WATCH_GOAL_PERCENT = 10.0
-#: Passes with and without the view or node, each figure the fastest of them.
-WATCH_REPEATS = 3
+#: Passes of each kind (the read, the pipeline alone, with the view or node), each figure
+#: the fastest of them.
+REPEATS = 3
 
 
 def _record(path, world_s):
@@ -54,7 +55,8 @@ def _record(path, world_s):
 
 def _replay(header, messages, observers=()):
     """(pipeline, its thread's CPU seconds, messages the observers sent) for processing
-    ``messages`` with ``observers`` (factories taking the pipeline) attached."""
+    ``messages`` with ``observers`` attached: factories taking the pipeline and returning
+    the observer and its client's process, ended with the pass."""
     from actimap.host.commands.replay import pipeline_for
 
     pipeline = pipeline_for(header)
@@ -62,27 +64,25 @@ def _replay(header, messages, observers=()):
     started = time.thread_time()
     for message in messages:
         records = pipeline.process(message)
-        for observer in attached:
+        for observer, _ in attached:
             observer.on_record(message, records)
     records = pipeline.finish()
-    for observer in attached:
+    for observer, _ in attached:
         observer.on_finish(records)
     seconds = max(time.thread_time() - started, 1e-9)
     sent = 0
-    for observer in attached:
+    for observer, client in attached:
         observer.close()
+        client.kill()
+        client.wait()
         sent += sum(observer.sent.values())
     return pipeline, seconds, sent
 
 
-def _view(pipeline):
-    """A live view on a free loopback port with one client subscribed to every topic."""
-    from websockets.sync.client import connect
-
-    from actimap.host.view import LiveView
-
-    view = LiveView(pipeline, port=0)
-    ws = connect(view.url, subprotocols=["foxglove.sdk.v1"])
+_CLIENT = """
+import json, sys
+from websockets.sync.client import connect
+with connect(sys.argv[1], subprotocols=["foxglove.sdk.v1"], max_size=None) as ws:
     channels = []
     while not channels:
         doc = json.loads(ws.recv())
@@ -90,19 +90,25 @@ def _view(pipeline):
             channels = doc["channels"]
     ws.send(json.dumps({"op": "subscribe", "subscriptions": [
         {"id": i, "channelId": c["id"]} for i, c in enumerate(channels)]}))
-
-    def drain():
-        try:
-            for _ in ws:
-                pass
-        except Exception:   # the server stopped: the bench is over
+    try:
+        for _ in ws:      # until the view stops
             pass
+    except Exception:
+        pass
+"""
 
-    threading.Thread(target=drain, daemon=True).start()
-    deadline = time.monotonic() + 5.0
+
+def _view(pipeline):
+    """The live view on a free loopback port, and one WebSocket client subscribed to every
+    topic in a process of its own, as Foxglove is."""
+    from actimap.host.view import LiveView
+
+    view = LiveView(pipeline, port=0)
+    client = subprocess.Popen([sys.executable, "-c", _CLIENT, view.url])
+    deadline = time.monotonic() + 10.0
     while not view.scan.has_sinks() and time.monotonic() < deadline:
         time.sleep(0.01)
-    return view
+    return view, client
 
 
 _PEER = """
@@ -118,39 +124,20 @@ sys.stdin.read()          # until the bench ends it
 """
 
 
-class _Ros2Watched:
-    """The ROS 2 node with one Zenoh peer, in a process of its own as a ROS tool would
-    be, subscribed to every topic (``0/**``)."""
+def _ros2(pipeline):
+    """The ROS 2 node, and one Zenoh peer subscribed to every topic (``0/**``) in a process
+    of its own, as a ROS tool is."""
+    from actimap.host.ros2_zenoh import Ros2Node
 
-    def __init__(self, pipeline):
-        import subprocess
-        import sys
-
-        from actimap.host.ros2_zenoh import Ros2Node
-
-        endpoint = f"tcp/127.0.0.1:{_free_port()}"
-        self.peer = subprocess.Popen([sys.executable, "-c", _PEER, endpoint],
-                                     stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
-        self.peer.stdout.readline()
-        self.node = Ros2Node(pipeline, endpoint=endpoint)
-        deadline = time.monotonic() + 5.0
-        while not self.node.publishers["/scan"].matched and time.monotonic() < deadline:
-            time.sleep(0.01)
-
-    def on_record(self, message, records):
-        self.node.on_record(message, records)
-
-    def on_finish(self, records):
-        self.node.on_finish(records)
-
-    @property
-    def sent(self):
-        return self.node.sent
-
-    def close(self):
-        self.node.close()
-        self.peer.kill()
-        self.peer.wait()
+    endpoint = f"tcp/127.0.0.1:{_free_port()}"
+    peer = subprocess.Popen([sys.executable, "-c", _PEER, endpoint],
+                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    peer.stdout.readline()
+    node = Ros2Node(pipeline, endpoint=endpoint)
+    deadline = time.monotonic() + 5.0
+    while not node.publishers["/scan"].matched and time.monotonic() < deadline:
+        time.sleep(0.01)
+    return node, peer
 
 
 def _free_port():
@@ -161,41 +148,49 @@ def _free_port():
         return s.getsockname()[1]
 
 
+def _read(path):
+    """(header, messages, CPU seconds) of reading the recording at ``path``, opening it
+    included."""
+    started = time.thread_time()
+    recording = open_recording(path)
+    messages = list(recording)
+    return recording.header, messages, time.thread_time() - started
+
+
 def measure(quick=False, view=False, ros2=False):
     path = os.environ.get("ACTIMAP_BENCH_RECORDING")
+    watches = {name: make for name, make, asked in
+               (("view", _view, view), ("ROS 2 node", _ros2, ros2)) if asked}
+    decode_s = alone_s = math.inf
+    watched = {name: (math.inf, 0) for name in watches}
     with tempfile.TemporaryDirectory() as folder:
         if not path:
             path = os.path.join(folder, "session.mcap")
             _record(path, 40.0 if quick else 240.0)
-        # Read everything first, then time the pipeline alone: subtracting a separately
-        # timed read from a timed replay left a difference of two noisy numbers.
-        started = time.thread_time()
-        recording = open_recording(path)
-        messages = list(recording)
-        decode_s = time.thread_time() - started
-        pipeline, pure_s, _ = _replay(recording.header, messages)
-        read_share = pure_s / (pure_s + decode_s)     # of two passes run side by side
-        alone_s = pure_s
-        watches = {name: make for name, make, asked in
-                   (("view", _view, view), ("ROS 2 node", _Ros2Watched, ros2)) if asked}
-        watched = {name: (math.inf, 0) for name in watches}
-        # On a shared machine one pass can take twice another's CPU (caches, frequency):
-        # alternate the passes and keep each one's fastest.
-        for _ in range(WATCH_REPEATS if watches else 0):
-            alone_s = min(alone_s, _replay(recording.header, messages)[1])
+        # Each pass reads everything, then replays it alone and with each watcher: a read
+        # timed inside a replay left a difference of two noisy numbers.  On a shared
+        # machine one pass can take twice another's CPU (caches, frequency, the other
+        # sessions): the passes alternate and each figure is the fastest of its kind.
+        for _ in range(REPEATS):
+            header, messages, seconds = _read(path)
+            decode_s = min(decode_s, seconds)
+            replayed, seconds, _ = _replay(header, messages)
+            if seconds < alone_s:
+                pipeline, alone_s = replayed, seconds
             for name, make in watches.items():
-                _, seconds, sent = _replay(recording.header, messages, [make])
+                _, seconds, sent = _replay(header, messages, [make])
                 watched[name] = min(watched[name], (seconds, sent))
+    read_share = alone_s / (alone_s + decode_s)
     span = pipeline.t - pipeline.first_t
     kind = "bag" if path.endswith(".mcap") or os.path.isdir(path) else "JSON Lines"
     figures = [
-        Figure("real-time factor, full pipeline (one core)", span / pure_s, "x",
+        Figure("real-time factor, full pipeline (one core)", span / alone_s, "x",
                f"goal >= {GOAL:g}x; {span:.0f} world s, {len(messages)} messages"),
-        Figure("real-time factor incl. reading the recording", read_share * span / pure_s, "x",
+        Figure("real-time factor incl. reading the recording", read_share * span / alone_s, "x",
                f"{100.0 * read_share:.0f} % of the pipeline alone (goal >= 80 %); {kind}"),
     ]
     for stage, cpu in pipeline.stage_seconds.items():
-        figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / pure_s, "%",
+        figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / alone_s, "%",
                               f"{cpu:.2f} s"))
     figures.append(Figure("  decode CPU", decode_s, "s", f"{len(messages)} messages"))
     for name, (seconds, sent) in watched.items():
