@@ -15,8 +15,9 @@ on with the next block.  When the stream stalls (errors, a sensor reset, an unpl
 the driver runs the connect sequence again; the port reopens itself with backoff.
 
 Line framing, sums and the 6-bit encoding are :mod:`actimap.protocol.scip`, which the
-URG-04LX emulator speaks too; this module adds the connect sequence, the time sync and the
-conversion to SI.
+URG-04LX emulator speaks too; the connect sequence and the time sync are the sans-I/O core
+:mod:`actimap.host.drivers.scip_connect`; this module does their I/O, reads the stream and
+converts it to SI.
 """
 
 import math
@@ -27,11 +28,12 @@ import serial
 
 from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort
+from actimap.host.drivers.scip_connect import (Command, ConnectError, Drain, HostTime, Write,
+                                               connect_sequence, drive)
 from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
 from actimap.host.messages import LaserScan
-from actimap.protocol.scip import (LF, ScanRequest, decode_block, decode_int, decode_values,
-                                   line_ok, parse_info)
+from actimap.protocol.scip import LF, ScanRequest, decode_block, decode_values
 
 # ---------------------------------------------------------------------------------------
 # Scan geometry and range conversion.
@@ -236,59 +238,36 @@ class ScipDriver(Driver):
         return self
 
     def _initialise(self):
-        """LF + drain, QT (with SCIP2.0 / TM2 recovery), VV, PP, TM sync; raises DeviceError."""
+        """The connect sequence (:mod:`~actimap.host.drivers.scip_connect`) on this port;
+        raises DeviceError."""
         self._needs_init = False
-        self.port.write(LF)
-        self._drain(0.05)
-        reply = self._command(b"QT")
-        if reply is None:
-            raise DeviceError(f"hokuyo: no reply from {self.url} to QT; check the sensor is "
-                              "powered (USB bus power, or its 12 V supply) and the port/address")
-        status = reply[1] if len(reply) > 1 else b""
-        if status == b"0Ee":
-            self._command(b"TM2")
-        elif status == b"E":
-            self._command(b"SCIP2.0")
-        elif status[:2] != b"00":
-            self._command(b"RS")
-        reply = self._command(b"VV")
-        self.identity = parse_info(reply[2:]) if reply and reply[1][:2] == b"00" else {}
-        reply = self._command(b"PP")
-        if reply is None or reply[1][:2] != b"00":
-            raise DeviceError(f"hokuyo: {self.url} did not answer PP; is it a SCIP 2.0 sensor?")
         try:
-            self.geometry = ScanGeometry(parse_info(reply[2:]))
-        except ValueError as err:
-            raise DeviceError(f"hokuyo: {self.url}: {err}") from err
-        self._time_sync()
+            connected = drive(connect_sequence(self.tm_samples, ScanGeometry), self._perform)
+        except ConnectError as err:
+            raise DeviceError(err.line(self.url)) from None
+        self.identity = connected.identity
+        self.geometry = connected.geometry
+        self.time_offset_s = connected.time_offset_s
+        self._ts_last = None
+        self._ts_wraps = 0
+
+    def _perform(self, step):
+        """One step of the connect sequence, on the port and this driver's clocks."""
+        if isinstance(step, Command):
+            return self._command(step.line)
+        if isinstance(step, HostTime):
+            return self.clock()
+        if isinstance(step, Write):
+            self.port.write(step.data)
+        elif isinstance(step, Drain):
+            self._drain(step.seconds)
+        return None
 
     def _drain(self, wall_s):
         end = self._rt.monotonic() + wall_s
         while self._rt.monotonic() < end:
             self._fill()
         self._rx.clear()
-
-    def _time_sync(self):
-        """Host offset of the sensor timer from the TM1 sample with the shortest round trip."""
-        if self._command(b"TM0") is None:
-            raise DeviceError(f"hokuyo: {self.url} stopped answering during TM time sync")
-        best = None
-        for _ in range(self.tm_samples):
-            t_sent = self.clock()
-            reply = self._command(b"TM1")
-            t_back = self.clock()
-            if not reply or len(reply) < 3 or reply[1][:2] != b"00" or not line_ok(reply[2]):
-                continue
-            ts_ms = decode_int(reply[2][:4])
-            trip = t_back - t_sent
-            if best is None or trip < best[0]:
-                best = (trip, (t_sent + t_back) / 2.0 - ts_ms / 1000.0)
-        self._command(b"TM2")
-        if best is None:
-            raise DeviceError(f"hokuyo: {self.url} gave no valid TM1 time; check the firmware")
-        self.time_offset_s = best[1]
-        self._ts_last = None
-        self._ts_wraps = 0
 
     def _host_time(self, ts_ms):
         """Sensor timestamp (24-bit ms, wrapping) → host seconds.
