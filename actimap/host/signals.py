@@ -49,3 +49,27 @@ def _deliver(signum: int, handler) -> None:
     elif handler == signal.SIG_DFL:
         os.kill(os.getpid(), signum)   # the default action: the process ends as signalled
     # SIG_IGN, or a handler installed outside Python (None): nothing to do
+
+
+def _raise_interrupt(signum, frame) -> None:
+    raise KeyboardInterrupt
+
+
+@contextlib.contextmanager
+def terminate_as_interrupt() -> Iterator[None]:
+    """Run the block with SIGTERM raising KeyboardInterrupt, as Python's SIGINT does: a
+    supervisor's stop then unwinds through the same ``finally`` blocks as Ctrl-C (temp
+    folders removed, child processes stopped) instead of ending the process where it
+    stands and leaving them."""
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+
+
+def ignore_interrupt() -> None:
+    """For a worker process its parent stops (a pool's initializer): Ctrl-C at a terminal
+    reaches the whole process group, and a worker waiting for work would print a
+    KeyboardInterrupt traceback; the parent, which holds the pool, stops its workers."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)

@@ -21,6 +21,7 @@ import tempfile
 import time
 from typing import Any, NamedTuple
 
+from actimap.host import signals
 from actimap.tools.calibration import merge_calibration
 
 HELP = "many simulated runs in parallel processes; totals and per-run scores (--json)"
@@ -154,8 +155,15 @@ def run(args: argparse.Namespace) -> int:
     started = time.monotonic()
     runs = []
     try:
-        # spawn: each worker starts clean (no threads or kernels inherited from this process)
-        with multiprocessing.get_context("spawn").Pool(min(jobs, len(tasks))) as pool:
+        # spawn: each worker starts clean (no threads or kernels inherited from this process).
+        # A SIGTERM unwinds as Ctrl-C does (the process used to end at once, its workers
+        # running on to a BrokenPipeError traceback, the temp folder left): the pool sends
+        # its workers SIGTERM, a run stops as a stopped run does, and its worker, one task
+        # a worker, then exits instead of waiting for work the stopping pool never sends.
+        with (signals.terminate_as_interrupt(),
+              multiprocessing.get_context("spawn").Pool(
+                  min(jobs, len(tasks)), initializer=signals.ignore_interrupt,
+                  maxtasksperchild=1) as pool):
             for record in pool.imap(_one_run, tasks):
                 runs.append(record)
                 print(f"sweep: {record['world']} seed {record['seed']}: {record['correct']} of "
