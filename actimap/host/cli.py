@@ -23,6 +23,8 @@ else — when that cannot be written — the temp folder (docs/troubleshooting.m
 import argparse
 import importlib
 import os
+import select
+import signal
 import sys
 import tempfile
 import threading
@@ -93,12 +95,15 @@ def main(argv=None):
     threading.excepthook = lambda hook: _thread_crash(args.command, argv, hook)
     try:
         status = args._run(args)
+        sys.stdout.flush()      # here, not at exit, where a closed pipe would be a traceback
     except ActimapError as err:
         print(f"actimap {args.command}: {_one_line(err)}", file=sys.stderr)
         return err.exit_status
     except KeyboardInterrupt:
         return 0
     except Exception as err:  # noqa: BLE001 - the last resort: a defect, no traceback on screen
+        if isinstance(err, BrokenPipeError) and _stdout_gone():
+            return 128 + signal.SIGPIPE     # as a C tool killed by SIGPIPE, and as quietly
         print(f"actimap {args.command}: internal error ({type(err).__name__}: "
               f"{_one_line(err)[:200]}); please report it with "
               f"{_save_traceback(argv, traceback.format_exc())}", file=sys.stderr)
@@ -106,6 +111,24 @@ def main(argv=None):
     finally:
         threading.excepthook = previous_hook
     return 0 if status is None else int(status)
+
+
+def _stdout_gone() -> bool:
+    """True if standard output's reader has left (``actimap paper table5 | head``): the
+    rest of the output has nowhere to go, which is no defect.  Standard output then points
+    at the null device, so the interpreter's own flush at exit does not fail again."""
+    try:
+        fd = sys.stdout.fileno()
+        poller = select.poll()
+        poller.register(fd, select.POLLOUT)
+        gone = any(events & select.POLLERR for _, events in poller.poll(0))
+    except (AttributeError, OSError, ValueError):   # no real file behind it
+        return False
+    if gone:                        # a pipe whose read end is closed reports an error
+        devnull = os.open(os.devnull, os.O_WRONLY)
+        os.dup2(devnull, fd)
+        os.close(devnull)
+    return gone
 
 
 def _thread_crash(command: str, argv, hook) -> None:
