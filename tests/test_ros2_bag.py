@@ -255,3 +255,86 @@ def test_motion_samples_and_odometry_are_read_from_their_cdr_as_rosbags_reads_th
     assert imusample_cdr(imu[:25] + b"x" + imu[26:]) is None
     assert imusample_cdr(imu[:20] + b"\xff" + imu[21:]) is None      # not UTF-8
     assert imusample_cdr(imu[:16] + struct.pack("<I", 2) + imu[20:]) is None
+
+
+def test_the_standard_topics_packed_from_templates_are_the_bytes_rosbags_writes():
+    """Motion samples, odometry, transforms and scans (nine messages in ten on the standard
+    topics) are packed into CDR templates, not built as rosbags objects: every byte is
+    what rosbags' serialiser writes for the message built from its ROS 2 Jazzy type."""
+    import math
+
+    from actimap.host.messages import ImuSample, LaserScan, Odometry
+    from actimap.host.pipeline import Pipeline
+    from actimap.host.rosbag import RosTopics, typestore
+
+    store = typestore()
+    T = store.types
+    topics = RosTopics(Pipeline(), store, laser_pose=(0.12, -0.03, 0.25))
+
+    def stamp(t):
+        sec = math.floor(t)
+        return T["builtin_interfaces/msg/Time"](sec=sec, nanosec=round((t - sec) * 1e9))
+
+    def header(t, frame):
+        return T["std_msgs/msg/Header"](stamp=stamp(t), frame_id=frame)
+
+    def vector(x=0.0, y=0.0, z=0.0):
+        return T["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
+
+    def quaternion(roll, pitch, yaw):
+        cr, sr = math.cos(roll / 2), math.sin(roll / 2)
+        cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
+        cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
+        return T["geometry_msgs/msg/Quaternion"](
+            x=sr * cp * cy - cr * sp * sy, y=cr * sp * cy + sr * cp * sy,
+            z=cr * cp * sy - sr * sp * cy, w=cr * cp * cy + sr * sp * sy)
+
+    def tf(t, frames):
+        return T["tf2_msgs/msg/TFMessage"](transforms=[T["geometry_msgs/msg/TransformStamped"](
+            header=header(t, parent), child_frame_id=child,
+            transform=T["geometry_msgs/msg/Transform"](translation=vector(x, y),
+                                                       rotation=quaternion(0, 0, yaw)))
+            for parent, child, x, y, yaw in frames])
+
+    def expect(topic, msg):
+        return bytes(store.serialize_cdr(msg, {"/tf_static": "tf2_msgs/msg/TFMessage"}.get(
+            topic, msg.__msgtype__)))
+
+    packed = list(topics.static(0.0))
+    built = [("/tf_static", tf(0.0, [("base_link", "laser", 0.12, -0.03, 0.25),
+                                     ("base_link", "camera_link", 0.0, 0.0, 0.0)]))]
+    for i, location in enumerate(("waist", "thigh", "hand")):
+        sample = ImuSample(t=12.345678901 + i, node_id=i, location=location,
+                           accel_mps2=(0.5, -9.8, 1e-3 * i), gyro_rps=(0.1, -0.2, 0.3),
+                           mag_t=(1e-5, 2e-5, 3e-5), attitude_rad=(0.1 * i, -0.2, 3.0),
+                           accel_only=i == 1)
+        packed += topics.inputs(sample)
+        absent = np.array([-1.0 if sample.accel_only else 0.0] + [0.0] * 8)
+        built.append((f"/imu/{location}", T["sensor_msgs/msg/Imu"](
+            header=header(sample.t, f"imu_{location}"),
+            orientation=quaternion(*sample.attitude_rad),
+            orientation_covariance=absent, angular_velocity=vector(0.1, -0.2, 0.3),
+            angular_velocity_covariance=absent, linear_acceleration=vector(*sample.accel_mps2),
+            linear_acceleration_covariance=np.zeros(9))))
+    odom = Odometry(t=7.5, x=1.25, y=-0.5, yaw=-2.0, v_mps=0.3, w_rps=-0.4)
+    packed += topics.inputs(odom)
+    built += [("/odom", T["nav_msgs/msg/Odometry"](
+        header=header(7.5, "odom"), child_frame_id="base_link",
+        pose=T["geometry_msgs/msg/PoseWithCovariance"](pose=T["geometry_msgs/msg/Pose"](
+            position=T["geometry_msgs/msg/Point"](x=1.25, y=-0.5, z=0.0),
+            orientation=quaternion(0, 0, -2.0)), covariance=np.zeros(36)),
+        twist=T["geometry_msgs/msg/TwistWithCovariance"](twist=T["geometry_msgs/msg/Twist"](
+            linear=vector(0.3), angular=vector(z=-0.4)), covariance=np.zeros(36)))),
+        ("/tf", tf(7.5, [("odom", "base_link", 1.25, -0.5, -2.0)]))]
+    for ranges in (np.array([0.5, np.inf, np.nan, 5.6]), np.linspace(0.02, 4.0, 682, dtype="<f4")):
+        scan = LaserScan(t=3.999999999, angle_min=-2.08, angle_increment=0.006136,
+                         time_increment=1e-4, scan_time=0.1, range_min=0.02, range_max=5.6,
+                         ranges=ranges)
+        packed += topics.inputs(scan)
+        built.append(("/scan", T["sensor_msgs/msg/LaserScan"](
+            header=header(scan.t, "laser"), angle_min=-2.08,
+            angle_max=-2.08 + 0.006136 * (len(ranges) - 1), angle_increment=0.006136,
+            time_increment=1e-4, scan_time=0.1, range_min=0.02, range_max=5.6,
+            ranges=ranges.astype(np.float32), intensities=np.zeros(0, np.float32))))
+    assert [(topic, bytes(cdr)) for topic, _, cdr in packed] == \
+        [(topic, expect(topic, msg)) for topic, msg in built]

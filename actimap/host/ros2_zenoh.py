@@ -72,7 +72,7 @@ CLOSE_WAIT_S = 2.0
 #: every one): odometry and its transform at 20 Hz (the Create streams at 66 Hz), the
 #: motion samples at 10 Hz a node, the camera at 2 Hz (230 KB a raw frame, a JPEG encode
 #: a compressed one).  Scans, map → odom and everything the pipeline decides go out whole;
-#: the map at most every two world seconds, as in the live view (the bag: every second).
+#: the map at most every five world seconds, as in the live view (the bag: every second).
 LIVE_PERIODS_S = {"/odom": 0.05, "/tf": 0.05, IMAGE_TOPIC: 0.5, COMPRESSED_TOPIC: 0.5,
                   **{f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS}}
 
@@ -267,10 +267,8 @@ class Ros2Node:
         return lambda topic: self.publishers[topic].matched and self._rate.due(topic, t)
 
     def _publish(self, messages: list) -> None:
-        serialize = self.store.serialize_cdr
-        for topic, t, msg in messages:
-            publisher = self.publishers[topic]
-            publisher.put(bytes(serialize(msg, publisher.msgtype)), t)
+        for topic, t, cdr in messages:
+            self.publishers[topic].put(bytes(cdr), t)
             self.sent[topic] += 1
 
     def on_record(self, message: Any, records: list) -> None:

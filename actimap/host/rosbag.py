@@ -206,7 +206,12 @@ class RosTopics:
     messages the pipeline takes and what it produced.  One builder serves every sink — the
     bag (:class:`BagRecorder`) and the live ROS 2 node — so both say exactly the same.
 
-    Each method returns ``(topic, t, msg)`` triples in the order they are to be written.
+    Each method returns ``(topic, t, cdr)`` triples in the order they are to be written,
+    ``cdr`` the message serialised (CDR, little-endian, as rosbags writes it): once for
+    every sink.  The messages that go out most — motion samples, odometry, transforms and
+    scans, nine in ten — are packed into byte templates of their fixed layout
+    (:class:`_Template`) rather than built as rosbags objects and serialised, which costs
+    three times as much; the rest go through rosbags.
     ``wanted(topic)``: whether anyone will read the topic; a message for an unwanted topic
     is never built (a live node skips what no subscriber matched; a bag wants everything).
     ``pipeline``: the pipeline whose grid, poses and places the derived topics show.
@@ -221,13 +226,13 @@ class RosTopics:
         self.laser_pose = tuple(float(v) for v in laser_pose)
         self._last_grid = None
         self._map_t = -math.inf
+        self._templates: dict = {}      # _Template per layout (frames, message kind)
 
     # ------------------------------------------------------------------ building blocks
 
     def _time(self, t: float):
-        sec = math.floor(t)
-        return self._types["builtin_interfaces/msg/Time"](
-            sec=int(sec), nanosec=min(int(round((t - sec) * 1e9)), 999_999_999))
+        sec, nanosec = _stamp(t)
+        return self._types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
     def header(self, t: float, frame: str):
         """std_msgs/Header stamped ``t`` (host seconds) in ``frame``."""
@@ -235,26 +240,35 @@ class RosTopics:
 
     def _pose(self, x: float, y: float, yaw: float):
         T = self._types
+        qx, qy, qz, qw = _quaternion(0.0, 0.0, yaw)
         return T["geometry_msgs/msg/Pose"](
             position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-            orientation=_quaternion(T, 0.0, 0.0, yaw))
+            orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))
 
-    def _tf_message(self, t: float, frames: list):
-        T = self._types
-        return T["tf2_msgs/msg/TFMessage"](transforms=[
-            T["geometry_msgs/msg/TransformStamped"](
-                header=self.header(t, parent), child_frame_id=child,
-                transform=T["geometry_msgs/msg/Transform"](
-                    translation=T["geometry_msgs/msg/Vector3"](x=float(x), y=float(y), z=0.0),
-                    rotation=_quaternion(T, 0.0, 0.0, yaw)))
-            for parent, child, x, y, yaw in frames])
+    def _serialized(self, topic: str, msg: Any):
+        return self.store.serialize_cdr(msg, ROS_TOPICS[topic])
+
+    def _tf(self, t: float, frames: list) -> bytearray:
+        """tf2_msgs/TFMessage of ``(parent, child, x, y, yaw)`` transforms stamped ``t``."""
+        key = tuple((parent, child) for parent, child, *_ in frames)
+        template = self._templates.get(key)
+        if template is None:
+            fields = ["I"]
+            for parent, child in key:
+                fields += ["iI", parent.encode(), child.encode(), "7d"]
+            template = self._templates[key] = _Template(*fields)
+        stamp = _stamp(t)
+        groups = [(len(frames),)]
+        for _, _, x, y, yaw in frames:
+            groups += [stamp, (x, y, 0.0, *_quaternion(0.0, 0.0, yaw))]
+        return template.pack(*groups)
 
     # ------------------------------------------------------------------ topics
 
     def static(self, t: float = 0.0) -> list:
         """``/tf_static``: the laser and the camera on the robot."""
         lx, ly, lyaw = self.laser_pose
-        return [("/tf_static", t, self._tf_message(t, [
+        return [("/tf_static", t, self._tf(t, [
             ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0.0, 0.0, 0.0)]))]
 
     def inputs(self, message: Any, wanted=_everything) -> list:
@@ -268,61 +282,59 @@ class RosTopics:
                 out.append((topic, t, self._imu(message)))
         elif isinstance(message, LaserScan):
             if wanted("/scan"):
-                ranges = np.asarray(message.ranges)
-                out.append(("/scan", t, T["sensor_msgs/msg/LaserScan"](
-                    header=self.header(t, "laser"), angle_min=message.angle_min,
-                    angle_max=message.angle_min + message.angle_increment * (len(ranges) - 1),
-                    angle_increment=message.angle_increment,
-                    time_increment=message.time_increment, scan_time=message.scan_time,
-                    range_min=message.range_min, range_max=message.range_max,
-                    ranges=ranges.astype(np.float32), intensities=np.zeros(0, np.float32))))
+                out.append(("/scan", t, self._scan(message)))
         elif isinstance(message, Odometry):
             if wanted("/odom"):
                 out.append(("/odom", t, self._odometry(message)))
             if wanted("/tf"):
-                out.append(("/tf", t, self._tf_message(
+                out.append(("/tf", t, self._tf(
                     t, [("odom", "base_link", message.x, message.y, message.yaw)])))
         elif isinstance(message, CameraFrame):
             image = np.ascontiguousarray(message.image, np.uint8)
             height, width = image.shape[:2]
             if wanted(IMAGE_TOPIC):
-                out.append((IMAGE_TOPIC, t, T["sensor_msgs/msg/Image"](
-                    header=self.header(t, "camera_link"), height=height, width=width,
-                    encoding="bgr8", is_bigendian=0, step=width * 3, data=image.reshape(-1))))
+                out.append((IMAGE_TOPIC, t, self._serialized(
+                    IMAGE_TOPIC, T["sensor_msgs/msg/Image"](
+                        header=self.header(t, "camera_link"), height=height, width=width,
+                        encoding="bgr8", is_bigendian=0, step=width * 3,
+                        data=image.reshape(-1)))))
             if wanted(COMPRESSED_TOPIC):
-                out.append((COMPRESSED_TOPIC, t, T["sensor_msgs/msg/CompressedImage"](
-                    header=self.header(t, "camera_link"), format="jpeg",
-                    data=np.frombuffer(_jpeg(image), np.uint8))))
+                out.append((COMPRESSED_TOPIC, t, self._serialized(
+                    COMPRESSED_TOPIC, T["sensor_msgs/msg/CompressedImage"](
+                        header=self.header(t, "camera_link"), format="jpeg",
+                        data=np.frombuffer(_jpeg(image), np.uint8)))))
         return out
 
-    def _imu(self, sample: ImuSample):
-        T = self._types
-        roll, pitch, yaw = sample.attitude_rad
-        absent = np.zeros(9)
-        absent[0] = -1.0          # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"
-        unknown = np.zeros(9)
-        ax, ay, az = sample.accel_mps2
-        gx, gy, gz = sample.gyro_rps
-        return T["sensor_msgs/msg/Imu"](
-            header=self.header(sample.t, f"imu_{sample.location}"),
-            orientation=_quaternion(T, roll, pitch, yaw),
-            orientation_covariance=absent if sample.accel_only else unknown,
-            angular_velocity=T["geometry_msgs/msg/Vector3"](x=gx, y=gy, z=gz),
-            angular_velocity_covariance=absent if sample.accel_only else unknown,
-            linear_acceleration=T["geometry_msgs/msg/Vector3"](x=ax, y=ay, z=az),
-            linear_acceleration_covariance=unknown)
+    def _scan(self, scan: LaserScan) -> bytes:
+        ranges = np.asarray(scan.ranges)
+        head = self._layout("sensor_msgs/msg/LaserScan", ("iI", b"laser", "7f")).pack(
+            _stamp(scan.t), (scan.angle_min,
+                             scan.angle_min + scan.angle_increment * (len(ranges) - 1),
+                             scan.angle_increment, scan.time_increment, scan.scan_time,
+                             scan.range_min, scan.range_max))
+        # float32[] ranges (its length, then the values), an empty float32[] intensities.
+        return b"".join((head, struct.pack("<I", len(ranges)),
+                         ranges.astype("<f4").tobytes(), bytes(4)))
 
-    def _odometry(self, odom: Odometry):
-        T = self._types
-        return T["nav_msgs/msg/Odometry"](
-            header=self.header(odom.t, "odom"), child_frame_id="base_link",
-            pose=T["geometry_msgs/msg/PoseWithCovariance"](
-                pose=self._pose(odom.x, odom.y, odom.yaw), covariance=np.zeros(36)),
-            twist=T["geometry_msgs/msg/TwistWithCovariance"](
-                twist=T["geometry_msgs/msg/Twist"](
-                    linear=T["geometry_msgs/msg/Vector3"](x=odom.v_mps, y=0.0, z=0.0),
-                    angular=T["geometry_msgs/msg/Vector3"](x=0.0, y=0.0, z=odom.w_rps)),
-                covariance=np.zeros(36)))
+    def _imu(self, sample: ImuSample) -> bytearray:
+        # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"; else all zeros, unknown.
+        absent = _ABSENT if sample.accel_only else _UNKNOWN
+        frame = f"imu_{sample.location}"
+        return self._layout(frame, ("iI", frame.encode(), "37d")).pack(
+            _stamp(sample.t), (*_quaternion(*sample.attitude_rad), *absent, *sample.gyro_rps,
+                               *absent, *sample.accel_mps2, *_UNKNOWN))
+
+    def _odometry(self, odom: Odometry) -> bytearray:
+        return self._layout("nav_msgs/msg/Odometry", ("iI", b"odom", b"base_link", "85d")).pack(
+            _stamp(odom.t), (odom.x, odom.y, 0.0, *_quaternion(0.0, 0.0, odom.yaw),
+                             *_ZEROS_36, odom.v_mps, 0.0, 0.0, 0.0, 0.0, odom.w_rps,
+                             *_ZEROS_36))
+
+    def _layout(self, key: str, fields: tuple) -> "_Template":
+        template = self._templates.get(key)
+        if template is None:
+            template = self._templates[key] = _Template(*fields)
+        return template
 
     def outputs(self, message: Any, records: list, wanted=_everything) -> list:
         """What the pipeline produced from ``message``: map → odom, activities, places, the
@@ -334,14 +346,16 @@ class RosTopics:
             if isinstance(record, Pose2D):
                 if wanted("/tf"):
                     mx, my, myaw = self.pipeline.slam.map_to_odom
-                    out.append(("/tf", t, self._tf_message(t, [("map", "odom", mx, my, myaw)])))
+                    out.append(("/tf", t, self._tf(t, [("map", "odom", mx, my, myaw)])))
             elif isinstance(record, (BodyActivity, DailyActivity)):
                 if wanted("/activity"):
-                    out.append(("/activity", t, self._activity(record)))
+                    out.append(("/activity", t, self._serialized("/activity",
+                                                                 self._activity(record))))
             elif isinstance(record, PlaceBelief):
                 placed = True
         if placed and wanted("/semantic/places"):
-            out.append(("/semantic/places", t, self._places(t)))
+            out.append(("/semantic/places", t, self._serialized("/semantic/places",
+                                                                self._places(t))))
         if (t - self._map_t >= self.map_period_s and self.pipeline.counts["scans"]
                 and wanted("/map")):
             out.extend(self._map(t))
@@ -350,10 +364,12 @@ class RosTopics:
     def finish(self, records: list, wanted=_everything) -> list:
         """The session's end: the last activities, the final places and map."""
         t = self.pipeline.t if self.pipeline.t is not None else 0.0
-        out = [("/activity", t, self._activity(record)) for record in records
+        out = [("/activity", t, self._serialized("/activity", self._activity(record)))
+               for record in records
                if isinstance(record, (BodyActivity, DailyActivity)) and wanted("/activity")]
         if wanted("/semantic/places"):
-            out.append(("/semantic/places", t, self._places(t)))
+            out.append(("/semantic/places", t, self._serialized("/semantic/places",
+                                                                self._places(t))))
         if self.pipeline.counts["scans"] and wanted("/map"):
             out.extend(self._map(t, force=True))
         return out
@@ -366,12 +382,12 @@ class RosTopics:
             return []
         self._last_grid = data
         T = self._types
-        return [("/map", t, T["nav_msgs/msg/OccupancyGrid"](
+        return [("/map", t, self._serialized("/map", T["nav_msgs/msg/OccupancyGrid"](
             header=self.header(t, "map"),
             info=T["nav_msgs/msg/MapMetaData"](
                 map_load_time=self._time(t), resolution=grid.resolution, width=grid.width,
                 height=grid.height, origin=self._pose(grid.origin[0], grid.origin[1], 0.0)),
-            data=data))]
+            data=data)))]
 
     def _places(self, t: float):
         from actimap.host.mapping.semantic_io import type_colour
@@ -468,8 +484,8 @@ class BagRecorder:
                            self.store.serialize_cdr(msg, msgtype))
 
     def _put_all(self, messages: list) -> None:
-        for topic, t, msg in messages:
-            self._put(topic, ROS_TOPICS[topic], t, msg)
+        for topic, t, cdr in messages:
+            self._writer.write(self._connection(topic, ROS_TOPICS[topic]), self._stamp(t), cdr)
 
     def write(self, message: Any) -> None:
         """One input message, before the pipeline takes it: its ROS form and its exact form."""
@@ -952,15 +968,57 @@ def _string(body: bytes, at: int) -> str:
     return bytes(body[at + 4:at + 4 + length]).decode()
 
 
-def _quaternion(T, roll: float, pitch: float, yaw: float):
-    """geometry_msgs/Quaternion of ZYX Euler angles (REP-103)."""
+def _quaternion(roll: float, pitch: float, yaw: float) -> tuple:
+    """(x, y, z, w) of the quaternion of ZYX Euler angles (REP-103)."""
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return T["geometry_msgs/msg/Quaternion"](x=sr * cp * cy - cr * sp * sy,
-                                             y=cr * sp * cy + sr * cp * sy,
-                                             z=cr * cp * sy - sr * sp * cy,
-                                             w=cr * cp * cy + sr * sp * sy)
+    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
+            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+
+
+def _stamp(t: float) -> tuple:
+    """builtin_interfaces/Time ``(sec, nanosec)`` of host seconds ``t``."""
+    sec = math.floor(t)
+    return int(sec), min(int(round((t - sec) * 1e9)), 999_999_999)
+
+
+#: sensor_msgs/Imu covariances: all zeros (unknown), or -1 first (no estimate at all).
+_UNKNOWN = (0.0,) * 9
+_ABSENT = (-1.0,) + (0.0,) * 8
+_ZEROS_36 = (0.0,) * 36
+#: CDR alignment of each struct code: its size, from the start of the data.
+_ALIGN = {"d": 8, "f": 4, "i": 4, "I": 4}
+
+
+class _Template:
+    """A message of one fixed layout as CDR bytes: ``fields`` are its strings as bytes
+    (frame ids, written once into the template, NUL-terminated after their length) and its
+    numbers as struct codes of one alignment each (``"iI"``, ``"7d"``), padded as CDR pads
+    them (each value aligned to its size from the start of the data, after the 4-byte
+    encapsulation header); :meth:`pack` fills in the numbers, one tuple per code.  The
+    bytes are the ones rosbags' serialiser writes for the same message
+    (tests/test_ros2_bag.py), at a third of the cost of building and serialising it."""
+
+    def __init__(self, *fields: str | bytes):
+        out = bytearray(_CDR_LE)
+        self._numbers = []                      # (offset, struct) of each number field
+        for field in fields:
+            if isinstance(field, bytes):        # a string: length (uint32), text, NUL
+                text = field + b"\0"
+                out += bytes(-(len(out) - 4) % 4) + struct.pack("<I", len(text)) + text
+                continue
+            out += bytes(-(len(out) - 4) % _ALIGN[field[-1]])
+            number = struct.Struct("<" + field)
+            self._numbers.append((len(out), number))
+            out += bytes(number.size)
+        self._template = bytes(out)
+
+    def pack(self, *groups: tuple) -> bytearray:
+        out = bytearray(self._template)
+        for (offset, number), values in zip(self._numbers, groups):
+            number.pack_into(out, offset, *values)
+        return out
 
 
 def _jpeg(image: np.ndarray) -> bytes:

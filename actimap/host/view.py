@@ -9,8 +9,8 @@ well-known schemas (docs/ros2.md lists the topics):
 - ``/tf`` (FrameTransforms, REP-105: ``map → odom → base_link → laser``, ``camera_link``;
   ``map → person``), ``/scan`` (LaserScan in ``laser``), ``/map`` (Grid in ``map``, ROS
   ``OccupancyGrid`` values −1/0/100, row 0 at the origin; sent when it changed, at most once
-  every two world seconds), ``/robot/path`` and ``/person`` (PosesInFrame), ``/places`` (SceneUpdate:
-  one entity per place, coloured by its label as in ``semantic.png``, text
+  every five world seconds), ``/robot/path`` and ``/person`` (PosesInFrame), ``/places``
+  (SceneUpdate: one entity per place, coloured by its label as in ``semantic.png``, text
   ``"label p=… H=… bits"``; sent at each observation);
 - JSON channels where Foxglove has no schema: ``/activity`` (body and daily activity now),
   ``/imu/<location>`` (the sample, sensor_msgs/Imu-like field names), ``/places/beliefs``
@@ -56,10 +56,12 @@ from actimap.vocabulary import LOCATIONS
 DEFAULT_PORT = 8765
 #: World seconds between two /map, /robot/path and /status messages at most.
 SLOW_PERIOD_S = 1.0
-#: World seconds between two /map messages at most: drawing the trinary grid (its wall
-#: mask) costs ~4 ms, a fifth of a world second's pipeline work, so a live view draws it
-#: every other second (the bag keeps the 1 Hz map).
-MAP_PERIOD_S = 2.0
+#: World seconds between two /map messages at most on a live sink (the view, the ROS 2
+#: node): drawing the trinary grid (its wall mask) costs 1-3 ms, a tenth of a world
+#: second's pipeline work, so a live map is drawn every five seconds, as slam_toolbox
+#: publishes its map by default (``map_update_interval: 5.0`` in its shipped
+#: ``mapper_params_online_async.yaml``); the bag keeps the 1 Hz map.
+MAP_PERIOD_S = 5.0
 #: The person's recent track on /person: this many fixes.
 TRACK_FIXES = 50
 #: /robot/path carries at most this many poses (evenly thinned beyond).
