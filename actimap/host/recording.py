@@ -136,10 +136,12 @@ def _decode_png(text):
                        f"{MAX_IMAGE_PIXELS} pixels a recording may hold")
     try:
         with Image.open(io.BytesIO(_b64(text)), formats=["PNG"]) as picture:
-            rgb = np.asarray(picture.convert("RGB"))
+            rgb = np.asarray(picture if picture.mode == "RGB" else picture.convert("RGB"))
     except (OSError, SyntaxError, ValueError, Image.DecompressionBombError):
         raise _Damaged("camera image is a damaged PNG") from None
-    return np.ascontiguousarray(rgb[..., ::-1])
+    import cv2
+
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)     # one pass, not a reversed-view copy
 def encode_message(message):
     """One recording line (without newline) for a ``host.messages`` record."""
     record = {"type": type(message).__name__}
@@ -173,7 +175,7 @@ def decode_message(line):
             fields[name] = _decode_value(value)
         except RecursionError:
             raise _Damaged("nested too deeply") from None
-        if not _conforms(fields[name], hints[name]):
+        if not _conforms(hints[name])(fields[name]):
             raise _Damaged(f"{cls.__name__}.{name} is not a {_type_name(hints[name])}")
     if not math.isfinite(fields.get("t", math.nan)):
         raise _Damaged(f"{cls.__name__} needs a finite time t")
@@ -185,27 +187,32 @@ def _field_types(cls):
     return typing.get_type_hints(cls)
 
 
-def _conforms(value, hint):
-    """True if a decoded value has the type a message field is declared with."""
-    if hint in (int, float) and isinstance(value, int) and not isinstance(value, bool):
-        return -_INT_BOUND <= value < _INT_BOUND    # 400 digits is not a node id or a time
-    if hint is float:
-        return isinstance(value, float)
-    if hint in (str, bool, type(None)):
-        return isinstance(value, hint)
-    if hint is np.ndarray:
+@functools.cache
+def _conforms(hint):
+    """A test of whether a decoded value has the type ``hint`` a message field is declared
+    with, built once per type: reading the type at every value (typing's generics compare
+    slowly) cost as much as parsing the JSON."""
+    if hint is int or hint is float:
+        def number(value):      # an int for a float too; 400 digits is not an id or a time
+            if isinstance(value, int) and not isinstance(value, bool):
+                return -_INT_BOUND <= value < _INT_BOUND
+            return hint is float and isinstance(value, float)
+        return number
+    if hint in (str, bool, type(None)) or hint is np.ndarray:
         # Scan ranges, camera images: numbers (object arrays never come out of _decode_array).
-        return isinstance(value, np.ndarray)
+        return lambda value: isinstance(value, hint)
     origin, args = typing.get_origin(hint), typing.get_args(hint)
+    parts = tuple(_conforms(arg) for arg in args)
     if origin is typing.Union:
-        return any(_conforms(value, arg) for arg in args)
+        return lambda value: any(part(value) for part in parts)
     if origin is tuple:
-        return (isinstance(value, tuple) and len(value) == len(args)
-                and all(_conforms(v, arg) for v, arg in zip(value, args)))
+        return lambda value: (isinstance(value, tuple) and len(value) == len(parts)
+                              and all(part(v) for v, part in zip(value, parts)))
     if origin is collections.abc.Mapping:
-        return isinstance(value, dict) and all(
-            _conforms(k, args[0]) and _conforms(v, args[1]) for k, v in value.items())
-    return False
+        key, item = parts
+        return lambda value: isinstance(value, dict) and all(
+            key(k) and item(v) for k, v in value.items())
+    return lambda value: False
 
 
 def _type_name(hint):
