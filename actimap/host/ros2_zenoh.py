@@ -209,7 +209,7 @@ class _Publisher:
     def _on_matching(self, status: Any) -> None:
         self.matched = status.matching       # on a Zenoh thread; a bool write is atomic
 
-    def put(self, payload: bytes, t: float) -> None:
+    def put(self, payload: bytes | bytearray, t: float) -> None:
         self.sequence_number += 1
         stamp_ns = max(int(round(t * 1e9)), 0)
         self.publisher.put(payload, attachment=attachment(self.sequence_number, stamp_ns,
@@ -268,7 +268,9 @@ class Ros2Node:
 
     def _publish(self, messages: list) -> None:
         for topic, t, cdr in messages:
-            self.publishers[topic].put(bytes(cdr), t)
+            # Zenoh takes bytes and bytearrays (a template's) as they are, not memoryviews.
+            self.publishers[topic].put(cdr if isinstance(cdr, (bytes, bytearray))
+                                       else bytes(cdr), t)
             self.sent[topic] += 1
 
     def on_record(self, message: Any, records: list) -> None:
