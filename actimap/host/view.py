@@ -132,6 +132,8 @@ class _Resubscribed(ServerListener):
                 self.pending.add(channel.topic)
 
     def take(self) -> set[str]:
+        if not self.pending:        # the common case, without the lock (a read is atomic)
+            return set()
         with self._lock:
             pending, self.pending = self.pending, set()
         return pending
