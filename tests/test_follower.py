@@ -516,6 +516,40 @@ def test_a_goal_behind_an_obstacle_is_given_up_not_waited_on():
     assert states[-1] in ("searching", "scanning")
 
 
+def test_blocked_with_the_person_far_beyond_the_robot_goes_round_by_the_plan():
+    """A table leg 0.25 m ahead, the person 4 m beyond it: the chase only turns the robot
+    toward them, which it already faces, so it would stand there; blocked for
+    ``detour_after_s`` it takes the planner's path round (here, off to the left)."""
+    goals = []
+
+    def planner(start, goal):
+        goals.append(goal)
+        return [start, (start[0] + 0.3, start[1] + 0.6), (start[0] + 1.0, start[1] + 1.0), goal]
+
+    follower = Follower(planner=planner, detour_after_s=2.0)
+    follower.on_pose(0.0, 0.0, 0.0)
+    cmds = []
+    for k in range(40):
+        t = (k + 1) * 0.1
+        follower.on_scan(scan(t, [(0.42, 0.0)]))
+        follower.on_person(PersonFix(t=t, bearing_rad=0.0, range_m=4.0, confidence=0.9,
+                                     x=4.0, y=0.0))
+        cmds.append(follower.command(t))
+    assert all(c.state == "blocked" and abs(c.w_rps) < 1e-9 for c in cmds[:19])
+    assert all(c.state == "detouring" for c in cmds[20:]) and cmds[-1].w_rps > 0.5
+    assert all(c.v_mps <= 0.0 for c in cmds)       # nose to the leg: it turns out first
+    assert goals and goals[0] == (4.0, 0.0)
+    # Without a planner there is no way round to take: blocked, facing them, as before.
+    plain = Follower(detour_after_s=2.0)
+    plain.on_pose(0.0, 0.0, 0.0)
+    for k in range(40):
+        t = (k + 1) * 0.1
+        plain.on_scan(scan(t, [(0.42, 0.0)]))
+        plain.on_person(PersonFix(t=t, bearing_rad=0.0, range_m=4.0, confidence=0.9,
+                                  x=4.0, y=0.0))
+        assert plain.command(t).state == "blocked"
+
+
 def test_a_plan_that_stops_short_of_the_goal_means_search_from_here():
     """The planner's path ends a cell from the robot (the goal lies beyond what it can
     reach): the robot is as close as it gets and searches at once."""
@@ -532,7 +566,7 @@ def test_when_search_fails_the_robot_goes_where_the_map_gives_a_line_of_sight():
     person's last position and drives there to look again; each spot is tried once."""
     asked = []
 
-    def viewpoint(start, person, tried):
+    def viewpoint(start, person, tried, approach):
         asked.append((person, tried))
         return (0.0, 2.0) if not tried else None
 
@@ -552,7 +586,7 @@ def test_stopped_out_of_view_the_robot_faces_them_then_looks_from_elsewhere():
 
     asked = []
 
-    def viewpoint(start, person, tried):
+    def viewpoint(start, person, tried, approach):
         asked.append((start, person, tried))
         return (1.0, -1.5)
 

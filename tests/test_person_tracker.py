@@ -16,14 +16,16 @@ AMIN = (44 - 384) * INC
 
 
 def scan_with_legs(legs_at, wall_m=5.0):
-    """A URG-04LX-shaped scan: a far wall, and 6 cm legs at the given (x, y) points."""
+    """A URG-04LX-shaped scan: a far wall, and a person's two legs (each 12 cm across,
+    10 cm either side of the point) at the given (x, y) points."""
     angles = AMIN + INC * np.arange(682)
     ranges = np.full(682, wall_m)
     for cx, cy in legs_at:
-        for dy in (-0.05, 0.05):
+        for dy in (-0.10, 0.10):
             d = math.hypot(cx, cy + dy)
             k = int(round((math.atan2(cy + dy, cx) - AMIN) / INC))
-            ranges[k - 2:k + 3] = d - 0.02
+            half = int(math.ceil(math.atan2(0.06, d) / INC))
+            ranges[k - half:k + half + 1] = d - 0.06
     assert len(angles) == len(ranges)
     return LaserScan(t=0.0, angle_min=AMIN, angle_increment=INC, time_increment=0.0,
                      scan_time=0.1, range_min=0.02, range_max=5.6, ranges=ranges)

@@ -82,6 +82,19 @@ def test_a_goal_beyond_a_closed_wall_gives_the_nearest_place_the_robot_can_reach
     assert 2.2 < path[-1][1] < 3.0
 
 
+def test_a_goal_just_beyond_a_wall_is_reached_on_its_own_side():
+    """The person dead-reckoned 0.12 m beyond the wall, by a sink-like piece whose face
+    the map holds: the grown wall and piece leave the floor behind the wall the nearest
+    to the goal; the end of the path is on the goal's side, through the door."""
+    grid = _room_with_door()
+    res = grid.resolution
+    xs = (np.arange(grid.log_odds.shape[1]) + 0.5) * res
+    grid.log_odds[int(2.35 / res), (xs > 0.6) & (xs < 1.4)] = 4.0     # the piece's face
+    path = plan_path(grid, (1.0, 1.0), (1.0, 2.12))
+    assert path is not None and path[-1][1] > 2.0
+    assert max(x for x, _ in path) > 2.0                       # round by the door
+
+
 def test_a_goal_beyond_an_outer_wall_is_reached_round_its_end():
     """Beyond the outer wall (y = 3) lies unmapped floor, open round the wall's end: a
     goal out there is sought out there."""
@@ -117,6 +130,20 @@ def test_a_viewpoint_sees_a_person_behind_the_wall_through_the_door():
     other = view_point(grid, (1.0, 1.0), person, tried=(spot,))
     assert other is not None and math.hypot(other[0] - spot[0], other[1] - spot[1]) >= 0.6
     assert _sight_clear(grid, other, person)
+
+
+def test_a_person_just_beyond_a_wall_is_looked_at_from_their_side_of_it():
+    """Dead reckoning puts the person 0.15 m beyond the wall (they walked in through the
+    door and west along it): within the sight line's unchecked end, so a spot on the
+    robot's side looks through the wall.  The floor they walked over on their way says
+    which side they are on."""
+    grid = _room_with_door()
+    person, approach = (1.0, 2.15), (1.4, 2.15)
+    blind = view_point(grid, (1.0, 1.0), person)
+    assert blind is not None and blind[1] < 2.0
+    spot = view_point(grid, (1.0, 1.0), person, approach_xy=approach)
+    assert spot is not None and spot[1] > 2.0
+    assert _sight_clear(grid, spot, approach, skip_m=0.0)
 
 
 def test_no_viewpoint_through_a_closed_wall():

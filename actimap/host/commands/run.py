@@ -300,8 +300,8 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     follower = Follower(distance_m=config.agent.follow_distance_m, w_max_rps=1.0,
                         search_w_rps=0.4,
                         planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
-                        viewpoint=lambda start, person, tried: view_point(
-                            pipeline.grid, start, person, tried),
+                        viewpoint=lambda start, person, tried, approach: view_point(
+                            pipeline.grid, start, person, tried, approach_xy=approach),
                         wall_at=lambda x, y: near_wall(pipeline.grid, x, y))
     agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
                   recorder=recorder, progress=say, extra_status=extra_status,

@@ -42,6 +42,13 @@ to the same commands.
   ``slow_clearance_m`` forward speed is scaled down.  Points near the front on either side
   steer the robot away from them.  With ``require_scan`` and no scan newer than
   ``scan_max_age_s``, the robot is blind and does not drive forward either.
+- **Detour.**  Following a person seen beyond an obstacle (across a table, past a chair)
+  turns the robot toward them, and a blocked robot may only turn: it stood facing the
+  table's leg for a whole activity, 6 m from the sofa the person sat on, where the laser
+  cannot range them and the camera's apparent size is a metre out.  Blocked for
+  ``detour_after_s`` with the person more than ``detour_m`` beyond the set distance, the
+  robot follows the planner's path to them (state ``detouring``) for ``detour_hold_s``,
+  renewed while it is still blocked or still far; round the obstacle, the chase resumes.
 """
 
 import math
@@ -76,7 +83,8 @@ class Follower:
                  walk_speed_mps=1.2, leg_memory_s=30.0, press_on_m=1.5, press_on_times=2,
                  watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None,
                  seek_slack_s=10.0, goal_moved_m=0.5, viewpoint=None, viewpoint_tries=3,
-                 face_rad=0.25):
+                 face_rad=0.25, approach_m=0.4, detour_after_s=2.0, detour_m=1.0,
+                 detour_hold_s=3.0):
         self.distance_m = distance_m
         self.v_max_mps, self.w_max_rps = v_max_mps, w_max_rps
         self.a_max_mps2, self.alpha_max_rps2 = a_max_mps2, alpha_max_rps2
@@ -110,11 +118,20 @@ class Follower:
         #: ``goal_moved_m`` is a new goal with a fresh budget.
         self.seek_slack_s, self.goal_moved_m = seek_slack_s, goal_moved_m
         self._goal_since = None     # (t, gx, gy, budget_s) of the current seek goal
-        #: ``viewpoint((x, y) robot, (x, y) person, tried) -> (x, y) | None`` (map frame):
-        #: a reachable spot with a line of sight to the person; once searching and pressing
-        #: on have failed the robot goes there (up to ``viewpoint_tries`` spots) rather
-        #: than turning where it stands while the person sits out of view next door.
+        #: ``viewpoint((x, y) robot, (x, y) person, tried, approach) -> (x, y) | None``
+        #: (map frame): a reachable spot with a line of sight to the person; once searching
+        #: and pressing on have failed the robot goes there (up to ``viewpoint_tries``
+        #: spots) rather than turning where it stands while the person sits out of view
+        #: next door.  ``approach``: a point of floor the person walked over on their way
+        #: there (``approach_m`` back along their dead-reckoned way) or None: it tells on
+        #: which side of a wall beside them they are (planner.view_point).
         self.viewpoint, self.viewpoint_tries = viewpoint, viewpoint_tries
+        self.approach_m = approach_m
+        self.detour_after_s, self.detour_m = detour_after_s, detour_m
+        self.detour_hold_s = detour_hold_s
+        self._blocked_since = None  # since when following has been blocked
+        self._detour_until = None   # detouring (planned path to the person) until then
+        self._detour_path, self._detour_path_t = None, None
         self.face_rad = face_rad    # facing where the person stopped, within this
         self._viewpoints = []       # spots tried since the person was last seen
         self.watch_chase_m = watch_chase_m
@@ -267,6 +284,10 @@ class Follower:
         if seen:
             v_goal, w_goal = self._chase(fix)
             state = "following"
+            detour = self._detour(t, fix, v_goal)
+            if detour is not None:
+                v_goal, w_goal = detour
+                state = "detouring"
         elif weak:
             # Keep them in view (a cut-off blob turns strong again once centred); close in
             # only if they are well beyond the set distance — a lying person is not chased.
@@ -286,9 +307,11 @@ class Follower:
         clearance = -math.inf if blind else self.clearance_m
         if (seen or state == "seeking") and not blind:
             w_goal += self._avoid_w
+        if not seen:
+            self._blocked_since = self._detour_until = self._detour_path_t = None
         if clearance < self.stop_clearance_m:
             if v_goal > 0 or self._v > 0:
-                state = "blocked" if seen else state
+                state = "blocked" if state == "following" else state
             v_goal = min(v_goal, 0.0)
             self._v = min(self._v, 0.0)  # safety stop: at once, not ramped
             if state == "seeking" and abs(w_goal) < self.search_w_rps:
@@ -357,6 +380,37 @@ class Follower:
         # Not found in a full turn: keep looking round, slowly, until they walk into view.
         return 0.0, turn / 2.0, "scanning"
 
+    def _detour(self, t, fix, v_goal):
+        """(v, w) along the planned path to the person seen beyond an obstacle, or None
+        to chase them straight (see **Detour** in the module docstring)."""
+        far = fix.range_m > self.distance_m + self.detour_m
+        if self.clearance_m < self.stop_clearance_m and v_goal > 0.0 and far:
+            if self._blocked_since is None:
+                self._blocked_since = t
+            if t - self._blocked_since >= self.detour_after_s:
+                self._detour_until = t + self.detour_hold_s
+        else:
+            self._blocked_since = None
+        if self._detour_until is None or t > self._detour_until or not far \
+                or self.planner is None or self._pose is None or fix.x is None:
+            return None
+        if self.clearance_m < self.slow_clearance_m:
+            self._detour_until = max(self._detour_until, t + self.detour_hold_s)
+        x, y, yaw = self._pose
+        if self._detour_path_t is None or t - self._detour_path_t >= self.replan_s \
+                or t < self._detour_path_t:
+            self._detour_path = self.planner((x, y), (fix.x, fix.y))
+            self._detour_path_t = t
+        carrot = self._ahead_on(self._detour_path, x, y) if self._detour_path else None
+        if carrot is None:
+            # No way round, or at its end: chase again (blocked again, it waits its
+            # ``detour_after_s`` before the next try).
+            self._detour_until = self._detour_path_t = self._blocked_since = None
+            return None
+        bearing = wrap(math.atan2(carrot[1] - y, carrot[0] - x) - yaw)
+        facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
+        return self.v_max_mps * facing, self.gain_w * bearing
+
     def _new_goal(self, goal):
         self._last_seen = goal
         self._searched_rad, self._path_t = 0.0, None
@@ -376,14 +430,18 @@ class Follower:
         if self.viewpoint is None or len(self._viewpoints) >= self.viewpoint_tries:
             return None
         wearer, fix = self._wearer, self._last_seen_fix
+        approach = None
         if wearer is not None and fix is not None and wearer.fix_t >= fix.t:
             person = (wearer.x, wearer.y)
+            if wearer.walked_m > self.approach_m:
+                approach = (wearer.x - self.approach_m * math.cos(wearer.heading_rad),
+                            wearer.y - self.approach_m * math.sin(wearer.heading_rad))
         elif fix is not None and fix.x is not None:
             person = (fix.x, fix.y)
         else:
             return None
         tried = tuple(self._viewpoints) + (((x, y),) if here else ())
-        return self.viewpoint((x, y), person, tried)
+        return self.viewpoint((x, y), person, tried, approach)
 
     def _overdue(self, t, gx, gy, range_m):
         """True once the seek goal has had its time budget (see ``seek_slack_s``)."""
@@ -407,16 +465,24 @@ class Follower:
             self._path, self._path_t = self.planner((x, y), (gx, gy)), t
         if not self._path:
             return gx, gy
-        ahead = self.carrot_m if self.clearance_m >= self.slow_clearance_m else self.carrot_near_m
-        nearest = min(range(len(self._path)),
-                      key=lambda k: (self._path[k][0] - x) ** 2 + (self._path[k][1] - y) ** 2)
-        for px, py in self._path[nearest:]:
-            if math.hypot(px - x, py - y) >= ahead:
-                return px, py
+        carrot = self._ahead_on(self._path, x, y)
+        if carrot is not None:
+            return carrot
         ex, ey = self._path[-1]
         if math.hypot(ex - gx, ey - gy) > self.seek_reach_m:
             return None
         return gx, gy
+
+    def _ahead_on(self, path, x, y):
+        """The first point of ``path`` a look-ahead from the robot at (x, y), or None when
+        the rest of the path is closer than that."""
+        ahead = self.carrot_m if self.clearance_m >= self.slow_clearance_m else self.carrot_near_m
+        nearest = min(range(len(path)),
+                      key=lambda k: (path[k][0] - x) ** 2 + (path[k][1] - y) ** 2)
+        for px, py in path[nearest:]:
+            if math.hypot(px - x, py - y) >= ahead:
+                return px, py
+        return None
 
     def _chase(self, fix):
         error_m = fix.range_m - self.distance_m

@@ -47,7 +47,7 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
     if space is None:
         return None
     if not space[goal]:
-        goal = _nearest_cell(space, goal, goal_reach)
+        goal = _nearest_cell(space, goal, goal_reach, sight=wall)
         if goal is None:
             return None
     # The robot is where it is, whatever the inflation says: it may leave from there.
@@ -87,7 +87,7 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
 
 def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
                robot_radius_m=0.17, margin_m=0.06, cell_m=0.10, escape_m=0.3,
-               skip_m=0.4, tried_m=0.6):
+               skip_m=0.4, tried_m=0.6, approach_xy=None):
     """A spot (x, y) the robot can reach from ``start_xy`` between ``near_m`` and ``far_m``
     from ``target_xy`` with no mapped wall on the line of sight to it, nearest the robot
     and at least ``tried_m`` from every spot in ``tried``; None if there is none.
@@ -95,7 +95,15 @@ def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
     The last ``skip_m`` of the sight line is not checked: a person sits on a sofa or at a
     table whose outline the grid holds, and the camera looks over it.  Unknown cells do
     not block the view (the room the person went into may not be mapped yet: going to
-    look is how it gets mapped)."""
+    look is how it gets mapped).
+
+    The grid cannot tell the sofa the person sits on from a wall they stand beside, so a
+    dead-reckoned person 0.15 m beyond the bathroom wall looked in sight from the bedroom
+    through that wall (seed 3 of the default world: the robot tried two bedroom spots
+    while the person stood at the bath sink).  ``approach_xy``, a point on the floor the
+    person walked over on their way there (their position ``skip_m`` back along their
+    way), settles which side they are on: a spot must also see it over its whole length.
+    Should no spot do so, the rule without it stands."""
     pooled = _pooled(grid, robot_radius_m + margin_m, cell_m)
     if pooled is None:
         return None
@@ -123,19 +131,33 @@ def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
     xs, ys, dist = xs[keep], ys[keep], dist[keep]
     if len(xs) == 0:
         return None
-    # Sight lines sampled every half cell, from the spot to ``skip_m`` short of the person.
+    clear = _sight_clear(grid, wall, res, xs, ys, target_xy, skip_m, far_m)
+    if not clear.any():
+        return None
+    if approach_xy is not None:
+        # The approach point lies on open floor: only its own cell may be a wall's.
+        seen = clear & _sight_clear(grid, wall, res, xs, ys, approach_xy, 0.5 * res,
+                                    far_m + skip_m)
+        if seen.any():
+            clear = seen
+    sx, sy = start_xy
+    k = int(np.argmin(np.where(clear, np.hypot(xs - sx, ys - sy), np.inf)))
+    return float(xs[k]), float(ys[k])
+
+
+def _sight_clear(grid, wall, res, xs, ys, target_xy, skip_m, far_m):
+    """For each spot (``xs``, ``ys``): no wall cell of the pooled ``wall`` on the line to
+    ``target_xy`` but in its last ``skip_m``; sampled every half cell."""
+    h, w = wall.shape
+    tx, ty = target_xy
+    dist = np.maximum(np.hypot(xs - tx, ys - ty), 1e-6)
     steps = int(math.ceil(far_m / (0.5 * res))) + 1
     frac = np.linspace(0.0, 1.0, steps)[None, :] * np.maximum(1.0 - skip_m / dist, 0.0)[:, None]
     lx = xs[:, None] + (tx - xs)[:, None] * frac
     ly = ys[:, None] + (ty - ys)[:, None] * frac
     li = np.clip(np.floor((ly - grid.origin[1]) / res).astype(int), 0, h - 1)
     lj = np.clip(np.floor((lx - grid.origin[0]) / res).astype(int), 0, w - 1)
-    clear = ~wall.astype(bool)[li, lj].any(axis=1)
-    if not clear.any():
-        return None
-    sx, sy = start_xy
-    k = int(np.argmin(np.where(clear, np.hypot(xs - sx, ys - sy), np.inf)))
-    return float(xs[k]), float(ys[k])
+    return ~wall.astype(bool)[li, lj].any(axis=1)
 
 
 def _pooled(grid, grow_m, cell_m):
@@ -170,12 +192,30 @@ def _robot_space(blocked, start, reach):
     return regions == regions[exit_cell]
 
 
-def _nearest_cell(mask, target, reach):
-    """The True cell of boolean ``mask`` nearest ``target`` within ``reach`` cells, or None."""
+def _nearest_cell(mask, target, reach, sight=None):
+    """The True cell of boolean ``mask`` nearest ``target`` within ``reach`` cells, or None.
+
+    With ``sight`` (the wall cells), the nearest one with no wall cell on the straight
+    line from ``target`` comes first: a goal just beyond a wall (where the person was
+    dead-reckoned to, 0.15 m inside the bathroom, by the sink) is reached on its own side,
+    not on the floor of the room behind the wall that the grown walls left a cell nearer
+    (seed 3 of the default world: the robot reached the bathroom door, then turned back
+    for the bedroom).  Only when no cell is in sight (a goal inside a piece's outline)
+    does the nearest of all do."""
     i0, j0 = max(0, target[0] - reach), max(0, target[1] - reach)
     cells = np.argwhere(mask[i0:target[0] + reach + 1, j0:target[1] + reach + 1])
     if len(cells) == 0:
         return None
-    d = (cells[:, 0] + i0 - target[0]) ** 2 + (cells[:, 1] + j0 - target[1]) ** 2
+    cells = cells + (i0, j0)
+    d = (cells[:, 0] - target[0]) ** 2 + (cells[:, 1] - target[1]) ** 2
+    if sight is not None:
+        # Each line sampled every half cell; the target's own cell may be a wall's.
+        frac = np.linspace(0.0, 1.0, 4 * reach + 2)[None, :]
+        li = np.rint(target[0] + (cells[:, :1] - target[0]) * frac).astype(int)
+        lj = np.rint(target[1] + (cells[:, 1:] - target[1]) * frac).astype(int)
+        own = (li == target[0]) & (lj == target[1])
+        hidden = (sight[li, lj].astype(bool) & ~own).any(axis=1)
+        if not hidden.all():
+            d = np.where(hidden, np.iinfo(d.dtype).max, d)
     k = int(np.argmin(d))
-    return int(cells[k, 0] + i0), int(cells[k, 1] + j0)
+    return int(cells[k, 0]), int(cells[k, 1])

@@ -8,6 +8,12 @@ furniture hides the shirt's lower part (a person seated at a table seen across i
 follower looks for them out of the camera's view.  Table and chair legs are leg-sized too,
 so the callers leave the choosing to a gate: near where the person is expected, or along
 the camera's bearing.
+
+One thing does tell them apart: width.  A leg is 10–15 cm across and the laser sees most
+of that chord; a table's, desk's or chair's leg is 3–5 cm.  Runs narrower than
+``min_width_m`` (5 cm, first to last point) are not legs: a table leg on the camera's
+bearing from a robot looking across the table at the diner otherwise took the track for
+the rest of the meal, 1.3 m from them (seed 4 of the default world).
 """
 
 import math
@@ -15,10 +21,11 @@ import math
 import numpy as np
 
 
-def leg_clusters(x, y, split_m=0.08, min_width_m=0.03, max_width_m=0.25, pair_m=0.4):
+def leg_clusters(x, y, split_m=0.08, min_width_m=0.05, max_width_m=0.25, pair_m=0.4):
     """Centres (robot frame) of leg-sized clusters of consecutive scan points, legs closer
-    than ``pair_m`` merged into one person.  Table and chair legs pass too; the caller
-    gates candidates by where the person can be."""
+    than ``pair_m`` merged into one person.  Furniture legs are narrower than
+    ``min_width_m``; other leg-wide things (a bin, a plant pot) pass, and the caller gates
+    candidates by where the person can be."""
     x = np.asarray(x, dtype=float)
     y = np.asarray(y, dtype=float)
     if len(x) < 2:

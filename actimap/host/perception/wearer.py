@@ -13,7 +13,11 @@ pedestrian dead reckoning, calibrated while the camera sees them walk.
   map's rotation from east and a steady local disturbance of the field; it is a circular
   running mean over the tracked walks.
 - **Pace**: metres per second over the same tracked walks, a running mean
-  (``default_pace_mps`` until the first).
+  (``default_pace_mps`` until the first).  A tracked walk starts no earlier than the gait
+  did: a span reaching back into the standing before it counted the standing time as
+  walking (a pace of 0.75 m/s for a person walking 1.2: seed 3 of the default world
+  carried them 1.5 m short, into the bathroom's wall, as they left it for the kitchen),
+  and its mean yaw the way they stood facing.
 - **Gait**: the standard deviation of ``|a|`` at the waist over the last ``gait_window_s``
   above ``gait_threshold_mps2``.  On the synthetic subjects walking has a median of 2.0 and
   a 5th percentile of 0.14 m/s², standing or sitting still a median of 0.02 and a 99th
@@ -88,6 +92,7 @@ class WearerDeadReckoning:
         self._yaws = deque()               # (t, yaw) over the calibration span
         self._fixes = deque()              # (t, x, y) over the calibration span
         self._walking = False
+        self._walk_since = None            # when the gait last came on (None: still)
         self._imu_t = None
         self._yaw = None
         self._origin = None                # (t, x, y) of the newest fix
@@ -144,7 +149,7 @@ class WearerDeadReckoning:
         if not self._walking:
             return
         for t0, x0, y0 in self._fixes:
-            if low <= fix.t - t0:
+            if low <= fix.t - t0 and t0 >= self._walk_since:
                 self._calibrate(t0, x0, y0, fix)
                 break
 
@@ -177,11 +182,14 @@ class WearerDeadReckoning:
             window.popleft()
         n = len(window)
         if n < 4:
-            self._walking = False
-            return
-        mean = sum(v for _, v in window) / n
-        var = sum((v - mean) ** 2 for _, v in window) / n
-        self._walking = var > self.gait_threshold_mps2 ** 2
+            walking = False
+        else:
+            mean = sum(v for _, v in window) / n
+            var = sum((v - mean) ** 2 for _, v in window) / n
+            walking = var > self.gait_threshold_mps2 ** 2
+        if walking and not self._walking:
+            self._walk_since = t
+        self._walking = walking
 
     def _step(self, heading, step_m):
         x = self._px + step_m * self._pace * np.cos(heading + self._bias)
