@@ -577,6 +577,11 @@ class BagRecording:
             if _cut_short(self.path):
                 self._cut = _CutBag(self.path)
                 self.truncated, self.truncation = True, self._cut.truncation
+            else:       # the index checked before rosbags trusts it: a flipped length in it
+                damage = _damage(self.path, summary_only=True)   # asked for 256 MB at once
+                if damage:
+                    raise InputError(f"{self.path}: {damage}; the bag is damaged, none of "
+                                     "its messages can be trusted")
             opening = self._cut or Reader(self.path)
             opening.open()             # a damaged bag fails here, with nothing to close
             reader = opening
@@ -590,10 +595,6 @@ class BagRecording:
                 self.header = json.loads(self.store.deserialize_cdr(
                     raw, "std_msgs/msg/String").data)
                 break
-            damage = None if self._cut else _damage(self.path, summary_only=True)
-            if damage:
-                raise InputError(f"{self.path}: {damage}; the bag is damaged, none of its "
-                                 "messages can be trusted")
             self._inputs = sum(c.msgcount for c in reader.connections
                                if c.topic.startswith("/actimap/input/"))
             self._reader, reader = reader, None
