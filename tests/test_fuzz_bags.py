@@ -227,3 +227,18 @@ def test_map_of_a_damaged_bag_is_one_line(bag, tmp_path, capsys, how):
     err = capsys.readouterr().err
     assert "Traceback" not in err and "internal error" not in err
     assert err.splitlines()[-1].startswith(f"actimap map: {target}: damaged after ")
+
+
+def test_a_bag_image_larger_than_a_recording_may_hold_is_one_line():
+    """A JSON Lines recording's PNG is refused past 4096 x 4096 pixels; a bag's raw image
+    was taken at any size its bytes filled (here claimed by a zero-copy 50 MB view)."""
+    from types import SimpleNamespace
+
+    from actimap.host.rosbag import _image
+
+    width, height = 4097, 4096
+    msg = SimpleNamespace(encoding="bgr8", width=width, height=height, step=width * 3,
+                          data=np.broadcast_to(np.uint8(0), (width * 3 * height,)))
+    with pytest.raises(InputError, match="a camera image of 4097 x 4096 pixels is larger "
+                                         "than the 16777216 pixels a recording may hold"):
+        _image("big.mcap", msg)

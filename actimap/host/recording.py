@@ -34,11 +34,10 @@ import numpy as np
 from actimap.host import atomic, validate
 from actimap.host.errors import InputError, OutputError
 from actimap.host.messages import MESSAGE_TYPES
-from actimap.host.recording_header import FORMAT, VERSION
+from actimap.host.recording_header import FORMAT, MAX_IMAGE_PIXELS, VERSION
 
 #: Limits (docs/limits.md).  A camera frame of the largest image, incompressible, is a
 #: 48 MiB PNG, 64 MiB in base64: the longest line a recording needs.
-MAX_IMAGE_PIXELS = 4096 * 4096
 MAX_LINE_BYTES = 64 << 20
 _PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 _INT_BOUND = 1 << 63
