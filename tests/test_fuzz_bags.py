@@ -1,12 +1,12 @@
 """ROS 2 bag recordings bit-flipped and truncated (issue 19).
 
 A bag is sealed when it is closed (``host.rosbag.seal``: every chunk's CRC-32 and the
-summary's), so a damaged bag can no longer replay as another session: every flipped bit
-either lands where replay does not look (the message indexes, the rosbag2 metadata record,
-the standard topics' share of a chunk is checked with the chunk) and the bag reads back
-message for message as it was written, or reading it is one InputError line naming the
-file.  A bag cut short reads its complete chunks, exactly, and says it is truncated.
-Bounded as ``test_hostile_inputs`` bounds every hostile input.
+summary's), so a damaged bag can no longer replay as another session: a flipped bit either
+lands where replay does not read (the per-chunk message indexes, the rosbag2 metadata
+record; a flip in a chunk's standard topics fails the chunk's checksum like any other) and
+the bag reads back message for message as it was written, or reading it is one InputError
+line naming the file.  A bag cut short reads its complete chunks, exactly, and says it is
+truncated.  Bounded as ``test_hostile_inputs`` bounds every hostile input.
 """
 
 import json
