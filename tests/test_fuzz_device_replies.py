@@ -273,6 +273,19 @@ def test_a_frame_too_large_from_an_opencv_source_is_dropped_and_counted(tmp_path
     assert capture.bad_frames == 3 and capture.stats()["bad_frames"] == 3
 
 
+def test_probe_camera_says_how_many_frames_it_dropped(tmp_path):
+    import io
+
+    from actimap.host.perception.camera_probe import probe
+
+    out = io.StringIO()
+    probe(str(_mjpg_video(tmp_path / "claims.avi", [None, (30000, 30000), None])), out)
+    lines = out.getvalue().splitlines()
+    assert sum(line.startswith("  frame ") for line in lines) == 2
+    assert lines[-1] == ("  1 frame(s) dropped: would not decode, or stated more than "
+                         "4096 x 4096 pixels")
+
+
 def test_an_opencv_source_declaring_frames_too_large_is_refused(tmp_path):
     """A source whose stream is of frames over the limit (8192 x 2064, 17 megapixels; one
     black frame, 0.5 s to write) is refused on opening, one line saying why."""

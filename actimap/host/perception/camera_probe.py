@@ -54,3 +54,6 @@ def probe(port_url, out, baudrate=None):
                               "(power, cable, URL path)")
         if len(times) > 1 and times[-1] > times[0]:
             print(f"  measured {(len(times) - 1) / (times[-1] - times[0]):.1f} frames/s", file=out)
+        if capture.bad_frames:
+            print(f"  {capture.bad_frames} frame(s) dropped: would not decode, or stated more "
+                  "than 4096 x 4096 pixels", file=out)
