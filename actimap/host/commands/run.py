@@ -242,7 +242,10 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     holder = {}
     devices = RobotDevices(config, clock, lambda m: holder["agent"].post(m), log=say,
                            runtime=runtime)
-    pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model))
+    # simulated time: every process runs on this thread, so the stage timers need not read
+    # the thread clock (a system call per reading; see Pipeline)
+    pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model),
+                        stage_clock=time.thread_time if runtime is None else time.perf_counter)
     recorder = None
     observers = []
     view = ros2 = None
