@@ -229,16 +229,32 @@ def test_map_of_a_damaged_bag_is_one_line(bag, tmp_path, capsys, how):
     assert err.splitlines()[-1].startswith(f"actimap map: {target}: damaged after ")
 
 
-def test_a_bag_image_larger_than_a_recording_may_hold_is_one_line():
+def test_a_bag_image_larger_than_a_recording_may_hold_is_refused():
     """A JSON Lines recording's PNG is refused past 4096 x 4096 pixels; a bag's raw image
-    was taken at any size its bytes filled (here claimed by a zero-copy 50 MB view)."""
-    from types import SimpleNamespace
+    was taken at any size its bytes filled.  Both formats now share one check of what a
+    message may hold (here a zero-copy 50 MB view)."""
+    from actimap.host.recording_header import value_problem
 
-    from actimap.host.rosbag import _image
+    image = np.broadcast_to(np.uint8(0), (4096, 4097, 3))
+    assert value_problem(CameraFrame(1.0, image)) == (
+        "CameraFrame.image is uint8 of shape (4096, 4097, 3), not a colour image (height x "
+        "width x 3 bytes, at most 16777216 pixels)")
 
-    width, height = 4097, 4096
-    msg = SimpleNamespace(encoding="bgr8", width=width, height=height, step=width * 3,
-                          data=np.broadcast_to(np.uint8(0), (width * 3 * height,)))
-    with pytest.raises(InputError, match="a camera image of 4097 x 4096 pixels is larger "
-                                         "than the 16777216 pixels a recording may hold"):
-        _image("big.mcap", msg)
+
+def test_a_bag_message_the_pipeline_would_choke_on_is_one_line(tmp_path, capsys):
+    """A well-sealed bag can still hold what no recorder writes (an odometry heading of
+    infinity was an internal error deep in SLAM): the check JSON Lines lines get."""
+    from actimap.host.rosbag import seal
+
+    target = tmp_path / "spin.mcap"
+    recorder = BagRecorder(str(target), Pipeline(), {"world": "test"})
+    recorder.write(Odometry(0.0, 0.0, 0.0, 0.0))
+    recorder.write(Odometry(0.1, 0.0, 0.0, 0.123456789))    # its exact yaw: float64 bytes
+    recorder.close()
+    raw = target.read_bytes()
+    assert raw.count(struct.pack("<d", 0.123456789)) == 1
+    target.write_bytes(raw.replace(struct.pack("<d", 0.123456789), struct.pack("<d", math.inf)))
+    seal(target)                        # a hostile bag, sealed as well as ours
+    assert _cli_line(capsys, ["replay", target, "--out", tmp_path / "out"]) == (
+        f"actimap replay: {target}: input message 2 (t=0.100 s) is damaged (Odometry.yaw is "
+        "not finite)")

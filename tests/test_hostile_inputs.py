@@ -334,7 +334,23 @@ def test_damaged_recordings_are_one_line_naming_the_line(tmp_path, capsys):
     _append_line(far, {"type": "Odometry", "t": 0.55, "x": 1e12, "y": 0.0, "yaw": 0.0})
     for i in range(3):
         _append_line(far, json.loads(_scan_line(0.56 + i / 10)))
+    shaped = {}
+    for name, record in {
+            "grey": {"type": "CameraFrame", "t": 1.0,
+                     "image": {"nd": "|u1", "shape": [2, 2], "b64": "AAAAAA=="}},
+            "rows": {"type": "LaserScan", "t": 1.0, "angle_min": 0.0, "angle_increment": 0.1,
+                     "time_increment": 0.0, "scan_time": 0.1, "range_min": 0.0,
+                     "range_max": 5.0, "ranges": {"nd": "<f4", "shape": [2, 1],
+                                                  "b64": "AAAAQAAAAEA="}},
+            "spin": {"type": "Odometry", "t": 1.0, "x": 0.0, "y": 0.0, "yaw": math.inf}}.items():
+        shaped[name] = tmp_path / f"{name}.jsonl"
+        shaped[name].write_bytes(base.read_bytes())
+        _append_line(shaped[name], record)
     cases = {deep: "line 17 is damaged (nested too deeply)",
+             shaped["grey"]: "line 17 is damaged (CameraFrame.image is uint8 of shape (2, 2), "
+                             "not a colour image",
+             shaped["rows"]: "line 17 is damaged (LaserScan.ranges has shape (2, 1), not one row)",
+             shaped["spin"]: "line 17 is damaged (Odometry.yaw is not finite)",
              latin: "line 17: byte 0xff is not UTF-8",
              huge: "100000 x 100000 pixels is larger",
              wrong: "Odometry.x is not a float",
@@ -343,6 +359,22 @@ def test_damaged_recordings_are_one_line_naming_the_line(tmp_path, capsys):
     for path, needle in cases.items():
         line = cli_error(capsys, ["replay", path, "--out", tmp_path / "out"], verb="replay")
         assert str(path) in line and needle in line, line
+
+
+def test_a_recording_whose_scans_never_return_replays_without_a_map(tmp_path, capsys):
+    """Scans with no return (a laser in the open, or capped) leave a grid of no cells:
+    writing its image was an internal error (cannot write empty image), in a replay and in
+    a run's output writer alike."""
+    path = tmp_path / "open.jsonl"
+    with Recorder(path, {"world": "test"}) as recorder:
+        for i in range(5):
+            recorder.write(Odometry(i / 10, 0.0, 0.0, 0.0))
+            recorder.write(LaserScan(i / 10 + 0.01, -math.pi / 2, math.pi / 180, 1e-4, 0.1,
+                                     0.02, 5.6, np.full(181, np.inf, np.float32)))
+    assert cli.main(["replay", str(path), "--out", str(tmp_path / "out")]) == 0
+    assert "Traceback" not in capsys.readouterr().err
+    assert sorted(p.name for p in (tmp_path / "out").iterdir()) == ["semantic.json",
+                                                                    "semantic.png"]
 
 
 def _scan_line(t):

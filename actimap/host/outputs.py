@@ -40,7 +40,9 @@ class OutputSnapshot:
 
     @classmethod
     def of(cls, pipeline):
-        grid = pipeline.grid.copy() if pipeline.counts["scans"] else None
+        # No map until a scan has returned something: scans with no return (a laser in the
+        # open, or capped) leave a grid of no cells, which no image can show.
+        grid = pipeline.grid.copy() if pipeline.grid.width and pipeline.grid.height else None
         return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
                    to_document(pipeline.semantic_map))
 

@@ -34,7 +34,7 @@ import numpy as np
 from actimap.host import atomic, validate
 from actimap.host.errors import InputError, OutputError
 from actimap.host.messages import MESSAGE_TYPES
-from actimap.host.recording_header import FORMAT, MAX_IMAGE_PIXELS, VERSION
+from actimap.host.recording_header import FORMAT, MAX_IMAGE_PIXELS, VERSION, value_problem
 
 #: Limits (docs/limits.md).  A camera frame of the largest image, incompressible, is a
 #: 48 MiB PNG, 64 MiB in base64: the longest line a recording needs.
@@ -178,7 +178,11 @@ def decode_message(line):
             raise _Damaged(f"{cls.__name__}.{name} is not a {_type_name(hints[name])}")
     if not math.isfinite(fields.get("t", math.nan)):
         raise _Damaged(f"{cls.__name__} needs a finite time t")
-    return cls(**fields)
+    message = cls(**fields)
+    problem = value_problem(message)
+    if problem:
+        raise _Damaged(problem)
+    return message
 
 
 @functools.cache

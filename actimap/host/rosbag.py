@@ -65,7 +65,7 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from actimap.host.errors import InputError
-from actimap.host.recording_header import FORMAT, MAX_IMAGE_PIXELS, VERSION
+from actimap.host.recording_header import FORMAT, VERSION, value_problem
 from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample,
                                    LaserScan, NodeStatus, Odometry, Pose2D, PlaceBelief, Tick)
 from actimap.vocabulary import LOCATIONS
@@ -663,6 +663,10 @@ class BagRecording:
                     else:       # what the direct readers turn down, rosbags decodes or names
                         message = decode[connection.msgtype](
                             deserialize(raw, connection.msgtype))
+                    problem = value_problem(message)
+                    if problem:
+                        raise InputError(f"{self.path}: input message {read + 1} "
+                                         f"(t={message.t:.3f} s) is damaged ({problem})")
                 except StopIteration:
                     break
                 except InputError:
@@ -1036,7 +1040,4 @@ def _image(path: str, msg: Any) -> np.ndarray:
     if msg.encoding != "bgr8" or msg.step != msg.width * 3 or len(msg.data) != msg.step * msg.height:
         raise InputError(f"{path}: a camera image is not packed bgr8 of its size; the bag is "
                          "damaged")
-    if msg.width * msg.height > MAX_IMAGE_PIXELS:   # as a JSON Lines recording's PNG
-        raise InputError(f"{path}: a camera image of {msg.width} x {msg.height} pixels is "
-                         f"larger than the {MAX_IMAGE_PIXELS} pixels a recording may hold")
     return msg.data.reshape(msg.height, msg.width, 3).copy()
