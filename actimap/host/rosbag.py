@@ -1036,8 +1036,10 @@ def _jpeg(image: np.ndarray) -> bytes:
 
 
 def _image(path: str, msg: Any) -> np.ndarray:
-    """The BGR pixels of a sensor_msgs/Image as the recorder wrote it (bgr8, packed rows)."""
+    """The BGR pixels of a sensor_msgs/Image as the recorder wrote it (bgr8, packed rows):
+    a read-only view of the bag's bytes, as immutable as the message holding it — nothing
+    writes into a frame, and a copy of each cost an eighth of reading a bag."""
     if msg.encoding != "bgr8" or msg.step != msg.width * 3 or len(msg.data) != msg.step * msg.height:
         raise InputError(f"{path}: a camera image is not packed bgr8 of its size; the bag is "
                          "damaged")
-    return msg.data.reshape(msg.height, msg.width, 3).copy()
+    return msg.data.reshape(msg.height, msg.width, 3)
