@@ -264,12 +264,7 @@ def test_three_nodes_on_one_network_all_stream():
     sim = scripted_simulation(speed=SPEED, moving=[(0.0, 1e6)])
     net = XBeeNetworkEmulator(sim, nodes=[1, 2, 3], sleep_sockets=True).start()
     tap = CoordinatorTap(sim, net)
-    # Always-on radios: this checks three nodes sharing one network on the real interpreter.
-    # Duty-cycled, the live rig (at 20x, the pin and the UART on separate sockets, so a
-    # doze and the next wake can reach the radio out of order) loses a frame now and then
-    # while nodes boot: a known defect of the live emulation, not seen in simulated time,
-    # where tests/test_simtime_node.py checks the duty-cycled sequence over ten minutes.
-    config = {"inactivity_s": 600, "heartbeat_s": 5, "radio_duty": 0}
+    config = {"inactivity_s": 600, "heartbeat_s": 5}       # the default duty-cycled radio
     nodes = [FirmwareNode(sim, 1, "waist", net, config=config)]
     try:
         nodes[0].start()

@@ -22,13 +22,9 @@ def rig():
         net = XBeeNetworkEmulator(sim, nodes=[1], sleep_sockets=True, loss=loss,
                                   seed=5).start()
         tap = CoordinatorTap(sim, net)
-        # in-process emulators: the tests write into the VN-100's pty themselves; an
-        # always-on radio, as tests/test_firmware.py's three-node test explains (the
-        # duty-cycled radio on this 20x live rig drops a frame now and then, and these
-        # tests count frames)
+        # in-process emulators: the tests write into the VN-100's pty themselves
         node = FirmwareNode(sim, 1, "waist", net, devices_process=False,
-                            config={"inactivity_s": 600, "heartbeat_s": 2, "radio_duty": 0},
-                            **node_kw).start()
+                            config={"inactivity_s": 600, "heartbeat_s": 2}, **node_kw).start()
         made.append((sim, net, tap, node))
         return sim, net, tap, node
 

@@ -105,14 +105,14 @@ class Board:
         return got if got else 0
 
     def vn_write(self, buf, n):
-        return self._vn.write(buf[:n]) if n < len(buf) else self._vn.write(buf)
+        return self._vn.write(buf, n)       # a stream's write(buf, max_len): no slice made
 
     def xb_read(self, buf, n):
         got = self._xb.readinto(buf, n)
         return got if got else 0
 
     def xb_write(self, buf, n):
-        return self._xb.write(buf[:n]) if n < len(buf) else self._xb.write(buf)
+        return self._xb.write(buf, n)
 
     def xb_baud(self, baud):
         self._xb.init(baudrate=baud)
@@ -121,6 +121,14 @@ class Board:
         self._power.value(1 if on else 0)
 
     def xbee_sleep_rq(self, asserted):
+        """SLEEP_RQ high only once the UART has shifted out the last frame written: the
+        radio finishes what it has received before it sleeps but ignores serial input
+        once asleep (802.15.4 manual 90000982, "Sleep Mode"), and ``write`` returns while
+        the bytes are still in the UART's buffers (a 30-byte frame is 2.6 ms at 115200).
+        ``UART.flush`` waits for them; micropython/micropython#13377 times it on the
+        RP2040 (11 ms for 11 bytes at 9600 on 1.21; 785 ms on 1.22.0-1.22.1, a bug)."""
+        if asserted:
+            self._xb.flush()
         self._sleep_rq.value(1 if asserted else 0)
 
     def battery_mv(self):

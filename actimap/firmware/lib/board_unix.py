@@ -6,7 +6,13 @@ firmware runs on the real ``micropython`` unix binary (and, as a fallback, on CP
 * the two UARTs are the ptys of the VN-100 emulator and of this node's XBee radio, put in
   raw mode with VMIN = VTIME = 0 so ``readinto`` returns what has arrived (0 if nothing);
 * the VN-100 power gate and the XBee SLEEP_RQ are pin sockets (``tools.emulators.line``):
-  each level is one byte, ``b"1"`` or ``b"0"``;
+  each level is one byte, ``b"1"`` or ``b"0"``, answered once the emulator has applied
+  it.  A socket is another channel than the UART's pty, so a SLEEP_RQ level could
+  overtake the frame written just before it, or a wake land after the bytes written
+  after it; the XBee emulator takes what the UART holds before it applies the pin, and
+  this HAL writes neither the UART nor the pin again before the last level's answer (a
+  wake waits for it at once: the wake-up time counts from the pin falling), so the
+  order is the one on a board's wires;
 * the ADXL362 is a byte-level SPI server on a unix socket: ``'T' n:u16 mosi[n]`` ->
   ``'T' miso[n]``, INT1 edges arrive as ``'E' lines`` once subscribed with ``'N' 1``;
 * the clock is the rig's world clock: ``world = world0 + (CLOCK_MONOTONIC - wall0) * speed``
@@ -36,6 +42,9 @@ MICROPYTHON = sys.implementation.name == "micropython"
 READY_VN100 = 1
 READY_XBEE = 2
 READY_INT1 = 4
+
+_PIN_VN_POWER = 0      # the pin sockets, in Board._pins
+_PIN_SLEEP_RQ = 1
 
 _VMIN = 6    # termios c_cc indices on Linux (MicroPython's termios has no names for them)
 _VTIME = 5
@@ -132,6 +141,9 @@ class Board:
         self._spi_cmd = bytearray(3)        # 'T' n:u16, then the MOSI bytes themselves
         self._spi_hdr = bytearray(2)
         self._spi_lines = bytearray(1)
+        self._pins = (self._power, self._sleep_rq)
+        self._unanswered = bytearray(2)     # per pin: its last level not yet answered
+        self._level = bytearray(1)          # a pin socket's level, then its answer
         self._poller = select.poll()
         self._poller.register(self._vn, select.POLLIN)
         self._poller.register(self._xb, select.POLLIN)
@@ -231,17 +243,38 @@ class Board:
         return _read(self._xb, buf, n)
 
     def xb_write(self, buf, n):
+        if self._unanswered[_PIN_SLEEP_RQ]:
+            self._answered(_PIN_SLEEP_RQ)   # never ahead of a SLEEP_RQ level
         return _write(self._xb, buf, n)
 
     def xb_baud(self, baud):
         """A pty carries any speed; the radio emulator does not check a node's baud."""
 
     # -- pins ----------------------------------------------------------------------------
+    def _answered(self, pin):
+        """Wait for the answer to ``pin``'s last level: the emulator has applied it."""
+        if self._unanswered[pin]:
+            self._unanswered[pin] = 0
+            if _recv(self._pins[pin], self._level, 1) <= 0:
+                raise OSError("pin socket closed")
+
+    def _drive(self, pin, high):
+        """Write ``pin``'s level (after the previous level's answer); the answer to this
+        one is taken before the next UART write or level, not now: a doze costs the
+        firmware no wait."""
+        self._answered(pin)
+        level = self._level
+        level[0] = 0x31 if high else 0x30
+        _send(self._pins[pin], level, 1)
+        self._unanswered[pin] = 1
+
     def vn_power(self, on):
-        self._power.send(b"1" if on else b"0")
+        self._drive(_PIN_VN_POWER, on)
 
     def xbee_sleep_rq(self, asserted):
-        self._sleep_rq.send(b"1" if asserted else b"0")
+        self._drive(_PIN_SLEEP_RQ, asserted)
+        if not asserted:       # the radio's wake-up time runs from the pin's falling
+            self._answered(_PIN_SLEEP_RQ)
 
     def battery_mv(self):
         return self._battery_mv

@@ -252,8 +252,8 @@ class XBee:
 
     def _wake(self, attempts=5):
         """Pin low, the doze wake-up time, then ``ATMY`` (the prebuilt probe, frame id
-        ``_PROBE_ID``) until it answers, bounded: no CTS is wired, the pin and the UART are
-        separate paths (on the live rig separate sockets), and a frame the radio gets
+        ``_PROBE_ID``) until it answers, bounded: no CTS is wired to say the radio is
+        ready, the 2.6 ms are unconfirmed (docs/power.md), and a frame the radio gets
         before it is awake is dropped.  False if it never answered (``wake_failures``).
         Allocates nothing."""
         board = self.board
@@ -301,7 +301,8 @@ class XBee:
         """Pin doze (SM=2): SLEEP_RQ high sleeps, low wakes (2.6 ms, manual).
 
         On waking, the radio is asked for ``MY`` until it answers (bounded): a frame sent
-        before it is awake would be dropped, and the pin and the UART are separate paths.
+        before it is awake would be dropped (``_wake``).  The board HAL sees that the
+        bytes written before the pin rises have left the UART (``board.xbee_sleep_rq``).
         Returns False if it never answered (counted in ``wake_failures``).
         """
         if asleep or not self.asleep:

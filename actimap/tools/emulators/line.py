@@ -7,7 +7,12 @@ firmware running on the real ``micropython`` binary reaches the same pin through
 socket, as its unix HAL's ``Pin.value(v)``.
 
 Framing: every byte the client sends is one level, ``b"1"`` (high) or ``b"0"`` (low);
-any other byte is skipped and counted in ``framing_errors``.  Nothing is sent back.
+any other byte is skipped and counted in ``framing_errors``.  Each level is answered
+with the same byte once ``on_level`` has returned, i.e. once the device has seen it: a
+pin's level reaches the part the moment the MCU writes it, but a socket is another
+channel than the device's UART pty, so a client that waits for the answer before its
+next UART write keeps the level between the bytes written before and after it (the
+XBee emulator takes the UART bytes already written before it applies SLEEP_RQ).
 MicroPython connects with ``s.connect(struct.pack('H', socket.AF_UNIX) + path + b'\\0')``.
 """
 
@@ -71,7 +76,16 @@ class LineSocket:
                 for byte in data:
                     if byte in (0x30, 0x31):
                         self.on_level(byte == 0x31)
+                        self._answer(sock, byte)
                     else:
                         self.framing_errors += 1
         for sock in clients:
             sock.close()
+
+    @staticmethod
+    def _answer(sock, level):
+        """The level back to the client (a client that has gone is dropped at its next read)."""
+        try:
+            sock.sendall(bytes((level,)))
+        except OSError:
+            pass

@@ -129,6 +129,18 @@ class PtyLink:
         except (OSError, ValueError):
             return b""
 
+    def wait(self, timeout=0.05):
+        """True once the driver has sent bytes (up to ``timeout`` wall seconds), leaving
+        them unread: a device whose other inputs arrive on other threads (a pin socket)
+        reads them under its own lock, in order with those."""
+        master = self._master
+        if master is None:
+            return False
+        try:
+            return bool(select.select([master], [], [], timeout)[0])
+        except (OSError, ValueError):
+            return False
+
     def write(self, data):
         """Send ``data`` to the driver; bytes the kernel cannot take are dropped and counted."""
         with self._lock:

@@ -14,12 +14,14 @@ Each radio is a Digi XBee 802.15.4 (S1) module as seen on its UART (hardware.md 
   radio's configured level plus seeded jitter, in −dBm as on the module; ``ATDB`` reads it.
   Radios only hear each other on the same channel (``CH``) and PAN (``ID``).
 * **Pin sleep.**  With ``SM=1`` (pin hibernate) or ``SM=2`` (pin doze) the radio sleeps
-  while SLEEP_RQ is high: UART input is discarded and frames sent to it directly are lost,
-  as on the real module; it wakes 13.2 ms (hibernate) or 2.6 ms (doze) after the pin falls
-  [S: 802.15.4 manual 90000982, "Sleep Mode": 13.2 ms for pin hibernate; U: the 2.6 ms of
-  pin doze].  A pin asserted while the radio is receiving what its coordinator held for it
-  takes effect once that is done ("finishes any transmit, receive or association
-  activities", same section).
+  while SLEEP_RQ is high: UART input is discarded and frames sent to it directly are lost
+  (the module "will not respond to either serial or RF activity while in pin sleep"); it
+  wakes 13.2 ms (hibernate) or 2.6 ms (doze) after the pin falls [S: 802.15.4 manual
+  90000982, "Sleep Mode": 13.2 ms for pin hibernate; U: the 2.6 ms of pin doze].  On the
+  pin rising it "will finish any transmit, receive or association activities" first (same
+  section): what its UART had received before the pin is still handled (on the live rig
+  the pin comes over a socket, ordered with the UART by ``_pin_from_socket``), and
+  what its coordinator held for it and is sending finishes landing.
 * **Indirect messaging.**  A coordinator (``CE=1``) with ``SP`` ≠ 0 holds a unicast for an
   end device (a radio with ``SM`` ≠ 0) until that device polls, for at most 2.5 × SP, and
   at most two at once [S: 802.15.4 manual, "Direct and indirect transmission": "retain up
@@ -506,7 +508,7 @@ class XBeeNetworkEmulator:
             for node_id in self.radios:
                 path = os.path.join(self._tmpdir, "sleep%d.sock" % node_id)
                 self._sleep_lines[node_id] = LineSocket(
-                    path, lambda high, n=node_id: self.set_sleep_rq(n, high),
+                    path, lambda high, n=node_id: self._pin_from_socket(n, high),
                     name="xbee-sleep-%d" % node_id)
         self._threads = []
         self._running = False
@@ -582,6 +584,21 @@ class XBeeNetworkEmulator:
                     and radio.settings["A1"] & A1_POLL_ON_PIN_WAKE:
                 self.after(radio.awake_at, lambda t: self._poll(radio, t))
 
+    def _pin_from_socket(self, node_id, asserted):
+        """SLEEP_RQ from the firmware's unix HAL, which waits for the line's answer before
+        it writes the UART again: the bytes the UART received before the level are taken
+        first (a module asked to sleep finishes what it was receiving: 802.15.4 manual
+        90000982, "Sleep Mode"), so on the live rig the level lands between the bytes
+        written before and after it, as on a board's wires."""
+        radio = self.radios[node_id]
+        with self._lock:
+            now = self.sim.clock.now()
+            data = radio.link.read(timeout=0)
+            while data:
+                radio.uart_in(data, now)
+                data = radio.link.read(timeout=0)
+            self.set_sleep_rq(node_id, asserted)
+
     def _poll(self, radio, now):
         """An end device's data request: the coordinator sends what it holds for it; the
         radio stays awake until the last of it has landed."""
@@ -635,12 +652,23 @@ class XBeeNetworkEmulator:
                 self.sim.idle(self.TICK_WALL_S)
             # wake often only while a timer runs (guard time, command mode, packetising)
             busy = radio.plus_deadline is not None or radio.command_mode or radio.transparent
-            data = radio.link.read(timeout=self.TICK_WALL_S if busy else self.IDLE_WALL_S)
-            with self._lock:
-                now = clock.now()
-                if data:
-                    radio.uart_in(data, now)
-                radio.tick(now)
+            timeout = self.TICK_WALL_S if busy else self.IDLE_WALL_S
+            if self._sleep_lines:
+                # pins arrive on other threads: read under the lock, so a pin change
+                # (_pin_from_socket) never lands between this read and its bytes' handling
+                radio.link.wait(timeout)
+                with self._lock:
+                    self._take_uart(radio, radio.link.read(timeout=0), clock.now())
+            else:
+                data = radio.link.read(timeout=timeout)
+                with self._lock:
+                    self._take_uart(radio, data, clock.now())
+
+    @staticmethod
+    def _take_uart(radio, data, now):
+        if data:
+            radio.uart_in(data, now)
+        radio.tick(now)
 
     def after(self, t, action):
         """Run ``action(now)`` at world time ``t`` on the air thread."""
