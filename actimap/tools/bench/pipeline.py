@@ -17,7 +17,10 @@ to every topic, each client in a process of its own, as Foxglove or a ROS tool i
 cost is the pipeline thread's extra CPU as a share of the pipeline's own (the SDK and Zenoh
 send from their own threads); the goal is 10 %.  All passes are timed on the pipeline
 thread (``time.thread_time``), so the other threads' work — sending, the client — is not
-counted as the pipeline's; every figure is the fastest of three alternating passes.
+counted as the pipeline's; every figure is the fastest of three alternating passes.  The
+cost is the difference of two passes, so it counts what the watcher does to the
+pipeline's own work too (caches), and swings with the machine's load; beside it, the CPU
+of the watcher's own calls alone, a steadier figure.
 """
 
 import math
@@ -54,29 +57,36 @@ def _record(path, world_s):
 
 
 def _replay(header, messages, observers=()):
-    """(pipeline, its thread's CPU seconds, messages the observers sent) for processing
-    ``messages`` with ``observers`` attached: factories taking the pipeline and returning
-    the observer and its client's process, ended with the pass."""
+    """(pipeline, its thread's CPU seconds, the observers' share of them, messages they
+    sent) for processing ``messages`` with ``observers`` attached: factories taking the
+    pipeline and returning the observer and its client's process, ended with the pass."""
     from actimap.host.commands.replay import pipeline_for
 
     pipeline = pipeline_for(header)
     attached = [make(pipeline) for make in observers]
-    started = time.thread_time()
+    clock = time.thread_time
+    observing = 0.0
+    started = clock()
     for message in messages:
         records = pipeline.process(message)
-        for observer, _ in attached:
-            observer.on_record(message, records)
+        if attached:
+            before = clock()
+            for observer, _ in attached:
+                observer.on_record(message, records)
+            observing += clock() - before
     records = pipeline.finish()
+    before = clock()
     for observer, _ in attached:
         observer.on_finish(records)
-    seconds = max(time.thread_time() - started, 1e-9)
+    observing += clock() - before
+    seconds = max(clock() - started, 1e-9)
     sent = 0
     for observer, client in attached:
         observer.close()
         client.kill()
         client.wait()
         sent += sum(observer.sent.values())
-    return pipeline, seconds, sent
+    return pipeline, seconds, observing, sent
 
 
 _CLIENT = """
@@ -162,7 +172,7 @@ def measure(quick=False, view=False, ros2=False):
     watches = {name: make for name, make, asked in
                (("view", _view, view), ("ROS 2 node", _ros2, ros2)) if asked}
     decode_s = alone_s = math.inf
-    watched = {name: (math.inf, 0) for name in watches}
+    watched = {name: (math.inf, math.inf, 0) for name in watches}
     with tempfile.TemporaryDirectory() as folder:
         if not path:
             path = os.path.join(folder, "session.mcap")
@@ -174,12 +184,13 @@ def measure(quick=False, view=False, ros2=False):
         for _ in range(REPEATS):
             header, messages, seconds = _read(path)
             decode_s = min(decode_s, seconds)
-            replayed, seconds, _ = _replay(header, messages)
+            replayed, seconds, _, _ = _replay(header, messages)
             if seconds < alone_s:
                 pipeline, alone_s = replayed, seconds
             for name, make in watches.items():
-                _, seconds, sent = _replay(header, messages, [make])
-                watched[name] = min(watched[name], (seconds, sent))
+                _, seconds, observing, sent = _replay(header, messages, [make])
+                fastest, calls, _ = watched[name]
+                watched[name] = (min(fastest, seconds), min(calls, observing), sent)
     read_share = alone_s / (alone_s + decode_s)
     span = pipeline.t - pipeline.first_t
     kind = "bag" if path.endswith(".mcap") or os.path.isdir(path) else "JSON Lines"
@@ -193,9 +204,11 @@ def measure(quick=False, view=False, ros2=False):
         figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / alone_s, "%",
                               f"{cpu:.2f} s"))
     figures.append(Figure("  decode CPU", decode_s, "s", f"{len(messages)} messages"))
-    for name, (seconds, sent) in watched.items():
+    for name, (seconds, observing, sent) in watched.items():
         figures.append(Figure(f"{name} cost, every topic subscribed",
                               100.0 * (seconds - alone_s) / alone_s, "%",
                               f"goal <= {WATCH_GOAL_PERCENT:g} %; {seconds - alone_s:.2f} s "
                               f"over {span:.0f} world s, {sent} messages sent"))
+        figures.append(Figure(f"  {name}'s own calls", 100.0 * observing / alone_s, "%",
+                              f"{observing:.2f} s in on_record/on_finish"))
     return figures
