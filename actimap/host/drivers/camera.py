@@ -123,7 +123,8 @@ class _OpenCvSource:
             raise DeviceError(f"camera: {source!r} declares {width} x {height} frames, more "
                               f"than the {MAX_FRAME_PIXELS} pixels (4096 x 4096) a frame may "
                               "have (docs/limits.md); set the camera to a smaller size")
-        fourcc = int(cap.get(cv2.CAP_PROP_FOURCC)).to_bytes(4, "little")
+        # A backend that has no codec tag answers 0 or -1: masked, never an OverflowError.
+        fourcc = (int(cap.get(cv2.CAP_PROP_FOURCC)) & 0xFFFFFFFF).to_bytes(4, "little")
         return cls(cap, raw_jpeg=fourcc == b"MJPG" and cap.set(cv2.CAP_PROP_FORMAT, -1))
 
     def read(self) -> np.ndarray | None:
