@@ -39,6 +39,9 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
                         help="radio frame loss per node, 0..1 (default: 0)")
     parser.add_argument("--faults", metavar="FILE",
                         help="inject this fault file's faults into every run (docs/faults.md)")
+    parser.add_argument("--node-config", action="append", metavar="KEY=VALUE",
+                        help="a firmware setting for every node of every run, e.g. "
+                             "radio_duty=0 (repeatable; docs/firmware.md)")
     parser.add_argument("--jobs", type=int, default=None,
                         help="worker processes (default: one per core)")
     parser.add_argument("--out", default=None,
@@ -76,25 +79,29 @@ class RunTask(NamedTuple):
     faults: str | None
     out: str
     fleet: str | None = None      # the Zenoh endpoint the run's agent joins, if any
+    node_config: tuple[str, ...] = ()   # --node-config KEY=VALUE pairs
 
 
 def _one_run(task: RunTask) -> dict[str, Any]:
     """A worker: one simulated run, scored (DESIGN §4.5's run object)."""
     from actimap.host.commands import run as run_command
+    from actimap.tools.emulators.rig import node_config_overrides
     from actimap.tools.emulators.world import World
 
-    world_path, seed, loss, faults, out, fleet = RunTask(*task)
+    world_path, seed, loss, faults, out, fleet, node_config = RunTask(*task)
     parser = argparse.ArgumentParser()
     run_command.add_arguments(parser)
     args = parser.parse_args(["--seed", str(seed), "--out", out, "--quiet", "--no-advertise",
                               "--loss", repr(loss)] + (["--faults", faults] if faults else [])
                              + (["--fleet", fleet, "--home", os.path.basename(out)]
-                                if fleet else []))
+                                if fleet else [])
+                             + [arg for pair in node_config for arg in ("--node-config", pair)])
     started = time.monotonic()     # measurement only: the run itself never reads it
     summary = run_command.simulate(args, World.load(world_path), lambda line: None)
     truth = summary["truth"]
     return {"world": os.path.basename(world_path), "seed": seed,
             "faults": os.path.basename(faults) if faults else None, "loss": loss,
+            "node_config": node_config_overrides(node_config),
             "correct": truth["correct"], "total": truth["total"],
             "world_s": summary["world_s"], "wall_s": round(time.monotonic() - started, 2),
             "pieces": truth["pieces"], "visits": summary["visits"],
@@ -139,6 +146,9 @@ def run(args: argparse.Namespace) -> int:
 
         FaultPlan.load(args.faults)           # checked before any run starts, as the worlds
         faults = os.path.abspath(args.faults)
+    from actimap.tools.emulators.rig import node_config_overrides
+
+    node_config_overrides(args.node_config)  # checked before any run starts
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
@@ -150,7 +160,7 @@ def run(args: argparse.Namespace) -> int:
         check_endpoint(args.fleet, "--fleet")
     tasks = [RunTask(w, s, args.loss, faults,
                      os.path.join(root, f"{os.path.splitext(os.path.basename(w))[0]}-{s}"),
-                     args.fleet)
+                     args.fleet, tuple(args.node_config or ()))
              for w in worlds for s in seeds]
     started = time.monotonic()
     runs = []

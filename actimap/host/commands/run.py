@@ -56,6 +56,9 @@ def add_arguments(parser):
     parser.add_argument("--faults", metavar="FILE",
                         help="simulated rig: inject the faults of this TOML file "
                              "(docs/faults.md), seeded by --seed")
+    parser.add_argument("--node-config", action="append", metavar="KEY=VALUE",
+                        help="emulated rig: a firmware setting for every node, e.g. "
+                             "radio_duty=0 (repeatable; docs/firmware.md)")
     parser.add_argument("--record", help="record every input message to this file, for "
                                          "`actimap replay`: a ROS 2 bag if it ends in .mcap "
                                          "(docs/ros2.md), else JSON Lines (docs/recording.md)")
@@ -101,9 +104,12 @@ def run(args):
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
         raise InputError(f"--duration must be a positive number of seconds, got "
                          f"{args.duration} (none: until the script ends, or Ctrl-C)")
-    if args.config and (args.world or args.loss or args.live):
-        raise InputError("--world, --loss and --live are for the emulated rig; drop them "
-                         "with --config")
+    if args.config and (args.world or args.loss or args.live or args.node_config):
+        raise InputError("--world, --loss, --live and --node-config are for the emulated "
+                         "rig; drop them with --config")
+    from actimap.tools.emulators.rig import node_config_overrides
+
+    node_config_overrides(args.node_config)        # checked before anything starts
     if args.fleet is not None:
         from actimap.host.fleet.schema import check_name
         from actimap.host.fleet.session import check_endpoint
@@ -140,7 +146,8 @@ def run(args):
         from actimap.tools.emulators.rig import EmulatedRig
 
         rig = EmulatedRig(world, seed=args.seed, speed=args.speed or LIVE_SPEED,
-                          loss=args.loss, log=say)
+                          loss=args.loss, node_config=node_config_overrides(args.node_config),
+                          log=say)
         config = None   # the rig's endpoints, once it has started
         clock = rig.clock
         t0 = 0.0
@@ -169,7 +176,10 @@ def simulate(args, world, say, on_rig=None):
     from actimap.tools.simtime.rig import SimulatedRig
 
     faults = FaultPlan.load(args.faults) if args.faults else None
-    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say, faults=faults)
+    from actimap.tools.emulators.rig import node_config_overrides
+
+    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say, faults=faults,
+                       node_config=node_config_overrides(args.node_config))
     if on_rig is not None:          # a benchmark reads the kernel's counters afterwards
         on_rig(rig)
     done = {}

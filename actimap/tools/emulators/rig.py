@@ -88,6 +88,32 @@ class RigView:
             source="(emulated rig)")
 
 
+def node_config_overrides(pairs: list[str] | None) -> dict[str, int]:
+    """``--node-config KEY=VALUE`` pairs as firmware config for every emulated node.
+
+    A run compares firmware settings on the same world and seeds this way (e.g. the
+    duty-cycled radio against ``radio_duty=0``).  KEY is one of the firmware's own config
+    keys (``node.DEFAULTS``, docs/firmware.md) but ``node_id`` and ``location``, which the
+    rig gives each node; VALUE is an integer.  Anything else is an InputError naming it.
+    """
+    from actimap.host.errors import InputError
+    from actimap.tools.simtime import board as board_hal
+    from actimap.tools.simtime.firmware_loader import load_firmware
+
+    keys = sorted(set(load_firmware(board_hal).node.DEFAULTS) - {"node_id", "location"})
+    config = {}
+    for pair in pairs or ():
+        key, equals, value = pair.partition("=")
+        if key not in keys or not equals:
+            raise InputError(f"--node-config {pair!r}: want KEY=VALUE with KEY one of "
+                             f"{', '.join(keys)}")
+        try:
+            config[key] = int(value)
+        except ValueError:
+            raise InputError(f"--node-config {pair!r}: the value must be an integer") from None
+    return config
+
+
 class EmulatedRig(RigView):
     """Every device of the robot and the wearer, emulated in a child process; see the
     module docstring.  ``node_config`` (extra firmware config) and ``interpreter`` (the
