@@ -155,14 +155,6 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
     from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.features import hand_frame_vectors
     from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE, GESTURES, STATIONARY
-    # Spotting: a window is a gesture when its centre lies in a hand-bound activity.
-    hand = np.concatenate([t["hand"] for t in tables])
-    post = np.concatenate(filtered)
-    daily = np.concatenate([t["daily"] for t in tables])
-    body = np.concatenate([t["body"] for t in tables])
-    is_gesture = np.array([d in ACTIVITY_GESTURE and b in STATIONARY for d, b in zip(daily, body)])
-    spotter = fit_mlp(np.concatenate([hand, post], axis=1),
-                      np.where(is_gesture, "gesture", "none"), ["none", "gesture"], (16,), seed)
     # Per-gesture sample runs: chunks of 10 s of the hand-bound activities' holds.
     chunks = {g: [] for g in GESTURES}
     for rec in recordings:
@@ -171,6 +163,20 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
             for a, b in _runs(rec.daily == activity):
                 for s in range(a, b - 40, 200):
                     chunks[gesture].append(vectors[s:min(s + 200, b)])
+    missing = [g for g in GESTURES if not chunks[g]]
+    if missing:     # hmmlearn was given nothing to fit: ValueError, an internal error
+        from actimap.host.errors import InputError
+
+        raise InputError(f"the subjects' days hold no {', '.join(missing)} gesture to train "
+                         "from (too few activities); give more --steps or --subjects")
+    # Spotting: a window is a gesture when its centre lies in a hand-bound activity.
+    hand = np.concatenate([t["hand"] for t in tables])
+    post = np.concatenate(filtered)
+    daily = np.concatenate([t["daily"] for t in tables])
+    body = np.concatenate([t["body"] for t in tables])
+    is_gesture = np.array([d in ACTIVITY_GESTURE and b in STATIONARY for d, b in zip(daily, body)])
+    spotter = fit_mlp(np.concatenate([hand, post], axis=1),
+                      np.where(is_gesture, "gesture", "none"), ["none", "gesture"], (16,), seed)
     codebook, hmms = fit_codebook_and_hmms([chunks[g] for g in GESTURES], n_symbols,
                                            n_states, seed)
     return GestureModel(spotter, codebook, hmms, GESTURES,
