@@ -275,8 +275,10 @@ class Ros2Node:
 
     def on_record(self, message: Any, records: list) -> None:
         """Publish the input ``message`` and what the pipeline produced from it."""
-        self._publish(self.topics.inputs(message, self._due(message.t)))
-        self._publish(self.topics.outputs(message, records, self._wanted))
+        messages = self.topics.inputs(message, self._due(message.t))
+        messages += self.topics.outputs(message, records, self._wanted)
+        if messages:                # most inputs send nothing: rate-limited or unmatched
+            self._publish(messages)
 
     def on_finish(self, records: list) -> None:
         """The session's end: the last activities, the final places and map."""

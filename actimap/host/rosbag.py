@@ -340,6 +340,8 @@ class RosTopics:
         """What the pipeline produced from ``message``: map → odom, activities, places, the
         map (when it changed, at most once every ``map_period_s``)."""
         t = message.t
+        if not records and t - self._map_t < self.map_period_s:
+            return []                   # most messages: nothing decided, the map not due
         out = []
         placed = False
         for record in records:
