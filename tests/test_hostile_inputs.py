@@ -554,6 +554,16 @@ def test_a_camera_that_cannot_be_opened_is_one_line_without_opencvs_warnings(cap
     assert err.count("\n") == 1 and err.startswith("actimap probe: camera: cannot open 99")
 
 
+@pytest.mark.parametrize("flags, needle", [
+    (["--capacity-mah", "nan"], "capacity, heartbeat and inactivity must be positive, finite"),
+    (["--heartbeat-s", "inf"], "capacity, heartbeat and inactivity must be positive, finite"),
+    (["--fidget-s", "-5"], "--fidget-s must be > 0 s (inf: never), got -5.0"),   # hung
+    (["--fidget-s", "nan"], "--fidget-s must be > 0 s (inf: never), got nan"),
+])
+def test_power_flags_out_of_their_range_are_one_line(capsys, flags, needle):
+    assert needle in cli_error(capsys, ["power", "--analytic", *flags])
+
+
 def test_a_power_trace_that_is_not_text_or_not_a_file_is_one_line(tmp_path, capsys):
     trace = tmp_path / "trace.csv"
     trace.write_bytes(b"walking,60\n\xff\xfe,1\n")

@@ -25,6 +25,7 @@ estimates; the ratio mostly depends on how much of the day is still.
 """
 
 import csv
+import math
 from pathlib import Path
 
 from actimap.host import validate
@@ -205,8 +206,13 @@ def _life(name, ma, capacity_mah):
 
 
 def run(args):
-    if args.capacity_mah <= 0 or args.heartbeat_s <= 0 or args.inactivity_s < 0:
-        raise InputError("capacity, heartbeat and inactivity must be positive")
+    # not (x > 0): NaN fails too (it was taken, and printed NaN hours); a fidget period of
+    # 0 or less never ended a still stretch, and the model looped for ever
+    if not (0 < args.capacity_mah < math.inf and 0 < args.heartbeat_s < math.inf
+            and 0 <= args.inactivity_s < math.inf):
+        raise InputError("capacity, heartbeat and inactivity must be positive, finite numbers")
+    if not args.fidget_s > 0:
+        raise InputError(f"--fidget-s must be > 0 s (inf: never), got {args.fidget_s}")
     if not args.analytic and (not 1 <= args.inactivity_s <= 600
                               or args.heartbeat_s != int(args.heartbeat_s)):
         raise InputError("measured, --inactivity-s must be 1..600 s (the ADXL362's timer) "
