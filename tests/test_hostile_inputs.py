@@ -314,6 +314,13 @@ def test_a_truncated_recording_replays_what_it_has_and_says_truncated(tmp_path, 
     assert summary["truncated"] is True and summary["messages"] == 89
 
 
+def test_a_replay_paced_slower_than_the_limit_is_one_line(tmp_path, capsys):
+    """--speed 1e-300 asked to sleep past the end of time: OverflowError."""
+    path = _recording(tmp_path / "session.jsonl", seconds=0.2)
+    line = cli_error(capsys, ["replay", path, "--speed", "1e-300", "--out", tmp_path / "o"])
+    assert "--speed must be a number from 0.01 (a world second in 100 s) up" in line
+
+
 def test_damaged_recordings_are_one_line_naming_the_line(tmp_path, capsys):
     base = _recording(tmp_path / "base.jsonl", seconds=0.5)
     deep = tmp_path / "deep.jsonl"
@@ -510,7 +517,9 @@ def test_fuzz_actimap_logs_truncated_and_bit_flipped(tmp_path, capsys, data):
 # -- command-line flags --------------------------------------------------------------------
 
 @pytest.mark.parametrize("flags, needle", [
-    (["--speed", "inf"], "--speed must be a positive number, got inf"),
+    (["--speed", "inf"], "--speed must be a number from 0.01 (a world second in 100 s) up, "
+                         "and finite, got inf"),
+    (["--speed", "1e-300"], "--speed must be a number from 0.01"),   # OverflowError sleeping
     (["--status-port", "70000"], "--status-port must be 0-65535 (0: any free port), got 70000"),
     (["--duration", "inf"], "--duration must be a positive number of seconds, got inf"),
     (["--duration", "nan"], "--duration must be a positive number of seconds, got nan"),

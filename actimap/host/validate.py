@@ -37,6 +37,20 @@ def open_regular(path: str | os.PathLike, kind: str, hint: str):
         raise _unreadable(path, kind, hint, err.strerror or str(err)) from None
 
 
+#: The slowest pace a replay or a run may be given (world seconds per wall second): a
+#: world second in 100 s.  Slower is a wait no one means (--speed 1e-300 asked to sleep
+#: past the end of time: OverflowError).
+MIN_SPEED = 0.01
+
+
+def speed(value: float | None, flag: str = "--speed") -> float | None:
+    """A pace flag checked: None (flat out), or MIN_SPEED up to a finite number."""
+    if value is not None and not MIN_SPEED <= value < math.inf:
+        raise InputError(f"{flag} must be a number from {MIN_SPEED:g} (a world second in "
+                         f"{1 / MIN_SPEED:g} s) up, and finite, got {value}")
+    return value
+
+
 def output_folder(path: str | os.PathLike, flag: str) -> str:
     """``path`` checked to be a folder outputs can go into, or one that can be made there,
     before anything starts (and without making it: bad input leaves nothing behind); an

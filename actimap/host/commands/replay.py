@@ -16,7 +16,6 @@ a view: a replay at full speed is over before a viewer has connected).
 """
 
 import json
-import math
 import os
 import sys
 import time
@@ -132,8 +131,9 @@ def run(args):
     def report(line):
         print(line, file=sys.stderr, flush=True)
 
-    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
-        raise InputError(f"--speed must be a positive number, got {args.speed}")
+    from actimap.host.validate import speed as check_speed
+
+    check_speed(args.speed)
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
     views = []

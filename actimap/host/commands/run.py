@@ -92,9 +92,9 @@ def _interrupt(signum, frame):
 
 def run(args):
     from actimap.host.errors import InputError
+    from actimap.host.validate import speed as check_speed
 
-    if args.speed is not None and not (args.speed > 0 and math.isfinite(args.speed)):
-        raise InputError(f"--speed must be a positive number, got {args.speed}")
+    check_speed(args.speed)
     if not 0.0 <= args.loss < 1.0:
         raise InputError(f"--loss must be in [0, 1), got {args.loss}")
     if args.view is not None and not 0 <= args.view <= 65535:
