@@ -125,13 +125,12 @@ def replay(path, progress=None, observers_for=None, speed=None):
 
 
 def run(args):
-    from actimap.host.outputs import write_outputs
     from actimap.host.errors import InputError
+    from actimap.host.outputs import write_outputs
+    from actimap.host.validate import speed as check_speed
 
     def report(line):
         print(line, file=sys.stderr, flush=True)
-
-    from actimap.host.validate import speed as check_speed
 
     check_speed(args.speed)
     if args.view is not None and not 0 <= args.view <= 65535:
