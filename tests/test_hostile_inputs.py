@@ -314,6 +314,26 @@ def test_a_truncated_recording_replays_what_it_has_and_says_truncated(tmp_path, 
     assert summary["truncated"] is True and summary["messages"] == 89
 
 
+def test_outputs_where_no_folder_can_be_made_are_one_line(tmp_path, capsys):
+    """/proc takes no new folder (ENOENT): a bag there, an export or a map written there
+    were internal errors (FileNotFoundError); a file in the way was one too for export."""
+    path = _recording(tmp_path / "session.jsonl", seconds=0.2)
+    (tmp_path / "file").write_text("a file where a folder belongs\n")
+    nowhere = "/proc/actimap-nowhere"
+    assert "cannot record there (No such file or directory)" in cli_error(
+        capsys, ["export", path, "--ros2", f"{nowhere}/x.mcap"])
+    assert "cannot make the file" in cli_error(
+        capsys, ["export", path, "--ros2", tmp_path / "file" / "x.mcap"])
+    assert "cannot record there" in cli_error(
+        capsys, ["run", "--record", f"{nowhere}/r.mcap", "--duration", "1", "--quiet",
+                 "--no-advertise", "--out", tmp_path / "out"])
+    assert cli.main(["map", str(path), "--out", nowhere]) == 1
+    assert capsys.readouterr().err.splitlines()[-1] == (
+        f"actimap map: cannot write the map to {nowhere} (No such file or directory)")
+    assert "exists and is not a folder" in cli_error(
+        capsys, ["replay", path, "--out", tmp_path / "file"])
+
+
 def test_a_replay_paced_slower_than_the_limit_is_one_line(tmp_path, capsys):
     """--speed 1e-300 asked to sleep past the end of time: OverflowError."""
     path = _recording(tmp_path / "session.jsonl", seconds=0.2)

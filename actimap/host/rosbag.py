@@ -61,7 +61,7 @@ from pathlib import Path
 from typing import Any, Iterator, Optional
 
 import numpy as np
-from rosbags.rosbag2 import Reader, StoragePlugin, Writer
+from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from actimap.host.errors import InputError
@@ -457,13 +457,17 @@ class BagRecorder:
         self._partial = Path(self.path + ".partial")
         if self._partial.exists():
             shutil.rmtree(self._partial)
-        os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
         self.pipeline = pipeline
         self.store = typestore()
         self._types = self.store.types
         self.topics = RosTopics(pipeline, self.store, laser_pose)
         self._writer = Writer(self._partial, version=9, storage_plugin=StoragePlugin.MCAP)
-        self._writer.open()
+        try:        # as the JSON Lines recorder: a folder that cannot be made is one line
+            os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
+            self._writer.open()
+        except (OSError, WriterError) as err:
+            raise InputError(f"{self.path}: cannot record there "
+                             f"({getattr(err, 'strerror', None) or err}); check the path") from None
         self._connections = {}
         self._stamp = _Stamps()
         self.count = 0              # input messages written (the JSON Lines recorder's count)
@@ -599,6 +603,7 @@ class BagRecording:
                 break
             self._inputs = sum(c.msgcount for c in reader.connections
                                if c.topic.startswith("/actimap/input/"))
+            self._sealed = self._cut is None and _sealed(self.path)
             self._reader, reader = reader, None
         except InputError:
             raise
@@ -639,7 +644,8 @@ class BagRecording:
         try:
             wanted = [c for c in reader.connections
                       if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")]
-            messages = reader.messages(connections=wanted)
+            messages = (_sealed_messages(self.path, wanted) if self._sealed
+                        else reader.messages(connections=wanted))
             while True:
                 try:
                     connection, _, raw = next(messages)
@@ -744,7 +750,7 @@ _IMU_TAIL = struct.Struct("<12di4xq?")
 _ODOMETRY = struct.Struct("<4x6d?")
 
 
-def imusample_cdr(raw: bytes) -> Optional[ImuSample]:
+def imusample_cdr(raw: bytes | memoryview) -> Optional[ImuSample]:
     """The motion sample in ``raw``, or None unless it is laid out exactly as the recorder
     writes one (then rosbags decodes it, or names what is wrong)."""
     if len(raw) < _IMU_HEAD.size or raw[:4] != _CDR_LE:
@@ -755,7 +761,7 @@ def imusample_cdr(raw: bytes) -> Optional[ImuSample]:
     if length < 1 or tail + _IMU_TAIL.size != len(raw) or raw[end - 1] != 0:
         return None
     try:
-        location = raw[_IMU_HEAD.size:end - 1].decode()
+        location = str(raw[_IMU_HEAD.size:end - 1], "utf-8")     # bytes or a memoryview
     except UnicodeDecodeError:
         return None
     v = _IMU_TAIL.unpack_from(raw, tail)
@@ -764,7 +770,7 @@ def imusample_cdr(raw: bytes) -> Optional[ImuSample]:
                      node_t_ms=v[13], accel_only=v[14])
 
 
-def odometry_cdr(raw: bytes) -> Optional[Odometry]:
+def odometry_cdr(raw: bytes | memoryview) -> Optional[Odometry]:
     """The odometry in ``raw``, or None unless it is exactly as the recorder writes it."""
     if len(raw) != _ODOMETRY.size or raw[:4] != _CDR_LE:
         return None
@@ -826,6 +832,62 @@ def _chunk(f, offset: int, length: int) -> tuple:
         raise _Damage(f"the chunk at byte {offset} is not an uncompressed MCAP chunk")
     stored = struct.unpack_from("<Q", body, at)[0]
     return start_ns, end_ns, crc, body[at + 8:at + 8 + stored]
+
+
+_OP_MESSAGE = 0x05
+_OP_CHUNK_INDEX = 0x08
+#: A chunk index's message_start_time, message_end_time, chunk_start_offset and
+#: chunk_length (the whole record's), and a message record's channel_id, sequence,
+#: log_time and publish_time, before its data.
+_CHUNK_INDEX = struct.Struct("<QQQQ")
+_MESSAGE = struct.Struct("<HIQQ")
+
+
+def _sealed(path) -> bool:
+    """Whether ``path`` is one MCAP file that actimap sealed (its summary's CRC-32 filled
+    in by :func:`seal`; BagRecording checks it on opening)."""
+    if not os.path.isfile(path):
+        return False
+    with open(path, "rb") as f:
+        try:
+            return _footer(f, f.seek(0, os.SEEK_END))[1] != 0
+        except _Damage:
+            return False
+
+
+def _sealed_messages(path: str, connections: list) -> Iterator[tuple]:
+    """``(connection, log time, raw)`` of each message on ``connections`` in the sealed MCAP
+    file at ``path``, chunk by chunk in file order — the order it was written in, since an
+    actimap bag's log times only increase — each chunk's CRC-32 checked, ``raw`` a view of
+    the chunk.  What rosbags' reader gives for such a bag at a fraction of the cost: it
+    copies every record twice and merges the chunks by time.  The chunks are the ones the
+    summary indexes (its checksum checked on opening)."""
+    by_id = {c.id: c for c in connections}
+    with open(path, "rb") as f:
+        size = f.seek(0, os.SEEK_END)
+        summary_start, _ = _footer(f, size)
+        chunks = []
+        for offset, opcode, _ in _records(f, size - _FOOTER.size, summary_start):
+            if opcode == _OP_CHUNK_INDEX:
+                f.seek(offset + _RECORD.size)
+                chunks.append(_CHUNK_INDEX.unpack(f.read(_CHUNK_INDEX.size))[2:])
+        for offset, length in sorted(chunks):
+            start_ns, end_ns, crc, data = _chunk(f, offset, length - _RECORD.size)
+            if zlib.crc32(data) != crc:
+                raise _Damage(f"the chunk at bytes {offset}-{offset + length} "
+                              f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its checksum")
+            records = memoryview(data)
+            at, end = 0, len(data)
+            while at < end:
+                opcode, record_size = _RECORD.unpack_from(records, at)
+                body, at = at + _RECORD.size, at + _RECORD.size + record_size
+                if at > end:
+                    raise _Damage(f"a record in the chunk at byte {offset} runs past its end")
+                if opcode == _OP_MESSAGE:
+                    channel = _MESSAGE.unpack_from(records, body)[0]
+                    connection = by_id.get(channel)
+                    if connection is not None:
+                        yield connection, None, records[body + _MESSAGE.size:at]
 
 
 def seal(path) -> None:

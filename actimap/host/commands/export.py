@@ -37,11 +37,13 @@ def run(args):
     from actimap.host.commands.replay import replay
     from actimap.host.errors import InputError
     from actimap.host.rosbag import BagRecorder
+    from actimap.host.validate import output_file
 
     if not args.ros2.endswith(".mcap"):
         raise InputError(f"--ros2 {args.ros2}: name the bag FILE.mcap (one MCAP file)")
     if os.path.exists(args.ros2):
         raise InputError(f"--ros2 {args.ros2}: exists already; a bag is never overwritten")
+    output_file(args.ros2, "--ros2")    # a file or /proc in the way was an internal error
     bags = []
 
     def observers_for(pipeline, header):

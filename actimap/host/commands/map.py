@@ -56,16 +56,19 @@ def add_arguments(parser):
 
 
 def run(args):
-    from actimap.host.errors import InputError
+    from actimap.host.errors import InputError, OutputError
     from actimap.host.mapping.grid import MapTooLarge
     from actimap.host.mapping.logs import open_log
     from actimap.host.mapping.slam import Slam, SlamConfig
     from actimap.host.messages import LaserScan
 
+    from actimap.host.validate import output_folder
+
     low, high = RESOLUTION_RANGE_M
     if not low <= args.resolution <= high:
         raise InputError(f"--resolution must be {low:g} to {high:g} metres a cell, "
                          f"got {args.resolution:g}")
+    output_folder(args.out, "--out")        # before the mapping, not an internal error after
     log = open_log(args.log, args.log_format, RosTopicNames(
         scan=args.scan_topic, odom=args.odom_topic, tf=args.tf_topic,
         odom_frame=args.odom_frame, base_frame=args.base_frame))
@@ -96,11 +99,15 @@ def run(args):
         raise InputError(f"{log.path}: none of the {scans} scans has a valid return, so "
                          "there is no map to write; check the log's ranges")
 
-    os.makedirs(args.out, exist_ok=True)
     yaml_path = os.path.join(args.out, "map.yaml")
-    pgm_path = slam.grid.save(yaml_path)
     png_path = os.path.join(args.out, "map.png")
-    slam.grid.save_png(png_path, [(pose.x, pose.y) for pose in slam.trajectory])
+    try:
+        os.makedirs(args.out, exist_ok=True)
+        pgm_path = slam.grid.save(yaml_path)
+        slam.grid.save_png(png_path, [(pose.x, pose.y) for pose in slam.trajectory])
+    except OSError as err:              # a full disk, a folder that cannot be made (/proc)
+        reason = err.strerror or str(err)
+        raise OutputError(f"cannot write the map to {args.out} ({reason})", reason) from None
 
     span_s = slam.trajectory[-1].t - slam.trajectory[0].t
     speed = scans / elapsed if elapsed > 0 else float("inf")

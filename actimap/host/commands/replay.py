@@ -127,12 +127,13 @@ def replay(path, progress=None, observers_for=None, speed=None):
 def run(args):
     from actimap.host.errors import InputError
     from actimap.host.outputs import write_outputs
-    from actimap.host.validate import speed as check_speed
+    from actimap.host.validate import output_folder, speed as check_speed
 
     def report(line):
         print(line, file=sys.stderr, flush=True)
 
     check_speed(args.speed)
+    output_folder(args.out, "--out")    # before the replay, not a failed write after it
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
     views = []
