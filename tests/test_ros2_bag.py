@@ -217,13 +217,14 @@ def test_motion_samples_and_odometry_are_read_from_their_cdr_as_rosbags_reads_th
     """Nine input messages in ten are motion samples or odometry, and the bag reader takes
     them straight from their CDR: what it reads is what rosbags' deserialiser reads, and
     anything not laid out exactly as the recorder writes it is turned down (None), left to
-    rosbags to decode or to name as damage."""
+    rosbags to decode or to name as damage.  The sealed bag's chunks are walked without
+    rosbags' reader, to the same messages."""
     from rosbags.rosbag2 import Reader
 
     from actimap.host.messages import ImuSample, Odometry
     from actimap.host.pipeline import Pipeline
-    from actimap.host.rosbag import (BagRecorder, BagRecording, imusample_cdr, odometry_cdr,
-                                     typestore)
+    from actimap.host.rosbag import (BagRecorder, BagRecording, _sealed_messages,
+                                     imusample_cdr, odometry_cdr, typestore)
 
     written = [ImuSample(t=0.05 * i + 1e-9, node_id=i + 1, location=location,
                          accel_mps2=(0.1 * i, -9.81, 1e-300), gyro_rps=(-0.0, 0.5, 1.5),
@@ -243,12 +244,18 @@ def test_motion_samples_and_odometry_are_read_from_their_cdr_as_rosbags_reads_th
               "actimap_msgs/msg/Odometry": (odometry_cdr, BagRecording._odometry)}
     reader = Reader(path)
     reader.open()
-    raws = [(c.msgtype, raw) for c, _, raw in reader.messages() if c.msgtype in direct]
+    everything = [(c.topic, c.msgtype, raw) for c, _, raw in reader.messages()]
+    # A bag actimap sealed is walked chunk by chunk, not through rosbags' reader: the same
+    # messages in the same order.
+    assert [(c.topic, c.msgtype, bytes(raw)) for c, _, raw in
+            _sealed_messages(str(path), reader.connections)] == everything
     reader.close()
+    raws = [(msgtype, raw) for _, msgtype, raw in everything if msgtype in direct]
     assert len(raws) == len(written)
     for msgtype, raw in raws:
         read, by_rosbags = direct[msgtype]
         assert read(raw) == by_rosbags(store.deserialize_cdr(raw, msgtype))
+        assert read(memoryview(raw)) == read(raw)          # as the sealed walk hands it
         for damaged in (raw[:-1], raw + bytes(8), b"\x00\x00" + raw[2:], raw[:3]):
             assert read(damaged) is None
     imu = raws[0][1]                    # "waist": its length at 16, its NUL at 25

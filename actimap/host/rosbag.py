@@ -884,10 +884,10 @@ def _sealed_messages(path: str, connections: list) -> Iterator[tuple]:
                 if at > end:
                     raise _Damage(f"a record in the chunk at byte {offset} runs past its end")
                 if opcode == _OP_MESSAGE:
-                    channel = _MESSAGE.unpack_from(records, body)[0]
+                    channel, _, log_ns, _ = _MESSAGE.unpack_from(records, body)
                     connection = by_id.get(channel)
                     if connection is not None:
-                        yield connection, None, records[body + _MESSAGE.size:at]
+                        yield connection, log_ns, records[body + _MESSAGE.size:at]
 
 
 def seal(path) -> None:
