@@ -282,6 +282,11 @@ def test_three_nodes_on_one_network_all_stream():
         starter.start()
         while starter.is_alive():
             tap.poll()
+        # each sets up its factory radio (13 world s, more on a busy machine) while the
+        # others stream; then all three stream together for 20 s
+        up_by = sim.now() + STARTUP_WORLD_S
+        while sim.now() < up_by and not (tap.batches(2) and tap.batches(3)):
+            tap.poll()
         tap.run_until(sim.now() + 20.0)
         assert tap.coordinator.stats()["garbage_bytes"] == 0
         assert all(n.alive for n in nodes), [n.stderr_tail for n in nodes]
