@@ -166,6 +166,9 @@ def test_missing_world_file_exits_2(tmp_path, capsys):
     (["camera", "--speed", "0"], "--speed must be > 0"),
     (["rig", "--link", "/nonexistent/dir"], "existing directory"),
     (["camera", "--link", "/tmp/cam"], "--link is for serial devices"),
+    (["camera", "--camera", "99999x99999@15"], "at most 4096 x 4096 pixels"),
+    (["camera", "--camera", "640x480@1e9"], "240 frames per second"),
+    (["rig", "--camera", "640x480@inf"], "240 frames per second"),
 ])
 def test_bad_usage_exits_2_with_a_reason(argv, words, capsys):
     assert main(["emulate", *argv]) == 2

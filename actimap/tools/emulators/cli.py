@@ -85,6 +85,13 @@ def _check(args):
         camera_mode(args.camera)
 
 
+#: The largest emulated frame side (pixels): the host drops frames over 4096 x 4096
+#: (actimap.host.drivers.mjpeg.MAX_FRAME_PIXELS), and larger ones cost gigabytes to render.
+MAX_CAMERA_SIDE = 4096
+#: The fastest emulated frame rate (frames per second): beyond what IP and USB cameras do.
+MAX_CAMERA_HZ = 240.0
+
+
 def camera_mode(text):
     """``"WxH@HZ"`` -> CameraEmulator keywords (width, height, rate_hz); InputError if bad."""
     size, _, rate = text.partition("@")
@@ -96,6 +103,11 @@ def camera_mode(text):
     if mode is None or mode["width"] <= 0 or mode["height"] <= 0 or not mode["rate_hz"] > 0:
         raise InputError(f"--camera {text}: give width x height @ frames per second, "
                          "such as 640x480@15")
+    if (mode["width"] > MAX_CAMERA_SIDE or mode["height"] > MAX_CAMERA_SIDE
+            or not mode["rate_hz"] <= MAX_CAMERA_HZ):
+        raise InputError(f"--camera {text}: at most {MAX_CAMERA_SIDE} x {MAX_CAMERA_SIDE} "
+                         f"pixels (what the host's camera driver takes) and {MAX_CAMERA_HZ:g} "
+                         "frames per second")
     return mode
 
 
