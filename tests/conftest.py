@@ -11,3 +11,7 @@ if _BIN not in os.environ.get("PATH", "").split(os.pathsep):
 
 # Crash reports into the suite's own folder; a test that leaves one fails (crash_reports.py).
 from crash_reports import crash_report_folder, no_unexpected_crash_report  # noqa: E402,F401
+
+# Two workers; wall-clock tests alone, modules together, the heaviest first (parallel.py).
+from parallel import (pytest_collection_modifyitems, pytest_configure,  # noqa: E402,F401
+                      pytest_runtest_protocol)

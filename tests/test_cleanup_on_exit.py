@@ -18,6 +18,15 @@ from actimap.tools.emulators import pty_link
 from actimap.tools.emulators.rig import EmulatedRig
 
 
+@pytest.fixture(autouse=True)
+def ctrl_c_raises():
+    """Ctrl-C raises KeyboardInterrupt in this process, as in the terminal the code under
+    test runs in: a pytest-xdist worker ignores SIGINT (its controller takes Ctrl-C)."""
+    previous = signal.signal(signal.SIGINT, signal.default_int_handler)
+    yield
+    signal.signal(signal.SIGINT, previous)
+
+
 def _as_in_a_terminal():
     """Ctrl-C reaches the command as in a terminal even under a shell that ignores it."""
     signal.signal(signal.SIGINT, signal.SIG_DFL)

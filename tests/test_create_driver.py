@@ -15,6 +15,9 @@ from actimap.tools.emulators.pty_link import PtyLink
 
 from actimap.tools.emulators.sim import Simulation
 
+#: Emulators on the wall clock over ptys: alone under pytest-xdist (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 
 def wait_for(condition, timeout_s=5.0):
     end = time.monotonic() + timeout_s

@@ -12,6 +12,10 @@ from tests.scripted_person import scripted_simulation
 from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
+#: The firmware on micropython over ptys, on the wall clock: alone under pytest-xdist
+#: (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 
 @pytest.fixture
 def rig():

@@ -17,6 +17,11 @@ from actimap.protocol import motion
 from tests.mpy import micropython_binary
 from actimap.tools.firmware_wake import G_MPS2, onset_coverage, wake_latencies_ms, wake_rig
 
+#: The firmware on micropython over ptys, on the wall clock: alone under pytest-xdist
+#: (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
+
 PERIOD_MS = 50
 #: m/s² the accelerometer-only samples may differ from the wearer's motion averaged
 #: over their 50 ms window: 2 mg codes, ~1 mg of averaged noise, the hand-over window

@@ -13,6 +13,9 @@ from scripted_person import scripted_simulation
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.vn100 import Vn100Emulator
 
+#: Emulators on the wall clock over ptys: alone under pytest-xdist (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 SPEED = 10.0
 
 

@@ -22,6 +22,9 @@ from actimap.protocol import motion, xbee as codec
 from scripted_person import scripted_simulation
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
+#: Emulators on the wall clock over ptys: alone under pytest-xdist (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 SPEED = 20.0
 LEVEL_SAMPLE = (3000, 150, -200, 0, 0, -1961, 10, -20, 30, 2100, 500, 4200)  # at rest, NED
 
