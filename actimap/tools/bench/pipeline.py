@@ -9,7 +9,7 @@ The recording is ``$ACTIMAP_BENCH_RECORDING`` if set (e.g. one made with
 writes) is made first, untimed, from the default world's person with the robot parked at
 its start (``tools.emulators.feed``), so the figure never depends on a file lying around.
 Per-stage CPU seconds come from the pipeline's own accounting; "decode" is reading the
-recording back, opening it included.
+recording back as a replay does, message by message, opening it included.
 
 ``--view`` replays once more with the live Foxglove view attached and one WebSocket client
 subscribed to every topic; ``--ros2`` with the ROS 2 node on Zenoh and one peer subscribed
@@ -158,13 +158,16 @@ def _free_port():
         return s.getsockname()[1]
 
 
-def _read(path):
-    """(header, messages, CPU seconds) of reading the recording at ``path``, opening it
-    included."""
+def _read_s(path):
+    """CPU seconds of reading the recording at ``path`` as a replay reads it, one message
+    after another, opening it included.  Not into a list: holding 20 000 messages, which
+    the garbage collector walks again and again, cost up to half as much again (240 world
+    s: 0.28 s streaming, 0.36-0.45 s into a list), and a replay takes each message as it
+    is read."""
     started = time.thread_time()
-    recording = open_recording(path)
-    messages = list(recording)
-    return recording.header, messages, time.thread_time() - started
+    for _ in open_recording(path):
+        pass
+    return time.thread_time() - started
 
 
 def measure(quick=False, view=False, ros2=False):
@@ -177,13 +180,14 @@ def measure(quick=False, view=False, ros2=False):
         if not path:
             path = os.path.join(folder, "session.mcap")
             _record(path, 40.0 if quick else 240.0)
-        # Each pass reads everything, then replays it alone and with each watcher: a read
-        # timed inside a replay left a difference of two noisy numbers.  On a shared
+        recording = open_recording(path)
+        header, messages = recording.header, list(recording)
+        # Each pass reads the recording, then replays it alone and with each watcher: a
+        # read timed inside a replay left a difference of two noisy numbers.  On a shared
         # machine one pass can take twice another's CPU (caches, frequency, the other
         # sessions): the passes alternate and each figure is the fastest of its kind.
         for _ in range(REPEATS):
-            header, messages, seconds = _read(path)
-            decode_s = min(decode_s, seconds)
+            decode_s = min(decode_s, _read_s(path))
             replayed, seconds, _, _ = _replay(header, messages)
             if seconds < alone_s:
                 pipeline, alone_s = replayed, seconds
