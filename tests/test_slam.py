@@ -81,14 +81,16 @@ def test_thinning_keeps_one_point_per_cell_in_scan_order():
 
 @pytest.fixture(scope="module")
 def apartment_drive():
-    """Five minutes through the paper's apartment, 5 % wheel slip, the person walking."""
+    """Five minutes through the paper's apartment, 5 % wheel slip, the person walking: the
+    world, SLAM, the true poses and the drive's own odometry (driven once for both)."""
     world = World.default()
-    slam, truths = run_emulated(world, 300.0, seed=7, slip=0.05)
-    return world, slam, truths
+    drive = list(emulated_drive(world, 300.0, seed=7, slip=0.05))
+    slam, truths = run_emulated(world, 300.0, seed=7, slip=0.05, drive=drive)
+    return world, slam, truths, [odometry for _, odometry, _ in drive]
 
 
 def test_five_minute_drive_tracks_the_true_path(apartment_drive):
-    world, slam, truths = apartment_drive
+    world, slam, truths, _ = apartment_drive
     ate, heading = trajectory_errors(slam.trajectory, truths)
     assert len(truths) == 3000
     assert ate <= 0.05
@@ -98,14 +100,13 @@ def test_five_minute_drive_tracks_the_true_path(apartment_drive):
 def test_the_drive_needed_the_laser(apartment_drive):
     # Dead reckoning alone over the same drive is far off: the test can tell a SLAM that
     # only echoes odometry from one that corrects it.
-    world, _, truths = apartment_drive
-    odometry = [p for _, p, _ in emulated_drive(world, 300.0, seed=7, slip=0.05)]
+    _, _, truths, odometry = apartment_drive
     ate, _ = trajectory_errors(odometry, truths)
     assert ate > 0.2
 
 
 def test_mapped_walls_lie_within_one_cell_of_the_true_walls(apartment_drive):
-    world, slam, _ = apartment_drive
+    world, slam, _, _ = apartment_drive
     offsets = wall_offsets(slam.grid, world, world.robot_start)
     # Exceptions: the person's legs where they stood a while (not part of the world's
     # geometry) — a few cells.
@@ -118,7 +119,7 @@ def test_the_true_walls_the_laser_saw_are_in_the_map(apartment_drive):
     # the drive — 58 of the 400 points, more than half of what the map missed when every
     # point was judged.  Still missed in view: the last cell or two at door jambs and inside
     # corners, where the wall mask leaves out cells whose returns all lie to one side.
-    world, slam, truths = apartment_drive
+    world, slam, truths, _ = apartment_drive
     seen, samples, in_map = seen_walls_in_map(slam, world, truths)
     assert seen >= 0.8 * samples       # most of the apartment was in view (measured 342)
     assert in_map >= 0.9               # measured 0.968

@@ -95,12 +95,17 @@ def emulated_drive(world, seconds, seed=7, slip=0.05, tour=APARTMENT_TOUR):
         robot.set_wheel_speeds(*driver.wheel_speeds(pose), t=t)
 
 
-def run_emulated(world, seconds, seed=7, slip=0.05, config=None):
-    """SLAM over an emulated drive; returns (slam, true poses relative to the start)."""
+def run_emulated(world, seconds, seed=7, slip=0.05, config=None, drive=None):
+    """SLAM over an emulated drive; returns (slam, true poses relative to the start).
+
+    ``drive``: the :func:`emulated_drive` of these arguments when the caller already has
+    it (a test that also wants its odometry), so it is not driven twice."""
     slam = Slam(config or SlamConfig())
     start = world.robot_start
     truths = []
-    for truth, odometry, scan in emulated_drive(world, seconds, seed, slip):
+    if drive is None:
+        drive = emulated_drive(world, seconds, seed, slip)
+    for truth, odometry, scan in drive:
         slam.add_odometry(odometry)
         slam.add_scan(scan)
         truths.append(between(start, truth))
