@@ -20,6 +20,10 @@ from actimap.host.drivers.xbee import XBeeCoordinator
 from actimap.host.messages import ImuSample, NodeStatus
 from tests.mpy import REPO
 
+#: An emulated board (micropython over a pty, the device emulators) on the wall clock:
+#: alone under pytest-xdist (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 ACTIMAP = [sys.executable, "-m", "actimap.host.cli"]
 #: 2 s of a 20 Hz stream
 ENOUGH_SAMPLES = 40

@@ -20,6 +20,10 @@ from actimap.tools.emulators.world import ScriptStep, World
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 from actimap.host.messages import ImuSample, NodeStatus
 
+#: On the wall clock (emulators on ptys, racing it): alone under pytest-xdist
+#: (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 SPEED = 20.0
 #: world seconds a node may take to stream: its device process starts in 0.5-1.5 s of wall
 #: time (10-30 world s at 20x, on a busy machine), then the firmware sets up in ~13

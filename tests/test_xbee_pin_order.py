@@ -17,6 +17,10 @@ from actimap.protocol import xbee as codec
 from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 from tests.scripted_person import scripted_simulation
 
+#: On the wall clock (emulators on ptys, racing it): alone under pytest-xdist
+#: (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
 SPEED = 20.0
 ROUNDS = 40
 
