@@ -243,7 +243,6 @@ class Ros2Node:
             raise InputError(f"--ros2: cannot open a Zenoh session to {self.endpoint} "
                              f"({reason})") from None
         store = typestore()
-        self.store = store
         self.topics = RosTopics(pipeline, store, laser_pose, map_period_s=MAP_PERIOD_S)
         self.zid = str(self.session.zid())
         self.node_keyexpr = node_token(self.domain_id, self.zid)
