@@ -10,8 +10,9 @@ expressions", "Graph Cache", "Publishers", "Quality of Service"):
 - each topic's key expression is ``<domain_id>/<topic without its leading slash>/<DDS type
   name>/RIHS01_<type hash>`` — the DDS name as ``sensor_msgs::msg::dds_::LaserScan_``, the
   REP-2016 hash as ``rosbags`` computes it from the type definition;
-- the payload is the message in CDR (``rosbags``' serialiser: the same bytes rosidl's
-  typesupport writes, encapsulation header included);
+- the payload is the message in CDR, the bytes ``rosbags``' serialiser writes (the same
+  rosidl's typesupport writes, encapsulation header included; the most frequent messages
+  are packed from templates of their layout, byte for byte the same: ``RosTopics``);
 - each put carries the 33-byte attachment: sequence number (int64 LE, from 1 per
   publisher), source timestamp (int64 LE nanoseconds: the message's own stamp, host time,
   so a run is the same on the wire every time), the GID length (16) and the GID — the
