@@ -5,6 +5,13 @@ import os
 import sys
 from pathlib import Path
 
+# One thread per worker for OpenBLAS and OpenMP (numpy, scikit-learn's k-means), here and in
+# every process a test starts: the suite already keeps both cores busy (-n 2), and idle
+# pool threads spin while they wait — the watch check's k-means took 15.4 s of CPU on two
+# threads, 4.4 s on one, with the same result.  Set before anything imports numpy.
+for _pool in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS"):
+    os.environ.setdefault(_pool, "1")
+
 _BIN = str(Path(sys.executable).parent)
 if _BIN not in os.environ.get("PATH", "").split(os.pathsep):
     os.environ["PATH"] = _BIN + os.pathsep + os.environ.get("PATH", "")
