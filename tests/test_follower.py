@@ -12,7 +12,7 @@ import math
 import numpy as np
 import pytest
 
-from actimap.host.control.follower import Follower, free_travel_m
+from actimap.host.control.follower import Follower, FollowerConfig, free_travel_m
 from actimap.host.drivers.create import CreateDriver
 from actimap.host.drivers.scip import ScanGeometry
 from actimap.host.geometry import wrap
@@ -70,7 +70,7 @@ def test_nothing_seen_is_idle_and_still():
 
 
 def test_far_person_ahead_drives_forward_within_speed_and_acceleration_bounds():
-    follower = Follower(v_max_mps=0.4, a_max_mps2=0.5)
+    follower = Follower(FollowerConfig(v_max_mps=0.4, a_max_mps2=0.5))
     cmds = run(follower, 3.0, range_m=3.0)
     speeds = np.array([c.v_mps for c in cmds])
     assert cmds[-1].state == "following"
@@ -81,7 +81,7 @@ def test_far_person_ahead_drives_forward_within_speed_and_acceleration_bounds():
 
 
 def test_turns_counter_clockwise_toward_a_person_on_the_left():
-    follower = Follower(w_max_rps=1.0)
+    follower = Follower(FollowerConfig(w_max_rps=1.0))
     left = run(follower, 2.0, bearing_deg=40.0, range_m=1.0)
     assert left[-1].w_rps == pytest.approx(1.0)  # saturated, CCW positive (REP-103)
     right = run(Follower(), 2.0, bearing_deg=-10.0, range_m=1.0)
@@ -92,18 +92,18 @@ def test_turns_counter_clockwise_toward_a_person_on_the_left():
 
 
 def test_holds_at_the_set_distance_and_backs_off_when_crowded():
-    at_distance = run(Follower(distance_m=1.0), 2.0, range_m=1.0)
+    at_distance = run(Follower(FollowerConfig(distance_m=1.0)), 2.0, range_m=1.0)
     assert at_distance[-1].v_mps == 0.0
-    crowded = run(Follower(distance_m=1.0), 2.0, range_m=0.5)
+    crowded = run(Follower(FollowerConfig(distance_m=1.0)), 2.0, range_m=0.5)
     assert -0.15 - 1e-9 <= crowded[-1].v_mps < 0.0
-    slightly_close = run(Follower(distance_m=1.0), 2.0, range_m=0.85)
+    slightly_close = run(Follower(FollowerConfig(distance_m=1.0)), 2.0, range_m=0.85)
     assert slightly_close[-1].v_mps == 0.0
 
 
 def test_weak_fixes_do_not_count_as_seeing():
     """A weak blob (a person lying down 1.8 m away) is watched, not chased: the robot turns
     to keep it centred and does not drive forward."""
-    follower = Follower(min_confidence=0.5)
+    follower = Follower(FollowerConfig(min_confidence=0.5))
     for k in range(10):
         t = 0.1 * (k + 1)
         follower.on_scan(scan(t))
@@ -115,7 +115,7 @@ def test_weak_fixes_do_not_count_as_seeing():
 
 
 def test_a_weak_blob_far_beyond_the_set_distance_is_closed_in_on():
-    follower = Follower(min_confidence=0.5, watch_chase_m=1.0)
+    follower = Follower(FollowerConfig(min_confidence=0.5, watch_chase_m=1.0))
     for k in range(10):
         t = 0.1 * (k + 1)
         follower.on_scan(scan(t))
@@ -127,7 +127,7 @@ def test_a_weak_blob_far_beyond_the_set_distance_is_closed_in_on():
 def test_a_lost_person_is_sought_where_last_seen_then_searched_for():
     """With the robot's pose known, the robot drives to the person's last map position,
     then turns in place toward the side they were last seen on, then keeps scanning slower."""
-    follower = Follower(lost_after_s=1.0)
+    follower = Follower(FollowerConfig(lost_after_s=1.0))
     t = 0.0
     for k in range(10):   # seen 2 m ahead-left, at map (2, 1); robot at the origin facing +x
         t = 0.1 * (k + 1)
@@ -153,12 +153,12 @@ def test_a_lost_person_is_sought_where_last_seen_then_searched_for():
     assert math.hypot(x - 2.0, y - 1.0) <= 0.6     # got to where the person was
     assert states[-1] == "scanning"                # one turn, then slower round and round
     searching = [s for s in states if s == "searching"]
-    assert 0 < len(searching) * 0.1 * follower.search_w_rps <= 2 * math.pi + 0.5
-    assert command.v_mps == 0.0 and 0 < abs(command.w_rps) < follower.search_w_rps
+    assert 0 < len(searching) * 0.1 * follower.config.search_w_rps <= 2 * math.pi + 0.5
+    assert command.v_mps == 0.0 and 0 < abs(command.w_rps) < follower.config.search_w_rps
 
 
 def test_lost_person_ramps_down_to_a_stop():
-    follower = Follower(lost_after_s=1.0, a_max_mps2=0.5)
+    follower = Follower(FollowerConfig(lost_after_s=1.0, a_max_mps2=0.5))
     run(follower, 3.0, range_m=3.0)
     cmds = run(follower, 3.0, see=False, t0=3.0)
     assert cmds[5].state == "following"  # the last fix is still fresh
@@ -169,7 +169,7 @@ def test_lost_person_ramps_down_to_a_stop():
 
 
 def test_obstacle_closer_than_stop_distance_ahead_stops_at_once():
-    follower = Follower(stop_clearance_m=0.3)
+    follower = Follower(FollowerConfig(stop_clearance_m=0.3))
     run(follower, 3.0, range_m=3.0)
     assert follower.command(3.0).v_mps > 0.3
     # A chair leg 0.25 m in front of the bumper (the base's radius is 0.17 m).
@@ -193,13 +193,13 @@ def test_obstacle_beside_the_path_does_not_stop_but_steers_away():
 
 
 def test_blind_without_scans_does_not_drive_forward():
-    follower = Follower(scan_max_age_s=0.5)
+    follower = Follower(FollowerConfig(scan_max_age_s=0.5))
     for k in range(30):
         t = 0.1 * (k + 1)
         follower.on_person(fix(t, 15.0, 3.0))
         command = follower.command(t)
     assert command.v_mps == 0.0 and command.w_rps > 0
-    no_laser = Follower(require_scan=False)
+    no_laser = Follower(FollowerConfig(require_scan=False))
     for k in range(30):
         t = 0.1 * (k + 1)
         no_laser.on_person(fix(t, 0.0, 3.0))
@@ -371,7 +371,7 @@ def test_closed_loop_follower_keeps_the_walking_person_in_band():
 def test_a_lost_person_is_sought_at_their_legs_in_the_scan():
     """The camera lost them; the laser shows legs 1 m beyond the last sighting: the seek
     goal moves onto the legs, so the robot heads there and not to the stale sighting."""
-    follower = Follower(lost_after_s=1.0)
+    follower = Follower(FollowerConfig(lost_after_s=1.0))
     follower.on_pose(0.0, 0.0, 0.0)
     follower.on_scan(scan(0.1))
     follower.on_person(PersonFix(t=0.1, bearing_rad=0.0, range_m=2.0, confidence=0.9,
@@ -410,7 +410,7 @@ def _seen_walking_along_x(follower):
 def test_not_found_where_last_seen_the_robot_presses_on_along_their_way():
     """Seen walking along +x, lost at x = 2: after the search turn the goal moves on 1.5 m
     along +x, and the robot seeks it (through the door they were heading for)."""
-    follower = Follower(lost_after_s=1.0, press_on_m=1.5)
+    follower = Follower(FollowerConfig(lost_after_s=1.0, press_on_m=1.5))
     _seen_walking_along_x(follower)
     x, yaw, t = 0.0, 0.0, 1.0
     goals = []
@@ -432,7 +432,7 @@ def test_out_of_view_the_seek_goal_follows_the_wearer_dead_reckoning():
     (no lead along the stale heading) until a search there has failed."""
     from actimap.host.perception.wearer import WearerEstimate
 
-    follower = Follower(lost_after_s=1.0)
+    follower = Follower(FollowerConfig(lost_after_s=1.0))
     _seen_walking_along_x(follower)
     fix_t = 1.0
     track = [(2.0 + 0.1 * k, 0.2 * k) for k in range(11)]     # to (3, 2)
@@ -459,7 +459,7 @@ def test_out_of_view_the_seek_goal_follows_the_wearer_dead_reckoning():
 def test_a_leg_sized_cluster_on_a_mapped_wall_is_not_the_person():
     """The same legs as above, but the map holds a wall there (a door jamb seen end-on):
     the goal stays at the last sighting."""
-    follower = Follower(lost_after_s=1.0, wall_at=lambda x, y: y > 0.8)
+    follower = Follower(FollowerConfig(lost_after_s=1.0), wall_at=lambda x, y: y > 0.8)
     follower.on_pose(0.0, 0.0, 0.0)
     follower.on_scan(scan(0.1))
     follower.on_person(PersonFix(t=0.1, bearing_rad=0.0, range_m=2.0, confidence=0.9,
@@ -506,12 +506,12 @@ def test_a_goal_behind_an_obstacle_is_given_up_not_waited_on():
     robot turns out rather than stand still, and once the goal has had its time budget it
     is searched for from where the robot got to, not waited on forever (seeds 30, 32, 34,
     44 of the default world stood 'seeking' for minutes)."""
-    follower = Follower(lost_after_s=1.0, seek_slack_s=5.0)
+    follower = Follower(FollowerConfig(lost_after_s=1.0, seek_slack_s=5.0))
     t = _seen_standing_at(follower, 2.5, 0.0)
     cabinet = [(0.42, y) for y in np.linspace(-0.6, 0.6, 25)]
     states, _ = _drive_lost(follower, t, 40.0, cabinet)
     assert "searching" in states
-    budget_s = 2.5 / (0.5 * follower.v_max_mps) + follower.seek_slack_s
+    budget_s = 2.5 / (0.5 * follower.config.v_max_mps) + follower.config.seek_slack_s
     assert states.index("searching") * 0.1 <= budget_s + 2.0
     assert states[-1] in ("searching", "scanning")
 
@@ -526,7 +526,7 @@ def test_blocked_with_the_person_far_beyond_the_robot_goes_round_by_the_plan():
         goals.append(goal)
         return [start, (start[0] + 0.3, start[1] + 0.6), (start[0] + 1.0, start[1] + 1.0), goal]
 
-    follower = Follower(planner=planner, detour_after_s=2.0)
+    follower = Follower(FollowerConfig(detour_after_s=2.0), planner=planner)
     follower.on_pose(0.0, 0.0, 0.0)
     cmds = []
     for k in range(40):
@@ -540,7 +540,7 @@ def test_blocked_with_the_person_far_beyond_the_robot_goes_round_by_the_plan():
     assert all(c.v_mps <= 0.0 for c in cmds)       # nose to the leg: it turns out first
     assert goals and goals[0] == (4.0, 0.0)
     # Without a planner there is no way round to take: blocked, facing them, as before.
-    plain = Follower(detour_after_s=2.0)
+    plain = Follower(FollowerConfig(detour_after_s=2.0))
     plain.on_pose(0.0, 0.0, 0.0)
     for k in range(40):
         t = (k + 1) * 0.1
@@ -553,8 +553,7 @@ def test_blocked_with_the_person_far_beyond_the_robot_goes_round_by_the_plan():
 def test_a_plan_that_stops_short_of_the_goal_means_search_from_here():
     """The planner's path ends a cell from the robot (the goal lies beyond what it can
     reach): the robot is as close as it gets and searches at once."""
-    follower = Follower(lost_after_s=1.0,
-                        planner=lambda start, goal: [start, (start[0] + 0.1, start[1])])
+    follower = Follower(FollowerConfig(lost_after_s=1.0), planner=lambda start, goal: [start, (start[0] + 0.1, start[1])])
     t = _seen_standing_at(follower, 2.5, 0.0)
     states, _ = _drive_lost(follower, t, 3.0)
     lost = states[states.index("searching"):]
@@ -570,11 +569,11 @@ def test_when_search_fails_the_robot_goes_where_the_map_gives_a_line_of_sight():
         asked.append((person, tried))
         return (0.0, 2.0) if not tried else None
 
-    follower = Follower(lost_after_s=1.0, viewpoint=viewpoint)
+    follower = Follower(FollowerConfig(lost_after_s=1.0), viewpoint=viewpoint)
     t = _seen_standing_at(follower, 1.2, 0.0)
     states, (x, y, _) = _drive_lost(follower, t, 60.0)
     assert asked[0] == ((1.2, 0.0), ()) and asked[-1][1] == ((0.0, 2.0),)
-    assert math.hypot(x, y - 2.0) <= follower.seek_reach_m + 0.1
+    assert math.hypot(x, y - 2.0) <= follower.config.seek_reach_m + 0.1
     assert states[-1] == "scanning"
 
 
@@ -590,7 +589,7 @@ def test_stopped_out_of_view_the_robot_faces_them_then_looks_from_elsewhere():
         asked.append((start, person, tried))
         return (1.0, -1.5)
 
-    follower = Follower(lost_after_s=1.0, viewpoint=viewpoint)
+    follower = Follower(FollowerConfig(lost_after_s=1.0), viewpoint=viewpoint)
     t = _seen_standing_at(follower, 1.2, 0.0)
     follower.on_wearer(WearerEstimate(t=t, x=0.0, y=-2.0, walking=False, heading_rad=0.0,
                                       walked_m=2.5, fix_t=t))
@@ -598,7 +597,7 @@ def test_stopped_out_of_view_the_robot_faces_them_then_looks_from_elsewhere():
     first = states.index("searching")
     assert "seeking" in states[first:]
     turn_s = 0.1 * (states.index("seeking", first) - first)
-    assert turn_s < math.pi / follower.search_w_rps      # faced them: less than half a turn
+    assert turn_s < math.pi / follower.config.search_w_rps      # faced them: less than half a turn
     start, person, tried = asked[0]
     assert person == (0.0, -2.0) and tried == (start,)
-    assert math.hypot(x - 1.0, y + 1.5) <= follower.seek_reach_m + 0.1
+    assert math.hypot(x - 1.0, y + 1.5) <= follower.config.seek_reach_m + 0.1

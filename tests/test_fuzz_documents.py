@@ -58,8 +58,8 @@ def configs(draw):
     """A robot config as docs/robot.example.toml and docs/limits.md describe it."""
     tables = {
         "agent": {"id": draw(st.from_regex(r"[a-z][a-z0-9_-]{0,20}", fullmatch=True)),
-                  "status_port": draw(st.integers(0, 65535)),
-                  "follow_distance_m": draw(st.floats(0.3, 5.0))},
+                  "status_port": draw(st.integers(0, 65535))},
+        "follower": {"distance_m": draw(st.floats(0.3, 5.0))},
         "xbee": {"port": draw(_port), "baud": draw(st.sampled_from([9600, 57600, 115200])),
                  "nodes": [{"node_id": node_id, "location": draw(st.sampled_from(
                      LOCATIONS))} for node_id in draw(st.sets(st.integers(1, 254),
@@ -69,7 +69,9 @@ def configs(draw):
         "camera": {"port": draw(_port), "hfov_deg": draw(st.floats(1.0, 180.0)),
                    "width": draw(st.integers(16, 4096)), "height": draw(st.integers(16, 4096))},
     }
-    chosen = draw(st.sets(st.sampled_from(sorted(tables))))
+    # every device needs its port; the other tables may be left out
+    chosen = draw(st.sets(st.sampled_from(["agent", "follower"]))) | {"xbee", "hokuyo",
+                                                                      "create", "camera"}
     return {name: table for name, table in tables.items() if name in chosen}
 
 

@@ -215,7 +215,7 @@ def test_fuzz_world_files_truncated_and_bit_flipped(tmp_path, data):
     ("[camera]\nhfov_deg = 0\n", "[camera] hfov_deg: must be > 0"),
     ('[create]\nmodel = "roomba9000"\n', "[create] model: expected one of create1, create2"),
     ("[xbee]\nbaud = 0\n", "[xbee] baud: must be >= 300"),
-    ("[agent]\nfollow_distance_m = nan\n", "[agent] follow_distance_m: must be a finite"),
+    ("[follower]\ndistance_m = nan\n", "[follower] distance_m: must be a finite"),
     ("[camera]\nwidth = -640\n", "[camera] width: must be >= 16"),
     ("[agent]\nstatus_port = 70000\n", "[agent] status_port: must be >= 0 and <= 65535"),
     ('[agent]\nid = "my robot.local"\n', "[agent] id: expected 1-48 letters"),
@@ -235,7 +235,8 @@ def test_the_whole_config_is_checked_before_any_port(tmp_path, capsys, monkeypat
     monkeypatch.chdir(tmp_path)
     path = tmp_path / "robot.toml"
     path.write_text('[xbee]\nport = "/dev/nonexistent-xbee"\n[create]\nmodel = "roomba9000"\n'
-                    "baud = true\n")
+                    'baud = true\nport = "/dev/nonexistent-create"\n[hokuyo]\nport = "/dev/x"\n'
+                    '[camera]\nport = "0"\n')
     line = cli_error(capsys, ["run", "--config", path, "--no-advertise", "--quiet"])
     assert "[create] model" in line and "(and 1 more problem after it)" in line
 

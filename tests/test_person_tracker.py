@@ -8,7 +8,7 @@ import numpy as np
 import pytest
 
 from actimap.host.messages import LaserScan, PersonFix
-from actimap.host.perception.person_tracker import PersonTracker, TrackedFix
+from actimap.host.perception.person_tracker import PersonTracker, TrackedFix, TrackerConfig
 from actimap.tools.calibration import CHI2_95_2DOF, merge_calibration, track_calibration
 
 INC = 2 * math.pi / 1024
@@ -70,7 +70,7 @@ def test_the_filter_averages_a_still_person_and_its_ellipses_hold_the_truth():
     the estimate converges, and about 95 % of its ellipses hold the truth (seeded: the same
     count every run)."""
     rng = np.random.default_rng(3)
-    tracker = PersonTracker(systematic_m=0.0, size_systematic_fraction=0.0)
+    tracker = PersonTracker(TrackerConfig(systematic_m=0.0, size_systematic_fraction=0.0))
     truth = np.array([2.0, 1.0])
     fixes = []
     for k in range(300):
@@ -78,8 +78,8 @@ def test_the_filter_averages_a_still_person_and_its_ellipses_hold_the_truth():
         pose = (0.3 * math.cos(0.05 * k), 0.3 * math.sin(0.05 * k), 0.2)
         dx, dy = truth - pose[:2]
         r = math.hypot(dx, dy)
-        bearing = math.atan2(dy, dx) - pose[2] + rng.normal(0.0, tracker.bearing_sigma_rad)
-        range_m = r * (1.0 + rng.normal(0.0, tracker.size_range_fraction))
+        bearing = math.atan2(dy, dx) - pose[2] + rng.normal(0.0, tracker.config.bearing_sigma_rad)
+        range_m = r * (1.0 + rng.normal(0.0, tracker.config.size_range_fraction))
         fixes.append(tracker.on_camera(PersonFix(t=t, bearing_rad=bearing, range_m=range_m,
                                                  confidence=1.0), pose, None, walking=False))
     assert math.hypot(fixes[-1].x - truth[0], fixes[-1].y - truth[1]) < 0.1
@@ -155,11 +155,11 @@ def test_a_fix_reports_the_error_that_averaging_cannot_remove():
     laser = tracker.on_camera(PersonFix(t=0.0, bearing_rad=0.0, range_m=2.0, confidence=1.0),
                               (0, 0, 0), scan_with_legs([(2.0, 0.0)]), False)
     assert laser.covariance == pytest.approx(tracker.cov[:2, :2]
-                                             + np.eye(2) * tracker.systematic_m ** 2)
+                                             + np.eye(2) * tracker.config.systematic_m ** 2)
     size = PersonTracker().on_camera(
         PersonFix(t=0.0, bearing_rad=0.0, range_m=3.0, confidence=1.0), (0, 0, 0), None, False)
-    along = size.cov_xx - PersonTracker().systematic_m ** 2
-    assert along >= (PersonTracker().size_systematic_fraction * 3.0) ** 2
+    along = size.cov_xx - PersonTracker().config.systematic_m ** 2
+    assert along >= (PersonTracker().config.size_systematic_fraction * 3.0) ** 2
 
 
 def test_a_place_is_the_bouts_inverse_variance_mean_with_its_sigma_in_semantic_json(tmp_path):

@@ -5,7 +5,7 @@ a degraded observation by its own P(O|A)."""
 import numpy as np
 import pytest
 
-from actimap.host.mapping.semantic import SemanticMap, SemanticModel
+from actimap.host.mapping.semantic import SemanticConfig, SemanticMap, SemanticModel
 from actimap.host.messages import BodyActivity, DailyActivity, NodeStatus
 from actimap.host.recognition import ActivityRecognizer
 from actimap.host.recognition.vocabulary import FULL_MODE
@@ -31,7 +31,7 @@ def test_body_activities_from_any_set_of_body_nodes(recordings, nodes):
     for rec in recordings:
         recognizer = ActivityRecognizer()
         records = replay(recognizer, rec, locations=nodes)
-        pairs, _ = score_subject(rec, records, recognizer.window_s)
+        pairs, _ = score_subject(rec, records, recognizer.config.window_s)
         truth += pairs["body"][0]
         predicted += pairs["body"][1]
         assert recognizer.stats["mode"] == "+".join(nodes)
@@ -70,7 +70,7 @@ def test_thigh_lost_mid_stream_switches_mode_and_back(recordings):
     # Body decisions went on through the gap, from the waist alone.
     t0, t1 = rec.t[first] + 2.0, rec.t[stop]
     inside = [r for r in out if isinstance(r, BodyActivity) and t0 <= r.t <= t1]
-    assert len(inside) >= 0.9 * (t1 - t0) / recognizer.hop_s
+    assert len(inside) >= 0.9 * (t1 - t0) / recognizer.config.hop_s
     truth = [rec.body[int(round((r.t - 0.5) / 0.05))] for r in inside]
     assert np.mean([r.label == t for r, t in zip(inside, truth)]) >= 0.85
 
@@ -114,7 +114,7 @@ def test_a_node_gone_while_still_is_lost_once_the_body_moves_without_it(recordin
         out += recognizer.advance(rec.t[k])
         seen[k] = (recognizer.stats["mode"], recognizer.stats["nodes"]["thigh"])
     assert {seen[k] for k in range(gone + 40, end - 20)} == {(FULL_MODE, "asleep")}
-    settled = walk + int(recognizer.wake_grace_s / 0.05)   # the grace is over by then
+    settled = walk + int(recognizer.config.wake_grace_s / 0.05)   # the grace is over by then
     assert {seen[k] for k in range(settled, len(rec.t))} == {("waist+hand", "silent")}
     assert recognizer.stats["gone"]["thigh"] > 0 == recognizer.stats["gone"]["waist"]
     # The walks after it are walking, from the waist alone (the stale seated thigh would
@@ -126,7 +126,7 @@ def test_a_node_gone_while_still_is_lost_once_the_body_moves_without_it(recordin
 
 
 def observed_entropy(model, mode, label="eating"):
-    semantic = SemanticMap(model=model, evidence="hard")
+    semantic = SemanticMap(model=model, config=SemanticConfig(evidence="hard"))
     belief = semantic.observe(1.0, 0.0, 0.0, DailyActivity(t=1.0, label=label, mode=mode))
     return belief.entropy_bits
 
@@ -163,7 +163,8 @@ def mean_information_bits(recordings, nodes, evidence):
         bouts = {r.t_start: r for _, r in replay(ActivityRecognizer(), rec, locations=nodes)
                  if isinstance(r, DailyActivity)}
         for r in bouts.values():
-            belief = SemanticMap(model=model, evidence=evidence).observe(1.0, 0.0, 0.0, r)
+            semantic = SemanticMap(model=model, config=SemanticConfig(evidence=evidence))
+            belief = semantic.observe(1.0, 0.0, 0.0, r)
             drops.append(np.log2(len(model.furniture)) - belief.entropy_bits)
     return float(np.mean(drops))
 

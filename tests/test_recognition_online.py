@@ -44,12 +44,12 @@ def test_decisions_come_within_one_second_of_their_window(clean_run):
 
 def test_held_out_subject_is_recognised(recording, clean_run):
     recognizer, records = clean_run
-    pairs, _ = score_subject(recording, records, recognizer.window_s)
+    pairs, _ = score_subject(recording, records, recognizer.config.window_s)
     assert accuracy(pairs["body"]) >= 0.95
     assert accuracy(pairs["daily"]) >= 0.85
     body = [r for _, r in records if isinstance(r, BodyActivity)]
     times = np.array([r.t for r in body])
-    assert np.allclose(np.diff(times), recognizer.hop_s)   # one decision per window, in order
+    assert np.allclose(np.diff(times), recognizer.config.hop_s)   # one decision per window, in order
     # Every step of the script shows up as a daily activity.
     labels = {r.label for _, r in records if isinstance(r, DailyActivity)}
     assert {s for s in recording.daily if s} <= labels
@@ -103,8 +103,8 @@ def test_a_gap_of_lost_samples_degrades_confidence_and_recovers(recording, clean
     # Records keep their deadline through the gap.
     for arrived, r in records[:-3]:
         assert arrived - r.t <= 1.0
-    pairs, _ = score_subject(recording, records, recognizer.window_s)
-    clean_pairs, _ = score_subject(recording, clean_run[1], recognizer.window_s)
+    pairs, _ = score_subject(recording, records, recognizer.config.window_s)
+    clean_pairs, _ = score_subject(recording, clean_run[1], recognizer.config.window_s)
     assert accuracy(pairs["body"]) >= accuracy(clean_pairs["body"]) - 0.03
     assert not any(recognizer.stats["asleep"].values())   # loss, not sleep
 
@@ -147,7 +147,7 @@ def test_losing_the_hand_node_keeps_body_activities(recording):
     assert not [r for r in records if isinstance(r, Gesture)]
     daily = [r for r in records if isinstance(r, DailyActivity)]
     assert daily and {r.mode for r in daily} == {"waist+thigh"}
-    pairs, _ = score_subject(recording, [(r.t, r) for r in records], recognizer.window_s)
+    pairs, _ = score_subject(recording, [(r.t, r) for r in records], recognizer.config.window_s)
     assert accuracy(pairs["body"]) >= 0.95
 
 

@@ -9,7 +9,7 @@ import pytest
 from actimap.host.errors import InputError
 from actimap.host.mapping.location_type import OccupancyView
 from actimap.host.mapping.semantic import (
-    FurnitureBelief, SemanticMap, SemanticModel, entropy_bits)
+    FurnitureBelief, SemanticConfig, SemanticMap, SemanticModel, entropy_bits)
 from actimap.host.messages import DailyActivity
 
 FURNITURE = ("bed", "bath_sink", "refrigerator", "table", "sofa")
@@ -244,7 +244,7 @@ lying = 0.2
 sitting_on_chair = 0.8
 """)
     model = SemanticModel.load(path)
-    semantic = SemanticMap(model, evidence="hard")
+    semantic = SemanticMap(model, SemanticConfig(evidence="hard"))
     for t in range(3):
         belief = semantic.observe(t, 1.0, 1.0, "sitting_on_chair")
     assert belief.label == "chair" and belief.observations == 3
@@ -268,7 +268,7 @@ def test_observations_join_the_nearest_place_within_the_radius(paper):
 
 
 def test_association_radius_is_configurable(paper):
-    semantic = SemanticMap(paper, association_radius_m=1.0)
+    semantic = SemanticMap(paper, SemanticConfig(association_radius_m=1.0))
     semantic.observe(0.0, 0.0, 0.0, "lying")
     assert semantic.observe(1.0, 0.9, 0.0, "lying").place_id == 1
 
@@ -288,7 +288,7 @@ def test_daily_activity_posterior_is_used_in_soft_mode(paper):
     posterior = {"using_sink": 0.45, "opening_fridge": 0.55}
     activity = DailyActivity(t=5.0, label="opening_fridge", t_start=1.0, posterior=posterior)
     soft = SemanticMap(paper).observe(5.0, 0.0, 0.0, activity)
-    hard = SemanticMap(paper, evidence="hard").observe(5.0, 0.0, 0.0, activity)
+    hard = SemanticMap(paper, SemanticConfig(evidence="hard")).observe(5.0, 0.0, 0.0, activity)
     reference_soft, reference_hard = FurnitureBelief(paper), FurnitureBelief(paper)
     reference_soft.update_soft(posterior)
     reference_hard.update_hard("opening_fridge")
@@ -306,7 +306,7 @@ def test_location_type_comes_from_the_grid_at_each_observation(paper):
     probability[10, 10:110] = 0.95      # a 5 m wall along y = 0.5 m ... 0.55 m
     probability[11:19, 40:60] = 0.95    # a 1 m x 0.4 m piece against it (drawn filled)
     grid = OccupancyView(probability, resolution, (0.0, 0.0))
-    semantic = SemanticMap(paper, evidence="hard")
+    semantic = SemanticMap(paper, SemanticConfig(evidence="hard"))
     belief = semantic.observe(0.0, 2.5, 1.3, "using_sink", grid)
     assert belief.location_type == "wall"
     reference = FurnitureBelief(paper)
@@ -314,7 +314,7 @@ def test_location_type_comes_from_the_grid_at_each_observation(paper):
     np.testing.assert_allclose(list(belief.posterior.values()), reference.probabilities)
     assert semantic.places[0].history[0]["location_type"] == "wall"
     # Without a grid no location factor enters.
-    blind = SemanticMap(paper, evidence="hard").observe(0.0, 2.5, 1.3, "using_sink")
+    blind = SemanticMap(paper, SemanticConfig(evidence="hard")).observe(0.0, 2.5, 1.3, "using_sink")
     assert blind.location_type is None
     reference = FurnitureBelief(paper)
     reference.update_hard("using_sink")
@@ -323,8 +323,8 @@ def test_location_type_comes_from_the_grid_at_each_observation(paper):
 
 def test_bad_settings_are_refused(paper):
     with pytest.raises(ValueError):
-        SemanticMap(paper, evidence="fuzzy")
+        SemanticMap(paper, SemanticConfig(evidence="fuzzy"))
     with pytest.raises(ValueError):
-        SemanticMap(paper, association_radius_m=0)
+        SemanticMap(paper, SemanticConfig(association_radius_m=0))
     with pytest.raises(ValueError, match="unknown location type"):
         FurnitureBelief(paper).update_hard("lying", "attic")

@@ -10,7 +10,7 @@ from PIL import Image
 from actimap.host.errors import InputError
 from actimap.host.mapping import semantic_io
 from actimap.host.mapping.location_type import OccupancyView
-from actimap.host.mapping.semantic import SemanticMap, SemanticModel
+from actimap.host.mapping.semantic import SemanticConfig, SemanticMap, SemanticModel
 
 
 def _room():
@@ -21,7 +21,7 @@ def _room():
 
 
 def _session(grid=None):
-    semantic = SemanticMap(SemanticModel.default(), evidence="hard")
+    semantic = SemanticMap(SemanticModel.default(), SemanticConfig(evidence="hard"))
     script = [(0.0, 0.0, 0.0, "lying"), (10.0, 4.55, 3.55, "opening_fridge"),
               (20.0, 1.5, 3.0, "eating"), (30.0, 4.65, 3.65, "opening_fridge")]
     for t, x, y, activity in script:

@@ -34,6 +34,8 @@ rig passes ``stage_clock=time.perf_counter``.
 import dataclasses
 import math
 import time
+from collections.abc import Callable
+from typing import TYPE_CHECKING
 
 from actimap.host.geometry import compose, wrap
 from actimap.host.mapping.semantic import SemanticMap, SemanticModel
@@ -46,6 +48,9 @@ from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.host.perception.person_tracker import PersonTracker
 from actimap.host.perception.wearer import WearerDeadReckoning
 from actimap.host.recognition.recognizer import ActivityRecognizer
+
+if TYPE_CHECKING:   # the config module imports every stage's config: no import at run time
+    from actimap.host.config import RobotConfig
 
 STAGES = ("recognition", "tracking", "slam", "semantic")
 STILL_M = 0.01
@@ -81,6 +86,16 @@ class Pipeline:
         self._odom = None              # newest Odometry (odom frame)
         self.t = None                  # newest message time (s)
         self.first_t = None            # oldest message time (s)
+
+    @classmethod
+    def from_config(cls, config: "RobotConfig", tracker: ColourTracker,
+                    stage_clock: Callable[[], float] = time.thread_time) -> "Pipeline":
+        """The stages a robot config tunes (``[slam]``, ``[tracker]``, ``[recognition]``,
+        ``[semantic]``; the defaults are the emulated rig's), around the camera's tracker."""
+        return cls(recognizer=ActivityRecognizer(config=config.recognition),
+                   slam=Slam(config.slam), tracker=tracker,
+                   semantic_map=SemanticMap(default_model(), config.semantic),
+                   person=PersonTracker(config.tracker), stage_clock=stage_clock)
 
     # ----------------------------------------------------------------- state
 

@@ -230,10 +230,10 @@ def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
     records += recognizer.flush()
     body = [r for r in records if isinstance(r, BodyActivity)]
     onset = walking_onset(accel["ankle"])
-    walk = [r.label == "walking" for r in body if r.t - recognizer.window_s >= onset]
+    walk = [r.label == "walking" for r in body if r.t - recognizer.config.window_s >= onset]
     # The quiet start (windows ending before the onset) is standing; the walk is walking.
     scored = [("standing" if r.t <= onset else "walking", r.label) for r in body
-              if r.t <= onset or r.t - recognizer.window_s >= onset]
+              if r.t <= onset or r.t - recognizer.config.window_s >= onset]
     return {"dataset": "daphnet", "check": "shipped model: windows labelled walking during the walk",
             "accuracy": {"body": float(np.mean(walk))},
             "all_windows_walking": float(np.mean([r.label == "walking" for r in body])),

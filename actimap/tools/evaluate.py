@@ -232,7 +232,7 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
         rec = record_subject(s, bodies=bodies)
         recognizer = ActivityRecognizer(*models)
         records = replay(recognizer, rec, locations=sensors)
-        pairs, lat = score_subject(rec, records, recognizer.window_s)
+        pairs, lat = score_subject(rec, records, recognizer.config.window_s)
         latency = max(latency, lat)
         for level in all_pairs:
             all_pairs[level][0].extend(pairs[level][0])

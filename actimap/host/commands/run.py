@@ -254,8 +254,9 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
                            runtime=runtime)
     # simulated time: every process runs on this thread, so the stage timers need not read
     # the thread clock (a system call per reading; see Pipeline)
-    pipeline = Pipeline(tracker=ColourTracker(camera=devices.camera_model),
-                        stage_clock=time.thread_time if runtime is None else time.perf_counter)
+    pipeline = Pipeline.from_config(
+        config, ColourTracker(camera=devices.camera_model),
+        stage_clock=time.thread_time if runtime is None else time.perf_counter)
     recorder = None
     observers = []
     view = ros2 = None
@@ -308,10 +309,7 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
             doc["fleet"] = fleet.status()
         return doc
 
-    # Turns are kept gentle (1 rad/s, 0.4 rad/s when searching): the URG-04LX sweeps for
-    # 0.1 s, and a base spinning fast smears scans and outruns odometry's heading.
-    follower = Follower(distance_m=config.agent.follow_distance_m, w_max_rps=1.0,
-                        search_w_rps=0.4,
+    follower = Follower(config.follower,
                         planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
                         viewpoint=lambda start, person, tried, approach: view_point(
                             pipeline.grid, start, person, tried, approach_xy=approach),

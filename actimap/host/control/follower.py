@@ -52,12 +52,24 @@ to the same commands.
 """
 
 import math
+from collections.abc import Callable
+from dataclasses import dataclass
 from typing import NamedTuple
 
 import numpy as np
 
 from actimap.host.geometry import to_parent, wrap
 from actimap.host.perception.legs import leg_clusters, scan_points
+from actimap.host.tuning import tunable
+
+Point = tuple[float, float]
+#: ``planner(start, goal)``: a path of map points round the walls, or None (no way there)
+Planner = Callable[[Point, Point], list[Point] | None]
+#: ``viewpoint(robot, person, tried, approach)``: a reachable spot that sees the person,
+#: or None; ``approach`` a point the person walked over on their way there, or None
+Viewpoint = Callable[[Point, Point, tuple[Point, ...], Point | None], Point | None]
+#: ``wall_at(x, y)``: the map holds a wall at that map point
+WallAt = Callable[[float, float], bool]
 
 
 class DriveCommand(NamedTuple):
@@ -68,55 +80,92 @@ class DriveCommand(NamedTuple):
     state: str  # idle | following | lost | blocked
 
 
+@dataclass(frozen=True)
+class FollowerConfig:
+    """Tuning of :class:`Follower` (the module docstring says what each rule does with it).
+
+    Lengths in metres, speeds in m/s and rad/s, times in seconds.  A robot config's
+    ``[follower]`` table may set any field (docs/robot.example.toml).  Turns are gentle
+    (``w_max_rps`` 1 rad/s, ``search_w_rps`` 0.4 rad/s): the URG-04LX sweeps for 0.1 s, and
+    a base spinning fast smears scans and outruns odometry's heading.
+    """
+
+    distance_m: float = tunable(1.0, 0.3, 5.0)     # the camera and laser see to ~5.6 m
+    v_max_mps: float = tunable(0.5, 0.01, 2.0)
+    w_max_rps: float = tunable(1.0, 0.01, 6.0)
+    a_max_mps2: float = tunable(0.8, 0.01, 10.0)
+    alpha_max_rps2: float = tunable(6.0, 0.01, 50.0)
+    gain_v: float = tunable(1.5, 0.0, 20.0)        # (m/s) per m of range error
+    gain_w: float = tunable(2.5, 0.0, 20.0)        # (rad/s) per rad of bearing
+    back_off_m: float = tunable(0.25, 0.0, 5.0)
+    v_back_max_mps: float = tunable(0.15, 0.0, 2.0)
+    min_confidence: float = tunable(0.3, 0.0, 1.0)
+    lost_after_s: float = tunable(1.0, 0.05, 60.0)
+    robot_radius_m: float = tunable(0.17, 0.05, 2.0)
+    laser_x_m: float = tunable(0.0, -2.0, 2.0)     # the laser ahead of the base's centre
+    stop_clearance_m: float = tunable(0.3, 0.0, 5.0)
+    slow_clearance_m: float = tunable(0.7, 0.0, 10.0)
+    avoid_radius_m: float = tunable(0.45, 0.05, 5.0)
+    avoid_gain: float = tunable(1.5, 0.0, 20.0)    # rad/s at a point touching the base
+    require_scan: bool = True
+    scan_max_age_s: float = tunable(0.5, 0.01, 60.0)
+    speed_smoothing_s: float = tunable(0.6, 0.0, 60.0)
+    seek_reach_m: float = tunable(0.5, 0.05, 5.0)
+    search_w_rps: float = tunable(0.4, 0.01, 6.0)
+    # Replan the seek path this often; head for the point carrot_m along it
+    # (carrot_near_m close to an obstacle).
+    replan_s: float = tunable(1.0, 0.05, 60.0)
+    carrot_m: float = tunable(0.5, 0.05, 5.0)
+    carrot_near_m: float = tunable(0.2, 0.01, 5.0)
+    # Where a person who vanished is looked for: lead_s of their speed on, at most lead_m.
+    lead_s: float = tunable(1.5, 0.0, 60.0)
+    lead_m: float = tunable(1.5, 0.0, 10.0)
+    # Legs in the scan near the goal: within leg_gate_m plus walk_speed_mps per second
+    # since, at most leg_gate_max_m, for leg_memory_s; once the camera is leg_after_s silent.
+    leg_gate_m: float = tunable(0.5, 0.0, 5.0)
+    leg_gate_max_m: float = tunable(2.5, 0.0, 20.0)
+    walk_speed_mps: float = tunable(1.2, 0.0, 5.0)
+    leg_memory_s: float = tunable(30.0, 0.0, 3600.0)
+    press_on_m: float = tunable(1.5, 0.0, 10.0)
+    press_on_times: int = tunable(2, 0, 100)
+    watch_chase_m: float = tunable(1.0, 0.0, 10.0)
+    leg_after_s: float = tunable(0.4, 0.0, 60.0)
+    # Dead reckoning's drift per metre walked out of view (the leg gate grows by it).
+    wearer_drift: float = tunable(0.1, 0.0, 1.0)
+    #: A seek goal not reached within its straight-line distance at half speed plus
+    #: ``seek_slack_s`` is given up (searched for from where the robot is), so a goal
+    #: behind furniture is never waited on forever; a goal moving by more than
+    #: ``goal_moved_m`` is a new goal with a fresh budget.
+    seek_slack_s: float = tunable(10.0, 0.0, 3600.0)
+    goal_moved_m: float = tunable(0.5, 0.0, 10.0)
+    # Viewpoints tried per sighting lost, and facing where the person stopped within face_rad.
+    viewpoint_tries: int = tunable(3, 0, 100)
+    face_rad: float = tunable(0.25, 0.0, math.pi)
+    # The viewpoint is chosen from where the person walked approach_m before they stopped.
+    approach_m: float = tunable(0.4, 0.0, 5.0)
+    # Blocked this long with the person detour_m beyond the set distance: follow the
+    # planner's path to them for detour_hold_s.
+    detour_after_s: float = tunable(2.0, 0.0, 60.0)
+    detour_m: float = tunable(1.0, 0.0, 10.0)
+    detour_hold_s: float = tunable(3.0, 0.0, 60.0)
+
+
 class Follower:
     """Keeps the person ``distance_m`` ahead; see the module docstring for the rules."""
 
-    def __init__(self, distance_m=1.0, v_max_mps=0.5, w_max_rps=2.0, a_max_mps2=0.8,
-                 alpha_max_rps2=6.0, gain_v=1.5, gain_w=2.5, back_off_m=0.25,
-                 v_back_max_mps=0.15, min_confidence=0.3, lost_after_s=1.0,
-                 robot_radius_m=0.17, laser_x_m=0.0, stop_clearance_m=0.3,
-                 slow_clearance_m=0.7, avoid_radius_m=0.45, avoid_gain=1.5,
-                 require_scan=True, scan_max_age_s=0.5, speed_smoothing_s=0.6,
-                 seek_reach_m=0.5, search_w_rps=0.6, planner=None, replan_s=1.0,
-                 carrot_m=0.5, carrot_near_m=0.2, lead_s=1.5, lead_m=1.5, leg_gate_m=0.5,
-                 leg_gate_max_m=2.5,
-                 walk_speed_mps=1.2, leg_memory_s=30.0, press_on_m=1.5, press_on_times=2,
-                 watch_chase_m=1.0, leg_after_s=0.4, wearer_drift=0.1, wall_at=None,
-                 seek_slack_s=10.0, goal_moved_m=0.5, viewpoint=None, viewpoint_tries=3,
-                 face_rad=0.25, approach_m=0.4, detour_after_s=2.0, detour_m=1.0,
-                 detour_hold_s=3.0):
-        self.distance_m = distance_m
-        self.v_max_mps, self.w_max_rps = v_max_mps, w_max_rps
-        self.a_max_mps2, self.alpha_max_rps2 = a_max_mps2, alpha_max_rps2
-        self.gain_v, self.gain_w = gain_v, gain_w
-        self.back_off_m, self.v_back_max_mps = back_off_m, v_back_max_mps
-        self.min_confidence, self.lost_after_s = min_confidence, lost_after_s
-        self.robot_radius_m, self.laser_x_m = robot_radius_m, laser_x_m
-        self.stop_clearance_m, self.slow_clearance_m = stop_clearance_m, slow_clearance_m
-        self.avoid_radius_m, self.avoid_gain = avoid_radius_m, avoid_gain
-        self.require_scan, self.scan_max_age_s = require_scan, scan_max_age_s
-        self.speed_smoothing_s = speed_smoothing_s
-        self.seek_reach_m, self.search_w_rps = seek_reach_m, search_w_rps
+    def __init__(self, config: FollowerConfig | None = None, *,
+                 planner: Planner | None = None, viewpoint: Viewpoint | None = None,
+                 wall_at: WallAt | None = None) -> None:
+        self.config = config or FollowerConfig()
         #: ``planner((x, y), (gx, gy)) -> [(x, y), ...] | None`` (map frame): a path round
         #: walls when seeking; without one the robot heads straight for the goal.
-        self.planner, self.replan_s, self.carrot_m = planner, replan_s, carrot_m
-        self.carrot_near_m = carrot_near_m
+        self.planner = planner
         self._path, self._path_t = None, None
-        self.lead_s, self.lead_m = lead_s, lead_m
-        self.leg_gate_m, self.leg_gate_max_m = leg_gate_m, leg_gate_max_m
-        self.walk_speed_mps, self.leg_memory_s = walk_speed_mps, leg_memory_s
         self._leg_goal, self._leg_t = None, None
         self._wearer = None         # newest WearerEstimate, or None
-        self.wearer_drift = wearer_drift
         #: ``wall_at(x, y) -> bool`` (map frame): the map holds a wall there, so a
         #: leg-sized cluster at that point is a door jamb or a corner, not the person.
         self.wall_at = wall_at
-        self.press_on_m, self.press_on_times = press_on_m, press_on_times
-        #: A seek goal not reached within its straight-line distance at half speed plus
-        #: ``seek_slack_s`` is given up (searched for from where the robot is), so a goal
-        #: behind furniture is never waited on forever; a goal moving by more than
-        #: ``goal_moved_m`` is a new goal with a fresh budget.
-        self.seek_slack_s, self.goal_moved_m = seek_slack_s, goal_moved_m
         self._goal_since = None     # (t, gx, gy, budget_s) of the current seek goal
         #: ``viewpoint((x, y) robot, (x, y) person, tried, approach) -> (x, y) | None``
         #: (map frame): a reachable spot with a line of sight to the person; once searching
@@ -125,17 +174,11 @@ class Follower:
         #: next door.  ``approach``: a point of floor the person walked over on their way
         #: there (``approach_m`` back along their dead-reckoned way) or None: it tells on
         #: which side of a wall beside them they are (planner.view_point).
-        self.viewpoint, self.viewpoint_tries = viewpoint, viewpoint_tries
-        self.approach_m = approach_m
-        self.detour_after_s, self.detour_m = detour_after_s, detour_m
-        self.detour_hold_s = detour_hold_s
+        self.viewpoint = viewpoint
         self._blocked_since = None  # since when following has been blocked
         self._detour_until = None   # detouring (planned path to the person) until then
         self._detour_path, self._detour_path_t = None, None
-        self.face_rad = face_rad    # facing where the person stopped, within this
         self._viewpoints = []       # spots tried since the person was last seen
-        self.watch_chase_m = watch_chase_m
-        self.leg_after_s = leg_after_s   # camera silent this long: look for legs instead
         self._fix = None
         self._weak = None           # newest weak fix
         self._last_seen = None      # (x, y) map point to seek: newest strong fix + lead
@@ -160,21 +203,21 @@ class Follower:
         """A tracker fix; weak ones (below ``min_confidence``) do not count as seeing."""
         if fix is None:
             return
-        if fix.confidence < self.min_confidence:
+        if fix.confidence < self.config.min_confidence:
             self._weak = fix
             return
         if fix.x is not None:
             prev = self._last_seen_fix
-            if prev is not None and 0.0 < fix.t - prev.t <= self.lost_after_s:
+            if prev is not None and 0.0 < fix.t - prev.t <= self.config.lost_after_s:
                 dt_fix = fix.t - prev.t
                 vx, vy = (fix.x - prev.x) / dt_fix, (fix.y - prev.y) / dt_fix
-                blend = dt_fix / (self.speed_smoothing_s + dt_fix)
+                blend = dt_fix / (self.config.speed_smoothing_s + dt_fix)
                 self._person_v = (self._person_v[0] + blend * (vx - self._person_v[0]),
                                   self._person_v[1] + blend * (vy - self._person_v[1]))
             self._last_seen_fix = fix
             # Where to look for them if they vanish: a little on along their way (through
             # the door they were heading for), up to ``lead_m``.
-            lead = min(math.hypot(*self._person_v) * self.lead_s, self.lead_m)
+            lead = min(math.hypot(*self._person_v) * self.config.lead_s, self.config.lead_m)
             speed = math.hypot(*self._person_v)
             ux, uy = (self._person_v[0] / speed, self._person_v[1] / speed) if speed > 0.2 \
                 else (0.0, 0.0)
@@ -188,12 +231,12 @@ class Follower:
         self._leg_goal = None
         last = self._fix
         dt = fix.t - last.t if last is not None else 0.0
-        if last is not None and 0.0 < dt <= self.lost_after_s:
+        if last is not None and 0.0 < dt <= self.config.lost_after_s:
             # Range rate = the person's speed away minus the robot's speed toward them.
             away = (fix.range_m - last.range_m) / dt + self._v * math.cos(fix.bearing_rad)
-            blend = dt / (self.speed_smoothing_s + dt)
+            blend = dt / (self.config.speed_smoothing_s + dt)
             self.person_away_mps += blend * (away - self.person_away_mps)
-        elif last is None or dt > self.lost_after_s:
+        elif last is None or dt > self.config.lost_after_s:
             self.person_away_mps = 0.0
         self._fix = fix
 
@@ -220,8 +263,8 @@ class Follower:
     def on_scan(self, scan):
         """A laser scan (REP-117 ranges): updates the clearance ahead and the side push."""
         x, y = scan_points(scan)
-        x = x + self.laser_x_m
-        self.clearance_m = free_travel_m(x, y, self.robot_radius_m)
+        x = x + self.config.laser_x_m
+        self.clearance_m = free_travel_m(x, y, self.config.robot_radius_m)
         self._avoid_w = self._side_push(x, y)
         self._scan_t = scan.t
         self._legs_in_scan(scan.t, x, y)
@@ -234,20 +277,20 @@ class Follower:
         if self._pose is None or fix is None or fix.x is None:
             return
         since = t - fix.t
-        if since <= self.leg_after_s or since > self.leg_memory_s:
+        if since <= self.config.leg_after_s or since > self.config.leg_memory_s:
             return
         wearer = self._wearer
         if self._leg_goal is not None and (wearer is None or t - self._leg_t <= 1.0):
             gx, gy = self._leg_goal
-            gate = self.leg_gate_m + self.walk_speed_mps * min(t - self._leg_t, 2.0)
+            gate = self.config.leg_gate_m + self.config.walk_speed_mps * min(t - self._leg_t, 2.0)
         elif wearer is not None and wearer.fix_t >= fix.t:
             # Dead reckoning drifts by a fraction of the distance walked out of view.
             gx, gy = wearer.x, wearer.y
-            gate = self.leg_gate_m + self.wearer_drift * wearer.walked_m
+            gate = self.config.leg_gate_m + self.config.wearer_drift * wearer.walked_m
         else:
             gx, gy = fix.x, fix.y
-            gate = self.leg_gate_m + self.walk_speed_mps * since
-        best, best_d = None, min(gate, self.leg_gate_max_m)
+            gate = self.config.leg_gate_m + self.config.walk_speed_mps * since
+        best, best_d = None, min(gate, self.config.leg_gate_max_m)
         for lx, ly in leg_clusters(x, y):
             mx, my = to_parent(self._pose, lx, ly)
             d = math.hypot(mx - gx, my - gy)
@@ -260,17 +303,17 @@ class Follower:
 
     def _side_push(self, x, y):
         """Turn rate away from points close beside the front half of the base."""
-        r = self.robot_radius_m
+        r = self.config.robot_radius_m
         gap = np.hypot(x, y) - r
-        near = (x > -0.05) & (gap < self.avoid_radius_m - r) & (np.abs(y) > 1e-3)
+        near = (x > -0.05) & (gap < self.config.avoid_radius_m - r) & (np.abs(y) > 1e-3)
         if not near.any():
             return 0.0
-        reach = self.avoid_radius_m - r
+        reach = self.config.avoid_radius_m - r
         push = (reach - np.maximum(gap[near], 0.02)) / reach  # 0 at the edge of reach, ~1 touching
         # A point on the left (y > 0) pushes clockwise (negative w), and vice versa.
         strongest_left = push[y[near] > 0].max(initial=0.0)
         strongest_right = push[y[near] < 0].max(initial=0.0)
-        return self.avoid_gain * (strongest_right - strongest_left)
+        return self.config.avoid_gain * (strongest_right - strongest_left)
 
     # ------------------------------------------------------------------ output
 
@@ -279,8 +322,8 @@ class Follower:
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 0.5)
         self._t = t
         fix = self._fix
-        seen = fix is not None and t - fix.t <= self.lost_after_s
-        weak = self._weak is not None and t - self._weak.t <= self.lost_after_s
+        seen = fix is not None and t - fix.t <= self.config.lost_after_s
+        weak = self._weak is not None and t - self._weak.t <= self.config.lost_after_s
         if seen:
             v_goal, w_goal = self._chase(fix)
             state = "following"
@@ -292,38 +335,38 @@ class Follower:
             # Keep them in view (a cut-off blob turns strong again once centred); close in
             # only if they are well beyond the set distance — a lying person is not chased.
             v_goal, w_goal = self._chase(self._weak)
-            if self._weak.range_m < self.distance_m + self.watch_chase_m:
+            if self._weak.range_m < self.config.distance_m + self.config.watch_chase_m:
                 v_goal = 0.0
             state = "watching"
         elif fix is not None and self._pose is not None and self._last_seen is not None:
             v_goal, w_goal, state = self._seek(fix, t, dt)
         elif fix is None and self._pose is not None:
             # Never seen yet, and the robot can look: turn round slowly until they show.
-            v_goal, w_goal, state = 0.0, self.search_w_rps / 2.0, "scanning"
+            v_goal, w_goal, state = 0.0, self.config.search_w_rps / 2.0, "scanning"
         else:
             v_goal, w_goal = 0.0, 0.0
             state = "idle" if fix is None else "lost"
-        blind = self.require_scan and (self._scan_t is None or t - self._scan_t > self.scan_max_age_s)
+        blind = self.config.require_scan and (self._scan_t is None or t - self._scan_t > self.config.scan_max_age_s)
         clearance = -math.inf if blind else self.clearance_m
         if (seen or state == "seeking") and not blind:
             w_goal += self._avoid_w
         if not seen:
             self._blocked_since = self._detour_until = self._detour_path_t = None
-        if clearance < self.stop_clearance_m:
+        if clearance < self.config.stop_clearance_m:
             if v_goal > 0 or self._v > 0:
                 state = "blocked" if state == "following" else state
             v_goal = min(v_goal, 0.0)
             self._v = min(self._v, 0.0)  # safety stop: at once, not ramped
-            if state == "seeking" and abs(w_goal) < self.search_w_rps:
+            if state == "seeking" and abs(w_goal) < self.config.search_w_rps:
                 # Nose to an obstacle with the way on straight ahead: standing there would
                 # wait forever, so turn out (away from the nearer side) until it is clear.
-                w_goal = math.copysign(self.search_w_rps, w_goal or 1.0)
-        elif clearance < self.slow_clearance_m:
-            scale = (clearance - self.stop_clearance_m) / (self.slow_clearance_m - self.stop_clearance_m)
-            v_goal = min(v_goal, self.v_max_mps * scale)
-        w_goal = _clamp(w_goal, self.w_max_rps)
-        self._v = self._v + _clamp(v_goal - self._v, self.a_max_mps2 * dt)
-        self._w = self._w + _clamp(w_goal - self._w, self.alpha_max_rps2 * dt)
+                w_goal = math.copysign(self.config.search_w_rps, w_goal or 1.0)
+        elif clearance < self.config.slow_clearance_m:
+            scale = (clearance - self.config.stop_clearance_m) / (self.config.slow_clearance_m - self.config.stop_clearance_m)
+            v_goal = min(v_goal, self.config.v_max_mps * scale)
+        w_goal = _clamp(w_goal, self.config.w_max_rps)
+        self._v = self._v + _clamp(v_goal - self._v, self.config.a_max_mps2 * dt)
+        self._w = self._w + _clamp(w_goal - self._w, self.config.alpha_max_rps2 * dt)
         return DriveCommand(self._v, self._w, state)
 
     def _seek(self, fix, t, dt):
@@ -332,25 +375,25 @@ class Follower:
         gx, gy = self._last_seen
         range_m = math.hypot(gx - x, gy - y)
         # Close enough — or as close as the furniture in the way lets it get.
-        walled_off = self.clearance_m < self.slow_clearance_m and range_m < 2 * self.seek_reach_m
-        if range_m > self.seek_reach_m and not walled_off and not self._overdue(t, gx, gy, range_m):
+        walled_off = self.clearance_m < self.config.slow_clearance_m and range_m < 2 * self.config.seek_reach_m
+        if range_m > self.config.seek_reach_m and not walled_off and not self._overdue(t, gx, gy, range_m):
             carrot = self._carrot(t, x, y, gx, gy)
             if carrot is not None:
                 cx, cy = carrot
                 bearing = wrap(math.atan2(cy - y, cx - x) - yaw)
                 facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-                v_goal = min(self.gain_v * (range_m - self.seek_reach_m) + 0.1,
-                             self.v_max_mps) * facing
-                return v_goal, self.gain_w * bearing, "seeking"
+                v_goal = min(self.config.gain_v * (range_m - self.config.seek_reach_m) + 0.1,
+                             self.config.v_max_mps) * facing
+                return v_goal, self.config.gain_w * bearing, "seeking"
         stopped = self._stopped_out_of_view()
         if stopped is not None and self.viewpoint is not None \
-                and len(self._viewpoints) < self.viewpoint_tries:
+                and len(self._viewpoints) < self.config.viewpoint_tries:
             # The waist node says where they stopped: face that, and if they are not in
             # view from here, look from a spot the map gives a line of sight from (round
             # the door frame of the bathroom they went into) rather than turn full circle.
             bearing = wrap(math.atan2(stopped[1] - y, stopped[0] - x) - yaw)
-            if abs(bearing) > self.face_rad:
-                return 0.0, _clamp(self.gain_w * bearing, self.search_w_rps), "searching"
+            if abs(bearing) > self.config.face_rad:
+                return 0.0, _clamp(self.config.gain_w * bearing, self.config.search_w_rps), "searching"
             spot = self._next_viewpoint(x, y, here=True)
             if spot is not None:
                 self._viewpoints.append(spot)
@@ -361,14 +404,14 @@ class Follower:
             # The way the robot was turning to keep them in view, else the side last seen.
             self._search_sign = math.copysign(1.0, self._w if abs(self._w) > 0.1
                                               else (wrap(fix.bearing_rad) or 1.0))
-        turn = self._search_sign * self.search_w_rps
+        turn = self._search_sign * self.config.search_w_rps
         if self._searched_rad < 2 * math.pi:
             return 0.0, turn, "searching"
-        if self._pressed_on < self.press_on_times and self._heading != (0.0, 0.0):
+        if self._pressed_on < self.config.press_on_times and self._heading != (0.0, 0.0):
             # Not here: they went on (through a door, round a corner); so does the robot.
             self._pressed_on += 1
-            self._new_goal((gx + self._heading[0] * self.press_on_m,
-                            gy + self._heading[1] * self.press_on_m))
+            self._new_goal((gx + self._heading[0] * self.config.press_on_m,
+                            gy + self._heading[1] * self.config.press_on_m))
             return 0.0, 0.0, "seeking"
         spot = self._next_viewpoint(x, y)
         if spot is not None:
@@ -383,21 +426,21 @@ class Follower:
     def _detour(self, t, fix, v_goal):
         """(v, w) along the planned path to the person seen beyond an obstacle, or None
         to chase them straight (see **Detour** in the module docstring)."""
-        far = fix.range_m > self.distance_m + self.detour_m
-        if self.clearance_m < self.stop_clearance_m and v_goal > 0.0 and far:
+        far = fix.range_m > self.config.distance_m + self.config.detour_m
+        if self.clearance_m < self.config.stop_clearance_m and v_goal > 0.0 and far:
             if self._blocked_since is None:
                 self._blocked_since = t
-            if t - self._blocked_since >= self.detour_after_s:
-                self._detour_until = t + self.detour_hold_s
+            if t - self._blocked_since >= self.config.detour_after_s:
+                self._detour_until = t + self.config.detour_hold_s
         else:
             self._blocked_since = None
         if self._detour_until is None or t > self._detour_until or not far \
                 or self.planner is None or self._pose is None or fix.x is None:
             return None
-        if self.clearance_m < self.slow_clearance_m:
-            self._detour_until = max(self._detour_until, t + self.detour_hold_s)
+        if self.clearance_m < self.config.slow_clearance_m:
+            self._detour_until = max(self._detour_until, t + self.config.detour_hold_s)
         x, y, yaw = self._pose
-        if self._detour_path_t is None or t - self._detour_path_t >= self.replan_s \
+        if self._detour_path_t is None or t - self._detour_path_t >= self.config.replan_s \
                 or t < self._detour_path_t:
             self._detour_path = self.planner((x, y), (fix.x, fix.y))
             self._detour_path_t = t
@@ -409,7 +452,7 @@ class Follower:
             return None
         bearing = wrap(math.atan2(carrot[1] - y, carrot[0] - x) - yaw)
         facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-        return self.v_max_mps * facing, self.gain_w * bearing
+        return self.config.v_max_mps * facing, self.config.gain_w * bearing
 
     def _new_goal(self, goal):
         self._last_seen = goal
@@ -427,15 +470,15 @@ class Follower:
     def _next_viewpoint(self, x, y, here=False):
         """A spot with a line of sight to the person's best known position, or None;
         with ``here``, away from where the robot stands (it does not see them from it)."""
-        if self.viewpoint is None or len(self._viewpoints) >= self.viewpoint_tries:
+        if self.viewpoint is None or len(self._viewpoints) >= self.config.viewpoint_tries:
             return None
         wearer, fix = self._wearer, self._last_seen_fix
         approach = None
         if wearer is not None and fix is not None and wearer.fix_t >= fix.t:
             person = (wearer.x, wearer.y)
-            if wearer.walked_m > self.approach_m:
-                approach = (wearer.x - self.approach_m * math.cos(wearer.heading_rad),
-                            wearer.y - self.approach_m * math.sin(wearer.heading_rad))
+            if wearer.walked_m > self.config.approach_m:
+                approach = (wearer.x - self.config.approach_m * math.cos(wearer.heading_rad),
+                            wearer.y - self.config.approach_m * math.sin(wearer.heading_rad))
         elif fix is not None and fix.x is not None:
             person = (fix.x, fix.y)
         else:
@@ -446,8 +489,8 @@ class Follower:
     def _overdue(self, t, gx, gy, range_m):
         """True once the seek goal has had its time budget (see ``seek_slack_s``)."""
         since = self._goal_since
-        if since is None or math.hypot(gx - since[1], gy - since[2]) > self.goal_moved_m:
-            budget = range_m / (0.5 * self.v_max_mps) + self.seek_slack_s
+        if since is None or math.hypot(gx - since[1], gy - since[2]) > self.config.goal_moved_m:
+            budget = range_m / (0.5 * self.config.v_max_mps) + self.config.seek_slack_s
             self._goal_since = since = (t, gx, gy, budget)
         return t - since[0] > since[3]
 
@@ -461,7 +504,7 @@ class Follower:
         the jamb cancel out with the robot stopped in front of it."""
         if self.planner is None:
             return gx, gy
-        if self._path_t is None or t - self._path_t >= self.replan_s or t < self._path_t:
+        if self._path_t is None or t - self._path_t >= self.config.replan_s or t < self._path_t:
             self._path, self._path_t = self.planner((x, y), (gx, gy)), t
         if not self._path:
             return gx, gy
@@ -469,14 +512,14 @@ class Follower:
         if carrot is not None:
             return carrot
         ex, ey = self._path[-1]
-        if math.hypot(ex - gx, ey - gy) > self.seek_reach_m:
+        if math.hypot(ex - gx, ey - gy) > self.config.seek_reach_m:
             return None
         return gx, gy
 
     def _ahead_on(self, path, x, y):
         """The first point of ``path`` a look-ahead from the robot at (x, y), or None when
         the rest of the path is closer than that."""
-        ahead = self.carrot_m if self.clearance_m >= self.slow_clearance_m else self.carrot_near_m
+        ahead = self.config.carrot_m if self.clearance_m >= self.config.slow_clearance_m else self.config.carrot_near_m
         nearest = min(range(len(path)),
                       key=lambda k: (path[k][0] - x) ** 2 + (path[k][1] - y) ** 2)
         for px, py in path[nearest:]:
@@ -485,15 +528,15 @@ class Follower:
         return None
 
     def _chase(self, fix):
-        error_m = fix.range_m - self.distance_m
+        error_m = fix.range_m - self.config.distance_m
         bearing = wrap(fix.bearing_rad)
-        w_goal = self.gain_w * bearing
+        w_goal = self.config.gain_w * bearing
         walking_away = max(self.person_away_mps, 0.0)
         if error_m >= 0 or walking_away > 0:
             facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-            v_goal = max(min(walking_away + self.gain_v * error_m, self.v_max_mps), 0.0) * facing
-        elif error_m < -self.back_off_m:
-            v_goal = max(self.gain_v * (error_m + self.back_off_m), -self.v_back_max_mps)
+            v_goal = max(min(walking_away + self.config.gain_v * error_m, self.config.v_max_mps), 0.0) * facing
+        elif error_m < -self.config.back_off_m:
+            v_goal = max(self.config.gain_v * (error_m + self.config.back_off_m), -self.config.v_back_max_mps)
         else:
             v_goal = 0.0
         return v_goal, w_goal

@@ -23,13 +23,19 @@ import json
 import math
 import os
 import tomllib
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
+from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
 from actimap.host.errors import InputError
 from actimap.host.messages import PlaceBelief
+from actimap.host.tuning import choice, tunable
 from actimap.vocabulary import LOCATION_TYPES
+
+#: ``classify(grid, x, y)``: the location type name of a map point (grid None: unknown)
+LocationClassifier = Callable[[Any, float, float], str]
 
 #: The shipped default model: the paper's Tables 1–3.
 DEFAULT_MODEL_PATH = os.path.join(os.path.dirname(__file__), "models", "paper.toml")
@@ -560,6 +566,26 @@ class Place:
                            location_type=self.location_type, observations=self.observations)
 
 
+@dataclass(frozen=True)
+class SemanticConfig:
+    """Tuning of :class:`SemanticMap`; a robot config's ``[semantic]`` table may set it.
+
+    ``association_radius_m``: an activity observed within this of a place is evidence for
+    that place (else it founds a new one).  ``evidence``: ``"soft"`` weighs each activity
+    by the recogniser's posterior, ``"hard"`` takes its label and the model's ``P(O|A)``.
+    """
+
+    association_radius_m: float = tunable(0.6, 0.05, 5.0)
+    evidence: str = choice("soft", "soft", "hard")
+
+    def __post_init__(self) -> None:
+        # Built in code too, not only from robot.toml: the same limits hold there.
+        if self.evidence not in ("soft", "hard"):
+            raise ValueError("evidence must be 'soft' or 'hard'")
+        if not self.association_radius_m > 0:
+            raise ValueError("association_radius_m must be positive")
+
+
 class SemanticMap:
     """The places of one session and their furniture beliefs (DESIGN §3).
 
@@ -567,20 +593,16 @@ class SemanticMap:
     recognised daily activity, with the person's position in the map frame.  ``evidence``
     chooses how a :class:`~host.messages.DailyActivity` is used: ``"soft"`` (its posterior,
     falling back to its label when the posterior is empty) or ``"hard"`` (its label and the
-    model's ``P(O|A)``).  ``location_classifier`` is a callable ``(grid, x, y) -> name`` (by
+    model's ``P(O|A)``), set in its :class:`SemanticConfig`.  ``location_classifier`` is a callable ``(grid, x, y) -> name`` (by
     default :func:`host.mapping.location_type.classify_location` with the model's
     footprints); a place observed with no grid keeps no ``P(LT|F)`` factor for that update.
     """
 
-    def __init__(self, model=None, association_radius_m=0.6, evidence="soft",
-                 location_classifier=None):
-        if evidence not in ("soft", "hard"):
-            raise ValueError("evidence must be 'soft' or 'hard'")
-        if not association_radius_m > 0:
-            raise ValueError("association_radius_m must be positive")
+    def __init__(self, model: SemanticModel | None = None,
+                 config: SemanticConfig | None = None,
+                 location_classifier: LocationClassifier | None = None) -> None:
         self.model = model if model is not None else SemanticModel.default()
-        self.association_radius_m = float(association_radius_m)
-        self.evidence = evidence
+        self.config = config or SemanticConfig()
         if location_classifier is None:
             from actimap.host.mapping.location_type import LocationTypeClassifier
             location_classifier = LocationTypeClassifier(
@@ -590,7 +612,7 @@ class SemanticMap:
 
     def nearest_place(self, x, y):
         """The place nearest (x, y) within the association radius, or None."""
-        best, best_d = None, self.association_radius_m
+        best, best_d = None, self.config.association_radius_m
         for place in self.places:
             d = math.hypot(place.x - x, place.y - y)
             if d <= best_d:
@@ -655,7 +677,7 @@ class SemanticMap:
             return activity
         label = getattr(activity, "label", None)
         posterior = getattr(activity, "posterior", None)
-        if self.evidence == "soft" and posterior:
+        if self.config.evidence == "soft" and posterior:
             return posterior
         if label is None:
             raise TypeError("activity must be a label, a posterior mapping, or a DailyActivity")

@@ -34,6 +34,7 @@ import numpy as np
 from actimap.host.geometry import between, compose, inverse, wrap
 from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.messages import LaserScan, Odometry, Pose2D
+from actimap.host.tuning import tunable
 
 
 # -- configuration ----------------------------------------------------------------------
@@ -42,45 +43,47 @@ from actimap.host.messages import LaserScan, Odometry, Pose2D
 class SlamConfig:
     """Tuning of :class:`Slam`; the defaults suit a URG-04LX at 10 Hz indoors.
 
-    Distances in metres, angles in radians.  ``laser_pose`` is the laser in ``base_link``.
+    Distances in metres, angles in radians.  ``laser_pose`` is the laser in ``base_link``
+    (x_m, y_m, yaw_rad); ``truncation_m`` the annealing stages, widest first.  A robot
+    config's ``[slam]`` table may set any field (docs/robot.example.toml).
     """
 
-    resolution_m: float = 0.05
-    laser_pose: tuple = (0.0, 0.0, 0.0)
-    min_range_m: float = 0.1
+    resolution_m: float = tunable(0.05, 0.01, 1.0)
+    laser_pose: tuple[float, float, float] = tunable((0.0, 0.0, 0.0), -math.pi, math.pi)
+    min_range_m: float = tunable(0.1, 0.0, 5.0)
     # Correct each ray for the robot's motion during the sweep (LaserScan.time_increment).
     deskew: bool = True
-    max_range_m: float = 5.6
+    max_range_m: float = tunable(5.6, 0.5, 100.0)
     # Returns beyond this clear free space but mark no obstacle: far returns are noisier
     # (URG-04LX: 1 % of range) and would smear walls over several cells.
-    map_hit_range_m: float = 5.6
-    match_cell_m: float = 0.1
+    map_hit_range_m: float = tunable(5.6, 0.5, 100.0)
+    match_cell_m: float = tunable(0.1, 0.01, 1.0)
     # Annealed truncation of the distance field, and the Cauchy scale of the residuals.
-    truncation_m: tuple = (0.5, 0.15)
-    residual_scale_m: float = 0.03
-    range_noise_fraction: float = 0.01
+    truncation_m: tuple[float, ...] = tunable((0.5, 0.15), 0.01, 5.0)
+    residual_scale_m: float = tunable(0.03, 0.001, 1.0)
+    range_noise_fraction: float = tunable(0.01, 0.0, 0.5)
     # Weight of point-to-point next to point-to-line for points on a straight surface.
-    along_wall_weight: float = 0.05
-    iterations_per_stage: int = 4
-    converged_m: float = 3e-4
-    converged_rad: float = 3e-4
+    along_wall_weight: float = tunable(0.05, 0.0, 1.0)
+    iterations_per_stage: int = tunable(4, 1, 100)
+    converged_m: float = tunable(3e-4, 0.0, 0.1)
+    converged_rad: float = tunable(3e-4, 0.0, 0.1)
     # The wall field spans the scan plus this margin, and is rebuilt after this many scans.
-    field_margin_m: float = 1.0
-    field_rebuild_scans: int = 5
+    field_margin_m: float = tunable(1.0, 0.0, 10.0)
+    field_rebuild_scans: int = tunable(5, 1, 1000)
     # Odometry prior: sigma = base + rate * motion since the last scan.  Loose, because
     # encoder readings and scans are not taken at the same instant (exp1/exp2: per-scan
     # turn errors of several degrees), while the laser constrains the pose well.
-    prior_xy_base_m: float = 0.03
-    prior_xy_per_m: float = 0.5
-    prior_yaw_base_rad: float = 0.02
-    prior_yaw_per_rad: float = 1.0
-    prior_yaw_per_m: float = 0.05
+    prior_xy_base_m: float = tunable(0.03, 0.001, 10.0)
+    prior_xy_per_m: float = tunable(0.5, 0.0, 10.0)
+    prior_yaw_base_rad: float = tunable(0.02, 0.001, math.pi)
+    prior_yaw_per_rad: float = tunable(1.0, 0.0, 10.0)
+    prior_yaw_per_m: float = tunable(0.05, 0.0, 10.0)
     # Coarse heading search: +/- span in steps, run when the predicted motion turns much.
-    search_yaw_span_rad: float = math.radians(8.0)
-    search_yaw_step_rad: float = math.radians(1.0)
-    search_when_turn_rad: float = math.radians(2.0)
+    search_yaw_span_rad: float = tunable(math.radians(8.0), 0.0, math.pi)
+    search_yaw_step_rad: float = tunable(math.radians(1.0), 0.001, math.pi)
+    search_when_turn_rad: float = tunable(math.radians(2.0), 0.0, math.pi)
     # Cells with log-odds above this count as obstacles for matching.
-    occupied_log_odds: float = 0.0
+    occupied_log_odds: float = tunable(0.0, -10.0, 10.0)
 
 
 @dataclass(frozen=True)

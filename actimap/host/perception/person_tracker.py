@@ -45,6 +45,7 @@ times are the messages' own.
 from __future__ import annotations
 
 import math
+from dataclasses import dataclass
 from typing import NamedTuple, Optional
 
 import numpy as np
@@ -52,6 +53,7 @@ import numpy as np
 from actimap.host.geometry import to_parent, wrap
 from actimap.host.messages import LaserScan, PersonFix
 from actimap.host.perception.legs import leg_clusters, scan_points
+from actimap.host.tuning import tunable
 
 
 class TrackedFix(NamedTuple):
@@ -79,34 +81,42 @@ class TrackedFix(NamedTuple):
         return math.sqrt(max(half_trace + spread, 0.0))
 
 
+@dataclass(frozen=True)
+class TrackerConfig:
+    """Tuning of :class:`PersonTracker` (the module docstring says where each enters).
+
+    Sigmas are one standard deviation, in metres, m/s or radians as named; a
+    ``_fraction`` is of the range; chi² gates are of a 2-D innovation.  A robot config's
+    ``[tracker]`` table may set any field (docs/robot.example.toml).
+    """
+
+    walk_accel_mps2: float = tunable(1.5, 0.0, 20.0)
+    still_accel_mps2: float = tunable(0.3, 0.0, 20.0)
+    still_speed_sigma_mps: float = tunable(0.1, 0.001, 5.0)
+    bearing_sigma_rad: float = tunable(0.03, 0.001, 1.0)
+    pose_sigma_m: float = tunable(0.05, 0.0, 5.0)
+    leg_sigma_m: float = tunable(0.08, 0.001, 5.0)
+    leg_offset_m: float = tunable(0.045, 0.0, 0.5)
+    leg_bearing_gate_rad: float = tunable(0.12, 0.0, 1.0)
+    leg_slack_m: float = tunable(0.5, 0.0, 5.0)
+    leg_gate_chi2: float = tunable(13.8, 0.0, 1000.0)
+    size_range_fraction: float = tunable(0.12, 0.001, 1.0)
+    weak_range_fraction: float = tunable(0.5, 0.0, 10.0)
+    initial_speed_sigma_mps: float = tunable(1.0, 0.001, 10.0)
+    reset_chi2: float = tunable(40.0, 0.0, 10000.0)
+    wearer_after_s: float = tunable(0.5, 0.0, 60.0)
+    wearer_sigma_m: float = tunable(0.3, 0.001, 10.0)
+    wearer_drift: float = tunable(0.15, 0.0, 1.0)
+    max_step_s: float = tunable(5.0, 0.01, 600.0)
+    systematic_m: float = tunable(0.06, 0.0, 5.0)
+    size_systematic_fraction: float = tunable(0.08, 0.0, 1.0)
+
+
 class PersonTracker:
     """Constant-velocity Kalman filter of the person's map position; see the module doc."""
 
-    def __init__(self, walk_accel_mps2: float = 1.5, still_accel_mps2: float = 0.3,
-                 still_speed_sigma_mps: float = 0.1, bearing_sigma_rad: float = 0.03,
-                 pose_sigma_m: float = 0.05, leg_sigma_m: float = 0.08,
-                 leg_offset_m: float = 0.045, leg_bearing_gate_rad: float = 0.12,
-                 leg_slack_m: float = 0.5, leg_gate_chi2: float = 13.8,
-                 size_range_fraction: float = 0.12, weak_range_fraction: float = 0.5,
-                 initial_speed_sigma_mps: float = 1.0, reset_chi2: float = 40.0,
-                 wearer_after_s: float = 0.5, wearer_sigma_m: float = 0.3,
-                 wearer_drift: float = 0.15, max_step_s: float = 5.0,
-                 systematic_m: float = 0.06, size_systematic_fraction: float = 0.08) -> None:
-        self.walk_accel_mps2, self.still_accel_mps2 = walk_accel_mps2, still_accel_mps2
-        self.still_speed_sigma_mps = still_speed_sigma_mps
-        self.bearing_sigma_rad, self.pose_sigma_m = bearing_sigma_rad, pose_sigma_m
-        self.leg_sigma_m, self.leg_offset_m = leg_sigma_m, leg_offset_m
-        self.leg_bearing_gate_rad, self.leg_slack_m = leg_bearing_gate_rad, leg_slack_m
-        self.leg_gate_chi2 = leg_gate_chi2
-        self.size_range_fraction, self.weak_range_fraction = (size_range_fraction,
-                                                              weak_range_fraction)
-        self.initial_speed_sigma_mps = initial_speed_sigma_mps
-        self.reset_chi2 = reset_chi2
-        self.wearer_after_s, self.wearer_sigma_m = wearer_after_s, wearer_sigma_m
-        self.wearer_drift = wearer_drift
-        self.max_step_s = max_step_s
-        self.systematic_m, self.size_systematic_fraction = (systematic_m,
-                                                            size_systematic_fraction)
+    def __init__(self, config: TrackerConfig | None = None) -> None:
+        self.config = config or TrackerConfig()
         self.state: Optional[np.ndarray] = None     # x, y, vx, vy
         self.cov: Optional[np.ndarray] = None
         self.t: Optional[float] = None
@@ -120,7 +130,7 @@ class PersonTracker:
         unknown, treated as walking)."""
         if self.state is None or self.t is None:
             return
-        dt = min(max(t - self.t, 0.0), self.max_step_s)
+        dt = min(max(t - self.t, 0.0), self.config.max_step_s)
         self.t = max(self.t, t)
         if dt <= 0.0:
             return
@@ -130,10 +140,10 @@ class PersonTracker:
             # the position anywhere).
             h = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
             self._update(np.zeros(2), h @ self.state, h,
-                         np.eye(2) * self.still_speed_sigma_mps ** 2)
+                         np.eye(2) * self.config.still_speed_sigma_mps ** 2)
         f = np.eye(4)
         f[0, 2] = f[1, 3] = dt
-        q = (self.still_accel_mps2 if still else self.walk_accel_mps2) ** 2
+        q = (self.config.still_accel_mps2 if still else self.config.walk_accel_mps2) ** 2
         block = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
         noise = np.zeros((4, 4))
         noise[np.ix_([0, 2], [0, 2])] = block
@@ -164,7 +174,7 @@ class PersonTracker:
             innovation = z - predicted
             innovation[0] = wrap(innovation[0])
             s = h @ self.cov @ h.T + r_cov
-            if float(innovation @ np.linalg.solve(s, innovation)) > self.reset_chi2:
+            if float(innovation @ np.linalg.solve(s, innovation)) > self.config.reset_chi2:
                 self.counts["resets"] += 1
                 self._start(fix.t, mx, my, rx, ry, r_cov)
             else:
@@ -172,10 +182,10 @@ class PersonTracker:
         self.fix_t = fix.t
         self.counts["fixes"] += 1
         self.counts[ranged_by] += 1
-        reported = self.cov[:2, :2] + np.eye(2) * self.systematic_m ** 2
+        reported = self.cov[:2, :2] + np.eye(2) * self.config.systematic_m ** 2
         if ranged_by == "size":
             ray = np.array([math.cos(heading), math.sin(heading)])
-            reported += np.outer(ray, ray) * (self.size_systematic_fraction * fix.range_m) ** 2
+            reported += np.outer(ray, ray) * (self.config.size_systematic_fraction * fix.range_m) ** 2
         return TrackedFix(fix.t, float(self.state[0]), float(self.state[1]),
                           float(reported[0, 0]), float(reported[0, 1]), float(reported[1, 1]),
                           ranged_by)
@@ -185,11 +195,11 @@ class PersonTracker:
         (:class:`~host.perception.wearer.WearerEstimate`) while they walk on."""
         if self.state is None or estimate is None or self.fix_t is None:
             return
-        if t - self.fix_t < self.wearer_after_s or estimate.fix_t < self.fix_t \
+        if t - self.fix_t < self.config.wearer_after_s or estimate.fix_t < self.fix_t \
                 or not estimate.walking:
             return
         self.predict(t, walking)
-        sigma = self.wearer_sigma_m + self.wearer_drift * estimate.walked_m
+        sigma = self.config.wearer_sigma_m + self.config.wearer_drift * estimate.walked_m
         h = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
         self._update(np.array([estimate.x, estimate.y]), h @ self.state, h,
                      np.eye(2) * sigma ** 2)
@@ -205,19 +215,19 @@ class PersonTracker:
         best, best_score = None, math.inf
         for lx, ly in leg_clusters(x, y):
             r = math.hypot(lx, ly)
-            if abs(wrap(math.atan2(ly, lx) - fix.bearing_rad)) > self.leg_bearing_gate_rad \
-                    or not 0.3 <= r <= fix.range_m + self.leg_slack_m:
+            if abs(wrap(math.atan2(ly, lx) - fix.bearing_rad)) > self.config.leg_bearing_gate_rad \
+                    or not 0.3 <= r <= fix.range_m + self.config.leg_slack_m:
                 continue
             # The legs' axes lie behind the faces the laser sees.
-            scale = (r + self.leg_offset_m) / r
+            scale = (r + self.config.leg_offset_m) / r
             mx, my = to_parent(pose, lx * scale, ly * scale)
             if self.state is None:
                 score = abs(r - fix.range_m)
             else:
                 d = np.array([mx - self.state[0], my - self.state[1]])
-                gate = self.cov[:2, :2] + np.eye(2) * self.leg_sigma_m ** 2
+                gate = self.cov[:2, :2] + np.eye(2) * self.config.leg_sigma_m ** 2
                 score = float(d @ np.linalg.solve(gate, d))
-                if score > self.leg_gate_chi2:
+                if score > self.config.leg_gate_chi2:
                     continue
             if score < best_score:
                 best, best_score = (mx, my), score
@@ -228,13 +238,13 @@ class PersonTracker:
         dx, dy = mx - rx, my - ry
         range_m = max(math.hypot(dx, dy), 0.1)
         if ranged_by == "laser":
-            range_sigma = self.leg_sigma_m
+            range_sigma = self.config.leg_sigma_m
         else:
             weak = 1.0 - min(max(confidence, 0.0), 1.0)
-            range_sigma = range_m * (self.size_range_fraction + self.weak_range_fraction * weak)
-        bearing_sigma = math.hypot(self.bearing_sigma_rad, self.pose_sigma_m / range_m)
+            range_sigma = range_m * (self.config.size_range_fraction + self.config.weak_range_fraction * weak)
+        bearing_sigma = math.hypot(self.config.bearing_sigma_rad, self.config.pose_sigma_m / range_m)
         return (np.array([math.atan2(dy, dx), range_m]),
-                np.diag([bearing_sigma ** 2, range_sigma ** 2 + self.pose_sigma_m ** 2]))
+                np.diag([bearing_sigma ** 2, range_sigma ** 2 + self.config.pose_sigma_m ** 2]))
 
     def _polar_model(self, rx, ry):
         """Predicted (bearing, range) of the estimate from the robot, and its Jacobian."""
@@ -254,7 +264,7 @@ class PersonTracker:
         self.state = np.array([mx, my, 0.0, 0.0])
         self.cov = np.zeros((4, 4))
         self.cov[:2, :2] = j @ r_cov @ j.T
-        self.cov[2, 2] = self.cov[3, 3] = self.initial_speed_sigma_mps ** 2
+        self.cov[2, 2] = self.cov[3, 3] = self.config.initial_speed_sigma_mps ** 2
         self.t = t
 
     def _update(self, z, predicted, h, r_cov, angle_row=None):

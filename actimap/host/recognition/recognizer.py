@@ -46,6 +46,8 @@ Nothing here raises on odd input: late, duplicate or unroutable samples are coun
 """
 
 import math
+from collections.abc import Mapping
+from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
@@ -56,6 +58,7 @@ from actimap.host.recognition.body import BodyModel
 from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures, window_mode
 from actimap.host.recognition.features import BODY_MEAN, body_features, hand_features, hand_frame_vectors
 from actimap.host.recognition.gesture import GestureModel
+from actimap.host.tuning import tunable
 from actimap.host.recognition.vocabulary import (BODY_LOCATIONS, DEFAULT_NODE_LOCATIONS,
                                                  mode_name)
 from actimap.vocabulary import BODY_ACTIVITIES, LOCATIONS
@@ -104,6 +107,30 @@ class _Ring:
         return rows[:, :3], rows[:, 3:]
 
 
+@dataclass(frozen=True)
+class RecognitionConfig:
+    """Tuning of :class:`ActivityRecognizer` (the module docstring says what each does).
+
+    Windows of ``window_s`` every ``hop_s``, decided ``slack_s`` after their end; a window
+    with fewer than ``min_fill`` of its samples is missing; a silence over ``max_gap_s``
+    restarts the decoders.  Node sleep: ``sleep_after_s`` still (below ``still_mps2``
+    peak-to-peak) is the node firmware's inactivity time; ``wake_mps2`` the ADXL362's
+    activity level, ``wake_grace_s`` how long a sleeper may take to answer it.  The model
+    files are trained on 1 s windows: change ``window_s`` only with models trained for
+    it.  A robot config's ``[recognition]`` table may set any field.
+    """
+
+    window_s: float = tunable(1.0, 0.1, 10.0)
+    hop_s: float = tunable(0.25, 0.05, 10.0)
+    slack_s: float = tunable(0.25, 0.0, 10.0)
+    min_fill: float = tunable(0.4, 0.0, 1.0)
+    max_gap_s: float = tunable(30.0, 1.0, 3600.0)
+    sleep_after_s: float = tunable(10.0, 0.0, 3600.0)
+    still_mps2: float = tunable(1.47, 0.0, 20.0)
+    wake_mps2: float = tunable(2.45, 0.0, 20.0)
+    wake_grace_s: float = tunable(5.0, 0.0, 600.0)
+
+
 class ActivityRecognizer:
     """Recognise body activities, gestures and daily activities from three motion nodes.
 
@@ -112,9 +139,10 @@ class ActivityRecognizer:
     body locations for samples whose ``location`` is not one of waist/thigh/hand.
     """
 
-    def __init__(self, body=None, gesture=None, daily=None, node_locations=None,
-                 window_s=1.0, hop_s=0.25, slack_s=0.25, min_fill=0.4, max_gap_s=30.0,
-                 sleep_after_s=10.0, still_mps2=1.47, wake_mps2=2.45, wake_grace_s=5.0):
+    def __init__(self, body: BodyModel | None = None, gesture: GestureModel | None = None,
+                 daily: DailyModel | None = None,
+                 node_locations: Mapping[int, str] | None = None,
+                 config: RecognitionConfig | None = None) -> None:
         if body is None or gesture is None or daily is None:
             shipped = shipped_models()
             body, gesture, daily = (body or shipped[0], gesture or shipped[1],
@@ -122,19 +150,17 @@ class ActivityRecognizer:
         self.body, self.gesture, self.daily = body, gesture, daily
         self.node_locations = dict(DEFAULT_NODE_LOCATIONS if node_locations is None
                                    else node_locations)
-        self.window_s, self.hop_s, self.slack_s = float(window_s), float(hop_s), float(slack_s)
-        self.max_gap_s = float(max_gap_s)
+        self.config = config = config or RecognitionConfig()
         # A node still this long may sleep; 0.8x: the node's own timer started earlier.
-        self.sleep_after_s = 0.8 * float(sleep_after_s)
-        self.still_mps2 = float(still_mps2)
+        self._sleep_still_s = 0.8 * config.sleep_after_s
         self._still = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}  # ref, since, last
         self._sleep_reported = dict.fromkeys(LOCATIONS)   # host time of a "sleep" NodeStatus
-        self.wake_mps2, self.wake_grace_s = float(wake_mps2), float(wake_grace_s)
         # Per node: the end of the first window, since its last sample, in which another
         # body node moved enough to wake it (None: none yet).
         self._should_wake = dict.fromkeys(LOCATIONS)
-        self.min_samples = max(2, int(round(min_fill * self.window_s / SAMPLE_PERIOD_S)))
-        capacity = int(4 * (self.window_s + self.slack_s) / SAMPLE_PERIOD_S) + 16
+        self.min_samples = max(2, int(round(config.min_fill * config.window_s
+                                            / SAMPLE_PERIOD_S)))
+        capacity = int(4 * (self.config.window_s + self.config.slack_s) / SAMPLE_PERIOD_S) + 16
         self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
         self.stats = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
                       "missing": {loc: 0 for loc in LOCATIONS},
@@ -149,13 +175,13 @@ class ActivityRecognizer:
     @property
     def max_latency_s(self):
         """Worst-case delay from a window's end to the record describing it."""
-        return self.slack_s + self.body.max_delay * self.hop_s + SAMPLE_PERIOD_S
+        return self.config.slack_s + self.body.max_delay * self.config.hop_s + SAMPLE_PERIOD_S
 
     def _start_decoders(self):
         self._viterbi = self.body.decoder()
         self._pending_ends = []
-        self._gestures = self.gesture.tracker(self.window_s, self.hop_s)
-        self._daily = self.daily.tracker(self.window_s)
+        self._gestures = self.gesture.tracker(self.config.window_s, self.config.hop_s)
+        self._daily = self.daily.tracker(self.config.window_s)
         self._upright = UprightReference()
 
     # ----------------------------------------------------------------- input
@@ -184,7 +210,7 @@ class ActivityRecognizer:
         if loc not in self._rings or not math.isfinite(t):
             self.stats["unroutable"] += 1
             return []
-        if self._next_end is not None and t < self._next_end - self.window_s:
+        if self._next_end is not None and t < self._next_end - self.config.window_s:
             self.stats["late"] += 1      # its windows are already processed
             return []
         self.stats["samples"] += 1
@@ -197,15 +223,15 @@ class ActivityRecognizer:
         still = self._still[loc]
         ref = still[0]
         if ref is None or max(abs(accel[0] - ref[0]), abs(accel[1] - ref[1]),
-                              abs(accel[2] - ref[2])) > self.still_mps2:
+                              abs(accel[2] - ref[2])) > self.config.still_mps2:
             still[0], still[1] = (float(accel[0]), float(accel[1]), float(accel[2])), t
         still[2] = max(still[2], t)
         if self._next_end is None:
-            self._next_end = math.ceil((t + self.window_s) / self.hop_s) * self.hop_s
+            self._next_end = math.ceil((t + self.config.window_s) / self.config.hop_s) * self.config.hop_s
         if t <= self._now:
             return []   # stored; windows up to here are already scheduled
         self._now = t
-        return self._process_until(t - self.slack_s)
+        return self._process_until(t - self.config.slack_s)
 
     def advance(self, now):
         """The host clock's tick (seconds, the samples' time base): process windows up to
@@ -215,7 +241,7 @@ class ActivityRecognizer:
         if self._next_end is None or not now > self._now:
             return []
         self._now = now
-        return self._process_until(now - self.slack_s)
+        return self._process_until(now - self.config.slack_s)
 
     def flush(self):
         """End of stream: process what is buffered, decide every pending body step."""
@@ -229,35 +255,35 @@ class ActivityRecognizer:
         out = []
         if self._next_end is None:
             return out
-        if horizon - self._next_end > self.max_gap_s:
+        if horizon - self._next_end > self.config.max_gap_s:
             # A long silence: close what is pending and start over after it.
             out.extend(self._body_records(self._viterbi.flush()))
             self._start_decoders()
             self.stats["restarts"] += 1
-            self._next_end = math.ceil((horizon - self.window_s) / self.hop_s) * self.hop_s \
-                + self.window_s
+            self._next_end = math.ceil((horizon - self.config.window_s) / self.config.hop_s) * self.config.hop_s \
+                + self.config.window_s
         while self._next_end <= horizon:
             out.extend(self._process_window(self._next_end))
-            self._next_end += self.hop_s
+            self._next_end += self.config.hop_s
         return out
 
     def _process_window(self, end):
         self.stats["windows"] += 1
         # Half a sample period of margin, so clock jitter never moves a sample across.
         t1 = end - SAMPLE_PERIOD_S / 2
-        t0 = t1 - self.window_s
+        t0 = t1 - self.config.window_s
         data = {}
         nodes = self.stats["nodes"]
         windows = {loc: ring.window(t0, t1) for loc, ring in self._rings.items()}
         moved = any(len(windows[loc][0]) >= self.min_samples
-                    and np.ptp(windows[loc][0], axis=0).max() > self.wake_mps2
+                    and np.ptp(windows[loc][0], axis=0).max() > self.config.wake_mps2
                     for loc in BODY_LOCATIONS)
         for loc, ring in self._rings.items():
             accel, gyro = windows[loc]
             nodes[loc] = "live"
             if len(accel) < self.min_samples and self._asleep(loc, t0, end, moved):
                 last = self._still[loc][2]
-                accel, gyro = ring.window(last - self.window_s + SAMPLE_PERIOD_S / 2,
+                accel, gyro = ring.window(last - self.config.window_s + SAMPLE_PERIOD_S / 2,
                                           last + SAMPLE_PERIOD_S / 2)
                 self.stats["asleep"][loc] += 1
                 nodes[loc] = "asleep"
@@ -305,13 +331,13 @@ class ActivityRecognizer:
         or said it went to sleep, and has not missed ``wake_grace_s`` of a body movement
         (``moved``: a body node's window ending at ``end`` moved enough to wake it)."""
         _, since, last = self._still[loc]
-        if not (last < t0 and (last - since >= self.sleep_after_s
+        if not (last < t0 and (last - since >= self._sleep_still_s
                                or self._sleep_reported[loc] is not None)):
             return False
         if moved and self._should_wake[loc] is None:
             self._should_wake[loc] = end
         woke = self._should_wake[loc]
-        if woke is None or end - woke < self.wake_grace_s:
+        if woke is None or end - woke < self.config.wake_grace_s:
             return True
         self.stats["gone"][loc] += 1
         return False

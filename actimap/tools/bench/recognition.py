@@ -33,7 +33,7 @@ def measure(quick=False):
     windows = recognizer.stats["windows"]
     return [
         Figure("windows per second (3 sensors each)", rate(windows, watch.cpu), "windows/s",
-               f"{windows} windows, hop {recognizer.hop_s} s"),
+               f"{windows} windows, hop {recognizer.config.hop_s} s"),
         Figure("sensor windows per second", rate(3 * windows, watch.cpu), "windows/s"),
         Figure("samples per second", rate(len(samples), watch.cpu), "samples/s"),
         Figure("real-time factor (one core)", stream_s / watch.cpu if watch.cpu > 0 else float("inf"),
