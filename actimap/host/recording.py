@@ -241,7 +241,8 @@ class Recorder:
         folder = os.path.dirname(os.path.abspath(self.path))
         try:
             os.makedirs(folder, exist_ok=True)
-            self._fd = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+            self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
+                                           0o666)
         except OSError as err:
             raise InputError(f"{self.path}: cannot record there ({err.strerror or err}); "
                              "check the --record path") from None
@@ -272,6 +273,7 @@ class Recorder:
     def _flush(self, sync: bool = False) -> None:
         data, self._pending = b"".join(self._pending), []
         unflushed, self._unflushed = self._unflushed, 0
+        assert self._fd is not None   # _flush runs only while open
         try:
             atomic.write_fd(self._fd, data, sync)
         except OSError as err:

@@ -192,6 +192,7 @@ class _Publisher:
         self.sequence_number = 0
         self.matched = self.qos.transient_local   # the cache wants every sample
         self._listener = None
+        self.publisher: zenoh.ext.AdvancedPublisher | zenoh.Publisher
         if self.qos.transient_local:
             self.publisher = zenoh.ext.declare_advanced_publisher(
                 session, self.keyexpr, congestion_control=zenoh.CongestionControl.DROP,
@@ -200,11 +201,12 @@ class _Publisher:
                 sample_miss_detection=zenoh.ext.MissDetectionConfig(
                     heartbeat=None, sporadic_heartbeat=HEARTBEAT_S))
         else:
-            self.publisher = session.declare_publisher(
+            publisher = self.publisher = session.declare_publisher(
                 self.keyexpr, congestion_control=zenoh.CongestionControl.DROP,
                 reliability=zenoh.Reliability.RELIABLE)
-            self._listener = self.publisher.declare_matching_listener(self._on_matching)
-            self.matched = self.publisher.matching_status.matching
+            self._listener = publisher.declare_matching_listener(self._on_matching)
+            # zenoh 1.10's stub says bool; the runtime gives a MatchingStatus
+            self.matched = publisher.matching_status.matching  # type: ignore[attr-defined]
         self.token = session.liveliness().declare_token(self.token_keyexpr)
 
     def _on_matching(self, status: Any) -> None:

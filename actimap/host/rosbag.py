@@ -224,7 +224,7 @@ class RosTopics:
         self.store = store
         self._types = store.types
         self.laser_pose = tuple(float(v) for v in laser_pose)
-        self._last_grid = None
+        self._last_grid: np.ndarray | None = None
         self._map_t = -math.inf
         self._templates: dict = {}      # _Template per layout (frames, message kind)
 
@@ -468,7 +468,7 @@ class BagRecorder:
         except (OSError, WriterError) as err:
             raise InputError(f"{self.path}: cannot record there "
                              f"({getattr(err, 'strerror', None) or err}); check the path") from None
-        self._connections = {}
+        self._connections: dict[str, Any] = {}
         self._stamp = _Stamps()
         self.count = 0              # input messages written (the JSON Lines recorder's count)
         self._images = 0

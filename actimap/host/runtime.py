@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import threading
 import time
+from types import TracebackType
 from typing import Any, Callable, Protocol
 
 
@@ -43,7 +44,8 @@ class Waitable(Protocol):
 
     def __enter__(self) -> Any: ...
 
-    def __exit__(self, *exc: object) -> Any: ...
+    def __exit__(self, exc_type: type[BaseException] | None, exc: BaseException | None,
+                 tb: TracebackType | None, /) -> Any: ...
 
 
 class Runtime(Protocol):

@@ -39,7 +39,7 @@ def uninterrupted() -> Iterator[None]:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
     if caught:
-        _deliver(caught[0], previous[caught[0]])
+        _deliver(caught[0], previous[signal.Signals(caught[0])])
 
 
 def _deliver(signum: int, handler) -> None:

@@ -23,6 +23,7 @@ import sys
 import threading
 import time
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
+from typing import Literal
 
 from actimap.host.errors import InputError
 
@@ -62,21 +63,22 @@ class _DeadlineIO(socket.SocketIO):
     """A connection's socket as a raw file whose every read and write waits at most the
     idle timeout and never past the connection's deadline (then TimeoutError)."""
 
-    def __init__(self, sock: socket.socket, mode: str, deadline: float) -> None:
+    def __init__(self, sock: socket.socket, mode: Literal["rb", "wb"], deadline: float) -> None:
         super().__init__(sock, mode)
+        self._socket = sock
         self._deadline = deadline
 
     def _arm(self) -> None:
         remaining_s = self._deadline - time.monotonic()
         if remaining_s <= 0:
             raise TimeoutError("the connection's deadline has passed")
-        self._sock.settimeout(min(IDLE_TIMEOUT_S, remaining_s))
+        self._socket.settimeout(min(IDLE_TIMEOUT_S, remaining_s))
 
-    def readinto(self, buffer) -> int:
+    def readinto(self, buffer) -> int | None:
         self._arm()
         return super().readinto(buffer)
 
-    def write(self, data) -> int:
+    def write(self, data) -> int | None:
         self._arm()
         return super().write(data)
 

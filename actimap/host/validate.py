@@ -12,6 +12,7 @@ exits 2 with something the user can act on instead of a traceback.
 import math
 import os
 import stat
+from typing import Literal, overload
 
 from actimap.host.errors import InputError
 
@@ -111,6 +112,16 @@ def decode_utf8(source: str, data: bytes, kind: str, line: int | None = None) ->
 
 class Invalid(ValueError):
     """A value of the wrong kind or out of range; ``str()`` says which, for one line."""
+
+
+@overload
+def number(value: object, low: float, high: float, *, integer: Literal[True],
+           above_low: bool = False) -> int: ...
+
+
+@overload
+def number(value: object, low: float, high: float, *, integer: Literal[False] = False,
+           above_low: bool = False) -> float: ...
 
 
 def number(value: object, low: float, high: float, *, integer: bool = False,

@@ -210,7 +210,7 @@ class LiveView:
             self._scan(message)
             self._transforms(t)
         for record in records:
-            if isinstance(record, PersonFix) and record.x is not None:
+            if isinstance(record, PersonFix) and record.x is not None and record.y is not None:
                 self._track.append(record)
                 self._track_poses.append(planar_pose(record.x, record.y))
                 self._person(record)

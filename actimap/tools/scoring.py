@@ -100,7 +100,7 @@ def score_places(places: Iterable[dict], steps, world,
             "correct": label == step.furniture_type,
             "error_m": round(best_d, 3) if best else None,
             "location_type": truth_type,
-            "location_type_correct": bool(best) and best.get("location_type") == truth_type,
+            "location_type_correct": (best.get("location_type") == truth_type) if best else False,
             "in_mapped_space": best.get("mapped") if best else None})
     return {"correct": sum(p["correct"] for p in pieces), "total": len(pieces),
             "pieces": pieces}

@@ -178,7 +178,7 @@ class Follower:
         self._blocked_since = None  # since when following has been blocked
         self._detour_until = None   # detouring (planned path to the person) until then
         self._detour_path, self._detour_path_t = None, None
-        self._viewpoints = []       # spots tried since the person was last seen
+        self._viewpoints: list[Point] = []   # spots tried since the person was last seen
         self._fix = None
         self._weak = None           # newest weak fix
         self._last_seen = None      # (x, y) map point to seek: newest strong fix + lead

@@ -36,7 +36,7 @@ from actimap.host.drivers.mjpeg import (MAX_FRAME_PIXELS, MjpegError, MjpegParse
 from actimap.host.drivers.port import open_port
 from actimap.host.errors import DeviceError
 from actimap.host.messages import CameraFrame
-from actimap.host.runtime import WALL, Runtime
+from actimap.host.runtime import WALL, Runtime, Task
 
 #: The rate of a simulated camera link (the port's "baud"; 10 bits a byte, so 10 MB/s):
 #: 100 Mbit/s Ethernet, whose TCP payload rate is about 11.7 MB/s.
@@ -250,14 +250,14 @@ class CameraCapture(Driver):
                  on_frame: Callable[[CameraFrame], None] | None = None) -> None:
         self.source = parse_source(source)
         self.on_frame = on_frame
-        self._reader = None
+        self._reader: Task | None = None
         self._stopping = threading.Event()
         self._runtime = runtime
         self._clock = clock or runtime.monotonic
         self.backoff_min_s, self.backoff_max_s = backoff_s
         self.timeout_s = float(timeout_s)
         self._log = log or (lambda message: None)
-        self._cap = None
+        self._cap: _OpenCvSource | _MjpegPortSource | None = None
         self._backoff_s = self.backoff_min_s
         self._next_try = 0.0
         self.is_file = isinstance(self.source, str) and not _is_url(self.source) \
@@ -266,7 +266,7 @@ class CameraCapture(Driver):
         self.frames = 0
         self.disconnects = 0
         self.reconnects = 0
-        self.last_error = None
+        self.last_error: str | None = None
         self._closed_skipped = 0
         self._closed_bad = 0
 
@@ -333,6 +333,7 @@ class CameraCapture(Driver):
         if self._cap is None and not self._reconnect():
             self._runtime.sleep(RETRY_POLL_S)
             return None
+        assert self._cap is not None   # open, or _reconnect just opened it
         frame = self._cap.read()
         if frame is not None:
             self.frames += 1
@@ -355,16 +356,21 @@ class CameraCapture(Driver):
 
     def _release(self):
         self._closed_skipped, self._closed_bad = self.bytes_skipped, self.bad_frames
+        assert self._cap is not None
         self._cap.release()
         self._cap = None
 
     def start(self) -> CameraCapture:
         """Read frames on a thread of its own (OpenCV's read blocks), each to ``on_frame``."""
+        if self.on_frame is None:
+            raise ValueError("CameraCapture.start posts every frame to on_frame: give one")
         self._stopping.clear()
         self._reader = self._runtime.spawn(self._read_frames, "camera")
         return self
 
     def _read_frames(self) -> None:
+        on_frame = self.on_frame
+        assert on_frame is not None   # start() checked
         while not self._stopping.is_set():
             got = self.read()
             if got is None:
@@ -372,7 +378,7 @@ class CameraCapture(Driver):
                     return
                 continue
             t, frame = got
-            self.on_frame(CameraFrame(t=t, image=frame))
+            on_frame(CameraFrame(t=t, image=frame))
 
     def stats(self) -> dict[str, Any]:
         """Frames read and the source's losses, for the status document."""

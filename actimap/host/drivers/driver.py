@@ -73,6 +73,5 @@ class Driver(ABC):
     def __enter__(self: D) -> D:
         return self
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         self.close()
-        return False

@@ -24,11 +24,14 @@ from __future__ import annotations
 import json
 import threading
 import uuid
-from typing import Any, Callable
+from typing import Any, Callable, Protocol
+
+import zenoh
 
 from actimap.host.fleet import schema
 from actimap.host.fleet.session import connected, open_session
 from actimap.host.mapping import semantic_io
+from actimap.host.mapping.semantic import SemanticModel
 from actimap.host.messages import PlaceBelief
 
 #: Message-time seconds between status messages (an agent's status changes slowly).
@@ -36,6 +39,17 @@ STATUS_PERIOD_S = 5.0
 #: Wall seconds the start-up fetch of the latest model may take (an absent service
 #: answers nothing; the agent starts with its own model then).
 FETCH_TIMEOUT_S = 2.0
+
+
+class ServedAgent(Protocol):
+    """What a :class:`FleetLink` uses of the agent it serves."""
+
+    @property
+    def pipeline(self) -> Any: ...
+
+    def status(self) -> dict[str, Any]: ...
+
+    def locked(self, call: Callable[..., Any], *args: Any) -> Any: ...
 
 
 class MapAgent:
@@ -78,9 +92,9 @@ class FleetLink:
         self.use_model = use_model
         self.log = log
         self.run_id = uuid.uuid4().hex[:12]       # a restarted agent is new evidence
-        self.agent = None
-        self.base_model = None
-        self.session = None
+        self.agent: ServedAgent | None = None
+        self.base_model: SemanticModel | None = None
+        self.session: zenoh.Session | None = None
         self.seq = 0
         self.published = 0
         self.publish_errors = 0
@@ -91,7 +105,7 @@ class FleetLink:
         self._pending_model: bytes | None = None  # set by Zenoh's thread, taken by ours
         self._semantic = b"{}"
         self._lock = threading.Lock()
-        self._keep = []                           # declared entities live as long as we do
+        self._keep: list[Any] = []                # declared entities live as long as we do
 
     # -- lifecycle ----------------------------------------------------------------------
 
@@ -100,19 +114,19 @@ class FleetLink:
         self.agent = agent
         #: the agent's own model: its P(O|A) and names stay under every fleet model
         self.base_model = agent.pipeline.semantic_map.model
-        self.session = open_session(connect=[self.endpoint])
-        self._keep.append(self.session.declare_queryable(
+        session = self.session = open_session(connect=[self.endpoint])
+        self._keep.append(session.declare_queryable(
             schema.agent_key(self.home, self.agent_name, "semantic"), self._on_semantic_query))
         if self.use_model:
-            self._keep.append(self.session.declare_subscriber(schema.MODEL_KEY,
+            self._keep.append(session.declare_subscriber(schema.MODEL_KEY,
                                                               self._on_model))
-            for reply in self.session.get(schema.MODEL_KEY, timeout=FETCH_TIMEOUT_S):
+            for reply in session.get(schema.MODEL_KEY, timeout=FETCH_TIMEOUT_S):
                 if reply.ok is not None:
                     self._offer(reply.ok.payload.to_bytes())
             self._take_model()
         self._refresh_semantic()
         self.log(f"fleet: {self.endpoint} as {self.home}/{self.agent_name} "
-                 f"({'connected' if connected(self.session) else 'not reachable yet'})")
+                 f"({'connected' if connected(session) else 'not reachable yet'})")
 
     def close(self) -> None:
         for entity in reversed(self._keep):
@@ -121,6 +135,13 @@ class FleetLink:
         if self.session is not None:
             self.session.close()
             self.session = None
+
+    @property
+    def _served(self) -> ServedAgent:
+        """The agent :meth:`start` was given: every observer call comes after it."""
+        if self.agent is None:
+            raise RuntimeError("FleetLink.start(agent) comes before the run")
+        return self.agent
 
     # -- agent observer -----------------------------------------------------------------
 
@@ -132,16 +153,16 @@ class FleetLink:
                                       or message.t >= self._next_status_t):
             self._next_status_t = message.t + STATUS_PERIOD_S
             self._put("status", schema.status_message(self.home, self.agent_name, self.seq,
-                                                       message.t, self.agent.status()))
+                                                       message.t, self._served.status()))
 
     def on_finish(self, records) -> None:
-        self._publish_places(self.agent.pipeline.t or 0.0)
+        self._publish_places(self._served.pipeline.t or 0.0)
 
     # -- what is published --------------------------------------------------------------
 
     def _publish_places(self, t: float) -> None:
         self.seq += 1
-        semantic_map = self.agent.pipeline.semantic_map
+        semantic_map = self._served.pipeline.semantic_map
         doc = schema.places_message(self.home, self.agent_name, self.seq, t, semantic_map)
         doc["run"] = self.run_id
         self._put("places", doc)
@@ -149,10 +170,11 @@ class FleetLink:
 
     def _refresh_semantic(self) -> None:
         self._semantic = json.dumps(
-            semantic_io.to_document(self.agent.pipeline.semantic_map)).encode("utf-8")
+            semantic_io.to_document(self._served.pipeline.semantic_map)).encode("utf-8")
 
     def _put(self, leaf: str, doc: dict[str, Any]) -> None:
         try:
+            assert self.session is not None, "put before start()"
             self.session.put(schema.agent_key(self.home, self.agent_name, leaf),
                              schema.encode(doc))
             self.published += 1
@@ -177,7 +199,8 @@ class FleetLink:
             payload, self._pending_model = self._pending_model, None
         if payload is None or not self.use_model:
             return
-        semantic_map = self.agent.pipeline.semantic_map
+        semantic_map = self._served.pipeline.semantic_map
+        assert self.base_model is not None   # start() took it from the agent
         try:
             version, model = schema.parse_model(payload, self.base_model)
         except schema.BadMessage as err:
@@ -186,7 +209,7 @@ class FleetLink:
             return
         if self.model_version is not None and version <= self.model_version:
             return
-        self.agent.locked(semantic_map.rescore, model)
+        self._served.locked(semantic_map.rescore, model)
         self.model_version = version
         self._refresh_semantic()
         self.log(f"fleet: model {version} in use; places re-scored")

@@ -17,9 +17,11 @@ from __future__ import annotations
 import json
 import os
 import threading
+from collections.abc import Sequence
 from typing import Any, Callable
 
 import numpy as np
+import zenoh
 
 from actimap.host.atomic import write_text
 from actimap.host.errors import InputError
@@ -183,8 +185,14 @@ class FleetState:
 
     # -- the --state folder ---------------------------------------------------------------
 
+    @property
+    def _folder(self) -> str:
+        """The --state folder; only asked for when there is one."""
+        assert self.state_dir is not None
+        return self.state_dir
+
     def _source_path(self, source: str) -> str:
-        return os.path.join(self.state_dir, "evidence", source.replace("/", "--") + ".json")
+        return os.path.join(self._folder, "evidence", source.replace("/", "--") + ".json")
 
     def _save_source(self, source: str) -> None:
         held = self.sources[source]
@@ -194,12 +202,12 @@ class FleetState:
         write_text(self._source_path(source), json.dumps(doc) + "\n")
 
     def _save_counts(self) -> None:
-        write_text(os.path.join(self.state_dir, "counts.json"),
+        write_text(os.path.join(self._folder, "counts.json"),
                    json.dumps({"counts": self.counts, "prior": self.prior.name}) + "\n")
 
     def _load(self) -> None:
         """Resume from ``state_dir``: counts, every agent run's evidence, every model."""
-        where = self.state_dir
+        where = self._folder
         try:
             os.makedirs(os.path.join(where, "evidence"), exist_ok=True)
             os.makedirs(os.path.join(where, "models"), exist_ok=True)
@@ -237,27 +245,28 @@ class FleetState:
 class FleetService:
     """:class:`FleetState` on a Zenoh session: subscribes, learns, publishes, answers."""
 
-    def __init__(self, state: FleetState, connect: list[str] = (), listen: list[str] = (),
+    def __init__(self, state: FleetState, connect: Sequence[str] = (), listen: Sequence[str] = (),
                  learn_period_s: float = LEARN_PERIOD_S,
                  log: Callable[[str], None] = lambda line: None) -> None:
         self.state = state
         self.connect, self.listen = list(connect), list(listen)
         self.learn_period_s = learn_period_s
         self.log = log
-        self.session = None
+        self.session: zenoh.Session | None = None
         self._lock = threading.Lock()       # Zenoh calls back on its own threads
         self._stop = threading.Event()
-        self._keep = []
-        self.publisher = None
+        self._keep: list[Any] = []
+        self.publisher: zenoh.Publisher | None = None
 
     def start(self) -> None:
-        self.session = open_session(connect=self.connect, listen=self.listen, mode="router")
-        self.publisher = self.session.declare_publisher(schema.MODEL_KEY)
+        session = self.session = open_session(connect=self.connect, listen=self.listen,
+                                              mode="router")
+        self.publisher = session.declare_publisher(schema.MODEL_KEY)
         self._keep = [
-            self.session.declare_subscriber(schema.ALL_PLACES_KEY, self._on_places),
-            self.session.declare_subscriber(schema.ALL_STATUS_KEY, self._on_status),
-            self.session.declare_queryable(schema.MODEL_KEY, self._on_model_query),
-            self.session.declare_queryable(STATUS_KEY, self._on_status_query),
+            session.declare_subscriber(schema.ALL_PLACES_KEY, self._on_places),
+            session.declare_subscriber(schema.ALL_STATUS_KEY, self._on_status),
+            session.declare_queryable(schema.MODEL_KEY, self._on_model_query),
+            session.declare_queryable(STATUS_KEY, self._on_status_query),
             self.publisher]
 
     def _on_places(self, sample) -> None:
@@ -287,6 +296,7 @@ class FleetService:
         with self._lock:
             message = self.state.learn()
         if message is not None:
+            assert self.publisher is not None, "learn_once before start()"
             self.publisher.put(schema.encode(message))
             self.log(f"fleet: model {message['model_version']} from "
                      f"{message['learned_from']['places']} places of "

@@ -17,6 +17,7 @@ from __future__ import annotations
 
 import json
 import re
+from collections.abc import Sequence
 
 import zenoh
 
@@ -36,7 +37,7 @@ def check_endpoint(endpoint: str, option: str) -> str:
     return endpoint
 
 
-def open_session(connect: list[str] = (), listen: list[str] = (),
+def open_session(connect: Sequence[str] = (), listen: Sequence[str] = (),
                  mode: str = "peer") -> zenoh.Session:
     """A ``mode`` session (peer, router or client) linked to ``connect`` and listening on
     ``listen`` only."""

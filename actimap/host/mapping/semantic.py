@@ -608,7 +608,7 @@ class SemanticMap:
             location_classifier = LocationTypeClassifier(
                 footprints=self.model.footprints).classify
         self.location_classifier = location_classifier
-        self.places = []
+        self.places: list[Place] = []
 
     def nearest_place(self, x, y):
         """The place nearest (x, y) within the association radius, or None."""

@@ -128,7 +128,7 @@ class PersonTracker:
     def predict(self, t: float, walking: Optional[bool]) -> None:
         """Carry the estimate on to ``t``; ``walking`` from the waist node's gait (None:
         unknown, treated as walking)."""
-        if self.state is None or self.t is None:
+        if self.state is None or self.cov is None or self.t is None:
             return
         dt = min(max(t - self.t, 0.0), self.config.max_step_s)
         self.t = max(self.t, t)
@@ -146,8 +146,8 @@ class PersonTracker:
         q = (self.config.still_accel_mps2 if still else self.config.walk_accel_mps2) ** 2
         block = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
         noise = np.zeros((4, 4))
-        noise[np.ix_([0, 2], [0, 2])] = block
-        noise[np.ix_([1, 3], [1, 3])] = block
+        noise[0::2, 0::2] = block     # x, vx
+        noise[1::2, 1::2] = block     # y, vy
         self.state = f @ self.state
         self.cov = f @ self.cov @ f.T + noise
 
@@ -182,6 +182,7 @@ class PersonTracker:
         self.fix_t = fix.t
         self.counts["fixes"] += 1
         self.counts[ranged_by] += 1
+        assert self.state is not None and self.cov is not None   # started or updated above
         reported = self.cov[:2, :2] + np.eye(2) * self.config.systematic_m ** 2
         if ranged_by == "size":
             ray = np.array([math.cos(heading), math.sin(heading)])

@@ -49,6 +49,7 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import Any
 
 import numpy as np
 
@@ -153,23 +154,26 @@ class ActivityRecognizer:
         self.config = config = config or RecognitionConfig()
         # A node still this long may sleep; 0.8x: the node's own timer started earlier.
         self._sleep_still_s = 0.8 * config.sleep_after_s
-        self._still = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}  # ref, since, last
-        self._sleep_reported = dict.fromkeys(LOCATIONS)   # host time of a "sleep" NodeStatus
+        # per location: [reference acceleration or None, still since, last sample] (s)
+        self._still: dict[str, list[Any]] = {loc: [None, -math.inf, -math.inf]
+                                             for loc in LOCATIONS}
+        # host time of a "sleep" NodeStatus
+        self._sleep_reported: dict[str, float | None] = dict.fromkeys(LOCATIONS)
         # Per node: the end of the first window, since its last sample, in which another
         # body node moved enough to wake it (None: none yet).
-        self._should_wake = dict.fromkeys(LOCATIONS)
+        self._should_wake: dict[str, float | None] = dict.fromkeys(LOCATIONS)
         self.min_samples = max(2, int(round(config.min_fill * config.window_s
                                             / SAMPLE_PERIOD_S)))
         capacity = int(4 * (self.config.window_s + self.config.slack_s) / SAMPLE_PERIOD_S) + 16
         self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
-        self.stats = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
+        self.stats: dict[str, Any] = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
                       "missing": {loc: 0 for loc in LOCATIONS},
                       "asleep": {loc: 0 for loc in LOCATIONS},
                       "gone": {loc: 0 for loc in LOCATIONS}, "restarts": 0,
                       "mode": None, "mode_since": None, "mode_changes": 0, "mode_windows": {},
                       "nodes": dict.fromkeys(LOCATIONS, "silent")}
         self._now = -math.inf
-        self._next_end = None
+        self._next_end: float | None = None
         self._start_decoders()
 
     @property

@@ -59,6 +59,7 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
     links, published, arrivals = [], {}, []
     watcher = None
     try:
+        assert service.stderr is not None                # stderr=PIPE
         service.stderr.readline()                        # "fleet: serving on ..."
         model = SemanticModel.household()
         watcher = open_session(connect=[endpoint], mode="client")
@@ -83,6 +84,7 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
             for j, (at, i) in enumerate(due):
                 link = links[i]
                 if at <= now:
+                    assert link.agent is not None                # started above
                     semantic = link.agent.pipeline.semantic_map
                     k = len(semantic.places)
                     label = _ACTIVITIES[(i + k) % len(_ACTIVITIES)]

@@ -19,6 +19,7 @@ from __future__ import annotations
 import argparse
 import tempfile
 import time
+from typing import Any
 
 from actimap.tools.bench import Figure
 
@@ -64,7 +65,7 @@ def _simulate(quick: bool, on_rig=None) -> tuple[dict, float, float]:
 
 
 def measure(quick: bool = False) -> list[Figure]:
-    timed = {}
+    timed: dict[str, Any] = {}
     summary, wall_s, _ = _simulate(quick, on_rig=lambda rig: timed.setdefault("rig", rig))
     kernel = timed["rig"].kernel
     world_s = summary["world_s"]
@@ -73,7 +74,7 @@ def measure(quick: bool = False) -> list[Figure]:
                Figure("wall seconds for the run", wall_s, "s"),
                Figure("kernel events per wall s", kernel.events_run / wall_s, "/s"),
                Figure("process switches per wall s", kernel.switches / wall_s, "/s")]
-    captured = {}
+    captured: dict[str, Any] = {}
     summary, _, kernel_cpu_s = _simulate(quick, on_rig=_measured(captured))
     rig = captured["rig"]
     by_group: dict[str, float] = {}

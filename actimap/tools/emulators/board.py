@@ -408,7 +408,7 @@ def run(args) -> int:
     world = World.load(args.world) if args.world else World.default()
     sim = Simulation(world, seed=args.seed, speed=args.speed)
     board = EmulatedBoard(sim, args.location, fs=args.fs, link=args.link, seed=args.seed)
-    stopping = []
+    stopping: list[int | str] = []   # the signal, or "exit"
 
     def interrupt(signum, frame):
         # the first Ctrl-C or SIGTERM stops the board; a second one must not cut its

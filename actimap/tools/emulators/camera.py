@@ -607,7 +607,8 @@ class CameraEmulator:
         """
         wait_until = wait_until or self._wait_until
         next_index = self._index_now()
-        in_flight = deque()    # (send time, JPEG) of frames exposed and not yet sent
+        # (send time, JPEG) of frames exposed and not yet sent
+        in_flight: deque[tuple[float, bytes]] = deque()
         while True:
             exposure = next_index / self.rate_hz
             if in_flight and in_flight[0][0] <= exposure:

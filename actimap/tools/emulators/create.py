@@ -317,7 +317,7 @@ class OpenInterface:
 
 _FORMATS = {(1, False): "B", (1, True): "b", (2, False): "H", (2, True): "h"}
 #: Packet id lists -> their struct, compiled on first use.
-_LAYOUTS = {}
+_LAYOUTS: dict[tuple[int, ...], struct.Struct] = {}
 
 
 def _clamp(value, limit):

@@ -127,7 +127,7 @@ class Subject:
     gyro_bias: dict       # location -> (3,) rad/s
     adxl_offset: dict     # location -> (3,) g
     config: MotionConfig
-    accel_gain: dict = None   # location -> (3,) gain per axis (None: exact)
+    accel_gain: dict | None = None   # location -> (3,) gain per axis (None: exact)
     lying_side: float = 0.0   # rad, turn about the spine when lying (0: on the back)
     breathing: tuple = (0.0, 0.0, 0.0)   # trunk pitch amplitude (rad), frequency (Hz), phase
 

@@ -138,7 +138,7 @@ class BurstLoss:
             raise ValueError(f"a mean burst is at least 1 frame, got {burst!r}")
         leave = 1.0 - probability if burst is None else 1.0 / burst
         enter = probability * leave / (1.0 - probability)
-        if enter > 1.0 + 1e-9:
+        if burst is not None and enter > 1.0 + 1e-9:    # without a burst enter == probability
             raise ValueError(f"a loss of {probability:g} cannot come in bursts of {burst:g} "
                              f"frames on average: with that burst the loss is at most "
                              f"{burst / (burst + 1):.4g} (or 1); raise burst or lower the "

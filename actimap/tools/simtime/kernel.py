@@ -257,8 +257,8 @@ class SimCondition:
     def __enter__(self) -> "SimCondition":
         return self
 
-    def __exit__(self, *exc: object) -> bool:
-        return False
+    def __exit__(self, *exc: object) -> None:
+        pass
 
     def wait(self, timeout: float | None = None) -> bool:
         """Block until notified (True) or ``timeout`` world seconds passed (False)."""

@@ -81,7 +81,7 @@ class SimLine:
         """Bits per second on the wire now."""
         return self.baud if self.usb or not self.host_baud else self.host_baud
 
-    def send(self, sender: _End, data: bytes) -> int:
+    def send(self, sender: _End, data: bytes | bytearray | memoryview) -> int:
         """Clock ``data`` out of ``sender``; it arrives at the other end when done."""
         if not data:
             return 0
@@ -213,7 +213,7 @@ class HostEnd:
             del rx[:k]
         return k
 
-    def write(self, data: bytes) -> int:
+    def write(self, data: bytes | bytearray | memoryview) -> int:
         return self.line.send(self.line.host, data)
 
 

@@ -110,9 +110,8 @@ class SimNode:
     def __enter__(self) -> "SimNode":
         return self.start()
 
-    def __exit__(self, *exc: object) -> bool:
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
     @property
     def alive(self) -> bool:

@@ -24,6 +24,8 @@ from actimap.tools.simtime.line import LineClosed, SimLine, read_blocking
 class Serial(SerialBase):
     """A pyserial port whose far end is an emulator in simulated time."""
 
+    is_open: bool
+
     def open(self) -> None:
         if self.is_open:
             raise SerialException("Port is already open.")
@@ -44,13 +46,13 @@ class Serial(SerialBase):
             raise SerialException(f"expected sim://NAME, got {url!r}")
         kernel = Kernel.active
         line = kernel.lines.get(parts.netloc + parts.path) if kernel is not None else None
-        if line is None:
+        if not isinstance(line, SimLine):
             raise SerialException(f"could not open port {url}: [Errno 2] No such file "
                                   "or directory")
         return line
 
     def _reconfigure_port(self) -> None:
-        if not isinstance(self._baudrate, numbers.Integral) or not 0 < self._baudrate < 2 ** 32:
+        if not isinstance(self._baudrate, numbers.Integral) or not 0 < int(self._baudrate) < 2 ** 32:
             raise ValueError(f"invalid baudrate: {self._baudrate!r}")
         line = getattr(self, "_line", None)
         if line is not None:
