@@ -41,9 +41,16 @@ import collections
 import threading
 
 from actimap.host.errors import OutputError
+from actimap.host.messages import (
+    CameraFrame,
+    ImuSample,
+    LaserScan,
+    NodeStatus,
+    Odometry,
+    PersonFix,
+    Tick,
+)
 from actimap.host.outputs import OutputSnapshot
-from actimap.host.messages import (CameraFrame, ImuSample, LaserScan, NodeStatus, Odometry,
-                                   PersonFix, Tick)
 from actimap.host.runtime import WALL
 
 #: Per message kind: (queue bound, what the bound is for).

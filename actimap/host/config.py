@@ -278,7 +278,7 @@ def load_config(path: str) -> RobotConfig:
     problems.keys("top level", data, set(_TABLES))
     parts: dict[str, Any] = {"source": str(path)}
     tables: dict[str, dict[str, Any]] = {}
-    for name, (cls, checks) in _TABLES.items():
+    for name, (_, checks) in _TABLES.items():
         table = data.get(name, {})
         if not isinstance(table, dict):
             problems.add(f"{name} must be a table ([{name}] with key = value lines), "

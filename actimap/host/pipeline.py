@@ -42,8 +42,16 @@ from actimap.host.mapping.semantic import SemanticMap, SemanticModel
 from actimap.host.mapping.slam import Slam
 from actimap.host.mapping.visits import VisitSegmenter
 from actimap.host.mapping.walls import near_walls
-from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample, LaserScan,
-                           NodeStatus, Odometry, PersonFix, Tick)
+from actimap.host.messages import (
+    BodyActivity,
+    CameraFrame,
+    DailyActivity,
+    ImuSample,
+    LaserScan,
+    NodeStatus,
+    Odometry,
+    Tick,
+)
 from actimap.host.perception.colour_tracker import ColourTracker
 from actimap.host.perception.person_tracker import PersonTracker
 from actimap.host.perception.wearer import WearerDeadReckoning

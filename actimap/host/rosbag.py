@@ -65,9 +65,19 @@ from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from actimap.host.errors import InputError
+from actimap.host.messages import (
+    BodyActivity,
+    CameraFrame,
+    DailyActivity,
+    ImuSample,
+    LaserScan,
+    NodeStatus,
+    Odometry,
+    PlaceBelief,
+    Pose2D,
+    Tick,
+)
 from actimap.host.recording_header import FORMAT, VERSION, value_problem
-from actimap.host.messages import (BodyActivity, CameraFrame, DailyActivity, ImuSample,
-                                   LaserScan, NodeStatus, Odometry, Pose2D, PlaceBelief, Tick)
 from actimap.vocabulary import LOCATIONS
 
 #: The actimap message types (package ``actimap_msgs``), as ROS 2 .msg text; the bag

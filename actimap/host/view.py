@@ -37,20 +37,48 @@ from typing import Any, Callable, Iterable, Optional
 
 import foxglove
 import numpy as np
-from foxglove.channels import (FrameTransformsChannel, GridChannel, LaserScanChannel,
-                               PosesInFrameChannel, SceneUpdateChannel)
+from foxglove.channels import (
+    FrameTransformsChannel,
+    GridChannel,
+    LaserScanChannel,
+    PosesInFrameChannel,
+    SceneUpdateChannel,
+)
+from foxglove.messages import (
+    Color,
+    FrameTransform,
+    FrameTransforms,
+    Grid,
+    LaserScan,
+    PackedElementField,
+    PackedElementFieldNumericType,
+    Pose,
+    PosesInFrame,
+    Quaternion,
+    SceneEntity,
+    SceneEntityDeletion,
+    SceneEntityDeletionType,
+    SceneUpdate,
+    SpherePrimitive,
+    TextPrimitive,
+    Timestamp,
+    Vector2,
+    Vector3,
+)
 from foxglove.websocket import ServerListener
-from foxglove.messages import (Color, FrameTransform, FrameTransforms, Grid, LaserScan,
-                               PackedElementField, PackedElementFieldNumericType, Pose,
-                               PosesInFrame, Quaternion, SceneEntity, SceneEntityDeletion,
-                               SceneEntityDeletionType, SceneUpdate, SpherePrimitive,
-                               TextPrimitive, Timestamp, Vector2, Vector3)
 
-from actimap.host.outputs import json_plain
 from actimap.host.errors import InputError
 from actimap.host.mapping.semantic_io import type_colour
-from actimap.host.messages import (BodyActivity, DailyActivity, ImuSample,
-                                   LaserScan as ScanMessage, Odometry, PersonFix, PlaceBelief)
+from actimap.host.messages import (
+    BodyActivity,
+    DailyActivity,
+    ImuSample,
+    Odometry,
+    PersonFix,
+    PlaceBelief,
+)
+from actimap.host.messages import LaserScan as ScanMessage
+from actimap.host.outputs import json_plain
 from actimap.vocabulary import LOCATIONS
 
 DEFAULT_PORT = 8765

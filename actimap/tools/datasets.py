@@ -28,8 +28,13 @@ import warnings
 import numpy as np
 
 from actimap.host.errors import InputError
-from actimap.host.recognition.features import (G_MPS2, body_features, hand_frame_vectors,
-                                       short_frame_statistics, sliding_windows)
+from actimap.host.recognition.features import (
+    G_MPS2,
+    body_features,
+    hand_frame_vectors,
+    short_frame_statistics,
+    sliding_windows,
+)
 
 #: The checks' thresholds (issue 6).
 THRESHOLDS = {"basicmotions": 0.95, "watch": 0.87, "daphnet": 0.90}

@@ -219,10 +219,14 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
     for the result's keys."""
     from actimap.host.recognition import ActivityRecognizer
     from actimap.host.recognition.recognizer import load_models
-    from actimap.host.recognition.vocabulary import (BODY_TO_COARSE, COARSE_CLASSES, GESTURES,
-                                                     mode_name)
-    from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
+    from actimap.host.recognition.vocabulary import (
+        BODY_TO_COARSE,
+        COARSE_CLASSES,
+        GESTURES,
+        mode_name,
+    )
     from actimap.tools.recognition_data import record_subject
+    from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
     models = load_models(models_dir) if models_dir else (None, None, None)
     sensors = LOCATIONS if sensors is None else tuple(sensors)
     all_pairs = {"body": ([], []), "gesture": ([], []), "daily": ([], [])}

@@ -135,7 +135,7 @@ def wake_rig(wakes, speed=10.0, still_s=3, heartbeat_s=2, timeout_s=60.0):
         still_from = sim.now() + 1.5
         person.moving = ((0.0, still_from),)
         for _ in range(wakes):
-            wait_for(lambda: asleep_since(still_from))
+            wait_for(lambda since=still_from: asleep_since(since))
             t0 = sim.now() + 2.0
             onsets.append(t0)
             person.moving += ((t0, t0 + 3.0),)

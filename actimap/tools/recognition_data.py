@@ -13,14 +13,18 @@ from dataclasses import dataclass
 import numpy as np
 
 from actimap.host.messages import ImuSample
-from actimap.host.recognition.features import (body_features, hand_features, hand_frame_vectors,
-                                       sliding_windows)
+from actimap.host.recognition.features import (
+    body_features,
+    hand_features,
+    hand_frame_vectors,
+    sliding_windows,
+)
 from actimap.host.recognition.frames import vn100_to_rep103
 from actimap.host.recognition.recognizer import SAMPLE_PERIOD_S
 from actimap.host.recognition.vocabulary import DEFAULT_NODE_LOCATIONS
-from actimap.vocabulary import LOCATIONS
 from actimap.tools.emulators.motion import MotionConfig
 from actimap.tools.emulators.person import Person
+from actimap.vocabulary import LOCATIONS
 
 WINDOW = 20   # samples: 1 s at 20 Hz
 HOP = 5       # samples: 0.25 s

@@ -28,7 +28,6 @@ The defaults (tidy, raw) give the shipped models.
 """
 
 import logging
-import os
 import sys
 import time
 import warnings
@@ -87,6 +86,7 @@ def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
 def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
     """Fit a small network on rows x (N, F) with labels y (names); returns our ``Mlp``."""
     from sklearn.neural_network import MLPClassifier
+
     from actimap.host.recognition.mlp import Mlp
     x = np.asarray(x, float)
     mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
@@ -152,8 +152,8 @@ def _runs(mask):
 
 
 def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
-    from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.features import hand_frame_vectors
+    from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE, GESTURES, STATIONARY
     # Per-gesture sample runs: chunks of 10 s of the hand-bound activities' holds.
     chunks = {g: [] for g in GESTURES}
@@ -187,6 +187,7 @@ def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
     """A k-means ``Codebook`` of ``n_symbols`` over a sample of at most ``max_vectors`` of
     ``vectors`` (n, d), drawn with ``rng``, standardised by that sample's mean and spread."""
     from sklearn.cluster import KMeans
+
     from actimap.host.recognition.vq import Codebook
     sample = vectors[rng.choice(len(vectors), min(len(vectors), max_vectors), replace=False)]
     mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
@@ -203,6 +204,7 @@ def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_seq
     symbol a class never produced in training lowers its score instead of vetoing it.
     """
     from hmmlearn.hmm import CategoricalHMM
+
     from actimap.host.recognition.hmm import DiscreteHmmBank
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
     rng = np.random.default_rng(seed)

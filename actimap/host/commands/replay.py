@@ -127,7 +127,8 @@ def replay(path, progress=None, observers_for=None, speed=None):
 def run(args):
     from actimap.host.errors import InputError
     from actimap.host.outputs import write_outputs
-    from actimap.host.validate import output_folder, speed as check_speed
+    from actimap.host.validate import output_folder
+    from actimap.host.validate import speed as check_speed
 
     def report(line):
         print(line, file=sys.stderr, flush=True)

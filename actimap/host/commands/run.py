@@ -170,8 +170,8 @@ def run(args):
 def simulate(args, world, say, on_rig=None):
     """The emulated rig in simulated time, the agent below as a kernel process; returns the
     run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
-    from actimap.tools.simtime.faults import FaultPlan
     from actimap.host.errors import ActimapError
+    from actimap.tools.simtime.faults import FaultPlan
     from actimap.tools.simtime.kernel import ORDER, SimulationError
     from actimap.tools.simtime.rig import SimulatedRig
 
@@ -239,9 +239,9 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     from actimap.host.agent import Agent
     from actimap.host.control.follower import Follower
     from actimap.host.control.planner import plan_path, view_point
-    from actimap.host.mapping.walls import near_wall
     from actimap.host.devices import RobotDevices
     from actimap.host.discovery import Advertiser
+    from actimap.host.mapping.walls import near_wall
     from actimap.host.perception.colour_tracker import ColourTracker
     from actimap.host.pipeline import Pipeline
     from actimap.host.recording import Recorder

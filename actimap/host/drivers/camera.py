@@ -31,8 +31,7 @@ import numpy as np
 import serial
 
 from actimap.host.drivers.driver import Driver, join_reader
-from actimap.host.drivers.mjpeg import (MAX_FRAME_PIXELS, MjpegError, MjpegParser, jpeg_size,
-                                        request)
+from actimap.host.drivers.mjpeg import MAX_FRAME_PIXELS, MjpegError, MjpegParser, jpeg_size, request
 from actimap.host.drivers.port import open_port
 from actimap.host.errors import DeviceError
 from actimap.host.messages import CameraFrame

@@ -28,11 +28,18 @@ import serial
 
 from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort
-from actimap.host.drivers.scip_connect import (Command, ConnectError, Drain, HostTime, Write,
-                                               connect_sequence, drive)
-from actimap.host.runtime import WALL
+from actimap.host.drivers.scip_connect import (
+    Command,
+    ConnectError,
+    Drain,
+    HostTime,
+    Write,
+    connect_sequence,
+    drive,
+)
 from actimap.host.errors import DeviceError
 from actimap.host.messages import LaserScan
+from actimap.host.runtime import WALL
 from actimap.protocol.scip import LF, ScanRequest, decode_block, decode_values
 
 # ---------------------------------------------------------------------------------------

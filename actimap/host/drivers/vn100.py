@@ -16,7 +16,8 @@ from array import array
 
 from actimap.host.drivers.port import LINE_LOST, hung_up, open_port
 from actimap.host.errors import DeviceError
-from actimap.protocol import motion, vn100 as codec
+from actimap.protocol import motion
+from actimap.protocol import vn100 as codec
 
 DEFAULT_BAUD = 115200
 #: Async headers the sensor may be streaming between replies.

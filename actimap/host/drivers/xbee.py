@@ -36,10 +36,11 @@ from array import array
 
 from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort, open_port
-from actimap.host.runtime import WALL
 from actimap.host.errors import DeviceError
 from actimap.host.messages import ImuSample, NodeStatus
-from actimap.protocol import motion, xbee as codec
+from actimap.host.runtime import WALL
+from actimap.protocol import motion
+from actimap.protocol import xbee as codec
 
 #: Baud rates tried by ``probe`` when the coordinator does not answer at the one given.
 PROBE_BAUDS = (115200, 9600, 57600, 38400, 19200, 230400)

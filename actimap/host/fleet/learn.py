@@ -92,7 +92,7 @@ def learn(places: Sequence[PlaceEvidence], prior_activity: np.ndarray,
 
     p_a, p_l = p0_a.copy(), p0_l.copy()
     previous = -np.inf
-    for iteration in range(1, max_iterations + 1):
+    for iteration in range(1, max_iterations + 1):  # noqa: B007 - returned after the loop
         # E-step: log p(update k | F), summed per place
         per_update = lam @ p_a                                        # (K, F)
         log_k = np.log(np.maximum(per_update, 1e-300))

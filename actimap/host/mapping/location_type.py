@@ -316,7 +316,7 @@ class LocationTypeClassifier:
                 continue
             across = slice(box[2 - 2 * axis], box[3 - 2 * axis])
 
-            def line(k, mask):
+            def line(k, mask, across=across, axis=axis):
                 return mask[k, across] if axis == 1 else mask[across, k]
 
             def open_line(k):

@@ -504,7 +504,7 @@ class RecordingLog:
     def open(cls, path):
         from actimap.host.mapping.slam import SlamConfig
         from actimap.host.recording import open_recording
-        from actimap.host.rosbag import BagRecording, INPUT_TOPICS
+        from actimap.host.rosbag import INPUT_TOPICS, BagRecording
 
         recording = open_recording(path)      # checks the header: one line if it is wrong
         if isinstance(recording, BagRecording):

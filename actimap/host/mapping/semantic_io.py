@@ -26,7 +26,7 @@ from PIL import Image, ImageDraw, ImageFont
 from actimap.host.atomic import write_bytes, write_text
 from actimap.host.errors import InputError
 from actimap.host.mapping.location_type import OccupancyView, as_occupancy
-from actimap.host.mapping.semantic import FurnitureBelief, Place, SemanticMap
+from actimap.host.mapping.semantic import FurnitureBelief, Place
 
 VERSION = 1
 

@@ -36,7 +36,6 @@ from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.messages import LaserScan, Odometry, Pose2D
 from actimap.host.tuning import tunable
 
-
 # -- configuration ----------------------------------------------------------------------
 
 @dataclass(frozen=True)
@@ -138,7 +137,6 @@ class Slam:
         self._odom_t = odometry.t
 
     def add_scan(self, scan: LaserScan) -> Pose2D:
-        cfg = self.config
         reference_t = self._reference_time(scan)
         motion = self._predicted_motion()
         ends, valid, ranges = self._scan_points(scan, reference_t, self._sweep_velocity(

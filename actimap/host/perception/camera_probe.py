@@ -7,8 +7,8 @@ person with the colour tracker, and drivers sit below perception.
 import math
 import time
 
-from actimap.host.errors import DeviceError
 from actimap.host.drivers.camera import CameraCapture
+from actimap.host.errors import DeviceError
 from actimap.host.perception.camera import CameraModel
 from actimap.host.perception.colour_tracker import ColourTracker
 

@@ -35,8 +35,14 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.features import BODY_MEAN
 from actimap.host.recognition.hmm import TINY
 from actimap.host.recognition.mlp import Mlp
-from actimap.host.recognition.vocabulary import (BODY_LOCATIONS, FULL_MODE, GESTURES, STATIONARY,
-                                                 mode_locations, mode_name)
+from actimap.host.recognition.vocabulary import (
+    BODY_LOCATIONS,
+    FULL_MODE,
+    GESTURES,
+    STATIONARY,
+    mode_locations,
+    mode_name,
+)
 from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 
 _STATIONARY_IDX = [BODY_ACTIVITIES.index(name) for name in STATIONARY]

@@ -22,8 +22,8 @@ from actimap.host.recognition import modelfile
 from actimap.host.recognition.features import short_frame_statistics
 from actimap.host.recognition.hmm import DiscreteHmmBank
 from actimap.host.recognition.mlp import Mlp
-from actimap.host.recognition.vq import Codebook
 from actimap.host.recognition.vocabulary import GESTURES
+from actimap.host.recognition.vq import Codebook
 
 #: Vote smoothing (a Dirichlet pseudo-count per gesture) for the segment posterior.
 VOTE_PRIOR = 0.5

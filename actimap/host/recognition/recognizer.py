@@ -57,11 +57,15 @@ from actimap.host.messages import BodyActivity, ImuSample, NodeStatus
 from actimap.host.recognition import modelfile
 from actimap.host.recognition.body import BodyModel
 from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures, window_mode
-from actimap.host.recognition.features import BODY_MEAN, body_features, hand_features, hand_frame_vectors
+from actimap.host.recognition.features import (
+    BODY_MEAN,
+    body_features,
+    hand_features,
+    hand_frame_vectors,
+)
 from actimap.host.recognition.gesture import GestureModel
+from actimap.host.recognition.vocabulary import BODY_LOCATIONS, DEFAULT_NODE_LOCATIONS, mode_name
 from actimap.host.tuning import tunable
-from actimap.host.recognition.vocabulary import (BODY_LOCATIONS, DEFAULT_NODE_LOCATIONS,
-                                                 mode_name)
 from actimap.vocabulary import BODY_ACTIVITIES, LOCATIONS
 
 SAMPLE_PERIOD_S = 0.05   # the nodes sample at 20 Hz (paper §4.1)

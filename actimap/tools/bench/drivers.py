@@ -12,8 +12,15 @@ import numpy as np
 from actimap.host.drivers.scip import ScanGeometry, ScipDriver
 from actimap.host.drivers.xbee import XBeeCoordinator
 from actimap.protocol import motion, xbee
-from actimap.protocol.scip import (LF, ScanRequest, data_lines, encode_int, encode_values,
-                                   scip_sum, status_line)
+from actimap.protocol.scip import (
+    LF,
+    ScanRequest,
+    data_lines,
+    encode_int,
+    encode_values,
+    scip_sum,
+    status_line,
+)
 from actimap.tools.bench import Figure, Stopwatch, rate
 from actimap.tools.emulators.world import World
 

@@ -20,8 +20,13 @@ from actimap.host.mapping.logs import open_log
 from actimap.host.mapping.slam import Slam, SlamConfig
 from actimap.host.messages import LaserScan
 from actimap.tools.bench import Figure, Stopwatch, rate
-from actimap.tools.slam_drive import (DATA_DIR, run_emulated, seen_walls_in_map,
-                                      trajectory_errors, wall_offsets)
+from actimap.tools.slam_drive import (
+    DATA_DIR,
+    run_emulated,
+    seen_walls_in_map,
+    trajectory_errors,
+    wall_offsets,
+)
 
 LOG_RATE_HZ = 10.0
 

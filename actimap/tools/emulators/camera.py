@@ -41,8 +41,8 @@ from typing import Callable, Iterable
 import cv2
 import numpy as np
 
-from actimap.host.geometry import to_parent
 from actimap.host.drivers.camera import ETHERNET_BAUD
+from actimap.host.geometry import to_parent
 from actimap.host.perception.camera import CameraModel
 
 CEILING_M = 2.5

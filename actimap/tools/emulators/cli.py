@@ -314,7 +314,7 @@ def _serve_worn(spec_path):
         # the finally below stops every one (it left their adxl362- folders otherwise)
         with uninterrupted():
             built = _worn_devices(args, sim)
-        for label, emulator in built:
+        for _label, emulator in built:
             if _startable(emulator):
                 emulator.start()
         tmp = spec["ready"] + ".tmp"
@@ -326,7 +326,7 @@ def _serve_worn(spec_path):
         pass
     finally:
         # every device built, started or not: one made its link or folder when built
-        for label, emulator in reversed(built):
+        for _label, emulator in reversed(built):
             if _startable(emulator):
                 emulator.stop()
         sim.stop()
@@ -363,7 +363,7 @@ def run(args):
         # in ``built`` when a signal is acted on; then all of them are stopped.
         with uninterrupted():
             built = build(args, sim)
-        for label, emulator in built:
+        for _label, emulator in built:
             if _startable(emulator):
                 emulator.start()
         for label, emulator in built:
@@ -377,7 +377,7 @@ def run(args):
     finally:
         try:
             with uninterrupted():   # a second signal must not cut the clean-up short
-                for label, emulator in reversed(built):
+                for _label, emulator in reversed(built):
                     if _startable(emulator):
                         emulator.stop()
                 sim.clock.stop()

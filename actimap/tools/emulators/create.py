@@ -22,7 +22,6 @@ import struct
 import threading
 from collections import deque
 
-
 OFF, PASSIVE, SAFE, FULL = 0, 1, 2, 3
 
 STREAM_PERIOD_S = 0.015

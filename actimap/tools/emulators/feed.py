@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from actimap.host.messages import CameraFrame, ImuSample, LaserScan, Odometry
 from actimap.host.drivers.vn100 import ymr_to_si
+from actimap.host.messages import CameraFrame, ImuSample, LaserScan, Odometry
 from actimap.tools.emulators.camera import CameraEmulator
 from actimap.tools.emulators.sim import Simulation
 

@@ -13,7 +13,15 @@ import math
 
 import numpy as np
 
-from actimap.tools.emulators.motion import HAND, Hold, Sway, TRUNK_PITCH, TRUNK_ROLL, YAW, THIGH_PITCH
+from actimap.tools.emulators.motion import (
+    HAND,
+    THIGH_PITCH,
+    TRUNK_PITCH,
+    TRUNK_ROLL,
+    YAW,
+    Hold,
+    Sway,
+)
 
 D = math.radians
 

@@ -23,8 +23,17 @@ from collections import deque
 
 import numpy as np
 
-from actimap.protocol.scip import (LF, STRING_CHARS, data_lines, encode_int, encode_values,
-                                   info_line, parse_scan_params, scip_sum, status_line)
+from actimap.protocol.scip import (
+    LF,
+    STRING_CHARS,
+    data_lines,
+    encode_int,
+    encode_values,
+    info_line,
+    parse_scan_params,
+    scip_sum,
+    status_line,
+)
 
 
 class Urg04lx:

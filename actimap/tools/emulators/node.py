@@ -30,8 +30,8 @@ import time
 from pathlib import Path
 
 from actimap.tools.emulators.adxl362 import Adxl362Emulator
-from actimap.tools.emulators.vn100 import Vn100Emulator
 from actimap.tools.emulators.sim import DeviceLoops
+from actimap.tools.emulators.vn100 import Vn100Emulator
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]  # the actimap package folder (holds protocol/)
 FIRMWARE = PACKAGE_DIR / "firmware"
@@ -311,7 +311,8 @@ class CoordinatorTap:
         """Read what the coordinator sent (waiting up to 20 ms of wall time for a first
         byte, then taking everything there is), so arrival times are the moment of arrival,
         not the end of a read timeout."""
-        from actimap.protocol import motion, xbee as codec
+        from actimap.protocol import motion
+        from actimap.protocol import xbee as codec
         data = self.port.read(1)
         if not data:
             return 0

@@ -25,9 +25,24 @@ import numpy as np
 from actimap.host.errors import InputError
 from actimap.host.geometry import wrap_mod
 from actimap.tools.emulators import gestures
-from actimap.tools.emulators.motion import (N_CHANNELS, PX, PY, TRUNK_PITCH, YAW, Hold, ImuReading,
-                                    MotionConfig, Subject, Sway, Transition, Turn, Walk,
-                                    adxl_readings, posture_pose, sensor_readings)
+from actimap.tools.emulators.motion import (
+    N_CHANNELS,
+    PX,
+    PY,
+    TRUNK_PITCH,
+    YAW,
+    Hold,
+    ImuReading,
+    MotionConfig,
+    Subject,
+    Sway,
+    Transition,
+    Turn,
+    Walk,
+    adxl_readings,
+    posture_pose,
+    sensor_readings,
+)
 from actimap.tools.emulators.world import WORLDS_DIR, ScriptStep, World
 from actimap.vocabulary import DAILY_ACTIVITIES
 

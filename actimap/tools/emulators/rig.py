@@ -33,8 +33,14 @@ import tempfile
 import threading
 import time
 
-from actimap.host.config import (AgentConfig, CameraConfig, CreateConfig, DeviceConfig, NodeConfig,
-                         RobotConfig)
+from actimap.host.config import (
+    AgentConfig,
+    CameraConfig,
+    CreateConfig,
+    DeviceConfig,
+    NodeConfig,
+    RobotConfig,
+)
 from actimap.host.geometry import to_parent
 from actimap.host.signals import uninterrupted
 from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env

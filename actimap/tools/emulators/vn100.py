@@ -293,7 +293,7 @@ class Vn100Emulator:
         try:
             sentence = codec.parse(line)
         except codec.Vn100Error:
-            raise VnError(ERR_CHECKSUM)
+            raise VnError(ERR_CHECKSUM) from None
         header, fields = sentence.header.upper(), sentence.fields
         if header == "VNRRG":
             if not fields or not fields[0].strip():
@@ -347,7 +347,7 @@ class Vn100Emulator:
         try:
             return int(text, 10)
         except ValueError:
-            raise VnError(ERR_REGISTER)
+            raise VnError(ERR_REGISTER) from None
 
     # -- registers -----------------------------------------------------------------------
     def _read_register(self, reg, now):
@@ -416,7 +416,7 @@ class Vn100Emulator:
         try:
             return int(text, base)
         except ValueError:
-            raise VnError(ERR_PARAMETER)
+            raise VnError(ERR_PARAMETER) from None
 
     def _binary_config(self, fields):
         if len(fields) < 3:
@@ -434,7 +434,7 @@ class Vn100Emulator:
         try:
             codec.binary_payload_length(groups, masks)
         except codec.Vn100Error:
-            raise VnError(ERR_PARAMETER)
+            raise VnError(ERR_PARAMETER) from None
         if groups and not divisor and mode:
             raise VnError(ERR_PARAMETER)
         return mode, divisor, groups, masks

@@ -36,7 +36,6 @@ from actimap.tools.emulators.xbee import BurstLoss
 from actimap.tools.simtime.kernel import ORDER, Kernel
 
 
-
 class FaultTarget(Protocol):
     """What a fault plan acts on: :class:`~actimap.tools.simtime.rig.SimulatedRig` is one.
     Spelled out here because the rig imports this module to run its plan; naming the rig

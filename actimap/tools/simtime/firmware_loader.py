@@ -26,7 +26,8 @@ import types
 from pathlib import Path
 from typing import NamedTuple
 
-from actimap.tools.emulators.node import _SHIM as MICROPYTHON_SHIM, FIRMWARE
+from actimap.tools.emulators.node import _SHIM as MICROPYTHON_SHIM
+from actimap.tools.emulators.node import FIRMWARE
 
 LIB = FIRMWARE / "lib"
 #: the modules a node runs, each after those it imports
