@@ -168,7 +168,7 @@ def _save_traceback(argv, text: str) -> str:
     it; its path, or why it could not be written (a full or read-only disk must not raise
     again here)."""
     arguments = sys.argv[1:] if argv is None else list(argv)
-    failure = None
+    failure: OSError | None = None
     for folder in crash_folders():
         try:
             folder.mkdir(parents=True, exist_ok=True)
@@ -180,7 +180,8 @@ def _save_traceback(argv, text: str) -> str:
             return report.name
         except OSError as err:
             failure = err
-    return f"this line (the traceback could not be saved: {failure.strerror or failure})"
+    reason = (failure.strerror or failure) if failure is not None else "no folder to write to"
+    return f"this line (the traceback could not be saved: {reason})"
 
 
 if __name__ == "__main__":

@@ -58,7 +58,7 @@ import shutil
 import struct
 import zlib
 from pathlib import Path
-from typing import Any, Iterator, Optional
+from typing import Any, Callable, Iterator, Optional
 
 import numpy as np
 from rosbags.rosbag2 import Reader, StoragePlugin, Writer, WriterError
@@ -633,7 +633,8 @@ class BagRecording:
                              f" is not supported (this actimap reads version {VERSION})")
 
     def __iter__(self) -> Iterator[Any]:
-        decode = {"actimap_msgs/msg/ImuSample": self._imusample,
+        decode: dict[str, Callable[[Any], Any]] = {
+                  "actimap_msgs/msg/ImuSample": self._imusample,
                   "actimap_msgs/msg/NodeStatus": self._nodestatus,
                   "actimap_msgs/msg/LaserScan": self._laserscan,
                   "actimap_msgs/msg/Odometry": self._odometry,
