@@ -39,6 +39,7 @@ fatal error reaches it; the final outputs are written in every case.
 
 import collections
 import threading
+from typing import Any
 
 from actimap.host.errors import OutputError
 from actimap.host.messages import (
@@ -77,16 +78,17 @@ ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
 class Inbox:
     """Bounded per-kind queues; ``post`` drops the oldest of a full kind, never blocks."""
 
-    def __init__(self, limits=None, runtime=None):
+    def __init__(self, limits=None, runtime=None) -> None:
         self.limits = dict(INBOX_LIMITS if limits is None else limits)
-        self._queues = {kind: collections.deque() for kind in self.limits}
+        self._queues: dict[str, collections.deque[Any]] = {kind: collections.deque()
+                                                           for kind in self.limits}
         self._robot_loop = [q for kind, q in self._queues.items() if kind in ROBOT_LOOP_KINDS]
         self._rest = [q for kind, q in self._queues.items() if kind not in ROBOT_LOOP_KINDS]
         self.posted = dict.fromkeys(self.limits, 0)
         self.dropped = dict.fromkeys(self.limits, 0)
         self._ready = (runtime or WALL).condition()
 
-    def post(self, message):
+    def post(self, message) -> None:
         kind = _KIND[type(message)]
         with self._ready:
             queue = self._queues[kind]
@@ -135,9 +137,9 @@ class Agent:
     """
 
     def __init__(self, pipeline, out_dir, clock, drive=None, follower=None, recorder=None,
-                 write_period_s=5.0, tick_period_s=0.5, tick_lag_s=0.5, progress=None,
-                 progress_period_s=1.0,
-                 extra_status=None, agent_id="actimap", runtime=None, observers=()):
+                 write_period_s: float = 5.0, tick_period_s: float = 0.5, tick_lag_s: float = 0.5, progress=None,
+                 progress_period_s: float = 1.0,
+                 extra_status=None, agent_id: str = "actimap", runtime=None, observers=()) -> None:
         self.pipeline = pipeline
         self.out_dir = out_dir
         self.clock = clock
@@ -165,15 +167,16 @@ class Agent:
         #: False while the latest write of the outputs failed (the files are older)
         self.outputs_current = True
         #: why the recording stopped, or None while it goes on (or there is none)
-        self.recording_error = None
-        self._recording_reason = None
+        self.recording_error: str | None = None
+        self._recording_reason: str | None = None
         self.drive_errors = 0
         self.last_command = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._error = None
         self.started_wall = self.runtime.monotonic()
-        self._pending = None                      # the snapshot the writer is to write next
+        # the snapshot the writer is to write next (or _STOP_WRITER)
+        self._pending: OutputSnapshot | object | None = None
         self._pending_ready = self.runtime.condition()
         self._writer = None
         #: snapshots replaced before the writer got to them (it fell behind)
@@ -185,14 +188,14 @@ class Agent:
 
     # ----------------------------------------------------------------- driver side
 
-    def post(self, message):
+    def post(self, message) -> None:
         """Called from driver threads with any input message."""
         self.inbox.post(message)
 
-    def stop(self):
+    def stop(self) -> None:
         self._stop.set()
 
-    def stall(self, seconds):
+    def stall(self, seconds) -> None:
         """Hold the pipeline for ``seconds`` at its next turn, as a robot computer too busy
         to keep up would: the emulated rig's ``pipeline_stall`` fault, which shows what the
         inbox's drop rules and the base's watchdog do then.  Nothing calls it live."""
@@ -266,7 +269,7 @@ class Agent:
             raise OutputError(self.recording_error, self._recording_reason)
         return self.pipeline
 
-    def _drain(self):
+    def _drain(self) -> None:
         """Process what is already queued (the last seconds before shutdown)."""
         while True:
             message = self.inbox.take(0.0)
@@ -274,7 +277,7 @@ class Agent:
                 return
             self._process(message)
 
-    def _process(self, message):
+    def _process(self, message) -> None:
         if self.recorder is not None:
             self._record(self.recorder.write, message)
         with self._lock:
@@ -294,7 +297,7 @@ class Agent:
             self.last_command = command
             self._drive(command.v_mps, command.w_rps)
 
-    def _observe(self, observer, call, *args):
+    def _observe(self, observer, call, *args) -> None:
         """``call(*args)``; when ``observer`` is the recorder too (a ROS 2 bag writes its
         derived topics from here), its disk failing stops the recording, not the run."""
         if observer is self.recorder:
@@ -302,7 +305,7 @@ class Agent:
         else:
             call(*args)
 
-    def _record(self, call, *args):
+    def _record(self, call, *args) -> None:
         """``call(*args)`` on the recorder; a recording that cannot be written stops there
         (the recorder leaves it readable up to the failure, and counts what it loses) and
         the run goes on.  The first failure is the one kept."""
@@ -317,7 +320,7 @@ class Agent:
         if self.recording_error is None:
             self.recording_error, self._recording_reason = str(failure), failure.reason
 
-    def _drive(self, v_mps, w_rps):
+    def _drive(self, v_mps, w_rps) -> None:
         if self.drive is None:
             return
         try:
@@ -334,7 +337,7 @@ class Agent:
         snap.status = self.status()
         return snap
 
-    def _write(self, snap):
+    def _write(self, snap) -> None:
         """``map.pgm``, ``map.yaml``, ``map.png``, ``semantic.json``, ``semantic.png`` and
         ``status.json`` (the status document, link and loss counters included) — written
         together and atomically, so a kill or a full disk never leaves a torn file."""
@@ -359,7 +362,7 @@ class Agent:
         self.outputs_current = False
         return err
 
-    def _hand_over(self, snap):
+    def _hand_over(self, snap) -> None:
         """Give the writer thread ``snap`` (None: finish and stop), replacing one unwritten."""
         with self._pending_ready:
             if self._pending is not None:
@@ -367,7 +370,7 @@ class Agent:
             self._pending = snap if snap is not None else _STOP_WRITER
             self._pending_ready.notify()
 
-    def _write_loop(self):
+    def _write_loop(self) -> None:
         while True:
             with self._pending_ready:
                 while self._pending is None:

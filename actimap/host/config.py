@@ -203,11 +203,11 @@ _MOVED = {("agent", "follow_distance_m"): "[follower] distance_m"}
 class _Problems:
     """Every problem in one config, in file order; the CLI shows the first on its one line."""
 
-    def __init__(self, path):
+    def __init__(self, path) -> None:
         self.path = path
-        self.found = []
+        self.found: list[str] = []
 
-    def add(self, problem):
+    def add(self, problem) -> None:
         self.found.append(f"{self.path}: {problem}")
 
     def check(self, where, value, check: Callable):
@@ -217,7 +217,7 @@ class _Problems:
             self.add(f"{where}: {err}")
             return None
 
-    def keys(self, where, table, allowed):
+    def keys(self, where, table, allowed) -> bool:
         unknown = [key for key in table if key not in allowed]
         for key in unknown:
             self.add(f"unknown key {key!r} in {where} (expected one of: "

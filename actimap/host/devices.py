@@ -24,14 +24,17 @@ from actimap.host.runtime import WALL
 class RobotDevices:
     """The live drivers of one robot; ``start()`` opens them, ``stop()`` closes them."""
 
-    def __init__(self, config, clock, post, log=None, runtime=None):
+    def __init__(self, config, clock, post, log=None, runtime=None) -> None:
         self.config = config
         self.clock = clock
         #: every driver's deadlines, pauses and reader threads (see actimap.host.runtime)
         self.runtime = runtime or WALL
         self.post = post
         self._log = log or (lambda line: None)
-        self.xbee = self.laser = self.base = self.camera = None
+        self.xbee: XBeeCoordinator | None = None
+        self.laser: ScipDriver | None = None
+        self.base: CreateDriver | None = None
+        self.camera: CameraCapture | None = None
         #: the drivers opened so far, in the order they were opened
         self.drivers: list[Driver] = []
 
@@ -61,13 +64,13 @@ class RobotDevices:
             raise
         return self
 
-    def drive(self, v_mps, w_rps):
-        if self.base in self.drivers:
+    def drive(self, v_mps, w_rps) -> None:
+        if self.base is not None and self.base in self.drivers:
             self.base.drive(v_mps, w_rps)
 
-    def stop(self):
+    def stop(self) -> None:
         # The wheels stop first: closing the other drivers waits on their readers.
-        if self.base in self.drivers:
+        if self.base is not None and self.base in self.drivers:
             try:
                 self.base.stop()
             except Exception:   # the base may already be gone; closing goes on

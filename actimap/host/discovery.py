@@ -25,7 +25,7 @@ def _zeroconf(interfaces):
 class Advertiser:
     """Registers one agent's service record for as long as it runs."""
 
-    def __init__(self, agent_id, port, address="127.0.0.1", interfaces=None):
+    def __init__(self, agent_id, port, address: str = "127.0.0.1", interfaces=None) -> None:
         self.agent_id = agent_id
         self.port = port
         self.address = address
@@ -45,7 +45,7 @@ class Advertiser:
         self._zc.register_service(self.info)
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         if self._zc is not None:
             try:
                 self._zc.unregister_service(self.info)
@@ -56,22 +56,21 @@ class Advertiser:
     def __enter__(self):
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
 
 class _Collector(ServiceListener):
-    def __init__(self):
-        self.names = []
+    def __init__(self) -> None:
+        self.names: list[str] = []
 
-    def add_service(self, zc, type_, name):
+    def add_service(self, zc, type_, name) -> None:
         self.names.append(name)
 
-    def update_service(self, zc, type_, name):
+    def update_service(self, zc, type_, name) -> None:
         pass
 
-    def remove_service(self, zc, type_, name):
+    def remove_service(self, zc, type_, name) -> None:
         pass
 
 
@@ -88,7 +87,7 @@ def agent_record(info):
     }
 
 
-def discover(timeout_s=2.0, interfaces=None):
+def discover(timeout_s: float = 2.0, interfaces=None):
     """Browse for ``timeout_s`` seconds and return the agents found, sorted by id."""
     zc = _zeroconf(interfaces)
     try:

@@ -32,7 +32,7 @@ class OutputSnapshot:
     ``status``: the status document, or None (then no ``status.json``).
     """
 
-    def __init__(self, grid, trajectory, document, status=None):
+    def __init__(self, grid, trajectory, document, status=None) -> None:
         self.grid = grid
         self.trajectory = trajectory
         self.document = document
@@ -57,7 +57,7 @@ class OutputSnapshot:
             raise OutputError(f"cannot write the outputs to {out_dir} ({reason}); the "
                               "previous outputs there are kept", reason) from None
 
-    def _write(self, out_dir):
+    def _write(self, out_dir) -> None:
         os.makedirs(out_dir, exist_ok=True)
         if self.grid is not None:
             self.grid.save(os.path.join(out_dir, "map.yaml"))
@@ -72,6 +72,6 @@ class OutputSnapshot:
                        json.dumps(self.status, indent=1, default=json_plain) + "\n")
 
 
-def write_outputs(out_dir, pipeline):
+def write_outputs(out_dir, pipeline) -> None:
     """Every output file of the session from the pipeline's current state (atomic writes)."""
     OutputSnapshot.of(pipeline).write(out_dir)

@@ -53,7 +53,7 @@ from actimap.host.messages import (
     Tick,
 )
 from actimap.host.perception.colour_tracker import ColourTracker
-from actimap.host.perception.person_tracker import PersonTracker
+from actimap.host.perception.person_tracker import PersonTracker, TrackedFix
 from actimap.host.perception.wearer import WearerDeadReckoning
 from actimap.host.recognition.recognizer import ActivityRecognizer
 
@@ -71,7 +71,7 @@ class Pipeline:
 
     def __init__(self, recognizer=None, slam=None, tracker=None, semantic_map=None,
                  visits=None, model=None, wearer=None, person=None,
-                 stage_clock=time.thread_time):
+                 stage_clock=time.thread_time) -> None:
         self.recognizer = recognizer or ActivityRecognizer()
         self.slam = slam or Slam()
         self.tracker = tracker or ColourTracker()
@@ -81,14 +81,14 @@ class Pipeline:
             walls_at=lambda xs, ys: near_walls(self.slam.grid, xs, ys))
         self.person = person or PersonTracker()
         #: every camera fix's filtered position (TrackedFix), in order
-        self.tracked = []
+        self.tracked: list[TrackedFix] = []
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
         #: seconds counter the stage timers read (measurement only)
         self._stage_clock = stage_clock
         self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
                        "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
         self._slam_at = None           # (t, Odometry) of the last scan SLAM matched
-        self.node_status = {}          # node_id -> latest NodeStatus
+        self.node_status: dict[int, NodeStatus] = {}          # node_id -> latest NodeStatus
         self.last_body = None          # newest BodyActivity
         self.last_scan = None
         self._odom = None              # newest Odometry (odom frame)
@@ -188,7 +188,7 @@ class Pipeline:
             "recognizer": dict(self.recognizer.stats),
         }
 
-    def progress_line(self, command=None):
+    def progress_line(self, command=None) -> str:
         """One line a person can follow: world time, pose, what the person does, the places."""
         t = self.t if self.t is not None else 0.0
         x, y, yaw = self.robot_pose

@@ -295,9 +295,8 @@ class Recorder:
     def __enter__(self):
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
-        return False
 
 
 class Recording:
@@ -310,7 +309,7 @@ class Recording:
     #: What a truncated recording lost, for the report line.
     truncation = "its last line is torn: the recorder was stopped mid-write, or its disk failed"
 
-    def __init__(self, path):
+    def __init__(self, path) -> None:
         self.path = os.fspath(path)
         self.truncated = False
         with self._open() as f:

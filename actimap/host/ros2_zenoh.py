@@ -181,7 +181,7 @@ class _Publisher:
     """One topic: its Zenoh publisher, liveliness token, GID and sequence number."""
 
     def __init__(self, session: zenoh.Session, domain_id: int, zid: str, entity_id: int,
-                 topic: str, msgtype: str, type_hash: str):
+                 topic: str, msgtype: str, type_hash: str) -> None:
         self.topic = topic
         self.msgtype = msgtype
         self.qos = Qos(transient_local=True, depth=1) if topic in TRANSIENT_LOCAL else Qos()
@@ -236,7 +236,7 @@ class Ros2Node:
 
     def __init__(self, pipeline: Any, endpoint: Optional[str] = None,
                  listen_host: str = "127.0.0.1", laser_pose: tuple = (0.0, 0.0, 0.0),
-                 domain_id: Optional[int] = None):
+                 domain_id: Optional[int] = None) -> None:
         self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
         self.endpoint = check_endpoint(endpoint or DEFAULT_ENDPOINT, "--ros2")
         try:

@@ -92,7 +92,7 @@ class _CappedServer(ThreadingHTTPServer):
     #: rather than wait in SYN retries
     request_queue_size = 4 * MAX_CONNECTIONS
 
-    def __init__(self, address, handler):
+    def __init__(self, address, handler) -> None:
         super().__init__(address, handler)
         self._slots = threading.BoundedSemaphore(MAX_CONNECTIONS)
 
@@ -113,13 +113,13 @@ class _CappedServer(ThreadingHTTPServer):
             self._slots.release()
             raise
 
-    def process_request_thread(self, request, client_address):
+    def process_request_thread(self, request, client_address) -> None:
         try:
             super().process_request_thread(request, client_address)
         finally:
             self._slots.release()
 
-    def handle_error(self, request, client_address):
+    def handle_error(self, request, client_address) -> None:
         if isinstance(sys.exc_info()[1], (ConnectionError, TimeoutError)):
             return
         super().handle_error(request, client_address)
@@ -128,7 +128,7 @@ class _CappedServer(ThreadingHTTPServer):
 class StatusServer:
     """Serves ``status()`` (a callable returning a JSON-able dict) and files in ``out_dir``."""
 
-    def __init__(self, status, out_dir, host="127.0.0.1", port=0, allow_remote=False):
+    def __init__(self, status, out_dir, host: str = "127.0.0.1", port=0, allow_remote: bool = False) -> None:
         if not _is_loopback(host) and not allow_remote:
             raise InputError(f"status endpoint: refusing to bind {host!r} beyond loopback; "
                              "pass --bind ADDRESS to expose it on purpose")
@@ -152,7 +152,7 @@ class StatusServer:
         return host, port
 
     @property
-    def url(self):
+    def url(self) -> str:
         host, port = self.address
         return f"http://{host}:{port}"
 
@@ -162,17 +162,17 @@ class StatusServer:
         class Handler(BaseHTTPRequestHandler):
             timeout = IDLE_TIMEOUT_S
 
-            def setup(self):
+            def setup(self) -> None:
                 # StreamRequestHandler.setup's files, on sockets that keep the deadline
                 self.connection = self.request
                 deadline = time.monotonic() + REQUEST_DEADLINE_S
                 self.rfile = io.BufferedReader(_DeadlineIO(self.connection, "rb", deadline))
                 self.wfile = io.BufferedWriter(_DeadlineIO(self.connection, "wb", deadline))
 
-            def log_message(self, fmt, *args):
+            def log_message(self, fmt, *args) -> None:
                 pass
 
-            def _send(self, code, body, content_type):
+            def _send(self, code, body, content_type) -> None:
                 self.send_response(code)
                 self.send_header("Content-Type", content_type)
                 self.send_header("Content-Length", str(len(body)))
@@ -198,7 +198,7 @@ class StatusServer:
 
             do_HEAD = do_GET
 
-            def _refuse(self):
+            def _refuse(self) -> None:
                 self.send_response(405)
                 self.send_header("Allow", "GET, HEAD")
                 self.send_header("Content-Length", "0")
@@ -214,7 +214,7 @@ class StatusServer:
         self._thread.start()
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         if self._thread is not None:
             self._httpd.shutdown()
             self._thread.join(timeout=2)
@@ -224,6 +224,5 @@ class StatusServer:
     def __enter__(self):
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False

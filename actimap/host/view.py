@@ -108,7 +108,7 @@ class RateLimit:
     named: every message) — what a live sink sends of a fast stream.  ``due`` is asked
     before a message is built, so a skipped one costs nothing."""
 
-    def __init__(self, periods_s: dict):
+    def __init__(self, periods_s: dict) -> None:
         self.periods_s = dict(periods_s)
         self._last: dict = {}
 
@@ -149,7 +149,7 @@ class _Resubscribed(ServerListener):
     """Server listener: notes that a client subscribed to a latched topic (``/map``,
     ``/places``), so the view sends it again; called on the server's thread."""
 
-    def __init__(self, latched: Iterable[str]):
+    def __init__(self, latched: Iterable[str]) -> None:
         self.latched = frozenset(latched)
         self.pending: set[str] = set()
         self._lock = threading.Lock()
@@ -178,7 +178,7 @@ class LiveView:
 
     def __init__(self, pipeline: Any, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
                  status: Optional[Callable[[], dict]] = None,
-                 laser_pose: tuple = (0.0, 0.0, 0.0), name: str = "actimap"):
+                 laser_pose: tuple = (0.0, 0.0, 0.0), name: str = "actimap") -> None:
         self.pipeline = pipeline
         self.status = status
         self.laser_pose = tuple(float(v) for v in laser_pose)

@@ -50,7 +50,7 @@ def recall_scores(truth, predicted):
     return {"recall": recall, "balanced_accuracy": float(np.mean(list(recall.values())))}
 
 
-def _quiet():
+def _quiet() -> None:
     warnings.filterwarnings("ignore", category=FutureWarning)
     warnings.filterwarnings("ignore", category=DeprecationWarning)
     warnings.filterwarnings("ignore", category=UserWarning)
@@ -107,7 +107,7 @@ def resample(values, rate_in_hz, rate_out_hz):
     return np.stack([np.interp(t_out, t_in, values[:, i]) for i in range(values.shape[1])], 1)
 
 
-def load_watch(rate_hz=20.0):
+def load_watch(rate_hz: float = 20.0):
     """(series of hand vectors (n_i, 6) at ``rate_hz``, labels (140,), subjects (140,), names)."""
     _quiet()
     from seglearn.datasets import load_watch as load
@@ -182,7 +182,7 @@ DAPHNET_TRUNK = (6, 7, 8)
 DAPHNET_ANKLE = (0, 1, 2)
 
 
-def load_daphnet(rate_hz=20.0):
+def load_daphnet(rate_hz: float = 20.0):
     """{location: REP-103 accel (n, 3) m/s²} at ``rate_hz`` plus the ankle's, and times (n,).
 
     Daphnet axes are (horizontal forward, vertical, horizontal lateral) in milli-g with the
@@ -201,7 +201,7 @@ def load_daphnet(rate_hz=20.0):
             "ankle": axes(DAPHNET_ANKLE)}, t
 
 
-def walking_onset(ankle, rate_hz=20.0, log_var_threshold=-1.0):
+def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
     """Time (s) from which the ankle shows steps: the first 1 s window whose acceleration
     magnitude log10-variance exceeds ``log_var_threshold`` and stays above it for most of
     the following 5 s."""

@@ -36,7 +36,7 @@ HELP = "evaluate the recognition models (held-out synthetic subjects or a real d
 DATASETS = ("synthetic", "basicmotions", "watch", "daphnet")
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     from actimap.tools.train import EVAL_SEED_BASE
     parser.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
                         help=f"first held-out subject seed (default {EVAL_SEED_BASE})")
@@ -130,7 +130,7 @@ def score_steps(person, records):
     return out
 
 
-def evaluate_worlds(worlds, seeds, models_dir=None, sleep=True, tail_s=15.0):
+def evaluate_worlds(worlds, seeds, models_dir=None, sleep: bool = True, tail_s: float = 15.0):
     """Per-step results of every (world, seed): a person follows the world's script while
     the three nodes (sleeping when still, if ``sleep``) feed the online recogniser."""
     from actimap.host.recognition import ActivityRecognizer
@@ -213,7 +213,7 @@ def recall_summary(truth, predicted, names):
 
 
 def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
-                       bodies="tidy"):
+                       bodies: str = "tidy"):
     """Held-out subjects ``seed``.. with ``bodies`` (``recognition_data.BODIES``) replayed
     with only the nodes ``sensors`` sending (default all three); see the module docstring
     for the result's keys."""
@@ -229,7 +229,9 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
     from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES, LOCATIONS
     models = load_models(models_dir) if models_dir else (None, None, None)
     sensors = LOCATIONS if sensors is None else tuple(sensors)
-    all_pairs = {"body": ([], []), "gesture": ([], []), "daily": ([], [])}
+    # per level: (truth labels, predicted labels)
+    all_pairs: dict[str, tuple[list[str], list[str]]] = {"body": ([], []), "gesture": ([], []),
+                                                         "daily": ([], [])}
     latency = 0.0
     seeds = list(range(seed, seed + subjects))
     for i, s in enumerate(seeds):
@@ -252,7 +254,7 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
     summaries = {level: recall_summary(*all_pairs[level], vocabularies[level])
                  for level in all_pairs}
     coarse = [[BODY_TO_COARSE[b] for b in labels] for labels in all_pairs["body"]]
-    coarse_recall, coarse_balanced = recall_summary(*coarse, list(COARSE_CLASSES))
+    coarse_recall, coarse_balanced = recall_summary(coarse[0], coarse[1], list(COARSE_CLASSES))
     return {
         "dataset": "synthetic", "seeds": seeds, "bodies": bodies, "accuracy": accuracy,
         "coarse": {"accuracy": float(np.mean(np.array(coarse[0]) == np.array(coarse[1]))),
@@ -269,7 +271,7 @@ def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
     }
 
 
-def print_report(result, out=sys.stdout):
+def print_report(result, out=sys.stdout) -> None:
     print(f"held-out synthetic subjects ({result['bodies']} bodies), seeds "
           f"{result['seeds'][0]}..{result['seeds'][-1]}, nodes {result['mode']}", file=out)
     for level, acc in result["accuracy"].items():
@@ -295,7 +297,7 @@ def print_report(result, out=sys.stdout):
         print(f"  {name:<16}" + " ".join(f"{v:>8.3f}" for v in row), file=out)
 
 
-def run(args):
+def run(args) -> int:
     if args.subjects < 1:
         raise InputError("--subjects: need at least one subject")
     sensors = None if args.sensors is None else parse_sensors(args.sensors)

@@ -23,7 +23,7 @@ class ShakingPerson:
     it.
     """
 
-    def __init__(self, moving, shake_g=0.5, shake_hz=2.0, yaw_deg=30.0):
+    def __init__(self, moving, shake_g: float = 0.5, shake_hz: float = 2.0, yaw_deg: float = 30.0) -> None:
         self.moving = tuple(moving)
         self.shake_g = shake_g
         self.shake_hz = shake_hz
@@ -85,7 +85,7 @@ def onset_coverage(samples, t0_s, period_ms):
             "vn_ms": first_vn - t0_ms}
 
 
-def wake_rig(wakes, speed=10.0, still_s=3, heartbeat_s=2, timeout_s=60.0):
+def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: float = 60.0):
     """One node (waist) on the real firmware through ``wakes`` sleep/wake cycles.
 
     The wearer moves until the node streams (start-up takes ~13 world s, more on a busy
@@ -153,7 +153,7 @@ def wake_rig(wakes, speed=10.0, still_s=3, heartbeat_s=2, timeout_s=60.0):
             "tail": tail}
 
 
-def stop_rig(node, tap, net, sim):
+def stop_rig(node, tap, net, sim) -> None:
     """Stop a bench rig, the node first so it sends nothing into a closed network."""
     node.stop()
     tap.close()

@@ -32,7 +32,7 @@ HOST_ONLY = ("board_unix.py",)
 MPREMOTE_TIMEOUT_S = 30
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
     parser.add_argument("--node-id", type=int, required=True, help="node id 1..254 (XBee MY)")
     parser.add_argument("--location", required=True, choices=LOCATIONS, help="body location")
@@ -114,7 +114,7 @@ def _no_answer(port: str, stdout: str, detail: str) -> DeviceError:
                        "MicroPython" % (port, detail))
 
 
-def run(args):
+def run(args) -> int:
     config = node_config(args)
     if args.dry_run:
         build = Path(tempfile.gettempdir()) / ("actimap-flash-node%d" % args.node_id)

@@ -55,7 +55,7 @@ PAPER_TABLE5 = (
 _LOG_FLOOR = 1e-300  # log(0) stand-in: an impossible outcome scores ~ −690 per count
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     tables = parser.add_subparsers(dest="table", metavar="TABLE", required=True)
     t4 = tables.add_parser("table4", help="incremental map learning (§5.1, Table 4)")
     t4.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -84,7 +84,7 @@ def add_arguments(parser):
     soft.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
 
 
-def run(args):
+def run(args) -> int:
     from actimap.host.mapping.semantic import SemanticModel
 
     model = SemanticModel.load(args.model) if args.model else SemanticModel.default()
@@ -174,7 +174,7 @@ def table4(model, steps=TABLE4_STEPS):
     return rows
 
 
-def print_table4(rows, out):
+def print_table4(rows, out) -> None:
     width = max(len(r["furniture"]) for r in rows) + 2
     out.write("Table 4 - incremental map learning (paper section 5.1), entropy in bits\n")
     fields = (("F", "furniture"), ("O", "observed"), ("LT", "location_type"),
@@ -259,7 +259,7 @@ def _draw(rng, probabilities, shape):
     return np.minimum(draws, len(probabilities) - 1)
 
 
-def print_table5(model, confusion, visits, method, out):
+def print_table5(model, confusion, visits, method, out) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
     col = max(12, max(len(n) for n in names) + 2)
     out.write(f"Table 5 - confusion matrix of furniture recognition after {visits} visits "
@@ -284,7 +284,7 @@ def accuracy_by_visits(model, max_visits=10, trials=None, seed=0):
     return np.array(rows)
 
 
-def _plot_accuracy(path, model, trials, seed):
+def _plot_accuracy(path, model, trials, seed) -> None:
     from actimap.host.atomic import write_bytes
 
     accuracy = accuracy_by_visits(model, 10, trials, seed)
@@ -411,7 +411,7 @@ def soft_evidence_study(model, per_vote_error, votes=5, visits=5, trials=100000,
             "hard_mean": float(hard_acc.mean()), "soft_mean": float(soft_acc.mean())}
 
 
-def print_soft_study(model, study, args, out):
+def print_soft_study(model, study, args, out) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
     out.write(f"Soft evidence vs hard labels: accuracy after {args.visits} visits, "
               f"{args.trials} trials per type, recogniser voting over {args.votes} "

@@ -129,7 +129,7 @@ def radio_cycle_s(payload=MOTION_PAYLOAD):
     return awake, energy.air_time_s(payload) + energy.air_time_s(POLL_BYTES)
 
 
-def active_ma(rate_hz=20, duty=True):
+def active_ma(rate_hz=20, duty: bool = True):
     """Average current while ACTIVE: VN-100 on; with ``duty`` the radio dozes between
     batches and the MCU naps between samples, without it both stay up."""
     c = {k: v.ma for k, v in CURRENTS.items()}
@@ -154,7 +154,7 @@ def sleep_ma(heartbeat_s):
     return base + beat
 
 
-def simulate(trace, inactivity_s=60.0, heartbeat_s=10.0, fidget_s=900.0, fidget_len_s=5.0,
+def simulate(trace, inactivity_s: float = 60.0, heartbeat_s: float = 10.0, fidget_s: float = 900.0, fidget_len_s: float = 5.0,
              rate_hz=20):
     """Seconds ACTIVE and ASLEEP over the trace, and the average currents (mA)."""
     active = asleep = 0.0
@@ -186,7 +186,7 @@ def simulate(trace, inactivity_s=60.0, heartbeat_s=10.0, fidget_s=900.0, fidget_
             "without_ma": on, "with_ma": with_pm, "ratio": on / with_pm}
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("--trace", help="CSV activity,duration_s[,still] (default: a "
                         "plausible day of the paper's activities)")
     parser.add_argument("--capacity-mah", type=float, default=600.0,
@@ -201,11 +201,11 @@ def add_arguments(parser):
                         "simulated time, about a minute for the default day)")
 
 
-def _life(name, ma, capacity_mah):
+def _life(name, ma, capacity_mah) -> None:
     print("  %-34s %9.2f mA %12.1f h" % (name, ma, capacity_mah / ma))
 
 
-def run(args):
+def run(args) -> int:
     # not (x > 0): NaN fails too (it was taken, and printed NaN hours); a fidget period of
     # 0 or less never ended a still stretch, and the model looped for ever
     if not (0 < args.capacity_mah < math.inf and 0 < args.heartbeat_s < math.inf

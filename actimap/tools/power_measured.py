@@ -154,7 +154,7 @@ def measure_day(trace, config: dict[str, Any] | None = None, fidget_s: float = 9
     seconds: dict[tuple[str, str], float] = {}
     simulated = 0.0
 
-    def add(measured, times):
+    def add(measured, times) -> None:
         for key, s in measured.items():
             seconds[key] = seconds.get(key, 0.0) + s * times
 

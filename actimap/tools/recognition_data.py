@@ -48,14 +48,14 @@ class Recording:
 BODIES = {"tidy": MotionConfig(), "real": MotionConfig.real_bodies()}
 
 
-def record_subject(seed, steps=12, duration_s=(20.0, 90.0), bodies="tidy"):
+def record_subject(seed, steps=12, duration_s=(20.0, 90.0), bodies: str = "tidy"):
     """Synthesise one random subject's day (see ``Person.random_subject``) with
     ``bodies`` (a ``BODIES`` key)."""
     return record_person(Person.random_subject(seed, steps=steps, duration_s=duration_s,
                                                config=BODIES[bodies]))
 
 
-def record_person(person, tail_s=0.0):
+def record_person(person, tail_s: float = 0.0):
     """A ``Person``'s whole day (plus ``tail_s`` of standing after it) at 20 Hz."""
     n = int((person.duration_s + tail_s) / SAMPLE_PERIOD_S)
     accel, gyro = {}, {}
@@ -67,7 +67,7 @@ def record_person(person, tail_s=0.0):
                      person.daily_activities(t))
 
 
-def rotate_recording(rec, rng, max_deg=15.0):
+def rotate_recording(rec, rng, max_deg: float = 15.0):
     """A copy of ``rec`` with every sensor turned by its own random small rotation.
 
     A rigid turn of a sensor on the body rotates its accelerometer and gyro readings alike,
@@ -92,7 +92,7 @@ def rotation_matrix(roll, pitch, yaw):
     return rz @ ry @ rx
 
 
-def node_asleep(accel, inactivity_s=10.0, inactivity_mps2=1.47, activity_mps2=2.45):
+def node_asleep(accel, inactivity_s: float = 10.0, inactivity_mps2: float = 1.47, activity_mps2: float = 2.45):
     """Which samples (n,) a power-managed node does not send: it sleeps once its
     acceleration has stayed within ``inactivity_mps2`` of a reference for ``inactivity_s``
     and wakes when it leaves the reference by ``activity_mps2`` (the ADXL362's referenced

@@ -16,7 +16,7 @@ DAILY_COLOURS = [(228, 26, 28), (55, 126, 184), (77, 175, 74), (152, 78, 163), (
                  (166, 86, 40), (247, 129, 191), (153, 153, 153), (0, 160, 160)]
 
 
-def draw_timeline(path, rec, records):
+def draw_timeline(path, rec, records) -> None:
     """Write a PNG timeline of one recording and the recogniser's [(arrival, record)] to ``path``."""
     height = PANELS[-1][1] + 60
     img = Image.new("RGB", (WIDTH, height), "white")

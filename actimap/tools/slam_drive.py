@@ -34,7 +34,7 @@ class TourDriver:
     turn toward the next waypoint, drive when roughly facing it.
     """
 
-    def __init__(self, tour, half_axle_m, speed_mps=0.3, turn_rps=0.8, reached_m=0.1):
+    def __init__(self, tour, half_axle_m, speed_mps: float = 0.3, turn_rps: float = 0.8, reached_m: float = 0.1) -> None:
         self._tour = tuple(tour)
         self._target = 0
         self._half_axle = half_axle_m
@@ -54,7 +54,7 @@ class TourDriver:
         return v - w * self._half_axle, v + w * self._half_axle
 
 
-def emulated_drive(world, seconds, seed=7, slip=0.05, tour=APARTMENT_TOUR):
+def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TOUR):
     """Yield (true pose, Odometry, LaserScan) every 100 ms of a drive through ``world``.
 
     The emulated rig's own parts do the physics: ``tools.emulators.sim.Simulation`` (a
@@ -95,7 +95,7 @@ def emulated_drive(world, seconds, seed=7, slip=0.05, tour=APARTMENT_TOUR):
         robot.set_wheel_speeds(*driver.wheel_speeds(pose), t=t)
 
 
-def run_emulated(world, seconds, seed=7, slip=0.05, config=None, drive=None):
+def run_emulated(world, seconds, seed=7, slip: float = 0.05, config=None, drive=None):
     """SLAM over an emulated drive; returns (slam, true poses relative to the start).
 
     ``drive``: the :func:`emulated_drive` of these arguments when the caller already has

@@ -31,6 +31,7 @@ import logging
 import sys
 import time
 import warnings
+from typing import Any
 
 import numpy as np
 
@@ -51,7 +52,7 @@ DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS
                     for hand in (("hand",), ()))
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("--subjects", type=int, default=24, help="training subjects (default 24)")
     parser.add_argument("--seed", type=int, default=TRAIN_SEED_BASE,
                         help=f"first subject seed (default {TRAIN_SEED_BASE})")
@@ -83,7 +84,7 @@ def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
     return Mlp(scaler_mean, scaler_scale, weights, biases, [str(c) for c in clf.classes_])
 
 
-def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
+def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1e-4):
     """Fit a small network on rows x (N, F) with labels y (names); returns our ``Mlp``."""
     from sklearn.neural_network import MLPClassifier
 
@@ -112,7 +113,7 @@ def fit_mlp(x, y, classes, hidden, seed, balance=False, alpha=1e-4):
 
 # --------------------------------------------------------------------- stages
 
-def train_body(tables, seed, max_delay=2, features="raw"):
+def train_body(tables, seed, max_delay=2, features: str = "raw"):
     from actimap.host.recognition.body import BodyModel, fusion_inputs
     from actimap.host.recognition.features import BODY_FEATURE_SETS
     from actimap.host.recognition.vocabulary import BODY_TO_COARSE, COARSE_CLASSES
@@ -138,7 +139,7 @@ def train_body(tables, seed, max_delay=2, features="raw"):
         s = np.array([BODY_ACTIVITIES.index(b) for b in t["body"]])
         np.add.at(counts, (s[:-1], s[1:]), 1.0)
     trans = counts / counts.sum(axis=1, keepdims=True)
-    meta = {"windows": int(len(body))}
+    meta: dict[str, Any] = {"windows": int(len(body))}
     if features != "raw":   # raw: the files as they always were
         meta["features"] = features
     return BodyModel(nets["waist"], nets["thigh"], fusions, prior, trans, effective, max_delay,
@@ -332,10 +333,10 @@ def filter_beliefs(model, table, filtered, trace, mode):
     return np.array(beliefs).reshape(-1, len(DAILY_ACTIVITIES)), np.array(truth, int)
 
 
-def fit_calibration(model, mode, beliefs, truth):
+def fit_calibration(model, mode, beliefs, truth) -> None:
     """The mode head's temperature and floor minimising its emissions' negative
     log-likelihood."""
-    best = None
+    best: tuple[float, float, float] | None = None   # (nll, temperature, floor)
     for temperature in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
         for floor in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
             p = model.calibrate(beliefs, mode, temperature, floor)[np.arange(len(truth)), truth]
@@ -343,12 +344,13 @@ def fit_calibration(model, mode, beliefs, truth):
             if best is None or nll < best[0]:
                 best = (nll, temperature, floor)
     head = model.heads[mode]
+    assert best is not None     # the grid above is not empty
     _, head.temperature, head.floor = best
     model.meta.setdefault("calibration", {})[mode] = {"emissions": int(len(truth)),
                                                       "nll": float(best[0])}
 
 
-def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies="tidy", features="raw"):
+def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tidy", features: str = "raw"):
     """Every model from the subjects ``seeds`` with ``bodies`` (``recognition_data.BODIES``);
     ``augment`` re-mounted copies of each; body networks on the feature set ``features``."""
     from actimap.host.recognition import modelfile
@@ -390,7 +392,7 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies="tidy", fea
     return body, gesture, daily
 
 
-def run(args):
+def run(args) -> int:
     from actimap.host.errors import InputError
     if args.subjects < 2:
         raise InputError("--subjects: need at least 2 training subjects")

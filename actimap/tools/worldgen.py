@@ -168,7 +168,7 @@ class _Failed(Exception):
 class _Home:
     """One draw of a home: the plan, then pieces placed one at a time by rejection."""
 
-    def __init__(self, rng: np.random.Generator, rooms: int):
+    def __init__(self, rng: np.random.Generator, rooms: int) -> None:
         self.rng = rng
         self.pieces: list[Piece] = []
         self.keep_clear: list[Box] = []

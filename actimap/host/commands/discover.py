@@ -6,7 +6,7 @@ import json
 HELP = "list actimap agents found by zeroconf"
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds to browse (default 2)")
     parser.add_argument("--interface", action="append", default=None,
                         help="only this interface address (repeatable; default all)")
@@ -17,7 +17,7 @@ def add_arguments(parser):
 MAX_TIMEOUT_S = 600.0
 
 
-def run(args):
+def run(args) -> int:
     from actimap.host.discovery import discover
     from actimap.host.errors import InputError
 

@@ -13,7 +13,7 @@ import os
 HELP = "convert a recording to a ROS 2 bag (MCAP storage, ROS 2 Jazzy types)"
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("recording", help="a recording (`actimap run --record FILE`)")
     parser.add_argument("--ros2", required=True, metavar="OUT.mcap",
                         help="the bag to write (an MCAP file; never overwritten)")
@@ -22,18 +22,18 @@ def add_arguments(parser):
 class _Exporter:
     """Observer writing each input, then what it produced — the agent's order."""
 
-    def __init__(self, bag):
+    def __init__(self, bag) -> None:
         self.bag = bag
 
-    def on_record(self, message, records):
+    def on_record(self, message, records) -> None:
         self.bag.write(message)
         self.bag.on_record(message, records)
 
-    def on_finish(self, records):
+    def on_finish(self, records) -> None:
         self.bag.on_finish(records)
 
 
-def run(args):
+def run(args) -> int:
     from actimap.host.commands.replay import replay
     from actimap.host.errors import InputError
     from actimap.host.rosbag import BagRecorder

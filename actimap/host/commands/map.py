@@ -28,7 +28,7 @@ _PROGRESS_EVERY_S = 0.5
 RESOLUTION_RANGE_M = (0.01, 1.0)
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("log", help="the recorded log (docs/logs.md)")
     parser.add_argument("--format", dest="log_format",
                         choices=("mines", "actimap", "ros2", "recording"), default=None,
@@ -55,7 +55,7 @@ def add_arguments(parser):
                              f"{RESOLUTION_RANGE_M[1]:g} (default: %(default)s)")
 
 
-def run(args):
+def run(args) -> int:
     from actimap.host.errors import InputError, OutputError
     from actimap.host.mapping.grid import MapTooLarge
     from actimap.host.mapping.logs import open_log
@@ -140,7 +140,7 @@ class _Progress:
     """``mapping: n/total scans (p %)``: on a terminal one line rewritten at most twice a
     second; in a log file one line per quarter, so captured output stays readable."""
 
-    def __init__(self, total, stream):
+    def __init__(self, total, stream) -> None:
         self._total = total
         self._stream = stream
         self._tty = hasattr(stream, "isatty") and stream.isatty()
@@ -148,7 +148,7 @@ class _Progress:
         self._quarter = 0
         self._shown = False
 
-    def update(self, scans):
+    def update(self, scans) -> None:
         if self._tty:
             now = time.monotonic()
             if now - self._last < _PROGRESS_EVERY_S:
@@ -161,11 +161,11 @@ class _Progress:
             self._stream.write(self._line(scans) + "\n")
         self._stream.flush()
 
-    def _line(self, scans):
+    def _line(self, scans) -> str:
         percent = f" ({100.0 * scans / self._total:.0f} %)" if self._total else ""
         return f"mapping: {scans}/{self._total} scans{percent}"
 
-    def done(self):
+    def done(self) -> None:
         if self._shown:
             self._stream.write("\n")
             self._stream.flush()

@@ -21,13 +21,13 @@ PROBES = {
 }
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("device", choices=sorted(PROBES), help="which device")
     parser.add_argument("port", help="port URL: /dev/ttyUSB0, socket://host:port, camera index/URL")
     parser.add_argument("--baud", type=int, default=None, help="baud rate (device default if absent)")
 
 
-def run(args):
+def run(args) -> int:
     module = importlib.import_module(PROBES[args.device])
     module.probe(args.port, sys.stdout, baudrate=args.baud)
     return 0

@@ -78,9 +78,9 @@ class OccupancyGrid:
     ``growth_m``) whenever a scan reaches past its edge, so a SLAM run needs no size guess.
     """
 
-    def __init__(self, resolution=0.05, origin=(0.0, 0.0), log_odds=None, *,
-                 hit_log_odds=0.85, miss_log_odds=-0.4, clamp_log_odds=(-4.0, 6.0),
-                 growth_m=8.0):
+    def __init__(self, resolution: float = 0.05, origin=(0.0, 0.0), log_odds=None, *,
+                 hit_log_odds: float = 0.85, miss_log_odds=-0.4, clamp_log_odds=(-4.0, 6.0),
+                 growth_m: float = 8.0) -> None:
         if resolution <= 0:
             raise ValueError("resolution must be positive (metres per cell)")
         self.resolution = float(resolution)
@@ -192,7 +192,7 @@ class OccupancyGrid:
 
     # -- sensor update --------------------------------------------------------------------
 
-    def integrate_scan(self, sensor_xy, ends_xy, hit):
+    def integrate_scan(self, sensor_xy, ends_xy, hit) -> None:
         """Fold one scan into the map.
 
         ``sensor_xy``: the laser's position (metres, map frame).  ``ends_xy`` (N, 2): where
@@ -350,7 +350,7 @@ class OccupancyGrid:
         write_text(yaml_path, self.yaml_text(image_name))
         return pgm_path
 
-    def yaml_text(self, image_name):
+    def yaml_text(self, image_name) -> str:
         """The map_server YAML describing this grid with image ``image_name``."""
         return (f"image: {image_name}\n"
                 f"resolution: {self.resolution!r}\n"
@@ -459,7 +459,7 @@ class OccupancyGrid:
                     draw.ellipse((pu - marker, pv - marker, pu + marker, pv + marker), fill=colour)
         return picture
 
-    def save_png(self, path, trajectory=None, scale=None):
+    def save_png(self, path, trajectory=None, scale=None) -> None:
         """Write :meth:`to_image` as a PNG, atomically."""
         buffer = io.BytesIO()
         self.to_image(trajectory, scale).save(buffer, format="PNG", compress_level=1)

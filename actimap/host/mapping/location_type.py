@@ -65,7 +65,7 @@ class OccupancyView:
 
     __slots__ = ("probability", "resolution", "origin")
 
-    def __init__(self, probability, resolution, origin):
+    def __init__(self, probability, resolution, origin) -> None:
         self.probability = np.asarray(probability, dtype=np.float64)
         if self.probability.ndim != 2:
             raise ValueError("an occupancy array must be 2-D (rows = y, columns = x)")
@@ -122,14 +122,14 @@ class LocationAnalysis:
                  "found_furniture")
 
     def __init__(self, location_type, footprint, walled_sides, orientation_rad,
-                 found_furniture):
+                 found_furniture) -> None:
         self.location_type = location_type
         self.footprint = footprint
         self.walled_sides = walled_sides
         self.orientation_rad = orientation_rad
         self.found_furniture = found_furniture
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"LocationAnalysis({self.location_type!r}, walls={sorted(self.walled_sides)}, "
                 f"furniture={self.found_furniture})")
 
@@ -158,9 +158,9 @@ class LocationTypeClassifier:
     ``side_coverage``: the fraction of a side that must have wall within the distance.
     """
 
-    def __init__(self, wall_distance_m=0.2, footprints=None, occupied_threshold=0.65,
-                 wall_min_length_m=None, search_radius_m=1.0, person_radius_m=0.2,
-                 window_m=3.0, side_coverage=0.5, default_size_m=0.5):
+    def __init__(self, wall_distance_m: float = 0.2, footprints=None, occupied_threshold: float = 0.65,
+                 wall_min_length_m=None, search_radius_m: float = 1.0, person_radius_m: float = 0.2,
+                 window_m: float = 3.0, side_coverage: float = 0.5, default_size_m: float = 0.5) -> None:
         sizes = [max(w, d) for w, d in dict(footprints or {}).values()]
         depths = [min(w, d) for w, d in dict(footprints or {}).values()]
         self.wall_distance_m = float(wall_distance_m)

@@ -85,7 +85,7 @@ def open_log(path, log_format=None, topics=None):
     raise InputError(f"{path}: unknown log format '{log_format}' (use one of {', '.join(FORMATS)})")
 
 
-def _must_exist(path):
+def _must_exist(path) -> None:
     validate.open_regular(path, "log file", "check the LOG path").close()
 
 
@@ -141,7 +141,7 @@ class WheelOdometry:
     its mean heading.
     """
 
-    def __init__(self, ticks_per_turn, wheel_radius_m, half_axle_m):
+    def __init__(self, ticks_per_turn, wheel_radius_m, half_axle_m) -> None:
         self._metres_per_tick = 2.0 * math.pi * wheel_radius_m / ticks_per_turn
         self._axle_m = 2.0 * half_axle_m
         self._last = None
@@ -304,7 +304,7 @@ def _range_value(metres):
     return round(metres, 4)
 
 
-def header_line(laser_pose=(0.0, 0.0, 0.0), source=""):
+def header_line(laser_pose=(0.0, 0.0, 0.0), source: str = ""):
     """The first line of an actimap log."""
     header = {"type": "header", "version": ACTIMAP_LOG_VERSION,
               "laser_pose": [float(v) for v in laser_pose]}
@@ -313,7 +313,7 @@ def header_line(laser_pose=(0.0, 0.0, 0.0), source=""):
     return json.dumps(header, separators=(",", ":"))
 
 
-def write_actimap_log(path, messages, laser_pose=(0.0, 0.0, 0.0), source=""):
+def write_actimap_log(path, messages, laser_pose=(0.0, 0.0, 0.0), source: str = "") -> None:
     """Write ``messages`` (Odometry / LaserScan, time order) as an actimap log, atomically."""
     lines = [header_line(laser_pose, source)]
     lines.extend(record_line(message) for message in messages)

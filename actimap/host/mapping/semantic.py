@@ -88,7 +88,7 @@ class SemanticModel:
     def __init__(self, furniture, activities, activity_given_furniture,
                  location_given_furniture, observation_given_activity=None, observations=None,
                  location_types=LOCATION_TYPES, activity_prior=None, footprints=None,
-                 name="custom", description="", observation_given_activity_by_mode=None):
+                 name: str = "custom", description: str = "", observation_given_activity_by_mode=None) -> None:
         self.name = str(name)
         self.description = str(description)
         self.furniture = tuple(furniture)
@@ -166,7 +166,7 @@ class SemanticModel:
         return cls.from_dict(data, source=path)
 
     @classmethod
-    def from_dict(cls, data, source="model"):
+    def from_dict(cls, data, source: str = "model"):
         """Build a model from the file layout of ``docs/semantic-model.md``."""
         def fail(message):
             raise InputError(f"{source}: {message}")
@@ -216,7 +216,7 @@ class SemanticModel:
                    description=data.get("description", ""),
                    observation_given_activity_by_mode=by_mode)
 
-    def with_observation_model(self, confusion, labels=None, source="confusion", mode=None):
+    def with_observation_model(self, confusion, labels=None, source: str = "confusion", mode=None):
         """A copy of this model with ``P(O|A)`` taken from the recogniser's own evaluation.
 
         ``confusion`` is what ``actimap evaluate --json`` prints: a square matrix with
@@ -408,7 +408,7 @@ class BeliefUpdate:
 
     __slots__ = ("entropy_before_bits", "entropy_bits", "label", "applied")
 
-    def __init__(self, entropy_before_bits, entropy_bits, label, applied=True):
+    def __init__(self, entropy_before_bits, entropy_bits, label, applied: bool = True) -> None:
         self.entropy_before_bits = entropy_before_bits
         self.entropy_bits = entropy_bits
         self.label = label
@@ -427,7 +427,7 @@ class FurnitureBelief:
     given.  The label is the MAP type (eq. 2); ties go to the type listed first in the model.
     """
 
-    def __init__(self, model, prior=None):
+    def __init__(self, model, prior=None) -> None:
         self.model = model
         n = len(model.furniture)
         self.probabilities = (np.full(n, 1.0 / n) if prior is None
@@ -538,18 +538,18 @@ class Place:
     """Where a person performs activities: a position (mean of its observations, map frame,
     metres), a furniture belief, the latest location type and the history of updates."""
 
-    def __init__(self, place_id, x, y, model):
+    def __init__(self, place_id, x, y, model) -> None:
         self.id = int(place_id)
         self.x = float(x)
         self.y = float(y)
         self.belief = FurnitureBelief(model)
         self.location_type = None
         self.observations = 0
-        self.history = []
+        self.history: list[dict[str, Any]] = []
         #: 1-sigma uncertainty of the position (m), None when an observation came without
         self.position_sigma_m = None
         #: every update's (evidence, location type or None, mode): re-scoring replays them
-        self.evidence = []
+        self.evidence: list[tuple[Any, ...]] = []
 
     @property
     def position(self):

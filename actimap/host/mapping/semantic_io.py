@@ -64,7 +64,7 @@ def _hsv_to_rgb(h, s, v):
 # -- semantic.json ----------------------------------------------------------------------
 
 
-def to_document(semantic_map, map_name="map.yaml"):
+def to_document(semantic_map, map_name: str = "map.yaml"):
     """The ``semantic.json`` object of a :class:`SemanticMap`."""
     model = semantic_map.model
     places = []
@@ -88,12 +88,12 @@ def to_document(semantic_map, map_name="map.yaml"):
             "places": places}
 
 
-def save_semantic_json(path, semantic_map, map_name="map.yaml"):
+def save_semantic_json(path, semantic_map, map_name: str = "map.yaml") -> None:
     """Write ``semantic.json`` atomically."""
     save_document(path, to_document(semantic_map, map_name))
 
 
-def save_document(path, document):
+def save_document(path, document) -> None:
     """Write a :func:`to_document` object as ``semantic.json``, atomically."""
     write_text(path, json.dumps(document, indent=2, sort_keys=False) + "\n")
 
@@ -190,14 +190,14 @@ def render_semantic_png(grid, places, scale=None):
     return picture
 
 
-def save_semantic_png(path, grid, places, scale=None):
+def save_semantic_png(path, grid, places, scale=None) -> None:
     """Write :func:`render_semantic_png` as a PNG, atomically."""
     buffer = io.BytesIO()
     render_semantic_png(grid, places, scale).save(buffer, format="PNG", compress_level=1)
     write_bytes(path, buffer.getvalue())
 
 
-def save_outputs(folder, semantic_map, grid, map_name="map.yaml"):
+def save_outputs(folder, semantic_map, grid, map_name: str = "map.yaml") -> None:
     """``semantic.json`` and ``semantic.png`` into ``folder`` (both atomic)."""
     save_semantic_json(os.path.join(folder, "semantic.json"), semantic_map, map_name)
     save_semantic_png(os.path.join(folder, "semantic.png"), grid, semantic_map.places)
@@ -261,7 +261,7 @@ def _overlap(a, b):
     return a[0] < b[2] and b[0] < a[2] and a[1] < b[3] and b[1] < a[3]
 
 
-def _legend(draw, types, font, x0):
+def _legend(draw, types, font, x0) -> None:
     line = 18
     for n, ftype in enumerate(types):
         cy = 12 + n * line + line / 2
@@ -270,7 +270,7 @@ def _legend(draw, types, font, x0):
         draw.text((x0 + 22, cy - 7), ftype.replace("_", " "), fill=(0, 0, 0), font=font)
 
 
-def _scale_bar(draw, resolution, scale, font, at):
+def _scale_bar(draw, resolution, scale, font, at) -> None:
     length = 1.0 / resolution * scale
     x0, y0 = at
     draw.line((x0, y0, x0 + length, y0), fill=(0, 0, 0), width=3)

@@ -103,17 +103,18 @@ class Slam:
     ``slam.grid``; the path so far ``slam.trajectory``.
     """
 
-    def __init__(self, config=None, grid=None):
+    def __init__(self, config=None, grid=None) -> None:
         self.config = config or SlamConfig()
         self.grid = grid or OccupancyGrid(self.config.resolution_m)
-        self.trajectory = []
+        self.trajectory: list[Pose2D] = []
         self.last_match = None
         self._pose = (0.0, 0.0, 0.0)
-        self._odom = None            # latest odometry pose (x, y, yaw) in odom
-        self._odom_t = None
-        self._odom_at_scan = None    # odometry pose at the last scan
+        self._odom: tuple[float, float, float] | None = None   # latest odometry pose in odom
+        self._odom_t: float | None = None
+        self._odom_at_scan: tuple[float, float, float] | None = None   # odometry at the last scan
         self._last_motion = (0.0, 0.0, 0.0)
-        self._velocity = (0.0, 0.0, 0.0)   # of base_link at the last scan, m/s and rad/s
+        # of base_link at the last scan, m/s and rad/s
+        self._velocity: tuple[float, ...] = (0.0, 0.0, 0.0)
         self._geometry_key = None
         self._cos = self._sin = None
         self._laser = self.config.laser_pose
@@ -132,7 +133,7 @@ class Slam:
             return self._pose
         return compose(self._pose, inverse(self._odom_at_scan))
 
-    def add_odometry(self, odometry: Odometry):
+    def add_odometry(self, odometry: Odometry) -> None:
         self._odom = (odometry.x, odometry.y, odometry.yaw)
         self._odom_t = odometry.t
 
@@ -222,7 +223,7 @@ class Slam:
         return np.stack([c * ends[:, 0] - s * ends[:, 1] + vx * tau,
                          s * ends[:, 0] + c * ends[:, 1] + vy * tau], axis=1)
 
-    def _integrate(self, ends, valid, ranges, pose):
+    def _integrate(self, ends, valid, ranges, pose) -> None:
         if not valid.any():
             return
         sensor = compose(pose, self._laser)
@@ -379,7 +380,7 @@ def thin(points, cell_m):
     return points[np.sort(first)]
 
 
-def scan_normals(points, max_gap_m=0.3, max_bend=0.5):
+def scan_normals(points, max_gap_m: float = 0.3, max_bend: float = 0.5):
     """Unit surface normals of a thinned scan (N, 2) from each point's scan neighbours.
 
     A point has a normal (``planar`` True) when both neighbours are within ``max_gap_m``
@@ -413,7 +414,7 @@ class WallField:
     window, or in a window with no walls, are ``known = False``.
     """
 
-    def __init__(self, grid, lo, hi, margin_m, occupied_log_odds=0.0):
+    def __init__(self, grid, lo, hi, margin_m, occupied_log_odds: float = 0.0) -> None:
         res = grid.resolution
         lo = np.asarray(lo) - margin_m
         hi = np.asarray(hi) + margin_m

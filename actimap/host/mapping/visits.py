@@ -52,19 +52,20 @@ class Visit:
 class VisitSegmenter:
     """Group daily-activity emissions into visits; see the module docstring."""
 
-    def __init__(self, min_duration_s=8.0, walk_end_s=2.0, min_confidence=0.05):
+    def __init__(self, min_duration_s: float = 8.0, walk_end_s: float = 2.0, min_confidence: float = 0.05) -> None:
         self.min_duration_s = float(min_duration_s)
         self.walk_end_s = float(walk_end_s)
         self.min_confidence = float(min_confidence)
         self._open = None           # {"t_start", "last": DailyActivity}
         self._walking_since = None
-        self._fixes = []            # recent (t, x, y, weight, sigma_m) map-frame fixes
+        # recent (t, x, y, weight, sigma_m) map-frame fixes
+        self._fixes: list[tuple[float, float, float, float, float | None]] = []
         self.dropped_short = 0
         self.unplaced = 0
 
     # ----------------------------------------------------------------- inputs
 
-    def on_fix(self, fix, sigma_m: Optional[float] = None):
+    def on_fix(self, fix, sigma_m: Optional[float] = None) -> None:
         """A tracker fix with a map position (``fix.x``/``fix.y`` set) and, from the
         person tracker, the position's 1-sigma uncertainty ``sigma_m``."""
         if fix is None or fix.x is None or fix.confidence < self.min_confidence:

@@ -15,12 +15,12 @@ from actimap.host.mapping.grid import OCCUPIED_THRESH
 _OCCUPIED_LOG_ODDS = math.log(OCCUPIED_THRESH / (1.0 - OCCUPIED_THRESH))
 
 
-def near_wall(grid, x, y, radius_m=0.1):
+def near_wall(grid, x, y, radius_m: float = 0.1):
     """True when a cell within ``radius_m`` of map point (x, y) is occupied in ``grid``."""
     return bool(near_walls(grid, np.array([x], float), np.array([y], float), radius_m)[0])
 
 
-def near_walls(grid, xs, ys, radius_m=0.1):
+def near_walls(grid, xs, ys, radius_m: float = 0.1):
     """``near_wall`` for arrays of points at once (a boolean array); off the map is free.
 
     One look at the cells round the points' bounding box (grown by ``radius_m``), dilated

@@ -21,8 +21,8 @@ import numpy as np
 class CameraModel:
     """Pinhole intrinsics plus the mount (height, pitch, offset) of the robot's camera."""
 
-    def __init__(self, width=640, height=480, hfov_rad=math.radians(90.0), height_m=1.0,
-                 pitch_rad=0.0, mount_x_m=0.0):
+    def __init__(self, width=640, height=480, hfov_rad=math.radians(90.0), height_m: float = 1.0,
+                 pitch_rad: float = 0.0, mount_x_m: float = 0.0) -> None:
         if not 0 < hfov_rad < math.pi:
             raise ValueError(f"horizontal field of view must be in (0, pi) rad, got {hfov_rad!r}")
         self.width = int(width)
@@ -35,7 +35,7 @@ class CameraModel:
         self.cx = (self.width - 1) / 2.0
         self.cy = (self.height - 1) / 2.0
 
-    def __repr__(self):
+    def __repr__(self) -> str:
         return (f"CameraModel({self.width}x{self.height}, hfov {math.degrees(self.hfov_rad):.1f} deg,"
                 f" f {self.fx:.1f} px, height {self.height_m} m,"
                 f" pitch {math.degrees(self.pitch_rad):.1f} deg)")

@@ -76,7 +76,7 @@ class ColourTracker:
     """HSV colour-blob tracker: frame -> :class:`PersonFix` (or None when nothing is seen)."""
 
     def __init__(self, camera=None, hsv_low=ORANGE_HSV_LOW, hsv_high=ORANGE_HSV_HIGH,
-                 shirt=ShirtModel(), open_px=3, close_px=7, min_area_px=80):
+                 shirt=ShirtModel(), open_px=3, close_px=7, min_area_px=80) -> None:
         self.camera = camera or CameraModel()
         self.hsv_low = tuple(int(c) for c in hsv_low)
         self.hsv_high = tuple(int(c) for c in hsv_high)

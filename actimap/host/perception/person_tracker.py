@@ -255,7 +255,7 @@ class PersonTracker:
         h = np.array([[-dy / r2, dx / r2, 0.0, 0.0], [dx / r, dy / r, 0.0, 0.0]])
         return h, np.array([math.atan2(dy, dx), r])
 
-    def _start(self, t, mx, my, rx, ry, r_cov):
+    def _start(self, t, mx, my, rx, ry, r_cov) -> None:
         """A new track at the measured point: its polar covariance turned to map axes."""
         dx, dy = mx - rx, my - ry
         r = max(math.hypot(dx, dy), 0.1)
@@ -268,7 +268,7 @@ class PersonTracker:
         self.cov[2, 2] = self.cov[3, 3] = self.config.initial_speed_sigma_mps ** 2
         self.t = t
 
-    def _update(self, z, predicted, h, r_cov, angle_row=None):
+    def _update(self, z, predicted, h, r_cov, angle_row=None) -> None:
         innovation = z - predicted
         if angle_row is not None:
             innovation[angle_row] = wrap(innovation[angle_row])

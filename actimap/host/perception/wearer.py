@@ -65,11 +65,11 @@ class WearerEstimate(NamedTuple):
 class WearerDeadReckoning:
     """Carries the wearer on from the last camera fix; see the module docstring."""
 
-    def __init__(self, location="waist", min_confidence=0.3, default_pace_mps=1.0,
-                 gait_window_s=0.6, gait_threshold_mps2=0.5, calibration_span_s=(0.8, 2.0),
-                 calibration_min_m=0.5, calibration_blend=0.3, min_calibrations=2,
-                 max_age_s=30.0, max_step_s=0.2, walls_at=None, particles=100,
-                 heading_spread_rad=math.radians(10.0), pace_spread=0.2, seed=0):
+    def __init__(self, location: str = "waist", min_confidence: float = 0.3, default_pace_mps: float = 1.0,
+                 gait_window_s: float = 0.6, gait_threshold_mps2: float = 0.5, calibration_span_s=(0.8, 2.0),
+                 calibration_min_m: float = 0.5, calibration_blend: float = 0.3, min_calibrations=2,
+                 max_age_s: float = 30.0, max_step_s: float = 0.2, walls_at=None, particles=100,
+                 heading_spread_rad=math.radians(10.0), pace_spread: float = 0.2, seed=0) -> None:
         self.location = location
         self.min_confidence = min_confidence
         self.pace_mps = default_pace_mps
@@ -85,18 +85,24 @@ class WearerDeadReckoning:
         self.heading_spread_rad, self.pace_spread = heading_spread_rad, pace_spread
         self._rng = np.random.default_rng(seed)   # seeded: a replay gives the same cloud
         self._n = particles
-        self._px = self._py = self._bias = self._pace = None
+        # the particle cloud: positions (m), heading biases (rad), pace factors; None: no fix yet
+        self._px: np.ndarray | None = None
+        self._py: np.ndarray | None = None
+        self._bias: np.ndarray | None = None
+        self._pace: np.ndarray | None = None
         self.calibrations = 0
         self._offset = (0.0, 0.0)          # running mean of the offset as a unit vector
-        self._accel = deque()              # (t, |a|) over the gait window
-        self._yaws = deque()               # (t, yaw) over the calibration span
-        self._fixes = deque()              # (t, x, y) over the calibration span
+        self._accel: deque[tuple[float, float]] = deque()   # (t, |a|) over the gait window
+        self._yaws: deque[tuple[float, float]] = deque()    # (t, yaw) over the calibration span
+        # (t, x, y) over the calibration span
+        self._fixes: deque[tuple[float, float, float]] = deque()
         self._walking = False
         self._walk_since = None            # when the gait last came on (None: still)
         self._imu_t = None
         self._yaw = None
-        self._origin = None                # (t, x, y) of the newest fix
-        self._x = self._y = None
+        self._origin: tuple[float, float, float] | None = None   # (t, x, y) of the newest fix
+        self._x: float | None = None
+        self._y: float | None = None
         self._walked_m = 0.0
         self._heading = 0.0
 
@@ -107,7 +113,7 @@ class WearerDeadReckoning:
 
     # ------------------------------------------------------------------ inputs
 
-    def on_imu(self, sample):
+    def on_imu(self, sample) -> None:
         """A motion sample; only the waist node's counts, and only with an attitude."""
         if sample.location != self.location:
             return
@@ -132,7 +138,7 @@ class WearerDeadReckoning:
         self._imu_t = t
         self._yaw = yaw
 
-    def on_fix(self, fix):
+    def on_fix(self, fix) -> None:
         """A camera fix placed in the map: the new origin, and a calibration sample."""
         if fix.x is None or fix.confidence < self.min_confidence:
             return
@@ -175,7 +181,7 @@ class WearerDeadReckoning:
 
     # ------------------------------------------------------------------ steps
 
-    def _push_gait(self, t, norm):
+    def _push_gait(self, t, norm) -> None:
         window = self._accel
         window.append((t, norm))
         while window and t - window[0][0] > self.gait_window_s:
@@ -191,7 +197,9 @@ class WearerDeadReckoning:
             self._walk_since = t
         self._walking = walking
 
-    def _step(self, heading, step_m):
+    def _step(self, heading, step_m) -> None:
+        assert self._px is not None and self._py is not None and self._bias is not None \
+            and self._pace is not None        # the cloud exists from the first fix on
         x = self._px + step_m * self._pace * np.cos(heading + self._bias)
         y = self._py + step_m * self._pace * np.sin(heading + self._bias)
         if self.walls_at is not None:
@@ -211,7 +219,7 @@ class WearerDeadReckoning:
             mx, my = float(x[k]), float(y[k])
         self._x, self._y = mx, my
 
-    def _calibrate(self, t0, x0, y0, fix):
+    def _calibrate(self, t0, x0, y0, fix) -> None:
         dx, dy = fix.x - x0, fix.y - y0
         distance = math.hypot(dx, dy)
         if distance < self.calibration_min_m:

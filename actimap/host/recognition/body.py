@@ -32,7 +32,7 @@ from actimap.vocabulary import BODY_ACTIVITIES
 BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))
 
 
-def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS, features="raw"):
+def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS, features: str = "raw"):
     """Fusion network input of the nodes in ``subset``: their coarse posteriors, postures
     and posture changes (``coarse``/``feats``: location -> (W, ·), ``feats`` in the
     feature set ``features`` of ``BODY_FEATURE_SETS``: 9 columns a node raw, 7 invariant)."""
@@ -63,7 +63,7 @@ class BodyModel:
 
     kind = "body"
 
-    def __init__(self, nn_waist, nn_thigh, fusions, start, trans, priors, max_delay, meta=None):
+    def __init__(self, nn_waist, nn_thigh, fusions, start, trans, priors, max_delay, meta=None) -> None:
         self.coarse_nets = {"waist": nn_waist, "thigh": nn_thigh}
         self.fusions = {tuple(k): v for k, v in fusions.items()}
         self.start = np.asarray(start, float)
@@ -112,7 +112,7 @@ class BodyModel:
     def decoder(self):
         return BoundedViterbi(self.start, self.trans, self.max_delay)
 
-    def save(self, path):
+    def save(self, path) -> None:
         arrays = {"start": self.start, "trans": self.trans}
         arrays.update(self.coarse_nets["waist"].to_arrays("nn_waist"))
         arrays.update(self.coarse_nets["thigh"].to_arrays("nn_thigh"))

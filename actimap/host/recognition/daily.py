@@ -84,7 +84,7 @@ class UprightReference:
     an upright chair differs by ~10°, less than the ±15° a node can sit askew).  Each
     node's reference learns from the windows that node delivered."""
 
-    def __init__(self, tau=400):
+    def __init__(self, tau=400) -> None:
         self.tau = float(tau)
         self.ref = {loc: np.array([0.0, 0.0, 1.0]) for loc in BODY_LOCATIONS}
         self.n = dict.fromkeys(BODY_LOCATIONS, 0)
@@ -125,12 +125,12 @@ class DailyContext:
     a plain mean over a bout's first ``tau`` hops, so a young bout is not biased by zeros.
     """
 
-    def __init__(self, n_gestures, tau=CONTEXT_TAU_HOPS):
+    def __init__(self, n_gestures, tau=CONTEXT_TAU_HOPS) -> None:
         self.size = n_gestures + 3
         self.tau = float(tau)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         self.mean = np.zeros(self.size)
         self.n = 0
 
@@ -174,7 +174,7 @@ class DailyHead:
     """One mode's network, the class prior it was trained under and its output
     calibration (``temperature``, ``floor``; see :meth:`DailyModel.calibrate`)."""
 
-    def __init__(self, network, prior, temperature=1.0, floor=0.0):
+    def __init__(self, network, prior, temperature: float = 1.0, floor: float = 0.0) -> None:
         self.network = network
         self.prior = np.asarray(prior, float)
         self.temperature = float(temperature)
@@ -187,7 +187,7 @@ class DailyModel:
 
     kind = "daily"
 
-    def __init__(self, heads, stay_prob=0.9999, temper=0.35, emit_every=4, meta=None):
+    def __init__(self, heads, stay_prob: float = 0.9999, temper: float = 0.35, emit_every=4, meta=None) -> None:
         self.heads = dict(heads)
         self.stay_prob = float(stay_prob)
         self.temper = float(temper)
@@ -232,7 +232,7 @@ class DailyModel:
         has had (``network.*``, ``prior``)."""
         return name if mode == FULL_MODE else f"{name}[{mode}]"
 
-    def save(self, path):
+    def save(self, path) -> None:
         arrays, modes = {}, {}
         for mode, head in self.heads.items():
             arrays[self._prefix("prior", mode)] = head.prior
@@ -260,23 +260,23 @@ class DailyModel:
 class DailyTracker:
     """The online filter over daily activities; see the module docstring."""
 
-    def __init__(self, model, window_s):
+    def __init__(self, model, window_s) -> None:
         self.model = model
         self.window_s = float(window_s)
         self.context = DailyContext(len(GESTURES))
         self.belief = None
         self.posture = -1
         self.t_start = 0.0
-        self.mode = None          # the mode that gave most of this bout's evidence
-        self._mode_windows = {}
+        self.mode: str | None = None   # the mode that gave most of this bout's evidence
+        self._mode_windows: dict[str, int] = {}
         self._since_emit = 0
         self._evidence = 0
 
-    def reset(self):
+    def reset(self) -> None:
         self.belief = None
         self.posture = -1
 
-    def _start(self, t_end, posture):
+    def _start(self, t_end, posture) -> None:
         self.belief = self.model.prior.copy()
         self.posture = posture
         self.t_start = t_end - self.window_s
@@ -286,7 +286,7 @@ class DailyTracker:
         self._evidence = 0
         self.context.reset()
 
-    def _filter(self, likelihood, mode):
+    def _filter(self, likelihood, mode) -> bool:
         """One forward step; True when an emission is due."""
         belief = self.belief @ self.model.trans
         if likelihood is not None:

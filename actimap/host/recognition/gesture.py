@@ -36,7 +36,7 @@ class GestureModel:
     kind = "gesture"
 
     def __init__(self, spotter, codebook, hmms, classes=GESTURES, open_windows=2,
-                 close_windows=3, emit_every=4, meta=None, frame_samples=1):
+                 close_windows=3, emit_every=4, meta=None, frame_samples=1) -> None:
         self.spotter = spotter
         self.codebook = codebook
         self.hmms = hmms
@@ -78,7 +78,7 @@ class GestureModel:
     def tracker(self, window_s, hop_s):
         return GestureTracker(self, window_s, hop_s)
 
-    def save(self, path):
+    def save(self, path) -> None:
         arrays = {}
         arrays.update(self.spotter.to_arrays("spotter"))
         arrays.update(self.codebook.to_arrays("codebook"))
@@ -102,14 +102,14 @@ class GestureModel:
 class GestureTracker:
     """Online segmenter and voter over hand windows; see the module docstring."""
 
-    def __init__(self, model, window_s, hop_s):
+    def __init__(self, model, window_s, hop_s) -> None:
         self.model = model
         self.window_s = float(window_s)
         self.hop_s = float(hop_s)
         self.n = len(model.classes)
         self._reset()
 
-    def _reset(self):
+    def _reset(self) -> None:
         self.open = False
         self.t_start = 0.0
         self.votes = np.zeros(self.n)

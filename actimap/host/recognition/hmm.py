@@ -73,7 +73,7 @@ RESCALE_STEPS = 8
 class DiscreteHmmBank:
     """G discrete HMMs: ``start`` (G, S), ``trans`` (G, S, S), ``emit`` (G, S, K)."""
 
-    def __init__(self, start, trans, emit):
+    def __init__(self, start, trans, emit) -> None:
         self.start = np.asarray(start, float)
         self.trans = np.asarray(trans, float)
         self.emit = np.asarray(emit, float)
@@ -122,7 +122,7 @@ class DiscreteHmmBank:
 
     @classmethod
     def fit(cls, symbols_by_class, n_states, n_symbols, seed, chunk_length=40, n_iter=20,
-            tol=1e-3, emit_floor=1e-3):
+            tol: float = 1e-3, emit_floor: float = 1e-3):
         """One HMM per class by Baum–Welch on its symbol sequences cut into chunks.
 
         ``symbols_by_class[c]`` is a list of symbol sequences of class c.  The chunks

@@ -21,7 +21,7 @@ class Mlp:
     (out,).  ``classes`` names the outputs in order.
     """
 
-    def __init__(self, mean, scale, weights, biases, classes):
+    def __init__(self, mean, scale, weights, biases, classes) -> None:
         self.mean = np.asarray(mean, float)
         self.scale = np.asarray(scale, float)
         self.weights = [np.asarray(w, float) for w in weights]

@@ -26,12 +26,13 @@ def model_path(kind, folder=None):
     return os.path.join(folder or MODEL_DIR, FILE_NAMES[kind])
 
 
-def save(path, kind, arrays, meta):
+def save(path, kind, arrays, meta) -> None:
     """Write ``arrays`` (name -> ndarray) and ``meta`` (JSON-able dict) to ``path``."""
     header = dict(meta, kind=kind, format_version=FORMAT_VERSION)
     buffer = io.BytesIO()
+    # numpy's stub checks a **mapping against allow_pickle: bool too, whatever its keys
     np.savez_compressed(buffer, __meta__=np.array(json.dumps(header, sort_keys=True)),
-                        **{k: np.asarray(v) for k, v in arrays.items()})
+                        **{k: np.asarray(v) for k, v in arrays.items()})  # type: ignore[arg-type]
     write_bytes(path, buffer.getvalue())
 
 

@@ -88,13 +88,13 @@ def shipped_models():
 class _Ring:
     """The last ``capacity`` samples of one location: times (n,) and [accel, gyro] (n, 6)."""
 
-    def __init__(self, capacity):
+    def __init__(self, capacity) -> None:
         self.t = np.full(capacity, -np.inf)
         self.values = np.zeros((capacity, 6))
         self.capacity = capacity
         self.head = 0
 
-    def push(self, t, accel, gyro):
+    def push(self, t, accel, gyro) -> None:
         i = self.head
         self.t[i] = t
         row = self.values[i]
@@ -185,9 +185,9 @@ class ActivityRecognizer:
         """Worst-case delay from a window's end to the record describing it."""
         return self.config.slack_s + self.body.max_delay * self.config.hop_s + SAMPLE_PERIOD_S
 
-    def _start_decoders(self):
+    def _start_decoders(self) -> None:
         self._viterbi = self.body.decoder()
-        self._pending_ends = []
+        self._pending_ends: list[float] = []
         self._gestures = self.gesture.tracker(self.config.window_s, self.config.hop_s)
         self._daily = self.daily.tracker(self.config.window_s)
         self._upright = UprightReference()
@@ -326,7 +326,7 @@ class ActivityRecognizer:
         out.extend(self._daily.step(end, int(bout_postures(filtered)[0]), window))
         return out
 
-    def _count_mode(self, mode, end):
+    def _count_mode(self, mode, end) -> None:
         stats = self.stats
         if mode != stats["mode"]:
             if stats["mode"] is not None:
@@ -334,7 +334,7 @@ class ActivityRecognizer:
             stats["mode"], stats["mode_since"] = mode, end
         stats["mode_windows"][mode] = stats["mode_windows"].get(mode, 0) + 1
 
-    def _asleep(self, loc, t0, end, moved):
+    def _asleep(self, loc, t0, end, moved) -> bool:
         """The node has been silent since before ``t0`` after staying still long enough,
         or said it went to sleep, and has not missed ``wake_grace_s`` of a body movement
         (``moved``: a body node's window ending at ``end`` moved enough to wake it)."""

@@ -26,7 +26,7 @@ class BoundedViterbi:
     ``(step_index, state, posterior (S,))`` in step order.
     """
 
-    def __init__(self, start, trans, max_delay):
+    def __init__(self, start, trans, max_delay) -> None:
         self.start = np.asarray(start, float)
         self.trans = np.asarray(trans, float)
         self.log_start = np.log(np.maximum(self.start, TINY))
@@ -34,11 +34,13 @@ class BoundedViterbi:
         self.max_delay = int(max_delay)
         self.reset()
 
-    def reset(self):
+    def reset(self) -> None:
         self._delta = None
-        self._ancestors = []     # per undecided step: (S,) state of each survivor there
-        self._alphas = []        # per undecided step: normalised forward probabilities
-        self._likelihoods = []   # per undecided step: the observation likelihoods
+        # per undecided step: (S,) state of each survivor there; normalised forward
+        # probabilities; the observation likelihoods
+        self._ancestors: list[np.ndarray] = []
+        self._alphas: list[np.ndarray] = []
+        self._likelihoods: list[np.ndarray] = []
         self._alpha = None
         self.decided = 0         # index of the oldest undecided step
         self.seen = 0            # steps fed so far

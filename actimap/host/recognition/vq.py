@@ -6,7 +6,7 @@ import numpy as np
 class Codebook:
     """Nearest-centre coding after standardisation (``mean``, ``scale`` (d,), ``centres`` (K, d))."""
 
-    def __init__(self, centres, mean, scale):
+    def __init__(self, centres, mean, scale) -> None:
         self.centres = np.asarray(centres, float)
         self.mean = np.asarray(mean, float)
         self.scale = np.asarray(scale, float)

@@ -25,7 +25,7 @@ class Figure:
     unit: str
     note: str = ""
 
-    def line(self):
+    def line(self) -> str:
         note = f"  ({self.note})" if self.note else ""
         return f"  {self.name:<48} {self.value:>12.4g} {self.unit}{note}"
 
@@ -43,13 +43,12 @@ class Stopwatch:
         self._c0 = time.process_time()
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.seconds = time.perf_counter() - self._t0
         self.cpu = time.process_time() - self._c0
-        return False
 
 
-def add_arguments(parser):
+def add_arguments(parser) -> None:
     parser.add_argument("area", nargs="*", choices=AREAS,
                         help="areas to measure (default: all)")
     parser.add_argument("--quick", action="store_true", help="short runs, rough figures")
@@ -68,7 +67,7 @@ def _measure(area, quick, watch=None):
     return module.measure(quick=quick)
 
 
-def run(args):
+def run(args) -> int:
     areas = args.area or AREAS
     for area in areas:
         try:

@@ -52,7 +52,7 @@ SERIAL_READ_WALL_S = 0.02
 class _Stream:
     """One device stream: a consumer counting outputs of ``period_s`` world seconds."""
 
-    def __init__(self, name, period_s, count, stop=None):
+    def __init__(self, name, period_s, count, stop=None) -> None:
         self.name = name
         self.period_s = period_s
         self._count = count
@@ -62,7 +62,7 @@ class _Stream:
     def count(self):
         return self._count()
 
-    def stop(self):
+    def stop(self) -> None:
         self._stop()
 
 
@@ -72,7 +72,7 @@ def _reader(name, period_s, read, marker):
     running = threading.Event()
     running.set()
 
-    def loop():
+    def loop() -> None:
         tail = b""
         while running.is_set():
             data = read()
@@ -128,7 +128,7 @@ def _xbee_senders(clock, paths):
     running.set()
     ports = [serial.Serial(path, 9600, timeout=0) for path in paths]
 
-    def loop():
+    def loop() -> None:
         next_t = clock.now()
         while running.is_set():
             if not clock.sleep_until(next_t):
@@ -141,7 +141,7 @@ def _xbee_senders(clock, paths):
     thread = threading.Thread(target=loop, name="bench-xbee-nodes", daemon=True)
     thread.start()
 
-    def stop():
+    def stop() -> None:
         running.clear()
         thread.join(2.0)
         for port in ports:
@@ -208,7 +208,7 @@ def _tree_cpu_s(pid):
 class _Rig:
     """``actimap emulate rig`` as a child process, its endpoints read from its ready lines."""
 
-    def __init__(self, speed, camera, seed):
+    def __init__(self, speed, camera, seed) -> None:
         from actimap.tools.emulators.process import repo_env
 
         self.folder = tempfile.mkdtemp(prefix="actimap-bench-rig-")
@@ -219,9 +219,10 @@ class _Rig:
         self._log = open(os.path.join(self.folder, "stderr.txt"), "w+")
         self.proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=self._log, text=True,
                                      env=repo_env())
-        self.endpoints = {}
+        self.endpoints: dict[str, str] = {}
         watchdog = threading.Timer(READY_TIMEOUT_S, self.proc.kill)
         watchdog.start()
+        assert self.proc.stdout is not None   # stdout=PIPE
         try:
             wanted = set(_rig_labels())
             while not wanted <= set(self.endpoints):
@@ -241,7 +242,7 @@ class _Rig:
     def cpu_s(self):
         return _tree_cpu_s(self.proc.pid)
 
-    def close(self):
+    def close(self) -> None:
         if self.proc.poll() is None:
             self.proc.send_signal(signal.SIGINT)
             try:
@@ -249,6 +250,7 @@ class _Rig:
             except subprocess.TimeoutExpired:
                 self.proc.kill()
                 self.proc.wait()
+        assert self.proc.stdout is not None
         self.proc.stdout.close()
         self._log.close()
         shutil.rmtree(self.folder, ignore_errors=True)
@@ -262,7 +264,7 @@ def camera_mode(camera):
     return options, f"camera {options['width']}x{options['height']} @ {options['rate_hz']:g} Hz"
 
 
-def run_rig(speed, window_s, warmup_s=1.0, seed=0, camera=None):
+def run_rig(speed, window_s, warmup_s: float = 1.0, seed=0, camera=None):
     """At ``speed``: ({stream: world s per wall s delivered}, the camera's label, the rig's
     CPU seconds per wall second).  ``camera``: ``"WxH@HZ"``, or None for the rig's own
     camera (the one ``actimap run``'s emulated rig has)."""
@@ -308,7 +310,7 @@ def _ladder(camera, speeds, window_s):
     return figures
 
 
-def measure(quick=False):
+def measure(quick: bool = False):
     """The rig as ``actimap emulate rig`` starts it (its camera is the agent's), then the
     same rig with the camera at its standalone 640x480 @ 15 Hz."""
     speeds = (10.0,) if quick else SPEEDS

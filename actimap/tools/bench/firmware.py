@@ -101,7 +101,7 @@ def _cpu_s(pid):
         return float("nan")
 
 
-def measure_node(samples, speed=10.0):
+def measure_node(samples, speed: float = 10.0):
     import tempfile
     from pathlib import Path
 
@@ -160,7 +160,7 @@ def measure_node(samples, speed=10.0):
     ]
 
 
-def keeps_up(speed, world_s=20.0, devices_process=True):
+def keeps_up(speed, world_s: float = 20.0, devices_process: bool = True):
     """Three nodes at ``speed``x on one network, over ``world_s`` of streaming.
 
     Returns (forwarded, emitted, lost, recoveries, alive): ``forwarded`` the worst node's
@@ -227,7 +227,7 @@ def measure_speed(speeds):
                    "; ".join(notes))]
 
 
-def measure(quick=False):
+def measure(quick: bool = False):
     figures = measure_node(300 if quick else 3000)
     figures += measure_wake(1 if quick else 5)
     figures += measure_speed((20.0,) if quick else (20.0, 40.0, 60.0, 80.0, 120.0))

@@ -28,7 +28,7 @@ _ACTIVITIES = ("lying", "reading", "eating", "using_computer", "sitting_on_sofa"
 
 
 class _Tick:
-    def __init__(self, t):
+    def __init__(self, t) -> None:
         self.t = t
 
 
@@ -64,7 +64,7 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
         model = SemanticModel.household()
         watcher = open_session(connect=[endpoint], mode="client")
 
-        def on_model(sample):
+        def on_model(sample) -> None:
             arrivals.append((time.monotonic(), json.loads(sample.payload.to_bytes())))
 
         subscriber = watcher.declare_subscriber(schema.MODEL_KEY, on_model)

@@ -73,7 +73,7 @@ print(best(run, batches) / (batches * per), best(parse_only, batches * per) / (b
 """
 
 
-def _host_stream(frames, escaped=True):
+def _host_stream(frames, escaped: bool = True):
     """A coordinator's output: RX16 frames from three nodes, each a full motion batch."""
     from actimap.protocol import motion, xbee
     per = motion.SAMPLES_PER_BATCH
@@ -137,5 +137,5 @@ def measure_node(batches):
     ]
 
 
-def measure(quick=False):
+def measure(quick: bool = False):
     return measure_host(300 if quick else 20000) + measure_node(30 if quick else 2000)
