@@ -11,20 +11,26 @@ drops out later is reconnected by its driver with backoff while the rest keep ru
 """
 
 import math
+from collections.abc import Callable
+from typing import Any
 
+from actimap.host.config import RobotConfig
 from actimap.host.drivers.camera import CameraCapture
 from actimap.host.drivers.create import CreateDriver
 from actimap.host.drivers.driver import Driver
 from actimap.host.drivers.scip import ScipDriver
 from actimap.host.drivers.xbee import XBeeCoordinator
+from actimap.host.messages import InputMessage
 from actimap.host.perception.camera import CameraModel
-from actimap.host.runtime import WALL
+from actimap.host.runtime import WALL, Runtime
 
 
 class RobotDevices:
     """The live drivers of one robot; ``start()`` opens them, ``stop()`` closes them."""
 
-    def __init__(self, config, clock, post, log=None, runtime=None) -> None:
+    def __init__(self, config: RobotConfig, clock: Callable[[], float],
+                 post: Callable[[InputMessage], None],
+                 log: Callable[[str], None] | None = None, runtime: Runtime | None = None) -> None:
         self.config = config
         self.clock = clock
         #: every driver's deadlines, pauses and reader threads (see actimap.host.runtime)
@@ -39,12 +45,13 @@ class RobotDevices:
         self.drivers: list[Driver] = []
 
     @property
-    def camera_model(self):
+    def camera_model(self) -> CameraModel:
         cam = self.config.camera
         return CameraModel(cam.width, cam.height, math.radians(cam.hfov_deg))
 
-    def start(self):
-        cfg, common = self.config, dict(clock=self.clock, log=self._log, runtime=self.runtime)
+    def start(self) -> "RobotDevices":
+        cfg = self.config
+        common: dict[str, Any] = dict(clock=self.clock, log=self._log, runtime=self.runtime)
         nodes = {n.node_id: n.location for n in cfg.nodes}
         self.xbee = XBeeCoordinator(cfg.xbee.port, baudrate=cfg.xbee.baud or 115200,
                                     nodes=nodes, on_message=self.post, **common)
@@ -64,7 +71,7 @@ class RobotDevices:
             raise
         return self
 
-    def drive(self, v_mps, w_rps) -> None:
+    def drive(self, v_mps: float, w_rps: float) -> None:
         if self.base is not None and self.base in self.drivers:
             self.base.drive(v_mps, w_rps)
 
@@ -81,6 +88,6 @@ class RobotDevices:
             except Exception:
                 pass
 
-    def status(self):
+    def status(self) -> dict[str, Any]:
         """Driver counters for the status document (loss statistics per node included)."""
         return {driver.name: driver.stats() for driver in self.drivers}

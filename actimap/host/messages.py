@@ -166,7 +166,7 @@ class PlaceBelief:
     label: str
     posterior: Mapping[str, float]
     entropy_bits: float
-    location_type: str
+    location_type: Optional[str]   # None: observed with no map to classify the spot on
     observations: int
 
 
@@ -190,3 +190,9 @@ class Tick:
 MESSAGE_TYPES = {cls.__name__: cls for cls in (
     ImuSample, NodeStatus, BodyActivity, Gesture, DailyActivity, LaserScan, Pose2D,
     Odometry, PersonFix, PlaceBelief, CameraFrame, Tick)}
+
+
+#: What the drivers post and a recording holds: the pipeline's inputs.
+InputMessage = ImuSample | NodeStatus | LaserScan | Odometry | CameraFrame | Tick
+#: What the pipeline makes of them.
+Record = BodyActivity | Gesture | DailyActivity | PersonFix | PlaceBelief | Pose2D

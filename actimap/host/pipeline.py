@@ -35,9 +35,10 @@ import dataclasses
 import math
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from actimap.host.geometry import compose, wrap
+from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.mapping.semantic import SemanticMap, SemanticModel
 from actimap.host.mapping.slam import Slam
 from actimap.host.mapping.visits import VisitSegmenter
@@ -47,9 +48,11 @@ from actimap.host.messages import (
     CameraFrame,
     DailyActivity,
     ImuSample,
+    InputMessage,
     LaserScan,
     NodeStatus,
     Odometry,
+    Record,
     Tick,
 )
 from actimap.host.perception.colour_tracker import ColourTracker
@@ -59,6 +62,7 @@ from actimap.host.recognition.recognizer import ActivityRecognizer
 
 if TYPE_CHECKING:   # the config module imports every stage's config: no import at run time
     from actimap.host.config import RobotConfig
+    from actimap.host.control.follower import DriveCommand
 
 STAGES = ("recognition", "tracking", "slam", "semantic")
 STILL_M = 0.01
@@ -69,9 +73,11 @@ STILL_REFRESH_S = 1.0
 class Pipeline:
     """Recognition, tracking, SLAM and the semantic map over one message stream."""
 
-    def __init__(self, recognizer=None, slam=None, tracker=None, semantic_map=None,
-                 visits=None, model=None, wearer=None, person=None,
-                 stage_clock=time.thread_time) -> None:
+    def __init__(self, recognizer: ActivityRecognizer | None = None, slam: Slam | None = None,
+                 tracker: ColourTracker | None = None, semantic_map: SemanticMap | None = None,
+                 visits: VisitSegmenter | None = None, model: SemanticModel | None = None,
+                 wearer: WearerDeadReckoning | None = None, person: PersonTracker | None = None,
+                 stage_clock: Callable[[], float] = time.thread_time) -> None:
         self.recognizer = recognizer or ActivityRecognizer()
         self.slam = slam or Slam()
         self.tracker = tracker or ColourTracker()
@@ -87,13 +93,14 @@ class Pipeline:
         self._stage_clock = stage_clock
         self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
                        "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
-        self._slam_at = None           # (t, Odometry) of the last scan SLAM matched
+        # (t, Odometry) of the last scan SLAM matched
+        self._slam_at: tuple[float, Odometry | None] | None = None
         self.node_status: dict[int, NodeStatus] = {}          # node_id -> latest NodeStatus
-        self.last_body = None          # newest BodyActivity
-        self.last_scan = None
-        self._odom = None              # newest Odometry (odom frame)
-        self.t = None                  # newest message time (s)
-        self.first_t = None            # oldest message time (s)
+        self.last_body: BodyActivity | None = None
+        self.last_scan: LaserScan | None = None
+        self._odom: Odometry | None = None     # newest Odometry (odom frame)
+        self.t: float | None = None            # newest message time (s)
+        self.first_t: float | None = None      # oldest message time (s)
 
     @classmethod
     def from_config(cls, config: "RobotConfig", tracker: ColourTracker,
@@ -108,11 +115,11 @@ class Pipeline:
     # ----------------------------------------------------------------- state
 
     @property
-    def grid(self):
+    def grid(self) -> OccupancyGrid:
         return self.slam.grid
 
     @property
-    def robot_pose(self):
+    def robot_pose(self) -> tuple[float, float, float]:
         """The robot's best map pose now: SLAM's last match carried on by odometry."""
         if self._odom is None:
             return self.slam.pose
@@ -120,7 +127,7 @@ class Pipeline:
 
     # ----------------------------------------------------------------- routing
 
-    def process(self, message):
+    def process(self, message: InputMessage) -> list[Record]:
         """Fold one message in; returns the records it produced (activities, fixes, places)."""
         if self.t is None:
             self.t = self.first_t = message.t
@@ -161,7 +168,7 @@ class Pipeline:
             return []
         return []
 
-    def finish(self):
+    def finish(self) -> list[Record]:
         """End of the session: decide what the recogniser still holds, close the last visit."""
         out = self._recognised(lambda _: self.recognizer.flush(), None)
         t = self.t if self.t is not None else 0.0
@@ -170,7 +177,7 @@ class Pipeline:
 
     # ----------------------------------------------------------------- reports
 
-    def status(self):
+    def status(self) -> dict[str, Any]:
         """The pipeline's part of the status document: each stage reports its own part."""
         x, y, yaw = self.robot_pose
         nodes = {str(node_id): {"power_state": s.power_state, "battery_mv": s.battery_mv,
@@ -188,7 +195,7 @@ class Pipeline:
             "recognizer": dict(self.recognizer.stats),
         }
 
-    def progress_line(self, command=None) -> str:
+    def progress_line(self, command: "DriveCommand | None" = None) -> str:
         """One line a person can follow: world time, pose, what the person does, the places."""
         t = self.t if self.t is not None else 0.0
         x, y, yaw = self.robot_pose
@@ -260,7 +267,7 @@ class Pipeline:
         return out
 
 
-def default_model():
+def default_model() -> SemanticModel:
     """The household model (every furniture type and activity of DESIGN §3) with ``P(O|A)``
     measured on the shipped recogniser."""
     return SemanticModel.household()

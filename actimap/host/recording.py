@@ -27,6 +27,7 @@ import os
 import re
 import struct
 import time
+import types
 import typing
 
 import numpy as np
@@ -206,7 +207,7 @@ def _conforms(hint):
         return lambda value: isinstance(value, hint)
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     parts = tuple(_conforms(arg) for arg in args)
-    if origin is typing.Union:
+    if origin is typing.Union or origin is types.UnionType:    # Optional[X], or X | None
         return lambda value: any(part(value) for part in parts)
     if origin is tuple:
         return lambda value: (isinstance(value, tuple) and len(value) == len(parts)

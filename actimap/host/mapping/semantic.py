@@ -23,17 +23,23 @@ import json
 import math
 import os
 import tomllib
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.errors import InputError
-from actimap.host.messages import PlaceBelief
+from actimap.host.messages import DailyActivity, PlaceBelief
 from actimap.host.tuning import choice, tunable
 from actimap.vocabulary import LOCATION_TYPES
 
+if TYPE_CHECKING:   # the grid module does not import this one either: no cycle, no cost
+    from actimap.host.mapping.grid import OccupancyGrid
+
+#: a hard label, or the recogniser's posterior over activity names
+Evidence = str | Mapping[str, float]
 #: ``classify(grid, x, y)``: the location type name of a map point (grid None: unknown)
 LocationClassifier = Callable[[Any, float, float], str]
 
@@ -56,7 +62,7 @@ _MODEL_KEYS = {
 }
 
 
-def entropy_bits(probabilities):
+def entropy_bits(probabilities: ArrayLike) -> float:
     """Shannon entropy ``H = −Σ p log2 p`` in bits (0 log 0 = 0)."""
     p = np.asarray(probabilities, dtype=np.float64)
     p = p[p > 0.0]
@@ -100,7 +106,7 @@ class SemanticModel:
         self.observation_given_activity = (
             None if observation_given_activity is None
             else np.array(observation_given_activity, dtype=np.float64))
-        self.observation_given_activity_by_mode = {
+        self.observation_given_activity_by_mode: dict[str | None, np.ndarray | None] = {
             str(mode): np.array(matrix, dtype=np.float64)
             for mode, matrix in dict(observation_given_activity_by_mode or {}).items()}
         if activity_prior is None:
@@ -138,17 +144,17 @@ class SemanticModel:
     # -- loading ------------------------------------------------------------------------
 
     @classmethod
-    def default(cls):
+    def default(cls) -> "SemanticModel":
         """The shipped default: the paper's Tables 1–3 (``models/paper.toml``)."""
         return cls.load(DEFAULT_MODEL_PATH)
 
     @classmethod
-    def household(cls):
+    def household(cls) -> "SemanticModel":
         """The agent's model: nine furniture types, nine activities (``models/household.toml``)."""
         return cls.load(HOUSEHOLD_MODEL_PATH)
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: str | os.PathLike) -> "SemanticModel":
         """Read a model file (TOML, or JSON by extension); ``InputError`` names what is wrong."""
         path = os.fspath(path)
         try:
@@ -166,7 +172,7 @@ class SemanticModel:
         return cls.from_dict(data, source=path)
 
     @classmethod
-    def from_dict(cls, data, source: str = "model"):
+    def from_dict(cls, data: Any, source: str = "model") -> "SemanticModel":
         """Build a model from the file layout of ``docs/semantic-model.md``."""
         def fail(message):
             raise InputError(f"{source}: {message}")
@@ -216,7 +222,9 @@ class SemanticModel:
                    description=data.get("description", ""),
                    observation_given_activity_by_mode=by_mode)
 
-    def with_observation_model(self, confusion, labels=None, source: str = "confusion", mode=None):
+    def with_observation_model(self, confusion: Any, labels: Sequence[str] | None = None,
+                               source: str = "confusion",
+                               mode: str | None = None) -> "SemanticModel":
         """A copy of this model with ``P(O|A)`` taken from the recogniser's own evaluation.
 
         ``confusion`` is what ``actimap evaluate --json`` prints: a square matrix with
@@ -268,7 +276,7 @@ class SemanticModel:
                              name=self.name, description=self.description,
                              observation_given_activity_by_mode=by_mode)
 
-    def to_dict(self):
+    def to_dict(self) -> dict[str, Any]:
         """The model in the model-file layout (round-trips through :meth:`from_dict`)."""
         def table(matrix, outer, inner):
             return {c: {r: float(matrix[i, j]) for i, r in enumerate(inner)}
@@ -296,16 +304,16 @@ class SemanticModel:
 
     # -- indices and derived models ----------------------------------------------------
 
-    def furniture_index(self, name):
+    def furniture_index(self, name: str) -> int:
         return self._lookup(self._furniture_index, name, "furniture type")
 
-    def activity_index(self, name):
+    def activity_index(self, name: str) -> int:
         return self._lookup(self._activity_index, name, "activity")
 
-    def observation_index(self, name):
+    def observation_index(self, name: str) -> int:
         return self._lookup(self._observation_index, name, "observed activity")
 
-    def location_index(self, name):
+    def location_index(self, name: str) -> int:
         return self._lookup(self._location_index, name, "location type")
 
     @staticmethod
@@ -315,7 +323,7 @@ class SemanticModel:
         except KeyError:
             raise ValueError(f"unknown {what} {name!r} (model has: {', '.join(index)})") from None
 
-    def observation_given_furniture(self, mode=None):
+    def observation_given_furniture(self, mode: str | None = None) -> np.ndarray:
         """Eq. 1: ``P(O|F) = Σ_A P(O|A) P(A|F)`` (observations × furniture), with the
         ``P(O|A)`` of recognition ``mode`` when the model has one for it.
 
@@ -328,11 +336,11 @@ class SemanticModel:
                              "confusion matrix (with_observation_model) or use soft evidence")
         return p_o_a @ self.activity_given_furniture
 
-    def footprint(self, furniture_type):
+    def footprint(self, furniture_type: str) -> tuple[float, float] | None:
         """Typical (width_m, depth_m) of a furniture type, or None if the model has none."""
         return self.footprints.get(furniture_type)
 
-    def activity_likelihood(self, evidence, mode=None):
+    def activity_likelihood(self, evidence: Evidence, mode: str | None = None) -> np.ndarray:
         """``λ(A) ∝ p(data | A)`` over :attr:`activities` for one observation: the row
         ``P(O=label | A)`` of a hard label (recognised in ``mode``), or ``q(A|x) / π(A)`` of
         a posterior (see :meth:`FurnitureBelief.update_soft`).  It is everything an
@@ -408,14 +416,15 @@ class BeliefUpdate:
 
     __slots__ = ("entropy_before_bits", "entropy_bits", "label", "applied")
 
-    def __init__(self, entropy_before_bits, entropy_bits, label, applied: bool = True) -> None:
+    def __init__(self, entropy_before_bits: float, entropy_bits: float, label: str,
+                 applied: bool = True) -> None:
         self.entropy_before_bits = entropy_before_bits
         self.entropy_bits = entropy_bits
         self.label = label
         self.applied = applied
 
     @property
-    def mutual_information_bits(self):
+    def mutual_information_bits(self) -> float:
         """``I_t = H_{t−1} − H_t`` (paper §5.1): the information this observation gave."""
         return self.entropy_before_bits - self.entropy_bits
 
@@ -427,25 +436,26 @@ class FurnitureBelief:
     given.  The label is the MAP type (eq. 2); ties go to the type listed first in the model.
     """
 
-    def __init__(self, model, prior=None) -> None:
+    def __init__(self, model: SemanticModel, prior: ArrayLike | None = None) -> None:
         self.model = model
         n = len(model.furniture)
         self.probabilities = (np.full(n, 1.0 / n) if prior is None
                               else _normalised(np.array(prior, dtype=np.float64)))
 
     @property
-    def label(self):
+    def label(self) -> str:
         """Eq. 2: ``argmax_F P_t(F)``."""
         return self.model.furniture[int(np.argmax(self.probabilities))]
 
     @property
-    def entropy_bits(self):
+    def entropy_bits(self) -> float:
         return entropy_bits(self.probabilities)
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, float]:
         return {f: float(p) for f, p in zip(self.model.furniture, self.probabilities)}
 
-    def update(self, evidence, location_type=None, mode=None):
+    def update(self, evidence: Evidence, location_type: str | None = None,
+               mode: str | None = None) -> BeliefUpdate:
         """One update from a hard label (str) or the recogniser's posterior (mapping).
 
         ``location_type`` (a name of the model's location types, or None when no grid
@@ -456,7 +466,8 @@ class FurnitureBelief:
             return self.update_hard(evidence, location_type, mode)
         return self.update_soft(evidence, location_type)
 
-    def update_hard(self, observed, location_type=None, mode=None):
+    def update_hard(self, observed: str, location_type: str | None = None,
+                    mode: str | None = None) -> BeliefUpdate:
         """Eq. 2's update with a hard label: ``P_t(F) ∝ P(O|F) P(LT|F) P_{t−1}(F)``.
 
         ``P(O|F)`` comes from eq. 1 with the model's ``P(O|A)`` for the recognition
@@ -468,7 +479,8 @@ class FurnitureBelief:
         likelihood = self.model.observation_given_furniture(mode)[row]
         return self._apply(likelihood, location_type)
 
-    def update_soft(self, activity_posterior, location_type=None):
+    def update_soft(self, activity_posterior: Mapping[str, float],
+                    location_type: str | None = None) -> BeliefUpdate:
         """The update from the recogniser's posterior ``q(A|x)`` instead of its label.
 
         Derivation (virtual evidence, Pearl 1988).  The recogniser saw sensor data ``x``
@@ -502,7 +514,8 @@ class FurnitureBelief:
         return self.update_likelihood(self.model.activity_likelihood(activity_posterior),
                                       location_type)
 
-    def update_likelihood(self, activity_likelihood, location_type=None):
+    def update_likelihood(self, activity_likelihood: ArrayLike,
+                          location_type: str | None = None) -> BeliefUpdate:
         """The update from an activity likelihood ``λ(A)`` itself
         (:meth:`SemanticModel.activity_likelihood`; what a fleet message carries):
         ``P_t(F) ∝ [Σ_A λ(A) P(A|F)] P(LT|F) P_{t−1}(F)``."""
@@ -538,28 +551,28 @@ class Place:
     """Where a person performs activities: a position (mean of its observations, map frame,
     metres), a furniture belief, the latest location type and the history of updates."""
 
-    def __init__(self, place_id, x, y, model) -> None:
+    def __init__(self, place_id: int, x: float, y: float, model: SemanticModel) -> None:
         self.id = int(place_id)
         self.x = float(x)
         self.y = float(y)
         self.belief = FurnitureBelief(model)
-        self.location_type = None
+        self.location_type: str | None = None
         self.observations = 0
         self.history: list[dict[str, Any]] = []
         #: 1-sigma uncertainty of the position (m), None when an observation came without
-        self.position_sigma_m = None
+        self.position_sigma_m: float | None = None
         #: every update's (evidence, location type or None, mode): re-scoring replays them
         self.evidence: list[tuple[Any, ...]] = []
 
     @property
-    def position(self):
+    def position(self) -> tuple[float, float]:
         return (self.x, self.y)
 
     @property
-    def label(self):
+    def label(self) -> str:
         return self.belief.label
 
-    def to_message(self, t):
+    def to_message(self, t: float) -> PlaceBelief:
         return PlaceBelief(t=t, place_id=self.id, x=self.x, y=self.y, label=self.label,
                            posterior=self.belief.as_dict(),
                            entropy_bits=self.belief.entropy_bits,
@@ -610,7 +623,7 @@ class SemanticMap:
         self.location_classifier = location_classifier
         self.places: list[Place] = []
 
-    def nearest_place(self, x, y):
+    def nearest_place(self, x: float, y: float) -> Place | None:
         """The place nearest (x, y) within the association radius, or None."""
         best, best_d = None, self.config.association_radius_m
         for place in self.places:
@@ -619,7 +632,7 @@ class SemanticMap:
                 best, best_d = place, d
         return best
 
-    def status(self):
+    def status(self) -> list[dict[str, Any]]:
         """Each place as the status document shows it (id, position, label, its
         probability, observations, location type)."""
         return [{"id": p.id, "position": [round(p.x, 3), round(p.y, 3)], "label": p.label,
@@ -627,7 +640,9 @@ class SemanticMap:
                  "observations": p.observations, "location_type": p.location_type}
                 for p in self.places]
 
-    def observe(self, t, x, y, activity, grid=None, sigma_m=None):
+    def observe(self, t: float, x: float, y: float, activity: DailyActivity | str,
+                grid: "OccupancyGrid | None" = None,
+                sigma_m: float | None = None) -> PlaceBelief:
         """Fold one activity observation at person position (x, y) into the map.
 
         ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``, and
@@ -683,11 +698,11 @@ class SemanticMap:
             raise TypeError("activity must be a label, a posterior mapping, or a DailyActivity")
         return label
 
-    def beliefs(self, t):
+    def beliefs(self, t: float) -> list[PlaceBelief]:
         """Every place as a ``PlaceBelief`` at time t."""
         return [place.to_message(t) for place in self.places]
 
-    def rescore(self, model):
+    def rescore(self, model: SemanticModel) -> None:
         """Use ``model`` from now on, and give every place the belief it would have had under
         it from the start: its kept evidence replayed in order (exact, not approximate; the
         history's entropies follow).  ``model`` must share this model's activities and
@@ -705,7 +720,7 @@ class SemanticMap:
                 entry["entropy_bits"] = place.belief.update(evidence, location_type,
                                                             mode).entropy_bits
 
-    def evidence_records(self, place):
+    def evidence_records(self, place: Place) -> list[dict[str, Any]]:
         """A place's kept evidence as documents: ``{"t", "likelihood": [λ over the model's
         activities, summing to 1], "location_type"}`` (what a fleet agent publishes and
         ``semantic.json`` keeps; docs/fleet.md)."""

@@ -31,9 +31,9 @@ timestamped records, like every pipeline stage.
 
 import math
 from dataclasses import dataclass
-from typing import Optional
+from typing import Any, Optional
 
-from actimap.host.messages import DailyActivity
+from actimap.host.messages import BodyActivity, DailyActivity, PersonFix
 
 
 @dataclass(frozen=True)
@@ -56,8 +56,8 @@ class VisitSegmenter:
         self.min_duration_s = float(min_duration_s)
         self.walk_end_s = float(walk_end_s)
         self.min_confidence = float(min_confidence)
-        self._open = None           # {"t_start", "last": DailyActivity}
-        self._walking_since = None
+        self._open: dict[str, Any] | None = None   # {"t_start", "best", "last": DailyActivity}
+        self._walking_since: float | None = None
         # recent (t, x, y, weight, sigma_m) map-frame fixes
         self._fixes: list[tuple[float, float, float, float, float | None]] = []
         self.dropped_short = 0
@@ -65,17 +65,17 @@ class VisitSegmenter:
 
     # ----------------------------------------------------------------- inputs
 
-    def on_fix(self, fix, sigma_m: Optional[float] = None) -> None:
+    def on_fix(self, fix: PersonFix | None, sigma_m: Optional[float] = None) -> None:
         """A tracker fix with a map position (``fix.x``/``fix.y`` set) and, from the
         person tracker, the position's 1-sigma uncertainty ``sigma_m``."""
-        if fix is None or fix.x is None or fix.confidence < self.min_confidence:
+        if fix is None or fix.x is None or fix.y is None or fix.confidence < self.min_confidence:
             return
         weight = fix.confidence if sigma_m is None else 1.0 / max(sigma_m, 1e-3) ** 2
         self._fixes.append((fix.t, fix.x, fix.y, weight, sigma_m))
         if len(self._fixes) > 4000:
             del self._fixes[:2000]
 
-    def on_body(self, body):
+    def on_body(self, body: BodyActivity) -> list[Visit]:
         """A body-activity decision; walking long enough closes the open visit."""
         if body.label != "walking":
             self._walking_since = None
@@ -86,9 +86,9 @@ class VisitSegmenter:
             return self._close(body.t)
         return []
 
-    def on_daily(self, daily):
+    def on_daily(self, daily: DailyActivity) -> list[Visit]:
         """A daily-activity emission of the recogniser."""
-        out = []
+        out: list[Visit] = []
         if self._open is not None and abs(daily.t_start - self._open["t_start"]) > 1e-6:
             out = self._close(daily.t)
         if self._open is None:
@@ -98,11 +98,11 @@ class VisitSegmenter:
             self._open["best"] = daily
         return out
 
-    def finish(self, t):
+    def finish(self, t: float) -> list[Visit]:
         """End of the session: close the open visit, if any."""
         return self._close(t) if self._open is not None else []
 
-    def status(self) -> dict:
+    def status(self) -> dict[str, int]:
         """Bouts not made observations: too short, or never seen by the camera."""
         return {"dropped_short": self.dropped_short, "unplaced": self.unplaced}
 
