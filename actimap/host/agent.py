@@ -37,14 +37,18 @@ Threads and why:
 fatal error reaches it; the final outputs are written in every case.
 """
 
+from __future__ import annotations
+
 import collections
 import threading
-from typing import Any
+from collections.abc import Callable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 from actimap.host.errors import OutputError
 from actimap.host.messages import (
     CameraFrame,
     ImuSample,
+    InputMessage,
     LaserScan,
     NodeStatus,
     Odometry,
@@ -52,7 +56,11 @@ from actimap.host.messages import (
     Tick,
 )
 from actimap.host.outputs import OutputSnapshot
-from actimap.host.runtime import WALL
+from actimap.host.runtime import WALL, Runtime, Task
+
+if TYPE_CHECKING:   # the agent wires them; it needs their names only to say so
+    from actimap.host.control.follower import DriveCommand, Follower
+    from actimap.host.pipeline import Pipeline
 
 #: Per message kind: (queue bound, what the bound is for).
 INBOX_LIMITS = {
@@ -78,7 +86,8 @@ ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
 class Inbox:
     """Bounded per-kind queues; ``post`` drops the oldest of a full kind, never blocks."""
 
-    def __init__(self, limits=None, runtime=None) -> None:
+    def __init__(self, limits: Mapping[str, int] | None = None,
+                 runtime: Runtime | None = None) -> None:
         self.limits = dict(INBOX_LIMITS if limits is None else limits)
         self._queues: dict[str, collections.deque[Any]] = {kind: collections.deque()
                                                            for kind in self.limits}
@@ -99,7 +108,7 @@ class Inbox:
             self.posted[kind] += 1
             self._ready.notify()
 
-    def take(self, timeout_s):
+    def take(self, timeout_s: float) -> InputMessage | None:
         """The oldest waiting odometry, scan or frame, else the oldest waiting message of
         any other kind; None after ``timeout_s`` with nothing waiting."""
         with self._ready:
@@ -115,7 +124,7 @@ class Inbox:
                 best = queue
         return best
 
-    def backlog(self):
+    def backlog(self) -> dict[str, int]:
         with self._ready:
             return {kind: len(queue) for kind, queue in self._queues.items()}
 
@@ -136,10 +145,15 @@ class Agent:
     ROS 2 bag writer are observers, and one must return promptly (it delays the robot).
     """
 
-    def __init__(self, pipeline, out_dir, clock, drive=None, follower=None, recorder=None,
-                 write_period_s: float = 5.0, tick_period_s: float = 0.5, tick_lag_s: float = 0.5, progress=None,
+    def __init__(self, pipeline: Pipeline, out_dir: str, clock: Callable[[], float],
+                 drive: Callable[[float, float], None] | None = None,
+                 follower: Follower | None = None, recorder: Any = None,
+                 write_period_s: float = 5.0, tick_period_s: float = 0.5,
+                 tick_lag_s: float = 0.5, progress: Callable[[str], None] | None = None,
                  progress_period_s: float = 1.0,
-                 extra_status=None, agent_id: str = "actimap", runtime=None, observers=()) -> None:
+                 extra_status: Callable[[], dict[str, Any]] | None = None,
+                 agent_id: str = "actimap", runtime: Runtime | None = None,
+                 observers: Sequence[Any] = ()) -> None:
         self.pipeline = pipeline
         self.out_dir = out_dir
         self.clock = clock
@@ -170,7 +184,7 @@ class Agent:
         self.recording_error: str | None = None
         self._recording_reason: str | None = None
         self.drive_errors = 0
-        self.last_command = None
+        self.last_command: DriveCommand | None = None
         self._stop = threading.Event()
         self._lock = threading.Lock()
         self._error = None
@@ -178,7 +192,7 @@ class Agent:
         # the snapshot the writer is to write next (or _STOP_WRITER)
         self._pending: OutputSnapshot | object | None = None
         self._pending_ready = self.runtime.condition()
-        self._writer = None
+        self._writer: Task | None = None
         #: snapshots replaced before the writer got to them (it fell behind)
         self.snapshots_skipped = 0
         #: pipeline stalls taken (:meth:`stall`) and the world seconds they lasted
@@ -188,24 +202,24 @@ class Agent:
 
     # ----------------------------------------------------------------- driver side
 
-    def post(self, message) -> None:
+    def post(self, message: InputMessage) -> None:
         """Called from driver threads with any input message."""
         self.inbox.post(message)
 
     def stop(self) -> None:
         self._stop.set()
 
-    def stall(self, seconds) -> None:
+    def stall(self, seconds: float) -> None:
         """Hold the pipeline for ``seconds`` at its next turn, as a robot computer too busy
         to keep up would: the emulated rig's ``pipeline_stall`` fault, which shows what the
         inbox's drop rules and the base's watchdog do then.  Nothing calls it live."""
         self._stall_s += float(seconds)
 
     @property
-    def stopping(self):
+    def stopping(self) -> bool:
         return self._stop.is_set()
 
-    def locked(self, call, *args):
+    def locked(self, call: Callable[..., Any], *args: Any) -> Any:
         """``call(*args)`` holding the pipeline's lock: how an observer changes the pipeline
         (the fleet link re-scores the map with a new model) without a reader of the status
         or a snapshot seeing it half done."""
@@ -214,11 +228,11 @@ class Agent:
 
     # ----------------------------------------------------------------- main loop
 
-    def run(self, until=None):
+    def run(self, until: Callable[[float], bool] | None = None) -> Pipeline:
         """Process messages until ``until(t)`` is true or :meth:`stop`; write final outputs."""
         next_write = next_progress = self.runtime.monotonic()
         next_tick = None
-        self._writer = self.runtime.spawn(self._write_loop, "output-writer")
+        writer = self._writer = self.runtime.spawn(self._write_loop, "output-writer")
         try:
             while not self._stop.is_set():
                 now_t = self.clock()
@@ -251,8 +265,8 @@ class Agent:
             for observer in self.observers:
                 self._observe(observer, observer.on_finish, records)
             self._hand_over(None)                 # the writer finishes and stops
-            self._writer.join(timeout=WRITER_STOP_S)
-            if self._writer.is_alive():           # a disk that hangs: do not wait on it
+            writer.join(timeout=WRITER_STOP_S)
+            if writer.is_alive():           # a disk that hangs: do not wait on it
                 final = self._failed(OutputError(
                     f"cannot write the outputs to {self.out_dir} (a write there has not "
                     f"finished in {WRITER_STOP_S:g} s); the outputs there are from the last "
@@ -266,7 +280,7 @@ class Agent:
         if final is not None:
             raise final
         if self.recording_error is not None:
-            raise OutputError(self.recording_error, self._recording_reason)
+            raise OutputError(self.recording_error, self._recording_reason or "stopped")
         return self.pipeline
 
     def _drain(self) -> None:
@@ -330,7 +344,7 @@ class Agent:
 
     # ----------------------------------------------------------------- outputs
 
-    def snapshot(self):
+    def snapshot(self) -> OutputSnapshot:
         """The outputs as they are now (:class:`OutputSnapshot`), status document included."""
         with self._lock:
             snap = OutputSnapshot.of(self.pipeline)
@@ -380,7 +394,7 @@ class Agent:
                 return
             self._write_counted(snap)   # a full disk: in the status; the next one tries again
 
-    def status(self):
+    def status(self) -> dict[str, Any]:
         """The status document (JSON-able) the HTTP endpoint serves."""
         with self._lock:
             doc = self.pipeline.status()
@@ -404,10 +418,11 @@ class Agent:
             doc.update(self.extra_status())
         return doc
 
-    def progress_line(self):
+    def progress_line(self) -> str:
         """The pipeline's line, and what could not be written, while it matters."""
         with self._lock:
-            line = self.pipeline.progress_line(self.follower and self.last_command)
+            line = self.pipeline.progress_line(self.last_command if self.follower is not None
+                                               else None)
         if self.write_errors:
             line += (f" | outputs: {self.write_errors} write(s) failed, "
                      + ("the latest succeeded" if self.outputs_current else

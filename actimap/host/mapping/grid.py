@@ -25,9 +25,12 @@ import copy
 import io
 import math
 import os
+from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 from PIL import Image, ImageDraw
 
 from actimap.host.atomic import write_bytes, write_text
@@ -57,7 +60,7 @@ _SUBPIXEL_BITS = 3  # cv2.fillPoly fixed-point vertices: 1/8 cell
 _NEIGHBOURS = np.ones((3, 3), np.uint8)
 
 
-def probability(log_odds):
+def probability(log_odds: ArrayLike) -> np.ndarray:
     """Occupancy probability of log-odds values (array or scalar)."""
     return 1.0 / (1.0 + np.exp(-np.asarray(log_odds, dtype=np.float64)))
 
@@ -78,8 +81,10 @@ class OccupancyGrid:
     ``growth_m``) whenever a scan reaches past its edge, so a SLAM run needs no size guess.
     """
 
-    def __init__(self, resolution: float = 0.05, origin=(0.0, 0.0), log_odds=None, *,
-                 hit_log_odds: float = 0.85, miss_log_odds=-0.4, clamp_log_odds=(-4.0, 6.0),
+    def __init__(self, resolution: float = 0.05, origin: tuple[float, float] = (0.0, 0.0),
+                 log_odds: ArrayLike | None = None, *, hit_log_odds: float = 0.85,
+                 miss_log_odds: float = -0.4,
+                 clamp_log_odds: tuple[float, float] = (-4.0, 6.0),
                  growth_m: float = 8.0) -> None:
         if resolution <= 0:
             raise ValueError("resolution must be positive (metres per cell)")
@@ -98,7 +103,7 @@ class OccupancyGrid:
         self._growth_cells = max(1, int(round(growth_m / self.resolution)))
         self._delta_lut = np.array([0.0, self.miss_log_odds, self.hit_log_odds], np.float32)
 
-    def copy(self):
+    def copy(self) -> "OccupancyGrid":
         """An independent copy (the agent writes its files from one, off the SLAM thread)."""
         twin = copy.copy(self)
         twin.log_odds = self.log_odds.copy()
@@ -109,37 +114,37 @@ class OccupancyGrid:
     # -- geometry -------------------------------------------------------------------------
 
     @property
-    def height(self):
+    def height(self) -> int:
         return self.log_odds.shape[0]
 
     @property
-    def width(self):
+    def width(self) -> int:
         return self.log_odds.shape[1]
 
-    def world_to_cell(self, x, y):
+    def world_to_cell(self, x: ArrayLike, y: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """Cell indices (ix, iy) containing world points (metres); may lie outside the grid."""
         ix = np.floor((np.asarray(x) - self.origin[0]) / self.resolution).astype(np.int64)
         iy = np.floor((np.asarray(y) - self.origin[1]) / self.resolution).astype(np.int64)
         return ix, iy
 
-    def cell_to_world(self, ix, iy):
+    def cell_to_world(self, ix: ArrayLike, iy: ArrayLike) -> tuple[np.ndarray, np.ndarray]:
         """World coordinates (metres) of the centres of cells (ix, iy)."""
         x = self.origin[0] + (np.asarray(ix) + 0.5) * self.resolution
         y = self.origin[1] + (np.asarray(iy) + 0.5) * self.resolution
         return x, y
 
-    def inside(self, ix, iy):
+    def inside(self, ix: ArrayLike, iy: ArrayLike) -> np.ndarray:
         """Boolean mask: which cells lie inside the grid."""
         ix = np.asarray(ix)
         iy = np.asarray(iy)
         return (ix >= 0) & (iy >= 0) & (ix < self.width) & (iy < self.height)
 
-    def extent(self):
+    def extent(self) -> tuple[float, float, float, float]:
         """(x_min, y_min, x_max, y_max) of the grid in metres."""
         x0, y0 = self.origin
         return (x0, y0, x0 + self.width * self.resolution, y0 + self.height * self.resolution)
 
-    def grow_to_include(self, x_min, y_min, x_max, y_max):
+    def grow_to_include(self, x_min: float, y_min: float, x_max: float, y_max: float) -> None:
         """Enlarge the grid (by whole chunks) so the box is inside it; cells keep their values.
 
         Raises :class:`MapTooLarge`, the grid unchanged, if that would take more than
@@ -192,7 +197,8 @@ class OccupancyGrid:
 
     # -- sensor update --------------------------------------------------------------------
 
-    def integrate_scan(self, sensor_xy, ends_xy, hit) -> None:
+    def integrate_scan(self, sensor_xy: tuple[float, float], ends_xy: np.ndarray,
+                       hit: np.ndarray) -> None:
         """Fold one scan into the map.
 
         ``sensor_xy``: the laser's position (metres, map frame).  ``ends_xy`` (N, 2): where
@@ -255,11 +261,11 @@ class OccupancyGrid:
 
     # -- views ----------------------------------------------------------------------------
 
-    def probability(self):
+    def probability(self) -> np.ndarray:
         """Occupancy probability of every cell (0.5 where never observed)."""
         return probability(self.log_odds)
 
-    def trinary(self):
+    def trinary(self) -> np.ndarray:
         """map_saver pixel value of every cell, grid layout (row 0 = lowest y), uint8."""
         classes = self.classes()
         out = np.full(classes.shape, PGM_UNKNOWN, np.uint8)
@@ -267,7 +273,7 @@ class OccupancyGrid:
         out[classes == 100] = PGM_OCCUPIED
         return out
 
-    def to_msg_data(self):
+    def to_msg_data(self) -> np.ndarray:
         """nav_msgs/OccupancyGrid ``data``: int8, row-major from cell (0, 0), x fastest.
 
         The trinary classes (0 free, 100 occupied, −1 unknown), the values map_server
@@ -275,7 +281,8 @@ class OccupancyGrid:
         """
         return self.classes().ravel()
 
-    def wall_points(self, x0, y0, x1, y1, spread=1):
+    def wall_points(self, x0: int, y0: int, x1: int, y1: int,
+                    spread: int = 1) -> tuple[np.ndarray, np.ndarray]:
         """Where the walls lie in the window of cells [x0, x1) × [y0, y1): world (x, y) arrays.
 
         Each cell's point is the mean of the returns that fell within ``spread`` cells of it —
@@ -284,8 +291,8 @@ class OccupancyGrid:
         from a file) gets its centre.
         """
         size = (2 * spread + 1, 2 * spread + 1)
-        count = self.hit_count[y0:y1, x0:x1].astype(np.float64)
-        sums = self.hit_sum[y0:y1, x0:x1]
+        count: np.ndarray = self.hit_count[y0:y1, x0:x1].astype(np.float64)
+        sums: np.ndarray = self.hit_sum[y0:y1, x0:x1]
         if spread:
             count = cv2.boxFilter(count, -1, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
             sums = cv2.boxFilter(sums, -1, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
@@ -297,7 +304,7 @@ class OccupancyGrid:
         y = np.where(seen, sums[..., 1] / safe, centre_y)
         return x, y
 
-    def wall_mask(self):
+    def wall_mask(self) -> np.ndarray:
         """Cells that are walls: occupied, and holding the middle of the returns around them.
 
         Range noise (1 % of range on a URG-04LX) smears a wall seen from afar over several
@@ -319,21 +326,21 @@ class OccupancyGrid:
         closed = cv2.morphologyEx(walls, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
         return occupied & (closed > 0)
 
-    def classes(self):
+    def classes(self) -> np.ndarray:
         """Per cell: 0 free, 100 occupied (a wall), −1 unknown — the trinary map."""
         out = np.full(self.log_odds.shape, MSG_UNKNOWN, np.int8)
         out[self.log_odds < _logit(FREE_THRESH)] = 0
         out[self.wall_mask()] = 100
         return out
 
-    def occupied_cells(self):
+    def occupied_cells(self) -> tuple[np.ndarray, np.ndarray]:
         """(ix, iy) of every wall cell (what map_server will read as occupied)."""
         iy, ix = np.nonzero(self.wall_mask())
         return ix, iy
 
     # -- map_server files -----------------------------------------------------------------
 
-    def save(self, yaml_path, image_name=None):
+    def save(self, yaml_path: str | os.PathLike, image_name: str | None = None) -> str:
         """Write ``map.yaml`` and its PGM (map_server format), both atomically.
 
         ``image_name`` defaults to the YAML's name with ``.pgm``; it is written beside the
@@ -350,7 +357,7 @@ class OccupancyGrid:
         write_text(yaml_path, self.yaml_text(image_name))
         return pgm_path
 
-    def yaml_text(self, image_name) -> str:
+    def yaml_text(self, image_name: str) -> str:
         """The map_server YAML describing this grid with image ``image_name``."""
         return (f"image: {image_name}\n"
                 f"resolution: {self.resolution!r}\n"
@@ -361,7 +368,7 @@ class OccupancyGrid:
                 f"mode: trinary\n")
 
     @classmethod
-    def load(cls, yaml_path, **model):
+    def load(cls, yaml_path: str | os.PathLike, **model: Any) -> "OccupancyGrid":
         """Read a map_server map (YAML + image); occupied/free cells get the clamp log-odds.
 
         Supports ``mode`` trinary and scale, ``negate`` 0 or 1, origin yaw 0.  Anything else
@@ -407,7 +414,7 @@ class OccupancyGrid:
             raise InputError(f"{image_path}: not a readable map image ({_first_line(err)})") from None
 
         occupancy = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
-        grid = cls(resolution, origin[:2], **model)
+        grid = cls(resolution, (origin[0], origin[1]), **model)
         lo, hi = grid.clamp_log_odds
         log_odds = np.zeros(occupancy.shape, np.float32)
         occupied = occupancy > occupied_thresh
@@ -426,7 +433,8 @@ class OccupancyGrid:
 
     # -- picture --------------------------------------------------------------------------
 
-    def to_image(self, trajectory=None, scale=None):
+    def to_image(self, trajectory: Sequence[tuple[float, float]] | None = None,
+                 scale: int | None = None) -> Image.Image:
         """An RGB picture of the map (north up), optionally with a trajectory drawn on it.
 
         Walls black, unknown grey, free space from grey (barely seen) to white (certain).
@@ -444,7 +452,8 @@ class OccupancyGrid:
         rgb = np.repeat(np.flipud(grey)[:, :, None], 3, axis=2)
         picture = Image.fromarray(rgb)
         if scale != 1:
-            picture = picture.resize((self.width * scale, self.height * scale), Image.NEAREST)
+            picture = picture.resize((self.width * scale, self.height * scale),
+                                     Image.Resampling.NEAREST)
         if trajectory is not None:
             points = np.asarray(list(trajectory), dtype=np.float64).reshape(-1, 2)
             if len(points):
@@ -459,7 +468,9 @@ class OccupancyGrid:
                     draw.ellipse((pu - marker, pv - marker, pu + marker, pv + marker), fill=colour)
         return picture
 
-    def save_png(self, path, trajectory=None, scale=None) -> None:
+    def save_png(self, path: str | os.PathLike,
+                 trajectory: Sequence[tuple[float, float]] | None = None,
+                 scale: int | None = None) -> None:
         """Write :meth:`to_image` as a PNG, atomically."""
         buffer = io.BytesIO()
         self.to_image(trajectory, scale).save(buffer, format="PNG", compress_level=1)

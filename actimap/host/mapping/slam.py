@@ -26,10 +26,12 @@ and the same grid bytes.
 """
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.geometry import between, compose, inverse, wrap
 from actimap.host.mapping.grid import OccupancyGrid
@@ -89,7 +91,7 @@ class SlamConfig:
 class MatchResult:
     """Outcome of one scan match: the pose, the points that fit, and the mean residual."""
 
-    pose: tuple
+    pose: tuple[float, float, float]
     inliers: int
     points: int
     rms_m: float
@@ -103,11 +105,12 @@ class Slam:
     ``slam.grid``; the path so far ``slam.trajectory``.
     """
 
-    def __init__(self, config=None, grid=None) -> None:
+    def __init__(self, config: SlamConfig | None = None,
+                 grid: OccupancyGrid | None = None) -> None:
         self.config = config or SlamConfig()
         self.grid = grid or OccupancyGrid(self.config.resolution_m)
         self.trajectory: list[Pose2D] = []
-        self.last_match = None
+        self.last_match: MatchResult | None = None
         self._pose = (0.0, 0.0, 0.0)
         self._odom: tuple[float, float, float] | None = None   # latest odometry pose in odom
         self._odom_t: float | None = None
@@ -122,12 +125,12 @@ class Slam:
         self._field_age = 0
 
     @property
-    def pose(self):
+    def pose(self) -> tuple[float, float, float]:
         """Latest pose of ``base_link`` in ``map`` as (x, y, yaw)."""
         return self._pose
 
     @property
-    def map_to_odom(self):
+    def map_to_odom(self) -> tuple[float, float, float]:
         """The ``map → odom`` transform (x, y, yaw) SLAM publishes (REP-105)."""
         if self._odom_at_scan is None:
             return self._pose
@@ -232,7 +235,8 @@ class Slam:
 
     # -- matching -------------------------------------------------------------------------
 
-    def match(self, points, predicted, motion=(0.0, 0.0, 0.0)):
+    def match(self, points: np.ndarray, predicted: tuple[float, float, float],
+              motion: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> MatchResult:
         """Fit base-frame ``points`` to the map near ``predicted``; returns a MatchResult."""
         cfg = self.config
         sparse = thin(points, cfg.match_cell_m)
@@ -307,7 +311,7 @@ class Slam:
                 if abs(step[0]) + abs(step[1]) < cfg.converged_m and abs(step[2]) < cfg.converged_rad:
                     break
         pose[2] = wrap(pose[2])
-        result = tuple(float(v) for v in pose)
+        result = (float(pose[0]), float(pose[1]), float(pose[2]))
         residual = field.distance(*transform(sparse, result).T)
         inlier = residual < cfg.truncation_m[-1]
         rms = float(np.sqrt(np.mean(residual[inlier] ** 2))) if inlier.any() else float("inf")
@@ -343,7 +347,7 @@ class Slam:
         return (predicted[0], predicted[1], wrap(float(yaws[best])))
 
 
-def solve3(a, b):
+def solve3(a: Sequence[Sequence[float]], b: Sequence[float]) -> tuple[float, float, float]:
     """``x`` with ``a x = b`` for a 3×3 (nested lists) by Cramer's rule: the matcher solves
     one per iteration, where ``numpy.linalg.solve``'s call costs more than the arithmetic."""
     (a00, a01, a02), (a10, a11, a12), (a20, a21, a22) = a
@@ -360,14 +364,14 @@ def solve3(a, b):
     return x0, x1, x2
 
 
-def transform(points, pose):
+def transform(points: np.ndarray, pose: Sequence[float]) -> np.ndarray:
     """Points (N, 2) in a frame at ``pose`` → the parent frame."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
     return np.stack([c * points[:, 0] - s * points[:, 1] + pose[0],
                      s * points[:, 0] + c * points[:, 1] + pose[1]], axis=1)
 
 
-def thin(points, cell_m):
+def thin(points: np.ndarray, cell_m: float) -> np.ndarray:
     """One point per ``cell_m`` square (the first in scan order), keeping scan order.
 
     Dense near returns would otherwise outvote the few far ones that fix the pose.
@@ -380,7 +384,8 @@ def thin(points, cell_m):
     return points[np.sort(first)]
 
 
-def scan_normals(points, max_gap_m: float = 0.3, max_bend: float = 0.5):
+def scan_normals(points: np.ndarray, max_gap_m: float = 0.3,
+                 max_bend: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
     """Unit surface normals of a thinned scan (N, 2) from each point's scan neighbours.
 
     A point has a normal (``planar`` True) when both neighbours are within ``max_gap_m``
@@ -414,7 +419,8 @@ class WallField:
     window, or in a window with no walls, are ``known = False``.
     """
 
-    def __init__(self, grid, lo, hi, margin_m, occupied_log_odds: float = 0.0) -> None:
+    def __init__(self, grid: OccupancyGrid, lo: ArrayLike, hi: ArrayLike, margin_m: float,
+                 occupied_log_odds: float = 0.0) -> None:
         res = grid.resolution
         lo = np.asarray(lo) - margin_m
         hi = np.asarray(hi) + margin_m
@@ -444,7 +450,7 @@ class WallField:
         self._labels = labels.ravel()
         self._distance = np.minimum(cell_distance.ravel() * res, self.far)
 
-    def covers(self, lo, hi, margin_m):
+    def covers(self, lo: Sequence[float], hi: Sequence[float], margin_m: float) -> bool:
         """Whether the box [lo, hi] plus ``margin_m`` lies inside the window."""
         return (lo[0] - margin_m >= self.left and lo[1] - margin_m >= self.bottom
                 and hi[0] + margin_m <= self.left + self.width * self.res
@@ -456,7 +462,7 @@ class WallField:
         inside = (u >= 0) & (v >= 0) & (u < self.width) & (v < self.height)
         return np.where(inside, v * self.width + u, 0), inside
 
-    def nearest_xy(self, points):
+    def nearest_xy(self, points: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(walls, known): the nearest wall point (N, 2) to each world point of ``points``
         (N, 2), and whether the point lies in the window."""
         uv = np.floor((points - self._corner) * self._per_cell).astype(np.int64)
@@ -464,7 +470,7 @@ class WallField:
         cell = np.where(inside, uv @ self._stride, 0)
         return self._wall_xy[self._labels[cell]], inside
 
-    def distance(self, x, y):
+    def distance(self, x: ArrayLike, y: ArrayLike) -> np.ndarray:
         """Cell-level distance (metres) to the nearest wall; ``far`` outside the window."""
         cell, inside = self._cells(x, y)
         return np.where(inside, self._distance[cell], self.far)
