@@ -97,7 +97,7 @@ class Inbox:
         self.dropped = dict.fromkeys(self.limits, 0)
         self._ready = (runtime or WALL).condition()
 
-    def post(self, message) -> None:
+    def post(self, message: InputMessage) -> None:
         kind = _KIND[type(message)]
         with self._ready:
             queue = self._queues[kind]

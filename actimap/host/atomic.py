@@ -98,7 +98,7 @@ def _commit(staged: list) -> None:
         _sync_folder(folder)
 
 
-def write_bytes(path, data) -> None:
+def write_bytes(path: str | os.PathLike, data: bytes) -> None:
     """Write ``data`` to ``path`` atomically (at the end of the enclosing :func:`together`,
     if there is one)."""
     path = os.path.abspath(os.fspath(path))
@@ -110,7 +110,7 @@ def write_bytes(path, data) -> None:
         _commit([(tmp, path)])
 
 
-def write_text(path, text) -> None:
+def write_text(path: str | os.PathLike, text: str) -> None:
     """Write ``text`` (UTF-8) to ``path`` atomically."""
     write_bytes(path, text.encode("utf-8"))
 

@@ -7,16 +7,23 @@ that fails part-way — the disk full, an I/O error, a read-only folder — leav
 snapshot's files, all of them, and is one :class:`~actimap.host.errors.OutputError`.
 """
 
+from __future__ import annotations
+
 import json
 import os
 from types import SimpleNamespace
+from typing import TYPE_CHECKING, Any
 
 from actimap.host.atomic import together, write_text
 from actimap.host.errors import OutputError
 from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
 
+if TYPE_CHECKING:   # the pipeline's module does not import this one: names for the hints only
+    from actimap.host.mapping.grid import OccupancyGrid
+    from actimap.host.pipeline import Pipeline
 
-def json_plain(value):
+
+def json_plain(value: Any) -> Any:
     """JSON for the odd numpy scalar in counters."""
     if hasattr(value, "item"):
         return value.item()
@@ -32,14 +39,15 @@ class OutputSnapshot:
     ``status``: the status document, or None (then no ``status.json``).
     """
 
-    def __init__(self, grid, trajectory, document, status=None) -> None:
+    def __init__(self, grid: OccupancyGrid | None, trajectory: list[tuple[float, float]],
+                 document: dict[str, Any], status: dict[str, Any] | None = None) -> None:
         self.grid = grid
         self.trajectory = trajectory
         self.document = document
         self.status = status
 
     @classmethod
-    def of(cls, pipeline):
+    def of(cls, pipeline: Pipeline) -> OutputSnapshot:
         # No map until a scan has returned something: scans with no return (a laser in the
         # open, or capped) leave a grid of no cells, which no image can show.
         grid = pipeline.grid.copy() if pipeline.grid.width and pipeline.grid.height else None
@@ -72,6 +80,6 @@ class OutputSnapshot:
                        json.dumps(self.status, indent=1, default=json_plain) + "\n")
 
 
-def write_outputs(out_dir, pipeline) -> None:
+def write_outputs(out_dir: str, pipeline: Pipeline) -> None:
     """Every output file of the session from the pipeline's current state (atomic writes)."""
     OutputSnapshot.of(pipeline).write(out_dir)

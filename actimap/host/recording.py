@@ -29,6 +29,7 @@ import struct
 import time
 import types
 import typing
+from typing import Any
 
 import numpy as np
 
@@ -142,7 +143,7 @@ def _decode_png(text):
     import cv2
 
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)     # one pass, not a reversed-view copy
-def encode_message(message):
+def encode_message(message: Any) -> str:
     """One recording line (without newline) for a ``host.messages`` record."""
     record = {"type": type(message).__name__}
     for f in dataclasses.fields(message):
@@ -150,7 +151,7 @@ def encode_message(message):
     return json.dumps(record, separators=(",", ":"))
 
 
-def decode_message(line):
+def decode_message(line: str | bytes) -> Any:
     """The ``host.messages`` record stored in one recording line.
 
     Raises ``ValueError`` (the reader names the line) for anything that is not a message
@@ -258,7 +259,7 @@ class Recorder:
         self._pending.append(json.dumps(header).encode("utf-8") + b"\n")
         self._flush()
 
-    def write(self, message) -> None:
+    def write(self, message: Any) -> None:
         """Append ``message``; an OutputError the first time the file cannot take it."""
         if self._fd is None:
             self.lost += 1
@@ -310,7 +311,7 @@ class Recording:
     #: What a truncated recording lost, for the report line.
     truncation = "its last line is torn: the recorder was stopped mid-write, or its disk failed"
 
-    def __init__(self, path) -> None:
+    def __init__(self, path: str | os.PathLike) -> None:
         self.path = os.fspath(path)
         self.truncated = False
         with self._open() as f:
@@ -366,7 +367,7 @@ class Recording:
 MCAP_MAGIC = b"\x89MCAP0\r\n"
 
 
-def open_recording(path):
+def open_recording(path: str | os.PathLike) -> Any:
     """A recording opened for reading, whichever kind it is: a ROS 2 bag (an MCAP file, by
     its first bytes whatever its name, or a rosbag2 folder; ``host.rosbag.BagRecording``)
     or JSON Lines (:class:`Recording`).  Both give ``header`` and the messages in order."""

@@ -12,12 +12,12 @@ exits 2 with something the user can act on instead of a traceback.
 import math
 import os
 import stat
-from typing import Literal, overload
+from typing import BinaryIO, Literal, overload
 
 from actimap.host.errors import InputError
 
 
-def open_regular(path: str | os.PathLike, kind: str, hint: str):
+def open_regular(path: str | os.PathLike, kind: str, hint: str) -> BinaryIO:
     """``path`` opened for binary reading, after checking it is an ordinary file.
 
     ``kind`` names what the file should be ("world file"), ``hint`` says what to do

@@ -91,10 +91,16 @@ class SemanticModel:
     ``footprints`` maps a furniture type to its typical ``(width_m, depth_m)``.
     """
 
-    def __init__(self, furniture, activities, activity_given_furniture,
-                 location_given_furniture, observation_given_activity=None, observations=None,
-                 location_types=LOCATION_TYPES, activity_prior=None, footprints=None,
-                 name: str = "custom", description: str = "", observation_given_activity_by_mode=None) -> None:
+    def __init__(self, furniture: Sequence[str], activities: Sequence[str],
+                 activity_given_furniture: ArrayLike, location_given_furniture: ArrayLike,
+                 observation_given_activity: ArrayLike | None = None,
+                 observations: Sequence[str] | None = None,
+                 location_types: Sequence[str] = LOCATION_TYPES,
+                 activity_prior: ArrayLike | None = None,
+                 footprints: Mapping[str, tuple[float, float]] | None = None,
+                 name: str = "custom", description: str = "",
+                 observation_given_activity_by_mode: Mapping[Any, ArrayLike] | None = None,
+                 ) -> None:
         self.name = str(name)
         self.description = str(description)
         self.furniture = tuple(furniture)
@@ -106,7 +112,7 @@ class SemanticModel:
         self.observation_given_activity = (
             None if observation_given_activity is None
             else np.array(observation_given_activity, dtype=np.float64))
-        self.observation_given_activity_by_mode: dict[str | None, np.ndarray | None] = {
+        self.observation_given_activity_by_mode: dict[str | None, np.ndarray] = {
             str(mode): np.array(matrix, dtype=np.float64)
             for mode, matrix in dict(observation_given_activity_by_mode or {}).items()}
         if activity_prior is None:

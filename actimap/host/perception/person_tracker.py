@@ -53,6 +53,7 @@ import numpy as np
 from actimap.host.geometry import to_parent, wrap
 from actimap.host.messages import LaserScan, PersonFix
 from actimap.host.perception.legs import leg_clusters, scan_points
+from actimap.host.perception.wearer import WearerEstimate
 from actimap.host.tuning import tunable
 
 
@@ -191,7 +192,8 @@ class PersonTracker:
                           float(reported[0, 0]), float(reported[0, 1]), float(reported[1, 1]),
                           ranged_by)
 
-    def on_wearer(self, t: float, estimate, walking: Optional[bool]) -> None:
+    def on_wearer(self, t: float, estimate: Optional[WearerEstimate],
+                  walking: Optional[bool]) -> None:
         """Out of view: fold in the wearer's dead-reckoned position
         (:class:`~host.perception.wearer.WearerEstimate`) while they walk on."""
         if self.state is None or estimate is None or self.fix_t is None:

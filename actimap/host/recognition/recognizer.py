@@ -53,7 +53,7 @@ from typing import Any
 
 import numpy as np
 
-from actimap.host.messages import BodyActivity, ImuSample, NodeStatus
+from actimap.host.messages import BodyActivity, ImuSample, NodeStatus, Record
 from actimap.host.recognition import modelfile
 from actimap.host.recognition.body import BodyModel
 from actimap.host.recognition.daily import DailyModel, UprightReference, bout_postures, window_mode
@@ -80,7 +80,7 @@ def load_models(folder: str | None = None) -> tuple[BodyModel, GestureModel, Dai
 
 
 @lru_cache(maxsize=1)
-def shipped_models():
+def shipped_models() -> tuple[BodyModel, GestureModel, DailyModel]:
     """The shipped (body, gesture, daily) models, loaded once."""
     return load_models()
 
@@ -181,7 +181,7 @@ class ActivityRecognizer:
         self._start_decoders()
 
     @property
-    def max_latency_s(self):
+    def max_latency_s(self) -> float:
         """Worst-case delay from a window's end to the record describing it."""
         return self.config.slack_s + self.body.max_delay * self.config.hop_s + SAMPLE_PERIOD_S
 
@@ -212,7 +212,7 @@ class ActivityRecognizer:
         else:
             self._sleep_reported[loc] = None
 
-    def push(self, sample: ImuSample) -> list:
+    def push(self, sample: ImuSample) -> list[Record]:
         loc = self._route(sample)
         t = float(sample.t)
         if loc not in self._rings or not math.isfinite(t):
@@ -241,7 +241,7 @@ class ActivityRecognizer:
         self._now = t
         return self._process_until(t - self.config.slack_s)
 
-    def advance(self, now):
+    def advance(self, now: float) -> list[Record]:
         """The host clock's tick (seconds, the samples' time base): process windows up to
         ``now - slack_s`` even if no sample arrives, so decisions keep their deadline
         through radio silence.  The agent calls this on a timer; replays need not."""
@@ -251,7 +251,7 @@ class ActivityRecognizer:
         self._now = now
         return self._process_until(now - self.config.slack_s)
 
-    def flush(self):
+    def flush(self) -> list[Record]:
         """End of stream: process what is buffered, decide every pending body step."""
         out = self._process_until(self._now)
         out.extend(self._body_records(self._viterbi.flush()))

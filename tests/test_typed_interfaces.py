@@ -1,0 +1,64 @@
+"""Typed interfaces (issue 14): the modules of actimap/host and actimap/tools listed here
+annotate every public function and method (each parameter and the return), so mypy
+checks their bodies and their callers; a module leaves the list only by a decision, and
+joins it once typed.  The rest of host/ and tools/ is not typed yet — drivers, emulators,
+recognition models, tools — and mypy reads it as it is.  Static: ast only, no imports."""
+
+import ast
+from pathlib import Path
+
+import pytest
+
+PACKAGE = Path(__file__).resolve().parents[1] / "actimap"
+
+TYPED = (
+    "host/agent.py", "host/atomic.py", "host/config.py", "host/devices.py",
+    "host/drivers/driver.py", "host/drivers/mjpeg.py", "host/errors.py",
+    "host/fleet/learn.py", "host/fleet/service.py", "host/fleet/session.py",
+    "host/geometry.py", "host/mapping/grid.py", "host/mapping/semantic.py",
+    "host/mapping/slam.py", "host/mapping/visits.py", "host/mapping/walls.py",
+    "host/messages.py", "host/outputs.py", "host/perception/person_tracker.py",
+    "host/pipeline.py", "host/recognition/recognizer.py", "host/recording.py",
+    "host/ros2_zenoh.py", "host/runtime.py", "host/signals.py", "host/tuning.py",
+    "host/validate.py", "host/view.py",
+    "tools/bench/fleet.py", "tools/bench/sim.py", "tools/calibration.py",
+    "tools/emulators/energy.py", "tools/emulators/process.py", "tools/fleet_cli.py",
+    "tools/fleet_eval.py", "tools/simtime/board.py", "tools/simtime/faults.py",
+    "tools/simtime/firmware_loader.py", "tools/simtime/kernel.py",
+    "tools/simtime/protocol_sim.py", "tools/sweep.py", "tools/world_cli.py",
+    "tools/worldgen.py",
+)
+
+
+def _untyped(tree):
+    """Names of the public functions and methods that lack an annotation."""
+    missing = []
+
+    def visit(body, prefix):
+        for node in body:
+            if isinstance(node, (ast.FunctionDef, ast.AsyncFunctionDef)):
+                if node.name.startswith("_") and node.name != "__init__":
+                    continue
+                args = node.args
+                params = [a for a in args.posonlyargs + args.args + args.kwonlyargs
+                          if a.arg not in ("self", "cls")]
+                params += [a for a in (args.vararg, args.kwarg) if a is not None]
+                if node.returns is None or any(a.annotation is None for a in params):
+                    missing.append(prefix + node.name)
+            elif isinstance(node, ast.ClassDef) and not node.name.startswith("_"):
+                visit(node.body, node.name + ".")
+
+    visit(tree.body, "")
+    return missing
+
+
+@pytest.mark.parametrize("module", TYPED)
+def test_every_public_function_of_a_typed_module_is_annotated(module):
+    tree = ast.parse((PACKAGE / module).read_text(encoding="utf-8"))
+    assert _untyped(tree) == [], f"actimap/{module}: annotate these or drop it from TYPED"
+
+
+def test_the_check_sees_a_missing_annotation():
+    tree = ast.parse("def f(x: int) -> int: ...\ndef g(x) -> int: ...\n"
+                     "class C:\n    def m(self, *args: int): ...\n    def _p(self, y): ...\n")
+    assert _untyped(tree) == ["g", "C.m"]
