@@ -29,6 +29,7 @@ import sys
 import tempfile
 import threading
 import traceback
+from collections.abc import Sequence
 from pathlib import Path
 
 from actimap.host import __version__
@@ -71,7 +72,7 @@ def _available_commands():
         yield verb, module
 
 
-def build_parser():
+def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="actimap",
         description="Robot semantic mapping through wearable-sensor activity recognition.",
@@ -85,7 +86,7 @@ def build_parser():
     return parser
 
 
-def main(argv=None):
+def main(argv: Sequence[str] | None = None) -> int:
     parser = build_parser()
     args = parser.parse_args(argv)
     if not getattr(args, "_run", None):

@@ -8,6 +8,8 @@ advertised port is the agent's read-only HTTP status endpoint.  Both sides take 
 
 import socket
 import time
+from collections.abc import Sequence
+from typing import Any
 
 from zeroconf import IPVersion, ServiceBrowser, ServiceInfo, ServiceListener, Zeroconf
 
@@ -25,12 +27,13 @@ def _zeroconf(interfaces):
 class Advertiser:
     """Registers one agent's service record for as long as it runs."""
 
-    def __init__(self, agent_id, port, address: str = "127.0.0.1", interfaces=None) -> None:
+    def __init__(self, agent_id: str, port: int, address: str = "127.0.0.1",
+                 interfaces: Sequence[str] | None = None) -> None:
         self.agent_id = agent_id
         self.port = port
         self.address = address
         self._interfaces = interfaces
-        self._zc = None
+        self._zc: Zeroconf | None = None
         self.info = ServiceInfo(
             SERVICE_TYPE,
             f"actimap-{agent_id}.{SERVICE_TYPE}",
@@ -40,9 +43,9 @@ class Advertiser:
             server=f"actimap-{agent_id}.local.",
         )
 
-    def start(self):
-        self._zc = _zeroconf(self._interfaces)
-        self._zc.register_service(self.info)
+    def start(self) -> "Advertiser":
+        zc = self._zc = _zeroconf(self._interfaces)
+        zc.register_service(self.info)
         return self
 
     def stop(self) -> None:
@@ -74,7 +77,7 @@ class _Collector(ServiceListener):
         pass
 
 
-def agent_record(info):
+def agent_record(info: ServiceInfo) -> dict[str, Any]:
     """A plain dict for one resolved service: id, version, address, port, name."""
     props = {k.decode(): (v.decode() if v is not None else "") for k, v in info.properties.items()}
     addresses = info.parsed_addresses()
@@ -87,7 +90,8 @@ def agent_record(info):
     }
 
 
-def discover(timeout_s: float = 2.0, interfaces=None):
+def discover(timeout_s: float = 2.0,
+             interfaces: Sequence[str] | None = None) -> list[dict[str, Any]]:
     """Browse for ``timeout_s`` seconds and return the agents found, sorted by id."""
     zc = _zeroconf(interfaces)
     try:

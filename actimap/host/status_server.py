@@ -22,8 +22,9 @@ import socket
 import sys
 import threading
 import time
+from collections.abc import Callable
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Literal
+from typing import Any, Literal
 
 from actimap.host.errors import InputError
 
@@ -128,7 +129,8 @@ class _CappedServer(ThreadingHTTPServer):
 class StatusServer:
     """Serves ``status()`` (a callable returning a JSON-able dict) and files in ``out_dir``."""
 
-    def __init__(self, status, out_dir, host: str = "127.0.0.1", port=0, allow_remote: bool = False) -> None:
+    def __init__(self, status: Callable[[], dict[str, Any]], out_dir: str,
+                 host: str = "127.0.0.1", port: int = 0, allow_remote: bool = False) -> None:
         if not _is_loopback(host) and not allow_remote:
             raise InputError(f"status endpoint: refusing to bind {host!r} beyond loopback; "
                              "pass --bind ADDRESS to expose it on purpose")
@@ -144,12 +146,12 @@ class StatusServer:
             raise InputError(f"status endpoint: cannot listen on {host}:{port} "
                              f"({err.strerror or err}); choose another --bind address or "
                              "--status-port") from None
-        self._thread = None
+        self._thread: threading.Thread | None = None
 
     @property
-    def address(self):
+    def address(self) -> tuple[str, int]:
         host, port = self._httpd.server_address[:2]
-        return host, port
+        return str(host), port       # an IPv4 server's address is (text, port)
 
     @property
     def url(self) -> str:
@@ -208,10 +210,10 @@ class StatusServer:
 
         return Handler
 
-    def start(self):
-        self._thread = threading.Thread(target=self._httpd.serve_forever, name="status-http",
-                                        daemon=True)
-        self._thread.start()
+    def start(self) -> "StatusServer":
+        thread = self._thread = threading.Thread(target=self._httpd.serve_forever,
+                                                 name="status-http", daemon=True)
+        thread.start()
         return self
 
     def stop(self) -> None:

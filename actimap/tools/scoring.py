@@ -8,11 +8,16 @@ within the location-type distance of its footprint, by side (DESIGN §3, Fig. 3)
 from __future__ import annotations
 
 import math
-from typing import Callable, Iterable
+from typing import TYPE_CHECKING, Callable, Iterable, Sequence
 
 import numpy as np
 
 from actimap.host.mapping.location_type import location_type_of_sides
+
+if TYPE_CHECKING:   # run-time imports would pull the emulators into every scoring caller
+    from actimap.host.mapping.grid import OccupancyGrid
+    from actimap.tools.emulators.person import StepTruth
+    from actimap.tools.emulators.world import Furniture, World
 
 #: A place further than this from every activity's truth is not that piece's place (m).
 MAX_PLACE_ERROR_M = 1.0
@@ -28,7 +33,7 @@ def _segment_distance(points: np.ndarray, a: np.ndarray, b: np.ndarray) -> np.nd
     return np.linalg.norm(points - (a + t[:, None] * ab), axis=1)
 
 
-def true_location_type(world, furniture) -> str:
+def true_location_type(world: World, furniture: Furniture) -> str:
     """The location type of one piece from the world's walls (not from any map)."""
     walls = [(np.asarray(a, float), np.asarray(b, float)) for a, b in world.walls]
     d, w = furniture.depth / 2.0, furniture.width / 2.0
@@ -47,7 +52,7 @@ def true_location_type(world, furniture) -> str:
     return location_type_of_sides(walled)
 
 
-def in_mapped_space(grid, x: float, y: float, reach_m: float = 1.5, rays: int = 8,
+def in_mapped_space(grid: OccupancyGrid, x: float, y: float, reach_m: float = 1.5, rays: int = 8,
                     min_rays: int = 5) -> bool:
     """True when the map holds the space round (x, y): of ``rays`` directions, at least
     ``min_rays`` meet a known cell of ``grid`` (free floor, a wall, a piece's outline)
@@ -67,7 +72,7 @@ def in_mapped_space(grid, x: float, y: float, reach_m: float = 1.5, rays: int = 
     return int(known.any(axis=1).sum()) >= min_rays
 
 
-def score_places(places: Iterable[dict], steps, world,
+def score_places(places: Iterable[dict], steps: Sequence[StepTruth], world: World,
                  map_to_world: Callable[[float, float], tuple[float, float]]) -> dict:
     """Per furniture piece the person used: the label, place error and location type of
     the run's place nearest where the person performed its activity.

@@ -35,9 +35,12 @@ furniture seen only as legs is footprinted by its nearest leg.
 """
 
 import math
+from collections.abc import Iterable, Mapping, Sequence
+from typing import Any
 
 import cv2
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.geometry import to_parent
 from actimap.vocabulary import LOCATION_TYPES
@@ -65,7 +68,8 @@ class OccupancyView:
 
     __slots__ = ("probability", "resolution", "origin")
 
-    def __init__(self, probability, resolution, origin) -> None:
+    def __init__(self, probability: ArrayLike, resolution: float,
+                 origin: Sequence[float]) -> None:
         self.probability = np.asarray(probability, dtype=np.float64)
         if self.probability.ndim != 2:
             raise ValueError("an occupancy array must be 2-D (rows = y, columns = x)")
@@ -75,15 +79,15 @@ class OccupancyView:
         self.origin = (float(origin[0]), float(origin[1]))
 
     @property
-    def height(self):
+    def height(self) -> int:
         return self.probability.shape[0]
 
     @property
-    def width(self):
+    def width(self) -> int:
         return self.probability.shape[1]
 
 
-def as_occupancy(grid):
+def as_occupancy(grid: Any) -> OccupancyView:
     """An :class:`OccupancyView` of ``grid``.
 
     Accepts an ``OccupancyView``; an object with ``resolution``, ``origin`` and either a
@@ -121,8 +125,8 @@ class LocationAnalysis:
     __slots__ = ("location_type", "footprint", "walled_sides", "orientation_rad",
                  "found_furniture")
 
-    def __init__(self, location_type, footprint, walled_sides, orientation_rad,
-                 found_furniture) -> None:
+    def __init__(self, location_type: str, footprint: Any, walled_sides: Iterable[str],
+                 orientation_rad: float, found_furniture: bool) -> None:
         self.location_type = location_type
         self.footprint = footprint
         self.walled_sides = walled_sides
@@ -134,7 +138,7 @@ class LocationAnalysis:
                 f"furniture={self.found_furniture})")
 
 
-def location_type_of_sides(walled_sides):
+def location_type_of_sides(walled_sides: Iterable[str]) -> str:
     """Fig. 3 from the set of walled sides: 0 free, 1 wall, 2 adjacent corner, 2 opposite
     between_walls, 3 or 4 enclosed."""
     walled = set(walled_sides)
@@ -158,9 +162,12 @@ class LocationTypeClassifier:
     ``side_coverage``: the fraction of a side that must have wall within the distance.
     """
 
-    def __init__(self, wall_distance_m: float = 0.2, footprints=None, occupied_threshold: float = 0.65,
-                 wall_min_length_m=None, search_radius_m: float = 1.0, person_radius_m: float = 0.2,
-                 window_m: float = 3.0, side_coverage: float = 0.5, default_size_m: float = 0.5) -> None:
+    def __init__(self, wall_distance_m: float = 0.2,
+                 footprints: Mapping[str, tuple[float, float]] | None = None,
+                 occupied_threshold: float = 0.65, wall_min_length_m: float | None = None,
+                 search_radius_m: float = 1.0, person_radius_m: float = 0.2,
+                 window_m: float = 3.0, side_coverage: float = 0.5,
+                 default_size_m: float = 0.5) -> None:
         sizes = [max(w, d) for w, d in dict(footprints or {}).values()]
         depths = [min(w, d) for w, d in dict(footprints or {}).values()]
         self.wall_distance_m = float(wall_distance_m)
@@ -176,11 +183,11 @@ class LocationTypeClassifier:
         self.hidden_reach_m = float(max(sizes, default=2.0))
         self.default_size_m = float(default_size_m)
 
-    def classify(self, grid, x, y):
+    def classify(self, grid: Any, x: float, y: float) -> str:
         """The location type name of a place where the person stood/sat at (x, y)."""
         return self.analyse(grid, x, y).location_type
 
-    def analyse(self, grid, x, y):
+    def analyse(self, grid: Any, x: float, y: float) -> LocationAnalysis:
         view = as_occupancy(grid)
         res = view.resolution
         probability = np.nan_to_num(view.probability, nan=0.5)
@@ -358,7 +365,7 @@ class LocationTypeClassifier:
         return hits.size > 0 and hits.mean() >= self.side_coverage
 
 
-def classify_location(grid, x, y, **options):
+def classify_location(grid: Any, x: float, y: float, **options: Any) -> str:
     """One-shot :meth:`LocationTypeClassifier.classify` (options as its constructor)."""
     return LocationTypeClassifier(**options).classify(grid, x, y)
 

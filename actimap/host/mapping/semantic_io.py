@@ -19,14 +19,17 @@ import io
 import json
 import math
 import os
+from collections.abc import Sequence
+from typing import Any
 
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from actimap.host.atomic import write_bytes, write_text
 from actimap.host.errors import InputError
+from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.mapping.location_type import OccupancyView, as_occupancy
-from actimap.host.mapping.semantic import FurnitureBelief, Place
+from actimap.host.mapping.semantic import FurnitureBelief, Place, SemanticMap
 
 VERSION = 1
 
@@ -45,13 +48,14 @@ TYPE_COLOURS = {
 }
 
 
-def type_colour(furniture_type):
+def type_colour(furniture_type: str) -> tuple[int, int, int]:
     """An RGB colour for a furniture type, the same in every picture."""
     if furniture_type in TYPE_COLOURS:
         return TYPE_COLOURS[furniture_type]
     seed = sum((i + 1) * ord(ch) for i, ch in enumerate(furniture_type))
     hue = (seed * 0.61803398875) % 1.0
-    return tuple(int(255 * c) for c in _hsv_to_rgb(hue, 0.65, 0.8))
+    r, g, b = (int(255 * c) for c in _hsv_to_rgb(hue, 0.65, 0.8))
+    return r, g, b
 
 
 def _hsv_to_rgb(h, s, v):
@@ -64,7 +68,7 @@ def _hsv_to_rgb(h, s, v):
 # -- semantic.json ----------------------------------------------------------------------
 
 
-def to_document(semantic_map, map_name: str = "map.yaml"):
+def to_document(semantic_map: SemanticMap, map_name: str = "map.yaml") -> dict[str, Any]:
     """The ``semantic.json`` object of a :class:`SemanticMap`."""
     model = semantic_map.model
     places = []
@@ -88,17 +92,18 @@ def to_document(semantic_map, map_name: str = "map.yaml"):
             "places": places}
 
 
-def save_semantic_json(path, semantic_map, map_name: str = "map.yaml") -> None:
+def save_semantic_json(path: str | os.PathLike, semantic_map: SemanticMap,
+                       map_name: str = "map.yaml") -> None:
     """Write ``semantic.json`` atomically."""
     save_document(path, to_document(semantic_map, map_name))
 
 
-def save_document(path, document) -> None:
+def save_document(path: str | os.PathLike, document: dict[str, Any]) -> None:
     """Write a :func:`to_document` object as ``semantic.json``, atomically."""
     write_text(path, json.dumps(document, indent=2, sort_keys=False) + "\n")
 
 
-def load_semantic_json(path, semantic_map):
+def load_semantic_json(path: str | os.PathLike, semantic_map: SemanticMap) -> SemanticMap:
     """Read ``semantic.json`` into ``semantic_map`` (its model must know every furniture type
     in the file), replacing its places; returns the map.  ``InputError`` names the problem."""
     try:
@@ -141,7 +146,8 @@ def load_semantic_json(path, semantic_map):
 # -- semantic.png -----------------------------------------------------------------------
 
 
-def render_semantic_png(grid, places, scale=None):
+def render_semantic_png(grid: OccupancyGrid | None, places: Sequence[Any],
+                        scale: int | None = None) -> Image.Image:
     """A picture of the map with every place labelled.
 
     ``grid``: anything :func:`host.mapping.location_type.as_occupancy` accepts (the SLAM
@@ -155,7 +161,7 @@ def render_semantic_png(grid, places, scale=None):
         scale = max(1, min(6, 900 // max(1, view.width, view.height)))
     grey = _grey(view.probability)
     floor = Image.fromarray(np.flipud(grey)).convert("RGB")
-    floor = floor.resize((view.width * scale, view.height * scale), Image.NEAREST)
+    floor = floor.resize((view.width * scale, view.height * scale), Image.Resampling.NEAREST)
     height_px = floor.height
     font = _font(14)
     small = _font(12)
@@ -174,7 +180,7 @@ def render_semantic_png(grid, places, scale=None):
 
     draw = ImageDraw.Draw(picture)
     radius = max(5, int(0.15 / view.resolution * scale))
-    taken = []
+    taken: list[tuple[int, int, int, int]] = []   # label boxes drawn so far
     for place in places:
         label, probability, x, y = _place_fields(place)
         colour = type_colour(label)
@@ -190,14 +196,16 @@ def render_semantic_png(grid, places, scale=None):
     return picture
 
 
-def save_semantic_png(path, grid, places, scale=None) -> None:
+def save_semantic_png(path: str | os.PathLike, grid: OccupancyGrid | None,
+                      places: Sequence[Any], scale: int | None = None) -> None:
     """Write :func:`render_semantic_png` as a PNG, atomically."""
     buffer = io.BytesIO()
     render_semantic_png(grid, places, scale).save(buffer, format="PNG", compress_level=1)
     write_bytes(path, buffer.getvalue())
 
 
-def save_outputs(folder, semantic_map, grid, map_name: str = "map.yaml") -> None:
+def save_outputs(folder: str, semantic_map: SemanticMap, grid: OccupancyGrid | None,
+                 map_name: str = "map.yaml") -> None:
     """``semantic.json`` and ``semantic.png`` into ``folder`` (both atomic)."""
     save_semantic_json(os.path.join(folder, "semantic.json"), semantic_map, map_name)
     save_semantic_png(os.path.join(folder, "semantic.png"), grid, semantic_map.places)

@@ -14,15 +14,17 @@ Reading the camera is a driver's work: :mod:`actimap.host.drivers.camera`.
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 
 class CameraModel:
     """Pinhole intrinsics plus the mount (height, pitch, offset) of the robot's camera."""
 
-    def __init__(self, width=640, height=480, hfov_rad=math.radians(90.0), height_m: float = 1.0,
-                 pitch_rad: float = 0.0, mount_x_m: float = 0.0) -> None:
+    def __init__(self, width: int = 640, height: int = 480, hfov_rad: float = math.radians(90.0),
+                 height_m: float = 1.0, pitch_rad: float = 0.0, mount_x_m: float = 0.0) -> None:
         if not 0 < hfov_rad < math.pi:
             raise ValueError(f"horizontal field of view must be in (0, pi) rad, got {hfov_rad!r}")
         self.width = int(width)
@@ -40,17 +42,17 @@ class CameraModel:
                 f" f {self.fx:.1f} px, height {self.height_m} m,"
                 f" pitch {math.degrees(self.pitch_rad):.1f} deg)")
 
-    def resized(self, width, height):
+    def resized(self, width: int, height: int) -> "CameraModel":
         """The same lens and mount at another image size (same horizontal field of view)."""
         return CameraModel(width, height, self.hfov_rad, self.height_m, self.pitch_rad,
                            self.mount_x_m)
 
     @property
-    def matrix(self):
+    def matrix(self) -> np.ndarray:
         """The 3x3 intrinsic matrix K (OpenCV convention: x right, y down, z forward)."""
         return np.array([[self.fx, 0.0, self.cx], [0.0, self.fy, self.cy], [0.0, 0.0, 1.0]])
 
-    def rays(self, u, v):
+    def rays(self, u: ArrayLike, v: ArrayLike) -> tuple[Any, Any, Any]:
         """Viewing directions of pixels (u, v) as (forward, left, up) arrays, robot axes.
 
         Not normalised: the component along the optical axis is 1.
@@ -60,17 +62,17 @@ class CameraModel:
         cp, sp = math.cos(self.pitch_rad), math.sin(self.pitch_rad)
         return cp + b * sp, -a, sp - b * cp
 
-    def bearing(self, u, v):
+    def bearing(self, u: ArrayLike, v: ArrayLike) -> Any:
         """Bearing (rad, counter-clockwise from the robot's x axis) of pixels (u, v)."""
         forward, left, _ = self.rays(u, v)
         return np.arctan2(left, forward)
 
-    def elevation_tan(self, u, v):
+    def elevation_tan(self, u: ArrayLike, v: ArrayLike) -> Any:
         """tan(elevation above the horizontal) of the rays through pixels (u, v)."""
         forward, left, up = self.rays(u, v)
         return up / np.hypot(forward, left)
 
-    def project(self, x, y, z):
+    def project(self, x: ArrayLike, y: ArrayLike, z: ArrayLike) -> tuple[Any, Any]:
         """Pixel (u, v) of robot-frame points (x forward, y left, z up from the floor), metres.
 
         Points behind the camera give ``nan``.

@@ -26,6 +26,7 @@ specks) and closing (fills holes), and the largest connected blob is the shirt.
 import dataclasses
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import cv2
 import numpy as np
@@ -62,7 +63,7 @@ class Blob:
     bottom: int
 
     @property
-    def fill(self):
+    def fill(self) -> float:
         """Fraction of the bounding box the blob covers (a shirt is nearly solid)."""
         return self.area_px / float((self.right - self.left + 1) * (self.bottom - self.top + 1))
 
@@ -75,8 +76,11 @@ ORANGE_HSV_HIGH = (22, 255, 255)
 class ColourTracker:
     """HSV colour-blob tracker: frame -> :class:`PersonFix` (or None when nothing is seen)."""
 
-    def __init__(self, camera=None, hsv_low=ORANGE_HSV_LOW, hsv_high=ORANGE_HSV_HIGH,
-                 shirt=ShirtModel(), open_px=3, close_px=7, min_area_px=80) -> None:
+    def __init__(self, camera: CameraModel | None = None,
+                 hsv_low: tuple[int, int, int] = ORANGE_HSV_LOW,
+                 hsv_high: tuple[int, int, int] = ORANGE_HSV_HIGH,
+                 shirt: ShirtModel = ShirtModel(), open_px: int = 3, close_px: int = 7,
+                 min_area_px: int = 80) -> None:
         self.camera = camera or CameraModel()
         self.hsv_low = tuple(int(c) for c in hsv_low)
         self.hsv_high = tuple(int(c) for c in hsv_high)
@@ -91,7 +95,7 @@ class ColourTracker:
 
     # ------------------------------------------------------------------ segmentation
 
-    def mask(self, frame):
+    def mask(self, frame: np.ndarray) -> np.ndarray:
         """The cleaned binary mask (uint8, 255 = shirt colour) of a BGR frame.
 
         Coarse to fine: the colour test runs first on every other pixel of every other row,
@@ -130,7 +134,7 @@ class ColourTracker:
             mask = cv2.morphologyEx(mask, cv2.MORPH_CLOSE, self._close)
         return mask
 
-    def blob(self, frame):
+    def blob(self, frame: np.ndarray) -> Blob | None:
         """The largest blob of the shirt's colour, or None if none reaches ``min_area_px``.
 
         Blobs are outer contours (far cheaper than labelling every pixel); a contour runs
@@ -157,7 +161,8 @@ class ColourTracker:
             self.camera = cam = cam.resized(frame.shape[1], frame.shape[0])
         return cam
 
-    def locate(self, blob, camera=None):
+    def locate(self, blob: Blob,
+               camera: CameraModel | None = None) -> tuple[float, float, float]:
         """(bearing rad, range m, confidence) of a blob, relative to the robot's centre."""
         cam = camera or self.camera
         shirt = self.shirt
@@ -220,7 +225,7 @@ class ColourTracker:
             h = math.sqrt(min(max(a * a + b * b - w * w, a * a), b * b))
         return h
 
-    def track(self, frame, t, pose=None):
+    def track(self, frame: np.ndarray, t: float, pose: Any = None) -> PersonFix | None:
         """The person in ``frame`` (taken at ``t`` s) as a PersonFix, or None if not seen.
 
         With ``pose`` (anything with ``x``, ``y``, ``yaw``: the robot's map pose at ``t``)
@@ -243,7 +248,7 @@ def _from_one_edge(edge_above_camera_m, tan_edge):
     return edge_above_camera_m / tan_edge
 
 
-def person_in_map(fix, pose):
+def person_in_map(fix: PersonFix, pose: Any) -> PersonFix:
     """``fix`` with the person's map position from the robot's pose (paper §3.3)."""
     heading = pose.yaw + fix.bearing_rad
     return dataclasses.replace(fix, x=pose.x + fix.range_m * math.cos(heading),

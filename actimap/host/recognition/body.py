@@ -18,7 +18,12 @@ decided from whichever nodes delivered it, and the decoder's likelihoods stay on
 (each network's posterior divided by its own training prior).
 """
 
+import os
+from collections.abc import Collection, Mapping, Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.errors import InputError
 from actimap.host.recognition import modelfile
@@ -32,7 +37,8 @@ from actimap.vocabulary import BODY_ACTIVITIES
 BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))
 
 
-def fusion_inputs(coarse, feats, subset=BODY_LOCATIONS, features: str = "raw"):
+def fusion_inputs(coarse: Mapping[str, np.ndarray], feats: Mapping[str, np.ndarray],
+                  subset: Sequence[str] = BODY_LOCATIONS, features: str = "raw") -> np.ndarray:
     """Fusion network input of the nodes in ``subset``: their coarse posteriors, postures
     and posture changes (``coarse``/``feats``: location -> (W, ·), ``feats`` in the
     feature set ``features`` of ``BODY_FEATURE_SETS``: 9 columns a node raw, 7 invariant)."""
@@ -63,7 +69,9 @@ class BodyModel:
 
     kind = "body"
 
-    def __init__(self, nn_waist, nn_thigh, fusions, start, trans, priors, max_delay, meta=None) -> None:
+    def __init__(self, nn_waist: Mlp, nn_thigh: Mlp, fusions: Mapping[tuple[str, ...], Mlp],
+                 start: ArrayLike, trans: ArrayLike, priors: Mapping[tuple[str, ...], ArrayLike],
+                 max_delay: int, meta: Mapping[str, Any] | None = None) -> None:
         self.coarse_nets = {"waist": nn_waist, "thigh": nn_thigh}
         self.fusions = {tuple(k): v for k, v in fusions.items()}
         self.start = np.asarray(start, float)
@@ -75,25 +83,26 @@ class BodyModel:
         self._transform = BODY_FEATURE_SETS[self.features][0]
 
     @property
-    def fusion(self):
+    def fusion(self) -> Mlp:
         return self.fusions[BODY_LOCATIONS]
 
     @property
-    def prior(self):
+    def prior(self) -> np.ndarray:
         return self.priors[BODY_LOCATIONS]
 
     @property
-    def subsets(self):
+    def subsets(self) -> tuple[tuple[str, ...], ...]:
         """The body-node subsets this model decides from (older model files: the pair)."""
         return tuple(self.fusions)
 
-    def subset_of(self, locations):
+    def subset_of(self, locations: Collection[str]) -> tuple[str, ...]:
         """The largest subset of the nodes ``locations`` this model has a network for, or
         () when it has none (the decoder then gets a flat likelihood)."""
         present = tuple(loc for loc in BODY_LOCATIONS if loc in locations)
         return present if present in self.fusions else ()
 
-    def posterior(self, feat_waist=None, feat_thigh=None):
+    def posterior(self, feat_waist: np.ndarray | None = None,
+                  feat_thigh: np.ndarray | None = None) -> np.ndarray:
         """Fusion posterior over body activities (W, 6) of window features (W, 11) of the
         nodes that delivered (None for one that did not)."""
         feats = {loc: self._transform(f) for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
@@ -103,16 +112,17 @@ class BodyModel:
         return self.fusions[subset].predict_proba(
             fusion_inputs(coarse, feats, subset, self.features))
 
-    def likelihood(self, feat_waist=None, feat_thigh=None):
+    def likelihood(self, feat_waist: np.ndarray | None = None,
+                   feat_thigh: np.ndarray | None = None) -> np.ndarray:
         """HMM observation likelihoods (W, 6), up to a constant per window."""
         subset = tuple(loc for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
                        if f is not None)
         return self.posterior(feat_waist, feat_thigh) / self.priors[subset]
 
-    def decoder(self):
+    def decoder(self) -> BoundedViterbi:
         return BoundedViterbi(self.start, self.trans, self.max_delay)
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike) -> None:
         arrays = {"start": self.start, "trans": self.trans}
         arrays.update(self.coarse_nets["waist"].to_arrays("nn_waist"))
         arrays.update(self.coarse_nets["thigh"].to_arrays("nn_thigh"))
@@ -124,7 +134,7 @@ class BodyModel:
             subsets=["+".join(s) for s in self.fusions]))
 
     @classmethod
-    def load(cls, path=None):
+    def load(cls, path: str | os.PathLike | None = None) -> "BodyModel":
         path = path or modelfile.model_path(cls.kind)
         arrays, meta = modelfile.load(path, cls.kind)
         if meta.get("features", "raw") not in BODY_FEATURE_SETS:

@@ -28,7 +28,12 @@ makes the bout's belief that mode's, while one window a radio dropout cost does 
 semantic map weighs the emission by that mode's own ``P(O|A)``.
 """
 
+import os
+from collections.abc import Collection, Mapping, Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.messages import DailyActivity
 from actimap.host.recognition import modelfile
@@ -48,7 +53,9 @@ from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 _STATIONARY_IDX = [BODY_ACTIVITIES.index(name) for name in STATIONARY]
 
 
-def daily_inputs(body_posterior, feats, tilt, hand=None):
+def daily_inputs(body_posterior: np.ndarray, feats: Mapping[str, np.ndarray],
+                 tilt: Mapping[str, ArrayLike],
+                 hand: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
     """The daily network's input (W, ·) of one mode, from per-window pieces (each (W, ·)).
 
     ``feats``/``tilt``: location -> body features (W, F) / tilt (W,) of the body nodes the
@@ -68,7 +75,7 @@ def daily_inputs(body_posterior, feats, tilt, hand=None):
     return np.concatenate(parts, axis=1)
 
 
-def window_mode(feats, hand):
+def window_mode(feats: Collection[str], hand: object | None) -> str:
     """The mode name of a window with body features ``feats`` (location -> ·) and ``hand``
     (anything, or None when the hand node delivered nothing)."""
     return mode_name(list(feats) + ([] if hand is None else ["hand"]))
@@ -84,12 +91,13 @@ class UprightReference:
     an upright chair differs by ~10°, less than the ±15° a node can sit askew).  Each
     node's reference learns from the windows that node delivered."""
 
-    def __init__(self, tau=400) -> None:
+    def __init__(self, tau: float = 400) -> None:
         self.tau = float(tau)
         self.ref = {loc: np.array([0.0, 0.0, 1.0]) for loc in BODY_LOCATIONS}
         self.n = dict.fromkeys(BODY_LOCATIONS, 0)
 
-    def step(self, body_posterior, means):
+    def step(self, body_posterior: np.ndarray,
+             means: Mapping[str, ArrayLike]) -> dict[str, float]:
         """Update on an upright window, then the tilts {location: rad} of this window's
         nodes (``means``: location -> mean specific force (3,) of the nodes it has)."""
         upright = body_posterior[_UPRIGHT_IDX].sum() >= 0.9
@@ -105,7 +113,7 @@ class UprightReference:
         return out
 
 
-def tilts(body_posterior, feats):
+def tilts(body_posterior: np.ndarray, feats: Mapping[str, np.ndarray]) -> dict[str, np.ndarray]:
     """``UprightReference`` tilts {location: (W,)} over a recording's windows, as online
     (``feats``: location -> body features (W, F) of the nodes the mode has)."""
     upright = UprightReference()
@@ -125,7 +133,7 @@ class DailyContext:
     a plain mean over a bout's first ``tau`` hops, so a young bout is not biased by zeros.
     """
 
-    def __init__(self, n_gestures, tau=CONTEXT_TAU_HOPS) -> None:
+    def __init__(self, n_gestures: int, tau: float = CONTEXT_TAU_HOPS) -> None:
         self.size = n_gestures + 3
         self.tau = float(tau)
         self.reset()
@@ -134,7 +142,8 @@ class DailyContext:
         self.mean = np.zeros(self.size)
         self.n = 0
 
-    def step(self, spot_p, gesture_posterior, hand_feat):
+    def step(self, spot_p: float, gesture_posterior: np.ndarray,
+             hand_feat: np.ndarray) -> np.ndarray:
         """Add one window's evidence; returns the context vector after it."""
         x = np.empty(self.size)
         x[0] = spot_p
@@ -146,7 +155,7 @@ class DailyContext:
         return self.mean.copy()
 
 
-def bout_postures(body_posterior):
+def bout_postures(body_posterior: ArrayLike) -> np.ndarray:
     """Per window (W,): index of the still posture held (argmax over the stationary body
     activities), -1 when the body is not stationary (P(stationary) < 0.5)."""
     post = np.atleast_2d(body_posterior)
@@ -155,7 +164,8 @@ def bout_postures(body_posterior):
     return np.where(still.sum(axis=1) >= 0.5, out, -1)
 
 
-def contexts(postures, spot_p, gesture_posterior, hand_feat, n_gestures):
+def contexts(postures: Sequence[int], spot_p: np.ndarray, gesture_posterior: np.ndarray,
+             hand_feat: np.ndarray, n_gestures: int) -> np.ndarray:
     """The ``DailyContext`` of every window of a recording (W, G + 3), as the online tracker
     computes it (restarted at every bout boundary); rows outside bouts are zeros."""
     ctx = DailyContext(n_gestures)
@@ -174,7 +184,8 @@ class DailyHead:
     """One mode's network, the class prior it was trained under and its output
     calibration (``temperature``, ``floor``; see :meth:`DailyModel.calibrate`)."""
 
-    def __init__(self, network, prior, temperature: float = 1.0, floor: float = 0.0) -> None:
+    def __init__(self, network: Mlp, prior: ArrayLike, temperature: float = 1.0,
+                 floor: float = 0.0) -> None:
         self.network = network
         self.prior = np.asarray(prior, float)
         self.temperature = float(temperature)
@@ -187,7 +198,9 @@ class DailyModel:
 
     kind = "daily"
 
-    def __init__(self, heads, stay_prob: float = 0.9999, temper: float = 0.35, emit_every=4, meta=None) -> None:
+    def __init__(self, heads: Mapping[str, DailyHead], stay_prob: float = 0.9999,
+                 temper: float = 0.35, emit_every: int = 4,
+                 meta: Mapping[str, Any] | None = None) -> None:
         self.heads = dict(heads)
         self.stay_prob = float(stay_prob)
         self.temper = float(temper)
@@ -202,15 +215,16 @@ class DailyModel:
         np.fill_diagonal(self.trans, self.stay_prob)
 
     @property
-    def modes(self):
+    def modes(self) -> tuple[str, ...]:
         return tuple(self.heads)
 
-    def likelihood(self, inputs, mode=FULL_MODE):
+    def likelihood(self, inputs: np.ndarray, mode: str = FULL_MODE) -> np.ndarray:
         """Tempered observation likelihoods (W, A) of one mode's context inputs (W, F)."""
         head = self.heads[mode]
         return (head.network.predict_proba(inputs) / head.prior) ** self.temper
 
-    def calibrate(self, belief, mode=FULL_MODE, temperature=None, floor=None):
+    def calibrate(self, belief: np.ndarray, mode: str = FULL_MODE,
+                  temperature: float | None = None, floor: float | None = None) -> np.ndarray:
         """The emitted posterior (..., A) of filter beliefs: flattened by the mode's
         ``temperature`` and mixed with its ``floor`` of the uniform distribution, so
         evidence piled up over a long bout never claims more certainty than the recogniser
@@ -223,7 +237,7 @@ class DailyModel:
         p /= p.sum(axis=-1, keepdims=True)
         return (1.0 - floor) * p + floor / p.shape[-1]
 
-    def tracker(self, window_s):
+    def tracker(self, window_s: float) -> "DailyTracker":
         return DailyTracker(self, window_s)
 
     @staticmethod
@@ -232,7 +246,7 @@ class DailyModel:
         has had (``network.*``, ``prior``)."""
         return name if mode == FULL_MODE else f"{name}[{mode}]"
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike) -> None:
         arrays, modes = {}, {}
         for mode, head in self.heads.items():
             arrays[self._prefix("prior", mode)] = head.prior
@@ -244,7 +258,7 @@ class DailyModel:
             temper=self.temper, emit_every=self.emit_every, modes=modes, **full))
 
     @classmethod
-    def load(cls, path=None):
+    def load(cls, path: str | os.PathLike | None = None) -> "DailyModel":
         arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
         classes = meta.get("classes", list(DAILY_ACTIVITIES))
         # Files from before the degraded modes hold the full mode only, its calibration
@@ -260,11 +274,11 @@ class DailyModel:
 class DailyTracker:
     """The online filter over daily activities; see the module docstring."""
 
-    def __init__(self, model, window_s) -> None:
+    def __init__(self, model: DailyModel, window_s: float) -> None:
         self.model = model
         self.window_s = float(window_s)
         self.context = DailyContext(len(GESTURES))
-        self.belief = None
+        self.belief: np.ndarray | None = None
         self.posture = -1
         self.t_start = 0.0
         self.mode: str | None = None   # the mode that gave most of this bout's evidence
@@ -302,7 +316,8 @@ class DailyTracker:
         self._since_emit = 0
         return True
 
-    def step_likelihood(self, t_end, posture, likelihood, mode=FULL_MODE):
+    def step_likelihood(self, t_end: float, posture: int, likelihood: np.ndarray | None,
+                        mode: str = FULL_MODE) -> bool:
         """``step`` with the window's likelihood (A,) of ``mode`` already computed (training
         replays a whole recording's windows in one batch); True when an emission is due."""
         if posture < 0:
@@ -312,7 +327,8 @@ class DailyTracker:
             self._start(t_end, posture)
         return self._filter(likelihood, mode)
 
-    def step(self, t_end, posture, window):
+    def step(self, t_end: float, posture: int,
+             window: tuple[Any, ...] | None) -> list[DailyActivity]:
         """Feed one hop.  ``posture``: the still posture held (``bout_postures``; -1 when
         not stationary); ``window``: (body posterior (1, 6), body features {location:
         (1, F)}, tilts {location: rad}, hand) with hand = (hand features (1, 8), gesture
@@ -341,6 +357,8 @@ class DailyTracker:
         if not self._filter(likelihood, mode):
             return []   # not due, or nothing observed in this bout yet
         names = m.classes
+        # _filter said yes: this bout has evidence, so a belief and the mode it came from
+        assert self.belief is not None and self.mode is not None
         post = m.calibrate(self.belief, self.mode)
         return [DailyActivity(t=t_end, label=names[int(np.argmax(post))],
                               t_start=self.t_start,

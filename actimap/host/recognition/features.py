@@ -8,6 +8,7 @@ a network sees still sitting (~1e-4 (m/s²)²) and walking (~1 (m/s²)²) on one
 """
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 G_MPS2 = 9.80665
 #: Column layout of ``body_features``: the posture (mean g) and its change (drift).
@@ -38,7 +39,7 @@ def _norm(x):
     return np.sqrt(np.add.reduce(x * x, axis=-1))
 
 
-def body_features(accel):
+def body_features(accel: ArrayLike) -> np.ndarray:
     """Per-window body-sensor features (W, 11) from accelerations (W, n, 3) m/s².
 
     Mean specific force in g (the gravity direction: the posture), log variance per axis
@@ -66,7 +67,7 @@ INVARIANT_POSTURE = slice(0, 1)
 INVARIANT_DRIFT = slice(4, 7)
 
 
-def invariant_body_features(feats):
+def invariant_body_features(feats: ArrayLike) -> np.ndarray:
     """Calibration-free body features (W, 7) from ``body_features`` rows (W, 11).
 
     Real sensors read a constant offset and a gain error of a few percent, and are worn
@@ -103,7 +104,7 @@ BODY_FEATURE_SETS = {
 }
 
 
-def motion_features(accel, gyro):
+def motion_features(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
     """``body_features`` plus rotation features (W, 15) when a gyro is there too."""
     w = np.asarray(gyro, float)
     return np.concatenate([
@@ -113,7 +114,7 @@ def motion_features(accel, gyro):
     ], axis=1)
 
 
-def hand_features(accel, gyro):
+def hand_features(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
     """Per-window hand features (W, 8): hand attitude (mean g), movement and rotation energy.
 
     These drive gesture spotting and give the daily stage the hand's posture (a book held
@@ -130,7 +131,7 @@ def hand_features(accel, gyro):
     ], axis=1)
 
 
-def hand_frame_vectors(accel, gyro):
+def hand_frame_vectors(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
     """Per-sample hand vectors (..., 6) for vector quantisation: specific force in g, rate."""
     return np.concatenate([np.asarray(accel, float) / G_MPS2, np.asarray(gyro, float)], axis=-1)
 
@@ -140,7 +141,7 @@ def hand_frame_vectors(accel, gyro):
 FRAME_VAR_FLOOR = 1e-4
 
 
-def short_frame_statistics(vectors, frame_samples):
+def short_frame_statistics(vectors: ArrayLike, frame_samples: int) -> np.ndarray:
     """The gesture codebook's input: hand vectors (n, 6) summarised over short frames.
 
     Each sliding frame of ``frame_samples`` (hop 1, so still one symbol per sample step)
@@ -157,7 +158,7 @@ def short_frame_statistics(vectors, frame_samples):
                            np.log10(frames.var(axis=1) + FRAME_VAR_FLOOR)], axis=1)
 
 
-def sliding_windows(values, length, hop):
+def sliding_windows(values: ArrayLike, length: int, hop: int) -> np.ndarray:
     """Windows (W, length, k) of a regular series (n, k), every ``hop`` samples (a view)."""
     values = np.asarray(values)
     n = values.shape[0]

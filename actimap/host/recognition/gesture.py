@@ -15,7 +15,12 @@ of its votes.  While a segment is open a :class:`~host.messages.Gesture` goes ou
 it closes; its posterior is the smoothed share of votes.
 """
 
+import os
+from collections.abc import Mapping, Sequence
+from typing import Any
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.messages import Gesture
 from actimap.host.recognition import modelfile
@@ -35,8 +40,10 @@ class GestureModel:
 
     kind = "gesture"
 
-    def __init__(self, spotter, codebook, hmms, classes=GESTURES, open_windows=2,
-                 close_windows=3, emit_every=4, meta=None, frame_samples=1) -> None:
+    def __init__(self, spotter: Mlp, codebook: Codebook, hmms: DiscreteHmmBank,
+                 classes: Sequence[str] = GESTURES, open_windows: int = 2,
+                 close_windows: int = 3, emit_every: int = 4,
+                 meta: Mapping[str, Any] | None = None, frame_samples: int = 1) -> None:
         self.spotter = spotter
         self.codebook = codebook
         self.hmms = hmms
@@ -47,20 +54,21 @@ class GestureModel:
         self.frame_samples = int(frame_samples)
         self.meta = dict(meta or {})
 
-    def spot_probability(self, hand_feat, body_posterior):
+    def spot_probability(self, hand_feat: np.ndarray, body_posterior: np.ndarray) -> np.ndarray:
         """P(gesture) (W,) of hand features (W, 8) given body posteriors (W, 6)."""
         x = np.concatenate([hand_feat, body_posterior], axis=1)
         return self.spotter.predict_proba(x)[:, 1]
 
-    def symbols(self, vectors):
+    def symbols(self, vectors: ArrayLike) -> np.ndarray:
         """Codebook symbols of hand vectors (n, 6): one per frame of ``frame_samples``."""
         return self.codebook.encode(short_frame_statistics(vectors, self.frame_samples))
 
-    def classify_window(self, vectors):
+    def classify_window(self, vectors: ArrayLike) -> np.ndarray:
         """Per-gesture log-likelihoods (G,) of one window of hand vectors (n, 6)."""
         return self.hmms.log_likelihood(self.symbols(vectors))
 
-    def classify_segment(self, vectors, window, hop):
+    def classify_segment(self, vectors: np.ndarray, window: int,
+                         hop: int) -> tuple[int, np.ndarray]:
         """Majority vote of the 1 s sliding windows over a whole segment's vectors (n, 6).
 
         ``window`` and ``hop`` are in samples.  Returns (label index, votes (G,)); the
@@ -75,10 +83,10 @@ class GestureModel:
         votes = np.bincount(best, minlength=len(self.classes)).astype(float)
         return int(np.argmax(votes)), votes
 
-    def tracker(self, window_s, hop_s):
+    def tracker(self, window_s: float, hop_s: float) -> "GestureTracker":
         return GestureTracker(self, window_s, hop_s)
 
-    def save(self, path) -> None:
+    def save(self, path: str | os.PathLike) -> None:
         arrays = {}
         arrays.update(self.spotter.to_arrays("spotter"))
         arrays.update(self.codebook.to_arrays("codebook"))
@@ -89,7 +97,7 @@ class GestureModel:
             frame_samples=self.frame_samples))
 
     @classmethod
-    def load(cls, path=None):
+    def load(cls, path: str | os.PathLike | None = None) -> "GestureModel":
         arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
         return cls(Mlp.from_arrays(arrays, "spotter", ("none", "gesture")),
                    Codebook.from_arrays(arrays, "codebook"),
@@ -102,7 +110,7 @@ class GestureModel:
 class GestureTracker:
     """Online segmenter and voter over hand windows; see the module docstring."""
 
-    def __init__(self, model, window_s, hop_s) -> None:
+    def __init__(self, model: GestureModel, window_s: float, hop_s: float) -> None:
         self.model = model
         self.window_s = float(window_s)
         self.hop_s = float(hop_s)
@@ -118,21 +126,22 @@ class GestureTracker:
         self._since_emit = 0
 
     @property
-    def posterior(self):
+    def posterior(self) -> np.ndarray:
         """Smoothed vote shares (G,) of the open segment; zeros when none is open."""
         if not self.open or self.votes.sum() == 0:
             return np.zeros(self.n)
         v = self.votes + VOTE_PRIOR
         return v / v.sum()
 
-    def step(self, t_end, spot_p, loglik):
+    def step(self, t_end: float, spot_p: float | None,
+             loglik: np.ndarray | None) -> list[Gesture]:
         """Feed one hand window ending at ``t_end``; returns the Gesture records it yields.
 
         ``spot_p`` is the spotter's probability (None when the hand's samples were lost:
         the segment neither opens nor closes on no evidence); ``loglik`` (G,) the HMM
         scores, or None.
         """
-        out = []
+        out: list[Gesture] = []
         m = self.model
         if spot_p is not None:
             if spot_p >= 0.5:
@@ -160,7 +169,7 @@ class GestureTracker:
             self._reset()
         return out
 
-    def record(self, t_end):
+    def record(self, t_end: float) -> Gesture:
         post = self.posterior
         names = self.model.classes
         return Gesture(t=t_end, label=names[int(np.argmax(post))], t_start=self.t_start,

@@ -7,7 +7,10 @@ is a Baum–Welch over equal-length chunks, vectorised across the chunks, fast e
 refit a bank for every fold of a cross-validation (``tools/datasets.py``).
 """
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 #: Floor under probabilities before logarithms and divisions.
 TINY = 1e-300
@@ -15,7 +18,8 @@ TINY = 1e-300
 PROB_FLOOR = 1e-6
 
 
-def baum_welch(chunks, start, trans, emit, n_iter, tol):
+def baum_welch(chunks: ArrayLike, start: np.ndarray, trans: np.ndarray, emit: np.ndarray,
+               n_iter: int, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baum–Welch re-estimation of one discrete HMM from equal-length symbol chunks (B, T).
 
     Starts from ``start`` (S,), ``trans`` (S, S), ``emit`` (S, K); the scaled forward and
@@ -73,7 +77,7 @@ RESCALE_STEPS = 8
 class DiscreteHmmBank:
     """G discrete HMMs: ``start`` (G, S), ``trans`` (G, S, S), ``emit`` (G, S, K)."""
 
-    def __init__(self, start, trans, emit) -> None:
+    def __init__(self, start: ArrayLike, trans: ArrayLike, emit: ArrayLike) -> None:
         self.start = np.asarray(start, float)
         self.trans = np.asarray(trans, float)
         self.emit = np.asarray(emit, float)
@@ -91,10 +95,10 @@ class DiscreteHmmBank:
         self._emit_flat = np.ascontiguousarray(np.moveaxis(self.emit, 2, 0)).reshape(k, g * s)
 
     @property
-    def n_symbols(self):
+    def n_symbols(self) -> int:
         return self.emit.shape[2]
 
-    def log_likelihood(self, symbols):
+    def log_likelihood(self, symbols: ArrayLike) -> np.ndarray:
         """log P(symbols | model) by the scaled forward algorithm; 0 for no symbols.
 
         ``symbols`` is one window (T,) giving (G,), or a batch of equal-length windows
@@ -121,8 +125,9 @@ class DiscreteHmmBank:
         return total.reshape(symbols.shape[:-1] + (g,))
 
     @classmethod
-    def fit(cls, symbols_by_class, n_states, n_symbols, seed, chunk_length=40, n_iter=20,
-            tol: float = 1e-3, emit_floor: float = 1e-3):
+    def fit(cls, symbols_by_class: Sequence[Sequence[np.ndarray]], n_states: int, n_symbols: int,
+            seed: int, chunk_length: int = 40, n_iter: int = 20, tol: float = 1e-3,
+            emit_floor: float = 1e-3) -> "DiscreteHmmBank":
         """One HMM per class by Baum–Welch on its symbol sequences cut into chunks.
 
         ``symbols_by_class[c]`` is a list of symbol sequences of class c.  The chunks
@@ -145,10 +150,10 @@ class DiscreteHmmBank:
         return cls(_floored(start, PROB_FLOOR), _floored(trans, PROB_FLOOR),
                    _floored(emit, emit_floor))
 
-    def to_arrays(self, prefix):
+    def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
         return {f"{prefix}.start": self.start, f"{prefix}.trans": self.trans,
                 f"{prefix}.emit": self.emit}
 
     @classmethod
-    def from_arrays(cls, arrays, prefix):
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str) -> "DiscreteHmmBank":
         return cls(arrays[f"{prefix}.start"], arrays[f"{prefix}.trans"], arrays[f"{prefix}.emit"])

@@ -5,10 +5,13 @@ multiplied.  A network with no hidden layer is multinomial logistic regression, 
 fusion, spotting and daily stages use.
 """
 
+from collections.abc import Mapping, Sequence
+
 import numpy as np
+from numpy.typing import ArrayLike
 
 
-def softmax(z):
+def softmax(z: np.ndarray) -> np.ndarray:
     z = z - z.max(axis=-1, keepdims=True)
     e = np.exp(z)
     return e / e.sum(axis=-1, keepdims=True)
@@ -21,7 +24,8 @@ class Mlp:
     (out,).  ``classes`` names the outputs in order.
     """
 
-    def __init__(self, mean, scale, weights, biases, classes) -> None:
+    def __init__(self, mean: ArrayLike, scale: ArrayLike, weights: Sequence[ArrayLike],
+                 biases: Sequence[ArrayLike], classes: Sequence[str]) -> None:
         self.mean = np.asarray(mean, float)
         self.scale = np.asarray(scale, float)
         self.weights = [np.asarray(w, float) for w in weights]
@@ -31,17 +35,17 @@ class Mlp:
             raise ValueError("output layer and class names disagree")
 
     @property
-    def n_inputs(self):
+    def n_inputs(self) -> int:
         return self.weights[0].shape[0]
 
-    def predict_proba(self, x):
+    def predict_proba(self, x: ArrayLike) -> np.ndarray:
         """Class probabilities (W, C) of feature rows (W, F)."""
         h = (np.asarray(x, float) - self.mean) / self.scale
         for w, b in zip(self.weights[:-1], self.biases[:-1]):
             h = np.maximum(h @ w + b, 0.0)
         return softmax(h @ self.weights[-1] + self.biases[-1])
 
-    def to_arrays(self, prefix):
+    def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """Named arrays for a model file (``models.save``)."""
         out = {f"{prefix}.mean": self.mean, f"{prefix}.scale": self.scale,
                f"{prefix}.layers": np.array(len(self.weights))}
@@ -51,7 +55,8 @@ class Mlp:
         return out
 
     @classmethod
-    def from_arrays(cls, arrays, prefix, classes):
+    def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str,
+                    classes: Sequence[str]) -> "Mlp":
         layers = int(arrays[f"{prefix}.layers"])
         return cls(arrays[f"{prefix}.mean"], arrays[f"{prefix}.scale"],
                    [arrays[f"{prefix}.w{i}"] for i in range(layers)],

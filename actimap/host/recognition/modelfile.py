@@ -10,8 +10,11 @@ import io
 import json
 import os
 import zipfile
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.atomic import write_bytes
 from actimap.host.errors import InputError
@@ -22,11 +25,12 @@ MODEL_DIR = os.path.join(os.path.dirname(__file__), "models")
 FILE_NAMES = {"body": "body.npz", "gesture": "gesture.npz", "daily": "daily.npz"}
 
 
-def model_path(kind, folder=None):
+def model_path(kind: str, folder: str | None = None) -> str:
     return os.path.join(folder or MODEL_DIR, FILE_NAMES[kind])
 
 
-def save(path, kind, arrays, meta) -> None:
+def save(path: str | os.PathLike, kind: str, arrays: Mapping[str, ArrayLike],
+         meta: Mapping[str, Any]) -> None:
     """Write ``arrays`` (name -> ndarray) and ``meta`` (JSON-able dict) to ``path``."""
     header = dict(meta, kind=kind, format_version=FORMAT_VERSION)
     buffer = io.BytesIO()
@@ -36,7 +40,7 @@ def save(path, kind, arrays, meta) -> None:
     write_bytes(path, buffer.getvalue())
 
 
-def load(path, kind):
+def load(path: str | os.PathLike, kind: str) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
     """(arrays dict, meta dict) of a model file of ``kind``; InputError if it is not one."""
     hint = "retrain with `actimap train` or reinstall actimap"
     try:

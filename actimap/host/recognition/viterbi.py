@@ -14,8 +14,12 @@ later stages use, and the confidence that drops when observations go missing.
 """
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.recognition.hmm import TINY
+
+#: One decision: (step index, state, posterior over the states (S,)).
+Decision = tuple[int, int, np.ndarray]
 
 
 class BoundedViterbi:
@@ -26,7 +30,7 @@ class BoundedViterbi:
     ``(step_index, state, posterior (S,))`` in step order.
     """
 
-    def __init__(self, start, trans, max_delay) -> None:
+    def __init__(self, start: ArrayLike, trans: ArrayLike, max_delay: int) -> None:
         self.start = np.asarray(start, float)
         self.trans = np.asarray(trans, float)
         self.log_start = np.log(np.maximum(self.start, TINY))
@@ -46,18 +50,18 @@ class BoundedViterbi:
         self.seen = 0            # steps fed so far
 
     @property
-    def filtered(self):
+    def filtered(self) -> np.ndarray:
         """P(current state | observations so far) (S,): the undelayed forward estimate."""
         if self._alpha is None:
             return self.start.copy()
         return self._alpha
 
     @property
-    def pending(self):
+    def pending(self) -> int:
         """Steps fed but not yet decided."""
         return self.seen - self.decided
 
-    def step(self, likelihood):
+    def step(self, likelihood: ArrayLike) -> list[Decision]:
         lik = np.maximum(np.asarray(likelihood, float), TINY)
         lik = lik / lik.max()
         n = len(self.start)
@@ -78,7 +82,7 @@ class BoundedViterbi:
         self.seen += 1
         return self._decide(force_beyond=self.max_delay)
 
-    def flush(self):
+    def flush(self) -> list[Decision]:
         """Decide every pending step along the best path (end of a recording)."""
         return self._decide(force_beyond=0)
 

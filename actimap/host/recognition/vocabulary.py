@@ -7,6 +7,8 @@ recognisable, §4.2.2, experiment 2), which nodes feed the body stage, and the n
 recognition modes (which nodes delivered a decision).
 """
 
+from collections.abc import Collection
+
 from actimap.vocabulary import LOCATIONS
 
 #: Coarse classes of the first (neural network) stage, paper §4.2.1.
@@ -40,7 +42,7 @@ DEFAULT_NODE_LOCATIONS = {1: "waist", 2: "thigh", 3: "hand"}
 BODY_LOCATIONS = ("waist", "thigh")
 
 
-def mode_name(locations) -> str:
+def mode_name(locations: Collection[str]) -> str:
     """A recognition mode's name: the nodes whose samples a decision used, in ``LOCATIONS``
     order joined by ``+`` ("waist+thigh+hand", "waist", ...), or "none"."""
     return "+".join(loc for loc in LOCATIONS if loc in locations) or "none"
