@@ -143,6 +143,8 @@ def _decode_png(text):
     import cv2
 
     return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)     # one pass, not a reversed-view copy
+
+
 def encode_message(message: Any) -> str:
     """One recording line (without newline) for a ``host.messages`` record."""
     record = {"type": type(message).__name__}

@@ -285,7 +285,7 @@ class RosTopics:
         """The standard topics of one input message (before or after the pipeline took it)."""
         T = self._types
         t = message.t
-        out = []
+        out: list[tuple[str, float, Any]] = []
         if isinstance(message, ImuSample):
             topic = f"/imu/{message.location}"
             if wanted(topic):
@@ -665,7 +665,7 @@ class BagRecording:
                         images += 1
                         continue
                     read_direct = direct.get(connection.msgtype)
-                    message = read_direct(raw) if read_direct is not None else None
+                    message: Any = read_direct(raw) if read_direct is not None else None
                     if message is not None:
                         pass                    # read directly
                     elif connection.msgtype == "actimap_msgs/msg/CameraFrame":
@@ -998,11 +998,12 @@ class _CutBag:
         kept = self._chunks[-1][0] + _RECORD.size + self._chunks[-1][1]
         self.truncation = (f"it is cut short at byte {size}: a bag's index and footer come "
                            f"last and are gone, with whatever followed byte {kept}")
-        self.connections = []
+        self.connections: list[Any] = []     # rosbags Connections, as far as they are read
 
     def open(self) -> None:
-        counts = {}
-        channels = self._channels = {}
+        counts: dict[int, int] = {}
+        channels: dict[int, tuple[Any, ...]] = {}
+        self._channels = channels
         for channel, _, _ in self._records():
             counts[channel] = counts.get(channel, 0) + 1
         self.connections = [_CutConnection((*channels[c], counts.get(c, 0)))

@@ -97,7 +97,7 @@ class WearerDeadReckoning:
         # (t, x, y) over the calibration span
         self._fixes: deque[tuple[float, float, float]] = deque()
         self._walking = False
-        self._walk_since = None            # when the gait last came on (None: still)
+        self._walk_since: float | None = None   # when the gait last came on (None: still)
         self._imu_t = None
         self._yaw = None
         self._origin: tuple[float, float, float] | None = None   # (t, x, y) of the newest fix
@@ -155,7 +155,8 @@ class WearerDeadReckoning:
         if not self._walking:
             return
         for t0, x0, y0 in self._fixes:
-            if low <= fix.t - t0 and t0 >= self._walk_since:
+            # walking, so _walk_since is set
+            if low <= fix.t - t0 and self._walk_since is not None and t0 >= self._walk_since:
                 self._calibrate(t0, x0, y0, fix)
                 break
 
