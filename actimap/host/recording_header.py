@@ -8,6 +8,7 @@ need not import the JSON Lines one back.
 """
 
 import math
+from typing import Any
 
 import numpy as np
 
@@ -19,7 +20,7 @@ VERSION = 1
 MAX_IMAGE_PIXELS = 4096 * 4096
 
 
-def value_problem(message) -> str | None:
+def value_problem(message: Any) -> str | None:
     """What is wrong with a decoded input message the pipeline would choke on, or None.
     An array of any shape passes a field's type (np.ndarray): a scan of rows or a grey
     image was an internal error deep in SLAM or the tracker, and so was an odometry heading

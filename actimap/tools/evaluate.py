@@ -25,6 +25,7 @@ synthetic result's ``coarse`` scores the body decisions by coarse class (still,
 transition, moving), the classes real recordings are labelled in.
 """
 
+import argparse
 import json
 import sys
 
@@ -36,7 +37,7 @@ HELP = "evaluate the recognition models (held-out synthetic subjects or a real d
 DATASETS = ("synthetic", "basicmotions", "watch", "daphnet")
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     from actimap.tools.train import EVAL_SEED_BASE
     parser.add_argument("--seed", type=int, default=EVAL_SEED_BASE,
                         help=f"first held-out subject seed (default {EVAL_SEED_BASE})")
@@ -297,7 +298,7 @@ def print_report(result, out=sys.stdout) -> None:
         print(f"  {name:<16}" + " ".join(f"{v:>8.3f}" for v in row), file=out)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     if args.subjects < 1:
         raise InputError("--subjects: need at least one subject")
     sensors = None if args.sensors is None else parse_sensors(args.sensors)

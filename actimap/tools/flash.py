@@ -10,6 +10,7 @@ answering mid-copy is one line and exit status 1; a flash after that copies ever
 again (mpremote skips only files whose hash matches).
 """
 
+import argparse
 import json
 import os
 import shlex
@@ -32,7 +33,7 @@ HOST_ONLY = ("board_unix.py",)
 MPREMOTE_TIMEOUT_S = 30
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--port", required=True, help="the board's serial port, e.g. /dev/ttyACM0")
     parser.add_argument("--node-id", type=int, required=True, help="node id 1..254 (XBee MY)")
     parser.add_argument("--location", required=True, choices=LOCATIONS, help="body location")
@@ -114,7 +115,7 @@ def _no_answer(port: str, stdout: str, detail: str) -> DeviceError:
                        "MicroPython" % (port, detail))
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     config = node_config(args)
     if args.dry_run:
         build = Path(tempfile.gettempdir()) / ("actimap-flash-node%d" % args.node_id)

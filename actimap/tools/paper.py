@@ -19,6 +19,7 @@
 Ties in the MAP decision go to the type listed first in the model (numpy's argmax).
 """
 
+import argparse
 import io
 import itertools
 import json
@@ -55,7 +56,7 @@ PAPER_TABLE5 = (
 _LOG_FLOOR = 1e-300  # log(0) stand-in: an impossible outcome scores ~ −690 per count
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     tables = parser.add_subparsers(dest="table", metavar="TABLE", required=True)
     t4 = tables.add_parser("table4", help="incremental map learning (§5.1, Table 4)")
     t4.add_argument("--json", action="store_true", help="print the rows as JSON")
@@ -84,7 +85,7 @@ def add_arguments(parser) -> None:
     soft.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from actimap.host.mapping.semantic import SemanticModel
 
     model = SemanticModel.load(args.model) if args.model else SemanticModel.default()

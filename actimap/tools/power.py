@@ -24,6 +24,7 @@ not confirmed (hardware.md says so, or a typical figure), so the absolute hours 
 estimates; the ratio mostly depends on how much of the day is still.
 """
 
+import argparse
 import csv
 import math
 from pathlib import Path
@@ -186,7 +187,7 @@ def simulate(trace, inactivity_s: float = 60.0, heartbeat_s: float = 10.0, fidge
             "without_ma": on, "with_ma": with_pm, "ratio": on / with_pm}
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--trace", help="CSV activity,duration_s[,still] (default: a "
                         "plausible day of the paper's activities)")
     parser.add_argument("--capacity-mah", type=float, default=600.0,
@@ -205,7 +206,7 @@ def _life(name, ma, capacity_mah) -> None:
     print("  %-34s %9.2f mA %12.1f h" % (name, ma, capacity_mah / ma))
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     # not (x > 0): NaN fails too (it was taken, and printed NaN hours); a fidget period of
     # 0 or less never ended a still stretch, and the model looped for ever
     if not (0 < args.capacity_mah < math.inf and 0 < args.heartbeat_s < math.inf

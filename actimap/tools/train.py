@@ -27,6 +27,7 @@ the sensor's vertical (``features.invariant_body_features``; the body file recor
 The defaults (tidy, raw) give the shipped models.
 """
 
+import argparse
 import logging
 import sys
 import time
@@ -52,7 +53,7 @@ DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS
                     for hand in (("hand",), ()))
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--subjects", type=int, default=24, help="training subjects (default 24)")
     parser.add_argument("--seed", type=int, default=TRAIN_SEED_BASE,
                         help=f"first subject seed (default {TRAIN_SEED_BASE})")
@@ -392,7 +393,7 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tid
     return body, gesture, daily
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from actimap.host.errors import InputError
     if args.subjects < 2:
         raise InputError("--subjects: need at least 2 training subjects")

@@ -1,12 +1,13 @@
 """``actimap discover``: list the actimap agents advertising on the network."""
 
+import argparse
 import ipaddress
 import json
 
 HELP = "list actimap agents found by zeroconf"
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--timeout", type=float, default=2.0, help="seconds to browse (default 2)")
     parser.add_argument("--interface", action="append", default=None,
                         help="only this interface address (repeatable; default all)")
@@ -17,7 +18,7 @@ def add_arguments(parser) -> None:
 MAX_TIMEOUT_S = 600.0
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from actimap.host.discovery import discover
     from actimap.host.errors import InputError
 

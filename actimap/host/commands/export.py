@@ -7,13 +7,14 @@ pipeline with a :class:`~host.rosbag.BagRecorder` attached, so the bag holds wha
 of them (``/tf``'s ``map → odom``, ``/map``, ``/semantic/places``, ``/activity``).
 """
 
+import argparse
 import json
 import os
 
 HELP = "convert a recording to a ROS 2 bag (MCAP storage, ROS 2 Jazzy types)"
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", help="a recording (`actimap run --record FILE`)")
     parser.add_argument("--ros2", required=True, metavar="OUT.mcap",
                         help="the bag to write (an MCAP file; never overwritten)")
@@ -33,7 +34,7 @@ class _Exporter:
         self.bag.on_finish(records)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from actimap.host.commands.replay import replay
     from actimap.host.errors import InputError
     from actimap.host.rosbag import BagRecorder

@@ -15,6 +15,7 @@ that the map would outgrow ``grid.MAX_CELLS``, and one with no laser return to m
 (docs/limits.md).
 """
 
+import argparse
 import os
 import sys
 import time
@@ -28,7 +29,7 @@ _PROGRESS_EVERY_S = 0.5
 RESOLUTION_RANGE_M = (0.01, 1.0)
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", help="the recorded log (docs/logs.md)")
     parser.add_argument("--format", dest="log_format",
                         choices=("mines", "actimap", "ros2", "recording"), default=None,
@@ -55,10 +56,10 @@ def add_arguments(parser) -> None:
                              f"{RESOLUTION_RANGE_M[1]:g} (default: %(default)s)")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     from actimap.host.errors import InputError, OutputError
     from actimap.host.mapping.grid import MapTooLarge
-    from actimap.host.mapping.logs import open_log
+    from actimap.host.mapping.logs import RecordingLog, RosBagLog, open_log
     from actimap.host.mapping.slam import Slam, SlamConfig
     from actimap.host.messages import LaserScan
 
@@ -72,7 +73,8 @@ def run(args) -> int:
     log = open_log(args.log, args.log_format, RosTopicNames(
         scan=args.scan_topic, odom=args.odom_topic, tf=args.tf_topic,
         odom_frame=args.odom_frame, base_frame=args.base_frame))
-    total = log.scans if log.format in ("ros2", "recording") else _count_scans(log)
+    # a bag's or a recording's index counts its scans; a laser log is read through once
+    total = log.scans if isinstance(log, (RosBagLog, RecordingLog)) else _count_scans(log)
     slam = Slam(SlamConfig(resolution_m=args.resolution, laser_pose=log.laser_pose))
     progress = _Progress(total, sys.stderr)
     started = time.perf_counter()

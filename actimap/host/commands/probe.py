@@ -6,6 +6,7 @@ Each driver module provides ``probe(port_url, out, baudrate=None)`` raising
 ``host.errors.DeviceError`` with that line.
 """
 
+import argparse
 import importlib
 import sys
 
@@ -21,13 +22,13 @@ PROBES = {
 }
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("device", choices=sorted(PROBES), help="which device")
     parser.add_argument("port", help="port URL: /dev/ttyUSB0, socket://host:port, camera index/URL")
     parser.add_argument("--baud", type=int, default=None, help="baud rate (device default if absent)")
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     module = importlib.import_module(PROBES[args.device])
     module.probe(args.port, sys.stdout, baudrate=args.baud)
     return 0

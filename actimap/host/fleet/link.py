@@ -32,7 +32,7 @@ from actimap.host.fleet import schema
 from actimap.host.fleet.session import connected, open_session
 from actimap.host.mapping import semantic_io
 from actimap.host.mapping.semantic import SemanticModel
-from actimap.host.messages import PlaceBelief
+from actimap.host.messages import InputMessage, PlaceBelief, Record
 
 #: Message-time seconds between status messages (an agent's status changes slowly).
 STATUS_PERIOD_S = 5.0
@@ -109,7 +109,7 @@ class FleetLink:
 
     # -- lifecycle ----------------------------------------------------------------------
 
-    def start(self, agent) -> None:
+    def start(self, agent: ServedAgent) -> None:
         """Open the session, declare the queryable, fetch and apply the latest model."""
         self.agent = agent
         #: the agent's own model: its P(O|A) and names stay under every fleet model
@@ -145,7 +145,7 @@ class FleetLink:
 
     # -- agent observer -----------------------------------------------------------------
 
-    def on_record(self, message, records) -> None:
+    def on_record(self, message: InputMessage, records: list[Record]) -> None:
         self._take_model()
         if any(isinstance(r, PlaceBelief) for r in records):
             self._publish_places(message.t)
@@ -155,7 +155,7 @@ class FleetLink:
             self._put("status", schema.status_message(self.home, self.agent_name, self.seq,
                                                        message.t, self._served.status()))
 
-    def on_finish(self, records) -> None:
+    def on_finish(self, records: list[Record]) -> None:
         self._publish_places(self._served.pipeline.t or 0.0)
 
     # -- what is published --------------------------------------------------------------

@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 
 from actimap.host.errors import InputError
-from actimap.host.mapping.semantic import SemanticModel
+from actimap.host.mapping.semantic import SemanticMap, SemanticModel
 
 VERSION = 1
 PREFIX = "actimap"
@@ -95,7 +95,8 @@ def _refuse_constant(name: str) -> float:
 # -- places -----------------------------------------------------------------------------
 
 
-def places_message(home: str, agent: str, seq: int, t: float, semantic_map) -> dict[str, Any]:
+def places_message(home: str, agent: str, seq: int, t: float,
+                   semantic_map: SemanticMap) -> dict[str, Any]:
     """An agent's whole current picture: every place with its posterior and *all* its
     evidence.  Each message replaces the sender's previous one, so evidence re-sent any
     number of times counts once, and a place that merged or moved is simply as now."""

@@ -12,8 +12,10 @@ so is a line longer than ``MAX_LINE_CHARS`` (docs/limits.md), which is read no f
 import json
 import math
 import os
+from collections.abc import Iterable, Sequence
 from contextlib import contextmanager
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -66,7 +68,8 @@ class LaserLog:
         return reader(self.path)
 
 
-def open_log(path, log_format=None, topics=None):
+def open_log(path: str | os.PathLike, log_format: str | None = None,
+             topics: "RosTopicNames | None" = None) -> "LaserLog | RosBagLog | RecordingLog":
     """Open a log in ``mines``, ``actimap`` or ``ros2`` format (guessed from its first
     bytes if None: MCAP's magic or a rosbag2 folder is ``ros2``).  ``topics``: the
     :class:`RosTopicNames` a ROS 2 bag is read with (default: the REP-105 names)."""
@@ -112,7 +115,7 @@ def _bag_kind(path):
                 else "ros2")
 
 
-def mines_scan(t, ranges_mm):
+def mines_scan(t: float, ranges_mm: Sequence[float]) -> LaserScan:
     """A :class:`LaserScan` from one mines-format line's URG-04LX values (millimetres).
 
     ``t`` is the line's timestamp, taken as the end of the sweep (when the scan was read,
@@ -141,13 +144,14 @@ class WheelOdometry:
     its mean heading.
     """
 
-    def __init__(self, ticks_per_turn, wheel_radius_m, half_axle_m) -> None:
+    def __init__(self, ticks_per_turn: float, wheel_radius_m: float,
+                 half_axle_m: float) -> None:
         self._metres_per_tick = 2.0 * math.pi * wheel_radius_m / ticks_per_turn
         self._axle_m = 2.0 * half_axle_m
-        self._last = None
+        self._last: tuple[float, int, int] | None = None   # (t, left, right) counts
         self.x = self.y = self.yaw = 0.0
 
-    def update(self, t, left_counts, right_counts):
+    def update(self, t: float, left_counts: int, right_counts: int) -> Odometry:
         v = w = 0.0
         if self._last is not None:
             t0, left0, right0 = self._last
@@ -280,8 +284,9 @@ def _scan_from_record(record):
     return LaserScan(ranges=ranges, **fields)
 
 
-def record_line(message):
+def record_line(message: LaserScan | Odometry) -> str:
     """One actimap-log line (JSON, no newline) for an Odometry or LaserScan message."""
+    record: dict[str, Any]
     if isinstance(message, LaserScan):
         record = {"type": "scan"}
         record.update({key: getattr(message, key) for key in _SCAN_KEYS})
@@ -304,7 +309,7 @@ def _range_value(metres):
     return round(metres, 4)
 
 
-def header_line(laser_pose=(0.0, 0.0, 0.0), source: str = ""):
+def header_line(laser_pose: Sequence[float] = (0.0, 0.0, 0.0), source: str = "") -> str:
     """The first line of an actimap log."""
     header = {"type": "header", "version": ACTIMAP_LOG_VERSION,
               "laser_pose": [float(v) for v in laser_pose]}
@@ -313,7 +318,8 @@ def header_line(laser_pose=(0.0, 0.0, 0.0), source: str = ""):
     return json.dumps(header, separators=(",", ":"))
 
 
-def write_actimap_log(path, messages, laser_pose=(0.0, 0.0, 0.0), source: str = "") -> None:
+def write_actimap_log(path: str | os.PathLike, messages: Iterable[LaserScan | Odometry],
+                      laser_pose: Sequence[float] = (0.0, 0.0, 0.0), source: str = "") -> None:
     """Write ``messages`` (Odometry / LaserScan, time order) as an actimap log, atomically."""
     lines = [header_line(laser_pose, source)]
     lines.extend(record_line(message) for message in messages)
@@ -371,7 +377,7 @@ class RosBagLog:
     scans: int
 
     @classmethod
-    def open(cls, path, topics):
+    def open(cls, path: str | os.PathLike, topics: RosTopicNames) -> "RosBagLog":
         with _bag(path) as reader:
             kinds = {c.topic: c.msgtype for c in reader.connections}
             if kinds.get(topics.scan) != _SCAN_TYPE:
@@ -501,7 +507,7 @@ class RecordingLog:
     scans: int
 
     @classmethod
-    def open(cls, path):
+    def open(cls, path: str | os.PathLike) -> "RecordingLog":
         from actimap.host.mapping.slam import SlamConfig
         from actimap.host.recording import open_recording
         from actimap.host.rosbag import INPUT_TOPICS, BagRecording

@@ -6,6 +6,7 @@ machine, from real code over real or recorded data; nothing here is a stored res
 ``--quick`` shortens the runs (used by the test that checks each area still works).
 """
 
+import argparse
 import importlib
 import time
 from dataclasses import dataclass
@@ -48,7 +49,7 @@ class Stopwatch:
         self.cpu = time.process_time() - self._c0
 
 
-def add_arguments(parser) -> None:
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("area", nargs="*", choices=AREAS,
                         help="areas to measure (default: all)")
     parser.add_argument("--quick", action="store_true", help="short runs, rough figures")
@@ -67,7 +68,7 @@ def _measure(area, quick, watch=None):
     return module.measure(quick=quick)
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     areas = args.area or AREAS
     for area in areas:
         try:

@@ -27,11 +27,6 @@ AGENT_COUNTS = (10, 100)
 _ACTIVITIES = ("lying", "reading", "eating", "using_computer", "sitting_on_sofa", "cooking")
 
 
-class _Tick:
-    def __init__(self, t) -> None:
-        self.t = t
-
-
 def _cpu_s(pid: int) -> float:
     """utime + stime of a process, seconds (Linux /proc)."""
     with open(f"/proc/{pid}/stat", encoding="ascii") as handle:
@@ -50,7 +45,7 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
     from actimap.host.fleet.link import STATUS_PERIOD_S, FleetLink, MapAgent
     from actimap.host.fleet.session import open_session
     from actimap.host.mapping.semantic import SemanticMap, SemanticModel
-    from actimap.host.messages import DailyActivity
+    from actimap.host.messages import DailyActivity, Tick
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     service = subprocess.Popen(
@@ -92,11 +87,11 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
                     record = semantic.observe(now, float(k % 7), float(k // 7),
                                               DailyActivity(t=now, label=label,
                                                             posterior=posterior), grid=object())
-                    link.on_record(_Tick(now), [record])
+                    link.on_record(Tick(t=now), [record])
                     published[(f"home-{i}/robot/{link.run_id}", link.seq)] = time.monotonic()
                     due[j] = (at + period, i)
                 else:
-                    link.on_record(_Tick(now), [])        # its status, when one is due
+                    link.on_record(Tick(t=now), [])         # its status, when one is due
             time.sleep(0.01)
         time.sleep(1.5)                                  # the last learning pass
         wall = time.monotonic() - wall0
