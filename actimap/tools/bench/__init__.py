@@ -31,7 +31,7 @@ class Figure:
         return f"  {self.name:<48} {self.value:>12.4g} {self.unit}{note}"
 
 
-def rate(count, seconds):
+def rate(count: float, seconds: float) -> float:
     """Events per second, guarding the zero-duration case of a very fast run."""
     return count / seconds if seconds > 0 else float("inf")
 

@@ -133,7 +133,7 @@ def xbee_samples(quick):
 MEASUREMENTS = [scip_scans, colour_tracking, xbee_samples]
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     figures = []
     for measurement in MEASUREMENTS:
         figures.extend(measurement(quick))

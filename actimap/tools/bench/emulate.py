@@ -310,7 +310,7 @@ def _ladder(camera, speeds, window_s):
     return figures
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     """The rig as ``actimap emulate rig`` starts it (its camera is the agent's), then the
     same rig with the camera at its standalone 640x480 @ 15 Hz."""
     speeds = (10.0,) if quick else SPEEDS

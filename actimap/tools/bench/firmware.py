@@ -227,7 +227,7 @@ def measure_speed(speeds):
                    "; ".join(notes))]
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     figures = measure_node(300 if quick else 3000)
     figures += measure_wake(1 if quick else 5)
     figures += measure_speed((20.0,) if quick else (20.0, 40.0, 60.0, 80.0, 120.0))

@@ -137,5 +137,5 @@ def measure_node(batches):
     ]
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     return measure_host(300 if quick else 20000) + measure_node(30 if quick else 2000)

@@ -13,7 +13,7 @@ from actimap.tools.bench import Figure, Stopwatch, rate
 HELP = "recognition throughput"
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     from actimap.host.recognition import ActivityRecognizer
     from actimap.tools.recognition_data import record_subject, sample_stream
     rec = record_subject(424242, steps=3 if quick else 12)

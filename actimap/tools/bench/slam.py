@@ -79,7 +79,7 @@ def _quality_figures(quick):
     ]
 
 
-def measure(quick: bool = False):
+def measure(quick: bool = False) -> list[Figure]:
     threads = cv2.getNumThreads()
     cv2.setNumThreads(1)  # one core, as the goal is stated
     try:
