@@ -19,6 +19,7 @@ import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Any
 
 from actimap.host.errors import DeviceError, InputError
 from actimap.vocabulary import LOCATIONS
@@ -53,7 +54,7 @@ def _tool(name):
     return str(beside) if beside.exists() else (shutil.which(name) or name)
 
 
-def node_config(args):
+def node_config(args: argparse.Namespace) -> dict[str, Any]:
     if not 1 <= args.node_id <= 254:
         raise InputError("--node-id %d is out of range 1..254" % args.node_id)
     if args.rate_hz not in (1, 2, 4, 5, 10, 20, 25, 40, 50, 100, 200):
@@ -63,9 +64,9 @@ def node_config(args):
             "inactivity_threshold_mg": 100, "heartbeat_s": args.heartbeat_s, "dest16": 0}
 
 
-def file_plan(build):
+def file_plan(build: Path) -> list[tuple[Path | None, Path, str]]:
     """(source, local file to copy, device path) for every file the board gets."""
-    plan = []
+    plan: list[tuple[Path | None, Path, str]] = []
     for name in ("boot.py", "main.py"):
         plan.append((FIRMWARE / name, FIRMWARE / name, ":" + name))
     for src in sorted((FIRMWARE / "lib").glob("*.py")):
@@ -78,7 +79,7 @@ def file_plan(build):
     return plan
 
 
-def mpremote_commands(port, build):
+def mpremote_commands(port: str, build: Path) -> list[list[str]]:
     """One mpremote session: copy lib/ (compiled), boot.py, main.py, the config; reset."""
     return [[_tool("mpremote"), "connect", port,
              "fs", "cp", "-r", str(build / "lib"), ":", "+",

@@ -19,14 +19,21 @@
 Ties in the MAP decision go to the type listed first in the model (numpy's argmax).
 """
 
+from __future__ import annotations
+
 import argparse
 import io
 import itertools
 import json
 import math
 import sys
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
+
+if TYPE_CHECKING:   # imported where used, so `actimap paper --help` stays quick
+    from actimap.host.mapping.semantic import SemanticModel
 
 HELP = "reproduce the paper's simulations: table4, table5, soft (soft vs hard evidence)"
 
@@ -153,7 +160,7 @@ def _trials(text):
 # -- Table 4 ----------------------------------------------------------------------------
 
 
-def table4(model, steps=TABLE4_STEPS):
+def table4(model: SemanticModel, steps: Sequence[Any] = TABLE4_STEPS) -> list[dict[str, Any]]:
     """Run §5.1: one belief per piece of furniture, updated by eqs. 1–2 at each visit.
 
     Returns one dict per step: ``t`` (1-based), ``furniture``, ``observed``,
@@ -162,7 +169,7 @@ def table4(model, steps=TABLE4_STEPS):
     """
     from actimap.host.mapping.semantic import FurnitureBelief
 
-    beliefs = {}
+    beliefs: dict[str, FurnitureBelief] = {}
     rows = []
     for t, (furniture, observed, location_type) in enumerate(steps, start=1):
         belief = beliefs.setdefault(furniture, FurnitureBelief(model))
@@ -175,7 +182,7 @@ def table4(model, steps=TABLE4_STEPS):
     return rows
 
 
-def print_table4(rows, out) -> None:
+def print_table4(rows: Sequence[dict[str, Any]], out: TextIO) -> None:
     width = max(len(r["furniture"]) for r in rows) + 2
     out.write("Table 4 - incremental map learning (paper section 5.1), entropy in bits\n")
     fields = (("F", "furniture"), ("O", "observed"), ("LT", "location_type"),
@@ -194,7 +201,7 @@ def print_table4(rows, out) -> None:
 # -- Table 5 ----------------------------------------------------------------------------
 
 
-def compositions(total, parts):
+def compositions(total: int, parts: int) -> np.ndarray:
     """Every vector of ``parts`` non-negative integers summing to ``total`` (stars and bars),
     as an int array (rows in lexicographic order of the bar positions)."""
     rows = []
@@ -219,7 +226,7 @@ def _count_log_likelihoods(distribution, visits):
     return scores, scores + log_coefficient[:, None]
 
 
-def confusion_exact(model, visits, chunk=4096):
+def confusion_exact(model: SemanticModel, visits: int, chunk: int = 4096) -> np.ndarray:
     """Table 5 by exact summation: ``confusion[decision, true]`` after ``visits`` visits."""
     obs_score, obs_logp = _count_log_likelihoods(model.observation_given_furniture(), visits)
     loc_score, loc_logp = _count_log_likelihoods(model.location_given_furniture, visits)
@@ -237,7 +244,8 @@ def confusion_exact(model, visits, chunk=4096):
     return confusion
 
 
-def confusion_monte_carlo(model, visits, trials, seed=0):
+def confusion_monte_carlo(model: SemanticModel, visits: int, trials: int,
+                          seed: int = 0) -> np.ndarray:
     """Table 5 by simulation: ``trials`` runs of ``visits`` visits per true type."""
     rng = np.random.default_rng(seed)
     p_o_f = model.observation_given_furniture()
@@ -260,7 +268,8 @@ def _draw(rng, probabilities, shape):
     return np.minimum(draws, len(probabilities) - 1)
 
 
-def print_table5(model, confusion, visits, method, out) -> None:
+def print_table5(model: SemanticModel, confusion: np.ndarray, visits: int, method: str,
+                 out: TextIO) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
     col = max(12, max(len(n) for n in names) + 2)
     out.write(f"Table 5 - confusion matrix of furniture recognition after {visits} visits "
@@ -275,7 +284,8 @@ def print_table5(model, confusion, visits, method, out) -> None:
             f"{PAPER_TABLE5[i][i]:>{col}.4f}" for i in range(5)) + "\n")
 
 
-def accuracy_by_visits(model, max_visits=10, trials=None, seed=0):
+def accuracy_by_visits(model: SemanticModel, max_visits: int = 10, trials: int | None = None,
+                       seed: int = 0) -> np.ndarray:
     """Per-type accuracy (rows = visits 1..max_visits), exact or by Monte Carlo."""
     rows = []
     for k in range(1, max_visits + 1):
@@ -295,7 +305,8 @@ def _plot_accuracy(path, model, trials, seed) -> None:
     write_bytes(path, buffer.getvalue())
 
 
-def accuracy_chart(furniture, accuracy, size=(760, 480)):
+def accuracy_chart(furniture: Sequence[str], accuracy: np.ndarray,
+                   size: tuple[int, int] = (760, 480)) -> Any:
     """A line chart (Pillow) of accuracy (rows = visits 1..K, columns = types)."""
     from PIL import Image, ImageDraw, ImageFont
 
@@ -345,7 +356,8 @@ def accuracy_chart(furniture, accuracy, size=(760, 480)):
 SOFT_STUDY_ERRORS = (0.1, 0.2, 0.3, 0.38, 0.45, 0.5, 0.6)
 
 
-def vote_recogniser(model, per_vote_error, votes):
+def vote_recogniser(model: SemanticModel, per_vote_error: float,
+                    votes: int) -> tuple[Any, ...]:
     """A simulated recogniser whose posterior is calibrated by construction.
 
     The recogniser classifies ``votes`` sub-windows of an activity (the paper's gesture
@@ -378,7 +390,9 @@ def vote_recogniser(model, per_vote_error, votes):
     return per_vote, counts, log_votes, decision, confusion
 
 
-def soft_evidence_study(model, per_vote_error, votes=5, visits=5, trials=100000, seed=0):
+def soft_evidence_study(model: SemanticModel, per_vote_error: float, votes: int = 5,
+                        visits: int = 5, trials: int = 100000,
+                        seed: int = 0) -> dict[str, Any]:
     """Table 5's experiment with the recogniser of :func:`vote_recogniser`, decided twice
     on the same simulated visits: from hard labels (eq. 1 with the recogniser's measured
     P(O|A)) and from its posteriors (the virtual-evidence update of
@@ -412,7 +426,8 @@ def soft_evidence_study(model, per_vote_error, votes=5, visits=5, trials=100000,
             "hard_mean": float(hard_acc.mean()), "soft_mean": float(soft_acc.mean())}
 
 
-def print_soft_study(model, study, args, out) -> None:
+def print_soft_study(model: SemanticModel, study: Sequence[dict[str, Any]],
+                     args: argparse.Namespace, out: TextIO) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
     out.write(f"Soft evidence vs hard labels: accuracy after {args.visits} visits, "
               f"{args.trials} trials per type, recogniser voting over {args.votes} "

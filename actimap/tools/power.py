@@ -28,10 +28,14 @@ import argparse
 import csv
 import math
 from pathlib import Path
+from typing import Any
 
 from actimap.host import validate
 from actimap.host.errors import InputError
 from actimap.tools.emulators import energy
+
+#: A day as (activity, duration in seconds, whether the body is still then), in order.
+Trace = list[tuple[str, float, bool]]
 
 HELP = "battery life of a sensor node with and without power management over a day"
 
@@ -82,7 +86,7 @@ HEARTBEAT_AWAKE_S = 0.03     # radio wake + the MY check + one status and its TX
 VN100_BOOT_S = 1.0           # counted active after each wake (the emulator's boot time, [U])
 
 
-def load_trace(path):
+def load_trace(path: str | Path) -> Trace:
     """``[(activity, duration_s, still), ...]`` from a CSV trace file."""
     path = Path(path)
     text = validate.read_text(path, "trace", "check the --trace path", MAX_TRACE_BYTES)
@@ -115,7 +119,7 @@ def load_trace(path):
     return trace
 
 
-def default_trace():
+def default_trace() -> Trace:
     return [(a, minutes * 60.0, a in STILL) for a, minutes in DEFAULT_DAY]
 
 
@@ -123,14 +127,14 @@ def _uart_s(nbytes):
     return nbytes * 10 / UART_BPS
 
 
-def radio_cycle_s(payload=MOTION_PAYLOAD):
+def radio_cycle_s(payload: int = MOTION_PAYLOAD) -> tuple[float, float]:
     """(awake after the wake, on the air) seconds per batch of a duty-cycled radio."""
     awake = (_uart_s(PROBE_BYTES) + AT_PROCESSING_S + _uart_s(PROBE_ANSWER_BYTES)
              + _uart_s(payload + TX16_FRAMING_BYTES) + HOP_S + _uart_s(TX_STATUS_BYTES))
     return awake, energy.air_time_s(payload) + energy.air_time_s(POLL_BYTES)
 
 
-def active_ma(rate_hz=20, duty: bool = True):
+def active_ma(rate_hz: float = 20, duty: bool = True) -> float:
     """Average current while ACTIVE: VN-100 on; with ``duty`` the radio dozes between
     batches and the MCU naps between samples, without it both stay up."""
     c = {k: v.ma for k, v in CURRENTS.items()}
@@ -148,15 +152,16 @@ def active_ma(rate_hz=20, duty: bool = True):
     return c["vn100_on"] + radio + asleep * c["xbee_sleep"] + mcu + c["adxl_measure"]
 
 
-def sleep_ma(heartbeat_s):
+def sleep_ma(heartbeat_s: float) -> float:
     c = {k: v.ma for k, v in CURRENTS.items()}
     base = c["xbee_sleep"] + c["mcu_sleep"] + c["adxl_measure"]
     beat = HEARTBEAT_AWAKE_S / heartbeat_s * (c["xbee_rx"] + c["mcu_run"] - c["mcu_sleep"])
     return base + beat
 
 
-def simulate(trace, inactivity_s: float = 60.0, heartbeat_s: float = 10.0, fidget_s: float = 900.0, fidget_len_s: float = 5.0,
-             rate_hz=20):
+def simulate(trace: Trace, inactivity_s: float = 60.0, heartbeat_s: float = 10.0,
+             fidget_s: float = 900.0, fidget_len_s: float = 5.0,
+             rate_hz: float = 20) -> dict[str, Any]:
     """Seconds ACTIVE and ASLEEP over the trace, and the average currents (mA)."""
     active = asleep = 0.0
     wakes = 0

@@ -8,7 +8,9 @@ from (``window_table``) or replay them sample by sample as the radio would deliv
 (``sample_stream``).
 """
 
+from collections.abc import Collection, Iterator
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 
@@ -48,14 +50,15 @@ class Recording:
 BODIES = {"tidy": MotionConfig(), "real": MotionConfig.real_bodies()}
 
 
-def record_subject(seed, steps=12, duration_s=(20.0, 90.0), bodies: str = "tidy"):
+def record_subject(seed: int, steps: int = 12, duration_s: tuple[float, float] = (20.0, 90.0),
+                   bodies: str = "tidy") -> Recording:
     """Synthesise one random subject's day (see ``Person.random_subject``) with
     ``bodies`` (a ``BODIES`` key)."""
     return record_person(Person.random_subject(seed, steps=steps, duration_s=duration_s,
                                                config=BODIES[bodies]))
 
 
-def record_person(person, tail_s: float = 0.0):
+def record_person(person: Person, tail_s: float = 0.0) -> Recording:
     """A ``Person``'s whole day (plus ``tail_s`` of standing after it) at 20 Hz."""
     n = int((person.duration_s + tail_s) / SAMPLE_PERIOD_S)
     accel, gyro = {}, {}
@@ -67,7 +70,8 @@ def record_person(person, tail_s: float = 0.0):
                      person.daily_activities(t))
 
 
-def rotate_recording(rec, rng, max_deg: float = 15.0):
+def rotate_recording(rec: Recording, rng: np.random.Generator,
+                     max_deg: float = 15.0) -> Recording:
     """A copy of ``rec`` with every sensor turned by its own random small rotation.
 
     A rigid turn of a sensor on the body rotates its accelerometer and gyro readings alike,
@@ -82,7 +86,7 @@ def rotate_recording(rec, rng, max_deg: float = 15.0):
     return Recording(rec.seed, rec.t, accel, gyro, rec.body, rec.daily)
 
 
-def rotation_matrix(roll, pitch, yaw):
+def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) (3, 3), radians."""
     cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
                               np.cos(yaw), np.sin(yaw))
@@ -92,7 +96,8 @@ def rotation_matrix(roll, pitch, yaw):
     return rz @ ry @ rx
 
 
-def node_asleep(accel, inactivity_s: float = 10.0, inactivity_mps2: float = 1.47, activity_mps2: float = 2.45):
+def node_asleep(accel: np.ndarray, inactivity_s: float = 10.0, inactivity_mps2: float = 1.47,
+                activity_mps2: float = 2.45) -> np.ndarray:
     """Which samples (n,) a power-managed node does not send: it sleeps once its
     acceleration has stayed within ``inactivity_mps2`` of a reference for ``inactivity_s``
     and wakes when it leaves the reference by ``activity_mps2`` (the ADXL362's referenced
@@ -119,7 +124,7 @@ def node_asleep(accel, inactivity_s: float = 10.0, inactivity_mps2: float = 1.47
     return asleep
 
 
-def window_table(rec):
+def window_table(rec: Recording) -> dict[str, Any]:
     """Per-window arrays of a recording, windows of WINDOW samples every HOP.
 
     ``end`` is each window's end time (the time of its last sample plus one period, as the
@@ -139,7 +144,8 @@ def window_table(rec):
     return out
 
 
-def samples_at(rec, k, locations=LOCATIONS):
+def samples_at(rec: Recording, k: int,
+               locations: Collection[str] = LOCATIONS) -> list[ImuSample]:
     """The nodes' ImuSample records of sample index ``k``."""
     t = float(rec.t[k])
     return [ImuSample(t=t, node_id=NODE_IDS[loc], location=loc,
@@ -149,7 +155,7 @@ def samples_at(rec, k, locations=LOCATIONS):
             for loc in locations]
 
 
-def sample_stream(rec):
+def sample_stream(rec: Recording) -> Iterator[ImuSample]:
     """ImuSample records in arrival order (the three nodes interleaved), as the driver gives."""
     for k in range(len(rec.t)):
         yield from samples_at(rec, k)
