@@ -25,13 +25,27 @@ synthetic result's ``coarse`` scores the body decisions by coarse class (still,
 transition, moving), the classes real recordings are labelled in.
 """
 
+from __future__ import annotations
+
 import argparse
 import json
 import sys
+from collections.abc import Collection, Iterable, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.errors import InputError
+
+if TYPE_CHECKING:   # the verbs import these where used: `actimap evaluate --help` stays quick
+    from actimap.host.messages import Record
+    from actimap.host.recognition.recognizer import ActivityRecognizer
+    from actimap.tools.emulators.person import Person
+    from actimap.tools.recognition_data import Recording
+
+#: What a replay gives: (host arrival time, record) in arrival order.
+Arrivals = list[tuple[float, "Record"]]
 
 HELP = "evaluate the recognition models (held-out synthetic subjects or a real data set)"
 DATASETS = ("synthetic", "basicmotions", "watch", "daphnet")
@@ -55,7 +69,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--json", action="store_true", help="print one JSON object")
 
 
-def parse_sensors(text):
+def parse_sensors(text: str) -> tuple[str, ...]:
     """The locations (``LOCATIONS`` order) of a ``--sensors`` list; InputError if bad."""
     from actimap.host.recognition.vocabulary import mode_locations
     names = [n.strip() for n in text.split(",") if n.strip()]
@@ -68,7 +82,8 @@ def parse_sensors(text):
     return locations
 
 
-def replay(recognizer, rec, lost=None, locations=None):
+def replay(recognizer: ActivityRecognizer, rec: Recording, lost: np.ndarray | None = None,
+           locations: Collection[str] | None = None) -> Arrivals:
     """Feed a recording sample by sample; returns [(arrival time, record), ...].
 
     ``lost`` (n,) marks sample instants the radio lost at every node: the host clock still
@@ -78,7 +93,7 @@ def replay(recognizer, rec, lost=None, locations=None):
     from actimap.tools.recognition_data import samples_at
     from actimap.vocabulary import LOCATIONS
     locations = LOCATIONS if locations is None else locations
-    out = []
+    out: Arrivals = []
     for k, t in enumerate(rec.t):
         if lost is not None and lost[k]:
             out.extend((float(t), r) for r in recognizer.advance(t))
@@ -89,14 +104,15 @@ def replay(recognizer, rec, lost=None, locations=None):
     return out
 
 
-def replay_nodes(recognizer, rec, asleep=None):
+def replay_nodes(recognizer: ActivityRecognizer, rec: Recording,
+                 asleep: Mapping[str, np.ndarray] | None = None) -> Arrivals:
     """Feed a recording as power-managed nodes send it: ``asleep`` {location: (n,) bool}
     marks samples a sleeping node does not send; the host clock ticks (``advance``) at every
     sample instant, as the agent's timer does.  Returns [(arrival time, record), ...]."""
     from actimap.tools.recognition_data import samples_at
     from actimap.vocabulary import LOCATIONS
     asleep = asleep or {}
-    out = []
+    out: Arrivals = []
     for k, t in enumerate(rec.t):
         awake = [loc for loc in LOCATIONS if loc not in asleep or not asleep[loc][k]]
         for sample in samples_at(rec, k, awake):
@@ -106,7 +122,7 @@ def replay_nodes(recognizer, rec, asleep=None):
     return out
 
 
-def score_steps(person, records):
+def score_steps(person: Person, records: Arrivals) -> list[dict[str, Any]]:
     """Per script step of ``person``: the last DailyActivity emitted inside [t_start, t_end]
     and the last emission of that record's bout (same ``t_start``: what the agent uses).
 
@@ -131,7 +147,8 @@ def score_steps(person, records):
     return out
 
 
-def evaluate_worlds(worlds, seeds, models_dir=None, sleep: bool = True, tail_s: float = 15.0):
+def evaluate_worlds(worlds: Sequence[Any], seeds: Iterable[int], models_dir: str | None = None,
+                    sleep: bool = True, tail_s: float = 15.0) -> list[dict[str, Any]]:
     """Per-step results of every (world, seed): a person follows the world's script while
     the three nodes (sleeping when still, if ``sleep``) feed the online recogniser."""
     from actimap.host.recognition import ActivityRecognizer
@@ -155,16 +172,18 @@ def evaluate_worlds(worlds, seeds, models_dir=None, sleep: bool = True, tail_s: 
     return rows
 
 
-def truth_at(rec, labels, times):
+def truth_at(rec: Recording, labels: np.ndarray, times: ArrayLike) -> np.ndarray:
     idx = np.clip(np.round(np.asarray(times) / (rec.t[1] - rec.t[0])).astype(int), 0, len(rec.t) - 1)
     return labels[idx]
 
 
-def score_subject(rec, records, window_s):
+def score_subject(rec: Recording, records: Arrivals,
+                  window_s: float) -> tuple[dict[str, tuple[list[str], list[str]]], float]:
     """Per-level (truth, predicted) label lists and the worst decision latency."""
     from actimap.host.messages import BodyActivity, DailyActivity, Gesture
     from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE
-    pairs = {"body": ([], []), "gesture": ([], []), "daily": ([], [])}
+    pairs: dict[str, tuple[list[str], list[str]]] = {"body": ([], []), "gesture": ([], []),
+                                                     "daily": ([], [])}
     latency = 0.0
     for arrived, r in records:
         latency = max(latency, arrived - r.t)
@@ -187,7 +206,8 @@ def score_subject(rec, records, window_s):
     return pairs, latency
 
 
-def confusion(truth, predicted, names):
+def confusion(truth: Sequence[str], predicted: Sequence[str],
+              names: Sequence[str]) -> tuple[np.ndarray, np.ndarray]:
     """P(O|A): rows observed, columns true; columns with no samples stay uniform."""
     counts = np.zeros((len(names), len(names)))
     for t, p in zip(truth, predicted):
@@ -196,7 +216,8 @@ def confusion(truth, predicted, names):
     return np.where(totals > 0, counts / np.maximum(totals, 1), 1.0 / len(names)), counts
 
 
-def precision_recall(truth, predicted, names):
+def precision_recall(truth: Sequence[str], predicted: Sequence[str],
+                     names: Sequence[str]) -> dict[str, dict[str, float]]:
     out = {}
     t, p = np.array(truth), np.array(predicted)
     for n in names:
@@ -206,15 +227,17 @@ def precision_recall(truth, predicted, names):
     return out
 
 
-def recall_summary(truth, predicted, names):
+def recall_summary(truth: Sequence[str], predicted: Sequence[str],
+                   names: Sequence[str]) -> tuple[dict[str, float], float]:
     """(recall per class present in ``truth``, balanced accuracy: their mean; nan if none)."""
     table = precision_recall(truth, predicted, names)
     recall = {n: row["recall"] for n, row in table.items() if row["support"]}
     return recall, float(np.mean(list(recall.values()))) if recall else float("nan")
 
 
-def evaluate_synthetic(seed, subjects, models_dir=None, plot=None, sensors=None,
-                       bodies: str = "tidy"):
+def evaluate_synthetic(seed: int, subjects: int, models_dir: str | None = None,
+                       plot: str | None = None, sensors: Collection[str] | None = None,
+                       bodies: str = "tidy") -> dict[str, Any]:
     """Held-out subjects ``seed``.. with ``bodies`` (``recognition_data.BODIES``) replayed
     with only the nodes ``sensors`` sending (default all three); see the module docstring
     for the result's keys."""
