@@ -31,7 +31,7 @@ import argparse
 import json
 import sys
 from collections.abc import Collection, Iterable, Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -295,7 +295,7 @@ def evaluate_synthetic(seed: int, subjects: int, models_dir: str | None = None,
     }
 
 
-def print_report(result, out=sys.stdout) -> None:
+def print_report(result: dict[str, Any], out: TextIO = sys.stdout) -> None:
     print(f"held-out synthetic subjects ({result['bodies']} bodies), seeds "
           f"{result['seeds'][0]}..{result['seeds'][-1]}, nodes {result['mode']}", file=out)
     for level, acc in result["accuracy"].items():
