@@ -62,7 +62,6 @@ def run(args: argparse.Namespace) -> int:
     from actimap.host.mapping.logs import RecordingLog, RosBagLog, open_log
     from actimap.host.mapping.slam import Slam, SlamConfig
     from actimap.host.messages import LaserScan
-
     from actimap.host.validate import output_folder
 
     low, high = RESOLUTION_RANGE_M

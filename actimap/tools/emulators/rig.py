@@ -32,6 +32,7 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Sequence
 
 from actimap.host.config import (
     AgentConfig,
@@ -94,7 +95,7 @@ class RigView:
             source="(emulated rig)")
 
 
-def node_config_overrides(pairs: list[str] | None) -> dict[str, int]:
+def node_config_overrides(pairs: Sequence[str] | None) -> dict[str, int]:
     """``--node-config KEY=VALUE`` pairs as firmware config for every emulated node.
 
     A run compares firmware settings on the same world and seeds this way (e.g. the
