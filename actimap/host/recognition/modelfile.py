@@ -34,9 +34,10 @@ def save(path: str | os.PathLike, kind: str, arrays: Mapping[str, ArrayLike],
     """Write ``arrays`` (name -> ndarray) and ``meta`` (JSON-able dict) to ``path``."""
     header = dict(meta, kind=kind, format_version=FORMAT_VERSION)
     buffer = io.BytesIO()
-    # numpy's stub checks a **mapping against allow_pickle: bool too, whatever its keys
-    np.savez_compressed(buffer, __meta__=np.array(json.dumps(header, sort_keys=True)),
-                        **{k: np.asarray(v) for k, v in arrays.items()})  # type: ignore[arg-type]
+    # Any values: numpy's stub checks a **mapping against allow_pickle: bool too
+    named: dict[str, Any] = {"__meta__": np.array(json.dumps(header, sort_keys=True)),
+                             **{k: np.asarray(v) for k, v in arrays.items()}}
+    np.savez_compressed(buffer, **named)
     write_bytes(path, buffer.getvalue())
 
 
