@@ -14,12 +14,30 @@ module re-exports it for everyone else.
 from actimap.protocol.motion import LOCATIONS
 
 #: Furniture types a place can be labelled with.
-FURNITURE_TYPES = ("bed", "bath_sink", "refrigerator", "table", "sofa", "chair", "shelf",
-                   "desk", "kitchen_counter")
+FURNITURE_TYPES = (
+    "bed",
+    "bath_sink",
+    "refrigerator",
+    "table",
+    "sofa",
+    "chair",
+    "shelf",
+    "desk",
+    "kitchen_counter",
+)
 
 #: Daily activities: what a person does at a piece of furniture.
-DAILY_ACTIVITIES = ("lying", "using_sink", "opening_fridge", "eating", "sitting_on_sofa",
-                    "sitting_on_chair", "cooking", "reading", "using_computer")
+DAILY_ACTIVITIES = (
+    "lying",
+    "using_sink",
+    "opening_fridge",
+    "eating",
+    "sitting_on_sofa",
+    "sitting_on_chair",
+    "cooking",
+    "reading",
+    "using_computer",
+)
 
 #: Body activities: the paper's Fig. 8 labels plus lying.
 BODY_ACTIVITIES = ("lying", "sitting", "standing", "walking", "sit_to_stand", "stand_to_sit")
@@ -27,5 +45,4 @@ BODY_ACTIVITIES = ("lying", "sitting", "standing", "walking", "sit_to_stand", "s
 #: The five location types of paper Fig. 3 (l1–l5).
 LOCATION_TYPES = ("free", "wall", "corner", "between_walls", "enclosed")
 
-__all__ = ["BODY_ACTIVITIES", "DAILY_ACTIVITIES", "FURNITURE_TYPES", "LOCATIONS",
-           "LOCATION_TYPES"]
+__all__ = ["BODY_ACTIVITIES", "DAILY_ACTIVITIES", "FURNITURE_TYPES", "LOCATIONS", "LOCATION_TYPES"]

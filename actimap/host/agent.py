@@ -58,22 +58,28 @@ from actimap.host.messages import (
 from actimap.host.outputs import OutputSnapshot
 from actimap.host.runtime import WALL, Runtime, Task
 
-if TYPE_CHECKING:   # the agent wires them; it needs their names only to say so
+if TYPE_CHECKING:  # the agent wires them; it needs their names only to say so
     from actimap.host.control.follower import DriveCommand, Follower
     from actimap.host.pipeline import Pipeline
 
 #: Per message kind: (queue bound, what the bound is for).
 INBOX_LIMITS = {
-    "imu": 6000,       # ~30 s of three 20 Hz nodes: a hiccup, never a steady backlog
+    "imu": 6000,  # ~30 s of three 20 Hz nodes: a hiccup, never a steady backlog
     "status": 200,
-    "odometry": 400,   # ~6 s at the Create's 66 Hz stream
-    "scan": 4,         # SLAM wants the newest; an old scan only delays it
-    "frame": 1,        # tracking wants the newest frame only
+    "odometry": 400,  # ~6 s at the Create's 66 Hz stream
+    "scan": 4,  # SLAM wants the newest; an old scan only delays it
+    "frame": 1,  # tracking wants the newest frame only
     "tick": 8,
 }
 
-_KIND = {ImuSample: "imu", NodeStatus: "status", Odometry: "odometry", LaserScan: "scan",
-         CameraFrame: "frame", Tick: "tick"}
+_KIND = {
+    ImuSample: "imu",
+    NodeStatus: "status",
+    Odometry: "odometry",
+    LaserScan: "scan",
+    CameraFrame: "frame",
+    Tick: "tick",
+}
 
 #: Wall (or world) seconds shutdown waits for the output writer to finish a write: drawing
 #: and writing take ~0.1 s; one still going after this is stuck on its disk.
@@ -86,11 +92,13 @@ ROBOT_LOOP_KINDS = ("odometry", "scan", "frame")
 class Inbox:
     """Bounded per-kind queues; ``post`` drops the oldest of a full kind, never blocks."""
 
-    def __init__(self, limits: Mapping[str, int] | None = None,
-                 runtime: Runtime | None = None) -> None:
+    def __init__(
+        self, limits: Mapping[str, int] | None = None, runtime: Runtime | None = None
+    ) -> None:
         self.limits = dict(INBOX_LIMITS if limits is None else limits)
-        self._queues: dict[str, collections.deque[Any]] = {kind: collections.deque()
-                                                           for kind in self.limits}
+        self._queues: dict[str, collections.deque[Any]] = {
+            kind: collections.deque() for kind in self.limits
+        }
         self._robot_loop = [q for kind, q in self._queues.items() if kind in ROBOT_LOOP_KINDS]
         self._rest = [q for kind, q in self._queues.items() if kind not in ROBOT_LOOP_KINDS]
         self.posted = dict.fromkeys(self.limits, 0)
@@ -145,15 +153,24 @@ class Agent:
     ROS 2 bag writer are observers, and one must return promptly (it delays the robot).
     """
 
-    def __init__(self, pipeline: Pipeline, out_dir: str, clock: Callable[[], float],
-                 drive: Callable[[float, float], None] | None = None,
-                 follower: Follower | None = None, recorder: Any = None,
-                 write_period_s: float = 5.0, tick_period_s: float = 0.5,
-                 tick_lag_s: float = 0.5, progress: Callable[[str], None] | None = None,
-                 progress_period_s: float = 1.0,
-                 extra_status: Callable[[], dict[str, Any]] | None = None,
-                 agent_id: str = "actimap", runtime: Runtime | None = None,
-                 observers: Sequence[Any] = ()) -> None:
+    def __init__(
+        self,
+        pipeline: Pipeline,
+        out_dir: str,
+        clock: Callable[[], float],
+        drive: Callable[[float, float], None] | None = None,
+        follower: Follower | None = None,
+        recorder: Any = None,
+        write_period_s: float = 5.0,
+        tick_period_s: float = 0.5,
+        tick_lag_s: float = 0.5,
+        progress: Callable[[str], None] | None = None,
+        progress_period_s: float = 1.0,
+        extra_status: Callable[[], dict[str, Any]] | None = None,
+        agent_id: str = "actimap",
+        runtime: Runtime | None = None,
+        observers: Sequence[Any] = (),
+    ) -> None:
         self.pipeline = pipeline
         self.out_dir = out_dir
         self.clock = clock
@@ -177,7 +194,7 @@ class Agent:
         self.outputs_written = 0
         self.write_errors = 0
         self.last_write_error = None
-        self._last_write_reason = None            # its few words, for the progress line
+        self._last_write_reason = None  # its few words, for the progress line
         #: False while the latest write of the outputs failed (the files are older)
         self.outputs_current = True
         #: why the recording stopped, or None while it goes on (or there is none)
@@ -243,7 +260,7 @@ class Agent:
                     self.stalls += 1
                     self.stalled_s += seconds
                     self.runtime.sleep(seconds)
-                    continue                      # the clock has moved on: look again
+                    continue  # the clock has moved on: look again
                 if next_tick is None or now_t >= next_tick:
                     self.inbox.post(Tick(t=now_t - self.tick_lag_s))
                     next_tick = now_t + self.tick_period_s
@@ -264,13 +281,17 @@ class Agent:
                 records = self.pipeline.finish()
             for observer in self.observers:
                 self._observe(observer, observer.on_finish, records)
-            self._hand_over(None)                 # the writer finishes and stops
+            self._hand_over(None)  # the writer finishes and stops
             writer.join(timeout=WRITER_STOP_S)
-            if writer.is_alive():           # a disk that hangs: do not wait on it
-                final = self._failed(OutputError(
-                    f"cannot write the outputs to {self.out_dir} (a write there has not "
-                    f"finished in {WRITER_STOP_S:g} s); the outputs there are from the last "
-                    "write that did", "a write hangs"))
+            if writer.is_alive():  # a disk that hangs: do not wait on it
+                final = self._failed(
+                    OutputError(
+                        f"cannot write the outputs to {self.out_dir} (a write there has not "
+                        f"finished in {WRITER_STOP_S:g} s); the outputs there are from the last "
+                        "write that did",
+                        "a write hangs",
+                    )
+                )
             else:
                 final = self._write_counted(self.snapshot())
             if self.recorder is not None:
@@ -328,7 +349,7 @@ class Agent:
             return
         except OutputError as err:
             failure = err
-        except OSError as err:     # a ROS 2 bag's writer says it this way
+        except OSError as err:  # a ROS 2 bag's writer says it this way
             reason = err.strerror or str(err)
             failure = OutputError(f"recording stopped ({reason})", reason)
         if self.recording_error is None:
@@ -339,7 +360,7 @@ class Agent:
             return
         try:
             self.drive(v_mps, w_rps)
-        except Exception:   # a base that is unplugged: its driver reconnects on its own
+        except Exception:  # a base that is unplugged: its driver reconnects on its own
             self.drive_errors += 1
 
     # ----------------------------------------------------------------- outputs
@@ -392,28 +413,36 @@ class Agent:
                 snap, self._pending = self._pending, None
             if snap is _STOP_WRITER:
                 return
-            self._write_counted(snap)   # a full disk: in the status; the next one tries again
+            self._write_counted(snap)  # a full disk: in the status; the next one tries again
 
     def status(self) -> dict[str, Any]:
         """The status document (JSON-able) the HTTP endpoint serves."""
         with self._lock:
             doc = self.pipeline.status()
-        doc["agent"] = {"id": self.agent_id, "uptime_s": round(self.runtime.monotonic() -
-                                                               self.started_wall, 1),
-                        "outputs_written": self.outputs_written,
-                        "write_errors": self.write_errors,
-                        "last_write_error": self.last_write_error,
-                        "outputs_current": self.outputs_current,
-                        "recording_error": self.recording_error,
-                        "snapshots_skipped": self.snapshots_skipped,
-                        "drive_errors": self.drive_errors,
-                        "stalls": self.stalls, "stalled_s": round(self.stalled_s, 3)}
-        doc["inbox"] = {"posted": dict(self.inbox.posted), "dropped": dict(self.inbox.dropped),
-                        "backlog": self.inbox.backlog()}
+        doc["agent"] = {
+            "id": self.agent_id,
+            "uptime_s": round(self.runtime.monotonic() - self.started_wall, 1),
+            "outputs_written": self.outputs_written,
+            "write_errors": self.write_errors,
+            "last_write_error": self.last_write_error,
+            "outputs_current": self.outputs_current,
+            "recording_error": self.recording_error,
+            "snapshots_skipped": self.snapshots_skipped,
+            "drive_errors": self.drive_errors,
+            "stalls": self.stalls,
+            "stalled_s": round(self.stalled_s, 3),
+        }
+        doc["inbox"] = {
+            "posted": dict(self.inbox.posted),
+            "dropped": dict(self.inbox.dropped),
+            "backlog": self.inbox.backlog(),
+        }
         if self.last_command is not None:
-            doc["follower"] = {"state": self.last_command.state,
-                               "v_mps": round(self.last_command.v_mps, 3),
-                               "w_rps": round(self.last_command.w_rps, 3)}
+            doc["follower"] = {
+                "state": self.last_command.state,
+                "v_mps": round(self.last_command.v_mps, 3),
+                "w_rps": round(self.last_command.w_rps, 3),
+            }
         if self.extra_status is not None:
             doc.update(self.extra_status())
         return doc
@@ -421,12 +450,15 @@ class Agent:
     def progress_line(self) -> str:
         """The pipeline's line, and what could not be written, while it matters."""
         with self._lock:
-            line = self.pipeline.progress_line(self.last_command if self.follower is not None
-                                               else None)
+            line = self.pipeline.progress_line(
+                self.last_command if self.follower is not None else None
+            )
         if self.write_errors:
-            line += (f" | outputs: {self.write_errors} write(s) failed, "
-                     + ("the latest succeeded" if self.outputs_current else
-                        f"kept from the last good one ({self._last_write_reason})"))
+            line += f" | outputs: {self.write_errors} write(s) failed, " + (
+                "the latest succeeded"
+                if self.outputs_current
+                else f"kept from the last good one ({self._last_write_reason})"
+            )
         if self.recording_error is not None:
             line += f" | recording stopped ({self._recording_reason})"
         return line

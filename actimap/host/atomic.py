@@ -38,7 +38,7 @@ def write_fd(fd: int, data: bytes, sync: bool = True) -> None:
     outputs and the recordings reach the disk (so a test can make the disk fill up here)."""
     view = memoryview(data)
     while view:
-        view = view[os.write(fd, view):]
+        view = view[os.write(fd, view) :]
     if sync:
         os.fsync(fd)
 
@@ -48,8 +48,7 @@ def _stage(path: str, data: bytes) -> str:
     failure."""
     folder = os.path.dirname(path)
     os.makedirs(folder, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp",
-                               dir=folder)
+    fd, tmp = tempfile.mkstemp(prefix="." + os.path.basename(path) + ".", suffix=".tmp", dir=folder)
     try:
         # mkstemp makes the file 0600; the outputs are maps to share, so give them the mode
         # a plain open() would (0666 less the umask), as map_saver's files have.

@@ -96,7 +96,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     threading.excepthook = lambda hook: _thread_crash(args.command, argv, hook)
     try:
         status = args._run(args)
-        sys.stdout.flush()      # here, not at exit, where a closed pipe would be a traceback
+        sys.stdout.flush()  # here, not at exit, where a closed pipe would be a traceback
     except ActimapError as err:
         print(f"actimap {args.command}: {_one_line(err)}", file=sys.stderr)
         return err.exit_status
@@ -104,10 +104,13 @@ def main(argv: Sequence[str] | None = None) -> int:
         return 0
     except Exception as err:  # noqa: BLE001 - the last resort: a defect, no traceback on screen
         if isinstance(err, BrokenPipeError) and _stdout_gone():
-            return 128 + signal.SIGPIPE     # as a C tool killed by SIGPIPE, and as quietly
-        print(f"actimap {args.command}: internal error ({type(err).__name__}: "
-              f"{_one_line(err)[:200]}); please report it with "
-              f"{_save_traceback(argv, traceback.format_exc())}", file=sys.stderr)
+            return 128 + signal.SIGPIPE  # as a C tool killed by SIGPIPE, and as quietly
+        print(
+            f"actimap {args.command}: internal error ({type(err).__name__}: "
+            f"{_one_line(err)[:200]}); please report it with "
+            f"{_save_traceback(argv, traceback.format_exc())}",
+            file=sys.stderr,
+        )
         return 1
     finally:
         threading.excepthook = previous_hook
@@ -123,9 +126,9 @@ def _stdout_gone() -> bool:
         poller = select.poll()
         poller.register(fd, select.POLLOUT)
         gone = any(events & select.POLLERR for _, events in poller.poll(0))
-    except (AttributeError, OSError, ValueError):   # no real file behind it
+    except (AttributeError, OSError, ValueError):  # no real file behind it
         return False
-    if gone:                        # a pipe whose read end is closed reports an error
+    if gone:  # a pipe whose read end is closed reports an error
         devnull = os.open(os.devnull, os.O_WRONLY)
         os.dup2(devnull, fd)
         os.close(devnull)
@@ -138,12 +141,15 @@ def _thread_crash(command: str, argv, hook) -> None:
     thread's owner reports what its loss costs)."""
     if issubclass(hook.exc_type, SystemExit):
         return
-    text = "".join(traceback.format_exception(hook.exc_type, hook.exc_value,
-                                              hook.exc_traceback))
+    text = "".join(traceback.format_exception(hook.exc_type, hook.exc_value, hook.exc_traceback))
     name = hook.thread.name if hook.thread is not None else "?"
-    print(f"actimap {command}: internal error in thread {name} ({hook.exc_type.__name__}: "
-          f"{_one_line(hook.exc_value)[:200]}); please report it with "
-          f"{_save_traceback(argv, text)}", file=sys.stderr, flush=True)
+    print(
+        f"actimap {command}: internal error in thread {name} ({hook.exc_type.__name__}: "
+        f"{_one_line(hook.exc_value)[:200]}); please report it with "
+        f"{_save_traceback(argv, text)}",
+        file=sys.stderr,
+        flush=True,
+    )
 
 
 def _one_line(err: BaseException) -> str:
@@ -159,8 +165,9 @@ def crash_folders() -> list[Path]:
     chosen = os.environ.get(CRASH_DIR_ENV)
     if chosen:
         return [Path(chosen)]
-    state = os.environ.get("XDG_STATE_HOME") or os.path.join(os.path.expanduser("~"),
-                                                             ".local", "state")
+    state = os.environ.get("XDG_STATE_HOME") or os.path.join(
+        os.path.expanduser("~"), ".local", "state"
+    )
     return [Path(state) / "actimap" / "crashes", Path(tempfile.gettempdir())]
 
 
@@ -173,9 +180,14 @@ def _save_traceback(argv, text: str) -> str:
     for folder in crash_folders():
         try:
             folder.mkdir(parents=True, exist_ok=True)
-            with tempfile.NamedTemporaryFile("w", dir=folder, prefix="actimap-crash-",
-                                             suffix=".txt", delete=False,
-                                             encoding="utf-8") as report:
+            with tempfile.NamedTemporaryFile(
+                "w",
+                dir=folder,
+                prefix="actimap-crash-",
+                suffix=".txt",
+                delete=False,
+                encoding="utf-8",
+            ) as report:
                 report.write(f"actimap {__version__}\narguments: {arguments}\n\n")
                 report.write(text)
             return report.name

@@ -37,7 +37,7 @@ CREATE_MODELS = ("create1", "create2")
 #: Limits (docs/limits.md).
 MAX_CONFIG_BYTES = 1 << 20
 BAUD_RANGE = (300, 4_000_000)
-CAMERA_SIDE_RANGE = (16, 4096)          # pixels; a recording holds frames up to 4096 x 4096
+CAMERA_SIDE_RANGE = (16, 4096)  # pixels; a recording holds frames up to 4096 x 4096
 MAX_PORT_CHARS = 4096
 #: The agent id becomes the zeroconf name ``actimap-ID.local.``: one DNS label of <= 63.
 AGENT_ID = re.compile(r"[A-Za-z0-9_-]{1,48}\Z")
@@ -83,8 +83,11 @@ class RobotConfig:
     hokuyo: DeviceConfig
     create: CreateConfig
     camera: CameraConfig
-    nodes: tuple[NodeConfig, ...] = (NodeConfig(1, "waist"), NodeConfig(2, "thigh"),
-                                     NodeConfig(3, "hand"))
+    nodes: tuple[NodeConfig, ...] = (
+        NodeConfig(1, "waist"),
+        NodeConfig(2, "thigh"),
+        NodeConfig(3, "hand"),
+    )
     agent: AgentConfig = field(default_factory=AgentConfig)
     slam: SlamConfig = field(default_factory=SlamConfig)
     follower: FollowerConfig = field(default_factory=FollowerConfig)
@@ -96,8 +99,10 @@ class RobotConfig:
 
 def _port(value):
     if not isinstance(value, str):
-        raise validate.Invalid(f"expected a port name or URL in quotes (\"/dev/ttyUSB0\", "
-                               f"\"0\"), got {validate.show(value)}")
+        raise validate.Invalid(
+            f'expected a port name or URL in quotes ("/dev/ttyUSB0", '
+            f'"0"), got {validate.show(value)}'
+        )
     return validate.text(value, MAX_PORT_CHARS)
 
 
@@ -107,8 +112,9 @@ def _baud(value):
 
 def _model(value):
     if not isinstance(value, str) or value not in CREATE_MODELS:
-        raise validate.Invalid(f"expected one of {', '.join(CREATE_MODELS)}, "
-                               f"got {validate.show(value)}")
+        raise validate.Invalid(
+            f"expected one of {', '.join(CREATE_MODELS)}, got {validate.show(value)}"
+        )
     return value
 
 
@@ -124,8 +130,10 @@ def check_camera_side(value: object) -> int:
 
 def _agent_id(value):
     if not isinstance(value, str) or not AGENT_ID.match(value):
-        raise validate.Invalid("expected 1-48 letters, digits, '-' or '_' (it names the agent "
-                               f"on the network), got {validate.show(value)}")
+        raise validate.Invalid(
+            "expected 1-48 letters, digits, '-' or '_' (it names the agent "
+            f"on the network), got {validate.show(value)}"
+        )
     return value
 
 
@@ -143,8 +151,9 @@ def _numbers(value: object, low: float, high: float, length: int | None) -> tupl
     """A TOML array of numbers in ``[low, high]``: ``length`` of them, or one or more."""
     if not isinstance(value, list) or not value or (length is not None and len(value) != length):
         count = f"{length} numbers" if length is not None else "one or more numbers"
-        raise validate.Invalid(f"expected a list of {count} ([1.0, 2.0]), got "
-                               f"{validate.show(value)}")
+        raise validate.Invalid(
+            f"expected a list of {count} ([1.0, 2.0]), got {validate.show(value)}"
+        )
     return tuple(float(validate.number(v, low, high)) for v in value)
 
 
@@ -157,9 +166,11 @@ def _tuning_check(spec: dataclasses.Field, kind: Any) -> Callable[[object], Any]
 
         def one_of(value: object) -> str:
             if not isinstance(value, str) or value not in options:
-                raise validate.Invalid(f"expected one of {', '.join(options)}, "
-                                       f"got {validate.show(value)}")
+                raise validate.Invalid(
+                    f"expected one of {', '.join(options)}, got {validate.show(value)}"
+                )
             return value
+
         return one_of
     low, high = spec.metadata[tuning.RANGE]
     if kind is int:
@@ -186,16 +197,34 @@ _TABLES: dict[str, tuple[type, dict[str, Any]]] = {
     "xbee": (DeviceConfig, {**_DEVICE, "nodes": None}),
     "hokuyo": (DeviceConfig, _DEVICE),
     "create": (CreateConfig, {**_DEVICE, "model": _model}),
-    "camera": (CameraConfig, {**_DEVICE, "hfov_deg": check_hfov_deg,
-                              "width": check_camera_side, "height": check_camera_side}),
+    "camera": (
+        CameraConfig,
+        {
+            **_DEVICE,
+            "hfov_deg": check_hfov_deg,
+            "width": check_camera_side,
+            "height": check_camera_side,
+        },
+    ),
     "agent": (AgentConfig, {"id": _agent_id, "status_port": _status_port}),
-    **{name: (cls, tuning_checks(cls)) for name, cls in (
-        ("slam", SlamConfig), ("follower", FollowerConfig), ("tracker", TrackerConfig),
-        ("recognition", RecognitionConfig), ("semantic", SemanticConfig))},
+    **{
+        name: (cls, tuning_checks(cls))
+        for name, cls in (
+            ("slam", SlamConfig),
+            ("follower", FollowerConfig),
+            ("tracker", TrackerConfig),
+            ("recognition", RecognitionConfig),
+            ("semantic", SemanticConfig),
+        )
+    },
 }
 #: The device tables, each of which must name its port, and an example port for the hint.
-_DEVICE_PORTS = {"xbee": "/dev/ttyUSB0", "hokuyo": "/dev/ttyACM0", "create": "/dev/ttyUSB1",
-                 "camera": "0"}
+_DEVICE_PORTS = {
+    "xbee": "/dev/ttyUSB0",
+    "hokuyo": "/dev/ttyACM0",
+    "create": "/dev/ttyUSB1",
+    "camera": "0",
+}
 #: Keys that have moved: (table, key) -> where they are now.
 _MOVED = {("agent", "follow_distance_m"): "[follower] distance_m"}
 
@@ -220,8 +249,9 @@ class _Problems:
     def keys(self, where, table, allowed) -> bool:
         unknown = [key for key in table if key not in allowed]
         for key in unknown:
-            self.add(f"unknown key {key!r} in {where} (expected one of: "
-                     f"{', '.join(sorted(allowed))})")
+            self.add(
+                f"unknown key {key!r} in {where} (expected one of: {', '.join(sorted(allowed))})"
+            )
         return not unknown
 
     def raise_any(self):
@@ -233,15 +263,18 @@ class _Problems:
 
 def _nodes(problems, entries):
     if not isinstance(entries, list) or not entries:
-        problems.add("[xbee] nodes: expected a list of {node_id = N, location = \"waist\"} "
-                     f"tables, got {validate.show(entries)}")
+        problems.add(
+            '[xbee] nodes: expected a list of {node_id = N, location = "waist"} '
+            f"tables, got {validate.show(entries)}"
+        )
         return ()
     nodes, seen = [], set()
     for i, entry in enumerate(entries[:254]):
         where = f"xbee.nodes[{i}]"
         if not isinstance(entry, dict):
-            problems.add(f"{where}: expected {{node_id = N, location = \"waist\"}}, "
-                         f"got {validate.show(entry)}")
+            problems.add(
+                f'{where}: expected {{node_id = N, location = "waist"}}, got {validate.show(entry)}'
+            )
             continue
         if not problems.keys(where, entry, {"node_id", "location"}):
             continue
@@ -250,11 +283,12 @@ def _nodes(problems, entries):
             continue
         node_id, location = entry["node_id"], entry["location"]
         if isinstance(node_id, bool) or not isinstance(node_id, int) or not 1 <= node_id <= 254:
-            problems.add(f"{where}: node_id must be an integer 1-254, got "
-                         f"{validate.show(node_id)}")
+            problems.add(f"{where}: node_id must be an integer 1-254, got {validate.show(node_id)}")
         elif not isinstance(location, str) or location not in LOCATIONS:
-            problems.add(f"{where}: location must be one of {', '.join(LOCATIONS)}, "
-                         f"got {validate.show(location)}")
+            problems.add(
+                f"{where}: location must be one of {', '.join(LOCATIONS)}, "
+                f"got {validate.show(location)}"
+            )
         elif node_id in seen:
             problems.add(f"{where}: node_id {node_id} appears twice")
         else:
@@ -281,14 +315,17 @@ def load_config(path: str) -> RobotConfig:
     for name, (_, checks) in _TABLES.items():
         table = data.get(name, {})
         if not isinstance(table, dict):
-            problems.add(f"{name} must be a table ([{name}] with key = value lines), "
-                         f"got {validate.show(table)}")
+            problems.add(
+                f"{name} must be a table ([{name}] with key = value lines), "
+                f"got {validate.show(table)}"
+            )
             continue
         for key in table:
             if (name, key) in _MOVED:
                 problems.add(f"[{name}] {key}: moved to {_MOVED[name, key]}")
-        problems.keys(f"[{name}]", {k: v for k, v in table.items() if (name, k) not in _MOVED},
-                      set(checks))
+        problems.keys(
+            f"[{name}]", {k: v for k, v in table.items() if (name, k) not in _MOVED}, set(checks)
+        )
         values = tables[name] = {}
         for key, value in table.items():
             if key == "nodes" and name == "xbee":
@@ -297,9 +334,11 @@ def load_config(path: str) -> RobotConfig:
                 values[key] = problems.check(f"[{name}] {key}", value, checks[key])
     for name, example in _DEVICE_PORTS.items():
         if name in tables and "port" not in tables[name]:
-            problems.add(f"[{name}] port: missing; give the device's port (port = "
-                         f"\"{example}\"), or stand an emulator in for it with `actimap "
-                         f"emulate {name} --link PATH` and give PATH")
+            problems.add(
+                f"[{name}] port: missing; give the device's port (port = "
+                f'"{example}"), or stand an emulator in for it with `actimap '
+                f"emulate {name} --link PATH` and give PATH"
+            )
     problems.raise_any()
     for name, values in tables.items():
         parts[name] = _TABLES[name][0](**values)

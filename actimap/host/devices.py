@@ -28,9 +28,14 @@ from actimap.host.runtime import WALL, Runtime
 class RobotDevices:
     """The live drivers of one robot; ``start()`` opens them, ``stop()`` closes them."""
 
-    def __init__(self, config: RobotConfig, clock: Callable[[], float],
-                 post: Callable[[InputMessage], None],
-                 log: Callable[[str], None] | None = None, runtime: Runtime | None = None) -> None:
+    def __init__(
+        self,
+        config: RobotConfig,
+        clock: Callable[[], float],
+        post: Callable[[InputMessage], None],
+        log: Callable[[str], None] | None = None,
+        runtime: Runtime | None = None,
+    ) -> None:
         self.config = config
         self.clock = clock
         #: every driver's deadlines, pauses and reader threads (see actimap.host.runtime)
@@ -53,12 +58,23 @@ class RobotDevices:
         cfg = self.config
         common: dict[str, Any] = dict(clock=self.clock, log=self._log, runtime=self.runtime)
         nodes = {n.node_id: n.location for n in cfg.nodes}
-        self.xbee = XBeeCoordinator(cfg.xbee.port, baudrate=cfg.xbee.baud or 115200,
-                                    nodes=nodes, on_message=self.post, **common)
-        self.laser = ScipDriver(cfg.hokuyo.port, baudrate=cfg.hokuyo.baud or 115200,
-                                on_scan=self.post, **common)
-        self.base = CreateDriver(cfg.create.port, model=cfg.create.model,
-                                 baudrate=cfg.create.baud, on_odometry=self.post, **common)
+        self.xbee = XBeeCoordinator(
+            cfg.xbee.port,
+            baudrate=cfg.xbee.baud or 115200,
+            nodes=nodes,
+            on_message=self.post,
+            **common,
+        )
+        self.laser = ScipDriver(
+            cfg.hokuyo.port, baudrate=cfg.hokuyo.baud or 115200, on_scan=self.post, **common
+        )
+        self.base = CreateDriver(
+            cfg.create.port,
+            model=cfg.create.model,
+            baudrate=cfg.create.baud,
+            on_odometry=self.post,
+            **common,
+        )
         self.camera = CameraCapture(cfg.camera.port, on_frame=self.post, **common)
         try:
             # the radio first, the camera last; each reads before the next opens
@@ -80,7 +96,7 @@ class RobotDevices:
         if self.base is not None and self.base in self.drivers:
             try:
                 self.base.stop()
-            except Exception:   # the base may already be gone; closing goes on
+            except Exception:  # the base may already be gone; closing goes on
                 pass
         for driver in reversed(self.drivers):
             try:

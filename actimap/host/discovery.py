@@ -27,8 +27,13 @@ def _zeroconf(interfaces):
 class Advertiser:
     """Registers one agent's service record for as long as it runs."""
 
-    def __init__(self, agent_id: str, port: int, address: str = "127.0.0.1",
-                 interfaces: Sequence[str] | None = None) -> None:
+    def __init__(
+        self,
+        agent_id: str,
+        port: int,
+        address: str = "127.0.0.1",
+        interfaces: Sequence[str] | None = None,
+    ) -> None:
         self.agent_id = agent_id
         self.port = port
         self.address = address
@@ -90,8 +95,9 @@ def agent_record(info: ServiceInfo) -> dict[str, Any]:
     }
 
 
-def discover(timeout_s: float = 2.0,
-             interfaces: Sequence[str] | None = None) -> list[dict[str, Any]]:
+def discover(
+    timeout_s: float = 2.0, interfaces: Sequence[str] | None = None
+) -> list[dict[str, Any]]:
     """Browse for ``timeout_s`` seconds and return the agents found, sorted by id."""
     zc = _zeroconf(interfaces)
     try:

@@ -166,7 +166,7 @@ class PlaceBelief:
     label: str
     posterior: Mapping[str, float]
     entropy_bits: float
-    location_type: Optional[str]   # None: observed with no map to classify the spot on
+    location_type: Optional[str]  # None: observed with no map to classify the spot on
     observations: int
 
 
@@ -187,9 +187,23 @@ class Tick:
 
 
 #: every record type, by name — used by recordings to restore what they stored.
-MESSAGE_TYPES = {cls.__name__: cls for cls in (
-    ImuSample, NodeStatus, BodyActivity, Gesture, DailyActivity, LaserScan, Pose2D,
-    Odometry, PersonFix, PlaceBelief, CameraFrame, Tick)}
+MESSAGE_TYPES = {
+    cls.__name__: cls
+    for cls in (
+        ImuSample,
+        NodeStatus,
+        BodyActivity,
+        Gesture,
+        DailyActivity,
+        LaserScan,
+        Pose2D,
+        Odometry,
+        PersonFix,
+        PlaceBelief,
+        CameraFrame,
+        Tick,
+    )
+}
 
 
 #: What the drivers post and a recording holds: the pipeline's inputs.

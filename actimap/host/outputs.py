@@ -18,7 +18,7 @@ from actimap.host.atomic import together, write_text
 from actimap.host.errors import OutputError
 from actimap.host.mapping.semantic_io import save_document, save_semantic_png, to_document
 
-if TYPE_CHECKING:   # the pipeline's module does not import this one: names for the hints only
+if TYPE_CHECKING:  # the pipeline's module does not import this one: names for the hints only
     from actimap.host.mapping.grid import OccupancyGrid
     from actimap.host.pipeline import Pipeline
 
@@ -39,8 +39,13 @@ class OutputSnapshot:
     ``status``: the status document, or None (then no ``status.json``).
     """
 
-    def __init__(self, grid: OccupancyGrid | None, trajectory: list[tuple[float, float]],
-                 document: dict[str, Any], status: dict[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        grid: OccupancyGrid | None,
+        trajectory: list[tuple[float, float]],
+        document: dict[str, Any],
+        status: dict[str, Any] | None = None,
+    ) -> None:
         self.grid = grid
         self.trajectory = trajectory
         self.document = document
@@ -51,8 +56,9 @@ class OutputSnapshot:
         # No map until a scan has returned something: scans with no return (a laser in the
         # open, or capped) leave a grid of no cells, which no image can show.
         grid = pipeline.grid.copy() if pipeline.grid.width and pipeline.grid.height else None
-        return cls(grid, [(p.x, p.y) for p in pipeline.slam.trajectory],
-                   to_document(pipeline.semantic_map))
+        return cls(
+            grid, [(p.x, p.y) for p in pipeline.slam.trajectory], to_document(pipeline.semantic_map)
+        )
 
     def write(self, out_dir: str) -> None:
         """Write the files into ``out_dir``, all or none (the previous ones stay); an
@@ -62,8 +68,11 @@ class OutputSnapshot:
                 self._write(out_dir)
         except OSError as err:
             reason = err.strerror or str(err)
-            raise OutputError(f"cannot write the outputs to {out_dir} ({reason}); the "
-                              "previous outputs there are kept", reason) from None
+            raise OutputError(
+                f"cannot write the outputs to {out_dir} ({reason}); the "
+                "previous outputs there are kept",
+                reason,
+            ) from None
 
     def _write(self, out_dir) -> None:
         os.makedirs(out_dir, exist_ok=True)
@@ -71,13 +80,18 @@ class OutputSnapshot:
             self.grid.save(os.path.join(out_dir, "map.yaml"))
             self.grid.save_png(os.path.join(out_dir, "map.png"), trajectory=self.trajectory)
         save_document(os.path.join(out_dir, "semantic.json"), self.document)
-        places = [SimpleNamespace(label=p["label"], posterior=p["posterior"],
-                                  x=p["position"][0], y=p["position"][1])
-                  for p in self.document["places"]]
+        places = [
+            SimpleNamespace(
+                label=p["label"], posterior=p["posterior"], x=p["position"][0], y=p["position"][1]
+            )
+            for p in self.document["places"]
+        ]
         save_semantic_png(os.path.join(out_dir, "semantic.png"), self.grid, places)
         if self.status is not None:
-            write_text(os.path.join(out_dir, "status.json"),
-                       json.dumps(self.status, indent=1, default=json_plain) + "\n")
+            write_text(
+                os.path.join(out_dir, "status.json"),
+                json.dumps(self.status, indent=1, default=json_plain) + "\n",
+            )
 
 
 def write_outputs(out_dir: str, pipeline: Pipeline) -> None:

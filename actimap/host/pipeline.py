@@ -60,7 +60,7 @@ from actimap.host.perception.person_tracker import PersonTracker, TrackedFix
 from actimap.host.perception.wearer import WearerDeadReckoning
 from actimap.host.recognition.recognizer import ActivityRecognizer
 
-if TYPE_CHECKING:   # the config module imports every stage's config: no import at run time
+if TYPE_CHECKING:  # the config module imports every stage's config: no import at run time
     from actimap.host.config import RobotConfig
     from actimap.host.control.follower import DriveCommand
 
@@ -73,44 +73,69 @@ STILL_REFRESH_S = 1.0
 class Pipeline:
     """Recognition, tracking, SLAM and the semantic map over one message stream."""
 
-    def __init__(self, recognizer: ActivityRecognizer | None = None, slam: Slam | None = None,
-                 tracker: ColourTracker | None = None, semantic_map: SemanticMap | None = None,
-                 visits: VisitSegmenter | None = None, model: SemanticModel | None = None,
-                 wearer: WearerDeadReckoning | None = None, person: PersonTracker | None = None,
-                 stage_clock: Callable[[], float] = time.thread_time) -> None:
+    def __init__(
+        self,
+        recognizer: ActivityRecognizer | None = None,
+        slam: Slam | None = None,
+        tracker: ColourTracker | None = None,
+        semantic_map: SemanticMap | None = None,
+        visits: VisitSegmenter | None = None,
+        model: SemanticModel | None = None,
+        wearer: WearerDeadReckoning | None = None,
+        person: PersonTracker | None = None,
+        stage_clock: Callable[[], float] = time.thread_time,
+    ) -> None:
         self.recognizer = recognizer or ActivityRecognizer()
         self.slam = slam or Slam()
         self.tracker = tracker or ColourTracker()
         self.semantic_map = semantic_map or SemanticMap(model=model or default_model())
         self.visits = visits or VisitSegmenter()
         self.wearer = wearer or WearerDeadReckoning(
-            walls_at=lambda xs, ys: near_walls(self.slam.grid, xs, ys))
+            walls_at=lambda xs, ys: near_walls(self.slam.grid, xs, ys)
+        )
         self.person = person or PersonTracker()
         #: every camera fix's filtered position (TrackedFix), in order
         self.tracked: list[TrackedFix] = []
         self.stage_seconds = dict.fromkeys(STAGES, 0.0)
         #: seconds counter the stage timers read (measurement only)
         self._stage_clock = stage_clock
-        self.counts = {"imu": 0, "status": 0, "scans": 0, "scans_still": 0, "odometry": 0,
-                       "frames": 0, "fixes": 0, "ticks": 0, "visits": 0}
+        self.counts = {
+            "imu": 0,
+            "status": 0,
+            "scans": 0,
+            "scans_still": 0,
+            "odometry": 0,
+            "frames": 0,
+            "fixes": 0,
+            "ticks": 0,
+            "visits": 0,
+        }
         # (t, Odometry) of the last scan SLAM matched
         self._slam_at: tuple[float, Odometry | None] | None = None
-        self.node_status: dict[int, NodeStatus] = {}          # node_id -> latest NodeStatus
+        self.node_status: dict[int, NodeStatus] = {}  # node_id -> latest NodeStatus
         self.last_body: BodyActivity | None = None
         self.last_scan: LaserScan | None = None
-        self._odom: Odometry | None = None     # newest Odometry (odom frame)
-        self.t: float | None = None            # newest message time (s)
-        self.first_t: float | None = None      # oldest message time (s)
+        self._odom: Odometry | None = None  # newest Odometry (odom frame)
+        self.t: float | None = None  # newest message time (s)
+        self.first_t: float | None = None  # oldest message time (s)
 
     @classmethod
-    def from_config(cls, config: "RobotConfig", tracker: ColourTracker,
-                    stage_clock: Callable[[], float] = time.thread_time) -> "Pipeline":
+    def from_config(
+        cls,
+        config: "RobotConfig",
+        tracker: ColourTracker,
+        stage_clock: Callable[[], float] = time.thread_time,
+    ) -> "Pipeline":
         """The stages a robot config tunes (``[slam]``, ``[tracker]``, ``[recognition]``,
         ``[semantic]``; the defaults are the emulated rig's), around the camera's tracker."""
-        return cls(recognizer=ActivityRecognizer(config=config.recognition),
-                   slam=Slam(config.slam), tracker=tracker,
-                   semantic_map=SemanticMap(default_model(), config.semantic),
-                   person=PersonTracker(config.tracker), stage_clock=stage_clock)
+        return cls(
+            recognizer=ActivityRecognizer(config=config.recognition),
+            slam=Slam(config.slam),
+            tracker=tracker,
+            semantic_map=SemanticMap(default_model(), config.semantic),
+            person=PersonTracker(config.tracker),
+            stage_clock=stage_clock,
+        )
 
     # ----------------------------------------------------------------- state
 
@@ -164,7 +189,7 @@ class Pipeline:
         if isinstance(message, NodeStatus):
             self.counts["status"] += 1
             self.node_status[message.node_id] = message
-            self.recognizer.status(message)     # a node gone to sleep is not a lost node
+            self.recognizer.status(message)  # a node gone to sleep is not a lost node
             return []
         return []
 
@@ -180,9 +205,14 @@ class Pipeline:
     def status(self) -> dict[str, Any]:
         """The pipeline's part of the status document: each stage reports its own part."""
         x, y, yaw = self.robot_pose
-        nodes = {str(node_id): {"power_state": s.power_state, "battery_mv": s.battery_mv,
-                                "wake_latency_ms": s.wake_latency_ms}
-                 for node_id, s in sorted(self.node_status.items())}
+        nodes = {
+            str(node_id): {
+                "power_state": s.power_state,
+                "battery_mv": s.battery_mv,
+                "wake_latency_ms": s.wake_latency_ms,
+            }
+            for node_id, s in sorted(self.node_status.items())
+        }
         return {
             "t": self.t,
             "robot_pose": {"x": round(x, 3), "y": round(y, 3), "yaw": round(yaw, 4)},
@@ -200,11 +230,18 @@ class Pipeline:
         t = self.t if self.t is not None else 0.0
         x, y, yaw = self.robot_pose
         doing = self.visits.open_activity or (self.last_body.label if self.last_body else "-")
-        places = " ".join(f"#{p['id']}:{p['label']}({p['probability']:.2f})"
-                          for p in self.semantic_map.status()) or "none yet"
+        places = (
+            " ".join(
+                f"#{p['id']}:{p['label']}({p['probability']:.2f})"
+                for p in self.semantic_map.status()
+            )
+            or "none yet"
+        )
         follow = f" follow={command.state}" if command else ""
-        return (f"t={t:7.1f}s robot=({x:5.2f},{y:5.2f},{math.degrees(yaw):4.0f}°) "
-                f"person={doing}{follow} places: {places}")
+        return (
+            f"t={t:7.1f}s robot=({x:5.2f},{y:5.2f},{math.degrees(yaw):4.0f}°) "
+            f"person={doing}{follow} places: {places}"
+        )
 
     # ----------------------------------------------------------------- stages
 
@@ -218,8 +255,11 @@ class Pipeline:
         t0, odom0 = self._slam_at
         odom = self._odom
         turned = abs(wrap(odom.yaw - odom0.yaw))
-        return (t - t0 < STILL_REFRESH_S and turned < STILL_RAD
-                and math.hypot(odom.x - odom0.x, odom.y - odom0.y) < STILL_M)
+        return (
+            t - t0 < STILL_REFRESH_S
+            and turned < STILL_RAD
+            and math.hypot(odom.x - odom0.x, odom.y - odom0.y) < STILL_M
+        )
 
     def _recognised(self, step, argument):
         started = self._stage_clock()
@@ -247,9 +287,12 @@ class Pipeline:
         self.stage_seconds["tracking"] += self._stage_clock() - started
         # The follower steers by the camera's bearing and keeps its distance by the
         # filtered range; the map gets the filtered position.
-        fix = dataclasses.replace(fix, range_m=math.hypot(tracked.x - pose[0],
-                                                          tracked.y - pose[1]),
-                                  x=tracked.x, y=tracked.y)
+        fix = dataclasses.replace(
+            fix,
+            range_m=math.hypot(tracked.x - pose[0], tracked.y - pose[1]),
+            x=tracked.x,
+            y=tracked.y,
+        )
         self.tracked.append(tracked)
         self.counts["fixes"] += 1
         self.visits.on_fix(fix, tracked.sigma_m)
@@ -260,8 +303,11 @@ class Pipeline:
         out = []
         for visit in visits:
             started = self._stage_clock()
-            out.append(self.semantic_map.observe(visit.t, visit.x, visit.y, visit.activity,
-                                                 self.slam.grid, sigma_m=visit.sigma_m))
+            out.append(
+                self.semantic_map.observe(
+                    visit.t, visit.x, visit.y, visit.activity, self.slam.grid, sigma_m=visit.sigma_m
+                )
+            )
             self.stage_seconds["semantic"] += self._stage_clock() - started
             self.counts["visits"] += 1
         return out

@@ -56,9 +56,13 @@ def _encode_value(value):
                 raise ValueError("could not PNG-encode a camera frame")
             return {"png": base64.b64encode(png.tobytes()).decode("ascii")}
         array = np.ascontiguousarray(value)
-        return {"nd": array.dtype.newbyteorder("<").str, "shape": list(array.shape),
-                "b64": base64.b64encode(array.astype(array.dtype.newbyteorder("<")).tobytes())
-                .decode("ascii")}
+        return {
+            "nd": array.dtype.newbyteorder("<").str,
+            "shape": list(array.shape),
+            "b64": base64.b64encode(array.astype(array.dtype.newbyteorder("<")).tobytes()).decode(
+                "ascii"
+            ),
+        }
     if isinstance(value, (bytes, bytearray)):
         return {"bytes": base64.b64encode(bytes(value)).decode("ascii")}
     if isinstance(value, tuple):
@@ -108,8 +112,11 @@ def _decode_array(value):
     except TypeError:
         raise _Damaged(f"unknown array type {validate.show(kind)}") from None
     shape = value.get("shape")
-    if (not isinstance(shape, list) or len(shape) > 8
-            or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)):
+    if (
+        not isinstance(shape, list)
+        or len(shape) > 8
+        or not all(isinstance(n, int) and not isinstance(n, bool) and n >= 0 for n in shape)
+    ):
         raise _Damaged("array shape must be a list of at most 8 sizes")
     raw = _b64(value["b64"])
     if math.prod(shape) * dtype.itemsize != len(raw):
@@ -133,8 +140,10 @@ def _decode_png(text):
         raise _Damaged("camera image is not a PNG")
     width, height = struct.unpack(">II", head[16:24])
     if width * height > MAX_IMAGE_PIXELS:
-        raise _Damaged(f"camera image of {width} x {height} pixels is larger than the "
-                       f"{MAX_IMAGE_PIXELS} pixels a recording may hold")
+        raise _Damaged(
+            f"camera image of {width} x {height} pixels is larger than the "
+            f"{MAX_IMAGE_PIXELS} pixels a recording may hold"
+        )
     try:
         with Image.open(io.BytesIO(_b64(text)), formats=["PNG"]) as picture:
             rgb = np.asarray(picture if picture.mode == "RGB" else picture.convert("RGB"))
@@ -142,7 +151,7 @@ def _decode_png(text):
         raise _Damaged("camera image is a damaged PNG") from None
     import cv2
 
-    return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)     # one pass, not a reversed-view copy
+    return cv2.cvtColor(rgb, cv2.COLOR_RGB2BGR)  # one pass, not a reversed-view copy
 
 
 def encode_message(message: Any) -> str:
@@ -200,25 +209,31 @@ def _conforms(hint):
     with, built once per type: reading the type at every value (typing's generics compare
     slowly) cost as much as parsing the JSON."""
     if hint is int or hint is float:
-        def number(value):      # an int for a float too; 400 digits is not an id or a time
+
+        def number(value):  # an int for a float too; 400 digits is not an id or a time
             if isinstance(value, int) and not isinstance(value, bool):
                 return -_INT_BOUND <= value < _INT_BOUND
             return hint is float and isinstance(value, float)
+
         return number
     if hint in (str, bool, type(None)) or hint is np.ndarray:
         # Scan ranges, camera images: numbers (object arrays never come out of _decode_array).
         return lambda value: isinstance(value, hint)
     origin, args = typing.get_origin(hint), typing.get_args(hint)
     parts = tuple(_conforms(arg) for arg in args)
-    if origin is typing.Union or origin is types.UnionType:    # Optional[X], or X | None
+    if origin is typing.Union or origin is types.UnionType:  # Optional[X], or X | None
         return lambda value: any(part(value) for part in parts)
     if origin is tuple:
-        return lambda value: (isinstance(value, tuple) and len(value) == len(parts)
-                              and all(part(v) for v, part in zip(value, parts)))
+        return lambda value: (
+            isinstance(value, tuple)
+            and len(value) == len(parts)
+            and all(part(v) for v, part in zip(value, parts))
+        )
     if origin is collections.abc.Mapping:
         key, item = parts
-        return lambda value: isinstance(value, dict) and all(
-            key(k) and item(v) for k, v in value.items())
+        return lambda value: (
+            isinstance(value, dict) and all(key(k) and item(v) for k, v in value.items())
+        )
     return lambda value: False
 
 
@@ -239,19 +254,20 @@ class Recorder:
     ``lost`` those handed in that never reached it.
     """
 
-    def __init__(self, path: str | os.PathLike, metadata: dict | None = None,
-                 flush_s: float = 0.5) -> None:
+    def __init__(
+        self, path: str | os.PathLike, metadata: dict | None = None, flush_s: float = 0.5
+    ) -> None:
         self.path = os.fspath(path)
         folder = os.path.dirname(os.path.abspath(self.path))
         try:
             os.makedirs(folder, exist_ok=True)
-            self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC,
-                                           0o666)
+            self._fd: int | None = os.open(self.path, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         except OSError as err:
-            raise InputError(f"{self.path}: cannot record there ({err.strerror or err}); "
-                             "check the --record path") from None
+            raise InputError(
+                f"{self.path}: cannot record there ({err.strerror or err}); check the --record path"
+            ) from None
         self._pending: list[bytes] = []
-        self._unflushed = 0             # messages in _pending
+        self._unflushed = 0  # messages in _pending
         self._flush_s = flush_s
         self._last_flush = time.monotonic()
         self.count = 0
@@ -277,7 +293,7 @@ class Recorder:
     def _flush(self, sync: bool = False) -> None:
         data, self._pending = b"".join(self._pending), []
         unflushed, self._unflushed = self._unflushed, 0
-        assert self._fd is not None   # _flush runs only while open
+        assert self._fd is not None  # _flush runs only while open
         try:
             atomic.write_fd(self._fd, data, sync)
         except OSError as err:
@@ -327,12 +343,16 @@ class Recording:
         if not isinstance(self.header, dict):
             raise InputError(f"{self.path}: line 1 is not an actimap recording header")
         if self.header.get("format") != FORMAT:
-            raise InputError(f"{self.path}: not an actimap recording (format "
-                             f"{validate.show(self.header.get('format'))})")
+            raise InputError(
+                f"{self.path}: not an actimap recording (format "
+                f"{validate.show(self.header.get('format'))})"
+            )
         if self.header.get("version") != VERSION:
-            raise InputError(f"{self.path}: recording version "
-                             f"{validate.show(self.header.get('version'))} is not supported "
-                             f"(this actimap reads version {VERSION})")
+            raise InputError(
+                f"{self.path}: recording version "
+                f"{validate.show(self.header.get('version'))} is not supported "
+                f"(this actimap reads version {VERSION})"
+            )
 
     def _open(self):
         return validate.open_regular(self.path, "recording", "check the recording's path")
@@ -341,9 +361,11 @@ class Recording:
         """Line ``number`` as text; None at the end or at a torn (unterminated) last line."""
         raw = f.readline(MAX_LINE_BYTES + 1)
         if len(raw) > MAX_LINE_BYTES:
-            raise InputError(f"{self.path}: line {number} is longer than "
-                             f"{MAX_LINE_BYTES >> 20} MiB, the most a recording line may be "
-                             "(docs/limits.md); the file is damaged or not a recording")
+            raise InputError(
+                f"{self.path}: line {number} is longer than "
+                f"{MAX_LINE_BYTES >> 20} MiB, the most a recording line may be "
+                "(docs/limits.md); the file is damaged or not a recording"
+            )
         if not raw.endswith(b"\n"):
             self.truncated = bool(raw)
             return None
@@ -381,7 +403,7 @@ def open_recording(path: str | os.PathLike) -> Any:
             with open(path, "rb") as f:
                 is_bag = f.read(len(MCAP_MAGIC)) == MCAP_MAGIC
         except OSError:
-            is_bag = False   # Recording names the problem
+            is_bag = False  # Recording names the problem
     if is_bag:
         from actimap.host.rosbag import BagRecording
 

@@ -33,8 +33,14 @@ def value_problem(message: Any) -> str | None:
         return f"LaserScan.ranges has shape {message.ranges.shape}, not one row"
     elif isinstance(message, CameraFrame):
         image = message.image
-        if image.dtype != np.uint8 or image.ndim != 3 or image.shape[2] != 3 \
-                or not 0 < image.shape[0] * image.shape[1] <= MAX_IMAGE_PIXELS:
-            return (f"CameraFrame.image is {image.dtype} of shape {image.shape}, not a colour "
-                    f"image (height x width x 3 bytes, at most {MAX_IMAGE_PIXELS} pixels)")
+        if (
+            image.dtype != np.uint8
+            or image.ndim != 3
+            or image.shape[2] != 3
+            or not 0 < image.shape[0] * image.shape[1] <= MAX_IMAGE_PIXELS
+        ):
+            return (
+                f"CameraFrame.image is {image.dtype} of shape {image.shape}, not a colour "
+                f"image (height x width x 3 bytes, at most {MAX_IMAGE_PIXELS} pixels)"
+            )
     return None

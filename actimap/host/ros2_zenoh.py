@@ -74,8 +74,13 @@ CLOSE_WAIT_S = 2.0
 #: motion samples at 10 Hz a node, the camera at 2 Hz (230 KB a raw frame, a JPEG encode
 #: a compressed one).  Scans, map → odom and everything the pipeline decides go out whole;
 #: the map at most every five world seconds, as in the live view (the bag: every second).
-LIVE_PERIODS_S = {"/odom": 0.05, "/tf": 0.05, IMAGE_TOPIC: 0.5, COMPRESSED_TOPIC: 0.5,
-                  **{f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS}}
+LIVE_PERIODS_S = {
+    "/odom": 0.05,
+    "/tf": 0.05,
+    IMAGE_TOPIC: 0.5,
+    COMPRESSED_TOPIC: 0.5,
+    **{f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS},
+}
 
 # rmw QoS enums (rmw/types.h) and rmw_zenoh's defaults (qos.cpp): RELIABLE, VOLATILE,
 # KEEP_LAST 42, infinite deadline, lifespan and lease, AUTOMATIC liveliness.
@@ -115,20 +120,40 @@ def topic_keyexpr(domain_id: int, topic: str, msgtype: str, type_hash: str) -> s
     return f"{domain_id}/{topic.strip('/')}/{dds_type_name(msgtype)}/{type_hash}"
 
 
-def node_token(domain_id: int, zid: str, node_id: int = 0, name: str = NODE_NAME,
-               namespace: str = "", enclave: str = "") -> str:
+def node_token(
+    domain_id: int,
+    zid: str,
+    node_id: int = 0,
+    name: str = NODE_NAME,
+    namespace: str = "",
+    enclave: str = "",
+) -> str:
     """The liveliness key expression announcing a node (entity kind ``NN``)."""
-    return (f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{node_id}/NN/{mangle(enclave)}/"
-            f"{mangle(namespace)}/{name}")
+    return (
+        f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{node_id}/NN/{mangle(enclave)}/"
+        f"{mangle(namespace)}/{name}"
+    )
 
 
-def publisher_token(domain_id: int, zid: str, node_id: int, entity_id: int, topic: str,
-                    msgtype: str, type_hash: str, qos: Qos, name: str = NODE_NAME,
-                    namespace: str = "", enclave: str = "") -> str:
+def publisher_token(
+    domain_id: int,
+    zid: str,
+    node_id: int,
+    entity_id: int,
+    topic: str,
+    msgtype: str,
+    type_hash: str,
+    qos: Qos,
+    name: str = NODE_NAME,
+    namespace: str = "",
+    enclave: str = "",
+) -> str:
     """The liveliness key expression announcing a publisher (entity kind ``MP``)."""
-    return (f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{entity_id}/MP/{mangle(enclave)}/"
-            f"{mangle(namespace)}/{name}/{mangle(topic)}/{dds_type_name(msgtype)}/"
-            f"{type_hash}/{qos.keyexpr()}")
+    return (
+        f"{ADMIN_SPACE}/{domain_id}/{zid}/{node_id}/{entity_id}/MP/{mangle(enclave)}/"
+        f"{mangle(namespace)}/{name}/{mangle(topic)}/{dds_type_name(msgtype)}/"
+        f"{type_hash}/{qos.keyexpr()}"
+    )
 
 
 def entity_gid(token: str) -> bytes:
@@ -146,7 +171,7 @@ def attachment(sequence_number: int, source_timestamp_ns: int, gid: bytes) -> by
 def parse_attachment(data: bytes) -> tuple[int, int, bytes]:
     """(sequence number, source timestamp ns, GID) of an attachment."""
     sequence_number, stamp_ns, length = struct.unpack_from("<qqB", data)
-    gid = bytes(data[17:17 + length])
+    gid = bytes(data[17 : 17 + length])
     if len(gid) != length or len(data) != 17 + length:
         raise ValueError(f"attachment of {len(data)} bytes does not hold a {length}-byte GID")
     return sequence_number, stamp_ns, gid
@@ -180,43 +205,58 @@ def domain_id_from_env() -> int:
 class _Publisher:
     """One topic: its Zenoh publisher, liveliness token, GID and sequence number."""
 
-    def __init__(self, session: zenoh.Session, domain_id: int, zid: str, entity_id: int,
-                 topic: str, msgtype: str, type_hash: str) -> None:
+    def __init__(
+        self,
+        session: zenoh.Session,
+        domain_id: int,
+        zid: str,
+        entity_id: int,
+        topic: str,
+        msgtype: str,
+        type_hash: str,
+    ) -> None:
         self.topic = topic
         self.msgtype = msgtype
         self.qos = Qos(transient_local=True, depth=1) if topic in TRANSIENT_LOCAL else Qos()
         self.keyexpr = topic_keyexpr(domain_id, topic, msgtype, type_hash)
-        self.token_keyexpr = publisher_token(domain_id, zid, 0, entity_id, topic, msgtype,
-                                             type_hash, self.qos)
+        self.token_keyexpr = publisher_token(
+            domain_id, zid, 0, entity_id, topic, msgtype, type_hash, self.qos
+        )
         self.gid = entity_gid(self.token_keyexpr)
         self.sequence_number = 0
-        self.matched = self.qos.transient_local   # the cache wants every sample
+        self.matched = self.qos.transient_local  # the cache wants every sample
         self._listener = None
         self.publisher: zenoh.ext.AdvancedPublisher | zenoh.Publisher
         if self.qos.transient_local:
             self.publisher = zenoh.ext.declare_advanced_publisher(
-                session, self.keyexpr, congestion_control=zenoh.CongestionControl.DROP,
+                session,
+                self.keyexpr,
+                congestion_control=zenoh.CongestionControl.DROP,
                 reliability=zenoh.Reliability.RELIABLE,
-                cache=zenoh.ext.CacheConfig(self.qos.depth), publisher_detection=True,
+                cache=zenoh.ext.CacheConfig(self.qos.depth),
+                publisher_detection=True,
                 sample_miss_detection=zenoh.ext.MissDetectionConfig(
-                    heartbeat=None, sporadic_heartbeat=HEARTBEAT_S))
+                    heartbeat=None, sporadic_heartbeat=HEARTBEAT_S
+                ),
+            )
         else:
             publisher = self.publisher = session.declare_publisher(
-                self.keyexpr, congestion_control=zenoh.CongestionControl.DROP,
-                reliability=zenoh.Reliability.RELIABLE)
+                self.keyexpr,
+                congestion_control=zenoh.CongestionControl.DROP,
+                reliability=zenoh.Reliability.RELIABLE,
+            )
             self._listener = publisher.declare_matching_listener(self._on_matching)
             # zenoh 1.10's stub says bool; the runtime gives a MatchingStatus
             self.matched = publisher.matching_status.matching  # type: ignore[attr-defined]
         self.token = session.liveliness().declare_token(self.token_keyexpr)
 
     def _on_matching(self, status: Any) -> None:
-        self.matched = status.matching       # on a Zenoh thread; a bool write is atomic
+        self.matched = status.matching  # on a Zenoh thread; a bool write is atomic
 
     def put(self, payload: bytes | bytearray, t: float) -> None:
         self.sequence_number += 1
         stamp_ns = max(int(round(t * 1e9)), 0)
-        self.publisher.put(payload, attachment=attachment(self.sequence_number, stamp_ns,
-                                                          self.gid))
+        self.publisher.put(payload, attachment=attachment(self.sequence_number, stamp_ns, self.gid))
 
     def undeclare(self) -> None:
         self.token.undeclare()
@@ -234,17 +274,23 @@ class Ros2Node:
     ``ROS_DOMAIN_ID``.
     """
 
-    def __init__(self, pipeline: Any, endpoint: Optional[str] = None,
-                 listen_host: str = "127.0.0.1", laser_pose: tuple = (0.0, 0.0, 0.0),
-                 domain_id: Optional[int] = None) -> None:
+    def __init__(
+        self,
+        pipeline: Any,
+        endpoint: Optional[str] = None,
+        listen_host: str = "127.0.0.1",
+        laser_pose: tuple = (0.0, 0.0, 0.0),
+        domain_id: Optional[int] = None,
+    ) -> None:
         self.domain_id = domain_id_from_env() if domain_id is None else int(domain_id)
         self.endpoint = check_endpoint(endpoint or DEFAULT_ENDPOINT, "--ros2")
         try:
             self.session = zenoh.open(session_config(endpoint, listen_host))
         except zenoh.ZError as err:
             reason = " ".join(str(err).split(" at /")[0].split())[:160]
-            raise InputError(f"--ros2: cannot open a Zenoh session to {self.endpoint} "
-                             f"({reason})") from None
+            raise InputError(
+                f"--ros2: cannot open a Zenoh session to {self.endpoint} ({reason})"
+            ) from None
         store = typestore()
         self.topics = RosTopics(pipeline, store, laser_pose, map_period_s=MAP_PERIOD_S)
         self.zid = str(self.session.zid())
@@ -252,9 +298,17 @@ class Ros2Node:
         self._node_token = self.session.liveliness().declare_token(self.node_keyexpr)
         # Entity ids come from one counter per context, the node's first (rmw_zenoh).
         self.publishers = {
-            topic: _Publisher(self.session, self.domain_id, self.zid, entity_id, topic,
-                              msgtype, store.hash_rihs01(msgtype))
-            for entity_id, (topic, msgtype) in enumerate(ROS_TOPICS.items(), start=1)}
+            topic: _Publisher(
+                self.session,
+                self.domain_id,
+                self.zid,
+                entity_id,
+                topic,
+                msgtype,
+                store.hash_rihs01(msgtype),
+            )
+            for entity_id, (topic, msgtype) in enumerate(ROS_TOPICS.items(), start=1)
+        }
         self.sent = dict.fromkeys(ROS_TOPICS, 0)
         self._rate = RateLimit(LIVE_PERIODS_S)
         self._closed = False
@@ -271,15 +325,16 @@ class Ros2Node:
     def _publish(self, messages: list) -> None:
         for topic, t, cdr in messages:
             # Zenoh takes bytes and bytearrays (a template's) as they are, not memoryviews.
-            self.publishers[topic].put(cdr if isinstance(cdr, (bytes, bytearray))
-                                       else bytes(cdr), t)
+            self.publishers[topic].put(
+                cdr if isinstance(cdr, (bytes, bytearray)) else bytes(cdr), t
+            )
             self.sent[topic] += 1
 
     def on_record(self, message: Any, records: list) -> None:
         """Publish the input ``message`` and what the pipeline produced from it."""
         messages = self.topics.inputs(message, self._due(message.t))
         messages += self.topics.outputs(message, records, self._wanted)
-        if messages:                # most inputs send nothing: rate-limited or unmatched
+        if messages:  # most inputs send nothing: rate-limited or unmatched
             self._publish(messages)
 
     def on_finish(self, records: list) -> None:
@@ -303,5 +358,5 @@ class Ros2Node:
                 publisher.undeclare()
             self._node_token.undeclare()
             self.session.close()
-        except zenoh.ZError:     # "close operation timed out": a peer that stopped reading
+        except zenoh.ZError:  # "close operation timed out": a peer that stopped reading
             pass

@@ -227,8 +227,13 @@ class RosTopics:
     ``pipeline``: the pipeline whose grid, poses and places the derived topics show.
     """
 
-    def __init__(self, pipeline: Any, store: Any, laser_pose: tuple = (0.0, 0.0, 0.0),
-                 map_period_s: float = MAP_PERIOD_S):
+    def __init__(
+        self,
+        pipeline: Any,
+        store: Any,
+        laser_pose: tuple = (0.0, 0.0, 0.0),
+        map_period_s: float = MAP_PERIOD_S,
+    ):
         self.pipeline = pipeline
         self.map_period_s = float(map_period_s)
         self.store = store
@@ -236,7 +241,7 @@ class RosTopics:
         self.laser_pose = tuple(float(v) for v in laser_pose)
         self._last_grid: np.ndarray | None = None
         self._map_t = -math.inf
-        self._templates: dict = {}      # _Template per layout (frames, message kind)
+        self._templates: dict = {}  # _Template per layout (frames, message kind)
 
     # ------------------------------------------------------------------ building blocks
 
@@ -253,7 +258,8 @@ class RosTopics:
         qx, qy, qz, qw = _quaternion(0.0, 0.0, yaw)
         return T["geometry_msgs/msg/Pose"](
             position=T["geometry_msgs/msg/Point"](x=float(x), y=float(y), z=0.0),
-            orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw))
+            orientation=T["geometry_msgs/msg/Quaternion"](x=qx, y=qy, z=qz, w=qw),
+        )
 
     def _serialized(self, topic: str, msg: Any):
         return self.store.serialize_cdr(msg, ROS_TOPICS[topic])
@@ -278,8 +284,19 @@ class RosTopics:
     def static(self, t: float = 0.0) -> list:
         """``/tf_static``: the laser and the camera on the robot."""
         lx, ly, lyaw = self.laser_pose
-        return [("/tf_static", t, self._tf(t, [
-            ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0.0, 0.0, 0.0)]))]
+        return [
+            (
+                "/tf_static",
+                t,
+                self._tf(
+                    t,
+                    [
+                        ("base_link", "laser", lx, ly, lyaw),
+                        ("base_link", "camera_link", 0.0, 0.0, 0.0),
+                    ],
+                ),
+            )
+        ]
 
     def inputs(self, message: Any, wanted=_everything) -> list:
         """The standard topics of one input message (before or after the pipeline took it)."""
@@ -297,48 +314,105 @@ class RosTopics:
             if wanted("/odom"):
                 out.append(("/odom", t, self._odometry(message)))
             if wanted("/tf"):
-                out.append(("/tf", t, self._tf(
-                    t, [("odom", "base_link", message.x, message.y, message.yaw)])))
+                out.append(
+                    (
+                        "/tf",
+                        t,
+                        self._tf(t, [("odom", "base_link", message.x, message.y, message.yaw)]),
+                    )
+                )
         elif isinstance(message, CameraFrame):
             image = np.ascontiguousarray(message.image, np.uint8)
             height, width = image.shape[:2]
             if wanted(IMAGE_TOPIC):
-                out.append((IMAGE_TOPIC, t, self._serialized(
-                    IMAGE_TOPIC, T["sensor_msgs/msg/Image"](
-                        header=self.header(t, "camera_link"), height=height, width=width,
-                        encoding="bgr8", is_bigendian=0, step=width * 3,
-                        data=image.reshape(-1)))))
+                out.append(
+                    (
+                        IMAGE_TOPIC,
+                        t,
+                        self._serialized(
+                            IMAGE_TOPIC,
+                            T["sensor_msgs/msg/Image"](
+                                header=self.header(t, "camera_link"),
+                                height=height,
+                                width=width,
+                                encoding="bgr8",
+                                is_bigendian=0,
+                                step=width * 3,
+                                data=image.reshape(-1),
+                            ),
+                        ),
+                    )
+                )
             if wanted(COMPRESSED_TOPIC):
-                out.append((COMPRESSED_TOPIC, t, self._serialized(
-                    COMPRESSED_TOPIC, T["sensor_msgs/msg/CompressedImage"](
-                        header=self.header(t, "camera_link"), format="jpeg",
-                        data=np.frombuffer(_jpeg(image), np.uint8)))))
+                out.append(
+                    (
+                        COMPRESSED_TOPIC,
+                        t,
+                        self._serialized(
+                            COMPRESSED_TOPIC,
+                            T["sensor_msgs/msg/CompressedImage"](
+                                header=self.header(t, "camera_link"),
+                                format="jpeg",
+                                data=np.frombuffer(_jpeg(image), np.uint8),
+                            ),
+                        ),
+                    )
+                )
         return out
 
     def _scan(self, scan: LaserScan) -> bytes:
         ranges = np.asarray(scan.ranges)
         head = self._layout("sensor_msgs/msg/LaserScan", ("iI", b"laser", "7f")).pack(
-            _stamp(scan.t), (scan.angle_min,
-                             scan.angle_min + scan.angle_increment * (len(ranges) - 1),
-                             scan.angle_increment, scan.time_increment, scan.scan_time,
-                             scan.range_min, scan.range_max))
+            _stamp(scan.t),
+            (
+                scan.angle_min,
+                scan.angle_min + scan.angle_increment * (len(ranges) - 1),
+                scan.angle_increment,
+                scan.time_increment,
+                scan.scan_time,
+                scan.range_min,
+                scan.range_max,
+            ),
+        )
         # float32[] ranges (its length, then the values), an empty float32[] intensities.
-        return b"".join((head, struct.pack("<I", len(ranges)),
-                         ranges.astype("<f4").tobytes(), bytes(4)))
+        return b"".join(
+            (head, struct.pack("<I", len(ranges)), ranges.astype("<f4").tobytes(), bytes(4))
+        )
 
     def _imu(self, sample: ImuSample) -> bytearray:
         # sensor_msgs/Imu: covariance[0] = -1 marks "no estimate"; else all zeros, unknown.
         absent = _ABSENT if sample.accel_only else _UNKNOWN
         frame = f"imu_{sample.location}"
         return self._layout(frame, ("iI", frame.encode(), "37d")).pack(
-            _stamp(sample.t), (*_quaternion(*sample.attitude_rad), *absent, *sample.gyro_rps,
-                               *absent, *sample.accel_mps2, *_UNKNOWN))
+            _stamp(sample.t),
+            (
+                *_quaternion(*sample.attitude_rad),
+                *absent,
+                *sample.gyro_rps,
+                *absent,
+                *sample.accel_mps2,
+                *_UNKNOWN,
+            ),
+        )
 
     def _odometry(self, odom: Odometry) -> bytearray:
         return self._layout("nav_msgs/msg/Odometry", ("iI", b"odom", b"base_link", "85d")).pack(
-            _stamp(odom.t), (odom.x, odom.y, 0.0, *_quaternion(0.0, 0.0, odom.yaw),
-                             *_ZEROS_36, odom.v_mps, 0.0, 0.0, 0.0, 0.0, odom.w_rps,
-                             *_ZEROS_36))
+            _stamp(odom.t),
+            (
+                odom.x,
+                odom.y,
+                0.0,
+                *_quaternion(0.0, 0.0, odom.yaw),
+                *_ZEROS_36,
+                odom.v_mps,
+                0.0,
+                0.0,
+                0.0,
+                0.0,
+                odom.w_rps,
+                *_ZEROS_36,
+            ),
+        )
 
     def _layout(self, key: str, fields: tuple) -> "_Template":
         template = self._templates.get(key)
@@ -351,7 +425,7 @@ class RosTopics:
         map (when it changed, at most once every ``map_period_s``)."""
         t = message.t
         if not records and t - self._map_t < self.map_period_s:
-            return []                   # most messages: nothing decided, the map not due
+            return []  # most messages: nothing decided, the map not due
         out = []
         placed = False
         for record in records:
@@ -361,27 +435,35 @@ class RosTopics:
                     out.append(("/tf", t, self._tf(t, [("map", "odom", mx, my, myaw)])))
             elif isinstance(record, (BodyActivity, DailyActivity)):
                 if wanted("/activity"):
-                    out.append(("/activity", t, self._serialized("/activity",
-                                                                 self._activity(record))))
+                    out.append(
+                        ("/activity", t, self._serialized("/activity", self._activity(record)))
+                    )
             elif isinstance(record, PlaceBelief):
                 placed = True
         if placed and wanted("/semantic/places"):
-            out.append(("/semantic/places", t, self._serialized("/semantic/places",
-                                                                self._places(t))))
-        if (t - self._map_t >= self.map_period_s and self.pipeline.counts["scans"]
-                and wanted("/map")):
+            out.append(
+                ("/semantic/places", t, self._serialized("/semantic/places", self._places(t)))
+            )
+        if (
+            t - self._map_t >= self.map_period_s
+            and self.pipeline.counts["scans"]
+            and wanted("/map")
+        ):
             out.extend(self._map(t))
         return out
 
     def finish(self, records: list, wanted=_everything) -> list:
         """The session's end: the last activities, the final places and map."""
         t = self.pipeline.t if self.pipeline.t is not None else 0.0
-        out = [("/activity", t, self._serialized("/activity", self._activity(record)))
-               for record in records
-               if isinstance(record, (BodyActivity, DailyActivity)) and wanted("/activity")]
+        out = [
+            ("/activity", t, self._serialized("/activity", self._activity(record)))
+            for record in records
+            if isinstance(record, (BodyActivity, DailyActivity)) and wanted("/activity")
+        ]
         if wanted("/semantic/places"):
-            out.append(("/semantic/places", t, self._serialized("/semantic/places",
-                                                                self._places(t))))
+            out.append(
+                ("/semantic/places", t, self._serialized("/semantic/places", self._places(t)))
+            )
         if self.pipeline.counts["scans"] and wanted("/map"):
             out.extend(self._map(t, force=True))
         return out
@@ -394,12 +476,26 @@ class RosTopics:
             return []
         self._last_grid = data
         T = self._types
-        return [("/map", t, self._serialized("/map", T["nav_msgs/msg/OccupancyGrid"](
-            header=self.header(t, "map"),
-            info=T["nav_msgs/msg/MapMetaData"](
-                map_load_time=self._time(t), resolution=grid.resolution, width=grid.width,
-                height=grid.height, origin=self._pose(grid.origin[0], grid.origin[1], 0.0)),
-            data=data)))]
+        return [
+            (
+                "/map",
+                t,
+                self._serialized(
+                    "/map",
+                    T["nav_msgs/msg/OccupancyGrid"](
+                        header=self.header(t, "map"),
+                        info=T["nav_msgs/msg/MapMetaData"](
+                            map_load_time=self._time(t),
+                            resolution=grid.resolution,
+                            width=grid.width,
+                            height=grid.height,
+                            origin=self._pose(grid.origin[0], grid.origin[1], 0.0),
+                        ),
+                        data=data,
+                    ),
+                ),
+            )
+        ]
 
     def _places(self, t: float):
         from actimap.host.mapping.semantic_io import type_colour
@@ -411,42 +507,78 @@ class RosTopics:
         for place in self.pipeline.semantic_map.places:
             r, g, b = (c / 255.0 for c in type_colour(place.label))
             probability = float(place.belief.as_dict()[place.label])
-            markers.append(self._marker(header, "places", place.id, _MARKER_SPHERE,
-                                        pose=self._pose(place.x, place.y, 0.0),
-                                        scale=(0.3, 0.3, 0.3), color=(r, g, b, 0.8)))
-            markers.append(self._marker(
-                header, "labels", place.id, _MARKER_TEXT,
-                pose=self._pose(place.x, place.y + 0.0, 0.0), scale=(0.0, 0.0, 0.2),
-                color=(1.0, 1.0, 1.0, 1.0),
-                text=place_text(place.label, probability, float(place.belief.entropy_bits))))
+            markers.append(
+                self._marker(
+                    header,
+                    "places",
+                    place.id,
+                    _MARKER_SPHERE,
+                    pose=self._pose(place.x, place.y, 0.0),
+                    scale=(0.3, 0.3, 0.3),
+                    color=(r, g, b, 0.8),
+                )
+            )
+            markers.append(
+                self._marker(
+                    header,
+                    "labels",
+                    place.id,
+                    _MARKER_TEXT,
+                    pose=self._pose(place.x, place.y + 0.0, 0.0),
+                    scale=(0.0, 0.0, 0.2),
+                    color=(1.0, 1.0, 1.0, 1.0),
+                    text=place_text(place.label, probability, float(place.belief.entropy_bits)),
+                )
+            )
         return T["visualization_msgs/msg/MarkerArray"](markers=markers)
 
-    def _marker(self, header, ns, marker_id, kind, pose=None, scale=(0.0, 0.0, 0.0),
-                color=(0.0, 0.0, 0.0, 0.0), text=""):
+    def _marker(
+        self,
+        header,
+        ns,
+        marker_id,
+        kind,
+        pose=None,
+        scale=(0.0, 0.0, 0.0),
+        color=(0.0, 0.0, 0.0, 0.0),
+        text="",
+    ):
         T = self._types
         action = _MARKER_DELETEALL if kind == _MARKER_DELETEALL else _MARKER_ADD
         return T["visualization_msgs/msg/Marker"](
-            header=header, ns=ns, id=int(marker_id), type=kind if action == _MARKER_ADD else 0,
-            action=action, pose=pose or self._pose(0.0, 0.0, 0.0),
+            header=header,
+            ns=ns,
+            id=int(marker_id),
+            type=kind if action == _MARKER_ADD else 0,
+            action=action,
+            pose=pose or self._pose(0.0, 0.0, 0.0),
             scale=T["geometry_msgs/msg/Vector3"](x=scale[0], y=scale[1], z=scale[2]),
             color=T["std_msgs/msg/ColorRGBA"](r=color[0], g=color[1], b=color[2], a=color[3]),
             lifetime=T["builtin_interfaces/msg/Duration"](sec=0, nanosec=0),
-            frame_locked=False, points=[], colors=[], texture_resource="",
+            frame_locked=False,
+            points=[],
+            colors=[],
+            texture_resource="",
             texture=T["sensor_msgs/msg/CompressedImage"](
-                header=header, format="", data=np.zeros(0, np.uint8)),
-            uv_coordinates=[], text=text, mesh_resource="",
-            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="",
-                                                           data=np.zeros(0, np.uint8)),
-            mesh_use_embedded_materials=False)
+                header=header, format="", data=np.zeros(0, np.uint8)
+            ),
+            uv_coordinates=[],
+            text=text,
+            mesh_resource="",
+            mesh_file=T["visualization_msgs/msg/MeshFile"](filename="", data=np.zeros(0, np.uint8)),
+            mesh_use_embedded_materials=False,
+        )
 
     def _activity(self, record: Any):
         labels = sorted(record.posterior)
         return self._types["actimap_msgs/msg/Activity"](
             header=self.header(record.t, "map"),
             kind="daily" if isinstance(record, DailyActivity) else "body",
-            label=record.label, t_start=float(getattr(record, "t_start", record.t)),
+            label=record.label,
+            t_start=float(getattr(record, "t_start", record.t)),
             labels=labels,
-            posterior=np.array([record.posterior[k] for k in labels], np.float64))
+            posterior=np.array([record.posterior[k] for k in labels], np.float64),
+        )
 
 
 class BagRecorder:
@@ -459,8 +591,13 @@ class BagRecorder:
     ``laser_pose``: the laser in ``base_link`` (x, y, yaw), for ``/tf_static``.
     """
 
-    def __init__(self, path: str, pipeline: Any, metadata: Optional[dict] = None,
-                 laser_pose: tuple = (0.0, 0.0, 0.0)):
+    def __init__(
+        self,
+        path: str,
+        pipeline: Any,
+        metadata: Optional[dict] = None,
+        laser_pose: tuple = (0.0, 0.0, 0.0),
+    ):
         self.path = os.fspath(path)
         if os.path.exists(self.path):
             raise InputError(f"{self.path}: exists already; a bag is never overwritten")
@@ -472,20 +609,26 @@ class BagRecorder:
         self._types = self.store.types
         self.topics = RosTopics(pipeline, self.store, laser_pose)
         self._writer = Writer(self._partial, version=9, storage_plugin=StoragePlugin.MCAP)
-        try:        # as the JSON Lines recorder: a folder that cannot be made is one line
+        try:  # as the JSON Lines recorder: a folder that cannot be made is one line
             os.makedirs(os.path.dirname(os.path.abspath(self.path)), exist_ok=True)
             self._writer.open()
         except (OSError, WriterError) as err:
-            raise InputError(f"{self.path}: cannot record there "
-                             f"({getattr(err, 'strerror', None) or err}); check the path") from None
+            raise InputError(
+                f"{self.path}: cannot record there "
+                f"({getattr(err, 'strerror', None) or err}); check the path"
+            ) from None
         self._connections: dict[str, Any] = {}
         self._stamp = _Stamps()
-        self.count = 0              # input messages written (the JSON Lines recorder's count)
+        self.count = 0  # input messages written (the JSON Lines recorder's count)
         self._images = 0
         self._closed = False
         header = {"format": FORMAT, "version": VERSION, **(metadata or {})}
-        self._put(HEADER_TOPIC, "std_msgs/msg/String", 0.0,
-                  self._types["std_msgs/msg/String"](data=json.dumps(header)))
+        self._put(
+            HEADER_TOPIC,
+            "std_msgs/msg/String",
+            0.0,
+            self._types["std_msgs/msg/String"](data=json.dumps(header)),
+        )
         self._put_all(self.topics.static(0.0))
 
     def _connection(self, topic: str, msgtype: str):
@@ -496,8 +639,9 @@ class BagRecorder:
         return connection
 
     def _put(self, topic: str, msgtype: str, t: float, msg: Any) -> None:
-        self._writer.write(self._connection(topic, msgtype), self._stamp(t),
-                           self.store.serialize_cdr(msg, msgtype))
+        self._writer.write(
+            self._connection(topic, msgtype), self._stamp(t), self.store.serialize_cdr(msg, msgtype)
+        )
 
     def _put_all(self, messages: list) -> None:
         for topic, t, cdr in messages:
@@ -511,32 +655,54 @@ class BagRecorder:
         self._put_all(self.topics.inputs(message))
         if isinstance(message, ImuSample):
             exact = T[msgtype](
-                t=t, node_id=message.node_id, location=message.location,
+                t=t,
+                node_id=message.node_id,
+                location=message.location,
                 accel_mps2=np.array(message.accel_mps2, np.float64),
                 gyro_rps=np.array(message.gyro_rps, np.float64),
                 mag_t=np.array(message.mag_t, np.float64),
                 attitude_rad=np.array(message.attitude_rad, np.float64),
-                seq=message.seq, node_t_ms=message.node_t_ms, accel_only=message.accel_only)
+                seq=message.seq,
+                node_t_ms=message.node_t_ms,
+                accel_only=message.accel_only,
+            )
         elif isinstance(message, LaserScan):
             ranges = np.asarray(message.ranges)
             exact = T[msgtype](
-                t=t, angle_min=message.angle_min, angle_increment=message.angle_increment,
-                time_increment=message.time_increment, scan_time=message.scan_time,
-                range_min=message.range_min, range_max=message.range_max,
-                ranges_dtype=ranges.dtype.str, ranges=ranges.astype(np.float64))
+                t=t,
+                angle_min=message.angle_min,
+                angle_increment=message.angle_increment,
+                time_increment=message.time_increment,
+                scan_time=message.scan_time,
+                range_min=message.range_min,
+                range_max=message.range_max,
+                ranges_dtype=ranges.dtype.str,
+                ranges=ranges.astype(np.float64),
+            )
         elif isinstance(message, Odometry):
-            exact = T[msgtype](t=t, x=message.x, y=message.y, yaw=message.yaw,
-                               v_mps=message.v_mps, w_rps=message.w_rps, bumped=message.bumped)
+            exact = T[msgtype](
+                t=t,
+                x=message.x,
+                y=message.y,
+                yaw=message.yaw,
+                v_mps=message.v_mps,
+                w_rps=message.w_rps,
+                bumped=message.bumped,
+            )
         elif isinstance(message, CameraFrame):
             exact = T[msgtype](t=t, image_index=self._images)
             self._images += 1
         elif isinstance(message, NodeStatus):
             exact = T[msgtype](
-                t=t, node_id=message.node_id, location=message.location,
-                power_state=message.power_state, battery_mv=message.battery_mv,
+                t=t,
+                node_id=message.node_id,
+                location=message.location,
+                power_state=message.power_state,
+                battery_mv=message.battery_mv,
                 wake_latency_ms=message.wake_latency_ms,
                 attitude_rad=np.array(message.attitude_rad or (), np.float64),
-                gravity_mps2=np.array(message.gravity_mps2 or (), np.float64))
+                gravity_mps2=np.array(message.gravity_mps2 or (), np.float64),
+            )
         else:
             exact = T[msgtype](t=t)
         self._put(topic, msgtype, t, exact)
@@ -587,76 +753,97 @@ class BagRecording:
         # Kept open for the first iteration: opening reads the index and parses each
         # connection's QoS YAML, ~15 ms a time, a tenth of reading a 40 s session.
         self._reader = None
-        self._cut = None               # a bag cut short: its complete chunks (_CutBag)
-        reader = None                  # once open: closed below unless kept
+        self._cut = None  # a bag cut short: its complete chunks (_CutBag)
+        reader = None  # once open: closed below unless kept
         try:
             if _cut_short(self.path):
                 self._cut = _CutBag(self.path)
                 self.truncated, self.truncation = True, self._cut.truncation
-            else:       # the index checked before rosbags trusts it: a flipped length in it
-                damage = _damage(self.path, summary_only=True)   # asked for 256 MB at once
+            else:  # the index checked before rosbags trusts it: a flipped length in it
+                damage = _damage(self.path, summary_only=True)  # asked for 256 MB at once
                 if damage:
-                    raise InputError(f"{self.path}: {damage}; the bag is damaged, none of "
-                                     "its messages can be trusted")
+                    raise InputError(
+                        f"{self.path}: {damage}; the bag is damaged, none of "
+                        "its messages can be trusted"
+                    )
             opening = self._cut or Reader(self.path)
-            opening.open()             # a damaged bag fails here, with nothing to close
+            opening.open()  # a damaged bag fails here, with nothing to close
             reader = opening
             topics = {c.topic: c for c in reader.connections}
             header = topics.get(HEADER_TOPIC)
             if header is None:
-                raise InputError(f"{self.path}: a ROS 2 bag, but not an actimap recording "
-                                 f"(no {HEADER_TOPIC} topic); `actimap map BAG --format "
-                                 "ros2` is for other bags")
+                raise InputError(
+                    f"{self.path}: a ROS 2 bag, but not an actimap recording "
+                    f"(no {HEADER_TOPIC} topic); `actimap map BAG --format "
+                    "ros2` is for other bags"
+                )
             for _, _, raw in reader.messages(connections=[header]):
-                self.header = json.loads(self.store.deserialize_cdr(
-                    raw, "std_msgs/msg/String").data)
+                self.header = json.loads(
+                    self.store.deserialize_cdr(raw, "std_msgs/msg/String").data
+                )
                 break
-            self._inputs = sum(c.msgcount for c in reader.connections
-                               if c.topic.startswith("/actimap/input/"))
+            self._inputs = sum(
+                c.msgcount for c in reader.connections if c.topic.startswith("/actimap/input/")
+            )
             self._sealed = self._cut is None and _sealed(self.path)
             self._reader, reader = reader, None
         except InputError:
             raise
-        except _Damage as damage:   # a chunk before the cut
-            raise InputError(f"{self.path}: not a readable ROS 2 bag ({damage}); none of its "
-                             "messages can be read") from None
-        except Exception as err:    # rosbags' ReaderError and friends: a damaged bag
-            raise InputError(f"{self.path}: not a readable ROS 2 bag "
-                             f"({_damage(self.path) or err}); none of its messages can be "
-                             "read") from None
+        except _Damage as damage:  # a chunk before the cut
+            raise InputError(
+                f"{self.path}: not a readable ROS 2 bag ({damage}); none of its "
+                "messages can be read"
+            ) from None
+        except Exception as err:  # rosbags' ReaderError and friends: a damaged bag
+            raise InputError(
+                f"{self.path}: not a readable ROS 2 bag "
+                f"({_damage(self.path) or err}); none of its messages can be "
+                "read"
+            ) from None
         finally:
             if reader is not None:
                 reader.close()
         if not isinstance(self.header, dict) or self.header.get("version") != VERSION:
-            raise InputError(f"{self.path}: recording version "
-                             f"{self.header.get('version') if isinstance(self.header, dict) else None}"
-                             f" is not supported (this actimap reads version {VERSION})")
+            raise InputError(
+                f"{self.path}: recording version "
+                f"{self.header.get('version') if isinstance(self.header, dict) else None}"
+                f" is not supported (this actimap reads version {VERSION})"
+            )
 
     def __iter__(self) -> Iterator[Any]:
         decode: dict[str, Callable[[Any], Any]] = {
-                  "actimap_msgs/msg/ImuSample": self._imusample,
-                  "actimap_msgs/msg/NodeStatus": self._nodestatus,
-                  "actimap_msgs/msg/LaserScan": self._laserscan,
-                  "actimap_msgs/msg/Odometry": self._odometry,
-                  "actimap_msgs/msg/Tick": self._tick}
+            "actimap_msgs/msg/ImuSample": self._imusample,
+            "actimap_msgs/msg/NodeStatus": self._nodestatus,
+            "actimap_msgs/msg/LaserScan": self._laserscan,
+            "actimap_msgs/msg/Odometry": self._odometry,
+            "actimap_msgs/msg/Tick": self._tick,
+        }
         # Nine messages in ten are motion samples or odometry: read straight from their
         # CDR, they cost a third of what rosbags' message objects and arrays cost.
-        direct = {"actimap_msgs/msg/ImuSample": imusample_cdr,
-                  "actimap_msgs/msg/Odometry": odometry_cdr}
+        direct = {
+            "actimap_msgs/msg/ImuSample": imusample_cdr,
+            "actimap_msgs/msg/Odometry": odometry_cdr,
+        }
         deserialize = self.store.deserialize_cdr
         images = 0
         image = None
         reader, self._reader = self._reader, None
-        if reader is None:                 # iterated again: open it anew
+        if reader is None:  # iterated again: open it anew
             reader = self._cut or Reader(self.path)
             reader.open()
-        read = 0                           # input messages yielded
+        read = 0  # input messages yielded
         t = None
         try:
-            wanted = [c for c in reader.connections
-                      if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")]
-            messages = (_sealed_messages(self.path, wanted) if self._sealed
-                        else reader.messages(connections=wanted))
+            wanted = [
+                c
+                for c in reader.connections
+                if c.topic == IMAGE_TOPIC or c.topic.startswith("/actimap/input/")
+            ]
+            messages = (
+                _sealed_messages(self.path, wanted)
+                if self._sealed
+                else reader.messages(connections=wanted)
+            )
             while True:
                 try:
                     connection, _, raw = next(messages)
@@ -667,42 +854,52 @@ class BagRecording:
                     read_direct = direct.get(connection.msgtype)
                     message: Any = read_direct(raw) if read_direct is not None else None
                     if message is not None:
-                        pass                    # read directly
+                        pass  # read directly
                     elif connection.msgtype == "actimap_msgs/msg/CameraFrame":
                         msg = deserialize(raw, connection.msgtype)
                         if image is None or image[0] != msg.image_index:
-                            raise InputError(f"{self.path}: camera frame at t={msg.t} has no "
-                                             f"image {msg.image_index} before it; the bag is "
-                                             "damaged")
+                            raise InputError(
+                                f"{self.path}: camera frame at t={msg.t} has no "
+                                f"image {msg.image_index} before it; the bag is "
+                                "damaged"
+                            )
                         # A memoryview: rosbags slices off the CDR header, and a slice
                         # of bytes would copy the 230 KB image once more.
-                        message = CameraFrame(t=msg.t, image=_image(
-                            self.path, deserialize(memoryview(image[1]),
-                                                   "sensor_msgs/msg/Image")))
-                    else:       # what the direct readers turn down, rosbags decodes or names
-                        message = decode[connection.msgtype](
-                            deserialize(raw, connection.msgtype))
+                        message = CameraFrame(
+                            t=msg.t,
+                            image=_image(
+                                self.path,
+                                deserialize(memoryview(image[1]), "sensor_msgs/msg/Image"),
+                            ),
+                        )
+                    else:  # what the direct readers turn down, rosbags decodes or names
+                        message = decode[connection.msgtype](deserialize(raw, connection.msgtype))
                     problem = value_problem(message)
                     if problem:
-                        raise InputError(f"{self.path}: input message {read + 1} "
-                                         f"(t={message.t:.3f} s) is damaged ({problem})")
+                        raise InputError(
+                            f"{self.path}: input message {read + 1} "
+                            f"(t={message.t:.3f} s) is damaged ({problem})"
+                        )
                 except StopIteration:
                     break
                 except InputError:
                     raise
-                except Exception as err:   # rosbags' ReaderError, SerdeError...: damage
+                except Exception as err:  # rosbags' ReaderError, SerdeError...: damage
                     raise self._unreadable(read, t, str(err)) from None
                 read += 1
                 t = message.t
                 yield message
         finally:
             reader.close()
-        if read < self._inputs:     # a message whose channel or time was hit is skipped
-            raise self._unreadable(read, t, "input messages its index counts are missing "
-                                            "from its chunks")
+        if read < self._inputs:  # a message whose channel or time was hit is skipped
+            raise self._unreadable(
+                read, t, "input messages its index counts are missing from its chunks"
+            )
         if read > self._inputs:
-            raise InputError(f"{self.path}: its index counts {self._inputs} input messages, "
-                             f"its chunks hold {read}; the bag is damaged")
+            raise InputError(
+                f"{self.path}: its index counts {self._inputs} input messages, "
+                f"its chunks hold {read}; the bag is damaged"
+            )
 
     def _unreadable(self, read: int, t: Optional[float], why: str) -> InputError:
         """The one line for a bag that cannot be read past input message ``read`` (at
@@ -711,39 +908,63 @@ class BagRecording:
         after = f"after input message {read} (t={t:.3f} s)" if read else "before its first message"
         total = max(self._inputs, read + 1)
         what = (None if self._cut else _damage(self.path)) or why
-        return InputError(f"{self.path}: damaged {after}: {what}; "
-                          f"{total - read} of its {total} input messages cannot be read")
+        return InputError(
+            f"{self.path}: damaged {after}: {what}; "
+            f"{total - read} of its {total} input messages cannot be read"
+        )
 
     @staticmethod
     def _imusample(m) -> ImuSample:
-        return ImuSample(t=m.t, node_id=m.node_id, location=m.location,
-                         accel_mps2=tuple(m.accel_mps2.tolist()),
-                         gyro_rps=tuple(m.gyro_rps.tolist()), mag_t=tuple(m.mag_t.tolist()),
-                         attitude_rad=tuple(m.attitude_rad.tolist()), seq=m.seq,
-                         node_t_ms=m.node_t_ms, accel_only=m.accel_only)
+        return ImuSample(
+            t=m.t,
+            node_id=m.node_id,
+            location=m.location,
+            accel_mps2=tuple(m.accel_mps2.tolist()),
+            gyro_rps=tuple(m.gyro_rps.tolist()),
+            mag_t=tuple(m.mag_t.tolist()),
+            attitude_rad=tuple(m.attitude_rad.tolist()),
+            seq=m.seq,
+            node_t_ms=m.node_t_ms,
+            accel_only=m.accel_only,
+        )
 
     @staticmethod
     def _nodestatus(m) -> NodeStatus:
-        return NodeStatus(t=m.t, node_id=m.node_id, location=m.location,
-                          power_state=m.power_state, battery_mv=m.battery_mv,
-                          wake_latency_ms=m.wake_latency_ms,
-                          attitude_rad=tuple(m.attitude_rad.tolist()) or None,
-                          gravity_mps2=tuple(m.gravity_mps2.tolist()) or None)
+        return NodeStatus(
+            t=m.t,
+            node_id=m.node_id,
+            location=m.location,
+            power_state=m.power_state,
+            battery_mv=m.battery_mv,
+            wake_latency_ms=m.wake_latency_ms,
+            attitude_rad=tuple(m.attitude_rad.tolist()) or None,
+            gravity_mps2=tuple(m.gravity_mps2.tolist()) or None,
+        )
 
     def _laserscan(self, m) -> LaserScan:
-        if m.ranges_dtype not in _RANGE_TYPES:   # np.dtype parses far more than it should
-            raise InputError(f"{self.path}: a scan's ranges_dtype {m.ranges_dtype!r} is not "
-                             f"one the recorder writes ({', '.join(_RANGE_TYPES)})")
-        with np.errstate(over="ignore", invalid="ignore"):   # a hostile range: inf, quietly
+        if m.ranges_dtype not in _RANGE_TYPES:  # np.dtype parses far more than it should
+            raise InputError(
+                f"{self.path}: a scan's ranges_dtype {m.ranges_dtype!r} is not "
+                f"one the recorder writes ({', '.join(_RANGE_TYPES)})"
+            )
+        with np.errstate(over="ignore", invalid="ignore"):  # a hostile range: inf, quietly
             ranges = m.ranges.astype(np.dtype(m.ranges_dtype))
-        return LaserScan(t=m.t, angle_min=m.angle_min, angle_increment=m.angle_increment,
-                         time_increment=m.time_increment, scan_time=m.scan_time,
-                         range_min=m.range_min, range_max=m.range_max, ranges=ranges)
+        return LaserScan(
+            t=m.t,
+            angle_min=m.angle_min,
+            angle_increment=m.angle_increment,
+            time_increment=m.time_increment,
+            scan_time=m.scan_time,
+            range_min=m.range_min,
+            range_max=m.range_max,
+            ranges=ranges,
+        )
 
     @staticmethod
     def _odometry(m) -> Odometry:
-        return Odometry(t=m.t, x=m.x, y=m.y, yaw=m.yaw, v_mps=m.v_mps, w_rps=m.w_rps,
-                        bumped=m.bumped)
+        return Odometry(
+            t=m.t, x=m.x, y=m.y, yaw=m.yaw, v_mps=m.v_mps, w_rps=m.w_rps, bumped=m.bumped
+        )
 
     @staticmethod
     def _tick(m) -> Tick:
@@ -767,18 +988,27 @@ def imusample_cdr(raw: bytes | memoryview) -> Optional[ImuSample]:
     if len(raw) < _IMU_HEAD.size or raw[:4] != _CDR_LE:
         return None
     t, node_id, length = _IMU_HEAD.unpack_from(raw)
-    end = _IMU_HEAD.size + length                   # just past the location's NUL
+    end = _IMU_HEAD.size + length  # just past the location's NUL
     tail = 4 + ((end - 4 + 7) & -8)
     if length < 1 or tail + _IMU_TAIL.size != len(raw) or raw[end - 1] != 0:
         return None
     try:
-        location = str(raw[_IMU_HEAD.size:end - 1], "utf-8")     # bytes or a memoryview
+        location = str(raw[_IMU_HEAD.size : end - 1], "utf-8")  # bytes or a memoryview
     except UnicodeDecodeError:
         return None
     v = _IMU_TAIL.unpack_from(raw, tail)
-    return ImuSample(t=t, node_id=node_id, location=location, accel_mps2=v[0:3],
-                     gyro_rps=v[3:6], mag_t=v[6:9], attitude_rad=v[9:12], seq=v[12],
-                     node_t_ms=v[13], accel_only=v[14])
+    return ImuSample(
+        t=t,
+        node_id=node_id,
+        location=location,
+        accel_mps2=v[0:3],
+        gyro_rps=v[3:6],
+        mag_t=v[6:9],
+        attitude_rad=v[9:12],
+        seq=v[12],
+        node_t_ms=v[13],
+        accel_only=v[14],
+    )
 
 
 def odometry_cdr(raw: bytes | memoryview) -> Optional[Odometry]:
@@ -811,8 +1041,10 @@ def _footer(f, size: int) -> tuple:
     f.seek(size - _FOOTER.size)
     opcode, length, summary_start, _, crc, magic = _FOOTER.unpack(f.read(_FOOTER.size))
     if (opcode, length, magic) != (0x02, 20, _MAGIC) or summary_start > size - _FOOTER.size:
-        raise _Damage(f"it is cut short or its end is damaged (no MCAP footer in its last "
-                      f"{_FOOTER.size} bytes)")
+        raise _Damage(
+            f"it is cut short or its end is damaged (no MCAP footer in its last "
+            f"{_FOOTER.size} bytes)"
+        )
     return summary_start, crc
 
 
@@ -825,8 +1057,7 @@ def _records(f, end: int, offset: int = len(_MAGIC)):
         head = f.read(_RECORD.size)
         opcode, length = _RECORD.unpack(head) if len(head) == _RECORD.size else (None, 0)
         if opcode is None or offset + _RECORD.size + length > end:
-            raise _Damage(f"the record at byte {offset} runs past byte {end}, the end of "
-                          "its data")
+            raise _Damage(f"the record at byte {offset} runs past byte {end}, the end of its data")
         yield offset, opcode, length
         offset += _RECORD.size + length
 
@@ -839,10 +1070,10 @@ def _chunk(f, offset: int, length: int) -> tuple:
     start_ns, end_ns, _, crc = _CHUNK.unpack_from(body)
     name = struct.unpack_from("<I", body, _CHUNK.size)[0]
     at = _CHUNK.size + 4 + name
-    if at + 8 > length or body[_CHUNK.size + 4:at] != b"":
+    if at + 8 > length or body[_CHUNK.size + 4 : at] != b"":
         raise _Damage(f"the chunk at byte {offset} is not an uncompressed MCAP chunk")
     stored = struct.unpack_from("<Q", body, at)[0]
-    return start_ns, end_ns, crc, body[at + 8:at + 8 + stored]
+    return start_ns, end_ns, crc, body[at + 8 : at + 8 + stored]
 
 
 _OP_MESSAGE = 0x05
@@ -885,8 +1116,10 @@ def _sealed_messages(path: str, connections: list) -> Iterator[tuple]:
         for offset, length in sorted(chunks):
             start_ns, end_ns, crc, data = _chunk(f, offset, length - _RECORD.size)
             if zlib.crc32(data) != crc:
-                raise _Damage(f"the chunk at bytes {offset}-{offset + length} "
-                              f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its checksum")
+                raise _Damage(
+                    f"the chunk at bytes {offset}-{offset + length} "
+                    f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its checksum"
+                )
             records = memoryview(data)
             at, end = 0, len(data)
             while at < end:
@@ -898,7 +1131,7 @@ def _sealed_messages(path: str, connections: list) -> Iterator[tuple]:
                     channel, _, log_ns, _ = _MESSAGE.unpack_from(records, body)
                     connection = by_id.get(channel)
                     if connection is not None:
-                        yield connection, log_ns, records[body + _MESSAGE.size:at]
+                        yield connection, log_ns, records[body + _MESSAGE.size : at]
 
 
 def seal(path) -> None:
@@ -933,23 +1166,26 @@ def _damage(path, summary_only: bool = False) -> Optional[str]:
                 if summary_crc and summary_start:
                     f.seek(summary_start)
                     if zlib.crc32(f.read(size - 12 - summary_start)) != summary_crc:
-                        raise _Damage(f"its index (the summary, bytes {summary_start}-{size})"
-                                      " fails its checksum")
+                        raise _Damage(
+                            f"its index (the summary, bytes {summary_start}-{size})"
+                            " fails its checksum"
+                        )
                 if summary_only:
                     continue
-                for offset, opcode, length in _records(f, summary_start
-                                                       or size - _FOOTER.size):
+                for offset, opcode, length in _records(f, summary_start or size - _FOOTER.size):
                     if opcode != _OP_CHUNK:
                         continue
                     start_ns, end_ns, crc, data = _chunk(f, offset, length)
                     if crc and zlib.crc32(data) != crc:
                         end = offset + _RECORD.size + length
-                        raise _Damage(f"the chunk at bytes {offset}-{end} "
-                                      f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails "
-                                      "its checksum")
+                        raise _Damage(
+                            f"the chunk at bytes {offset}-{end} "
+                            f"(t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails "
+                            "its checksum"
+                        )
     except _Damage as damage:
         return f"{mcap.name}: {damage}" if os.path.isdir(path) else str(damage)
-    except (OSError, struct.error):     # unreadable: the reader's own error says more
+    except (OSError, struct.error):  # unreadable: the reader's own error says more
         return None
     return None
 
@@ -984,7 +1220,7 @@ class _CutBag:
 
     def __init__(self, path: str):
         self.path = path
-        self._chunks = []              # (offset, length) of each complete chunk
+        self._chunks = []  # (offset, length) of each complete chunk
         with open(path, "rb") as f:
             size = f.seek(0, os.SEEK_END)
             try:
@@ -992,13 +1228,15 @@ class _CutBag:
                     if opcode == _OP_CHUNK:
                         self._chunks.append((offset, length))
             except _Damage:
-                pass                   # the record the cut fell in: what is lost
+                pass  # the record the cut fell in: what is lost
         if not self._chunks:
             raise _Damage(f"it is cut short at byte {size}, inside its first chunk")
         kept = self._chunks[-1][0] + _RECORD.size + self._chunks[-1][1]
-        self.truncation = (f"it is cut short at byte {size}: a bag's index and footer come "
-                           f"last and are gone, with whatever followed byte {kept}")
-        self.connections: list[Any] = []     # rosbags Connections, as far as they are read
+        self.truncation = (
+            f"it is cut short at byte {size}: a bag's index and footer come "
+            f"last and are gone, with whatever followed byte {kept}"
+        )
+        self.connections: list[Any] = []  # rosbags Connections, as far as they are read
 
     def open(self) -> None:
         counts: dict[int, int] = {}
@@ -1006,8 +1244,9 @@ class _CutBag:
         self._channels = channels
         for channel, _, _ in self._records():
             counts[channel] = counts.get(channel, 0) + 1
-        self.connections = [_CutConnection((*channels[c], counts.get(c, 0)))
-                            for c in sorted(channels)]
+        self.connections = [
+            _CutConnection((*channels[c], counts.get(c, 0))) for c in sorted(channels)
+        ]
 
     def _records(self):
         """``(channel id, log time, raw)`` of each message, noting channels on the way."""
@@ -1016,18 +1255,20 @@ class _CutBag:
             for offset, length in self._chunks:
                 start_ns, end_ns, crc, data = _chunk(f, offset, length)
                 if crc and zlib.crc32(data) != crc:
-                    raise _Damage(f"the chunk at bytes {offset}-{offset + _RECORD.size + length}"
-                                  f" (t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its "
-                                  "checksum")
+                    raise _Damage(
+                        f"the chunk at bytes {offset}-{offset + _RECORD.size + length}"
+                        f" (t={start_ns / 1e9:.3f}-{end_ns / 1e9:.3f} s) fails its "
+                        "checksum"
+                    )
                 records = io.BytesIO(data)
                 for at, opcode, size in _records(records, len(data), 0):
-                    body = data[at + _RECORD.size:at + _RECORD.size + size]
-                    if opcode == 0x03:          # Schema: id, name, ...
+                    body = data[at + _RECORD.size : at + _RECORD.size + size]
+                    if opcode == 0x03:  # Schema: id, name, ...
                         schemas[struct.unpack_from("<H", body)[0]] = _string(body, 2)
-                    elif opcode == 0x04:        # Channel: id, schema id, topic, ...
+                    elif opcode == 0x04:  # Channel: id, schema id, topic, ...
                         key, schema = struct.unpack_from("<HH", body)
                         self._channels[key] = (_string(body, 4), schemas.get(schema))
-                    elif opcode == 0x05:        # Message: channel, sequence, log time, ...
+                    elif opcode == 0x05:  # Message: channel, sequence, log time, ...
                         channel, _, log_ns = struct.unpack_from("<HIQ", body)
                         yield channel, log_ns, body[22:]
 
@@ -1046,7 +1287,7 @@ class _CutBag:
 def _string(body: bytes, at: int) -> str:
     """An MCAP string (u32 length, UTF-8) at byte ``at`` of a record's body."""
     length = struct.unpack_from("<I", body, at)[0]
-    return bytes(body[at + 4:at + 4 + length]).decode()
+    return bytes(body[at + 4 : at + 4 + length]).decode()
 
 
 def _quaternion(roll: float, pitch: float, yaw: float) -> tuple:
@@ -1054,8 +1295,12 @@ def _quaternion(roll: float, pitch: float, yaw: float) -> tuple:
     cr, sr = math.cos(roll / 2), math.sin(roll / 2)
     cp, sp = math.cos(pitch / 2), math.sin(pitch / 2)
     cy, sy = math.cos(yaw / 2), math.sin(yaw / 2)
-    return (sr * cp * cy - cr * sp * sy, cr * sp * cy + sr * cp * sy,
-            cr * cp * sy - sr * sp * cy, cr * cp * cy + sr * sp * sy)
+    return (
+        sr * cp * cy - cr * sp * sy,
+        cr * sp * cy + sr * cp * sy,
+        cr * cp * sy - sr * sp * cy,
+        cr * cp * cy + sr * sp * sy,
+    )
 
 
 def _stamp(t: float) -> tuple:
@@ -1083,9 +1328,9 @@ class _Template:
 
     def __init__(self, *fields: str | bytes):
         out = bytearray(_CDR_LE)
-        self._numbers = []                      # (offset, struct) of each number field
+        self._numbers = []  # (offset, struct) of each number field
         for field in fields:
-            if isinstance(field, bytes):        # a string: length (uint32), text, NUL
+            if isinstance(field, bytes):  # a string: length (uint32), text, NUL
                 text = field + b"\0"
                 out += bytes(-(len(out) - 4) % 4) + struct.pack("<I", len(text)) + text
                 continue
@@ -1115,7 +1360,12 @@ def _image(path: str, msg: Any) -> np.ndarray:
     """The BGR pixels of a sensor_msgs/Image as the recorder wrote it (bgr8, packed rows):
     a read-only view of the bag's bytes, as immutable as the message holding it — nothing
     writes into a frame, and a copy of each cost an eighth of reading a bag."""
-    if msg.encoding != "bgr8" or msg.step != msg.width * 3 or len(msg.data) != msg.step * msg.height:
-        raise InputError(f"{path}: a camera image is not packed bgr8 of its size; the bag is "
-                         "damaged")
+    if (
+        msg.encoding != "bgr8"
+        or msg.step != msg.width * 3
+        or len(msg.data) != msg.step * msg.height
+    ):
+        raise InputError(
+            f"{path}: a camera image is not packed bgr8 of its size; the bag is damaged"
+        )
     return msg.data.reshape(msg.height, msg.width, 3)

@@ -31,8 +31,9 @@ def uninterrupted() -> Iterator[None]:
         yield
         return
     caught: list[int] = []
-    previous = {sig: signal.signal(sig, lambda signum, frame: caught.append(signum))
-                for sig in STOP_SIGNALS}
+    previous = {
+        sig: signal.signal(sig, lambda signum, frame: caught.append(signum)) for sig in STOP_SIGNALS
+    }
     try:
         yield
     finally:
@@ -47,7 +48,7 @@ def _deliver(signum: int, handler) -> None:
     if callable(handler):
         handler(signum, None)
     elif handler == signal.SIG_DFL:
-        os.kill(os.getpid(), signum)   # the default action: the process ends as signalled
+        os.kill(os.getpid(), signum)  # the default action: the process ends as signalled
     # SIG_IGN, or a handler installed outside Python (None): nothing to do
 
 

@@ -46,9 +46,11 @@ REQUEST_DEADLINE_S = 15.0
 #: Connections served at once; one thread each, so the cap bounds the agent's threads.
 MAX_CONNECTIONS = 16
 
-_BUSY = (b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: application/json\r\n"
-         b"Retry-After: 1\r\nConnection: close\r\nContent-Length: 48\r\n\r\n"
-         b'{"error": "too many connections; retry shortly"}')
+_BUSY = (
+    b"HTTP/1.0 503 Service Unavailable\r\nContent-Type: application/json\r\n"
+    b"Retry-After: 1\r\nConnection: close\r\nContent-Length: 48\r\n\r\n"
+    b'{"error": "too many connections; retry shortly"}'
+)
 
 
 def _is_loopback(host):
@@ -129,29 +131,41 @@ class _CappedServer(ThreadingHTTPServer):
 class StatusServer:
     """Serves ``status()`` (a callable returning a JSON-able dict) and files in ``out_dir``."""
 
-    def __init__(self, status: Callable[[], dict[str, Any]], out_dir: str,
-                 host: str = "127.0.0.1", port: int = 0, allow_remote: bool = False) -> None:
+    def __init__(
+        self,
+        status: Callable[[], dict[str, Any]],
+        out_dir: str,
+        host: str = "127.0.0.1",
+        port: int = 0,
+        allow_remote: bool = False,
+    ) -> None:
         if not _is_loopback(host) and not allow_remote:
-            raise InputError(f"status endpoint: refusing to bind {host!r} beyond loopback; "
-                             "pass --bind ADDRESS to expose it on purpose")
+            raise InputError(
+                f"status endpoint: refusing to bind {host!r} beyond loopback; "
+                "pass --bind ADDRESS to expose it on purpose"
+            )
         if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
-            raise InputError(f"status endpoint: port {port!r} is not 0-65535 (0: any free "
-                             "port); fix --status-port or [agent] status_port")
+            raise InputError(
+                f"status endpoint: port {port!r} is not 0-65535 (0: any free "
+                "port); fix --status-port or [agent] status_port"
+            )
         self._status = status
         self._out_dir = out_dir
         handler = self._handler()
         try:
             self._httpd = _CappedServer((host, port), handler)
-        except OSError as err:   # an address this machine lacks, a port in use or reserved
-            raise InputError(f"status endpoint: cannot listen on {host}:{port} "
-                             f"({err.strerror or err}); choose another --bind address or "
-                             "--status-port") from None
+        except OSError as err:  # an address this machine lacks, a port in use or reserved
+            raise InputError(
+                f"status endpoint: cannot listen on {host}:{port} "
+                f"({err.strerror or err}); choose another --bind address or "
+                "--status-port"
+            ) from None
         self._thread: threading.Thread | None = None
 
     @property
     def address(self) -> tuple[str, int]:
         host, port = self._httpd.server_address[:2]
-        return str(host), port       # an IPv4 server's address is (text, port)
+        return str(host), port  # an IPv4 server's address is (text, port)
 
     @property
     def url(self) -> str:
@@ -211,8 +225,9 @@ class StatusServer:
         return Handler
 
     def start(self) -> "StatusServer":
-        thread = self._thread = threading.Thread(target=self._httpd.serve_forever,
-                                                 name="status-http", daemon=True)
+        thread = self._thread = threading.Thread(
+            target=self._httpd.serve_forever, name="status-http", daemon=True
+        )
         thread.start()
         return self
 

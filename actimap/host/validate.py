@@ -47,8 +47,10 @@ MIN_SPEED = 0.01
 def speed(value: float | None, flag: str = "--speed") -> float | None:
     """A pace flag checked: None (flat out), or MIN_SPEED up to a finite number."""
     if value is not None and not MIN_SPEED <= value < math.inf:
-        raise InputError(f"{flag} must be a number from {MIN_SPEED:g} (a world second in "
-                         f"{1 / MIN_SPEED:g} s) up, and finite, got {value}")
+        raise InputError(
+            f"{flag} must be a number from {MIN_SPEED:g} (a world second in "
+            f"{1 / MIN_SPEED:g} s) up, and finite, got {value}"
+        )
     return value
 
 
@@ -58,8 +60,9 @@ def output_folder(path: str | os.PathLike, flag: str) -> str:
     InputError naming ``flag`` if a file is in the way."""
     path = os.fspath(path)
     if os.path.exists(path) and not os.path.isdir(path):
-        raise InputError(f"{flag} {path}: exists and is not a folder; name a folder for "
-                         "the outputs")
+        raise InputError(
+            f"{flag} {path}: exists and is not a folder; name a folder for the outputs"
+        )
     _makeable_below(path, flag, "folder")
     return path
 
@@ -79,8 +82,10 @@ def _makeable_below(path: str, flag: str, kind: str) -> None:
     while not os.path.exists(parent):
         parent = os.path.dirname(parent)
     if not os.path.isdir(parent):
-        raise InputError(f"{flag} {path}: cannot make the {kind} ({parent} is a file); "
-                         f"name a {kind} you can write")
+        raise InputError(
+            f"{flag} {path}: cannot make the {kind} ({parent} is a file); "
+            f"name a {kind} you can write"
+        )
 
 
 def _unreadable(path: str, kind: str, hint: str, reason: str) -> InputError:
@@ -95,8 +100,10 @@ def read_text(path: str | os.PathLike, kind: str, hint: str, max_bytes: int) -> 
         except OSError as err:
             raise _unreadable(os.fspath(path), kind, hint, err.strerror or str(err)) from None
     if len(data) > max_bytes:
-        raise InputError(f"{os.fspath(path)}: larger than {max_bytes // 1024} KiB, the most a "
-                         f"{kind} may be (docs/limits.md); {hint}")
+        raise InputError(
+            f"{os.fspath(path)}: larger than {max_bytes // 1024} KiB, the most a "
+            f"{kind} may be (docs/limits.md); {hint}"
+        )
     return decode_utf8(os.fspath(path), data, kind)
 
 
@@ -106,8 +113,10 @@ def decode_utf8(source: str, data: bytes, kind: str, line: int | None = None) ->
         return data.decode("utf-8")
     except UnicodeDecodeError as err:
         where = line if line is not None else data.count(b"\n", 0, err.start) + 1
-        raise InputError(f"{source}: line {where}: byte 0x{data[err.start]:02x} is not UTF-8 "
-                         f"text; save the {kind} as UTF-8") from None
+        raise InputError(
+            f"{source}: line {where}: byte 0x{data[err.start]:02x} is not UTF-8 "
+            f"text; save the {kind} as UTF-8"
+        ) from None
 
 
 class Invalid(ValueError):
@@ -115,17 +124,25 @@ class Invalid(ValueError):
 
 
 @overload
-def number(value: object, low: float, high: float, *, integer: Literal[True],
-           above_low: bool = False) -> int: ...
+def number(
+    value: object, low: float, high: float, *, integer: Literal[True], above_low: bool = False
+) -> int: ...
 
 
 @overload
-def number(value: object, low: float, high: float, *, integer: Literal[False] = False,
-           above_low: bool = False) -> float: ...
+def number(
+    value: object,
+    low: float,
+    high: float,
+    *,
+    integer: Literal[False] = False,
+    above_low: bool = False,
+) -> float: ...
 
 
-def number(value: object, low: float, high: float, *, integer: bool = False,
-           above_low: bool = False) -> int | float:
+def number(
+    value: object, low: float, high: float, *, integer: bool = False, above_low: bool = False
+) -> int | float:
     """``value`` checked to be a finite number (an int if ``integer``) in ``[low, high]``.
 
     ``above_low`` makes the lower bound exclusive (a field of view of 0 degrees is not a
@@ -164,7 +181,7 @@ def show(value: object) -> str:
     """A short ``repr`` for an error line: a megabyte-long string stays one short line."""
     try:
         shown = repr(value)
-    except ValueError:      # an int of more digits than Python will print
+    except ValueError:  # an int of more digits than Python will print
         return "a number too large to print"
     return shown if len(shown) <= 60 else shown[:57] + "..."
 

@@ -160,7 +160,7 @@ class _Resubscribed(ServerListener):
                 self.pending.add(channel.topic)
 
     def take(self) -> set[str]:
-        if not self.pending:        # the common case, without the lock (a read is atomic)
+        if not self.pending:  # the common case, without the lock (a read is atomic)
             return set()
         with self._lock:
             pending, self.pending = self.pending, set()
@@ -176,9 +176,15 @@ class LiveView:
     server listens (port 0: any free one; :attr:`port` says which).
     """
 
-    def __init__(self, pipeline: Any, host: str = "127.0.0.1", port: int = DEFAULT_PORT,
-                 status: Optional[Callable[[], dict]] = None,
-                 laser_pose: tuple = (0.0, 0.0, 0.0), name: str = "actimap") -> None:
+    def __init__(
+        self,
+        pipeline: Any,
+        host: str = "127.0.0.1",
+        port: int = DEFAULT_PORT,
+        status: Optional[Callable[[], dict]] = None,
+        laser_pose: tuple = (0.0, 0.0, 0.0),
+        name: str = "actimap",
+    ) -> None:
         self.pipeline = pipeline
         self.status = status
         self.laser_pose = tuple(float(v) for v in laser_pose)
@@ -186,12 +192,14 @@ class LiveView:
         self._context = foxglove.Context()
         self._resend = _Resubscribed(("/map", "/places"))
         try:
-            self.server = foxglove.start_server(name=name, host=host, port=port,
-                                                context=self._context,
-                                                server_listener=self._resend)
-        except Exception as err:   # the SDK raises its own error type for a busy port
-            raise InputError(f"--view: cannot serve the live view on {host}:{port} ({err}); "
-                             "choose another port with --view PORT") from None
+            self.server = foxglove.start_server(
+                name=name, host=host, port=port, context=self._context, server_listener=self._resend
+            )
+        except Exception as err:  # the SDK raises its own error type for a busy port
+            raise InputError(
+                f"--view: cannot serve the live view on {host}:{port} ({err}); "
+                "choose another port with --view PORT"
+            ) from None
         context = self._context
         self.tf = FrameTransformsChannel("/tf", context=context)
         self.scan = LaserScanChannel("/scan", context=context)
@@ -202,18 +210,21 @@ class LiveView:
         self.activity = foxglove.Channel("/activity", context=context)
         self.beliefs = foxglove.Channel("/places/beliefs", context=context)
         self.status_channel = foxglove.Channel("/status", context=context)
-        self.imu = {location: foxglove.Channel(f"/imu/{location}", context=context)
-                    for location in LOCATIONS}
+        self.imu = {
+            location: foxglove.Channel(f"/imu/{location}", context=context)
+            for location in LOCATIONS
+        }
         self._track: deque = deque(maxlen=TRACK_FIXES)
-        self._track_poses: deque = deque(maxlen=TRACK_FIXES)   # the same fixes as Poses
+        self._track_poses: deque = deque(maxlen=TRACK_FIXES)  # the same fixes as Poses
         self._rate = RateLimit({f"/imu/{location}": IMU_PERIOD_S for location in LOCATIONS})
-        self._path_poses: list = []     # trajectory poses converted so far (it only grows)
+        self._path_poses: list = []  # trajectory poses converted so far (it only grows)
         self._odom: Optional[Odometry] = None
         self._last_grid: Optional[bytes] = None
         self._grid_t = self._path_t = self._status_t = -math.inf
         self._places_dirty = False
-        self.sent = dict.fromkeys(("tf", "scan", "map", "path", "person", "places",
-                                   "activity", "imu", "status"), 0)
+        self.sent = dict.fromkeys(
+            ("tf", "scan", "map", "path", "person", "places", "activity", "imu", "status"), 0
+        )
 
     @property
     def port(self) -> int:
@@ -256,8 +267,9 @@ class LiveView:
         if self.status is not None and t - self._status_t >= SLOW_PERIOD_S:
             self._status_t = t
             if self.status_channel.has_sinks():
-                self.status_channel.log(json.dumps(self.status(), default=json_plain),
-                                        log_time=nanoseconds(t))
+                self.status_channel.log(
+                    json.dumps(self.status(), default=json_plain), log_time=nanoseconds(t)
+                )
                 self.sent["status"] += 1
 
     def on_finish(self, records: list) -> None:
@@ -283,11 +295,17 @@ class LiveView:
         if not self.scan.has_sinks():
             return
         n = len(scan.ranges)
-        self.scan.log(LaserScan(timestamp=stamp(scan.t), frame_id="laser", pose=planar_pose(0, 0),
-                                start_angle=float(scan.angle_min),
-                                end_angle=float(scan.angle_min + scan.angle_increment * (n - 1)),
-                                ranges=np.asarray(scan.ranges, dtype=np.float64).tolist()),
-                      log_time=nanoseconds(scan.t))
+        self.scan.log(
+            LaserScan(
+                timestamp=stamp(scan.t),
+                frame_id="laser",
+                pose=planar_pose(0, 0),
+                start_angle=float(scan.angle_min),
+                end_angle=float(scan.angle_min + scan.angle_increment * (n - 1)),
+                ranges=np.asarray(scan.ranges, dtype=np.float64).tolist(),
+            ),
+            log_time=nanoseconds(scan.t),
+        )
         self.sent["scan"] += 1
 
     def _transforms(self, t: float) -> None:
@@ -298,16 +316,30 @@ class LiveView:
         odom = self._odom
         ox, oy, oyaw = (odom.x, odom.y, odom.yaw) if odom is not None else (0.0, 0.0, 0.0)
         lx, ly, lyaw = self.laser_pose
-        frames = [("map", "odom", mx, my, myaw), ("odom", "base_link", ox, oy, oyaw),
-                  ("base_link", "laser", lx, ly, lyaw), ("base_link", "camera_link", 0, 0, 0)]
+        frames = [
+            ("map", "odom", mx, my, myaw),
+            ("odom", "base_link", ox, oy, oyaw),
+            ("base_link", "laser", lx, ly, lyaw),
+            ("base_link", "camera_link", 0, 0, 0),
+        ]
         if self._track:
             fix = self._track[-1]
             frames.append(("map", "person", fix.x, fix.y, 0.0))
-        self.tf.log(FrameTransforms(transforms=[
-            FrameTransform(timestamp=ts, parent_frame_id=parent, child_frame_id=child,
-                           translation=Vector3(x=float(x), y=float(y), z=0.0),
-                           rotation=yaw_quaternion(yaw))
-            for parent, child, x, y, yaw in frames]), log_time=nanoseconds(t))
+        self.tf.log(
+            FrameTransforms(
+                transforms=[
+                    FrameTransform(
+                        timestamp=ts,
+                        parent_frame_id=parent,
+                        child_frame_id=child,
+                        translation=Vector3(x=float(x), y=float(y), z=0.0),
+                        rotation=yaw_quaternion(yaw),
+                    )
+                    for parent, child, x, y, yaw in frames
+                ]
+            ),
+            log_time=nanoseconds(t),
+        )
         self.sent["tf"] += 1
 
     def _map(self, t: float, force: bool = False) -> None:
@@ -319,14 +351,24 @@ class LiveView:
         if data == self._last_grid and not force:
             return
         self._last_grid = data
-        self.grid.log(Grid(timestamp=stamp(t), frame_id="map",
-                           pose=planar_pose(grid.origin[0], grid.origin[1]),
-                           column_count=grid.width,
-                           cell_size=Vector2(x=grid.resolution, y=grid.resolution),
-                           row_stride=grid.width, cell_stride=1,
-                           fields=[PackedElementField(name="occupancy", offset=0,
-                                                      type=PackedElementFieldNumericType.Int8)],
-                           data=data), log_time=nanoseconds(t))
+        self.grid.log(
+            Grid(
+                timestamp=stamp(t),
+                frame_id="map",
+                pose=planar_pose(grid.origin[0], grid.origin[1]),
+                column_count=grid.width,
+                cell_size=Vector2(x=grid.resolution, y=grid.resolution),
+                row_stride=grid.width,
+                cell_stride=1,
+                fields=[
+                    PackedElementField(
+                        name="occupancy", offset=0, type=PackedElementFieldNumericType.Int8
+                    )
+                ],
+                data=data,
+            ),
+            log_time=nanoseconds(t),
+        )
         self.sent["map"] += 1
 
     def _robot_path(self, t: float) -> None:
@@ -334,30 +376,45 @@ class LiveView:
             return
         trajectory = self.pipeline.slam.trajectory
         converted = self._path_poses
-        converted.extend(planar_pose(p.x, p.y, p.yaw) for p in trajectory[len(converted):])
+        converted.extend(planar_pose(p.x, p.y, p.yaw) for p in trajectory[len(converted) :])
         step = max(1, math.ceil(len(converted) / PATH_POSES))
-        self.path.log(PosesInFrame(timestamp=stamp(t), frame_id="map", poses=converted[::step]),
-                      log_time=nanoseconds(t))
+        self.path.log(
+            PosesInFrame(timestamp=stamp(t), frame_id="map", poses=converted[::step]),
+            log_time=nanoseconds(t),
+        )
         self.sent["path"] += 1
 
     def _person(self, fix: PersonFix) -> None:
         if not self.person.has_sinks():
             return
-        self.person.log(PosesInFrame(timestamp=stamp(fix.t), frame_id="map",
-                                     poses=list(self._track_poses)),
-                        log_time=nanoseconds(fix.t))
+        self.person.log(
+            PosesInFrame(timestamp=stamp(fix.t), frame_id="map", poses=list(self._track_poses)),
+            log_time=nanoseconds(fix.t),
+        )
         self.sent["person"] += 1
 
     def _places(self, t: float) -> None:
         self._places_dirty = False
         places = self.pipeline.semantic_map.places
         if self.beliefs.has_sinks():
-            self.beliefs.log(json.dumps({"t": t, "places": [
-                {"id": p.id, "label": p.label,
-                 "probability": float(p.belief.as_dict()[p.label]),
-                 "entropy_bits": float(p.belief.entropy_bits),
-                 "observations": p.observations} for p in places]}),
-                log_time=nanoseconds(t))
+            self.beliefs.log(
+                json.dumps(
+                    {
+                        "t": t,
+                        "places": [
+                            {
+                                "id": p.id,
+                                "label": p.label,
+                                "probability": float(p.belief.as_dict()[p.label]),
+                                "entropy_bits": float(p.belief.entropy_bits),
+                                "observations": p.observations,
+                            }
+                            for p in places
+                        ],
+                    }
+                ),
+                log_time=nanoseconds(t),
+            )
         if not self.places.has_sinks():
             return
         ts = stamp(t)
@@ -365,23 +422,44 @@ class LiveView:
         for place in places:
             r, g, b = (c / 255.0 for c in type_colour(place.label))
             probability = float(place.belief.as_dict()[place.label])
-            entities.append(SceneEntity(
-                timestamp=ts, frame_id="map", id=f"place-{place.id}",
-                spheres=[SpherePrimitive(pose=planar_pose(place.x, place.y),
-                                         size=Vector3(x=0.3, y=0.3, z=0.3),
-                                         color=Color(r=r, g=g, b=b, a=0.8))],
-                texts=[TextPrimitive(
-                    pose=Pose(position=Vector3(x=place.x, y=place.y, z=0.4),
-                              orientation=Quaternion(w=1.0)),
-                    billboard=True, font_size=14.0, scale_invariant=True,
-                    color=Color(r=1.0, g=1.0, b=1.0, a=1.0),
-                    text=place_text(place.label, probability,
-                                    float(place.belief.entropy_bits)))]))
+            entities.append(
+                SceneEntity(
+                    timestamp=ts,
+                    frame_id="map",
+                    id=f"place-{place.id}",
+                    spheres=[
+                        SpherePrimitive(
+                            pose=planar_pose(place.x, place.y),
+                            size=Vector3(x=0.3, y=0.3, z=0.3),
+                            color=Color(r=r, g=g, b=b, a=0.8),
+                        )
+                    ],
+                    texts=[
+                        TextPrimitive(
+                            pose=Pose(
+                                position=Vector3(x=place.x, y=place.y, z=0.4),
+                                orientation=Quaternion(w=1.0),
+                            ),
+                            billboard=True,
+                            font_size=14.0,
+                            scale_invariant=True,
+                            color=Color(r=1.0, g=1.0, b=1.0, a=1.0),
+                            text=place_text(
+                                place.label, probability, float(place.belief.entropy_bits)
+                            ),
+                        )
+                    ],
+                )
+            )
         # Deletions apply before the entities: places never vanish today, but a viewer
         # that joined late or a place renumbered never leaves a stale entity behind.
-        self.places.log(SceneUpdate(
-            deletions=[SceneEntityDeletion(timestamp=ts, type=SceneEntityDeletionType.All)],
-            entities=entities), log_time=nanoseconds(t))
+        self.places.log(
+            SceneUpdate(
+                deletions=[SceneEntityDeletion(timestamp=ts, type=SceneEntityDeletionType.All)],
+                entities=entities,
+            ),
+            log_time=nanoseconds(t),
+        )
         self.sent["places"] += 1
 
     def _activity(self, t: float, record: Any) -> None:
@@ -389,11 +467,14 @@ class LiveView:
             return
         pipeline = self.pipeline
         body = pipeline.last_body
-        doc = {"t": t,
-               "body": body.label if body is not None else None,
-               "body_probability": (float(body.posterior.get(body.label, 0.0))
-                                    if body is not None else None),
-               "daily": pipeline.visits.open_activity}
+        doc = {
+            "t": t,
+            "body": body.label if body is not None else None,
+            "body_probability": (
+                float(body.posterior.get(body.label, 0.0)) if body is not None else None
+            ),
+            "daily": pipeline.visits.open_activity,
+        }
         if isinstance(record, DailyActivity):
             doc["daily_decided"] = record.label
             doc["daily_probability"] = float(record.posterior.get(record.label, 0.0))
@@ -402,17 +483,26 @@ class LiveView:
 
     def _imu(self, sample: ImuSample) -> None:
         channel = self.imu.get(sample.location)
-        if (channel is None or not channel.has_sinks()
-                or not self._rate.due(f"/imu/{sample.location}", sample.t)):
+        if (
+            channel is None
+            or not channel.has_sinks()
+            or not self._rate.due(f"/imu/{sample.location}", sample.t)
+        ):
             return
         roll, pitch, yaw = sample.attitude_rad
         ax, ay, az = sample.accel_mps2
         gx, gy, gz = sample.gyro_rps
-        channel.log(json.dumps({
-            "t": sample.t, "node_id": sample.node_id, "accel_only": sample.accel_only,
-            "linear_acceleration": {"x": ax, "y": ay, "z": az},
-            "angular_velocity": {"x": gx, "y": gy, "z": gz},
-            "attitude_rpy": {"roll": roll, "pitch": pitch, "yaw": yaw}}),
-            log_time=nanoseconds(sample.t))
+        channel.log(
+            json.dumps(
+                {
+                    "t": sample.t,
+                    "node_id": sample.node_id,
+                    "accel_only": sample.accel_only,
+                    "linear_acceleration": {"x": ax, "y": ay, "z": az},
+                    "angular_velocity": {"x": gx, "y": gy, "z": gz},
+                    "attitude_rpy": {"roll": roll, "pitch": pitch, "yaw": yaw},
+                }
+            ),
+            log_time=nanoseconds(sample.t),
+        )
         self.sent["imu"] += 1
-

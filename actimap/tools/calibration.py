@@ -20,16 +20,20 @@ import numpy as np
 CHI2_95_2DOF = -2.0 * math.log(0.05)
 
 
-def track_calibration(tracked: Iterable, truth_at: Callable[[float], tuple[float, float]]
-                      ) -> dict:
+def track_calibration(tracked: Iterable, truth_at: Callable[[float], tuple[float, float]]) -> dict:
     """``{"fixes", "inside_95", "fraction_inside_95", "error_m": {"median", "p95"},
     "by_range": {source: {"fixes", "inside_95"}}}`` of the tracker's fixes
     (:class:`~host.perception.person_tracker.TrackedFix`, map frame) against
     ``truth_at(t)``, the person's true map position at ``t``."""
     fixes = list(tracked)
     if not fixes:
-        return {"fixes": 0, "inside_95": 0, "fraction_inside_95": None,
-                "error_m": {"median": None, "p95": None}, "by_range": {}}
+        return {
+            "fixes": 0,
+            "inside_95": 0,
+            "fraction_inside_95": None,
+            "error_m": {"median": None, "p95": None},
+            "by_range": {},
+        }
     truth = np.array([truth_at(f.t) for f in fixes], dtype=float)
     d = truth - np.array([(f.x, f.y) for f in fixes], dtype=float)
     xx = np.array([f.cov_xx for f in fixes])
@@ -43,11 +47,16 @@ def track_calibration(tracked: Iterable, truth_at: Callable[[float], tuple[float
     for source in sorted({f.ranged_by for f in fixes}):
         mask = np.array([f.ranged_by == source for f in fixes])
         by_range[source] = {"fixes": int(mask.sum()), "inside_95": int(inside[mask].sum())}
-    return {"fixes": len(fixes), "inside_95": int(inside.sum()),
-            "fraction_inside_95": round(float(inside.mean()), 4),
-            "error_m": {"median": round(float(np.median(errors)), 3),
-                        "p95": round(float(np.percentile(errors, 95)), 3)},
-            "by_range": by_range}
+    return {
+        "fixes": len(fixes),
+        "inside_95": int(inside.sum()),
+        "fraction_inside_95": round(float(inside.mean()), 4),
+        "error_m": {
+            "median": round(float(np.median(errors)), 3),
+            "p95": round(float(np.percentile(errors, 95)), 3),
+        },
+        "by_range": by_range,
+    }
 
 
 def merge_calibration(parts: Iterable[dict]) -> dict:
@@ -62,6 +71,9 @@ def merge_calibration(parts: Iterable[dict]) -> dict:
             total = by_range.setdefault(source, {"fixes": 0, "inside_95": 0})
             total["fixes"] += counts["fixes"]
             total["inside_95"] += counts["inside_95"]
-    return {"fixes": fixes, "inside_95": inside,
-            "fraction_inside_95": round(inside / fixes, 4) if fixes else None,
-            "by_range": by_range}
+    return {
+        "fixes": fixes,
+        "inside_95": inside,
+        "fraction_inside_95": round(inside / fixes, 4) if fixes else None,
+        "by_range": by_range,
+    }

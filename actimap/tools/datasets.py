@@ -58,10 +58,12 @@ def _quiet() -> None:
 
 # --------------------------------------------------------------------- BasicMotions
 
+
 def load_basic_motions(split):
     """(X (n, 6, 100): accel xyz, gyro xyz at 10 Hz; labels (n,)) of aeon's copy."""
     _quiet()
     from aeon.datasets import load_basic_motions as load
+
     x, y = load(split=split)
     return np.asarray(x, float), np.asarray(y).astype(str)
 
@@ -78,6 +80,7 @@ def basic_motions_windows(x, window=10, hop=5):
 
 def check_basic_motions(seed=0):
     from actimap.tools.train import fit_mlp
+
     x_train, y_train = load_basic_motions("train")
     x_test, y_test = load_basic_motions("test")
     classes = sorted(set(y_train))
@@ -85,12 +88,17 @@ def check_basic_motions(seed=0):
     net = fit_mlp(f_train, list(y_train[owner_train]), classes, (16,), seed)
     f_test, owner_test = basic_motions_windows(x_test)
     log_post = np.log(net.predict_proba(f_test) + 1e-9)
-    predicted = np.array([classes[int(np.argmax(log_post[owner_test == i].sum(axis=0)))]
-                          for i in range(len(x_test))])
-    return {"dataset": "basicmotions", "check": "test-split accuracy after retraining",
-            "accuracy": {"body": float(np.mean(predicted == y_test))},
-            "series": int(len(y_test)), "threshold": THRESHOLDS["basicmotions"],
-            **recall_scores(y_test, predicted)}
+    predicted = np.array(
+        [classes[int(np.argmax(log_post[owner_test == i].sum(axis=0)))] for i in range(len(x_test))]
+    )
+    return {
+        "dataset": "basicmotions",
+        "check": "test-split accuracy after retraining",
+        "accuracy": {"body": float(np.mean(predicted == y_test))},
+        "series": int(len(y_test)),
+        "threshold": THRESHOLDS["basicmotions"],
+        **recall_scores(y_test, predicted),
+    }
 
 
 # --------------------------------------------------------------------- watch
@@ -111,6 +119,7 @@ def load_watch(rate_hz: float = 20.0):
     """(series of hand vectors (n_i, 6) at ``rate_hz``, labels (140,), subjects (140,), names)."""
     _quiet()
     from seglearn.datasets import load_watch as load
+
     data = load()
     series = []
     for x, side in zip(data["X"], data["side"]):
@@ -121,8 +130,7 @@ def load_watch(rate_hz: float = 20.0):
     return series, np.asarray(data["y"]), np.asarray(data["subject"]), list(data["y_labels"])
 
 
-def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed,
-                     max_vectors=10000):
+def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed, max_vectors=10000):
     """A gesture model (no spotter) fitted on the training folds' series ``by_class[c]``.
 
     The standardisation and the k-means codebook see a sample of the training frames only,
@@ -132,12 +140,15 @@ def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed,
     from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.hmm import DiscreteHmmBank
     from actimap.tools.train import fit_codebook
+
     frames = [[short_frame_statistics(q, frame_samples) for q in seqs] for seqs in by_class]
     every = np.concatenate([f for seqs in frames for f in seqs])
-    codebook = fit_codebook(every, n_symbols, np.random.default_rng(seed), seed, max_vectors,
-                            n_init=1)
-    hmms = DiscreteHmmBank.fit([[codebook.encode(f) for f in seqs] for seqs in frames],
-                               n_states, n_symbols, seed)
+    codebook = fit_codebook(
+        every, n_symbols, np.random.default_rng(seed), seed, max_vectors, n_init=1
+    )
+    hmms = DiscreteHmmBank.fit(
+        [[codebook.encode(f) for f in seqs] for seqs in frames], n_states, n_symbols, seed
+    )
     return GestureModel(None, codebook, hmms, names, frame_samples=frame_samples)
 
 
@@ -158,8 +169,9 @@ def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, win
     for k in range(folds):
         held_out = people[k::folds]
         train = ~np.isin(subjects, held_out)
-        by_class = [[series[i] for i in np.flatnonzero(train & (labels == c))]
-                    for c in range(len(names))]
+        by_class = [
+            [series[i] for i in np.flatnonzero(train & (labels == c))] for c in range(len(names))
+        ]
         model = fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed)
         for i in np.flatnonzero(~train):
             label, _ = model.classify_segment(series[i], window, hop)
@@ -167,10 +179,15 @@ def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, win
             correct += label == labels[i]
             truth.append(names[labels[i]])
             predicted.append(names[label])
-    return {"dataset": "watch", "check": f"leave-subjects-out ({folds} folds) accuracy",
-            "accuracy": {"gesture": correct / len(series)}, "classes": names,
-            "confusion": confusion.tolist(), "threshold": THRESHOLDS["watch"],
-            **recall_scores(truth, predicted)}
+    return {
+        "dataset": "watch",
+        "check": f"leave-subjects-out ({folds} folds) accuracy",
+        "accuracy": {"gesture": correct / len(series)},
+        "classes": names,
+        "confusion": confusion.tolist(),
+        "threshold": THRESHOLDS["watch"],
+        **recall_scores(truth, predicted),
+    }
 
 
 # --------------------------------------------------------------------- Daphnet
@@ -190,15 +207,20 @@ def load_daphnet(rate_hz: float = 20.0):
     """
     _quiet()
     from aeon.datasets import load_daphnet_s06r02e0
+
     x, _ = load_daphnet_s06r02e0()
     x = resample(np.asarray(x, float) * G_MPS2 / 1000.0, DAPHNET_RATE_HZ, rate_hz)
 
     def axes(cols):
         fwd, vert, lat = cols
         return np.column_stack([x[:, fwd], x[:, lat], x[:, vert]])
+
     t = np.arange(len(x)) / rate_hz
-    return {"waist": axes(DAPHNET_TRUNK), "thigh": axes(DAPHNET_LEG),
-            "ankle": axes(DAPHNET_ANKLE)}, t
+    return {
+        "waist": axes(DAPHNET_TRUNK),
+        "thigh": axes(DAPHNET_LEG),
+        "ankle": axes(DAPHNET_ANKLE),
+    }, t
 
 
 def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
@@ -209,7 +231,7 @@ def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
     active = feats > log_var_threshold
     span = int(5 * 4)
     for i in range(len(active) - span):
-        if active[i] and active[i:i + span].mean() > 0.7:
+        if active[i] and active[i : i + span].mean() > 0.7:
             return i * 0.25
     return float("inf")
 
@@ -217,10 +239,12 @@ def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
 def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
     from actimap.host.messages import BodyActivity, ImuSample
     from actimap.host.recognition import ActivityRecognizer
+
     accel, t = load_daphnet()
     models = (None, None, None)
     if models_dir:
         from actimap.host.recognition.recognizer import load_models
+
         models = load_models(models_dir)
     recognizer = ActivityRecognizer(*models)
     zero = (0.0, 0.0, 0.0)
@@ -229,27 +253,45 @@ def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
         for node, loc in ((1, "waist"), (2, "thigh")):
             if loc not in sensors:
                 continue
-            records += recognizer.push(ImuSample(t=float(tk), node_id=node, location=loc,
-                                                 accel_mps2=tuple(accel[loc][k]), gyro_rps=zero,
-                                                 mag_t=zero, attitude_rad=zero, seq=k))
+            records += recognizer.push(
+                ImuSample(
+                    t=float(tk),
+                    node_id=node,
+                    location=loc,
+                    accel_mps2=tuple(accel[loc][k]),
+                    gyro_rps=zero,
+                    mag_t=zero,
+                    attitude_rad=zero,
+                    seq=k,
+                )
+            )
     records += recognizer.flush()
     body = [r for r in records if isinstance(r, BodyActivity)]
     onset = walking_onset(accel["ankle"])
     walk = [r.label == "walking" for r in body if r.t - recognizer.config.window_s >= onset]
     # The quiet start (windows ending before the onset) is standing; the walk is walking.
-    scored = [("standing" if r.t <= onset else "walking", r.label) for r in body
-              if r.t <= onset or r.t - recognizer.config.window_s >= onset]
-    return {"dataset": "daphnet", "check": "shipped model: windows labelled walking during the walk",
-            "accuracy": {"body": float(np.mean(walk))},
-            "all_windows_walking": float(np.mean([r.label == "walking" for r in body])),
-            "walk_onset_s": onset, "windows": len(walk), "threshold": THRESHOLDS["daphnet"],
-            **recall_scores(*zip(*scored))}
+    scored = [
+        ("standing" if r.t <= onset else "walking", r.label)
+        for r in body
+        if r.t <= onset or r.t - recognizer.config.window_s >= onset
+    ]
+    return {
+        "dataset": "daphnet",
+        "check": "shipped model: windows labelled walking during the walk",
+        "accuracy": {"body": float(np.mean(walk))},
+        "all_windows_walking": float(np.mean([r.label == "walking" for r in body])),
+        "walk_onset_s": onset,
+        "windows": len(walk),
+        "threshold": THRESHOLDS["daphnet"],
+        **recall_scores(*zip(*scored)),
+    }
 
 
 def evaluate(name, models_dir=None, sensors=None):
     """The check of data set ``name`` with the nodes ``sensors`` (default: all it has);
     InputError when the set has no sensor for one of them."""
     from actimap.host.recognition.vocabulary import mode_name
+
     have = SENSORS[name]
     sensors = have if sensors is None else tuple(sensors)
     if not set(sensors) <= set(have):

@@ -23,7 +23,9 @@ class ShakingPerson:
     it.
     """
 
-    def __init__(self, moving, shake_g: float = 0.5, shake_hz: float = 2.0, yaw_deg: float = 30.0) -> None:
+    def __init__(
+        self, moving, shake_g: float = 0.5, shake_hz: float = 2.0, yaw_deg: float = 30.0
+    ) -> None:
         self.moving = tuple(moving)
         self.shake_g = shake_g
         self.shake_hz = shake_hz
@@ -49,8 +51,14 @@ class ShakingPerson:
 
         shake = self.shake_g_at(t)
         accel = tuple(G_MPS2 * v for v in self.specific_force_g(t))
-        return ImuReading(self.yaw_deg + 10.0 * shake, 1.5, -2.0, (0.21, 0.05, 0.42), accel,
-                          (0.1 * shake, -0.2 * shake, 0.3 * shake))
+        return ImuReading(
+            self.yaw_deg + 10.0 * shake,
+            1.5,
+            -2.0,
+            (0.21, 0.05, 0.42),
+            accel,
+            (0.1 * shake, -0.2 * shake, 0.3 * shake),
+        )
 
 
 def onset_coverage(samples, t0_s, period_ms):
@@ -80,9 +88,12 @@ def onset_coverage(samples, t0_s, period_ms):
     edges = [before[-1] if lead is not None else t0_ms]
     edges += [t for t, _ in times if t0_ms < t <= first_vn]
     gaps = [b - a for a, b in zip(edges, edges[1:])]
-    return {"max_gap_ms": max(gaps) if gaps else 0.0, "lead_ms": lead,
-            "accel_only": sum(1 for t, only in times if only and t0_ms < t < first_vn),
-            "vn_ms": first_vn - t0_ms}
+    return {
+        "max_gap_ms": max(gaps) if gaps else 0.0,
+        "lead_ms": lead,
+        "accel_only": sum(1 for t, only in times if only and t0_ms < t < first_vn),
+        "vn_ms": first_vn - t0_ms,
+    }
 
 
 def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: float = 60.0):
@@ -111,22 +122,31 @@ def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: fl
     sim = Simulation(speed=speed, person=person)
     net = XBeeNetworkEmulator(sim, nodes=[1], sleep_sockets=True).start()
     tap = CoordinatorTap(sim, net)
-    node = FirmwareNode(sim, 1, "waist", net, devices_process=False,
-                        config={"inactivity_s": still_s, "heartbeat_s": heartbeat_s})
+    node = FirmwareNode(
+        sim,
+        1,
+        "waist",
+        net,
+        devices_process=False,
+        config={"inactivity_s": still_s, "heartbeat_s": heartbeat_s},
+    )
 
     def wait_for(done):
         deadline = sim.now() + timeout_s
         while node.alive and not done() and sim.now() < deadline:
             tap.poll()
         if node.alive and not done():
-            raise RuntimeError("wake bench: the node did not get there in %g world s; "
-                               "statuses %r" % (timeout_s, [
-                                   (s.power_state, s.state_change_t_ms)
-                                   for _, s in tap.statuses(1)]))
+            raise RuntimeError(
+                "wake bench: the node did not get there in %g world s; "
+                "statuses %r"
+                % (timeout_s, [(s.power_state, s.state_change_t_ms) for _, s in tap.statuses(1)])
+            )
 
     def asleep_since(t_s):
-        return any(s.power_state == motion.POWER_SLEEP and s.state_change_t_ms >= t_s * 1e3
-                   for _, s in tap.statuses(1))
+        return any(
+            s.power_state == motion.POWER_SLEEP and s.state_change_t_ms >= t_s * 1e3
+            for _, s in tap.statuses(1)
+        )
 
     onsets = []
     try:
@@ -146,11 +166,16 @@ def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: fl
         tail = node.stderr_tail
     finally:
         stop_rig(node, tap, net, sim)
-    return {"person": person, "onsets": onsets, "statuses": tap.statuses(1),
-            "accel_batches": tap.accel_batches(1),
-            "samples": [r for r in tap.records if isinstance(r, ImuSample) and r.node_id == 1],
-            "stats": tap.coordinator.stats()["nodes"].get(1, {}), "alive": alive,
-            "tail": tail}
+    return {
+        "person": person,
+        "onsets": onsets,
+        "statuses": tap.statuses(1),
+        "accel_batches": tap.accel_batches(1),
+        "samples": [r for r in tap.records if isinstance(r, ImuSample) and r.node_id == 1],
+        "stats": tap.coordinator.stats()["nodes"].get(1, {}),
+        "alive": alive,
+        "tail": tail,
+    }
 
 
 def stop_rig(node, tap, net, sim) -> None:
@@ -166,8 +191,10 @@ def wake_latencies_ms(statuses, t0_s):
     from actimap.protocol import motion
 
     for _, status in statuses:
-        if (status.power_state == motion.POWER_ACTIVE
-                and status.prev_power_state == motion.POWER_WAKING
-                and status.state_change_t_ms >= t0_s * 1000.0):
+        if (
+            status.power_state == motion.POWER_ACTIVE
+            and status.prev_power_state == motion.POWER_WAKING
+            and status.state_change_t_ms >= t0_s * 1000.0
+        ):
             return status.wake_latency_ms
     return None

@@ -49,9 +49,13 @@ def place_evidence(place: dict[str, Any], model: SemanticModel) -> PlaceEvidence
     records = place.get("evidence", [])
     return PlaceEvidence(
         np.array([r["likelihood"] for r in records], dtype=np.float64).reshape(
-            -1, len(model.activities)),
-        np.array([-1 if r["location_type"] is None else index[r["location_type"]]
-                  for r in records], dtype=np.int64))
+            -1, len(model.activities)
+        ),
+        np.array(
+            [-1 if r["location_type"] is None else index[r["location_type"]] for r in records],
+            dtype=np.int64,
+        ),
+    )
 
 
 def rescore(evidence: PlaceEvidence, model: SemanticModel) -> str:
@@ -65,23 +69,36 @@ def rescore(evidence: PlaceEvidence, model: SemanticModel) -> str:
 
 def population_table(habits: dict[str, dict[str, float]], model: SemanticModel) -> np.ndarray:
     """A habits population (``worldgen.HABITS[name]``) as a P(A|F) matrix over the model."""
-    return np.array([[habits.get(f, {}).get(a, 0.0) for f in model.furniture]
-                     for a in model.activities])
+    return np.array(
+        [[habits.get(f, {}).get(a, 0.0) for f in model.furniture] for a in model.activities]
+    )
 
 
-def evaluate(runs: list[dict[str, Any]], train: int, model: SemanticModel,
-             population: np.ndarray | None = None,
-             prior_strength: float = PRIOR_STRENGTH) -> dict[str, Any]:
+def evaluate(
+    runs: list[dict[str, Any]],
+    train: int,
+    model: SemanticModel,
+    population: np.ndarray | None = None,
+    prior_strength: float = PRIOR_STRENGTH,
+) -> dict[str, Any]:
     """Learn from ``runs[:train]`` (no labels read), score ``runs[train:]``; the figures."""
     if not 0 < train < len(runs):
         raise InputError(f"--train must be 1..{len(runs) - 1} for {len(runs)} runs")
-    learning = [place_evidence(p, model) for run in runs[:train]
-                for p in run["semantic"]["places"]]
-    learned = learn(learning, model.activity_given_furniture, model.location_given_furniture,
-                    prior_strength=prior_strength)
-    fleet = SemanticModel(model.furniture, model.activities, learned.activity_given_furniture,
-                          learned.location_given_furniture, location_types=model.location_types,
-                          name="fleet")
+    learning = [place_evidence(p, model) for run in runs[:train] for p in run["semantic"]["places"]]
+    learned = learn(
+        learning,
+        model.activity_given_furniture,
+        model.location_given_furniture,
+        prior_strength=prior_strength,
+    )
+    fleet = SemanticModel(
+        model.furniture,
+        model.activities,
+        learned.activity_given_furniture,
+        learned.location_given_furniture,
+        location_types=model.location_types,
+        name="fleet",
+    )
     models = {"shipped": model, "fleet": fleet}
     correct = {name: 0 for name in models}
     total = replay_mismatch = 0
@@ -99,19 +116,27 @@ def evaluate(runs: list[dict[str, Any]], train: int, model: SemanticModel,
                 if name == "shipped" and label != place["label"]:
                     replay_mismatch += 1
     doc: dict[str, Any] = {
-        "train_runs": train, "test_runs": len(runs) - train, "test_pieces": total,
-        "learned_from_places": len(learning), "em_iterations": learned.iterations,
+        "train_runs": train,
+        "test_runs": len(runs) - train,
+        "test_pieces": total,
+        "learned_from_places": len(learning),
+        "em_iterations": learned.iterations,
         "prior_strength": prior_strength,
-        "accuracy": {name: round(c / total, 4) if total else None
-                     for name, c in correct.items()},
+        "accuracy": {name: round(c / total, 4) if total else None for name, c in correct.items()},
         "replay_mismatches": replay_mismatch,
         "activity_given_furniture": {
-            f: {a: round(float(learned.activity_given_furniture[i, j]), 4)
-                for i, a in enumerate(model.activities)}
-            for j, f in enumerate(model.furniture)}}
+            f: {
+                a: round(float(learned.activity_given_furniture[i, j]), 4)
+                for i, a in enumerate(model.activities)
+            }
+            for j, f in enumerate(model.furniture)
+        },
+    }
     if population is not None:
-        doc["population_mean_abs_diff"] = round(float(np.abs(
-            learned.activity_given_furniture - population).mean()), 4)
-        doc["shipped_mean_abs_diff"] = round(float(np.abs(
-            model.activity_given_furniture - population).mean()), 4)
+        doc["population_mean_abs_diff"] = round(
+            float(np.abs(learned.activity_given_furniture - population).mean()), 4
+        )
+        doc["shipped_mean_abs_diff"] = round(
+            float(np.abs(model.activity_given_furniture - population).mean()), 4
+        )
     return doc

@@ -32,7 +32,7 @@ from typing import TYPE_CHECKING, Any, TextIO
 
 import numpy as np
 
-if TYPE_CHECKING:   # imported where used, so `actimap paper --help` stays quick
+if TYPE_CHECKING:  # imported where used, so `actimap paper --help` stays quick
     from actimap.host.mapping.semantic import SemanticModel
 
 HELP = "reproduce the paper's simulations: table4, table5, soft (soft vs hard evidence)"
@@ -70,23 +70,44 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     t4.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
     t5 = tables.add_parser("table5", help="furniture recognition after K visits (§5.2, Table 5)")
     how = t5.add_mutually_exclusive_group()
-    how.add_argument("--exact", action="store_true",
-                     help="sum over every visit outcome (the default)")
-    how.add_argument("--trials", type=_trials, metavar="N",
-                     help="Monte Carlo with N trials per furniture type instead")
-    t5.add_argument("--visits", type=_positive_int, default=5, metavar="K",
-                    help="visits to each piece (default 5, as in the paper)")
+    how.add_argument(
+        "--exact", action="store_true", help="sum over every visit outcome (the default)"
+    )
+    how.add_argument(
+        "--trials",
+        type=_trials,
+        metavar="N",
+        help="Monte Carlo with N trials per furniture type instead",
+    )
+    t5.add_argument(
+        "--visits",
+        type=_positive_int,
+        default=5,
+        metavar="K",
+        help="visits to each piece (default 5, as in the paper)",
+    )
     t5.add_argument("--seed", type=int, default=0, metavar="S", help="Monte Carlo seed")
-    t5.add_argument("--json", action="store_true",
-                    help='print {"confusion": [[...]], "accuracy": [...]}')
+    t5.add_argument(
+        "--json", action="store_true", help='print {"confusion": [[...]], "accuracy": [...]}'
+    )
     t5.add_argument("--plot", metavar="FILE", help="draw accuracy against visits 1-10 (PNG)")
     t5.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
     soft = tables.add_parser("soft", help="soft evidence vs hard labels on the Table 5 run")
-    soft.add_argument("--trials", type=_trials, default=100000, metavar="N",
-                      help="Monte Carlo trials per furniture type (default 100000)")
+    soft.add_argument(
+        "--trials",
+        type=_trials,
+        default=100000,
+        metavar="N",
+        help="Monte Carlo trials per furniture type (default 100000)",
+    )
     soft.add_argument("--visits", type=_positive_int, default=5, metavar="K")
-    soft.add_argument("--votes", type=_positive_int, default=5, metavar="V",
-                      help="sub-window votes per recognised activity (default 5)")
+    soft.add_argument(
+        "--votes",
+        type=_positive_int,
+        default=5,
+        metavar="V",
+        help="sub-window votes per recognised activity (default 5)",
+    )
     soft.add_argument("--seed", type=int, default=0, metavar="S")
     soft.add_argument("--json", action="store_true")
     soft.add_argument("--model", help="semantic model file (default: the paper's Tables 1-3)")
@@ -115,19 +136,36 @@ def run(args: argparse.Namespace) -> int:
         if args.plot:
             _plot_accuracy(args.plot, model, args.trials, args.seed)
         if args.json:
-            json.dump({"confusion": confusion.round(6).tolist(),
-                       "accuracy": np.diag(confusion).round(6).tolist(),
-                       "furniture": list(model.furniture), "visits": args.visits,
-                       "method": "monte_carlo" if args.trials else "exact"}, out)
+            json.dump(
+                {
+                    "confusion": confusion.round(6).tolist(),
+                    "accuracy": np.diag(confusion).round(6).tolist(),
+                    "furniture": list(model.furniture),
+                    "visits": args.visits,
+                    "method": "monte_carlo" if args.trials else "exact",
+                },
+                out,
+            )
             out.write("\n")
         else:
             print_table5(model, confusion, args.visits, method, out)
         return 0
-    study = [soft_evidence_study(model, error, args.votes, args.visits, args.trials, args.seed)
-             for error in SOFT_STUDY_ERRORS]
+    study = [
+        soft_evidence_study(model, error, args.votes, args.visits, args.trials, args.seed)
+        for error in SOFT_STUDY_ERRORS
+    ]
     if args.json:
-        json.dump({"furniture": list(model.furniture), "visits": args.visits,
-                   "votes": args.votes, "trials": args.trials, "rows": study}, out, indent=2)
+        json.dump(
+            {
+                "furniture": list(model.furniture),
+                "visits": args.visits,
+                "votes": args.votes,
+                "trials": args.trials,
+                "rows": study,
+            },
+            out,
+            indent=2,
+        )
         out.write("\n")
     else:
         print_soft_study(model, study, args, out)
@@ -174,25 +212,30 @@ def table4(model: SemanticModel, steps: Sequence[Any] = TABLE4_STEPS) -> list[di
     for t, (furniture, observed, location_type) in enumerate(steps, start=1):
         belief = beliefs.setdefault(furniture, FurnitureBelief(model))
         update = belief.update_hard(observed, location_type)
-        rows.append({"t": t, "furniture": furniture, "observed": observed,
-                     "location_type": location_type, "estimate": update.label,
-                     "entropy_bits": update.entropy_bits,
-                     "mutual_information_bits": update.mutual_information_bits,
-                     "posterior": belief.as_dict()})
+        rows.append(
+            {
+                "t": t,
+                "furniture": furniture,
+                "observed": observed,
+                "location_type": location_type,
+                "estimate": update.label,
+                "entropy_bits": update.entropy_bits,
+                "mutual_information_bits": update.mutual_information_bits,
+                "posterior": belief.as_dict(),
+            }
+        )
     return rows
 
 
 def print_table4(rows: Sequence[dict[str, Any]], out: TextIO) -> None:
     width = max(len(r["furniture"]) for r in rows) + 2
     out.write("Table 4 - incremental map learning (paper section 5.1), entropy in bits\n")
-    fields = (("F", "furniture"), ("O", "observed"), ("LT", "location_type"),
-              ("F^", "estimate"))
+    fields = (("F", "furniture"), ("O", "observed"), ("LT", "location_type"), ("F^", "estimate"))
     for name, key in fields:
         out.write(f"{name:<4}" + "".join(f"{r[key]:>{max(width, 16)}}" for r in rows) + "\n")
     col = max(width, 16)
     out.write("E   " + "".join(f"{r['entropy_bits']:>{col}.3f}" for r in rows) + "\n")
-    out.write("MI  " + "".join(f"{r['mutual_information_bits']:>{col}.3f}" for r in rows)
-              + "\n")
+    out.write("MI  " + "".join(f"{r['mutual_information_bits']:>{col}.3f}" for r in rows) + "\n")
     if len(rows) == len(PAPER_TABLE4_ENTROPY):
         out.write("paper E  " + " ".join(f"{v:.3f}" for v in PAPER_TABLE4_ENTROPY) + "\n")
         out.write("paper MI " + " ".join(f"{v:.3f}" for v in PAPER_TABLE4_MI) + "\n")
@@ -221,8 +264,9 @@ def _count_log_likelihoods(distribution, visits):
     multinomial log-probability of the counts (what the outcome weighs)."""
     counts = compositions(visits, distribution.shape[0])
     scores = counts @ _log(distribution)
-    log_coefficient = (math.lgamma(visits + 1)
-                       - np.array([sum(math.lgamma(c + 1) for c in row) for row in counts]))
+    log_coefficient = math.lgamma(visits + 1) - np.array(
+        [sum(math.lgamma(c + 1) for c in row) for row in counts]
+    )
     return scores, scores + log_coefficient[:, None]
 
 
@@ -239,13 +283,15 @@ def confusion_exact(model: SemanticModel, visits: int, chunk: int = 4096) -> np.
         decision = total.argmax(axis=2)  # (obs outcomes × loc outcomes)
         weight = np.exp(obs_logp[start:stop])[:, None, :] * loc_p[None, :, :]
         for true in range(n_types):
-            confusion[:, true] += np.bincount(decision.ravel(), weights=weight[..., true].ravel(),
-                                              minlength=n_types)
+            confusion[:, true] += np.bincount(
+                decision.ravel(), weights=weight[..., true].ravel(), minlength=n_types
+            )
     return confusion
 
 
-def confusion_monte_carlo(model: SemanticModel, visits: int, trials: int,
-                          seed: int = 0) -> np.ndarray:
+def confusion_monte_carlo(
+    model: SemanticModel, visits: int, trials: int, seed: int = 0
+) -> np.ndarray:
     """Table 5 by simulation: ``trials`` runs of ``visits`` visits per true type."""
     rng = np.random.default_rng(seed)
     p_o_f = model.observation_given_furniture()
@@ -268,29 +314,36 @@ def _draw(rng, probabilities, shape):
     return np.minimum(draws, len(probabilities) - 1)
 
 
-def print_table5(model: SemanticModel, confusion: np.ndarray, visits: int, method: str,
-                 out: TextIO) -> None:
+def print_table5(
+    model: SemanticModel, confusion: np.ndarray, visits: int, method: str, out: TextIO
+) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
     col = max(12, max(len(n) for n in names) + 2)
-    out.write(f"Table 5 - confusion matrix of furniture recognition after {visits} visits "
-              f"({method})\nrows = decision F^, columns = true type F\n")
+    out.write(
+        f"Table 5 - confusion matrix of furniture recognition after {visits} visits "
+        f"({method})\nrows = decision F^, columns = true type F\n"
+    )
     out.write(" " * col + "".join(f"{n:>{col}}" for n in names) + "\n")
     for name, row in zip(names, confusion):
         out.write(f"{name:<{col}}" + "".join(f"{v:>{col}.4f}" for v in row) + "\n")
-    out.write(f"{'accuracy':<{col}}" + "".join(f"{v:>{col}.4f}" for v in np.diag(confusion))
-              + "\n")
+    out.write(f"{'accuracy':<{col}}" + "".join(f"{v:>{col}.4f}" for v in np.diag(confusion)) + "\n")
     if visits == 5 and confusion.shape == (5, 5) and model.name == "paper":
-        out.write(f"{'paper':<{col}}" + "".join(
-            f"{PAPER_TABLE5[i][i]:>{col}.4f}" for i in range(5)) + "\n")
+        out.write(
+            f"{'paper':<{col}}"
+            + "".join(f"{PAPER_TABLE5[i][i]:>{col}.4f}" for i in range(5))
+            + "\n"
+        )
 
 
-def accuracy_by_visits(model: SemanticModel, max_visits: int = 10, trials: int | None = None,
-                       seed: int = 0) -> np.ndarray:
+def accuracy_by_visits(
+    model: SemanticModel, max_visits: int = 10, trials: int | None = None, seed: int = 0
+) -> np.ndarray:
     """Per-type accuracy (rows = visits 1..max_visits), exact or by Monte Carlo."""
     rows = []
     for k in range(1, max_visits + 1):
-        confusion = (confusion_monte_carlo(model, k, trials, seed) if trials
-                     else confusion_exact(model, k))
+        confusion = (
+            confusion_monte_carlo(model, k, trials, seed) if trials else confusion_exact(model, k)
+        )
         rows.append(np.diag(confusion))
     return np.array(rows)
 
@@ -305,8 +358,9 @@ def _plot_accuracy(path, model, trials, seed) -> None:
     write_bytes(path, buffer.getvalue())
 
 
-def accuracy_chart(furniture: Sequence[str], accuracy: np.ndarray,
-                   size: tuple[int, int] = (760, 480)) -> Any:
+def accuracy_chart(
+    furniture: Sequence[str], accuracy: np.ndarray, size: tuple[int, int] = (760, 480)
+) -> Any:
     """A line chart (Pillow) of accuracy (rows = visits 1..K, columns = types)."""
     from PIL import Image, ImageDraw, ImageFont
 
@@ -324,8 +378,12 @@ def accuracy_chart(furniture: Sequence[str], accuracy: np.ndarray,
         y = bottom - (a - low) / (1.0 - low) * (bottom - top)
         return x, y
 
-    draw.text((left, 12), "Furniture recognition accuracy against visits (paper section 5.2)",
-              fill=(0, 0, 0), font=font)
+    draw.text(
+        (left, 12),
+        "Furniture recognition accuracy against visits (paper section 5.2)",
+        fill=(0, 0, 0),
+        font=font,
+    )
     steps = int(round((1.0 - low) / 0.1))
     for n in range(steps + 1):
         a = low + n * 0.1
@@ -356,8 +414,7 @@ def accuracy_chart(furniture: Sequence[str], accuracy: np.ndarray,
 SOFT_STUDY_ERRORS = (0.1, 0.2, 0.3, 0.38, 0.45, 0.5, 0.6)
 
 
-def vote_recogniser(model: SemanticModel, per_vote_error: float,
-                    votes: int) -> tuple[Any, ...]:
+def vote_recogniser(model: SemanticModel, per_vote_error: float, votes: int) -> tuple[Any, ...]:
     """A simulated recogniser whose posterior is calibrated by construction.
 
     The recogniser classifies ``votes`` sub-windows of an activity (the paper's gesture
@@ -380,26 +437,32 @@ def vote_recogniser(model: SemanticModel, per_vote_error: float,
     counts = compositions(votes, len(spread))
     log_votes = counts @ _log(per_vote)
     decision = log_votes.argmax(axis=1)
-    log_coefficient = (math.lgamma(votes + 1)
-                       - np.array([sum(math.lgamma(c + 1) for c in row) for row in counts]))
+    log_coefficient = math.lgamma(votes + 1) - np.array(
+        [sum(math.lgamma(c + 1) for c in row) for row in counts]
+    )
     outcome_p = np.exp(log_votes + log_coefficient[:, None])
     confusion = np.zeros_like(per_vote)
     for true in range(len(spread)):
-        confusion[:, true] = np.bincount(decision, weights=outcome_p[:, true],
-                                         minlength=len(spread))
+        confusion[:, true] = np.bincount(
+            decision, weights=outcome_p[:, true], minlength=len(spread)
+        )
     return per_vote, counts, log_votes, decision, confusion
 
 
-def soft_evidence_study(model: SemanticModel, per_vote_error: float, votes: int = 5,
-                        visits: int = 5, trials: int = 100000,
-                        seed: int = 0) -> dict[str, Any]:
+def soft_evidence_study(
+    model: SemanticModel,
+    per_vote_error: float,
+    votes: int = 5,
+    visits: int = 5,
+    trials: int = 100000,
+    seed: int = 0,
+) -> dict[str, Any]:
     """Table 5's experiment with the recogniser of :func:`vote_recogniser`, decided twice
     on the same simulated visits: from hard labels (eq. 1 with the recogniser's measured
     P(O|A)) and from its posteriors (the virtual-evidence update of
     ``FurnitureBelief.update_soft``).  Returns a dict of per-type accuracies and the
     recogniser's mean activity accuracy."""
-    per_vote, counts, log_votes, decision, confusion = vote_recogniser(
-        model, per_vote_error, votes)
+    per_vote, counts, log_votes, decision, confusion = vote_recogniser(model, per_vote_error, votes)
     p_a_f = model.activity_given_furniture
     # Per-visit log-likelihood of each furniture type, indexed by vote-count outcome.
     hard = _log((confusion @ p_a_f)[decision])
@@ -420,23 +483,39 @@ def soft_evidence_study(model: SemanticModel, per_vote_error: float, votes: int 
         location = located.sum(axis=1)
         hard_acc[true] = ((hard[outcome].sum(axis=1) + location).argmax(axis=1) == true).mean()
         soft_acc[true] = ((soft[outcome].sum(axis=1) + location).argmax(axis=1) == true).mean()
-    return {"per_vote_error": per_vote_error,
-            "recogniser_accuracy": float(np.diag(confusion).mean()),
-            "hard": hard_acc.round(5).tolist(), "soft": soft_acc.round(5).tolist(),
-            "hard_mean": float(hard_acc.mean()), "soft_mean": float(soft_acc.mean())}
+    return {
+        "per_vote_error": per_vote_error,
+        "recogniser_accuracy": float(np.diag(confusion).mean()),
+        "hard": hard_acc.round(5).tolist(),
+        "soft": soft_acc.round(5).tolist(),
+        "hard_mean": float(hard_acc.mean()),
+        "soft_mean": float(soft_acc.mean()),
+    }
 
 
-def print_soft_study(model: SemanticModel, study: Sequence[dict[str, Any]],
-                     args: argparse.Namespace, out: TextIO) -> None:
+def print_soft_study(
+    model: SemanticModel, study: Sequence[dict[str, Any]], args: argparse.Namespace, out: TextIO
+) -> None:
     names = [f.replace("_", " ") for f in model.furniture]
-    out.write(f"Soft evidence vs hard labels: accuracy after {args.visits} visits, "
-              f"{args.trials} trials per type, recogniser voting over {args.votes} "
-              "sub-windows\n")
-    out.write(f"{'vote err':>9}{'recog acc':>10}  {'':5}" + "".join(f"{n[:12]:>13}" for n in names)
-              + f"{'mean':>9}\n")
+    out.write(
+        f"Soft evidence vs hard labels: accuracy after {args.visits} visits, "
+        f"{args.trials} trials per type, recogniser voting over {args.votes} "
+        "sub-windows\n"
+    )
+    out.write(
+        f"{'vote err':>9}{'recog acc':>10}  {'':5}"
+        + "".join(f"{n[:12]:>13}" for n in names)
+        + f"{'mean':>9}\n"
+    )
     for row in study:
         for kind in ("hard", "soft"):
-            lead = (f"{row['per_vote_error']:>9.2f}{row['recogniser_accuracy']:>10.3f}"
-                    if kind == "hard" else " " * 19)
-            out.write(f"{lead}  {kind:5}" + "".join(f"{v:>13.4f}" for v in row[kind])
-                      + f"{row[kind + '_mean']:>9.4f}\n")
+            lead = (
+                f"{row['per_vote_error']:>9.2f}{row['recogniser_accuracy']:>10.3f}"
+                if kind == "hard"
+                else " " * 19
+            )
+            out.write(
+                f"{lead}  {kind:5}"
+                + "".join(f"{v:>13.4f}" for v in row[kind])
+                + f"{row[kind + '_mean']:>9.4f}\n"
+            )

@@ -82,17 +82,23 @@ class TraceBody:
     def imu(self, t: float, location: str) -> ImuReading:
         """A VN-100 reading: level, facing north; NED body axes (z down)."""
         x, y, z = self._body_g(np.array([float(t)]))[0]
-        return ImuReading(0.0, 0.0, 0.0, (0.2, 0.0, 0.45),
-                          (x * G_MPS2, -y * G_MPS2, -z * G_MPS2), (0.0, 0.0, 0.0))
+        return ImuReading(
+            0.0, 0.0, 0.0, (0.2, 0.0, 0.45), (x * G_MPS2, -y * G_MPS2, -z * G_MPS2), (0.0, 0.0, 0.0)
+        )
 
 
 def _meters(node, network) -> list:
-    return [node.vn100.meter, network.radios[node.node_id].meter, node.board.meter,
-            node.adxl362.meter]
+    return [
+        node.vn100.meter,
+        network.radios[node.node_id].meter,
+        node.board.meter,
+        node.adxl362.meter,
+    ]
 
 
-def measure(stretches: list[tuple[float, bool]], config: dict[str, Any] | None = None,
-            seed: int = 0) -> dict[tuple[str, str], float]:
+def measure(
+    stretches: list[tuple[float, bool]], config: dict[str, Any] | None = None, seed: int = 0
+) -> dict[tuple[str, str], float]:
     """Seconds per (part, state) the node spent over ``stretches`` (after ``SETTLE_S``
     moving), the firmware running with ``config`` on one simulated node."""
     from actimap.tools.emulators.sim import Simulation
@@ -110,12 +116,12 @@ def measure(stretches: list[tuple[float, bool]], config: dict[str, Any] | None =
     node = SimNode(sim, network, 1, "waist", config).start()
     try:
         kernel.run(until_s=SETTLE_S)
-        before = {(m.part, s): v for m in _meters(node, network)
-                  for s, v in m.seconds(SETTLE_S).items()}
+        before = {
+            (m.part, s): v for m in _meters(node, network) for s, v in m.seconds(SETTLE_S).items()
+        }
         end = SETTLE_S + sum(d for d, _ in stretches)
         kernel.run(until_s=end)
-        after = {(m.part, s): v for m in _meters(node, network)
-                 for s, v in m.seconds(end).items()}
+        after = {(m.part, s): v for m in _meters(node, network) for s, v in m.seconds(end).items()}
     finally:
         kernel.close()
     return {key: after[key] - before.get(key, 0.0) for key in after}
@@ -141,8 +147,9 @@ def _chunks(trace, fidget_s: float, fidget_len_s: float) -> list[tuple[float, bo
     return out
 
 
-def measure_day(trace, config: dict[str, Any] | None = None, fidget_s: float = 900.0,
-                fidget_len_s: float = 5.0) -> dict[str, Any]:
+def measure_day(
+    trace, config: dict[str, Any] | None = None, fidget_s: float = 900.0, fidget_len_s: float = 5.0
+) -> dict[str, Any]:
     """The day's measured charge: every distinct still stretch lived once (followed by
     ``fidget_len_s`` of movement, its wake), movement at the rate of a measured minute.
     ``{"total_s", "seconds": {(part, state): s}, "rows": charge rows, "avg_ma", "wall_s",
@@ -170,14 +177,22 @@ def measure_day(trace, config: dict[str, Any] | None = None, fidget_s: float = 9
     # another still activity) is lived all the same: the day is that much longer
     total_s = sum(d for d, _ in stretches) + max(-moving_s, 0.0)
     rows = _rows(seconds)
-    return {"total_s": total_s, "seconds": seconds, "rows": rows,
-            "avg_ma": sum(mas for _, _, mas in rows) / total_s,
-            "wall_s": time.perf_counter() - wall0, "simulated_s": simulated}
+    return {
+        "total_s": total_s,
+        "seconds": seconds,
+        "rows": rows,
+        "avg_ma": sum(mas for _, _, mas in rows) / total_s,
+        "wall_s": time.perf_counter() - wall0,
+        "simulated_s": simulated,
+    }
 
 
 def _rows(seconds: dict[tuple[str, str], float]) -> list[tuple[Current, float, float]]:
-    return [(CURRENTS[key], seconds[key], seconds[key] * CURRENTS[key].ma)
-            for key in CURRENTS if seconds.get(key, 0.0) > 0]
+    return [
+        (CURRENTS[key], seconds[key], seconds[key] * CURRENTS[key].ma)
+        for key in CURRENTS
+        if seconds.get(key, 0.0) > 0
+    ]
 
 
 def always_on_ma() -> dict[str, Any]:
@@ -187,4 +202,3 @@ def always_on_ma() -> dict[str, Any]:
     seconds = measure([(MOVING_S, True)], config)
     rows = _rows(seconds)
     return {"rows": rows, "avg_ma": sum(mas for _, _, mas in rows) / MOVING_S}
-

@@ -28,8 +28,8 @@ from actimap.tools.emulators.motion import MotionConfig
 from actimap.tools.emulators.person import Person
 from actimap.vocabulary import LOCATIONS
 
-WINDOW = 20   # samples: 1 s at 20 Hz
-HOP = 5       # samples: 0.25 s
+WINDOW = 20  # samples: 1 s at 20 Hz
+HOP = 5  # samples: 0.25 s
 NODE_IDS = {loc: node for node, loc in DEFAULT_NODE_LOCATIONS.items()}
 
 
@@ -50,12 +50,14 @@ class Recording:
 BODIES = {"tidy": MotionConfig(), "real": MotionConfig.real_bodies()}
 
 
-def record_subject(seed: int, steps: int = 12, duration_s: tuple[float, float] = (20.0, 90.0),
-                   bodies: str = "tidy") -> Recording:
+def record_subject(
+    seed: int, steps: int = 12, duration_s: tuple[float, float] = (20.0, 90.0), bodies: str = "tidy"
+) -> Recording:
     """Synthesise one random subject's day (see ``Person.random_subject``) with
     ``bodies`` (a ``BODIES`` key)."""
-    return record_person(Person.random_subject(seed, steps=steps, duration_s=duration_s,
-                                               config=BODIES[bodies]))
+    return record_person(
+        Person.random_subject(seed, steps=steps, duration_s=duration_s, config=BODIES[bodies])
+    )
 
 
 def record_person(person: Person, tail_s: float = 0.0) -> Recording:
@@ -66,12 +68,12 @@ def record_person(person: Person, tail_s: float = 0.0) -> Recording:
         block = person.imu_block(0.0, n, SAMPLE_PERIOD_S, loc)
         accel[loc], gyro[loc], _ = vn100_to_rep103(block.accel_mps2, block.gyro_rps)
     t = np.arange(n) * SAMPLE_PERIOD_S
-    return Recording(person.seed, t, accel, gyro, person.body_activities(t),
-                     person.daily_activities(t))
+    return Recording(
+        person.seed, t, accel, gyro, person.body_activities(t), person.daily_activities(t)
+    )
 
 
-def rotate_recording(rec: Recording, rng: np.random.Generator,
-                     max_deg: float = 15.0) -> Recording:
+def rotate_recording(rec: Recording, rng: np.random.Generator, max_deg: float = 15.0) -> Recording:
     """A copy of ``rec`` with every sensor turned by its own random small rotation.
 
     A rigid turn of a sensor on the body rotates its accelerometer and gyro readings alike,
@@ -88,16 +90,26 @@ def rotate_recording(rec: Recording, rng: np.random.Generator,
 
 def rotation_matrix(roll: float, pitch: float, yaw: float) -> np.ndarray:
     """R = Rz(yaw) Ry(pitch) Rx(roll) (3, 3), radians."""
-    cr, sr, cp, sp, cy, sy = (np.cos(roll), np.sin(roll), np.cos(pitch), np.sin(pitch),
-                              np.cos(yaw), np.sin(yaw))
+    cr, sr, cp, sp, cy, sy = (
+        np.cos(roll),
+        np.sin(roll),
+        np.cos(pitch),
+        np.sin(pitch),
+        np.cos(yaw),
+        np.sin(yaw),
+    )
     rx = np.array([[1, 0, 0], [0, cr, -sr], [0, sr, cr]])
     ry = np.array([[cp, 0, sp], [0, 1, 0], [-sp, 0, cp]])
     rz = np.array([[cy, -sy, 0], [sy, cy, 0], [0, 0, 1]])
     return rz @ ry @ rx
 
 
-def node_asleep(accel: np.ndarray, inactivity_s: float = 10.0, inactivity_mps2: float = 1.47,
-                activity_mps2: float = 2.45) -> np.ndarray:
+def node_asleep(
+    accel: np.ndarray,
+    inactivity_s: float = 10.0,
+    inactivity_mps2: float = 1.47,
+    activity_mps2: float = 2.45,
+) -> np.ndarray:
     """Which samples (n,) a power-managed node does not send: it sleeps once its
     acceleration has stayed within ``inactivity_mps2`` of a reference for ``inactivity_s``
     and wakes when it leaves the reference by ``activity_mps2`` (the ADXL362's referenced
@@ -133,8 +145,11 @@ def window_table(rec: Recording) -> dict[str, Any]:
     n_win = (len(rec.t) - WINDOW) // HOP + 1
     first = np.arange(n_win) * HOP
     centre = first + WINDOW // 2
-    out = {"end": rec.t[first + WINDOW - 1] + SAMPLE_PERIOD_S,
-           "body": rec.body[centre], "daily": rec.daily[centre]}
+    out = {
+        "end": rec.t[first + WINDOW - 1] + SAMPLE_PERIOD_S,
+        "body": rec.body[centre],
+        "daily": rec.daily[centre],
+    }
     for loc in ("waist", "thigh"):
         out[loc] = body_features(sliding_windows(rec.accel[loc], WINDOW, HOP))
     a = sliding_windows(rec.accel["hand"], WINDOW, HOP)
@@ -144,15 +159,23 @@ def window_table(rec: Recording) -> dict[str, Any]:
     return out
 
 
-def samples_at(rec: Recording, k: int,
-               locations: Collection[str] = LOCATIONS) -> list[ImuSample]:
+def samples_at(rec: Recording, k: int, locations: Collection[str] = LOCATIONS) -> list[ImuSample]:
     """The nodes' ImuSample records of sample index ``k``."""
     t = float(rec.t[k])
-    return [ImuSample(t=t, node_id=NODE_IDS[loc], location=loc,
-                      accel_mps2=tuple(rec.accel[loc][k]), gyro_rps=tuple(rec.gyro[loc][k]),
-                      mag_t=(0.0, 0.0, 0.0), attitude_rad=(0.0, 0.0, 0.0), seq=k & 0xFFFF,
-                      node_t_ms=int(round(t * 1000)))
-            for loc in locations]
+    return [
+        ImuSample(
+            t=t,
+            node_id=NODE_IDS[loc],
+            location=loc,
+            accel_mps2=tuple(rec.accel[loc][k]),
+            gyro_rps=tuple(rec.gyro[loc][k]),
+            mag_t=(0.0, 0.0, 0.0),
+            attitude_rad=(0.0, 0.0, 0.0),
+            seq=k & 0xFFFF,
+            node_t_ms=int(round(t * 1000)),
+        )
+        for loc in locations
+    ]
 
 
 def sample_stream(rec: Recording) -> Iterator[ImuSample]:

@@ -9,11 +9,20 @@ from actimap.host.messages import BodyActivity, DailyActivity
 from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 
 WIDTH, LEFT, RIGHT = 1400, 130, 20
-PANELS = ((20, 200), (240, 440), (480, 560))   # accel, body, daily (top, bottom) px
+PANELS = ((20, 200), (240, 440), (480, 560))  # accel, body, daily (top, bottom) px
 AXIS_COLOURS = ((200, 40, 40), (40, 150, 40), (40, 70, 200))
 TRUE_COLOUR, RECOGNISED_COLOUR = (120, 120, 120), (220, 60, 20)
-DAILY_COLOURS = [(228, 26, 28), (55, 126, 184), (77, 175, 74), (152, 78, 163), (255, 127, 0),
-                 (166, 86, 40), (247, 129, 191), (153, 153, 153), (0, 160, 160)]
+DAILY_COLOURS = [
+    (228, 26, 28),
+    (55, 126, 184),
+    (77, 175, 74),
+    (152, 78, 163),
+    (255, 127, 0),
+    (166, 86, 40),
+    (247, 129, 191),
+    (153, 153, 153),
+    (0, 160, 160),
+]
 
 
 def draw_timeline(path, rec, records) -> None:
@@ -51,7 +60,9 @@ def draw_timeline(path, rec, records) -> None:
     d.line([(x_of(t), y_of(b) - 3) for t, b in truth], fill=TRUE_COLOUR, width=3)
     body = [r for _, r in records if isinstance(r, BodyActivity)]
     if body:
-        d.line([(x_of(r.t - 0.5), y_of(r.label) + 3) for r in body], fill=RECOGNISED_COLOUR, width=2)
+        d.line(
+            [(x_of(r.t - 0.5), y_of(r.label) + 3) for r in body], fill=RECOGNISED_COLOUR, width=2
+        )
 
     # Daily activities: truth bar above, recognised bar below, coloured by activity.
     top, bottom = PANELS[2]
@@ -61,11 +72,15 @@ def draw_timeline(path, rec, records) -> None:
     for t, a in zip(rec.t[::5], rec.daily[::5]):
         if a:
             x = x_of(t)
-            d.line([(x, top + 4), (x, mid - 2)], fill=DAILY_COLOURS[DAILY_ACTIVITIES.index(a)], width=2)
+            d.line(
+                [(x, top + 4), (x, mid - 2)], fill=DAILY_COLOURS[DAILY_ACTIVITIES.index(a)], width=2
+            )
     for _, r in records:
         if isinstance(r, DailyActivity):
             x0, x1 = x_of(r.t - 1.0), x_of(r.t)
-            d.rectangle([x0, mid + 2, x1, bottom - 4], fill=DAILY_COLOURS[DAILY_ACTIVITIES.index(r.label)])
+            d.rectangle(
+                [x0, mid + 2, x1, bottom - 4], fill=DAILY_COLOURS[DAILY_ACTIVITIES.index(r.label)]
+            )
     # Legend and time axis.
     y = bottom + 10
     x = LEFT
@@ -73,9 +88,14 @@ def draw_timeline(path, rec, records) -> None:
         d.rectangle([x, y, x + 10, y + 10], fill=colour)
         d.text((x + 14, y), name, fill="black", font=font)
         x += 14 + int(d.textlength(name, font=font)) + 16
-    d.text((LEFT, y + 20), f"0 s .. {t_max:.0f} s   grey: truth, orange: recognised",
-           fill="black", font=font)
+    d.text(
+        (LEFT, y + 20),
+        f"0 s .. {t_max:.0f} s   grey: truth, orange: recognised",
+        fill="black",
+        font=font,
+    )
     import io
+
     buffer = io.BytesIO()
     img.save(buffer, format="PNG")
     write_bytes(path, buffer.getvalue())

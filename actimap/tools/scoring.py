@@ -14,7 +14,7 @@ import numpy as np
 
 from actimap.host.mapping.location_type import location_type_of_sides
 
-if TYPE_CHECKING:   # run-time imports would pull the emulators into every scoring caller
+if TYPE_CHECKING:  # run-time imports would pull the emulators into every scoring caller
     from actimap.host.mapping.grid import OccupancyGrid
     from actimap.tools.emulators.person import StepTruth
     from actimap.tools.emulators.world import Furniture, World
@@ -39,8 +39,12 @@ def true_location_type(world: World, furniture: Furniture) -> str:
     d, w = furniture.depth / 2.0, furniture.width / 2.0
     # local side -> (points along it, just outside the footprint); u = front/back axis
     along = np.linspace(-0.9, 0.9, SIDE_SAMPLES)
-    sides = {"+u": [(d + 0.01, s * w) for s in along], "-u": [(-d - 0.01, s * w) for s in along],
-             "+v": [(s * d, w + 0.01) for s in along], "-v": [(s * d, -w - 0.01) for s in along]}
+    sides = {
+        "+u": [(d + 0.01, s * w) for s in along],
+        "-u": [(-d - 0.01, s * w) for s in along],
+        "+v": [(s * d, w + 0.01) for s in along],
+        "-v": [(s * d, -w - 0.01) for s in along],
+    }
     walled = set()
     for name, local in sides.items():
         points = np.asarray(furniture.to_map(local), dtype=float).reshape(-1, 2)
@@ -52,8 +56,9 @@ def true_location_type(world: World, furniture: Furniture) -> str:
     return location_type_of_sides(walled)
 
 
-def in_mapped_space(grid: OccupancyGrid, x: float, y: float, reach_m: float = 1.5, rays: int = 8,
-                    min_rays: int = 5) -> bool:
+def in_mapped_space(
+    grid: OccupancyGrid, x: float, y: float, reach_m: float = 1.5, rays: int = 8, min_rays: int = 5
+) -> bool:
     """True when the map holds the space round (x, y): of ``rays`` directions, at least
     ``min_rays`` meet a known cell of ``grid`` (free floor, a wall, a piece's outline)
     within ``reach_m``.  A place's own cell may stay unknown — the laser sees a bed's or a
@@ -72,8 +77,12 @@ def in_mapped_space(grid: OccupancyGrid, x: float, y: float, reach_m: float = 1.
     return int(known.any(axis=1).sum()) >= min_rays
 
 
-def score_places(places: Iterable[dict], steps: Sequence[StepTruth], world: World,
-                 map_to_world: Callable[[float, float], tuple[float, float]]) -> dict:
+def score_places(
+    places: Iterable[dict],
+    steps: Sequence[StepTruth],
+    world: World,
+    map_to_world: Callable[[float, float], tuple[float, float]],
+) -> dict:
     """Per furniture piece the person used: the label, place error and location type of
     the run's place nearest where the person performed its activity.
 
@@ -99,13 +108,19 @@ def score_places(places: Iterable[dict], steps: Sequence[StepTruth], world: Worl
                 best, best_d = place, dist
         truth_type = true_location_type(world, furniture)
         label = best["label"] if best else None
-        pieces.append({
-            "furniture": step.furniture_name, "type": step.furniture_type, "label": label,
-            "place": best["id"] if best else None,
-            "correct": label == step.furniture_type,
-            "error_m": round(best_d, 3) if best else None,
-            "location_type": truth_type,
-            "location_type_correct": (best.get("location_type") == truth_type) if best else False,
-            "in_mapped_space": best.get("mapped") if best else None})
-    return {"correct": sum(p["correct"] for p in pieces), "total": len(pieces),
-            "pieces": pieces}
+        pieces.append(
+            {
+                "furniture": step.furniture_name,
+                "type": step.furniture_type,
+                "label": label,
+                "place": best["id"] if best else None,
+                "correct": label == step.furniture_type,
+                "error_m": round(best_d, 3) if best else None,
+                "location_type": truth_type,
+                "location_type_correct": (best.get("location_type") == truth_type)
+                if best
+                else False,
+                "in_mapped_space": best.get("mapped") if best else None,
+            }
+        )
+    return {"correct": sum(p["correct"] for p in pieces), "total": len(pieces), "pieces": pieces}

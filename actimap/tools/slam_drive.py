@@ -23,8 +23,20 @@ DATA_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
 
 #: A tour of the paper's apartment (tools/emulators/worlds/apartment.toml) that visits the
 #: living room, bedroom, bathroom and kitchen through their doors, and comes back.
-APARTMENT_TOUR = ((3.8, 3.0), (2.75, 3.0), (2.75, 4.6), (2.75, 3.0), (4.85, 3.2), (4.85, 4.9),
-                  (4.85, 3.2), (6.8, 3.5), (6.8, 4.6), (7.2, 0.8), (3.8, 0.8), (3.8, 1.2))
+APARTMENT_TOUR = (
+    (3.8, 3.0),
+    (2.75, 3.0),
+    (2.75, 4.6),
+    (2.75, 3.0),
+    (4.85, 3.2),
+    (4.85, 4.9),
+    (4.85, 3.2),
+    (6.8, 3.5),
+    (6.8, 4.6),
+    (7.2, 0.8),
+    (3.8, 0.8),
+    (3.8, 1.2),
+)
 
 
 class TourDriver:
@@ -34,7 +46,14 @@ class TourDriver:
     turn toward the next waypoint, drive when roughly facing it.
     """
 
-    def __init__(self, tour, half_axle_m, speed_mps: float = 0.3, turn_rps: float = 0.8, reached_m: float = 0.1) -> None:
+    def __init__(
+        self,
+        tour,
+        half_axle_m,
+        speed_mps: float = 0.3,
+        turn_rps: float = 0.8,
+        reached_m: float = 0.1,
+    ) -> None:
         self._tour = tuple(tour)
         self._target = 0
         self._half_axle = half_axle_m
@@ -66,14 +85,23 @@ def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TO
     sim = Simulation(world, seed=seed, slip=slip)
     robot = sim.robot
     model = robot.model
-    odometry = WheelOdometry(model.counts_per_rev, model.wheel_diameter_m / 2.0,
-                             model.wheel_base_m / 2.0)
+    odometry = WheelOdometry(
+        model.counts_per_rev, model.wheel_diameter_m / 2.0, model.wheel_base_m / 2.0
+    )
     driver = TourDriver(tour, model.wheel_base_m / 2.0)
     sensor = UrgSensor(sim, seed=seed)
     spec = sensor.spec
-    geometry = ScanGeometry({"DMIN": spec.dmin_mm, "DMAX": spec.dmax_mm, "ARES": spec.ares,
-                             "AMIN": spec.amin, "AMAX": spec.amax, "AFRT": spec.afrt,
-                             "SCAN": spec.scan_rpm})
+    geometry = ScanGeometry(
+        {
+            "DMIN": spec.dmin_mm,
+            "DMAX": spec.dmax_mm,
+            "ARES": spec.ares,
+            "AMIN": spec.amin,
+            "AMAX": spec.amax,
+            "AFRT": spec.afrt,
+            "SCAN": spec.scan_rpm,
+        }
+    )
     period = geometry.scan_time_s
     t0 = robot.t
     for k in range(1, int(round(seconds / period)) + 1):
@@ -82,14 +110,18 @@ def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TO
         # The sweep that ended at ``t``: step k passed k/ARES of a revolution after its
         # start, each ray cast from the robot's pose of that moment (UrgSensor.measure), so
         # the scan carries the real sensor's skew and timing for the SLAM de-skew to undo.
-        values = sensor.measure(t - period)[spec.amin:spec.amax + 1]
+        values = sensor.measure(t - period)[spec.amin : spec.amax + 1]
         step_s = period / spec.ares
-        scan = LaserScan(t=t - period + spec.amin * step_s,
-                         angle_min=geometry.angle_rad(spec.amin),
-                         angle_increment=2.0 * math.pi / spec.ares,
-                         time_increment=step_s, scan_time=period,
-                         range_min=spec.dmin_mm / 1000.0, range_max=spec.dmax_mm / 1000.0,
-                         ranges=geometry.ranges_m(values))
+        scan = LaserScan(
+            t=t - period + spec.amin * step_s,
+            angle_min=geometry.angle_rad(spec.amin),
+            angle_increment=2.0 * math.pi / spec.ares,
+            time_increment=step_s,
+            scan_time=period,
+            range_min=spec.dmin_mm / 1000.0,
+            range_max=spec.dmax_mm / 1000.0,
+            ranges=geometry.ranges_m(values),
+        )
         pose = (state.x, state.y, state.yaw)
         yield pose, odometry.update(t, state.left_counts, state.right_counts), scan
         robot.set_wheel_speeds(*driver.wheel_speeds(pose), t=t)
@@ -122,7 +154,7 @@ def trajectory_errors(estimates, truths):
     true = np.asarray(truths, dtype=np.float64)
     position = np.hypot(est[:, 0] - true[:, 0], est[:, 1] - true[:, 1])
     heading = np.arctan2(np.sin(est[:, 2] - true[:, 2]), np.cos(est[:, 2] - true[:, 2]))
-    return float(np.sqrt(np.mean(position ** 2))), float(np.sqrt(np.mean(heading ** 2)))
+    return float(np.sqrt(np.mean(position**2))), float(np.sqrt(np.mean(heading**2)))
 
 
 def _wall_cells_in_world(grid, start):
@@ -152,8 +184,9 @@ def wall_samples(world, per_wall=50):
     """(N, 2) points spread along every true wall (outline and interior), 2 % in from each
     end, so a sample is on its own wall and not in the corner it shares with another."""
     fractions = np.linspace(0.02, 0.98, per_wall)[:, None]
-    return np.concatenate([np.asarray(a) + fractions * (np.asarray(b) - np.asarray(a))
-                           for a, b in world.walls])
+    return np.concatenate(
+        [np.asarray(a) + fractions * (np.asarray(b) - np.asarray(a)) for a, b in world.walls]
+    )
 
 
 def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
@@ -169,8 +202,15 @@ def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
         bearings = yaw + angles
         ranges = world.raycast(x, y, bearings, max_range_m)
         seen = np.isfinite(ranges)
-        ends.append(np.stack([x + ranges[seen] * np.cos(bearings[seen]),
-                              y + ranges[seen] * np.sin(bearings[seen])], axis=1))
+        ends.append(
+            np.stack(
+                [
+                    x + ranges[seen] * np.cos(bearings[seen]),
+                    y + ranges[seen] * np.sin(bearings[seen]),
+                ],
+                axis=1,
+            )
+        )
     ends = np.concatenate(ends) if ends else np.zeros((0, 2))
     # Ray ends binned in squares of radius_m, sorted by square: a point's neighbours lie in
     # its 3 x 3 squares, three runs of consecutive keys.
@@ -187,7 +227,7 @@ def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
             lo = np.searchsorted(keys, column * row + by - 1, side="left")
             hi = np.searchsorted(keys, column * row + by + 1, side="right")
             near = ends[lo:hi] - point
-            counts[i] += int(np.count_nonzero((near * near).sum(axis=1) <= radius_m ** 2))
+            counts[i] += int(np.count_nonzero((near * near).sum(axis=1) <= radius_m**2))
     return counts
 
 
@@ -219,8 +259,13 @@ def seen_walls_in_map(slam, world, truths):
     """
     grid, start = slam.grid, world.robot_start
     samples = wall_samples(world)
-    sightings = laser_sightings(world, [compose(start, truth) for truth in truths], samples,
-                                grid.resolution / 2, slam.config.map_hit_range_m)
+    sightings = laser_sightings(
+        world,
+        [compose(start, truth) for truth in truths],
+        samples,
+        grid.resolution / 2,
+        slam.config.map_hit_range_m,
+    )
     seen = sightings >= SEEN_RAYS
     gaps = wall_gaps(grid, start, samples[seen])
     share = float(np.mean(gaps <= 1.5 * grid.resolution)) if seen.any() else 0.0

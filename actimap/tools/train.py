@@ -49,37 +49,55 @@ WINDOW_S = 1.0
 HOP_S = 0.25
 #: The recognition modes a daily network is trained for: each body-node set, with and
 #: without the hand (the full mode first).
-DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS
-                    for hand in (("hand",), ()))
+DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS for hand in (("hand",), ()))
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--subjects", type=int, default=24, help="training subjects (default 24)")
-    parser.add_argument("--seed", type=int, default=TRAIN_SEED_BASE,
-                        help=f"first subject seed (default {TRAIN_SEED_BASE})")
-    parser.add_argument("--steps", type=int, default=12,
-                        help="script steps (activities) per subject (default 12)")
-    parser.add_argument("--augment", type=int, default=2,
-                        help="re-mounted (rotated) copies of each subject (default 2)")
-    parser.add_argument("--bodies", choices=("tidy", "real"), default="tidy",
-                        help="training subjects' bodies: the paper's tidy ones (default) or "
-                             "the spread of real wearers")
-    parser.add_argument("--features", choices=("raw", "invariant"), default="raw",
-                        help="body network features (default raw; invariant: calibration-free)")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=TRAIN_SEED_BASE,
+        help=f"first subject seed (default {TRAIN_SEED_BASE})",
+    )
+    parser.add_argument(
+        "--steps", type=int, default=12, help="script steps (activities) per subject (default 12)"
+    )
+    parser.add_argument(
+        "--augment",
+        type=int,
+        default=2,
+        help="re-mounted (rotated) copies of each subject (default 2)",
+    )
+    parser.add_argument(
+        "--bodies",
+        choices=("tidy", "real"),
+        default="tidy",
+        help="training subjects' bodies: the paper's tidy ones (default) or "
+        "the spread of real wearers",
+    )
+    parser.add_argument(
+        "--features",
+        choices=("raw", "invariant"),
+        default="raw",
+        help="body network features (default raw; invariant: calibration-free)",
+    )
     parser.add_argument("--out", default=None, help="model folder (default: the shipped models)")
 
 
 # --------------------------------------------------------------------- exporters
 
+
 def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
     """Our numpy ``Mlp`` from a fitted ``MLPClassifier`` (or ``LogisticRegression``)."""
     from actimap.host.recognition.mlp import Mlp
+
     if hasattr(clf, "coefs_"):
         weights = [np.array(w) for w in clf.coefs_]
         biases = [np.array(b) for b in clf.intercepts_]
     else:
         weights, biases = [clf.coef_.T.copy()], [clf.intercept_.copy()]
-    if weights[-1].shape[1] == 1:   # binary: one logistic unit == softmax over [0, z]
+    if weights[-1].shape[1] == 1:  # binary: one logistic unit == softmax over [0, z]
         weights[-1] = np.concatenate([np.zeros_like(weights[-1]), weights[-1]], axis=1)
         biases[-1] = np.concatenate([np.zeros(1), biases[-1]])
     return Mlp(scaler_mean, scaler_scale, weights, biases, [str(c) for c in clf.classes_])
@@ -90,6 +108,7 @@ def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1
     from sklearn.neural_network import MLPClassifier
 
     from actimap.host.recognition.mlp import Mlp
+
     x = np.asarray(x, float)
     mean, scale = x.mean(axis=0), x.std(axis=0) + 1e-6
     idx = np.array([classes.index(v) for v in y])
@@ -97,9 +116,15 @@ def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1
     if balance:
         counts = np.bincount(idx, minlength=len(classes)).astype(float)
         weight = (counts.sum() / np.maximum(counts, 1) / len(classes))[idx]
-        weight = np.sqrt(weight)   # half-way to balanced: rare classes count, priors survive
-    clf = MLPClassifier(hidden_layer_sizes=hidden, max_iter=200, early_stopping=True,
-                        random_state=seed, alpha=alpha, n_iter_no_change=8)
+        weight = np.sqrt(weight)  # half-way to balanced: rare classes count, priors survive
+    clf = MLPClassifier(
+        hidden_layer_sizes=hidden,
+        max_iter=200,
+        early_stopping=True,
+        random_state=seed,
+        alpha=alpha,
+        n_iter_no_change=8,
+    )
     clf.fit((x - mean) / scale, idx, sample_weight=weight)
     net = mlp_from_sklearn(clf, mean, scale)
     # Put the outputs in vocabulary order even if a class never occurred.
@@ -114,23 +139,28 @@ def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1
 
 # --------------------------------------------------------------------- stages
 
+
 def train_body(tables, seed, max_delay=2, features: str = "raw"):
     from actimap.host.recognition.body import BodyModel, fusion_inputs
     from actimap.host.recognition.features import BODY_FEATURE_SETS
     from actimap.host.recognition.vocabulary import BODY_TO_COARSE, COARSE_CLASSES
     from actimap.vocabulary import BODY_ACTIVITIES
+
     transform = BODY_FEATURE_SETS[features][0]
     feats = {loc: transform(np.concatenate([t[loc] for t in tables])) for loc in BODY_LOCATIONS}
     body = np.concatenate([t["body"] for t in tables])
     coarse_labels = [BODY_TO_COARSE[b] for b in body]
-    nets = {loc: fit_mlp(feats[loc], coarse_labels, COARSE_CLASSES, (16,), seed + i, balance=True)
-            for i, loc in enumerate(BODY_LOCATIONS)}
+    nets = {
+        loc: fit_mlp(feats[loc], coarse_labels, COARSE_CLASSES, (16,), seed + i, balance=True)
+        for i, loc in enumerate(BODY_LOCATIONS)
+    }
     coarse = {loc: nets[loc].predict_proba(feats[loc]) for loc in BODY_LOCATIONS}
     fusions, effective = {}, {}
     for i, subset in enumerate(BODY_SUBSETS):
         x = fusion_inputs(coarse, feats, subset, features)
-        fusions[subset] = fit_mlp(x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2 + i,
-                                  balance=True)
+        fusions[subset] = fit_mlp(
+            x, list(body), list(BODY_ACTIVITIES), (24,), seed + 2 + i, balance=True
+        )
         # Fitted under (partly) balanced weights: the network's effective prior.
         effective[subset] = fusions[subset].predict_proba(x).mean(axis=0)
     idx = np.array([BODY_ACTIVITIES.index(b) for b in body])
@@ -141,10 +171,11 @@ def train_body(tables, seed, max_delay=2, features: str = "raw"):
         np.add.at(counts, (s[:-1], s[1:]), 1.0)
     trans = counts / counts.sum(axis=1, keepdims=True)
     meta: dict[str, Any] = {"windows": int(len(body))}
-    if features != "raw":   # raw: the files as they always were
+    if features != "raw":  # raw: the files as they always were
         meta["features"] = features
-    return BodyModel(nets["waist"], nets["thigh"], fusions, prior, trans, effective, max_delay,
-                     meta)
+    return BodyModel(
+        nets["waist"], nets["thigh"], fusions, prior, trans, effective, max_delay, meta
+    )
 
 
 def _runs(mask):
@@ -157,6 +188,7 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
     from actimap.host.recognition.features import hand_frame_vectors
     from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE, GESTURES, STATIONARY
+
     # Per-gesture sample runs: chunks of 10 s of the hand-bound activities' holds.
     chunks = {g: [] for g in GESTURES}
     for rec in recordings:
@@ -164,25 +196,32 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
         for activity, gesture in ACTIVITY_GESTURE.items():
             for a, b in _runs(rec.daily == activity):
                 for s in range(a, b - 40, 200):
-                    chunks[gesture].append(vectors[s:min(s + 200, b)])
+                    chunks[gesture].append(vectors[s : min(s + 200, b)])
     missing = [g for g in GESTURES if not chunks[g]]
-    if missing:     # hmmlearn was given nothing to fit: ValueError, an internal error
+    if missing:  # hmmlearn was given nothing to fit: ValueError, an internal error
         from actimap.host.errors import InputError
 
-        raise InputError(f"the subjects' days hold no {', '.join(missing)} gesture to train "
-                         "from (too few activities); give more --steps or --subjects")
+        raise InputError(
+            f"the subjects' days hold no {', '.join(missing)} gesture to train "
+            "from (too few activities); give more --steps or --subjects"
+        )
     # Spotting: a window is a gesture when its centre lies in a hand-bound activity.
     hand = np.concatenate([t["hand"] for t in tables])
     post = np.concatenate(filtered)
     daily = np.concatenate([t["daily"] for t in tables])
     body = np.concatenate([t["body"] for t in tables])
     is_gesture = np.array([d in ACTIVITY_GESTURE and b in STATIONARY for d, b in zip(daily, body)])
-    spotter = fit_mlp(np.concatenate([hand, post], axis=1),
-                      np.where(is_gesture, "gesture", "none"), ["none", "gesture"], (16,), seed)
-    codebook, hmms = fit_codebook_and_hmms([chunks[g] for g in GESTURES], n_symbols,
-                                           n_states, seed)
-    return GestureModel(spotter, codebook, hmms, GESTURES,
-                        meta={"n_states": n_states, "n_symbols": n_symbols})
+    spotter = fit_mlp(
+        np.concatenate([hand, post], axis=1),
+        np.where(is_gesture, "gesture", "none"),
+        ["none", "gesture"],
+        (16,),
+        seed,
+    )
+    codebook, hmms = fit_codebook_and_hmms([chunks[g] for g in GESTURES], n_symbols, n_states, seed)
+    return GestureModel(
+        spotter, codebook, hmms, GESTURES, meta={"n_states": n_states, "n_symbols": n_symbols}
+    )
 
 
 def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
@@ -191,14 +230,16 @@ def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
     from sklearn.cluster import KMeans
 
     from actimap.host.recognition.vq import Codebook
+
     sample = vectors[rng.choice(len(vectors), min(len(vectors), max_vectors), replace=False)]
     mean, scale = sample.mean(axis=0), sample.std(axis=0) + 1e-6
     km = KMeans(n_symbols, n_init=n_init, random_state=seed).fit((sample - mean) / scale)
     return Codebook(km.cluster_centers_, mean, scale)
 
 
-def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_sequences=80,
-                          max_vectors=40000):
+def fit_codebook_and_hmms(
+    sequences_by_class, n_symbols, n_states, seed, max_sequences=80, max_vectors=40000
+):
     """k-means codebook over all vectors, then one Baum–Welch HMM per class.
 
     ``sequences_by_class[c]`` is a list of vector sequences (n_i, d) of class c.  Returns
@@ -208,6 +249,7 @@ def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_seq
     from hmmlearn.hmm import CategoricalHMM
 
     from actimap.host.recognition.hmm import DiscreteHmmBank
+
     logging.getLogger("hmmlearn").setLevel(logging.ERROR)
     rng = np.random.default_rng(seed)
     every = np.concatenate([q for seqs in sequences_by_class for q in seqs])
@@ -217,16 +259,19 @@ def fit_codebook_and_hmms(sequences_by_class, n_symbols, n_states, seed, max_seq
         if len(seqs) > max_sequences:
             seqs = [seqs[i] for i in rng.choice(len(seqs), max_sequences, replace=False)]
         symbols = [codebook.encode(q) for q in seqs]
-        hmm = CategoricalHMM(n_components=n_states, n_iter=30, random_state=seed,
-                             n_features=n_symbols)
+        hmm = CategoricalHMM(
+            n_components=n_states, n_iter=30, random_state=seed, n_features=n_symbols
+        )
         hmm.fit(np.concatenate(symbols)[:, None], [len(q) for q in symbols])
         starts.append(hmm.startprob_ + 1e-6)
         transs.append(hmm.transmat_ + 1e-6)
         emits.append(hmm.emissionprob_ + 1e-3)
     starts, transs, emits = np.array(starts), np.array(transs), np.array(emits)
-    return codebook, DiscreteHmmBank(starts / starts.sum(axis=1, keepdims=True),
-                                     transs / transs.sum(axis=2, keepdims=True),
-                                     emits / emits.sum(axis=2, keepdims=True))
+    return codebook, DiscreteHmmBank(
+        starts / starts.sum(axis=1, keepdims=True),
+        transs / transs.sum(axis=2, keepdims=True),
+        emits / emits.sum(axis=2, keepdims=True),
+    )
 
 
 def run_body_decoder(body_model, table, subset=BODY_LOCATIONS):
@@ -258,6 +303,7 @@ def daily_windows(table, filtered, trace, mode):
     decoder's and gesture tracker's outputs in that mode)."""
     from actimap.host.recognition.daily import bout_postures, contexts, daily_inputs, tilts
     from actimap.host.recognition.vocabulary import GESTURES
+
     locations = mode_locations(mode)
     feats = {loc: table[loc] for loc in BODY_LOCATIONS if loc in locations}
     postures = bout_postures(filtered)
@@ -282,6 +328,7 @@ def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODE
     from actimap.host.recognition.daily import DailyHead, DailyModel
     from actimap.host.recognition.vocabulary import STATIONARY
     from actimap.vocabulary import DAILY_ACTIVITIES
+
     heads, windows = {}, {}
     for k, mode in enumerate(modes):
         subset = body_subset(mode)
@@ -290,15 +337,17 @@ def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODE
             if i in calibration:
                 continue
             x, postures = daily_windows(table, post, trace, mode)
-            keep = np.array([d != "" and b in STATIONARY
-                             for d, b in zip(table["daily"], table["body"])])
+            keep = np.array(
+                [d != "" and b in STATIONARY for d, b in zip(table["daily"], table["body"])]
+            )
             keep &= postures >= 0
             xs.append(x[keep])
             ys.extend(table["daily"][keep])
         net = fit_mlp(np.concatenate(xs), ys, list(DAILY_ACTIVITIES), (32,), seed + k, alpha=1e-2)
         idx = np.array([DAILY_ACTIVITIES.index(y) for y in ys])
-        heads[mode] = DailyHead(net, np.bincount(idx, minlength=len(DAILY_ACTIVITIES)) / len(idx),
-                                floor=DEFAULT_FLOOR)
+        heads[mode] = DailyHead(
+            net, np.bincount(idx, minlength=len(DAILY_ACTIVITIES)) / len(idx), floor=DEFAULT_FLOOR
+        )
         windows[mode] = int(len(ys))
     model = DailyModel(heads, meta={"windows": windows})
     if calibration:
@@ -306,8 +355,9 @@ def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODE
             subset = body_subset(mode)
             beliefs, truth = [], []
             for i in calibration:
-                b, t = filter_beliefs(model, tables[i], filtered[subset][i], traces[subset][i],
-                                      mode)
+                b, t = filter_beliefs(
+                    model, tables[i], filtered[subset][i], traces[subset][i], mode
+                )
                 beliefs.append(b)
                 truth.append(t)
             fit_calibration(model, mode, np.concatenate(beliefs), np.concatenate(truth))
@@ -322,6 +372,7 @@ def filter_beliefs(model, table, filtered, trace, mode):
     """Raw filter beliefs (E, A) at the emissions of one recording in ``mode`` and the true
     activity index (E,) at each (emissions outside an activity are left out)."""
     from actimap.vocabulary import DAILY_ACTIVITIES
+
     x, postures = daily_windows(table, filtered, trace, mode)
     lik = model.likelihood(x, mode)
     tracker = model.tracker(WINDOW_S)
@@ -337,7 +388,7 @@ def filter_beliefs(model, table, filtered, trace, mode):
 def fit_calibration(model, mode, beliefs, truth) -> None:
     """The mode head's temperature and floor minimising its emissions' negative
     log-likelihood."""
-    best: tuple[float, float, float] | None = None   # (nll, temperature, floor)
+    best: tuple[float, float, float] | None = None  # (nll, temperature, floor)
     for temperature in (1.0, 2.0, 4.0, 8.0, 16.0, 32.0):
         for floor in (0.002, 0.005, 0.01, 0.02, 0.05, 0.1):
             p = model.calibrate(beliefs, mode, temperature, floor)[np.arange(len(truth)), truth]
@@ -345,17 +396,22 @@ def fit_calibration(model, mode, beliefs, truth) -> None:
             if best is None or nll < best[0]:
                 best = (nll, temperature, floor)
     head = model.heads[mode]
-    assert best is not None     # the grid above is not empty
+    assert best is not None  # the grid above is not empty
     _, head.temperature, head.floor = best
-    model.meta.setdefault("calibration", {})[mode] = {"emissions": int(len(truth)),
-                                                      "nll": float(best[0])}
+    model.meta.setdefault("calibration", {})[mode] = {
+        "emissions": int(len(truth)),
+        "nll": float(best[0]),
+    }
 
 
-def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tidy", features: str = "raw"):
+def train_all(
+    seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tidy", features: str = "raw"
+):
     """Every model from the subjects ``seeds`` with ``bodies`` (``recognition_data.BODIES``);
     ``augment`` re-mounted copies of each; body networks on the feature set ``features``."""
     from actimap.host.recognition import modelfile
     from actimap.tools.recognition_data import record_subject, rotate_recording, window_table
+
     warnings.filterwarnings("ignore", category=UserWarning)
     t0 = time.perf_counter()
     seed = int(seeds[0])
@@ -367,24 +423,33 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tid
             recordings.append(rec if copy == 0 else rotate_recording(rec, rng))
             owner.append(i)
     tables = [window_table(r) for r in recordings]
-    log(f"synthesised {len(seeds)} subjects x {augment + 1} mountings, "
-        f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)")
+    log(
+        f"synthesised {len(seeds)} subjects x {augment + 1} mountings, "
+        f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)"
+    )
     body = train_body(tables, seed, features=features)
     filtered = {s: [run_body_decoder(body, t, s) for t in tables] for s in BODY_SUBSETS}
     log(f"body model trained ({time.perf_counter() - t0:.0f} s)")
     gesture = train_gesture(recordings, tables, filtered[BODY_LOCATIONS], seed)
-    traces = {s: [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, posts)]
-              for s, posts in filtered.items()}
+    traces = {
+        s: [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, posts)]
+        for s, posts in filtered.items()
+    }
     log(f"gesture model trained ({time.perf_counter() - t0:.0f} s)")
     # Every sixth subject (all its mountings) calibrates the daily output instead.
     held = {i for i, o in enumerate(owner) if len(seeds) >= 6 and o % 6 == 5}
     daily = train_daily(tables, filtered, traces, seed, calibration=held)
-    calibration = ", ".join(f"{mode} {head.temperature:g}/{head.floor:g}"
-                            for mode, head in daily.heads.items())
-    log(f"daily model trained ({time.perf_counter() - t0:.0f} s): temperature/floor "
-        f"{calibration}")
-    provenance = {"model_version": 2, "train_seeds": [int(seeds[0]), int(seeds[-1])],
-                  "subjects": len(seeds), "steps": int(steps), "augment": int(augment)}
+    calibration = ", ".join(
+        f"{mode} {head.temperature:g}/{head.floor:g}" for mode, head in daily.heads.items()
+    )
+    log(f"daily model trained ({time.perf_counter() - t0:.0f} s): temperature/floor {calibration}")
+    provenance = {
+        "model_version": 2,
+        "train_seeds": [int(seeds[0]), int(seeds[-1])],
+        "subjects": len(seeds),
+        "steps": int(steps),
+        "augment": int(augment),
+    }
     if bodies != "tidy":
         provenance["bodies"] = bodies
     for model in (body, gesture, daily):
@@ -395,20 +460,30 @@ def train_all(seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tid
 
 def run(args: argparse.Namespace) -> int:
     from actimap.host.errors import InputError
+
     if args.subjects < 2:
         raise InputError("--subjects: need at least 2 training subjects")
     seeds = list(range(args.seed, args.seed + args.subjects))
     if args.seed + args.subjects > EVAL_SEED_BASE:
-        print(f"warning: training seeds reach the evaluation seeds ({EVAL_SEED_BASE}+)",
-              file=sys.stderr)
+        print(
+            f"warning: training seeds reach the evaluation seeds ({EVAL_SEED_BASE}+)",
+            file=sys.stderr,
+        )
     if args.steps < 1:
         raise InputError("--steps: need at least one activity per subject")
     if args.augment < 0:
         raise InputError("--augment: cannot be negative")
     started = time.perf_counter()
-    train_all(seeds, args.out, steps=args.steps, augment=args.augment, bodies=args.bodies,
-              features=args.features)
+    train_all(
+        seeds,
+        args.out,
+        steps=args.steps,
+        augment=args.augment,
+        bodies=args.bodies,
+        features=args.features,
+    )
     print(f"trained in {time.perf_counter() - started:.0f} s")
     from actimap.host.recognition import modelfile
+
     print(f"models written to {args.out or modelfile.MODEL_DIR}")
     return 0

@@ -20,16 +20,32 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     from actimap.tools import worldgen
 
     kinds = parser.add_subparsers(dest="kind", metavar="KIND", required=True)
-    random = kinds.add_parser("random", help="a random home from a seed",
-                              description="a random home from a seed (docs/worlds.md)")
-    random.add_argument("--seed", type=int, required=True, metavar="N",
-                        help="the home's seed (the same seed gives the same file)")
-    random.add_argument("--rooms", type=int, default=3, metavar="K",
-                        help=f"rooms, {worldgen.MIN_ROOMS}-{worldgen.MAX_ROOMS} "
-                             "(default 3: living area and kitchen, bedroom, bathroom)")
-    random.add_argument("--habits", default="default", choices=sorted(worldgen.HABITS),
-                        help="what the person does at each kind of furniture (default: "
-                             "its typical activity)")
+    random = kinds.add_parser(
+        "random",
+        help="a random home from a seed",
+        description="a random home from a seed (docs/worlds.md)",
+    )
+    random.add_argument(
+        "--seed",
+        type=int,
+        required=True,
+        metavar="N",
+        help="the home's seed (the same seed gives the same file)",
+    )
+    random.add_argument(
+        "--rooms",
+        type=int,
+        default=3,
+        metavar="K",
+        help=f"rooms, {worldgen.MIN_ROOMS}-{worldgen.MAX_ROOMS} "
+        "(default 3: living area and kitchen, bedroom, bathroom)",
+    )
+    random.add_argument(
+        "--habits",
+        default="default",
+        choices=sorted(worldgen.HABITS),
+        help="what the person does at each kind of furniture (default: its typical activity)",
+    )
     random.add_argument("--out", required=True, metavar="FILE", help="world file to write")
 
 

@@ -43,16 +43,19 @@ if TYPE_CHECKING:
 #: change one type's habit, for learning models from homes whose people differ (issue 17).
 HABITS: dict[str, dict[str, dict[str, float]]] = {
     "default": {
-        "bed": {"lying": 1.0}, "bath_sink": {"using_sink": 1.0},
-        "refrigerator": {"opening_fridge": 1.0}, "table": {"eating": 1.0},
-        "sofa": {"sitting_on_sofa": 1.0}, "chair": {"sitting_on_chair": 1.0},
-        "shelf": {"reading": 1.0}, "desk": {"using_computer": 1.0},
+        "bed": {"lying": 1.0},
+        "bath_sink": {"using_sink": 1.0},
+        "refrigerator": {"opening_fridge": 1.0},
+        "table": {"eating": 1.0},
+        "sofa": {"sitting_on_sofa": 1.0},
+        "chair": {"sitting_on_chair": 1.0},
+        "shelf": {"reading": 1.0},
+        "desk": {"using_computer": 1.0},
         "kitchen_counter": {"cooking": 1.0},
     },
 }
 HABITS["reading_in_bed"] = {**HABITS["default"], "bed": {"lying": 0.5, "reading": 0.5}}
-HABITS["lying_on_sofa"] = {**HABITS["default"],
-                           "sofa": {"sitting_on_sofa": 0.5, "lying": 0.5}}
+HABITS["lying_on_sofa"] = {**HABITS["default"], "sofa": {"sitting_on_sofa": 0.5, "lying": 0.5}}
 #: A population unlike the shipped model on several types at once, the homes a fleet learns
 #: ``P(A|F)`` from (docs/fleet.md): reading in bed, lying and eating on the sofa, working and
 #: reading at the dining table, eating at the kitchen counter.  Each borrowed activity is
@@ -72,14 +75,23 @@ MAX_TRIES = 20
 #: The rooms north of the living area, in the order ``rooms`` adds them.
 ROOM_ORDER = ("bedroom", "bathroom", "study", "kitchen", "bedroom_2")
 #: Width (x) range of each such room, metres.
-ROOM_WIDTH = {"bedroom": (3.0, 3.8), "bathroom": (2.0, 2.6), "study": (2.6, 3.2),
-              "kitchen": (2.8, 3.4), "bedroom_2": (3.0, 3.6)}
+ROOM_WIDTH = {
+    "bedroom": (3.0, 3.8),
+    "bathroom": (2.0, 2.6),
+    "study": (2.6, 3.2),
+    "kitchen": (2.8, 3.4),
+    "bedroom_2": (3.0, 3.6),
+}
 #: (width, depth) ranges of each type, metres; width side to side, depth front to back.
 SIZES = {
-    "bed": ((1.9, 2.1), (1.4, 1.8)), "sofa": ((1.8, 2.2), (0.85, 0.95)),
-    "table": ((1.0, 1.4), (0.7, 0.9)), "chair": ((0.45, 0.5), (0.45, 0.5)),
-    "refrigerator": ((0.6, 0.8), (0.65, 0.7)), "kitchen_counter": ((1.4, 2.2), (0.6, 0.6)),
-    "bath_sink": ((0.5, 0.7), (0.45, 0.55)), "shelf": ((0.8, 1.4), (0.3, 0.4)),
+    "bed": ((1.9, 2.1), (1.4, 1.8)),
+    "sofa": ((1.8, 2.2), (0.85, 0.95)),
+    "table": ((1.0, 1.4), (0.7, 0.9)),
+    "chair": ((0.45, 0.5), (0.45, 0.5)),
+    "refrigerator": ((0.6, 0.8), (0.65, 0.7)),
+    "kitchen_counter": ((1.4, 2.2), (0.6, 0.6)),
+    "bath_sink": ((0.5, 0.7), (0.45, 0.55)),
+    "shelf": ((0.8, 1.4), (0.3, 0.4)),
     "desk": ((1.0, 1.4), (0.6, 0.75)),
 }
 DOOR_M = (0.9, 1.1)
@@ -99,7 +111,7 @@ DURATION_S = (20, 45)
 #: P(1, 2, 3 visits) of each piece.
 VISITS_P = (0.6, 0.3, 0.1)
 
-_SIDES = {"S": 90.0, "N": -90.0, "W": 0.0, "E": 180.0}   # wall side -> yaw facing inward
+_SIDES = {"S": 90.0, "N": -90.0, "W": 0.0, "E": 180.0}  # wall side -> yaw facing inward
 
 
 @dataclass(frozen=True)
@@ -116,12 +128,20 @@ class Box:
         return Box(self.x0 - m, self.y0 - m, self.x1 + m, self.y1 + m)
 
     def overlaps(self, other: Box) -> bool:
-        return (self.x0 < other.x1 - 1e-9 and other.x0 < self.x1 - 1e-9
-                and self.y0 < other.y1 - 1e-9 and other.y0 < self.y1 - 1e-9)
+        return (
+            self.x0 < other.x1 - 1e-9
+            and other.x0 < self.x1 - 1e-9
+            and self.y0 < other.y1 - 1e-9
+            and other.y0 < self.y1 - 1e-9
+        )
 
     def within(self, other: Box) -> bool:
-        return (self.x0 >= other.x0 - 1e-9 and self.x1 <= other.x1 + 1e-9
-                and self.y0 >= other.y0 - 1e-9 and self.y1 <= other.y1 + 1e-9)
+        return (
+            self.x0 >= other.x0 - 1e-9
+            and self.x1 <= other.x1 + 1e-9
+            and self.y0 >= other.y0 - 1e-9
+            and self.y1 <= other.y1 + 1e-9
+        )
 
 
 @dataclass(frozen=True)
@@ -144,8 +164,8 @@ class Piece:
     depth: float
 
     def footprint(self) -> Box:
-        along_x = round(self.yaw_deg) % 180 == 0        # front faces ±x: depth along x
-        hx, hy = ((self.depth, self.width) if along_x else (self.width, self.depth))
+        along_x = round(self.yaw_deg) % 180 == 0  # front faces ±x: depth along x
+        hx, hy = (self.depth, self.width) if along_x else (self.width, self.depth)
         return Box(self.x - hx / 2, self.y - hy / 2, self.x + hx / 2, self.y + hy / 2)
 
     def access(self) -> Box:
@@ -179,9 +199,9 @@ class _Home:
 
     def _plan(self, rooms: int) -> None:
         """Living area along the south, ``rooms - 1`` rooms side by side north of it."""
-        names = ROOM_ORDER[:rooms - 1]
+        names = ROOM_ORDER[: rooms - 1]
         widths = [self._u(*ROOM_WIDTH[n]) for n in names]
-        if sum(widths) < 7.0:           # the living area needs room for its own furniture
+        if sum(widths) < 7.0:  # the living area needs room for its own furniture
             widths = [round(w * 7.0 / sum(widths), 2) for w in widths]
         self.width = round(sum(widths), 2)
         self.living_depth = self._u(3.8, 4.6)
@@ -296,12 +316,12 @@ class _Home:
         the person stands in the gap to sit down, the host's front stays free."""
         w, d = self._size("chair")
         yaw = math.radians(host.yaw_deg)
-        lateral = (-math.sin(yaw), math.cos(yaw))          # the host's +y (left) side
+        lateral = (-math.sin(yaw), math.cos(yaw))  # the host's +y (left) side
         for sign in self.rng.permutation([1.0, -1.0]):
             reach = host.width / 2 + CHAIR_GAP_M + d / 2
             x = round(host.x + sign * reach * lateral[0], 3)
             y = round(host.y + sign * reach * lateral[1], 3)
-            facing = (host.yaw_deg - 90.0 * sign) % 360.0    # toward the host
+            facing = (host.yaw_deg - 90.0 * sign) % 360.0  # toward the host
             piece = Piece("chair", x, y, facing - 360.0 if facing > 180 else facing, w, d)
             if self._fits(piece, self.rooms[room], host=host):
                 self.pieces.append(piece)
@@ -319,8 +339,9 @@ def _names(pieces: list[Piece]) -> list[str]:
     return names
 
 
-def _script(rng: np.random.Generator, pieces: list[Piece], habits: dict[str, dict[str, float]]
-            ) -> list[tuple[str, int, int]]:
+def _script(
+    rng: np.random.Generator, pieces: list[Piece], habits: dict[str, dict[str, float]]
+) -> list[tuple[str, int, int]]:
     """(activity, piece index, duration_s) steps: every piece 1–3 times, never twice running.
 
     Each step picks among the pieces with visits left (other than the last one), in
@@ -345,15 +366,31 @@ def _script(rng: np.random.Generator, pieces: list[Piece], habits: dict[str, dic
 def _starts(rng: np.random.Generator, home: _Home) -> tuple[tuple[float, float], ...]:
     """Person and robot start points in the living area: clear of everything by
     START_CLEAR_M, at least 1 m apart."""
-    furniture = [Furniture(p.type, p.x, p.y, math.radians(p.yaw_deg), p.width, p.depth, str(i))
-                 for i, p in enumerate(home.pieces)]
-    outline = [((0.0, 0.0), (home.width, 0.0)), ((home.width, 0.0), (home.width, home.depth)),
-               ((home.width, home.depth), (0.0, home.depth)), ((0.0, home.depth), (0.0, 0.0))]
-    world = World(home.width, home.depth, outline + home.walls, furniture, [],
-                  (0.0, 0.0, 0.0), (0.0, 0.0, 0.0))
+    furniture = [
+        Furniture(p.type, p.x, p.y, math.radians(p.yaw_deg), p.width, p.depth, str(i))
+        for i, p in enumerate(home.pieces)
+    ]
+    outline = [
+        ((0.0, 0.0), (home.width, 0.0)),
+        ((home.width, 0.0), (home.width, home.depth)),
+        ((home.width, home.depth), (0.0, home.depth)),
+        ((0.0, home.depth), (0.0, 0.0)),
+    ]
+    world = World(
+        home.width,
+        home.depth,
+        outline + home.walls,
+        furniture,
+        [],
+        (0.0, 0.0, 0.0),
+        (0.0, 0.0, 0.0),
+    )
     b = home.rooms["living"].box
-    xs, ys = np.meshgrid(np.arange(b.x0 + 0.5, b.x1 - 0.4, 0.1),
-                         np.arange(b.y0 + 0.5, b.y1 - 0.4, 0.1), indexing="ij")
+    xs, ys = np.meshgrid(
+        np.arange(b.x0 + 0.5, b.x1 - 0.4, 0.1),
+        np.arange(b.y0 + 0.5, b.y1 - 0.4, 0.1),
+        indexing="ij",
+    )
     grid = np.round(np.stack([xs.ravel(), ys.ravel()], -1), 2)
     free = grid[world.clearance(grid, body="person") >= START_CLEAR_M]
     if len(free) < 2:
@@ -375,22 +412,45 @@ def _num(value: float) -> str:
 def _toml(home: _Home, script: list[tuple[str, int, int]], starts: tuple, title: str) -> str:
     names = _names(home.pieces)
     (px, py), (rx, ry) = starts
-    walls = ",\n".join(f"    [[{_num(a[0])}, {_num(a[1])}], [{_num(b[0])}, {_num(b[1])}]]"
-                       for a, b in home.walls)
-    out = [f"# A generated home: actimap world random {title} (docs/worlds.md).",
-           "# Units: metres; yaw in degrees, counter-clockwise from +x, the way the front faces.",
-           f'name = "generated home ({title})"', "",
-           "[room]", f"width = {_num(home.width)}", f"depth = {_num(home.depth)}",
-           f"walls = [\n{walls},\n]", "",
-           "[person]", f"start = {{ x = {_num(px)}, y = {_num(py)}, yaw = 0 }}", "",
-           "[robot]", f"start = {{ x = {_num(rx)}, y = {_num(ry)}, yaw = 0 }}"]
+    walls = ",\n".join(
+        f"    [[{_num(a[0])}, {_num(a[1])}], [{_num(b[0])}, {_num(b[1])}]]" for a, b in home.walls
+    )
+    out = [
+        f"# A generated home: actimap world random {title} (docs/worlds.md).",
+        "# Units: metres; yaw in degrees, counter-clockwise from +x, the way the front faces.",
+        f'name = "generated home ({title})"',
+        "",
+        "[room]",
+        f"width = {_num(home.width)}",
+        f"depth = {_num(home.depth)}",
+        f"walls = [\n{walls},\n]",
+        "",
+        "[person]",
+        f"start = {{ x = {_num(px)}, y = {_num(py)}, yaw = 0 }}",
+        "",
+        "[robot]",
+        f"start = {{ x = {_num(rx)}, y = {_num(ry)}, yaw = 0 }}",
+    ]
     for name, p in zip(names, home.pieces):
-        out += ["", "[[furniture]]", f'name = "{name}"', f'type = "{p.type}"',
-                f"x = {_num(p.x)}", f"y = {_num(p.y)}", f"yaw = {_num(p.yaw_deg)}",
-                f"width = {_num(p.width)}", f"depth = {_num(p.depth)}"]
+        out += [
+            "",
+            "[[furniture]]",
+            f'name = "{name}"',
+            f'type = "{p.type}"',
+            f"x = {_num(p.x)}",
+            f"y = {_num(p.y)}",
+            f"yaw = {_num(p.yaw_deg)}",
+            f"width = {_num(p.width)}",
+            f"depth = {_num(p.depth)}",
+        ]
     for activity, index, duration in script:
-        out += ["", "[[script]]", f'activity = "{activity}"', f'furniture = "{names[index]}"',
-                f"duration_s = {duration}"]
+        out += [
+            "",
+            "[[script]]",
+            f'activity = "{activity}"',
+            f'furniture = "{names[index]}"',
+            f"duration_s = {duration}",
+        ]
     return "\n".join(out) + "\n"
 
 
@@ -439,4 +499,3 @@ def generate(seed: int, rooms: int = 3, habits: str = "default") -> GeneratedHom
         except (_Failed, InputError):
             continue
     raise ActimapError(f"no valid home for --seed {seed} --rooms {rooms} in {MAX_TRIES} draws")
-

@@ -16,8 +16,12 @@ HELP = "convert a recording to a ROS 2 bag (MCAP storage, ROS 2 Jazzy types)"
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("recording", help="a recording (`actimap run --record FILE`)")
-    parser.add_argument("--ros2", required=True, metavar="OUT.mcap",
-                        help="the bag to write (an MCAP file; never overwritten)")
+    parser.add_argument(
+        "--ros2",
+        required=True,
+        metavar="OUT.mcap",
+        help="the bag to write (an MCAP file; never overwritten)",
+    )
 
 
 class _Exporter:
@@ -44,25 +48,31 @@ def run(args: argparse.Namespace) -> int:
         raise InputError(f"--ros2 {args.ros2}: name the bag FILE.mcap (one MCAP file)")
     if os.path.exists(args.ros2):
         raise InputError(f"--ros2 {args.ros2}: exists already; a bag is never overwritten")
-    output_file(args.ros2, "--ros2")    # a file or /proc in the way was an internal error
+    output_file(args.ros2, "--ros2")  # a file or /proc in the way was an internal error
     bags = []
 
     def observers_for(pipeline, header):
-        bag = BagRecorder(args.ros2, pipeline, header,
-                          laser_pose=pipeline.slam.config.laser_pose)
+        bag = BagRecorder(args.ros2, pipeline, header, laser_pose=pipeline.slam.config.laser_pose)
         bags.append(bag)
         return [_Exporter(bag)]
 
     try:
-        pipeline, count, seconds, truncated = replay(args.recording,
-                                                     observers_for=observers_for)
+        pipeline, count, seconds, truncated = replay(args.recording, observers_for=observers_for)
     except BaseException:
-        for bag in bags:       # half a session is not the recording: leave no bag
+        for bag in bags:  # half a session is not the recording: leave no bag
             bag.close()
             os.remove(bag.path)
         raise
     for bag in bags:
         bag.close()
-    print(json.dumps({"bag": os.path.abspath(args.ros2), "messages": count,
-                      "truncated": truncated, "cpu_s": round(seconds, 2)}))
+    print(
+        json.dumps(
+            {
+                "bag": os.path.abspath(args.ros2),
+                "messages": count,
+                "truncated": truncated,
+                "cpu_s": round(seconds, 2),
+            }
+        )
+    )
     return 0

@@ -31,29 +31,51 @@ RESOLUTION_RANGE_M = (0.01, 1.0)
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("log", help="the recorded log (docs/logs.md)")
-    parser.add_argument("--format", dest="log_format",
-                        choices=("mines", "actimap", "ros2", "recording"), default=None,
-                        help="log format: ros2 for any ROS 2 bag with a LaserScan and "
-                             "odometry or tf, recording for `actimap run --record` (default: "
-                             "guessed from the file)")
+    parser.add_argument(
+        "--format",
+        dest="log_format",
+        choices=("mines", "actimap", "ros2", "recording"),
+        default=None,
+        help="log format: ros2 for any ROS 2 bag with a LaserScan and "
+        "odometry or tf, recording for `actimap run --record` (default: "
+        "guessed from the file)",
+    )
     defaults = RosTopicNames()
     ros2 = parser.add_argument_group("ROS 2 bags (--format ros2)")
-    ros2.add_argument("--scan-topic", default=defaults.scan,
-                      help="sensor_msgs/msg/LaserScan topic (default: %(default)s)")
-    ros2.add_argument("--odom-topic", default=defaults.odom,
-                      help="nav_msgs/msg/Odometry topic; if the bag has none, odometry comes "
-                           "from --tf-topic (default: %(default)s)")
-    ros2.add_argument("--tf-topic", default=defaults.tf,
-                      help="tf2_msgs/msg/TFMessage topic (default: %(default)s)")
-    ros2.add_argument("--odom-frame", default=defaults.odom_frame,
-                      help="odometry frame on --tf-topic (default: %(default)s)")
-    ros2.add_argument("--base-frame", default=defaults.base_frame,
-                      help="robot frame; the laser's mounting is read from /tf_static "
-                           "(default: %(default)s)")
+    ros2.add_argument(
+        "--scan-topic",
+        default=defaults.scan,
+        help="sensor_msgs/msg/LaserScan topic (default: %(default)s)",
+    )
+    ros2.add_argument(
+        "--odom-topic",
+        default=defaults.odom,
+        help="nav_msgs/msg/Odometry topic; if the bag has none, odometry comes "
+        "from --tf-topic (default: %(default)s)",
+    )
+    ros2.add_argument(
+        "--tf-topic",
+        default=defaults.tf,
+        help="tf2_msgs/msg/TFMessage topic (default: %(default)s)",
+    )
+    ros2.add_argument(
+        "--odom-frame",
+        default=defaults.odom_frame,
+        help="odometry frame on --tf-topic (default: %(default)s)",
+    )
+    ros2.add_argument(
+        "--base-frame",
+        default=defaults.base_frame,
+        help="robot frame; the laser's mounting is read from /tf_static (default: %(default)s)",
+    )
     parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
-    parser.add_argument("--resolution", type=float, default=0.05,
-                        help=f"map cell size in metres, {RESOLUTION_RANGE_M[0]:g} to "
-                             f"{RESOLUTION_RANGE_M[1]:g} (default: %(default)s)")
+    parser.add_argument(
+        "--resolution",
+        type=float,
+        default=0.05,
+        help=f"map cell size in metres, {RESOLUTION_RANGE_M[0]:g} to "
+        f"{RESOLUTION_RANGE_M[1]:g} (default: %(default)s)",
+    )
 
 
 def run(args: argparse.Namespace) -> int:
@@ -66,12 +88,21 @@ def run(args: argparse.Namespace) -> int:
 
     low, high = RESOLUTION_RANGE_M
     if not low <= args.resolution <= high:
-        raise InputError(f"--resolution must be {low:g} to {high:g} metres a cell, "
-                         f"got {args.resolution:g}")
-    output_folder(args.out, "--out")        # before the mapping, not an internal error after
-    log = open_log(args.log, args.log_format, RosTopicNames(
-        scan=args.scan_topic, odom=args.odom_topic, tf=args.tf_topic,
-        odom_frame=args.odom_frame, base_frame=args.base_frame))
+        raise InputError(
+            f"--resolution must be {low:g} to {high:g} metres a cell, got {args.resolution:g}"
+        )
+    output_folder(args.out, "--out")  # before the mapping, not an internal error after
+    log = open_log(
+        args.log,
+        args.log_format,
+        RosTopicNames(
+            scan=args.scan_topic,
+            odom=args.odom_topic,
+            tf=args.tf_topic,
+            odom_frame=args.odom_frame,
+            base_frame=args.base_frame,
+        ),
+    )
     # a bag's or a recording's index counts its scans; a laser log is read through once
     total = log.scans if isinstance(log, (RosBagLog, RecordingLog)) else _count_scans(log)
     slam = Slam(SlamConfig(resolution_m=args.resolution, laser_pose=log.laser_pose))
@@ -89,16 +120,20 @@ def run(args: argparse.Namespace) -> int:
                 slam.add_odometry(message)
     except MapTooLarge as err:
         progress.done()
-        raise InputError(f"{log.path}: scan {scans + 1}: {err}; the log's odometry jumps "
-                         f"there, or --resolution {args.resolution:g} is too fine") from None
+        raise InputError(
+            f"{log.path}: scan {scans + 1}: {err}; the log's odometry jumps "
+            f"there, or --resolution {args.resolution:g} is too fine"
+        ) from None
     elapsed = time.perf_counter() - started
     cpu = time.process_time() - started_cpu
     progress.done()
     if scans == 0:
         raise InputError(f"{log.path}: no laser scans in the log")
     if slam.grid.log_odds.size == 0:
-        raise InputError(f"{log.path}: none of the {scans} scans has a valid return, so "
-                         "there is no map to write; check the log's ranges")
+        raise InputError(
+            f"{log.path}: none of the {scans} scans has a valid return, so "
+            "there is no map to write; check the log's ranges"
+        )
 
     yaml_path = os.path.join(args.out, "map.yaml")
     png_path = os.path.join(args.out, "map.png")
@@ -106,18 +141,22 @@ def run(args: argparse.Namespace) -> int:
         os.makedirs(args.out, exist_ok=True)
         pgm_path = slam.grid.save(yaml_path)
         slam.grid.save_png(png_path, [(pose.x, pose.y) for pose in slam.trajectory])
-    except OSError as err:              # a full disk, a folder that cannot be made (/proc)
+    except OSError as err:  # a full disk, a folder that cannot be made (/proc)
         reason = err.strerror or str(err)
         raise OutputError(f"cannot write the map to {args.out} ({reason})", reason) from None
 
     span_s = slam.trajectory[-1].t - slam.trajectory[0].t
     speed = scans / elapsed if elapsed > 0 else float("inf")
-    real_time = f", {span_s / elapsed:.1f}x the log's real time" if span_s > 0 and elapsed > 0 else ""
+    real_time = (
+        f", {span_s / elapsed:.1f}x the log's real time" if span_s > 0 and elapsed > 0 else ""
+    )
     width_m = slam.grid.width * slam.grid.resolution
     height_m = slam.grid.height * slam.grid.resolution
     print(f"{scans} scans in {elapsed:.2f} s ({cpu:.2f} s CPU): {speed:.0f} scans/s{real_time}")
-    print(f"map {width_m:.1f} x {height_m:.1f} m at {slam.grid.resolution} m/cell: "
-          f"{yaml_path}, {pgm_path}, {png_path}")
+    print(
+        f"map {width_m:.1f} x {height_m:.1f} m at {slam.grid.resolution} m/cell: "
+        f"{yaml_path}, {pgm_path}, {png_path}"
+    )
     return 0
 
 

@@ -25,7 +25,9 @@ PROBES = {
 def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("device", choices=sorted(PROBES), help="which device")
     parser.add_argument("port", help="port URL: /dev/ttyUSB0, socket://host:port, camera index/URL")
-    parser.add_argument("--baud", type=int, default=None, help="baud rate (device default if absent)")
+    parser.add_argument(
+        "--baud", type=int, default=None, help="baud rate (device default if absent)"
+    )
 
 
 def run(args: argparse.Namespace) -> int:

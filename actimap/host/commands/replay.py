@@ -24,16 +24,34 @@ HELP = "rerun the pipeline on a recorded session, as fast as it can, determinist
 
 
 def add_arguments(parser):
-    parser.add_argument("log", help="a recording made with `actimap run --record FILE` "
-                                    "(JSON Lines or a ROS 2 bag)")
-    parser.add_argument("--out", default="actimap-replay", help="output folder (default: %(default)s)")
-    parser.add_argument("--view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
-                        help="serve a live Foxglove view on PORT (default 8765)")
-    parser.add_argument("--bind", default=None, metavar="ADDRESS",
-                        help="serve the view on ADDRESS instead of 127.0.0.1")
-    parser.add_argument("--speed", type=float, default=None,
-                        help="pace the replay to this many world seconds per wall second "
-                             "(default: as fast as it runs; 1 with --view)")
+    parser.add_argument(
+        "log", help="a recording made with `actimap run --record FILE` (JSON Lines or a ROS 2 bag)"
+    )
+    parser.add_argument(
+        "--out", default="actimap-replay", help="output folder (default: %(default)s)"
+    )
+    parser.add_argument(
+        "--view",
+        nargs="?",
+        type=int,
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="serve a live Foxglove view on PORT (default 8765)",
+    )
+    parser.add_argument(
+        "--bind",
+        default=None,
+        metavar="ADDRESS",
+        help="serve the view on ADDRESS instead of 127.0.0.1",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        help="pace the replay to this many world seconds per wall second "
+        "(default: as fast as it runs; 1 with --view)",
+    )
 
 
 def pipeline_for(header):
@@ -58,12 +76,15 @@ def _camera(camera):
     from actimap.host import config, validate
 
     try:
-        return (config.check_camera_side(camera["width"]),
-                config.check_camera_side(camera["height"]),
-                config.check_hfov_deg(camera["hfov_deg"]))
+        return (
+            config.check_camera_side(camera["width"]),
+            config.check_camera_side(camera["height"]),
+            config.check_hfov_deg(camera["hfov_deg"]),
+        )
     except (validate.Invalid, KeyError, TypeError) as err:
-        raise ValueError(f"the header's camera must be {{width, height, hfov_deg}} "
-                         f"({err})") from None
+        raise ValueError(
+            f"the header's camera must be {{width, height, hfov_deg}} ({err})"
+        ) from None
 
 
 def replay(path, progress=None, observers_for=None, speed=None):
@@ -106,21 +127,26 @@ def replay(path, progress=None, observers_for=None, speed=None):
         try:
             records = pipeline.process(message)
         except MapTooLarge as err:
-            raise InputError(f"{path}: {where(count + 1)}: {err}; the recording is damaged "
-                             "there") from None
+            raise InputError(
+                f"{path}: {where(count + 1)}: {err}; the recording is damaged there"
+            ) from None
         for observer in observers:
             observer.on_record(message, records)
         count += 1
         if progress is not None and time.monotonic() >= next_report:
-            progress(f"replay: {count} messages, t={pipeline.t:.1f}s, "
-                     f"{len(pipeline.semantic_map.places)} places")
+            progress(
+                f"replay: {count} messages, t={pipeline.t:.1f}s, "
+                f"{len(pipeline.semantic_map.places)} places"
+            )
             next_report = time.monotonic() + 1.0
     records = pipeline.finish()
     for observer in observers:
         observer.on_finish(records)
     if recording.truncated and count and progress is not None:
-        progress(f"replay: {path} is truncated ({recording.truncation}); replayed the "
-                 f"{count} complete messages before it")
+        progress(
+            f"replay: {path} is truncated ({recording.truncation}); replayed the "
+            f"{count} complete messages before it"
+        )
     return pipeline, count, time.process_time() - started, recording.truncated
 
 
@@ -134,7 +160,7 @@ def run(args):
         print(line, file=sys.stderr, flush=True)
 
     check_speed(args.speed)
-    output_folder(args.out, "--out")    # before the replay, not a failed write after it
+    output_folder(args.out, "--out")  # before the replay, not a failed write after it
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
     views = []
@@ -144,16 +170,18 @@ def run(args):
             return []
         from actimap.host.view import LiveView
 
-        view = LiveView(pipeline, host=args.bind or "127.0.0.1", port=args.view,
-                        status=pipeline.status)
+        view = LiveView(
+            pipeline, host=args.bind or "127.0.0.1", port=args.view, status=pipeline.status
+        )
         views.append(view)
         report(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
         return [view]
 
     speed = args.speed if args.speed is not None else (1.0 if args.view is not None else None)
     try:
-        pipeline, count, seconds, truncated = replay(args.log, progress=report,
-                                                     observers_for=observers_for, speed=speed)
+        pipeline, count, seconds, truncated = replay(
+            args.log, progress=report, observers_for=observers_for, speed=speed
+        )
     finally:
         for view in views:
             view.close()
@@ -161,10 +189,17 @@ def run(args):
         raise InputError(f"{args.log}: the recording holds no messages")
     write_outputs(args.out, pipeline)
     span = (pipeline.t or 0.0) - (pipeline.first_t or 0.0)
-    print(json.dumps({"out": os.path.abspath(args.out), "messages": count,
-                      "world_s": round(span, 2), "cpu_s": round(seconds, 2),
-                      "realtime_factor": round(span / seconds, 1) if seconds > 0 else None,
-                      "truncated": truncated,
-                      "places": [{"id": p.id, "label": p.label}
-                                 for p in pipeline.semantic_map.places]}))
+    print(
+        json.dumps(
+            {
+                "out": os.path.abspath(args.out),
+                "messages": count,
+                "world_s": round(span, 2),
+                "cpu_s": round(seconds, 2),
+                "realtime_factor": round(span / seconds, 1) if seconds > 0 else None,
+                "truncated": truncated,
+                "places": [{"id": p.id, "label": p.label} for p in pipeline.semantic_map.places],
+            }
+        )
+    )
     return 0

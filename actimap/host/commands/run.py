@@ -37,52 +37,115 @@ SIM_WRITE_PERIOD_S = 30.0
 
 def add_arguments(parser):
     parser.add_argument("--config", help="robot config TOML (default: the emulated rig)")
-    parser.add_argument("--world", help="world file for the emulated rig "
-                                        "(default: the paper's apartment)")
-    parser.add_argument("--speed", type=float, default=None,
-                        help="emulated rig: world seconds per wall second (default: as fast as "
-                             "it runs in simulated time; 2 with --live)")
-    parser.add_argument("--live", action="store_true",
-                        help="emulated rig on the wall clock (ptys, micropython) instead of "
-                             "simulated time")
-    parser.add_argument("--duration", type=float, default=None,
-                        help="stop after this many world seconds (default: the end of the "
-                             "world's script; forever on a real robot)")
+    parser.add_argument(
+        "--world", help="world file for the emulated rig (default: the paper's apartment)"
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=None,
+        help="emulated rig: world seconds per wall second (default: as fast as "
+        "it runs in simulated time; 2 with --live)",
+    )
+    parser.add_argument(
+        "--live",
+        action="store_true",
+        help="emulated rig on the wall clock (ptys, micropython) instead of simulated time",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        default=None,
+        help="stop after this many world seconds (default: the end of the "
+        "world's script; forever on a real robot)",
+    )
     parser.add_argument("--out", default="actimap-out", help="output folder (default: %(default)s)")
-    parser.add_argument("--seed", type=int, default=0,
-                        help="emulated rig: seed of the person and sensor noise (default: 0)")
-    parser.add_argument("--loss", type=float, default=0.0,
-                        help="emulated rig: radio frame loss per node, 0..1 (default: 0)")
-    parser.add_argument("--faults", metavar="FILE",
-                        help="simulated rig: inject the faults of this TOML file "
-                             "(docs/faults.md), seeded by --seed")
-    parser.add_argument("--node-config", action="append", metavar="KEY=VALUE",
-                        help="emulated rig: a firmware setting for every node, e.g. "
-                             "radio_duty=0 (repeatable; docs/firmware.md)")
-    parser.add_argument("--record", help="record every input message to this file, for "
-                                         "`actimap replay`: a ROS 2 bag if it ends in .mcap "
-                                         "(docs/ros2.md), else JSON Lines (docs/recording.md)")
-    parser.add_argument("--view", nargs="?", type=int, const=8765, default=None, metavar="PORT",
-                        help="serve a live Foxglove view on PORT (default 8765), on 127.0.0.1 "
-                             "unless --bind (docs/ros2.md)")
-    parser.add_argument("--ros2", nargs="?", const="", default=None, metavar="ENDPOINT",
-                        help="publish the ROS 2 topics over Zenoh as an rmw_zenoh node does, "
-                             "connecting to ENDPOINT (default: the local router, "
-                             "tcp/localhost:7447; docs/ros2.md)")
-    parser.add_argument("--bind", default=None, metavar="ADDRESS",
-                        help="serve the status endpoint on ADDRESS instead of 127.0.0.1")
-    parser.add_argument("--fleet", default=None, metavar="ENDPOINT",
-                        help="join the fleet at this Zenoh endpoint: publish places and "
-                             "status, answer semantic queries (docs/fleet.md)")
-    parser.add_argument("--home", default="home", metavar="NAME",
-                        help="this home's name in the fleet's key space (default: home)")
-    parser.add_argument("--model", choices=("own", "fleet"), default="own",
-                        help="fleet: use the fleet's latest model, re-scoring the places "
-                             "when a new one arrives (needs --fleet; default: own)")
-    parser.add_argument("--status-port", type=int, default=None,
-                        help="status endpoint port (default: the config's, else any free one)")
-    parser.add_argument("--no-advertise", action="store_true",
-                        help="do not announce the agent with zeroconf")
+    parser.add_argument(
+        "--seed",
+        type=int,
+        default=0,
+        help="emulated rig: seed of the person and sensor noise (default: 0)",
+    )
+    parser.add_argument(
+        "--loss",
+        type=float,
+        default=0.0,
+        help="emulated rig: radio frame loss per node, 0..1 (default: 0)",
+    )
+    parser.add_argument(
+        "--faults",
+        metavar="FILE",
+        help="simulated rig: inject the faults of this TOML file "
+        "(docs/faults.md), seeded by --seed",
+    )
+    parser.add_argument(
+        "--node-config",
+        action="append",
+        metavar="KEY=VALUE",
+        help="emulated rig: a firmware setting for every node, e.g. "
+        "radio_duty=0 (repeatable; docs/firmware.md)",
+    )
+    parser.add_argument(
+        "--record",
+        help="record every input message to this file, for "
+        "`actimap replay`: a ROS 2 bag if it ends in .mcap "
+        "(docs/ros2.md), else JSON Lines (docs/recording.md)",
+    )
+    parser.add_argument(
+        "--view",
+        nargs="?",
+        type=int,
+        const=8765,
+        default=None,
+        metavar="PORT",
+        help="serve a live Foxglove view on PORT (default 8765), on 127.0.0.1 "
+        "unless --bind (docs/ros2.md)",
+    )
+    parser.add_argument(
+        "--ros2",
+        nargs="?",
+        const="",
+        default=None,
+        metavar="ENDPOINT",
+        help="publish the ROS 2 topics over Zenoh as an rmw_zenoh node does, "
+        "connecting to ENDPOINT (default: the local router, "
+        "tcp/localhost:7447; docs/ros2.md)",
+    )
+    parser.add_argument(
+        "--bind",
+        default=None,
+        metavar="ADDRESS",
+        help="serve the status endpoint on ADDRESS instead of 127.0.0.1",
+    )
+    parser.add_argument(
+        "--fleet",
+        default=None,
+        metavar="ENDPOINT",
+        help="join the fleet at this Zenoh endpoint: publish places and "
+        "status, answer semantic queries (docs/fleet.md)",
+    )
+    parser.add_argument(
+        "--home",
+        default="home",
+        metavar="NAME",
+        help="this home's name in the fleet's key space (default: home)",
+    )
+    parser.add_argument(
+        "--model",
+        choices=("own", "fleet"),
+        default="own",
+        help="fleet: use the fleet's latest model, re-scoring the places "
+        "when a new one arrives (needs --fleet; default: own)",
+    )
+    parser.add_argument(
+        "--status-port",
+        type=int,
+        default=None,
+        help="status endpoint port (default: the config's, else any free one)",
+    )
+    parser.add_argument(
+        "--no-advertise", action="store_true", help="do not announce the agent with zeroconf"
+    )
     parser.add_argument("--quiet", action="store_true", help="no progress lines")
 
 
@@ -100,16 +163,22 @@ def run(args):
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
     if args.status_port is not None and not 0 <= args.status_port <= 65535:
-        raise InputError(f"--status-port must be 0-65535 (0: any free port), got {args.status_port}")
+        raise InputError(
+            f"--status-port must be 0-65535 (0: any free port), got {args.status_port}"
+        )
     if args.duration is not None and not (args.duration > 0 and math.isfinite(args.duration)):
-        raise InputError(f"--duration must be a positive number of seconds, got "
-                         f"{args.duration} (none: until the script ends, or Ctrl-C)")
+        raise InputError(
+            f"--duration must be a positive number of seconds, got "
+            f"{args.duration} (none: until the script ends, or Ctrl-C)"
+        )
     if args.config and (args.world or args.loss or args.live or args.node_config):
-        raise InputError("--world, --loss, --live and --node-config are for the emulated "
-                         "rig; drop them with --config")
+        raise InputError(
+            "--world, --loss, --live and --node-config are for the emulated "
+            "rig; drop them with --config"
+        )
     from actimap.tools.emulators.rig import node_config_overrides
 
-    node_config_overrides(args.node_config)        # checked before anything starts
+    node_config_overrides(args.node_config)  # checked before anything starts
     if args.fleet is not None:
         from actimap.host.fleet.schema import check_name
         from actimap.host.fleet.session import check_endpoint
@@ -119,16 +188,20 @@ def run(args):
     elif args.model == "fleet":
         raise InputError("--model fleet needs --fleet ENDPOINT")
     if args.faults and (args.config or args.live):
-        raise InputError("--faults is for the emulated rig in simulated time; drop it with "
-                         "--config or --live")
+        raise InputError(
+            "--faults is for the emulated rig in simulated time; drop it with --config or --live"
+        )
 
     from actimap.host.validate import output_file, output_folder
 
     output_folder(args.out, "--out")
     if args.record:
         output_file(args.record, "--record")
-    say = (lambda line: None) if args.quiet else (lambda line: print(line, file=sys.stderr,
-                                                                    flush=True))
+    say = (
+        (lambda line: None)
+        if args.quiet
+        else (lambda line: print(line, file=sys.stderr, flush=True))
+    )
     rig = None
     if args.config:
         from actimap.host.config import load_config
@@ -145,10 +218,15 @@ def run(args):
             return 0
         from actimap.tools.emulators.rig import EmulatedRig
 
-        rig = EmulatedRig(world, seed=args.seed, speed=args.speed or LIVE_SPEED,
-                          loss=args.loss, node_config=node_config_overrides(args.node_config),
-                          log=say)
-        config = None   # the rig's endpoints, once it has started
+        rig = EmulatedRig(
+            world,
+            seed=args.seed,
+            speed=args.speed or LIVE_SPEED,
+            loss=args.loss,
+            node_config=node_config_overrides(args.node_config),
+            log=say,
+        )
+        config = None  # the rig's endpoints, once it has started
         clock = rig.clock
         t0 = 0.0
 
@@ -178,9 +256,15 @@ def simulate(args, world, say, on_rig=None):
     faults = FaultPlan.load(args.faults) if args.faults else None
     from actimap.tools.emulators.rig import node_config_overrides
 
-    rig = SimulatedRig(world, seed=args.seed, loss=args.loss, log=say, faults=faults,
-                       node_config=node_config_overrides(args.node_config))
-    if on_rig is not None:          # a benchmark reads the kernel's counters afterwards
+    rig = SimulatedRig(
+        world,
+        seed=args.seed,
+        loss=args.loss,
+        log=say,
+        faults=faults,
+        node_config=node_config_overrides(args.node_config),
+    )
+    if on_rig is not None:  # a benchmark reads the kernel's counters afterwards
         on_rig(rig)
     done = {}
 
@@ -189,11 +273,18 @@ def simulate(args, world, say, on_rig=None):
         rig.attach_agent(agent)
 
     def agent_main():
-        done["status"] = _run_agent(args, rig.config, rig.clock, 0.0, rig, say,
-                                    runtime=rig.runtime.with_order(ORDER["agent"]),
-                                    progress_period_s=SIM_PROGRESS_PERIOD_S,
-                                    write_period_s=SIM_WRITE_PERIOD_S,
-                                    on_agent=on_agent)
+        done["status"] = _run_agent(
+            args,
+            rig.config,
+            rig.clock,
+            0.0,
+            rig,
+            say,
+            runtime=rig.runtime.with_order(ORDER["agent"]),
+            progress_period_s=SIM_PROGRESS_PERIOD_S,
+            write_period_s=SIM_WRITE_PERIOD_S,
+            on_agent=on_agent,
+        )
 
     # Ctrl-C and SIGTERM only raise a flag: every process runs in this thread, and an
     # exception raised into whichever one was running would end that device's loop.  The
@@ -233,8 +324,18 @@ def simulate(args, world, say, on_rig=None):
             signal.signal(sig, handler)
 
 
-def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_s=1.0,
-               write_period_s=5.0, on_agent=None):
+def _run_agent(
+    args,
+    config,
+    clock,
+    t0,
+    rig,
+    say,
+    runtime=None,
+    progress_period_s=1.0,
+    write_period_s=5.0,
+    on_agent=None,
+):
     from actimap.host import __version__
     from actimap.host.agent import Agent
     from actimap.host.control.follower import Follower
@@ -250,45 +351,63 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
 
     os.makedirs(args.out, exist_ok=True)
     holder = {}
-    devices = RobotDevices(config, clock, lambda m: holder["agent"].post(m), log=say,
-                           runtime=runtime)
+    devices = RobotDevices(
+        config, clock, lambda m: holder["agent"].post(m), log=say, runtime=runtime
+    )
     # simulated time: every process runs on this thread, so the stage timers need not read
     # the thread clock (a system call per reading; see Pipeline)
     pipeline = Pipeline.from_config(
-        config, ColourTracker(camera=devices.camera_model),
-        stage_clock=time.thread_time if runtime is None else time.perf_counter)
+        config,
+        ColourTracker(camera=devices.camera_model),
+        stage_clock=time.thread_time if runtime is None else time.perf_counter,
+    )
     recorder = None
     observers = []
     view = ros2 = None
     if args.view is not None:
         from actimap.host.view import LiveView
 
-        view = LiveView(pipeline, host=args.bind or "127.0.0.1", port=args.view,
-                        status=lambda: holder["agent"].status(),
-                        laser_pose=pipeline.slam.config.laser_pose)
+        view = LiveView(
+            pipeline,
+            host=args.bind or "127.0.0.1",
+            port=args.view,
+            status=lambda: holder["agent"].status(),
+            laser_pose=pipeline.slam.config.laser_pose,
+        )
         observers.append(view)
         say(f"view: {view.url} (Foxglove: Open connection; docs/foxglove-layout.json)")
     if args.ros2 is not None:
         from actimap.host.ros2_zenoh import Ros2Node
 
-        ros2 = Ros2Node(pipeline, endpoint=args.ros2 or None,
-                        listen_host=args.bind or "127.0.0.1",
-                        laser_pose=pipeline.slam.config.laser_pose)
+        ros2 = Ros2Node(
+            pipeline,
+            endpoint=args.ros2 or None,
+            listen_host=args.bind or "127.0.0.1",
+            laser_pose=pipeline.slam.config.laser_pose,
+        )
         observers.append(ros2)
-        say(f"ros2: node /actimap on Zenoh, connecting to {ros2.endpoint} "
-            f"(ROS_DOMAIN_ID {ros2.domain_id}; docs/ros2.md)")
+        say(
+            f"ros2: node /actimap on Zenoh, connecting to {ros2.endpoint} "
+            f"(ROS_DOMAIN_ID {ros2.domain_id}; docs/ros2.md)"
+        )
     if args.record:
         metadata = {
-            "actimap": __version__, "config": config.source,
+            "actimap": __version__,
+            "config": config.source,
             "world": (rig.world.source if rig is not None else None),
             "seed": args.seed if rig is not None else None,
-            "camera": {"width": config.camera.width, "height": config.camera.height,
-                       "hfov_deg": config.camera.hfov_deg}}
+            "camera": {
+                "width": config.camera.width,
+                "height": config.camera.height,
+                "hfov_deg": config.camera.hfov_deg,
+            },
+        }
         if args.record.endswith(".mcap"):
             from actimap.host.rosbag import BagRecorder
 
-            recorder = BagRecorder(args.record, pipeline, metadata,
-                                   laser_pose=pipeline.slam.config.laser_pose)
+            recorder = BagRecorder(
+                args.record, pipeline, metadata, laser_pose=pipeline.slam.config.laser_pose
+            )
             observers.append(recorder)
         else:
             recorder = Recorder(args.record, metadata=metadata)
@@ -297,8 +416,9 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
     if args.fleet is not None:
         from actimap.host.fleet.link import FleetLink
 
-        fleet = FleetLink(args.fleet, args.home, config.agent.id,
-                          use_model=args.model == "fleet", log=say)
+        fleet = FleetLink(
+            args.fleet, args.home, config.agent.id, use_model=args.model == "fleet", log=say
+        )
         observers.append(fleet)
 
     def extra_status():
@@ -309,23 +429,37 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
             doc["fleet"] = fleet.status()
         return doc
 
-    follower = Follower(config.follower,
-                        planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
-                        viewpoint=lambda start, person, tried, approach: view_point(
-                            pipeline.grid, start, person, tried, approach_xy=approach),
-                        wall_at=lambda x, y: near_wall(pipeline.grid, x, y))
-    agent = Agent(pipeline, args.out, clock, drive=devices.drive, follower=follower,
-                  recorder=recorder, progress=say, extra_status=extra_status,
-                  agent_id=config.agent.id, runtime=runtime,
-                  progress_period_s=progress_period_s, write_period_s=write_period_s,
-                  observers=observers)
+    follower = Follower(
+        config.follower,
+        planner=lambda start, goal: plan_path(pipeline.grid, start, goal),
+        viewpoint=lambda start, person, tried, approach: view_point(
+            pipeline.grid, start, person, tried, approach_xy=approach
+        ),
+        wall_at=lambda x, y: near_wall(pipeline.grid, x, y),
+    )
+    agent = Agent(
+        pipeline,
+        args.out,
+        clock,
+        drive=devices.drive,
+        follower=follower,
+        recorder=recorder,
+        progress=say,
+        extra_status=extra_status,
+        agent_id=config.agent.id,
+        runtime=runtime,
+        progress_period_s=progress_period_s,
+        write_period_s=write_period_s,
+        observers=observers,
+    )
     holder["agent"] = agent
     if on_agent is not None:
         on_agent(agent)
     host = args.bind or "127.0.0.1"
     port = args.status_port if args.status_port is not None else config.agent.status_port
-    server = StatusServer(agent.status, args.out, host=host, port=port,
-                          allow_remote=args.bind is not None)
+    server = StatusServer(
+        agent.status, args.out, host=host, port=port, allow_remote=args.bind is not None
+    )
     advertiser = None
     if args.duration is not None:
         end_t = t0 + args.duration
@@ -342,16 +476,17 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
         if not args.no_advertise:
             address = host if host not in ("0.0.0.0", "") else "127.0.0.1"
             interfaces = ["127.0.0.1"] if address == "127.0.0.1" else None
-            advertiser = Advertiser(config.agent.id, server.address[1], address=address,
-                                    interfaces=interfaces)
+            advertiser = Advertiser(
+                config.agent.id, server.address[1], address=address, interfaces=interfaces
+            )
             try:
                 advertiser.start()
-            except OSError as err:   # no multicast here: the agent runs on without it
+            except OSError as err:  # no multicast here: the agent runs on without it
                 say(f"zeroconf: not advertised ({err})")
                 advertiser = None
         agent.run(until=(lambda t: t >= end_t) if end_t is not None else None)
     except KeyboardInterrupt:
-        pass   # agent.run has drained, finished and written the outputs on its way out
+        pass  # agent.run has drained, finished and written the outputs on its way out
     finally:
         devices.stop()
         server.stop()
@@ -363,29 +498,41 @@ def _run_agent(args, config, clock, t0, rig, say, runtime=None, progress_period_
             ros2.close()
         if advertiser is not None:
             advertiser.stop()
-    summary = {"out": os.path.abspath(args.out),
-               "places": [{"id": p.id, "label": p.label, "position": [round(p.x, 2),
-                                                                       round(p.y, 2)],
-                           "location_type": p.location_type,
-                           "mapped": in_mapped_space(pipeline.grid, p.x, p.y)}
-                          for p in pipeline.semantic_map.places],
-               "counts": dict(pipeline.counts),
-               "visits": {"placed": pipeline.counts["visits"],
-                          "unplaced": pipeline.visits.unplaced,
-                          "dropped": pipeline.visits.dropped_short},
-               "world_s": round(pipeline.t - t0, 3) if pipeline.t is not None else 0.0,
-               "dropped": dict(agent.inbox.dropped),
-               "stage_cpu_s": {k: round(v, 2) for k, v in pipeline.stage_seconds.items()}}
+    summary = {
+        "out": os.path.abspath(args.out),
+        "places": [
+            {
+                "id": p.id,
+                "label": p.label,
+                "position": [round(p.x, 2), round(p.y, 2)],
+                "location_type": p.location_type,
+                "mapped": in_mapped_space(pipeline.grid, p.x, p.y),
+            }
+            for p in pipeline.semantic_map.places
+        ],
+        "counts": dict(pipeline.counts),
+        "visits": {
+            "placed": pipeline.counts["visits"],
+            "unplaced": pipeline.visits.unplaced,
+            "dropped": pipeline.visits.dropped_short,
+        },
+        "world_s": round(pipeline.t - t0, 3) if pipeline.t is not None else 0.0,
+        "dropped": dict(agent.inbox.dropped),
+        "stage_cpu_s": {k: round(v, 2) for k, v in pipeline.stage_seconds.items()},
+    }
     if rig is not None:
         from actimap.host.geometry import to_frame
         from actimap.tools.calibration import track_calibration
         from actimap.tools.scoring import score_places
 
-        summary["truth"] = score_places(summary["places"], rig.sim.person.steps, rig.world,
-                                        rig.map_to_world)
+        summary["truth"] = score_places(
+            summary["places"], rig.sim.person.steps, rig.world, rig.map_to_world
+        )
         summary["truth"]["tracking"] = track_calibration(
-            pipeline.tracked,
-            lambda t: to_frame(rig.world.robot_start, *rig.sim.person.floor_xy(t)))
-        say(f"emulated rig: {summary['truth']['correct']} of {summary['truth']['total']} "
-            "furniture pieces labelled correctly")
+            pipeline.tracked, lambda t: to_frame(rig.world.robot_start, *rig.sim.person.floor_xy(t))
+        )
+        say(
+            f"emulated rig: {summary['truth']['correct']} of {summary['truth']['total']} "
+            "furniture pieces labelled correctly"
+        )
     return summary

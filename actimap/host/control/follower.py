@@ -90,23 +90,23 @@ class FollowerConfig:
     a base spinning fast smears scans and outruns odometry's heading.
     """
 
-    distance_m: float = tunable(1.0, 0.3, 5.0)     # the camera and laser see to ~5.6 m
+    distance_m: float = tunable(1.0, 0.3, 5.0)  # the camera and laser see to ~5.6 m
     v_max_mps: float = tunable(0.5, 0.01, 2.0)
     w_max_rps: float = tunable(1.0, 0.01, 6.0)
     a_max_mps2: float = tunable(0.8, 0.01, 10.0)
     alpha_max_rps2: float = tunable(6.0, 0.01, 50.0)
-    gain_v: float = tunable(1.5, 0.0, 20.0)        # (m/s) per m of range error
-    gain_w: float = tunable(2.5, 0.0, 20.0)        # (rad/s) per rad of bearing
+    gain_v: float = tunable(1.5, 0.0, 20.0)  # (m/s) per m of range error
+    gain_w: float = tunable(2.5, 0.0, 20.0)  # (rad/s) per rad of bearing
     back_off_m: float = tunable(0.25, 0.0, 5.0)
     v_back_max_mps: float = tunable(0.15, 0.0, 2.0)
     min_confidence: float = tunable(0.3, 0.0, 1.0)
     lost_after_s: float = tunable(1.0, 0.05, 60.0)
     robot_radius_m: float = tunable(0.17, 0.05, 2.0)
-    laser_x_m: float = tunable(0.0, -2.0, 2.0)     # the laser ahead of the base's centre
+    laser_x_m: float = tunable(0.0, -2.0, 2.0)  # the laser ahead of the base's centre
     stop_clearance_m: float = tunable(0.3, 0.0, 5.0)
     slow_clearance_m: float = tunable(0.7, 0.0, 10.0)
     avoid_radius_m: float = tunable(0.45, 0.05, 5.0)
-    avoid_gain: float = tunable(1.5, 0.0, 20.0)    # rad/s at a point touching the base
+    avoid_gain: float = tunable(1.5, 0.0, 20.0)  # rad/s at a point touching the base
     require_scan: bool = True
     scan_max_age_s: float = tunable(0.5, 0.01, 60.0)
     speed_smoothing_s: float = tunable(0.6, 0.0, 60.0)
@@ -153,20 +153,25 @@ class FollowerConfig:
 class Follower:
     """Keeps the person ``distance_m`` ahead; see the module docstring for the rules."""
 
-    def __init__(self, config: FollowerConfig | None = None, *,
-                 planner: Planner | None = None, viewpoint: Viewpoint | None = None,
-                 wall_at: WallAt | None = None) -> None:
+    def __init__(
+        self,
+        config: FollowerConfig | None = None,
+        *,
+        planner: Planner | None = None,
+        viewpoint: Viewpoint | None = None,
+        wall_at: WallAt | None = None,
+    ) -> None:
         self.config = config or FollowerConfig()
         #: ``planner((x, y), (gx, gy)) -> [(x, y), ...] | None`` (map frame): a path round
         #: walls when seeking; without one the robot heads straight for the goal.
         self.planner = planner
         self._path, self._path_t = None, None
         self._leg_goal, self._leg_t = None, None
-        self._wearer = None         # newest WearerEstimate, or None
+        self._wearer = None  # newest WearerEstimate, or None
         #: ``wall_at(x, y) -> bool`` (map frame): the map holds a wall there, so a
         #: leg-sized cluster at that point is a door jamb or a corner, not the person.
         self.wall_at = wall_at
-        self._goal_since = None     # (t, gx, gy, budget_s) of the current seek goal
+        self._goal_since = None  # (t, gx, gy, budget_s) of the current seek goal
         #: ``viewpoint((x, y) robot, (x, y) person, tried, approach) -> (x, y) | None``
         #: (map frame): a reachable spot with a line of sight to the person; once searching
         #: and pressing on have failed the robot goes there (up to ``viewpoint_tries``
@@ -176,17 +181,17 @@ class Follower:
         #: which side of a wall beside them they are (planner.view_point).
         self.viewpoint = viewpoint
         self._blocked_since = None  # since when following has been blocked
-        self._detour_until = None   # detouring (planned path to the person) until then
+        self._detour_until = None  # detouring (planned path to the person) until then
         self._detour_path, self._detour_path_t = None, None
-        self._viewpoints: list[Point] = []   # spots tried since the person was last seen
+        self._viewpoints: list[Point] = []  # spots tried since the person was last seen
         self._fix = None
-        self._weak = None           # newest weak fix
-        self._last_seen = None      # (x, y) map point to seek: newest strong fix + lead
+        self._weak = None  # newest weak fix
+        self._last_seen = None  # (x, y) map point to seek: newest strong fix + lead
         self._last_seen_fix = None
         self._person_v = (0.0, 0.0)  # the person's map velocity, smoothed (m/s)
-        self._heading = (0.0, 0.0)   # unit vector of their way when last seen walking
+        self._heading = (0.0, 0.0)  # unit vector of their way when last seen walking
         self._pressed_on = 0
-        self._pose = None           # robot map pose (x, y, yaw)
+        self._pose = None  # robot map pose (x, y, yaw)
         self._searched_rad = 0.0
         self._search_sign = None
         self.person_away_mps = 0.0  # how fast the person walks away from the robot
@@ -212,21 +217,26 @@ class Follower:
                 dt_fix = fix.t - prev.t
                 vx, vy = (fix.x - prev.x) / dt_fix, (fix.y - prev.y) / dt_fix
                 blend = dt_fix / (self.config.speed_smoothing_s + dt_fix)
-                self._person_v = (self._person_v[0] + blend * (vx - self._person_v[0]),
-                                  self._person_v[1] + blend * (vy - self._person_v[1]))
+                self._person_v = (
+                    self._person_v[0] + blend * (vx - self._person_v[0]),
+                    self._person_v[1] + blend * (vy - self._person_v[1]),
+                )
             self._last_seen_fix = fix
             # Where to look for them if they vanish: a little on along their way (through
             # the door they were heading for), up to ``lead_m``.
             lead = min(math.hypot(*self._person_v) * self.config.lead_s, self.config.lead_m)
             speed = math.hypot(*self._person_v)
-            ux, uy = (self._person_v[0] / speed, self._person_v[1] / speed) if speed > 0.2 \
+            ux, uy = (
+                (self._person_v[0] / speed, self._person_v[1] / speed)
+                if speed > 0.2
                 else (0.0, 0.0)
+            )
             self._last_seen = (fix.x + ux * lead, fix.y + uy * lead)
             self._heading = (ux, uy)
             self._pressed_on = 0
         self._searched_rad = 0.0
         self._search_sign = None
-        self._path_t = None   # a fresh sighting: plan anew if it is lost again
+        self._path_t = None  # a fresh sighting: plan anew if it is lost again
         self._viewpoints = []
         self._leg_goal = None
         last = self._fix
@@ -253,8 +263,11 @@ class Follower:
         fix = self._last_seen_fix
         if estimate is None or fix is None or estimate.fix_t < fix.t or estimate.walked_m <= 0:
             return
-        if previous is not None and previous.fix_t == estimate.fix_t \
-                and previous.walked_m == estimate.walked_m:
+        if (
+            previous is not None
+            and previous.fix_t == estimate.fix_t
+            and previous.walked_m == estimate.walked_m
+        ):
             return
         self._last_seen = (estimate.x, estimate.y)
         self._heading = (math.cos(estimate.heading_rad), math.sin(estimate.heading_rad))
@@ -346,7 +359,9 @@ class Follower:
         else:
             v_goal, w_goal = 0.0, 0.0
             state = "idle" if fix is None else "lost"
-        blind = self.config.require_scan and (self._scan_t is None or t - self._scan_t > self.config.scan_max_age_s)
+        blind = self.config.require_scan and (
+            self._scan_t is None or t - self._scan_t > self.config.scan_max_age_s
+        )
         clearance = -math.inf if blind else self.clearance_m
         if (seen or state == "seeking") and not blind:
             w_goal += self._avoid_w
@@ -362,7 +377,9 @@ class Follower:
                 # wait forever, so turn out (away from the nearer side) until it is clear.
                 w_goal = math.copysign(self.config.search_w_rps, w_goal or 1.0)
         elif clearance < self.config.slow_clearance_m:
-            scale = (clearance - self.config.stop_clearance_m) / (self.config.slow_clearance_m - self.config.stop_clearance_m)
+            scale = (clearance - self.config.stop_clearance_m) / (
+                self.config.slow_clearance_m - self.config.stop_clearance_m
+            )
             v_goal = min(v_goal, self.config.v_max_mps * scale)
         w_goal = _clamp(w_goal, self.config.w_max_rps)
         self._v = self._v + _clamp(v_goal - self._v, self.config.a_max_mps2 * dt)
@@ -375,25 +392,44 @@ class Follower:
         gx, gy = self._last_seen
         range_m = math.hypot(gx - x, gy - y)
         # Close enough — or as close as the furniture in the way lets it get.
-        walled_off = self.clearance_m < self.config.slow_clearance_m and range_m < 2 * self.config.seek_reach_m
-        if range_m > self.config.seek_reach_m and not walled_off and not self._overdue(t, gx, gy, range_m):
+        walled_off = (
+            self.clearance_m < self.config.slow_clearance_m
+            and range_m < 2 * self.config.seek_reach_m
+        )
+        if (
+            range_m > self.config.seek_reach_m
+            and not walled_off
+            and not self._overdue(t, gx, gy, range_m)
+        ):
             carrot = self._carrot(t, x, y, gx, gy)
             if carrot is not None:
                 cx, cy = carrot
                 bearing = wrap(math.atan2(cy - y, cx - x) - yaw)
                 facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-                v_goal = min(self.config.gain_v * (range_m - self.config.seek_reach_m) + 0.1,
-                             self.config.v_max_mps) * facing
+                v_goal = (
+                    min(
+                        self.config.gain_v * (range_m - self.config.seek_reach_m) + 0.1,
+                        self.config.v_max_mps,
+                    )
+                    * facing
+                )
                 return v_goal, self.config.gain_w * bearing, "seeking"
         stopped = self._stopped_out_of_view()
-        if stopped is not None and self.viewpoint is not None \
-                and len(self._viewpoints) < self.config.viewpoint_tries:
+        if (
+            stopped is not None
+            and self.viewpoint is not None
+            and len(self._viewpoints) < self.config.viewpoint_tries
+        ):
             # The waist node says where they stopped: face that, and if they are not in
             # view from here, look from a spot the map gives a line of sight from (round
             # the door frame of the bathroom they went into) rather than turn full circle.
             bearing = wrap(math.atan2(stopped[1] - y, stopped[0] - x) - yaw)
             if abs(bearing) > self.config.face_rad:
-                return 0.0, _clamp(self.config.gain_w * bearing, self.config.search_w_rps), "searching"
+                return (
+                    0.0,
+                    _clamp(self.config.gain_w * bearing, self.config.search_w_rps),
+                    "searching",
+                )
             spot = self._next_viewpoint(x, y, here=True)
             if spot is not None:
                 self._viewpoints.append(spot)
@@ -402,16 +438,21 @@ class Follower:
         self._searched_rad += abs(self._w) * dt
         if self._search_sign is None:
             # The way the robot was turning to keep them in view, else the side last seen.
-            self._search_sign = math.copysign(1.0, self._w if abs(self._w) > 0.1
-                                              else (wrap(fix.bearing_rad) or 1.0))
+            self._search_sign = math.copysign(
+                1.0, self._w if abs(self._w) > 0.1 else (wrap(fix.bearing_rad) or 1.0)
+            )
         turn = self._search_sign * self.config.search_w_rps
         if self._searched_rad < 2 * math.pi:
             return 0.0, turn, "searching"
         if self._pressed_on < self.config.press_on_times and self._heading != (0.0, 0.0):
             # Not here: they went on (through a door, round a corner); so does the robot.
             self._pressed_on += 1
-            self._new_goal((gx + self._heading[0] * self.config.press_on_m,
-                            gy + self._heading[1] * self.config.press_on_m))
+            self._new_goal(
+                (
+                    gx + self._heading[0] * self.config.press_on_m,
+                    gy + self._heading[1] * self.config.press_on_m,
+                )
+            )
             return 0.0, 0.0, "seeking"
         spot = self._next_viewpoint(x, y)
         if spot is not None:
@@ -434,14 +475,23 @@ class Follower:
                 self._detour_until = t + self.config.detour_hold_s
         else:
             self._blocked_since = None
-        if self._detour_until is None or t > self._detour_until or not far \
-                or self.planner is None or self._pose is None or fix.x is None:
+        if (
+            self._detour_until is None
+            or t > self._detour_until
+            or not far
+            or self.planner is None
+            or self._pose is None
+            or fix.x is None
+        ):
             return None
         if self.clearance_m < self.config.slow_clearance_m:
             self._detour_until = max(self._detour_until, t + self.config.detour_hold_s)
         x, y, yaw = self._pose
-        if self._detour_path_t is None or t - self._detour_path_t >= self.config.replan_s \
-                or t < self._detour_path_t:
+        if (
+            self._detour_path_t is None
+            or t - self._detour_path_t >= self.config.replan_s
+            or t < self._detour_path_t
+        ):
             self._detour_path = self.planner((x, y), (fix.x, fix.y))
             self._detour_path_t = t
         carrot = self._ahead_on(self._detour_path, x, y) if self._detour_path else None
@@ -462,8 +512,13 @@ class Follower:
         """Where the wearer's dead reckoning says the person stopped since the last
         sighting (they walked on out of view and stand or sit there now), or None."""
         wearer, fix = self._wearer, self._last_seen_fix
-        if wearer is None or fix is None or wearer.fix_t < fix.t or wearer.walking \
-                or wearer.walked_m <= 0:
+        if (
+            wearer is None
+            or fix is None
+            or wearer.fix_t < fix.t
+            or wearer.walking
+            or wearer.walked_m <= 0
+        ):
             return None
         return wearer.x, wearer.y
 
@@ -477,8 +532,10 @@ class Follower:
         if wearer is not None and fix is not None and wearer.fix_t >= fix.t:
             person = (wearer.x, wearer.y)
             if wearer.walked_m > self.config.approach_m:
-                approach = (wearer.x - self.config.approach_m * math.cos(wearer.heading_rad),
-                            wearer.y - self.config.approach_m * math.sin(wearer.heading_rad))
+                approach = (
+                    wearer.x - self.config.approach_m * math.cos(wearer.heading_rad),
+                    wearer.y - self.config.approach_m * math.sin(wearer.heading_rad),
+                )
         elif fix is not None and fix.x is not None:
             person = (fix.x, fix.y)
         else:
@@ -519,9 +576,12 @@ class Follower:
     def _ahead_on(self, path, x, y):
         """The first point of ``path`` a look-ahead from the robot at (x, y), or None when
         the rest of the path is closer than that."""
-        ahead = self.config.carrot_m if self.clearance_m >= self.config.slow_clearance_m else self.config.carrot_near_m
-        nearest = min(range(len(path)),
-                      key=lambda k: (path[k][0] - x) ** 2 + (path[k][1] - y) ** 2)
+        ahead = (
+            self.config.carrot_m
+            if self.clearance_m >= self.config.slow_clearance_m
+            else self.config.carrot_near_m
+        )
+        nearest = min(range(len(path)), key=lambda k: (path[k][0] - x) ** 2 + (path[k][1] - y) ** 2)
         for px, py in path[nearest:]:
             if math.hypot(px - x, py - y) >= ahead:
                 return px, py
@@ -534,14 +594,17 @@ class Follower:
         walking_away = max(self.person_away_mps, 0.0)
         if error_m >= 0 or walking_away > 0:
             facing = max(0.0, 1.0 - abs(bearing) / (math.pi / 3))
-            v_goal = max(min(walking_away + self.config.gain_v * error_m, self.config.v_max_mps), 0.0) * facing
+            v_goal = (
+                max(min(walking_away + self.config.gain_v * error_m, self.config.v_max_mps), 0.0)
+                * facing
+            )
         elif error_m < -self.config.back_off_m:
-            v_goal = max(self.config.gain_v * (error_m + self.config.back_off_m), -self.config.v_back_max_mps)
+            v_goal = max(
+                self.config.gain_v * (error_m + self.config.back_off_m), -self.config.v_back_max_mps
+            )
         else:
             v_goal = 0.0
         return v_goal, w_goal
-
-
 
 
 def free_travel_m(x, y, radius_m):

@@ -19,14 +19,31 @@ import cv2
 import numpy as np
 
 _UNKNOWN_COST = 3.0
-_STEPS = [(1, 0, 1.0), (-1, 0, 1.0), (0, 1, 1.0), (0, -1, 1.0),
-          (1, 1, math.sqrt(2)), (1, -1, math.sqrt(2)), (-1, 1, math.sqrt(2)),
-          (-1, -1, math.sqrt(2))]
+_STEPS = [
+    (1, 0, 1.0),
+    (-1, 0, 1.0),
+    (0, 1, 1.0),
+    (0, -1, 1.0),
+    (1, 1, math.sqrt(2)),
+    (1, -1, math.sqrt(2)),
+    (-1, 1, math.sqrt(2)),
+    (-1, -1, math.sqrt(2)),
+]
 
 
-def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_m=0.10,
-              max_cells=60000, inflate_m=0.5, inflation_cost=4.0, escape_m=0.3,
-              goal_reach=8):
+def plan_path(
+    grid,
+    start_xy,
+    goal_xy,
+    robot_radius_m=0.17,
+    margin_m=0.06,
+    cell_m=0.10,
+    max_cells=60000,
+    inflate_m=0.5,
+    inflation_cost=4.0,
+    escape_m=0.3,
+    goal_reach=8,
+):
     """Waypoints (x, y) from ``start_xy`` to ``goal_xy`` over ``grid``, or None."""
     pooled = _pooled(grid, robot_radius_m + margin_m, cell_m)
     if pooled is None:
@@ -52,8 +69,8 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
             return None
     # The robot is where it is, whatever the inflation says: it may leave from there.
     i0, j0 = max(0, start[0] - reach), max(0, start[1] - reach)
-    near = blocked[i0:start[0] + reach + 1, j0:start[1] + reach + 1]
-    near &= wall[i0:start[0] + reach + 1, j0:start[1] + reach + 1].astype(bool)
+    near = blocked[i0 : start[0] + reach + 1, j0 : start[1] + reach + 1]
+    near &= wall[i0 : start[0] + reach + 1, j0 : start[1] + reach + 1].astype(bool)
     blocked[start] = False
     best = {start: 0.0}
     came = {}
@@ -81,13 +98,24 @@ def plan_path(grid, start_xy, goal_xy, robot_radius_m=0.17, margin_m=0.06, cell_
     while path[-1] != start:
         path.append(came[path[-1]])
     path.reverse()
-    return [(grid.origin[0] + (j + 0.5) * res, grid.origin[1] + (i + 0.5) * res)
-            for i, j in path]
+    return [(grid.origin[0] + (j + 0.5) * res, grid.origin[1] + (i + 0.5) * res) for i, j in path]
 
 
-def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
-               robot_radius_m=0.17, margin_m=0.06, cell_m=0.10, escape_m=0.3,
-               skip_m=0.4, tried_m=0.6, approach_xy=None):
+def view_point(
+    grid,
+    start_xy,
+    target_xy,
+    tried=(),
+    near_m=0.7,
+    far_m=2.0,
+    robot_radius_m=0.17,
+    margin_m=0.06,
+    cell_m=0.10,
+    escape_m=0.3,
+    skip_m=0.4,
+    tried_m=0.6,
+    approach_xy=None,
+):
     """A spot (x, y) the robot can reach from ``start_xy`` between ``near_m`` and ``far_m``
     from ``target_xy`` with no mapped wall on the line of sight to it, nearest the robot
     and at least ``tried_m`` from every spot in ``tried``; None if there is none.
@@ -117,7 +145,7 @@ def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
         return None
     ring = int(math.ceil(far_m / res))
     i0, j0 = max(0, target[0] - ring), max(0, target[1] - ring)
-    cells = np.argwhere(space[i0:target[0] + ring + 1, j0:target[1] + ring + 1])
+    cells = np.argwhere(space[i0 : target[0] + ring + 1, j0 : target[1] + ring + 1])
     if len(cells) == 0:
         return None
     cells = cells + (i0, j0)
@@ -136,8 +164,7 @@ def view_point(grid, start_xy, target_xy, tried=(), near_m=0.7, far_m=2.0,
         return None
     if approach_xy is not None:
         # The approach point lies on open floor: only its own cell may be a wall's.
-        seen = clear & _sight_clear(grid, wall, res, xs, ys, approach_xy, 0.5 * res,
-                                    far_m + skip_m)
+        seen = clear & _sight_clear(grid, wall, res, xs, ys, approach_xy, 0.5 * res, far_m + skip_m)
         if seen.any():
             clear = seen
     sx, sy = start_xy
@@ -168,7 +195,7 @@ def _pooled(grid, grow_m, cell_m):
     h, w = classes.shape[0] // pool, classes.shape[1] // pool
     if h < 2 or w < 2:
         return None
-    blocks = classes[:h * pool, :w * pool].reshape(h, pool, w, pool)
+    blocks = classes[: h * pool, : w * pool].reshape(h, pool, w, pool)
     wall = (blocks == 100).any(axis=(1, 3)).astype(np.uint8)
     known = (blocks == 0).any(axis=(1, 3))
     res = grid.resolution * pool
@@ -178,8 +205,10 @@ def _pooled(grid, grow_m, cell_m):
 
 
 def _cell(grid, res, xy):
-    return (int(math.floor((xy[1] - grid.origin[1]) / res)),
-            int(math.floor((xy[0] - grid.origin[0]) / res)))
+    return (
+        int(math.floor((xy[1] - grid.origin[1]) / res)),
+        int(math.floor((xy[0] - grid.origin[0]) / res)),
+    )
 
 
 def _robot_space(blocked, start, reach):
@@ -203,7 +232,7 @@ def _nearest_cell(mask, target, reach, sight=None):
     for the bedroom).  Only when no cell is in sight (a goal inside a piece's outline)
     does the nearest of all do."""
     i0, j0 = max(0, target[0] - reach), max(0, target[1] - reach)
-    cells = np.argwhere(mask[i0:target[0] + reach + 1, j0:target[1] + reach + 1])
+    cells = np.argwhere(mask[i0 : target[0] + reach + 1, j0 : target[1] + reach + 1])
     if len(cells) == 0:
         return None
     cells = cells + (i0, j0)

@@ -107,9 +107,16 @@ class _OpenCvSource:
         cv2.utils.logging.setLogLevel(cv2.utils.logging.LOG_LEVEL_ERROR)
         if _is_url(source):
             timeout_ms = int(timeout_s * 1000)
-            cap = cv2.VideoCapture(source, cv2.CAP_FFMPEG,
-                                   [cv2.CAP_PROP_OPEN_TIMEOUT_MSEC, timeout_ms,
-                                    cv2.CAP_PROP_READ_TIMEOUT_MSEC, timeout_ms])
+            cap = cv2.VideoCapture(
+                source,
+                cv2.CAP_FFMPEG,
+                [
+                    cv2.CAP_PROP_OPEN_TIMEOUT_MSEC,
+                    timeout_ms,
+                    cv2.CAP_PROP_READ_TIMEOUT_MSEC,
+                    timeout_ms,
+                ],
+            )
         else:
             cap = cv2.VideoCapture(source)
         if not cap.isOpened():
@@ -119,9 +126,11 @@ class _OpenCvSource:
         height = int(cap.get(cv2.CAP_PROP_FRAME_HEIGHT))
         if width * height > MAX_FRAME_PIXELS:
             cap.release()
-            raise DeviceError(f"camera: {source!r} declares {width} x {height} frames, more "
-                              f"than the {MAX_FRAME_PIXELS} pixels (4096 x 4096) a frame may "
-                              "have (docs/limits.md); set the camera to a smaller size")
+            raise DeviceError(
+                f"camera: {source!r} declares {width} x {height} frames, more "
+                f"than the {MAX_FRAME_PIXELS} pixels (4096 x 4096) a frame may "
+                "have (docs/limits.md); set the camera to a smaller size"
+            )
         # A backend that has no codec tag answers 0 or -1: masked, never an OverflowError.
         fourcc = (int(cap.get(cv2.CAP_PROP_FOURCC)) & 0xFFFFFFFF).to_bytes(4, "little")
         return cls(cap, raw_jpeg=fourcc == b"MJPG" and cap.set(cv2.CAP_PROP_FORMAT, -1))
@@ -142,8 +151,12 @@ class _OpenCvSource:
     def properties(self) -> tuple[str, int, int, float]:
         import cv2
 
-        return (self._cap.getBackendName(), int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
-                int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT)), float(self._cap.get(cv2.CAP_PROP_FPS)))
+        return (
+            self._cap.getBackendName(),
+            int(self._cap.get(cv2.CAP_PROP_FRAME_WIDTH)),
+            int(self._cap.get(cv2.CAP_PROP_FRAME_HEIGHT)),
+            float(self._cap.get(cv2.CAP_PROP_FPS)),
+        )
 
     def release(self) -> None:
         self._cap.release()
@@ -195,7 +208,7 @@ class _MjpegPortSource:
         while not done():
             if self.parser.ended or self._runtime.monotonic() >= deadline:
                 return False
-            data = self._port.read(1)         # blocks up to the port's timeout
+            data = self._port.read(1)  # blocks up to the port's timeout
             if data:
                 data += self._port.read(self._port.in_waiting)
                 self._jpegs.extend(self.parser.feed(data))
@@ -222,7 +235,7 @@ class _MjpegPortSource:
         try:
             self._port.close()
         except (serial.SerialException, OSError):
-            pass    # a port whose device has gone may fail to close; it is gone either way
+            pass  # a port whose device has gone may fail to close; it is gone either way
 
 
 class CameraCapture(Driver):
@@ -243,10 +256,16 @@ class CameraCapture(Driver):
 
     name = "camera"
 
-    def __init__(self, source, clock: Callable[[], float] | None = None,
-                 backoff_s: tuple[float, float] = (0.5, 8.0), timeout_s: float = 5.0,
-                 log: Callable[[str], None] | None = None, runtime: Runtime = WALL,
-                 on_frame: Callable[[CameraFrame], None] | None = None) -> None:
+    def __init__(
+        self,
+        source,
+        clock: Callable[[], float] | None = None,
+        backoff_s: tuple[float, float] = (0.5, 8.0),
+        timeout_s: float = 5.0,
+        log: Callable[[str], None] | None = None,
+        runtime: Runtime = WALL,
+        on_frame: Callable[[CameraFrame], None] | None = None,
+    ) -> None:
         self.source = parse_source(source)
         self.on_frame = on_frame
         self._reader: Task | None = None
@@ -259,8 +278,12 @@ class CameraCapture(Driver):
         self._cap: _OpenCvSource | _MjpegPortSource | None = None
         self._backoff_s = self.backoff_min_s
         self._next_try = 0.0
-        self.is_file = isinstance(self.source, str) and not _is_url(self.source) \
-            and not self.source.startswith("/dev/") and os.path.exists(self.source)
+        self.is_file = (
+            isinstance(self.source, str)
+            and not _is_url(self.source)
+            and not self.source.startswith("/dev/")
+            and os.path.exists(self.source)
+        )
         self.ended = False
         self.frames = 0
         self.disconnects = 0
@@ -290,10 +313,14 @@ class CameraCapture(Driver):
         if _is_simulated(self.source):
             return "check the camera emulator runs on this kernel and its link is plugged in"
         if _is_url(self.source):
-            return ("check the camera is on the network and streaming, and the URL "
-                    "(try it in a browser)")
+            return (
+                "check the camera is on the network and streaming, and the URL "
+                "(try it in a browser)"
+            )
         if isinstance(self.source, int):
-            return f"check the camera is plugged in (ls /dev/video*) and index {self.source} is right"
+            return (
+                f"check the camera is plugged in (ls /dev/video*) and index {self.source} is right"
+            )
         return "check the path exists and is a video file OpenCV can read"
 
     def open(self) -> CameraCapture:
@@ -312,7 +339,7 @@ class CameraCapture(Driver):
         try:
             cap = self._try_open()
             error = f"camera: cannot reopen {self.source!r}; {self._hint()}"
-        except DeviceError as err:              # it came back declaring frames too large
+        except DeviceError as err:  # it came back declaring frames too large
             cap, error = None, str(err)
         if cap is None:
             self.last_error = error
@@ -332,7 +359,7 @@ class CameraCapture(Driver):
         if self._cap is None and not self._reconnect():
             self._runtime.sleep(RETRY_POLL_S)
             return None
-        assert self._cap is not None   # open, or _reconnect just opened it
+        assert self._cap is not None  # open, or _reconnect just opened it
         frame = self._cap.read()
         if frame is not None:
             self.frames += 1
@@ -369,7 +396,7 @@ class CameraCapture(Driver):
 
     def _read_frames(self) -> None:
         on_frame = self.on_frame
-        assert on_frame is not None   # start() checked
+        assert on_frame is not None  # start() checked
         while not self._stopping.is_set():
             got = self.read()
             if got is None:
@@ -381,15 +408,19 @@ class CameraCapture(Driver):
 
     def stats(self) -> dict[str, Any]:
         """Frames read and the source's losses, for the status document."""
-        return {"frames": self.frames, "disconnects": self.disconnects,
-                "reconnects": self.reconnects, "bad_frames": self.bad_frames}
+        return {
+            "frames": self.frames,
+            "disconnects": self.disconnects,
+            "reconnects": self.reconnects,
+            "bad_frames": self.bad_frames,
+        }
 
     def close(self) -> None:
         """Stop the reader (after the read it is in) and release the source."""
         self._stopping.set()
-        join_reader(self._reader, CLOSE_TIMEOUT_S, self._log,
-                    f"camera: the reader of {self.source}")
+        join_reader(
+            self._reader, CLOSE_TIMEOUT_S, self._log, f"camera: the reader of {self.source}"
+        )
         self._reader = None
         if self._cap is not None:
             self._release()
-

@@ -44,8 +44,12 @@ MODE_SETTLE_S = 0.1  # pause after a mode change before the next command
 
 #: Per model: default baud, axle length (m), streamed packet group and its size (bytes).
 MODELS = {
-    "create2": {"baud": 115200, "wheel_base_m": ROBOT.WHEEL_BASE / 1000.0, "group": 100,
-                "size": 80},
+    "create2": {
+        "baud": 115200,
+        "wheel_base_m": ROBOT.WHEEL_BASE / 1000.0,
+        "group": 100,
+        "size": 80,
+    },
     "create1": {"baud": 57600, "wheel_base_m": 0.258, "group": 6, "size": 52},
 }
 M_PER_COUNT = ROBOT.TICK_TO_DISTANCE / 1000.0
@@ -136,7 +140,7 @@ class StreamParser:
                 self.garbage_bytes += 1
                 del buf[0]
                 continue
-            out.append(bytes(buf[3:total - 1]))
+            out.append(bytes(buf[3 : total - 1]))
             del buf[:total]
             self.frames += 1
         return out
@@ -145,8 +149,16 @@ class StreamParser:
 class Reading:
     """What one stream frame says, in the units the driver needs."""
 
-    __slots__ = ("bump_left", "bump_right", "drop_left", "drop_right", "encoders",
-                 "distance_mm", "angle_deg", "mode")
+    __slots__ = (
+        "bump_left",
+        "bump_right",
+        "drop_left",
+        "drop_right",
+        "encoders",
+        "distance_mm",
+        "angle_deg",
+        "mode",
+    )
 
     @classmethod
     def create2(cls, payload):
@@ -192,8 +204,18 @@ class CreateDriver(Driver):
 
     name = "create"
 
-    def __init__(self, url, model="create2", baudrate=None, clock=None,
-                 on_odometry=None, watchdog_s=0.5, mode="safe", log=None, runtime=None):
+    def __init__(
+        self,
+        url,
+        model="create2",
+        baudrate=None,
+        clock=None,
+        on_odometry=None,
+        watchdog_s=0.5,
+        mode="safe",
+        log=None,
+        runtime=None,
+    ):
         if model not in MODELS:
             raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if mode not in ("safe", "full"):
@@ -208,9 +230,15 @@ class CreateDriver(Driver):
         self.watchdog_s = watchdog_s
         self.mode = mode
         self._log = log or (lambda message: None)
-        self.port = ReconnectingPort(url, baudrate or spec["baud"], timeout=0.05,
-                                     device="create", on_reconnect=self._initialise,
-                                     log=self._log, runtime=self._rt)
+        self.port = ReconnectingPort(
+            url,
+            baudrate or spec["baud"],
+            timeout=0.05,
+            device="create",
+            on_reconnect=self._initialise,
+            log=self._log,
+            runtime=self._rt,
+        )
         self.parser = StreamParser(spec["group"], spec["size"])
         self._decode = Reading.create2 if model == "create2" else Reading.create1
         self._bot = _Create2(self.port) if model == "create2" else None
@@ -220,8 +248,8 @@ class CreateDriver(Driver):
         self._pose = [0.0, 0.0, 0.0]
         self._last_encoders = None
         self._history = deque(maxlen=16)
-        self._command = (0.0, 0.0)    # what the caller asked for (v, w)
-        self._wheels = (0.0, 0.0)     # what the robot was last told (left, right) m/s
+        self._command = (0.0, 0.0)  # what the caller asked for (v, w)
+        self._wheels = (0.0, 0.0)  # what the robot was last told (left, right) m/s
         self._last_command_t = None
         self._bumped = False
         self._dropped = False
@@ -260,12 +288,20 @@ class CreateDriver(Driver):
         # yield in simulated time, and a drive command must never wait on this set-up.
         if self._bot is not None:
             bot = self._bot
-            steps = (bot.start, bot.full if self.mode == "full" else bot.safe,
-                     lambda: bot.SCI.write(148, (1, MODELS["create2"]["group"])))
+            steps = (
+                bot.start,
+                bot.full if self.mode == "full" else bot.safe,
+                lambda: bot.SCI.write(148, (1, MODELS["create2"]["group"])),
+            )
         else:
-            steps = [lambda data=data: self.port.write(data) for data in (
-                bytes([128]), bytes([132 if self.mode == "full" else 131]),
-                bytes([148, 1, MODELS["create1"]["group"]]))]
+            steps = [
+                lambda data=data: self.port.write(data)
+                for data in (
+                    bytes([128]),
+                    bytes([132 if self.mode == "full" else 131]),
+                    bytes([148, 1, MODELS["create1"]["group"]]),
+                )
+            ]
         for i, step in enumerate(steps):
             if i:
                 self._rt.sleep(MODE_SETTLE_S)
@@ -286,8 +322,7 @@ class CreateDriver(Driver):
     def close(self):
         """Stop the wheels, stop the stream and the reader, close the port."""
         self._stop.set()
-        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
-                    f"create: the reader on {self.url}")
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"create: the reader on {self.url}")
         if self.port.connected:
             self._send_wheels(0.0, 0.0)
             self._write(bytes([150, 0]))
@@ -295,10 +330,14 @@ class CreateDriver(Driver):
 
     def stats(self):
         """Frames, safety stops and the port's losses, for the status document."""
-        return {"frames": self.frames, "implausible_frames": self.implausible_frames,
-                "watchdog_stops": self.watchdog_stops,
-                "safety_stops": self.safety_stops, "disconnects": self.port.disconnects,
-                "reconnects": self.port.reconnects}
+        return {
+            "frames": self.frames,
+            "implausible_frames": self.implausible_frames,
+            "watchdog_stops": self.watchdog_stops,
+            "safety_stops": self.safety_stops,
+            "disconnects": self.port.disconnects,
+            "reconnects": self.port.reconnects,
+        }
 
     # -- commands ------------------------------------------------------------------------
 
@@ -356,7 +395,8 @@ class CreateDriver(Driver):
         self._bumped, self._dropped = reading.bumped, reading.dropped
         if (self._bumped, self._dropped) != was:
             moving_into = (self._dropped and self._wheels != (0.0, 0.0)) or (
-                self._bumped and sum(self._wheels) > 0)
+                self._bumped and sum(self._wheels) > 0
+            )
             if moving_into:
                 what = "wheel drop" if self._dropped else "bumper"
                 self._log(f"create: {what}; stopping the robot")
@@ -367,10 +407,15 @@ class CreateDriver(Driver):
         self._history.append((now, x, y, yaw))
         t0, x0, y0, yaw0 = self._history[0]
         dt = now - t0
-        v = (math.hypot(x - x0, y - y0) * _sign_forward(x - x0, y - y0, yaw) / dt) if dt > 0 else 0.0
+        v = (
+            (math.hypot(x - x0, y - y0) * _sign_forward(x - x0, y - y0, yaw) / dt)
+            if dt > 0
+            else 0.0
+        )
         w = ((yaw - yaw0) / dt) if dt > 0 else 0.0
-        odom = Odometry(t=now, x=x, y=y, yaw=wrap_mod(yaw), v_mps=v, w_rps=w,
-                        bumped=bool(self._bumped))
+        odom = Odometry(
+            t=now, x=x, y=y, yaw=wrap_mod(yaw), v_mps=v, w_rps=w, bumped=bool(self._bumped)
+        )
         self.latest = odom
         if self.on_odometry:
             self.on_odometry(odom)
@@ -381,22 +426,22 @@ class CreateDriver(Driver):
             if self._last_encoders is None:
                 self._last_encoders = reading.encoders
                 return
-            left, right = (((now - before + 0x8000) & 0xFFFF) - 0x8000
-                           for now, before in zip(reading.encoders, self._last_encoders))
+            left, right = (
+                ((now - before + 0x8000) & 0xFFFF) - 0x8000
+                for now, before in zip(reading.encoders, self._last_encoders)
+            )
             self._last_encoders = reading.encoders
             left_m, right_m = left * M_PER_COUNT, right * M_PER_COUNT
             distance, turn = (left_m + right_m) / 2.0, (right_m - left_m) / self.wheel_base_m
         else:
             distance, turn = reading.distance_mm / 1000.0, math.radians(reading.angle_deg)
         if abs(distance) + abs(turn) * self.wheel_base_m / 2.0 > MAX_FRAME_TRAVEL_M:
-            self.implausible_frames += 1       # the faster wheel's travel, beyond reach
+            self.implausible_frames += 1  # the faster wheel's travel, beyond reach
             return
         heading = self._pose[2] + turn / 2.0
         self._pose[0] += distance * math.cos(heading)
         self._pose[1] += distance * math.sin(heading)
         self._pose[2] += turn
-
-
 
 
 def _sign_forward(dx, dy, yaw):
@@ -424,23 +469,30 @@ def probe(port_url, out, baudrate=None):
             raise DeviceError(
                 f"create: no reply from {port_url} at {baud} baud to a sensor query; check the "
                 "robot is switched on, the cable, and the baud (Create 2: 115200, "
-                "Create 1: 57600)")
+                "Create 1: 57600)"
+            )
         mode, millivolts, charge, capacity = struct.unpack(">BHHH", reply)
         if mode > 3 or not 5000 < millivolts < 20000:
-            raise DeviceError(f"create: garbled reply from {port_url} at {baud} baud; check "
-                              "the baud (Create 2: 115200, Create 1: 57600)")
+            raise DeviceError(
+                f"create: garbled reply from {port_url} at {baud} baud; check "
+                "the baud (Create 2: 115200, Create 1: 57600)"
+            )
         port.write(bytes([149, 3, 7, 43, 44]))
         extra = port.read(5)
-        model = "Create 2 (encoder packets 43/44 answer)" if len(extra) == 5 else \
-            "Create 1 (no encoder packets)"
-        out.write(f"create on {port_url} at {baud} baud: {model}, "
-                  f"OI mode {MODE_NAMES[mode]}\n")
+        model = (
+            "Create 2 (encoder packets 43/44 answer)"
+            if len(extra) == 5
+            else "Create 1 (no encoder packets)"
+        )
+        out.write(f"create on {port_url} at {baud} baud: {model}, OI mode {MODE_NAMES[mode]}\n")
         line = f"  battery {millivolts / 1000:.2f} V, charge {charge}/{capacity} mAh"
         if len(extra) == 5:
             bits, left, right = struct.unpack(">BHH", extra)
             bumpers = [name for bit, name in ((2, "left"), (1, "right")) if bits & bit]
-            line += (f"; encoders left {left} right {right}; bumpers pressed: "
-                     f"{', '.join(bumpers) or 'none'}")
+            line += (
+                f"; encoders left {left} right {right}; bumpers pressed: "
+                f"{', '.join(bumpers) or 'none'}"
+            )
         out.write(line + "\n")
     except LINE_LOST as err:
         raise hung_up("create", port_url, err) from err

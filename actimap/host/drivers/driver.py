@@ -30,8 +30,9 @@ class _Joinable(Protocol):
     def is_alive(self) -> bool: ...
 
 
-def join_reader(reader: _Joinable | None, timeout_s: float, log: Callable[[str], None],
-                what: str) -> bool:
+def join_reader(
+    reader: _Joinable | None, timeout_s: float, log: Callable[[str], None], what: str
+) -> bool:
     """Wait at most ``timeout_s`` for a driver's reader to end; True when it did.
 
     A reader stuck in a read (a device that stopped answering mid-frame, a port the kernel

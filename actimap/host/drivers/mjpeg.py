@@ -47,8 +47,10 @@ class MjpegError(ValueError):
 def request(path: str = "/stream.mjpg", host: str = "camera") -> bytes:
     """The HTTP/1.0 GET a client sends for the stream (what OpenCV's FFmpeg backend sends,
     less its optional headers)."""
-    return (f"GET {path} HTTP/1.0\r\nHost: {host}\r\nUser-Agent: actimap\r\n"
-            "Accept: multipart/x-mixed-replace\r\n\r\n").encode("latin-1")
+    return (
+        f"GET {path} HTTP/1.0\r\nHost: {host}\r\nUser-Agent: actimap\r\n"
+        "Accept: multipart/x-mixed-replace\r\n\r\n"
+    ).encode("latin-1")
 
 
 def _headers(lines: list[bytes]) -> dict[str, str]:
@@ -72,8 +74,7 @@ class MjpegParser:
     the closing delimiter (``--BOUNDARY--``) has arrived.
     """
 
-    def __init__(self, boundary: bytes | None = None,
-                 max_part_bytes: int = MAX_PART_BYTES) -> None:
+    def __init__(self, boundary: bytes | None = None, max_part_bytes: int = MAX_PART_BYTES) -> None:
         self.status: int | None = None if boundary is None else 200
         self.headers: dict[str, str] = {}
         self.boundary: bytes | None = None
@@ -83,7 +84,7 @@ class MjpegParser:
         self.skipped = 0
         self.ended = False
         self._buf = bytearray()
-        self._eat_crlf = False       # a part's trailing CRLF may still be to come
+        self._eat_crlf = False  # a part's trailing CRLF may still be to come
         if boundary is not None:
             self._set_boundary(boundary)
 
@@ -110,7 +111,7 @@ class MjpegParser:
         while not self.ended:
             if self._eat_crlf:
                 if self._buf in (b"", b"\r"):
-                    break                       # wait: the CRLF may be on its way
+                    break  # wait: the CRLF may be on its way
                 self._eat_crlf = False
                 if self._buf.startswith(b"\r\n"):
                     del self._buf[:2]
@@ -126,21 +127,21 @@ class MjpegParser:
         buf = self._buf
         start = buf.find(b"HTTP/")
         if start < 0:
-            self._skip(max(0, len(buf) - 4))    # keep what may begin "HTTP/"
+            self._skip(max(0, len(buf) - 4))  # keep what may begin "HTTP/"
             return None
         self._skip(start)
         end = buf.find(b"\r\n\r\n", 0, MAX_HEAD_BYTES)
         if end < 0:
             if len(buf) < MAX_HEAD_BYTES:
                 return None
-            self._skip(1)                       # no head ends here: hunt on
+            self._skip(1)  # no head ends here: hunt on
             return b""
         lines = bytes(buf[:end]).split(b"\r\n")
         match = _STATUS_LINE.fullmatch(lines[0])
         if match is None:
             self._skip(1)
             return b""
-        del buf[:end + 4]
+        del buf[: end + 4]
         self.status = int(match.group(1))
         self.headers = _headers(lines[1:])
         if self.status != 200:
@@ -164,24 +165,24 @@ class MjpegParser:
         after = len(marker)
         if len(buf) < after + 2:
             return None
-        if buf[after:after + 2] == b"--":
+        if buf[after : after + 2] == b"--":
             self.ended = True
             return None
         head_end = buf.find(b"\r\n\r\n", after, after + MAX_PART_HEAD_BYTES)
         if head_end < 0:
-            if len(buf) < after + MAX_PART_HEAD_BYTES and buf[after:after + 2] == b"\r\n":
+            if len(buf) < after + MAX_PART_HEAD_BYTES and buf[after : after + 2] == b"\r\n":
                 return None
             self._skip(1)
             return b""
         body = head_end + 4
         length = self._length(_headers(bytes(buf[after:head_end]).split(b"\r\n")))
         early = buf.find(self._delimiter, body)
-        if length is None:                     # no usable length: up to the delimiter
+        if length is None:  # no usable length: up to the delimiter
             if early < 0:
                 return None if len(buf) - body <= self.max_part_bytes else self._reject()
             end = early
         elif 0 <= early < body + length:
-            return self._reject()               # the delimiter came first: length is wrong
+            return self._reject()  # the delimiter came first: length is wrong
         elif len(buf) < body + length:
             return None
         else:
@@ -216,7 +217,7 @@ def jpeg_size(jpeg: bytes) -> tuple[int, int] | None:
         if jpeg[i] != 0xFF:
             return None
         marker = jpeg[i + 1]
-        if marker == 0xFF:                                    # fill byte
+        if marker == 0xFF:  # fill byte
             i += 1
         elif marker in (0x01, 0xD8) or 0xD0 <= marker <= 0xD7:  # markers with no segment
             i += 2
@@ -224,7 +225,7 @@ def jpeg_size(jpeg: bytes) -> tuple[int, int] | None:
             if i + 9 > end:
                 return None
             return (jpeg[i + 7] << 8 | jpeg[i + 8], jpeg[i + 5] << 8 | jpeg[i + 6])
-        elif marker == 0xDA:                                  # a scan, no frame header yet
+        elif marker == 0xDA:  # a scan, no frame header yet
             return None
         else:
             i += 2 + (jpeg[i + 2] << 8 | jpeg[i + 3])

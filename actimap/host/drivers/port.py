@@ -39,8 +39,10 @@ LINE_LOST = (serial.SerialException, OSError, termios.error)
 
 def hung_up(device: str, url: str, err: BaseException) -> DeviceError:
     """The one-line DeviceError for a line that went away part-way through a probe."""
-    return DeviceError(f"{device}: {url} hung up mid-probe ({_reason(err)}); check the cable "
-                       "and the device's power, then probe again")
+    return DeviceError(
+        f"{device}: {url} hung up mid-probe ({_reason(err)}); check the cable "
+        "and the device's power, then probe again"
+    )
 
 
 def _reason(err):
@@ -51,8 +53,10 @@ def _reason(err):
 def _hint(url):
     if url.startswith("socket://"):
         return "check the device is powered, on the network, and the host:port is right"
-    return ("check the cable is plugged in, the path is right (ls /dev/tty*), "
-            "and you may open it (dialout group)")
+    return (
+        "check the cable is plugged in, the path is right (ls /dev/tty*), "
+        "and you may open it (dialout group)"
+    )
 
 
 class ReconnectingPort:
@@ -65,8 +69,18 @@ class ReconnectingPort:
     :meth:`open` or a read, never inside :meth:`write`.
     """
 
-    def __init__(self, url, baudrate=115200, timeout=0.1, device="device",
-                 on_reconnect=None, backoff_s=(0.1, 5.0), clock=None, log=None, runtime=None):
+    def __init__(
+        self,
+        url,
+        baudrate=115200,
+        timeout=0.1,
+        device="device",
+        on_reconnect=None,
+        backoff_s=(0.1, 5.0),
+        clock=None,
+        log=None,
+        runtime=None,
+    ):
         self.url = url
         self.baudrate = baudrate
         self.timeout = timeout

@@ -90,13 +90,16 @@ class ScanGeometry:
         if not 1 <= self.ares <= MAX_STEP:
             raise ValueError(f"PP reply: ARES {self.ares} is not 1 to {MAX_STEP} steps a turn")
         if not 0 <= self.amin <= self.amax <= MAX_STEP:
-            raise ValueError(f"PP reply: AMIN {self.amin} and AMAX {self.amax} are not "
-                             f"0 <= AMIN <= AMAX <= {MAX_STEP}")
+            raise ValueError(
+                f"PP reply: AMIN {self.amin} and AMAX {self.amax} are not "
+                f"0 <= AMIN <= AMAX <= {MAX_STEP}"
+            )
         if not 0 <= self.afrt <= MAX_STEP:
             raise ValueError(f"PP reply: AFRT {self.afrt} is not 0 to {MAX_STEP}")
         if not 0 <= self.dmin_mm < self.dmax_mm:
-            raise ValueError(f"PP reply: DMIN {self.dmin_mm} and DMAX {self.dmax_mm} are not "
-                             "0 <= DMIN < DMAX mm")
+            raise ValueError(
+                f"PP reply: DMIN {self.dmin_mm} and DMAX {self.dmax_mm} are not 0 <= DMIN < DMAX mm"
+            )
         if not 1 <= self.scan_rpm <= MAX_SCAN_RPM:
             raise ValueError(f"PP reply: SCAN {self.scan_rpm} is not 1 to {MAX_SCAN_RPM} rpm")
 
@@ -133,8 +136,19 @@ class ScipDriver(Driver):
     STALL_PERIODS = 16
     name = "hokuyo"
 
-    def __init__(self, url, baudrate=115200, clock=None, on_scan=None, cluster=1,
-                 steps=None, reply_timeout_s=1.0, tm_samples=5, log=None, runtime=None):
+    def __init__(
+        self,
+        url,
+        baudrate=115200,
+        clock=None,
+        on_scan=None,
+        cluster=1,
+        steps=None,
+        reply_timeout_s=1.0,
+        tm_samples=5,
+        log=None,
+        runtime=None,
+    ):
         self.url = url
         #: deadlines, pauses and the reader thread (WALL, or world time when simulated)
         self._rt = runtime or WALL
@@ -145,9 +159,15 @@ class ScipDriver(Driver):
         self.reply_timeout_s = reply_timeout_s
         self.tm_samples = tm_samples
         self._log = log or (lambda message: None)
-        self.port = ReconnectingPort(url, baudrate, timeout=0.05, device="hokuyo",
-                                     on_reconnect=self._on_reopen, log=self._log,
-                                     runtime=self._rt)
+        self.port = ReconnectingPort(
+            url,
+            baudrate,
+            timeout=0.05,
+            device="hokuyo",
+            on_reconnect=self._on_reopen,
+            log=self._log,
+            runtime=self._rt,
+        )
         self.identity = {}
         self.geometry = None
         self.request = None
@@ -206,7 +226,7 @@ class ScipDriver(Driver):
             end = self._rx.find(b"\n\n")
             if end >= 0:
                 block = bytes(self._rx[:end])
-                del self._rx[:end + 2]
+                del self._rx[: end + 2]
                 return block
             if self._rt.monotonic() >= deadline_wall:
                 return None
@@ -343,7 +363,9 @@ class ScipDriver(Driver):
         if reply is None:
             raise DeviceError(f"hokuyo: {self.url} did not acknowledge MD")
         if len(reply) < 2 or reply[1][:2] != b"00":
-            self._count_failure("status " + (reply[1:2] or [b"??"])[0][:2].decode("ascii", "replace"))
+            self._count_failure(
+                "status " + (reply[1:2] or [b"??"])[0][:2].decode("ascii", "replace")
+            )
             return False
         return True
 
@@ -361,7 +383,7 @@ class ScipDriver(Driver):
             if end < 0:
                 break
             block = bytes(self._rx[:end])
-            del self._rx[:end + 2]
+            del self._rx[: end + 2]
             scan = self._stream_block(block)
             if scan is not None:
                 out.append(scan)
@@ -398,8 +420,10 @@ class ScipDriver(Driver):
             if self.poll():
                 last_good = self.clock()
             elif self.clock() - last_good > self.STALL_PERIODS * self.geometry.scan_time_s:
-                self._log(f"hokuyo: no scan from {self.url} for "
-                          f"{self.STALL_PERIODS} periods; restarting the stream")
+                self._log(
+                    f"hokuyo: no scan from {self.url} for "
+                    f"{self.STALL_PERIODS} periods; restarting the stream"
+                )
                 self.restarts += 1
                 last_good = None
 
@@ -424,18 +448,22 @@ class ScipDriver(Driver):
     def close(self):
         """Stop streaming, switch the laser off, close the port."""
         self._running.set()
-        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
-                    f"hokuyo: the reader on {self.url}")
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"hokuyo: the reader on {self.url}")
         if self.port.connected:
             self.port.write(b"QT\n")
         self.port.close()
 
     def stats(self):
         """Stream counters and the port's losses, for the status document."""
-        return {"scans": self.scans, "garbage_bytes": self.garbage_bytes,
-                "bad_blocks": self.bad_blocks, "timestamp_jumps": self.timestamp_jumps,
-                "restarts": self.restarts,
-                "disconnects": self.port.disconnects, "reconnects": self.port.reconnects}
+        return {
+            "scans": self.scans,
+            "garbage_bytes": self.garbage_bytes,
+            "bad_blocks": self.bad_blocks,
+            "timestamp_jumps": self.timestamp_jumps,
+            "restarts": self.restarts,
+            "disconnects": self.port.disconnects,
+            "reconnects": self.port.reconnects,
+        }
 
 
 def probe(port_url, out, baudrate=None):
@@ -445,22 +473,30 @@ def probe(port_url, out, baudrate=None):
         driver.open()
         g = driver.geometry
         ident = driver.identity
-        out.write(f"hokuyo on {port_url}: {ident.get('PROD', g.model)} firmware "
-                  f"{ident.get('FIRM', '?')} serial {ident.get('SERI', '?')} "
-                  f"({ident.get('PROT', 'SCIP 2.0')})\n")
-        out.write(f"  {g.amax - g.amin + 1} steps {math.degrees(g.angle_rad(g.amin)):+.1f}° to "
-                  f"{math.degrees(g.angle_rad(g.amax)):+.1f}°, {g.dmin_mm}–{g.dmax_mm} mm, "
-                  f"{g.scan_time_s * 1000:.0f} ms/scan\n")
+        out.write(
+            f"hokuyo on {port_url}: {ident.get('PROD', g.model)} firmware "
+            f"{ident.get('FIRM', '?')} serial {ident.get('SERI', '?')} "
+            f"({ident.get('PROT', 'SCIP 2.0')})\n"
+        )
+        out.write(
+            f"  {g.amax - g.amin + 1} steps {math.degrees(g.angle_rad(g.amin)):+.1f}° to "
+            f"{math.degrees(g.angle_rad(g.amax)):+.1f}°, {g.dmin_mm}–{g.dmax_mm} mm, "
+            f"{g.scan_time_s * 1000:.0f} ms/scan\n"
+        )
         scan = driver.single_scan()
         if scan is None:
-            raise DeviceError(f"hokuyo: {port_url} answered but sent no valid scan to GD; "
-                              "check the laser (II shows LASR) and the cable")
+            raise DeviceError(
+                f"hokuyo: {port_url} answered but sent no valid scan to GD; "
+                "check the laser (II shows LASR) and the cable"
+            )
         valid = np.isfinite(scan.ranges)
         nearest = int(np.nanargmin(np.where(valid, scan.ranges, np.inf))) if valid.any() else None
         line = f"  scan: {int(valid.sum())}/{len(scan.ranges)} valid ranges"
         if nearest is not None:
-            line += (f", nearest {scan.ranges[nearest]:.2f} m at "
-                     f"{math.degrees(scan.angles[nearest]):+.1f}°")
+            line += (
+                f", nearest {scan.ranges[nearest]:.2f} m at "
+                f"{math.degrees(scan.angles[nearest]):+.1f}°"
+            )
         out.write(line + "\n")
     finally:
         driver.close()

@@ -78,16 +78,19 @@ def _status(reply: list[bytes] | None) -> bytes:
     return reply[1] if reply and len(reply) > 1 else b""
 
 
-def connect_sequence(tm_samples: int,
-                     geometry_from: Callable[[dict], Any]) -> Generator[Step, Any, Connected]:
+def connect_sequence(
+    tm_samples: int, geometry_from: Callable[[dict], Any]
+) -> Generator[Step, Any, Connected]:
     """The whole sequence; ``geometry_from(pp_info)`` builds the geometry (a ValueError
     there — figures no scanner has — ends the sequence as a ConnectError)."""
     yield Write(LF)
     yield Drain(DRAIN_S)
     reply = yield Command(b"QT")
     if reply is None:
-        raise ConnectError("no reply from {url} to QT; check the sensor is powered (USB bus "
-                           "power, or its 12 V supply) and the port/address")
+        raise ConnectError(
+            "no reply from {url} to QT; check the sensor is powered (USB bus "
+            "power, or its 12 V supply) and the port/address"
+        )
     status = _status(reply)
     if status == b"0Ee":
         yield Command(b"TM2")
@@ -130,8 +133,7 @@ def time_sync(tm_samples: int) -> Generator[Step, Any, float]:
     return best[1]
 
 
-def drive(sequence: Generator[Step, Any, Connected],
-          perform: Callable[[Step], Any]) -> Connected:
+def drive(sequence: Generator[Step, Any, Connected], perform: Callable[[Step], Any]) -> Connected:
     """Run ``sequence`` to its end, ``perform(step)`` doing each step's I/O and returning
     its answer; the sequence's result (a ConnectError propagates)."""
     answer = None

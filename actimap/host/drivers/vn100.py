@@ -21,8 +21,20 @@ from actimap.protocol import vn100 as codec
 
 DEFAULT_BAUD = 115200
 #: Async headers the sensor may be streaming between replies.
-ASYNC_HEADERS = ("VNYMR", "VNYPR", "VNQTN", "VNQMR", "VNMAG", "VNACC", "VNGYR", "VNMAR",
-                 "VNYBA", "VNYIA", "VNIMU", "VNDTV")
+ASYNC_HEADERS = (
+    "VNYMR",
+    "VNYPR",
+    "VNQTN",
+    "VNQMR",
+    "VNMAG",
+    "VNACC",
+    "VNGYR",
+    "VNMAR",
+    "VNYBA",
+    "VNYIA",
+    "VNIMU",
+    "VNDTV",
+)
 
 
 class Vn100:
@@ -38,8 +50,11 @@ class Vn100:
         self.skipped_lines = 0
 
     def open(self):
-        tried = [self.requested_baud] if self.requested_baud else \
-            [DEFAULT_BAUD] + [b for b in codec.BAUD_RATES if b != DEFAULT_BAUD]
+        tried = (
+            [self.requested_baud]
+            if self.requested_baud
+            else [DEFAULT_BAUD] + [b for b in codec.BAUD_RATES if b != DEFAULT_BAUD]
+        )
         for baud in tried:
             if self.port is None:
                 self.port = open_port(self.url, baud, timeout=0.05, device="vn100")
@@ -56,8 +71,10 @@ class Vn100:
                 return self
         rates = ", ".join(str(b) for b in tried)
         self.close()
-        raise DeviceError(f"vn100: no answer on {self.url} at {rates} baud; check the "
-                          "sensor's power and that TX/RX are not swapped (or pass --baud)")
+        raise DeviceError(
+            f"vn100: no answer on {self.url} at {rates} baud; check the "
+            "sensor's power and that TX/RX are not swapped (or pass --baud)"
+        )
 
     def request(self, body, timeout_s=None):
         """Send one command; its reply Sentence, or None on timeout.
@@ -74,9 +91,11 @@ class Vn100:
         while time.monotonic() < deadline:
             for line in self.reader.feed(self.port.read(256)):
                 if bytes(line).rstrip(b"\r\n") == sent.rstrip(b"\r\n"):
-                    raise DeviceError(f"vn100: {self.url} sends back what it is sent (an "
-                                      "echo, not a sensor); check that TX and RX are not "
-                                      "tied together")
+                    raise DeviceError(
+                        f"vn100: {self.url} sends back what it is sent (an "
+                        "echo, not a sensor); check that TX and RX are not "
+                        "tied together"
+                    )
                 try:
                     sentence = codec.parse(line)
                 except codec.Vn100Error:
@@ -96,10 +115,12 @@ class Vn100:
         return reply.fields[1:]
 
     def identity(self):
-        return {"model": self.read_register(1)[0],
-                "hardware_revision": self.read_register(2)[0],
-                "serial_number": self.read_register(3)[0],
-                "firmware": self.read_register(4)[0]}
+        return {
+            "model": self.read_register(1)[0],
+            "hardware_revision": self.read_register(2)[0],
+            "serial_number": self.read_register(3)[0],
+            "firmware": self.read_register(4)[0],
+        }
 
     def read_ymr(self):
         """One register-27 reading in SI/REP-103: (attitude_rad, accel_mps2, gyro_rps, mag_t).
@@ -127,11 +148,16 @@ def ymr_to_si(ypr_deg, mag_gauss, accel_mps2, gyro_rps):
     """
     values = list(ypr_deg) + list(accel_mps2) + list(gyro_rps) + list(mag_gauss)
     lsb = motion.SAMPLE_LSB_MICRO
-    sample = array("h", [max(-32768, min(32767, int(round(v * 1e6 / lsb[i]))))
-                         for i, v in enumerate(values)])
+    sample = array(
+        "h", [max(-32768, min(32767, int(round(v * 1e6 / lsb[i])))) for i, v in enumerate(values)]
+    )
     si = motion.motion_to_si(motion.MotionBatch(0, 0, 0, 0, 0, 0, sample))
-    return (tuple(si.attitude_rad[0].tolist()), tuple(si.accel_mps2[0].tolist()),
-            tuple(si.gyro_rps[0].tolist()), tuple(si.mag_t[0].tolist()))
+    return (
+        tuple(si.attitude_rad[0].tolist()),
+        tuple(si.accel_mps2[0].tolist()),
+        tuple(si.gyro_rps[0].tolist()),
+        tuple(si.mag_t[0].tolist()),
+    )
 
 
 def probe(port_url, out, baudrate=None, readings=3):
@@ -143,16 +169,20 @@ def probe(port_url, out, baudrate=None, readings=3):
         note = ""
         if baudrate is None and sensor.baudrate != DEFAULT_BAUD:
             note = f" (not the default {DEFAULT_BAUD}: its saved baud rate)"
-        out.write(f"vn100 on {port_url} at {sensor.baudrate} baud{note}: {ident['model']} "
-                  f"hardware {ident['hardware_revision']}, firmware {ident['firmware']}, "
-                  f"serial {ident['serial_number']}\n")
+        out.write(
+            f"vn100 on {port_url} at {sensor.baudrate} baud{note}: {ident['model']} "
+            f"hardware {ident['hardware_revision']}, firmware {ident['firmware']}, "
+            f"serial {ident['serial_number']}\n"
+        )
         for _ in range(readings):
             attitude, accel, gyro, _mag = sensor.read_ymr()
             roll, pitch, yaw = (math.degrees(a) for a in attitude)
-            out.write(f"  roll {roll:+7.2f}° pitch {pitch:+7.2f}° yaw {yaw:+7.2f}°  accel "
-                      f"({accel[0]:+.2f}, {accel[1]:+.2f}, {accel[2]:+.2f}) m/s²  gyro "
-                      f"({gyro[0]:+.3f}, {gyro[1]:+.3f}, {gyro[2]:+.3f}) rad/s\n")
-    except codec.Vn100Error as err:     # an error reply, or a reading no VN-100 gives
+            out.write(
+                f"  roll {roll:+7.2f}° pitch {pitch:+7.2f}° yaw {yaw:+7.2f}°  accel "
+                f"({accel[0]:+.2f}, {accel[1]:+.2f}, {accel[2]:+.2f}) m/s²  gyro "
+                f"({gyro[0]:+.3f}, {gyro[1]:+.3f}, {gyro[2]:+.3f}) rad/s\n"
+            )
+    except codec.Vn100Error as err:  # an error reply, or a reading no VN-100 gives
         raise DeviceError(f"vn100 on {port_url}: {err}") from err
     except LINE_LOST as err:
         raise hung_up("vn100", port_url, err) from err

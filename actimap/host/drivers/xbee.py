@@ -148,7 +148,7 @@ class NodeStats:
         self.node_id = node_id
         self.location = None
         self.samples = 0
-        self.accel_samples = 0          # of ``samples``: accelerometer-only (kind 4)
+        self.accel_samples = 0  # of ``samples``: accelerometer-only (kind 4)
         self.batches = 0
         self.statuses = 0
         self.lost_batches = 0
@@ -161,9 +161,9 @@ class NodeStats:
         self.last_sample_t = -math.inf
         self.restarts = 0
         self._last_seq = None
-        self._seen = 0                  # bit k: batch (newest − k) received
+        self._seen = 0  # bit k: batch (newest − k) received
         self._last_node_ms = None
-        self._wrapped_ms = 0            # what the node clock's wraps so far add up to
+        self._wrapped_ms = 0  # what the node clock's wraps so far add up to
         self.clock = ClockAlignment()
 
     def track_sequence(self, seq):
@@ -206,7 +206,7 @@ class NodeStats:
         last = self._last_node_ms
         if last is not None and newest < last:
             if last - newest > NODE_CLOCK_PERIOD_MS // 2:
-                self._wrapped_ms += NODE_CLOCK_PERIOD_MS    # the clock wrapped
+                self._wrapped_ms += NODE_CLOCK_PERIOD_MS  # the clock wrapped
                 node_ms += NODE_CLOCK_PERIOD_MS
                 newest += NODE_CLOCK_PERIOD_MS
             elif last - newest > 1000:
@@ -217,19 +217,28 @@ class NodeStats:
                 node_ms -= self._wrapped_ms
                 newest -= self._wrapped_ms
                 self._wrapped_ms = 0
-                last = None         # its clock is new: what came before says nothing
+                last = None  # its clock is new: what came before says nothing
         self._last_node_ms = newest if last is None else max(newest, last)
         return node_ms
 
     def as_dict(self):
-        return {"node_id": self.node_id, "location": self.location, "samples": self.samples,
-                "accel_samples": self.accel_samples, "batches": self.batches, "statuses": self.statuses,
-                "lost_batches": self.lost_batches, "late_batches": self.late_batches,
-                "duplicates": self.duplicates,
-                "bad_frames": self.bad_frames, "rssi_dbm": self.rssi_dbm,
-                "power_state": self.power_state, "restarts": self.restarts,
-                "clock_offset_s": self.clock.offset_s,
-                "clock_drift_ppm": self.clock.drift_ppm if self.clock.ready else None}
+        return {
+            "node_id": self.node_id,
+            "location": self.location,
+            "samples": self.samples,
+            "accel_samples": self.accel_samples,
+            "batches": self.batches,
+            "statuses": self.statuses,
+            "lost_batches": self.lost_batches,
+            "late_batches": self.late_batches,
+            "duplicates": self.duplicates,
+            "bad_frames": self.bad_frames,
+            "rssi_dbm": self.rssi_dbm,
+            "power_state": self.power_state,
+            "restarts": self.restarts,
+            "clock_offset_s": self.clock.offset_s,
+            "clock_drift_ppm": self.clock.drift_ppm if self.clock.ready else None,
+        }
 
 
 def _reader_counter(name, doc):
@@ -250,9 +259,18 @@ class XBeeCoordinator(Driver):
 
     name = "xbee"
 
-    def __init__(self, url, baudrate=115200, nodes=None, clock=None,
-                 on_message=None, log=None, reply_timeout_s=1.0, backoff_s=(0.1, 5.0),
-                 runtime=None):
+    def __init__(
+        self,
+        url,
+        baudrate=115200,
+        nodes=None,
+        clock=None,
+        on_message=None,
+        log=None,
+        reply_timeout_s=1.0,
+        backoff_s=(0.1, 5.0),
+        runtime=None,
+    ):
         self.url = url
         self.baudrate = baudrate
         if nodes is None or isinstance(nodes, dict):
@@ -265,9 +283,16 @@ class XBeeCoordinator(Driver):
         self.on_message = on_message
         self.reply_timeout_s = reply_timeout_s
         self._log = log or (lambda message: None)
-        self.port = ReconnectingPort(url, baudrate, timeout=0.05, device="xbee",
-                                     on_reconnect=self._on_reopen, backoff_s=backoff_s,
-                                     log=self._log, runtime=self._rt)
+        self.port = ReconnectingPort(
+            url,
+            baudrate,
+            timeout=0.05,
+            device="xbee",
+            on_reconnect=self._on_reopen,
+            backoff_s=backoff_s,
+            log=self._log,
+            runtime=self._rt,
+        )
         self.reader = codec.FrameReader(escaped=True)
         self.identity = {}
         self.nodes = {}
@@ -296,12 +321,19 @@ class XBeeCoordinator(Driver):
 
     def stats(self):
         """Link and per-node statistics, as plain data."""
-        return {"frames": self.frames, "garbage_bytes": self.garbage_bytes,
-                "bad_checksum": self.bad_checksum, "bad_length": self.bad_length,
-                "truncated": self.truncated, "bad_payloads": self.bad_payloads,
-                "unknown_senders": self.unknown_senders, "other_frames": self.other_frames,
-                "disconnects": self.port.disconnects, "reconnects": self.port.reconnects,
-                "nodes": {nid: s.as_dict() for nid, s in sorted(self.nodes.items())}}
+        return {
+            "frames": self.frames,
+            "garbage_bytes": self.garbage_bytes,
+            "bad_checksum": self.bad_checksum,
+            "bad_length": self.bad_length,
+            "truncated": self.truncated,
+            "bad_payloads": self.bad_payloads,
+            "unknown_senders": self.unknown_senders,
+            "other_frames": self.other_frames,
+            "disconnects": self.port.disconnects,
+            "reconnects": self.port.reconnects,
+            "nodes": {nid: s.as_dict() for nid, s in sorted(self.nodes.items())},
+        }
 
     # -- opening -------------------------------------------------------------------------
     def open(self):
@@ -333,9 +365,11 @@ class XBeeCoordinator(Driver):
             reply = self._at_replies.pop(frame_id, None)
             if reply is not None:
                 if reply.status != 0:
-                    raise DeviceError(f"xbee: AT{command} on {self.url} failed with status "
-                                      f"{reply.status}; check the module's firmware "
-                                      "(802.15.4, API mode 2)")
+                    raise DeviceError(
+                        f"xbee: AT{command} on {self.url} failed with status "
+                        f"{reply.status}; check the module's firmware "
+                        "(802.15.4, API mode 2)"
+                    )
                 return reply.value
         return None
 
@@ -344,9 +378,11 @@ class XBeeCoordinator(Driver):
         for command in IDENTITY_COMMANDS:
             value = self.at(command)
             if value is None:
-                message = (f"xbee: no answer to AT{command} on {self.url} at "
-                           f"{self.baudrate} baud; check the coordinator is powered, in API "
-                           "mode 2 (ATAP2) and set to this baud (ATBD)")
+                message = (
+                    f"xbee: no answer to AT{command} on {self.url} at "
+                    f"{self.baudrate} baud; check the coordinator is powered, in API "
+                    "mode 2 (ATAP2) and set to this baud (ATBD)"
+                )
                 if raise_errors:
                     raise DeviceError(message)
                 self._log(message)
@@ -356,8 +392,10 @@ class XBeeCoordinator(Driver):
         identity["address64"] = "%08X%08X" % (identity["SH"], identity["SL"])
         identity["max_payload"] = identity["NP"]
         if identity["AP"] != 2:
-            self._log(f"xbee: coordinator on {self.url} reports AP={identity['AP']}, "
-                      "expected 2 (escaped API)")
+            self._log(
+                f"xbee: coordinator on {self.url} reports AP={identity['AP']}, "
+                "expected 2 (escaped API)"
+            )
         self.identity = identity
 
     # -- reading -------------------------------------------------------------------------
@@ -421,8 +459,10 @@ class XBeeCoordinator(Driver):
                 # An API frame carried as data: a radio still in transparent mode (a
                 # factory node radio, which a node's firmware probes in API mode first
                 # and then sets up) sends its UART bytes over the air as they are.
-                self._log(f"xbee: radio {address[1]:X} sent an API frame as data (a radio "
-                          "in transparent mode, e.g. a node being set up); skipped")
+                self._log(
+                    f"xbee: radio {address[1]:X} sent an API frame as data (a radio "
+                    "in transparent mode, e.g. a node being set up); skipped"
+                )
             else:
                 self._log(f"xbee: bad payload from {address[1]:X}: {err}")
             return []
@@ -431,8 +471,7 @@ class XBeeCoordinator(Driver):
             self.unknown_senders += 1
             self.unknown_ids.add(node_id)
             return []
-        if not isinstance(message, (motion.MotionBatch, motion.AccelBatch,
-                                    motion.NodeStatus)):
+        if not isinstance(message, (motion.MotionBatch, motion.AccelBatch, motion.NodeStatus)):
             self.other_frames += 1
             return []
         stats = self.nodes.get(node_id)
@@ -465,8 +504,12 @@ class XBeeCoordinator(Driver):
             fields = [(a, absent, absent, absent) for a in accel.tolist()]
         else:
             si = motion.motion_to_si(batch)
-            fields = zip(si.accel_mps2.tolist(), si.gyro_rps.tolist(), si.mag_t.tolist(),
-                         si.attitude_rad.tolist())
+            fields = zip(
+                si.accel_mps2.tolist(),
+                si.gyro_rps.tolist(),
+                si.mag_t.tolist(),
+                si.attitude_rad.tolist(),
+            )
         location = stats.location
         records = []
         for i, (accel, gyro, mag, attitude) in enumerate(fields):
@@ -474,12 +517,20 @@ class XBeeCoordinator(Driver):
             # a lower delay seen later moves the estimate back; a node's samples never do
             t_sample = max(stats.clock.to_host(sample_ms * 1e-3), stats.last_sample_t + 1e-6)
             stats.last_sample_t = t_sample
-            records.append(ImuSample(
-                t=t_sample, node_id=batch.node_id, location=location,
-                accel_mps2=tuple(accel), gyro_rps=tuple(gyro), mag_t=tuple(mag),
-                attitude_rad=tuple(attitude), seq=batch.seq,
-                node_t_ms=(batch.node_t_ms + batch.period_ms * i) & 0xFFFFFFFF,
-                accel_only=accel_only))
+            records.append(
+                ImuSample(
+                    t=t_sample,
+                    node_id=batch.node_id,
+                    location=location,
+                    accel_mps2=tuple(accel),
+                    gyro_rps=tuple(gyro),
+                    mag_t=tuple(mag),
+                    attitude_rad=tuple(attitude),
+                    seq=batch.seq,
+                    node_t_ms=(batch.node_t_ms + batch.period_ms * i) & 0xFFFFFFFF,
+                    accel_only=accel_only,
+                )
+            )
         return records
 
     def _status(self, stats, status, t):
@@ -487,12 +538,20 @@ class XBeeCoordinator(Driver):
         node_ms = stats.unwrap_node_ms(status.node_t_ms)
         host_t = stats.clock.to_host(node_ms * 1e-3) if stats.clock.ready else t
         if abs(host_t - t) > MAX_STATUS_SKEW_S:
-            host_t = t        # a node timestamp no clock alignment explains: when it came
+            host_t = t  # a node timestamp no clock alignment explains: when it came
         attitude, gravity = _status_vectors(status)
-        return [NodeStatus(t=host_t, node_id=status.node_id, location=stats.location,
-                           power_state=stats.power_state, battery_mv=status.battery_mv,
-                           wake_latency_ms=status.wake_latency_ms, attitude_rad=attitude,
-                           gravity_mps2=gravity)]
+        return [
+            NodeStatus(
+                t=host_t,
+                node_id=status.node_id,
+                location=stats.location,
+                power_state=stats.power_state,
+                battery_mv=status.battery_mv,
+                wake_latency_ms=status.wake_latency_ms,
+                attitude_rad=attitude,
+                gravity_mps2=gravity,
+            )
+        ]
 
     # -- background reading --------------------------------------------------------------
     def start(self):
@@ -513,8 +572,7 @@ class XBeeCoordinator(Driver):
 
     def close(self):
         self._running.clear()
-        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log,
-                    f"xbee: the reader on {self.url}")
+        join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"xbee: the reader on {self.url}")
         self._thread = None
         self.port.close()
 
@@ -528,10 +586,18 @@ def _status_vectors(status):
     sample = [0] * motion.SAMPLE_VALUES
     sample[0:3] = list(status.last_attitude)
     mps2_per_mg = 9.80665e-3
-    sample[3:6] = [int(round(g * mps2_per_mg * 1e6 / motion.ACCEL_LSB_UMPS2))
-                   for g in status.gravity_mg]
-    batch = motion.MotionBatch(status.node_id, status.location, status.power_state, 0,
-                               status.node_t_ms, 0, array("h", sample))
+    sample[3:6] = [
+        int(round(g * mps2_per_mg * 1e6 / motion.ACCEL_LSB_UMPS2)) for g in status.gravity_mg
+    ]
+    batch = motion.MotionBatch(
+        status.node_id,
+        status.location,
+        status.power_state,
+        0,
+        status.node_t_ms,
+        0,
+        array("h", sample),
+    )
     si = motion.motion_to_si(batch)
     return tuple(si.attitude_rad[0].tolist()), tuple(si.accel_mps2[0].tolist())
 
@@ -556,14 +622,18 @@ def probe(port_url, out, baudrate=None, listen_s=3.0):
             candidate.close()
     if coordinator is None:
         rates = ", ".join(str(b) for b in tried)
-        raise DeviceError(f"xbee: no API-mode-2 answer on {port_url} at {rates} baud; check "
-                          "the coordinator is powered, AP=2 and BD matches (or pass --baud)")
+        raise DeviceError(
+            f"xbee: no API-mode-2 answer on {port_url} at {rates} baud; check "
+            "the coordinator is powered, AP=2 and BD matches (or pass --baud)"
+        )
     try:
         ident = coordinator.identity
-        out.write(f"xbee on {port_url} at {coordinator.baudrate} baud: address "
-                  f"{ident['address64']} MY {ident['MY']:04X}, hardware {ident['HV']:04X}, "
-                  f"firmware {ident['VR']:04X}, AP={ident['AP']}, max payload "
-                  f"{ident['NP']} bytes\n")
+        out.write(
+            f"xbee on {port_url} at {coordinator.baudrate} baud: address "
+            f"{ident['address64']} MY {ident['MY']:04X}, hardware {ident['HV']:04X}, "
+            f"firmware {ident['VR']:04X}, AP={ident['AP']}, max payload "
+            f"{ident['NP']} bytes\n"
+        )
         deadline = time.monotonic() + listen_s
         latest = {}
         while time.monotonic() < deadline:
@@ -571,12 +641,16 @@ def probe(port_url, out, baudrate=None, listen_s=3.0):
                 latest[record.node_id] = record
         coordinator.drain()
         if not coordinator.nodes:
-            out.write(f"  no node heard in {listen_s:.0f} s (check the nodes are powered, "
-                      "on the same channel CH and PAN ID)\n")
+            out.write(
+                f"  no node heard in {listen_s:.0f} s (check the nodes are powered, "
+                "on the same channel CH and PAN ID)\n"
+            )
         for node_id, stats in sorted(coordinator.nodes.items()):
-            line = (f"  node {node_id} ({stats.location}): {stats.samples} samples, "
-                    f"{stats.lost_batches} batches lost, RSSI {stats.rssi_dbm} dBm, "
-                    f"{stats.power_state}")
+            line = (
+                f"  node {node_id} ({stats.location}): {stats.samples} samples, "
+                f"{stats.lost_batches} batches lost, RSSI {stats.rssi_dbm} dBm, "
+                f"{stats.power_state}"
+            )
             record = latest.get(node_id)
             if isinstance(record, ImuSample):
                 ax, ay, az = record.accel_mps2

@@ -62,9 +62,14 @@ class Learned:
     iterations: int
 
 
-def learn(places: Sequence[PlaceEvidence], prior_activity: np.ndarray,
-          prior_location: np.ndarray, prior_strength: float = PRIOR_STRENGTH,
-          max_iterations: int = MAX_ITERATIONS, tolerance: float = TOLERANCE_NATS) -> Learned:
+def learn(
+    places: Sequence[PlaceEvidence],
+    prior_activity: np.ndarray,
+    prior_location: np.ndarray,
+    prior_strength: float = PRIOR_STRENGTH,
+    max_iterations: int = MAX_ITERATIONS,
+    tolerance: float = TOLERANCE_NATS,
+) -> Learned:
     """MAP-EM for ``P(A|F)`` (activities × furniture) and ``P(LT|F)`` (location types ×
     furniture) from unlabelled places, starting from and regularised towards the priors."""
     p0_a = np.asarray(prior_activity, dtype=np.float64)
@@ -85,7 +90,7 @@ def learn(places: Sequence[PlaceEvidence], prior_activity: np.ndarray,
         raise ValueError(f"likelihoods must be finite, non-negative, over {n_a} activities")
     if ((lt < -1) | (lt >= n_l)).any():
         raise ValueError(f"location types must be -1 or 0..{n_l - 1}")
-    lam = lam / lam.sum(axis=1, keepdims=True)          # scale is irrelevant; keeps logs tame
+    lam = lam / lam.sum(axis=1, keepdims=True)  # scale is irrelevant; keeps logs tame
     has_lt = lt >= 0
     lt_one_hot = np.zeros((len(lt), n_l))
     lt_one_hot[has_lt, lt[has_lt]] = 1.0
@@ -94,7 +99,7 @@ def learn(places: Sequence[PlaceEvidence], prior_activity: np.ndarray,
     previous = -np.inf
     for iteration in range(1, max_iterations + 1):  # noqa: B007 - returned after the loop
         # E-step: log p(update k | F), summed per place
-        per_update = lam @ p_a                                        # (K, F)
+        per_update = lam @ p_a  # (K, F)
         log_k = np.log(np.maximum(per_update, 1e-300))
         log_k[has_lt] += np.log(np.maximum(p_l[lt[has_lt]], 1e-300))
         log_place = np.zeros((len(places), n_f))
@@ -103,12 +108,12 @@ def learn(places: Sequence[PlaceEvidence], prior_activity: np.ndarray,
         weights = np.exp(log_place - top)
         total = weights.sum(axis=1, keepdims=True)
         log_likelihood = float((top[:, 0] + np.log(total[:, 0] / n_f)).sum())
-        r = weights / total                                           # (P, F)
-        r_k = r[owner]                                                # (K, F)
+        r = weights / total  # (P, F)
+        r_k = r[owner]  # (K, F)
         # expected counts: Σ_k r(F) s_k(A|F), s_k(A|F) = λ_k(A) P(A|F) / (λ_k · P(·|F))
-        scaled = r_k / np.maximum(per_update, 1e-300)                 # (K, F)
-        counts_a = p_a * (lam.T @ scaled)                             # (A, F)
-        counts_l = lt_one_hot.T @ r_k                                 # (L, F)
+        scaled = r_k / np.maximum(per_update, 1e-300)  # (K, F)
+        counts_a = p_a * (lam.T @ scaled)  # (A, F)
+        counts_l = lt_one_hot.T @ r_k  # (L, F)
         p_a = (counts_a + prior_strength * p0_a) / (counts_a.sum(0) + prior_strength)
         p_l = (counts_l + prior_strength * p0_l) / (counts_l.sum(0) + prior_strength)
         if log_likelihood - previous < tolerance:

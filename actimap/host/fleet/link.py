@@ -84,14 +84,20 @@ class FleetLink:
     :meth:`start` before the run and :meth:`close` after it.
     """
 
-    def __init__(self, endpoint: str, home: str, agent_name: str, use_model: bool = False,
-                 log: Callable[[str], None] = lambda line: None) -> None:
+    def __init__(
+        self,
+        endpoint: str,
+        home: str,
+        agent_name: str,
+        use_model: bool = False,
+        log: Callable[[str], None] = lambda line: None,
+    ) -> None:
         self.endpoint = endpoint
         self.home = schema.check_name(home, "home")
         self.agent_name = schema.check_name(agent_name, "agent")
         self.use_model = use_model
         self.log = log
-        self.run_id = uuid.uuid4().hex[:12]       # a restarted agent is new evidence
+        self.run_id = uuid.uuid4().hex[:12]  # a restarted agent is new evidence
         self.agent: ServedAgent | None = None
         self.base_model: SemanticModel | None = None
         self.session: zenoh.Session | None = None
@@ -105,7 +111,7 @@ class FleetLink:
         self._pending_model: bytes | None = None  # set by Zenoh's thread, taken by ours
         self._semantic = b"{}"
         self._lock = threading.Lock()
-        self._keep: list[Any] = []                # declared entities live as long as we do
+        self._keep: list[Any] = []  # declared entities live as long as we do
 
     # -- lifecycle ----------------------------------------------------------------------
 
@@ -115,18 +121,22 @@ class FleetLink:
         #: the agent's own model: its P(O|A) and names stay under every fleet model
         self.base_model = agent.pipeline.semantic_map.model
         session = self.session = open_session(connect=[self.endpoint])
-        self._keep.append(session.declare_queryable(
-            schema.agent_key(self.home, self.agent_name, "semantic"), self._on_semantic_query))
+        self._keep.append(
+            session.declare_queryable(
+                schema.agent_key(self.home, self.agent_name, "semantic"), self._on_semantic_query
+            )
+        )
         if self.use_model:
-            self._keep.append(session.declare_subscriber(schema.MODEL_KEY,
-                                                              self._on_model))
+            self._keep.append(session.declare_subscriber(schema.MODEL_KEY, self._on_model))
             for reply in session.get(schema.MODEL_KEY, timeout=FETCH_TIMEOUT_S):
                 if reply.ok is not None:
                     self._offer(reply.ok.payload.to_bytes())
             self._take_model()
         self._refresh_semantic()
-        self.log(f"fleet: {self.endpoint} as {self.home}/{self.agent_name} "
-                 f"({'connected' if connected(session) else 'not reachable yet'})")
+        self.log(
+            f"fleet: {self.endpoint} as {self.home}/{self.agent_name} "
+            f"({'connected' if connected(session) else 'not reachable yet'})"
+        )
 
     def close(self) -> None:
         for entity in reversed(self._keep):
@@ -149,11 +159,16 @@ class FleetLink:
         self._take_model()
         if any(isinstance(r, PlaceBelief) for r in records):
             self._publish_places(message.t)
-        if message.t is not None and (self._next_status_t is None
-                                      or message.t >= self._next_status_t):
+        if message.t is not None and (
+            self._next_status_t is None or message.t >= self._next_status_t
+        ):
             self._next_status_t = message.t + STATUS_PERIOD_S
-            self._put("status", schema.status_message(self.home, self.agent_name, self.seq,
-                                                       message.t, self._served.status()))
+            self._put(
+                "status",
+                schema.status_message(
+                    self.home, self.agent_name, self.seq, message.t, self._served.status()
+                ),
+            )
 
     def on_finish(self, records: list[Record]) -> None:
         self._publish_places(self._served.pipeline.t or 0.0)
@@ -170,15 +185,15 @@ class FleetLink:
 
     def _refresh_semantic(self) -> None:
         self._semantic = json.dumps(
-            semantic_io.to_document(self._served.pipeline.semantic_map)).encode("utf-8")
+            semantic_io.to_document(self._served.pipeline.semantic_map)
+        ).encode("utf-8")
 
     def _put(self, leaf: str, doc: dict[str, Any]) -> None:
         try:
             assert self.session is not None, "put before start()"
-            self.session.put(schema.agent_key(self.home, self.agent_name, leaf),
-                             schema.encode(doc))
+            self.session.put(schema.agent_key(self.home, self.agent_name, leaf), schema.encode(doc))
             self.published += 1
-        except Exception:    # noqa: BLE001 - a fabric that refuses a put must not stop the robot
+        except Exception:  # noqa: BLE001 - a fabric that refuses a put must not stop the robot
             self.publish_errors += 1
 
     def _on_semantic_query(self, query) -> None:
@@ -200,7 +215,7 @@ class FleetLink:
         if payload is None or not self.use_model:
             return
         semantic_map = self._served.pipeline.semantic_map
-        assert self.base_model is not None   # start() took it from the agent
+        assert self.base_model is not None  # start() took it from the agent
         try:
             version, model = schema.parse_model(payload, self.base_model)
         except schema.BadMessage as err:
@@ -216,9 +231,15 @@ class FleetLink:
 
     def status(self) -> dict[str, Any]:
         """The ``fleet`` part of the agent's status document."""
-        return {"endpoint": self.endpoint, "home": self.home, "agent": self.agent_name,
-                "connected": self.session is not None and connected(self.session),
-                "published": self.published, "publish_errors": self.publish_errors,
-                "model": "fleet" if self.use_model else "own",
-                "model_version": self.model_version, "models_refused": self.models_refused,
-                "last_refusal": self.last_refusal}
+        return {
+            "endpoint": self.endpoint,
+            "home": self.home,
+            "agent": self.agent_name,
+            "connected": self.session is not None and connected(self.session),
+            "published": self.published,
+            "publish_errors": self.publish_errors,
+            "model": "fleet" if self.use_model else "own",
+            "model_version": self.model_version,
+            "models_refused": self.models_refused,
+            "last_refusal": self.last_refusal,
+        }

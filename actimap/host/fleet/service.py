@@ -41,8 +41,12 @@ MODEL_CHANGE = 1e-6
 class FleetState:
     """Evidence in, versioned models out; persisted in ``state_dir`` when given."""
 
-    def __init__(self, prior: SemanticModel, state_dir: str | None = None,
-                 prior_strength: float = PRIOR_STRENGTH) -> None:
+    def __init__(
+        self,
+        prior: SemanticModel,
+        state_dir: str | None = None,
+        prior_strength: float = PRIOR_STRENGTH,
+    ) -> None:
         self.prior = prior
         self.prior_strength = prior_strength
         self.state_dir = state_dir
@@ -50,7 +54,7 @@ class FleetState:
         self.sources: dict[str, dict[str, Any]] = {}
         self.counts = {"received": 0, "accepted": 0, "stale": 0, "malformed": 0}
         self.last_malformed: str | None = None
-        self.models: list[dict[str, Any]] = []        # model messages, version 1 first
+        self.models: list[dict[str, Any]] = []  # model messages, version 1 first
         self.statuses: dict[str, dict[str, Any]] = {}  # "home/agent" -> latest status doc
         self.dirty = False
         if state_dir is not None:
@@ -69,8 +73,9 @@ class FleetState:
 
     def _take_places(self, key: str, payload: bytes) -> str:
         try:
-            doc = schema.parse_places(payload, key, self.prior.activities,
-                                      self.prior.location_types)
+            doc = schema.parse_places(
+                payload, key, self.prior.activities, self.prior.location_types
+            )
             run = doc.get("run", "")
             if not isinstance(run, str) or len(run) > 64:
                 raise schema.BadMessage(f"{key}: run must be a short string")
@@ -81,8 +86,14 @@ class FleetState:
         held = self.sources.get(source)
         if held is not None and doc["seq"] <= held["seq"]:
             return "stale"
-        self.sources[source] = {"home": doc["home"], "agent": doc["agent"], "run": run,
-                                "seq": doc["seq"], "t": doc["t"], "places": doc["places"]}
+        self.sources[source] = {
+            "home": doc["home"],
+            "agent": doc["agent"],
+            "run": run,
+            "seq": doc["seq"],
+            "t": doc["t"],
+            "places": doc["places"],
+        }
         self.dirty = True
         if self.state_dir is not None:
             self._save_source(source)
@@ -108,41 +119,61 @@ class FleetState:
         if not self.dirty:
             return None
         self.dirty = False
-        places = [PlaceEvidence(p["likelihood"], p["location_type"])
-                  for source in self.sources.values() for p in source["places"]]
-        learned = learn(places, self.prior.activity_given_furniture,
-                        self.prior.location_given_furniture, self.prior_strength)
-        model = self.model_of(learned.activity_given_furniture,
-                              learned.location_given_furniture)
+        places = [
+            PlaceEvidence(p["likelihood"], p["location_type"])
+            for source in self.sources.values()
+            for p in source["places"]
+        ]
+        learned = learn(
+            places,
+            self.prior.activity_given_furniture,
+            self.prior.location_given_furniture,
+            self.prior_strength,
+        )
+        model = self.model_of(learned.activity_given_furniture, learned.location_given_furniture)
         latest = self.latest_model()
         if latest is not None:
             _, held = schema.parse_model(schema.encode(latest), self.prior)
-            if (np.abs(held.activity_given_furniture - model.activity_given_furniture).max()
-                    <= MODEL_CHANGE and np.abs(held.location_given_furniture
-                                               - model.location_given_furniture).max()
-                    <= MODEL_CHANGE):
+            if (
+                np.abs(held.activity_given_furniture - model.activity_given_furniture).max()
+                <= MODEL_CHANGE
+                and np.abs(held.location_given_furniture - model.location_given_furniture).max()
+                <= MODEL_CHANGE
+            ):
                 return None
-        message = schema.model_message(len(self.models) + 1, model, self.learned_from(),
-                                       self.prior.name)
+        message = schema.model_message(
+            len(self.models) + 1, model, self.learned_from(), self.prior.name
+        )
         message["seqs"] = {source: held["seq"] for source, held in self.sources.items()}
         self.models.append(message)
         if self.state_dir is not None:
-            write_text(os.path.join(self.state_dir, "models", f"{len(self.models)}.json"),
-                       json.dumps(message) + "\n")
+            write_text(
+                os.path.join(self.state_dir, "models", f"{len(self.models)}.json"),
+                json.dumps(message) + "\n",
+            )
         return message
 
     def model_of(self, p_a_f: np.ndarray, p_l_f: np.ndarray) -> SemanticModel:
         prior = self.prior
-        return SemanticModel(prior.furniture, prior.activities, p_a_f, p_l_f,
-                             location_types=prior.location_types, name="fleet",
-                             description=f"learned by the fleet over {prior.name}")
+        return SemanticModel(
+            prior.furniture,
+            prior.activities,
+            p_a_f,
+            p_l_f,
+            location_types=prior.location_types,
+            name="fleet",
+            description=f"learned by the fleet over {prior.name}",
+        )
 
     def learned_from(self) -> dict[str, int]:
         places = [p for s in self.sources.values() for p in s["places"]]
-        return {"homes": len({s["home"] for s in self.sources.values()}),
-                "agents": len({(s["home"], s["agent"]) for s in self.sources.values()}),
-                "runs": len(self.sources), "places": len(places),
-                "observations": int(sum(len(p["likelihood"]) for p in places))}
+        return {
+            "homes": len({s["home"] for s in self.sources.values()}),
+            "agents": len({(s["home"], s["agent"]) for s in self.sources.values()}),
+            "runs": len(self.sources),
+            "places": len(places),
+            "observations": int(sum(len(p["likelihood"]) for p in places)),
+        }
 
     def latest_model(self) -> dict[str, Any] | None:
         return self.models[-1] if self.models else None
@@ -150,8 +181,11 @@ class FleetState:
     def model_for(self, parameters: str) -> dict[str, Any] | None:
         """The model a query asks for: ``version=N`` or the latest; None if there is none.
         InputError for a version that is not a positive integer."""
-        fields = dict(part.split("=", 1) for part in str(parameters).replace(";", "&")
-                      .split("&") if "=" in part)
+        fields = dict(
+            part.split("=", 1)
+            for part in str(parameters).replace(";", "&").split("&")
+            if "=" in part
+        )
         if "version" not in fields:
             return self.latest_model()
         try:
@@ -167,21 +201,36 @@ class FleetState:
         homes: dict[str, dict[str, Any]] = {}
         for source in self.sources.values():
             home = homes.setdefault(source["home"], {"agents": {}, "places": 0})
-            home["agents"][source["agent"]] = {"run": source["run"], "seq": source["seq"],
-                                               "places": len(source["places"])}
+            home["agents"][source["agent"]] = {
+                "run": source["run"],
+                "seq": source["seq"],
+                "places": len(source["places"]),
+            }
             home["places"] += len(source["places"])
         prior = self.prior.to_dict()
-        return {"schema": "actimap.fleet_status", "version": schema.VERSION,
-                "counts": dict(self.counts), "last_malformed": self.last_malformed,
-                "model_version": latest["model_version"] if latest else None,
-                "learned_from": latest["learned_from"] if latest else None,
-                "homes": homes, "agents_reporting": sorted(self.statuses),
-                "prior": {"name": self.prior.name,
-                          "activity_given_furniture": prior["activity_given_furniture"],
-                          "location_given_furniture": prior["location_given_furniture"]},
-                "learned": ({k: latest["model"][k] for k in ("activity_given_furniture",
-                                                              "location_given_furniture")}
-                            if latest else None)}
+        return {
+            "schema": "actimap.fleet_status",
+            "version": schema.VERSION,
+            "counts": dict(self.counts),
+            "last_malformed": self.last_malformed,
+            "model_version": latest["model_version"] if latest else None,
+            "learned_from": latest["learned_from"] if latest else None,
+            "homes": homes,
+            "agents_reporting": sorted(self.statuses),
+            "prior": {
+                "name": self.prior.name,
+                "activity_given_furniture": prior["activity_given_furniture"],
+                "location_given_furniture": prior["location_given_furniture"],
+            },
+            "learned": (
+                {
+                    k: latest["model"][k]
+                    for k in ("activity_given_furniture", "location_given_furniture")
+                }
+                if latest
+                else None
+            ),
+        }
 
     # -- the --state folder ---------------------------------------------------------------
 
@@ -196,14 +245,24 @@ class FleetState:
 
     def _save_source(self, source: str) -> None:
         held = self.sources[source]
-        doc = {**held, "places": [{**p, "likelihood": p["likelihood"].tolist(),
-                                   "location_type": p["location_type"].tolist()}
-                                  for p in held["places"]]}
+        doc = {
+            **held,
+            "places": [
+                {
+                    **p,
+                    "likelihood": p["likelihood"].tolist(),
+                    "location_type": p["location_type"].tolist(),
+                }
+                for p in held["places"]
+            ],
+        }
         write_text(self._source_path(source), json.dumps(doc) + "\n")
 
     def _save_counts(self) -> None:
-        write_text(os.path.join(self._folder, "counts.json"),
-                   json.dumps({"counts": self.counts, "prior": self.prior.name}) + "\n")
+        write_text(
+            os.path.join(self._folder, "counts.json"),
+            json.dumps({"counts": self.counts, "prior": self.prior.name}) + "\n",
+        )
 
     def _load(self) -> None:
         """Resume from ``state_dir``: counts, every agent run's evidence, every model."""
@@ -216,25 +275,38 @@ class FleetState:
                 with open(counts_path, encoding="utf-8") as handle:
                     saved = json.load(handle)
                 if saved.get("prior") != self.prior.name:
-                    raise InputError(f"--state {where}: learned over prior "
-                                     f"{saved.get('prior')!r}, not {self.prior.name!r}")
-                self.counts.update({k: int(v) for k, v in saved["counts"].items()
-                                    if k in self.counts})
+                    raise InputError(
+                        f"--state {where}: learned over prior "
+                        f"{saved.get('prior')!r}, not {self.prior.name!r}"
+                    )
+                self.counts.update(
+                    {k: int(v) for k, v in saved["counts"].items() if k in self.counts}
+                )
             for name in sorted(os.listdir(os.path.join(where, "evidence"))):
                 with open(os.path.join(where, "evidence", name), encoding="utf-8") as handle:
                     held = json.load(handle)
-                held["places"] = [{**p, "likelihood": np.array(
-                    p["likelihood"], dtype=np.float64).reshape(-1, len(self.prior.activities)),
-                    "location_type": np.array(p["location_type"], dtype=np.int64)}
-                    for p in held["places"]]
+                held["places"] = [
+                    {
+                        **p,
+                        "likelihood": np.array(p["likelihood"], dtype=np.float64).reshape(
+                            -1, len(self.prior.activities)
+                        ),
+                        "location_type": np.array(p["location_type"], dtype=np.int64),
+                    }
+                    for p in held["places"]
+                ]
                 self.sources[f"{held['home']}/{held['agent']}/{held['run']}"] = held
-            versions = sorted(int(n.split(".")[0]) for n in
-                              os.listdir(os.path.join(where, "models")) if n.endswith(".json"))
+            versions = sorted(
+                int(n.split(".")[0])
+                for n in os.listdir(os.path.join(where, "models"))
+                if n.endswith(".json")
+            )
             if versions != list(range(1, len(versions) + 1)):
                 raise InputError(f"--state {where}: models/ must hold 1.json..N.json")
             for version in versions:
-                with open(os.path.join(where, "models", f"{version}.json"),
-                          encoding="utf-8") as handle:
+                with open(
+                    os.path.join(where, "models", f"{version}.json"), encoding="utf-8"
+                ) as handle:
                     self.models.append(json.load(handle))
         except OSError as err:
             raise InputError(f"--state {where}: cannot use it ({err.strerror or err})") from None
@@ -245,29 +317,36 @@ class FleetState:
 class FleetService:
     """:class:`FleetState` on a Zenoh session: subscribes, learns, publishes, answers."""
 
-    def __init__(self, state: FleetState, connect: Sequence[str] = (), listen: Sequence[str] = (),
-                 learn_period_s: float = LEARN_PERIOD_S,
-                 log: Callable[[str], None] = lambda line: None) -> None:
+    def __init__(
+        self,
+        state: FleetState,
+        connect: Sequence[str] = (),
+        listen: Sequence[str] = (),
+        learn_period_s: float = LEARN_PERIOD_S,
+        log: Callable[[str], None] = lambda line: None,
+    ) -> None:
         self.state = state
         self.connect, self.listen = list(connect), list(listen)
         self.learn_period_s = learn_period_s
         self.log = log
         self.session: zenoh.Session | None = None
-        self._lock = threading.Lock()       # Zenoh calls back on its own threads
+        self._lock = threading.Lock()  # Zenoh calls back on its own threads
         self._stop = threading.Event()
         self._keep: list[Any] = []
         self.publisher: zenoh.Publisher | None = None
 
     def start(self) -> None:
-        session = self.session = open_session(connect=self.connect, listen=self.listen,
-                                              mode="router")
+        session = self.session = open_session(
+            connect=self.connect, listen=self.listen, mode="router"
+        )
         self.publisher = session.declare_publisher(schema.MODEL_KEY)
         self._keep = [
             session.declare_subscriber(schema.ALL_PLACES_KEY, self._on_places),
             session.declare_subscriber(schema.ALL_STATUS_KEY, self._on_status),
             session.declare_queryable(schema.MODEL_KEY, self._on_model_query),
             session.declare_queryable(STATUS_KEY, self._on_status_query),
-            self.publisher]
+            self.publisher,
+        ]
 
     def _on_places(self, sample) -> None:
         with self._lock:
@@ -298,9 +377,11 @@ class FleetService:
         if message is not None:
             assert self.publisher is not None, "learn_once before start()"
             self.publisher.put(schema.encode(message))
-            self.log(f"fleet: model {message['model_version']} from "
-                     f"{message['learned_from']['places']} places of "
-                     f"{message['learned_from']['homes']} homes")
+            self.log(
+                f"fleet: model {message['model_version']} from "
+                f"{message['learned_from']['places']} places of "
+                f"{message['learned_from']['homes']} homes"
+            )
         return message
 
     def serve(self, until: Callable[[], bool] = lambda: False) -> None:

@@ -32,13 +32,15 @@ def check_endpoint(endpoint: str, option: str) -> str:
     """A Zenoh endpoint ``proto/host:port``; InputError naming the option otherwise."""
     match = _ENDPOINT_RE.match(endpoint or "")
     if not match or not 0 <= int(endpoint.rsplit(":", 1)[1]) <= 65535:
-        raise InputError(f"{option} {endpoint!r}: expected a Zenoh endpoint such as "
-                         f"{DEFAULT_ENDPOINT}")
+        raise InputError(
+            f"{option} {endpoint!r}: expected a Zenoh endpoint such as {DEFAULT_ENDPOINT}"
+        )
     return endpoint
 
 
-def open_session(connect: Sequence[str] = (), listen: Sequence[str] = (),
-                 mode: str = "peer") -> zenoh.Session:
+def open_session(
+    connect: Sequence[str] = (), listen: Sequence[str] = (), mode: str = "peer"
+) -> zenoh.Session:
     """A ``mode`` session (peer, router or client) linked to ``connect`` and listening on
     ``listen`` only."""
     config = zenoh.Config()
@@ -52,8 +54,7 @@ def open_session(connect: Sequence[str] = (), listen: Sequence[str] = (),
     except zenoh.ZError as err:
         where = ", ".join(list(listen) + list(connect))
         reason = " ".join(str(err).split(" at /")[0].split())[:160]
-        raise ActimapError(f"cannot open a Zenoh {mode} session with {where} "
-                           f"({reason})") from None
+        raise ActimapError(f"cannot open a Zenoh {mode} session with {where} ({reason})") from None
 
 
 def connected(session: zenoh.Session) -> bool:

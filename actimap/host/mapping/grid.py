@@ -81,17 +81,26 @@ class OccupancyGrid:
     ``growth_m``) whenever a scan reaches past its edge, so a SLAM run needs no size guess.
     """
 
-    def __init__(self, resolution: float = 0.05, origin: tuple[float, float] = (0.0, 0.0),
-                 log_odds: ArrayLike | None = None, *, hit_log_odds: float = 0.85,
-                 miss_log_odds: float = -0.4,
-                 clamp_log_odds: tuple[float, float] = (-4.0, 6.0),
-                 growth_m: float = 8.0) -> None:
+    def __init__(
+        self,
+        resolution: float = 0.05,
+        origin: tuple[float, float] = (0.0, 0.0),
+        log_odds: ArrayLike | None = None,
+        *,
+        hit_log_odds: float = 0.85,
+        miss_log_odds: float = -0.4,
+        clamp_log_odds: tuple[float, float] = (-4.0, 6.0),
+        growth_m: float = 8.0,
+    ) -> None:
         if resolution <= 0:
             raise ValueError("resolution must be positive (metres per cell)")
         self.resolution = float(resolution)
         self.origin = (float(origin[0]), float(origin[1]))
-        self.log_odds = (np.zeros((0, 0), np.float32) if log_odds is None
-                         else np.ascontiguousarray(log_odds, dtype=np.float32))
+        self.log_odds = (
+            np.zeros((0, 0), np.float32)
+            if log_odds is None
+            else np.ascontiguousarray(log_odds, dtype=np.float32)
+        )
         # Where in each cell the returns fell: running sums of hit x, y (world metres) and
         # their count.  A wall's position is then known to a fraction of a cell, which is
         # what lets scan matching beat the cell size.
@@ -152,19 +161,26 @@ class OccupancyGrid:
         """
         res = self.resolution
         if not all(math.isfinite(v) for v in (x_min, y_min, x_max, y_max)):
-            raise MapTooLarge("a scan lies at no finite position (the robot's pose is "
-                              "NaN or infinite)")
+            raise MapTooLarge(
+                "a scan lies at no finite position (the robot's pose is NaN or infinite)"
+            )
         box = (x_min, y_min, x_max, y_max)
         if self.log_odds.size:
             grid = self.extent()
-            box = (min(box[0], grid[0]), min(box[1], grid[1]),
-                   max(box[2], grid[2]), max(box[3], grid[3]))
+            box = (
+                min(box[0], grid[0]),
+                min(box[1], grid[1]),
+                max(box[2], grid[2]),
+                max(box[3], grid[3]),
+            )
         width_m, height_m = box[2] - box[0], box[3] - box[1]
         cells = (width_m / res + 1) * (height_m / res + 1)
         if cells > MAX_CELLS:
-            raise MapTooLarge(f"the map would grow to {width_m:.4g} x {height_m:.4g} m, over "
-                              f"{cells:.3g} cells at {res:g} m a cell, more than the "
-                              f"{MAX_CELLS} a map may have (docs/limits.md)")
+            raise MapTooLarge(
+                f"the map would grow to {width_m:.4g} x {height_m:.4g} m, over "
+                f"{cells:.3g} cells at {res:g} m a cell, more than the "
+                f"{MAX_CELLS} a map may have (docs/limits.md)"
+            )
         if self.log_odds.size == 0:
             chunk = self._growth_cells
             ix0 = math.floor(x_min / res) - chunk // 4
@@ -176,8 +192,9 @@ class OccupancyGrid:
             self.hit_sum = np.zeros((height, width, 2), np.float64)
             self.hit_count = np.zeros((height, width), np.float32)
             return
-        (ix_lo, ix_hi), (iy_lo, iy_hi) = (
-            self.world_to_cell(np.array([x_min, x_max]), np.array([y_min, y_max])))
+        (ix_lo, ix_hi), (iy_lo, iy_hi) = self.world_to_cell(
+            np.array([x_min, x_max]), np.array([y_min, y_max])
+        )
         pad_left = self._chunks(-ix_lo)
         pad_bottom = self._chunks(-iy_lo)
         pad_right = self._chunks(ix_hi - self.width + 1)
@@ -187,8 +204,10 @@ class OccupancyGrid:
             self.log_odds = np.pad(self.log_odds, pads)
             self.hit_sum = np.pad(self.hit_sum, pads + ((0, 0),))
             self.hit_count = np.pad(self.hit_count, pads)
-            self.origin = (_tidy(self.origin[0] - pad_left * res),
-                           _tidy(self.origin[1] - pad_bottom * res))
+            self.origin = (
+                _tidy(self.origin[0] - pad_left * res),
+                _tidy(self.origin[1] - pad_bottom * res),
+            )
 
     def _chunks(self, missing_cells):
         if missing_cells <= 0:
@@ -197,8 +216,9 @@ class OccupancyGrid:
 
     # -- sensor update --------------------------------------------------------------------
 
-    def integrate_scan(self, sensor_xy: tuple[float, float], ends_xy: np.ndarray,
-                       hit: np.ndarray) -> None:
+    def integrate_scan(
+        self, sensor_xy: tuple[float, float], ends_xy: np.ndarray, hit: np.ndarray
+    ) -> None:
         """Fold one scan into the map.
 
         ``sensor_xy``: the laser's position (metres, map frame).  ``ends_xy`` (N, 2): where
@@ -219,8 +239,9 @@ class OccupancyGrid:
         self.grow_to_include(lo[0] - res, lo[1] - res, hi[0] + res, hi[1] + res)
 
         # Window of cells touched by this scan, one cell of margin.
-        (wx0, wx1), (wy0, wy1) = self.world_to_cell(np.array([lo[0], hi[0]]),
-                                                    np.array([lo[1], hi[1]]))
+        (wx0, wx1), (wy0, wy1) = self.world_to_cell(
+            np.array([lo[0], hi[0]]), np.array([lo[1], hi[1]])
+        )
         wx0, wy0 = max(int(wx0) - 1, 0), max(int(wy0) - 1, 0)
         wx1, wy1 = min(int(wx1) + 2, self.width), min(int(wy1) + 2, self.height)
         label = np.zeros((wy1 - wy0, wx1 - wx0), np.uint8)
@@ -281,8 +302,9 @@ class OccupancyGrid:
         """
         return self.classes().ravel()
 
-    def wall_points(self, x0: int, y0: int, x1: int, y1: int,
-                    spread: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    def wall_points(
+        self, x0: int, y0: int, x1: int, y1: int, spread: int = 1
+    ) -> tuple[np.ndarray, np.ndarray]:
         """Where the walls lie in the window of cells [x0, x1) × [y0, y1): world (x, y) arrays.
 
         Each cell's point is the mean of the returns that fell within ``spread`` cells of it —
@@ -296,8 +318,9 @@ class OccupancyGrid:
         if spread:
             count = cv2.boxFilter(count, -1, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
             sums = cv2.boxFilter(sums, -1, size, normalize=False, borderType=cv2.BORDER_CONSTANT)
-        centre_x, centre_y = self.cell_to_world(np.arange(x0, x1)[None, :],
-                                                np.arange(y0, y1)[:, None])
+        centre_x, centre_y = self.cell_to_world(
+            np.arange(x0, x1)[None, :], np.arange(y0, y1)[:, None]
+        )
         seen = count > 0
         safe = np.where(seen, count, 1.0)
         x = np.where(seen, sums[..., 0] / safe, centre_x)
@@ -316,11 +339,13 @@ class OccupancyGrid:
         if not occupied.any():
             return occupied
         x, y = self.wall_points(0, 0, self.width, self.height, spread=WALL_SPREAD)
-        centre_x, centre_y = self.cell_to_world(np.arange(self.width)[None, :],
-                                                np.arange(self.height)[:, None])
+        centre_x, centre_y = self.cell_to_world(
+            np.arange(self.width)[None, :], np.arange(self.height)[:, None]
+        )
         reach = WALL_REACH * self.resolution
-        walls = (occupied & (np.abs(x - centre_x) <= reach)
-                 & (np.abs(y - centre_y) <= reach)).astype(np.uint8)
+        walls = (
+            occupied & (np.abs(x - centre_x) <= reach) & (np.abs(y - centre_y) <= reach)
+        ).astype(np.uint8)
         # Close one-cell gaps, where the middle of the returns fell just between two cells,
         # with occupied cells only.
         closed = cv2.morphologyEx(walls, cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8))
@@ -359,13 +384,15 @@ class OccupancyGrid:
 
     def yaml_text(self, image_name: str) -> str:
         """The map_server YAML describing this grid with image ``image_name``."""
-        return (f"image: {image_name}\n"
-                f"resolution: {self.resolution!r}\n"
-                f"origin: [{self.origin[0]!r}, {self.origin[1]!r}, 0.0]\n"
-                f"negate: 0\n"
-                f"occupied_thresh: {OCCUPIED_THRESH}\n"
-                f"free_thresh: {FREE_THRESH}\n"
-                f"mode: trinary\n")
+        return (
+            f"image: {image_name}\n"
+            f"resolution: {self.resolution!r}\n"
+            f"origin: [{self.origin[0]!r}, {self.origin[1]!r}, 0.0]\n"
+            f"negate: 0\n"
+            f"occupied_thresh: {OCCUPIED_THRESH}\n"
+            f"free_thresh: {FREE_THRESH}\n"
+            f"mode: trinary\n"
+        )
 
     @classmethod
     def load(cls, yaml_path: str | os.PathLike, **model: Any) -> "OccupancyGrid":
@@ -396,22 +423,31 @@ class OccupancyGrid:
             occupied_thresh = float(meta.get("occupied_thresh", OCCUPIED_THRESH))
             free_thresh = float(meta.get("free_thresh", FREE_THRESH))
         except (TypeError, ValueError):
-            raise InputError(f"{yaml_path}: resolution, origin, negate and thresholds "
-                             f"must be numbers") from None
+            raise InputError(
+                f"{yaml_path}: resolution, origin, negate and thresholds must be numbers"
+            ) from None
         mode = meta.get("mode", "trinary")
         if len(origin) != 3 or origin[2] != 0.0:
-            raise InputError(f"{yaml_path}: origin must be [x, y, 0]; rotated maps are not supported")
+            raise InputError(
+                f"{yaml_path}: origin must be [x, y, 0]; rotated maps are not supported"
+            )
         if mode not in ("trinary", "scale") or negate not in (0, 1) or resolution <= 0:
-            raise InputError(f"{yaml_path}: unsupported mode '{mode}', negate {negate} or "
-                             f"resolution {resolution} (trinary/scale, 0/1, > 0)")
+            raise InputError(
+                f"{yaml_path}: unsupported mode '{mode}', negate {negate} or "
+                f"resolution {resolution} (trinary/scale, 0/1, > 0)"
+            )
         image_path = os.path.join(os.path.dirname(yaml_path), str(meta["image"]))
         try:
             with Image.open(image_path) as picture:
                 pixels = np.asarray(picture.convert("L"), dtype=np.float64)
         except FileNotFoundError:
-            raise InputError(f"{yaml_path}: image '{meta['image']}' not found at {image_path}") from None
+            raise InputError(
+                f"{yaml_path}: image '{meta['image']}' not found at {image_path}"
+            ) from None
         except OSError as err:
-            raise InputError(f"{image_path}: not a readable map image ({_first_line(err)})") from None
+            raise InputError(
+                f"{image_path}: not a readable map image ({_first_line(err)})"
+            ) from None
 
         occupancy = pixels / 255.0 if negate else (255.0 - pixels) / 255.0
         grid = cls(resolution, (origin[0], origin[1]), **model)
@@ -433,8 +469,9 @@ class OccupancyGrid:
 
     # -- picture --------------------------------------------------------------------------
 
-    def to_image(self, trajectory: Sequence[tuple[float, float]] | None = None,
-                 scale: int | None = None) -> Image.Image:
+    def to_image(
+        self, trajectory: Sequence[tuple[float, float]] | None = None, scale: int | None = None
+    ) -> Image.Image:
         """An RGB picture of the map (north up), optionally with a trajectory drawn on it.
 
         Walls black, unknown grey, free space from grey (barely seen) to white (certain).
@@ -452,8 +489,9 @@ class OccupancyGrid:
         rgb = np.repeat(np.flipud(grey)[:, :, None], 3, axis=2)
         picture = Image.fromarray(rgb)
         if scale != 1:
-            picture = picture.resize((self.width * scale, self.height * scale),
-                                     Image.Resampling.NEAREST)
+            picture = picture.resize(
+                (self.width * scale, self.height * scale), Image.Resampling.NEAREST
+            )
         if trajectory is not None:
             points = np.asarray(list(trajectory), dtype=np.float64).reshape(-1, 2)
             if len(points):
@@ -468,9 +506,12 @@ class OccupancyGrid:
                     draw.ellipse((pu - marker, pv - marker, pu + marker, pv + marker), fill=colour)
         return picture
 
-    def save_png(self, path: str | os.PathLike,
-                 trajectory: Sequence[tuple[float, float]] | None = None,
-                 scale: int | None = None) -> None:
+    def save_png(
+        self,
+        path: str | os.PathLike,
+        trajectory: Sequence[tuple[float, float]] | None = None,
+        scale: int | None = None,
+    ) -> None:
         """Write :meth:`to_image` as a PNG, atomically."""
         buffer = io.BytesIO()
         self.to_image(trajectory, scale).save(buffer, format="PNG", compress_level=1)

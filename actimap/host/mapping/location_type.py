@@ -68,8 +68,7 @@ class OccupancyView:
 
     __slots__ = ("probability", "resolution", "origin")
 
-    def __init__(self, probability: ArrayLike, resolution: float,
-                 origin: Sequence[float]) -> None:
+    def __init__(self, probability: ArrayLike, resolution: float, origin: Sequence[float]) -> None:
         self.probability = np.asarray(probability, dtype=np.float64)
         if self.probability.ndim != 2:
             raise ValueError("an occupancy array must be 2-D (rows = y, columns = x)")
@@ -108,8 +107,9 @@ def as_occupancy(grid: Any) -> OccupancyView:
             return OccupancyView(method(), resolution, origin)
     log_odds = getattr(grid, "log_odds", None)
     if log_odds is not None:
-        return OccupancyView(1.0 / (1.0 + np.exp(-np.asarray(log_odds, np.float64))),
-                             resolution, origin)
+        return OccupancyView(
+            1.0 / (1.0 + np.exp(-np.asarray(log_odds, np.float64))), resolution, origin
+        )
     raise TypeError("not an occupancy grid: need a probability() method or log_odds")
 
 
@@ -122,11 +122,16 @@ class LocationAnalysis:
     blob was near the person and a default footprint at the person was used.
     """
 
-    __slots__ = ("location_type", "footprint", "walled_sides", "orientation_rad",
-                 "found_furniture")
+    __slots__ = ("location_type", "footprint", "walled_sides", "orientation_rad", "found_furniture")
 
-    def __init__(self, location_type: str, footprint: Any, walled_sides: Iterable[str],
-                 orientation_rad: float, found_furniture: bool) -> None:
+    def __init__(
+        self,
+        location_type: str,
+        footprint: Any,
+        walled_sides: Iterable[str],
+        orientation_rad: float,
+        found_furniture: bool,
+    ) -> None:
         self.location_type = location_type
         self.footprint = footprint
         self.walled_sides = walled_sides
@@ -134,8 +139,10 @@ class LocationAnalysis:
         self.found_furniture = found_furniture
 
     def __repr__(self) -> str:
-        return (f"LocationAnalysis({self.location_type!r}, walls={sorted(self.walled_sides)}, "
-                f"furniture={self.found_furniture})")
+        return (
+            f"LocationAnalysis({self.location_type!r}, walls={sorted(self.walled_sides)}, "
+            f"furniture={self.found_furniture})"
+        )
 
 
 def location_type_of_sides(walled_sides: Iterable[str]) -> str:
@@ -162,18 +169,25 @@ class LocationTypeClassifier:
     ``side_coverage``: the fraction of a side that must have wall within the distance.
     """
 
-    def __init__(self, wall_distance_m: float = 0.2,
-                 footprints: Mapping[str, tuple[float, float]] | None = None,
-                 occupied_threshold: float = 0.65, wall_min_length_m: float | None = None,
-                 search_radius_m: float = 1.0, person_radius_m: float = 0.2,
-                 window_m: float = 3.0, side_coverage: float = 0.5,
-                 default_size_m: float = 0.5) -> None:
+    def __init__(
+        self,
+        wall_distance_m: float = 0.2,
+        footprints: Mapping[str, tuple[float, float]] | None = None,
+        occupied_threshold: float = 0.65,
+        wall_min_length_m: float | None = None,
+        search_radius_m: float = 1.0,
+        person_radius_m: float = 0.2,
+        window_m: float = 3.0,
+        side_coverage: float = 0.5,
+        default_size_m: float = 0.5,
+    ) -> None:
         sizes = [max(w, d) for w, d in dict(footprints or {}).values()]
         depths = [min(w, d) for w, d in dict(footprints or {}).values()]
         self.wall_distance_m = float(wall_distance_m)
         self.occupied_threshold = float(occupied_threshold)
-        self.wall_min_length_m = float(wall_min_length_m if wall_min_length_m is not None
-                                       else max(sizes, default=2.0) + 0.2)
+        self.wall_min_length_m = float(
+            wall_min_length_m if wall_min_length_m is not None else max(sizes, default=2.0) + 0.2
+        )
         self.max_depth_m = float(max(depths, default=default_size_m))
         self.largest_footprint_m = (max(sizes, default=2.0), max(depths, default=1.5))
         self.search_radius_m = float(search_radius_m)
@@ -201,24 +215,30 @@ class LocationTypeClassifier:
         free = _sampled_raster(probability < FREE_THRESHOLD, view, x, y, theta, self.window_m)
         free &= ~aligned  # a rotated line's samples can fall beside it, on the floor
         half = aligned.shape[0] // 2  # the person is in cell (half, half)
-        walls, hidden = _wall_lines(aligned, free,
-                                    max(2, int(round(self.wall_min_length_m / res))),
-                                    max(1, int(round(self.hidden_reach_m / res))))
+        walls, hidden = _wall_lines(
+            aligned,
+            free,
+            max(2, int(round(self.wall_min_length_m / res))),
+            max(1, int(round(self.hidden_reach_m / res))),
+        )
         # Stubs are wall *evidence* for this piece, but never ruled out as this piece: a
         # one-faced piece flush in a corner looks like one.
-        structure = walls | hidden | _wall_stubs(aligned & ~walls, walls,
-                                                 int(round(MIN_DEPTH_M / res)))
+        structure = (
+            walls | hidden | _wall_stubs(aligned & ~walls, walls, int(round(MIN_DEPTH_M / res)))
+        )
 
-        jj, ii = np.mgrid[0:aligned.shape[0], 0:aligned.shape[1]]
+        jj, ii = np.mgrid[0 : aligned.shape[0], 0 : aligned.shape[1]]
         dist_m = np.hypot(ii - half, jj - half) * res
-        blob, legged = self._nearest_blob(aligned & ~walls & (dist_m > self.person_radius_m),
-                                          dist_m, res, walls)
+        blob, legged = self._nearest_blob(
+            aligned & ~walls & (dist_m > self.person_radius_m), dist_m, res, walls
+        )
         found = blob is not None
         if found:
             j_idx, i_idx = np.nonzero(blob)
             box = [i_idx.min(), i_idx.max() + 1, j_idx.min(), j_idx.max() + 1]
-            box = self._extend_thin_box(box, free, walls | hidden, res,
-                                        away_from=half if legged else None)
+            box = self._extend_thin_box(
+                box, free, walls | hidden, res, away_from=half if legged else None
+            )
         else:
             blob = np.zeros_like(aligned)
             k = max(1, int(round(self.default_size_m / res / 2)))
@@ -239,14 +259,20 @@ class LocationTypeClassifier:
         except straight runs from wall to wall, which are short walls (an alcove's end).
         """
         count, labels, stats, _ = cv2.connectedComponentsWithStats(
-            candidates.astype(np.uint8), connectivity=8)
+            candidates.astype(np.uint8), connectivity=8
+        )
         max_cells = self.wall_min_length_m / res
-        compact = [label for label in range(1, count)
-                   if max(stats[label, cv2.CC_STAT_WIDTH],
-                          stats[label, cv2.CC_STAT_HEIGHT]) <= max_cells]
+        compact = [
+            label
+            for label in range(1, count)
+            if max(stats[label, cv2.CC_STAT_WIDTH], stats[label, cv2.CC_STAT_HEIGHT]) <= max_cells
+        ]
         near_wall = cv2.dilate(walls.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-        joinable = {label for label in compact
-                    if not _wall_to_wall(stats[label], labels == label, near_wall)}
+        joinable = {
+            label
+            for label in compact
+            if not _wall_to_wall(stats[label], labels == label, near_wall)
+        }
         best, best_d = None, self.search_radius_m
         for label in compact:
             d = dist_m[labels == label].min()
@@ -273,18 +299,25 @@ class LocationTypeClassifier:
         """A table, desk or chair shows the laser only its legs: join the leg-sized blobs
         nearest the first one, no two further apart than ``LEG_SPAN_M``, while together
         they still fit the largest footprint."""
-        long_cells, short_cells = (self.largest_footprint_m[0] / res + 1,
-                                   self.largest_footprint_m[1] / res + 1)
-        legs = [label for label in compact
-                if max(stats[label, cv2.CC_STAT_WIDTH], stats[label, cv2.CC_STAT_HEIGHT]) * res
-                <= LEG_MAX_M]
+        long_cells, short_cells = (
+            self.largest_footprint_m[0] / res + 1,
+            self.largest_footprint_m[1] / res + 1,
+        )
+        legs = [
+            label
+            for label in compact
+            if max(stats[label, cv2.CC_STAT_WIDTH], stats[label, cv2.CC_STAT_HEIGHT]) * res
+            <= LEG_MAX_M
+        ]
         j_idx, i_idx = np.nonzero(blob)
         box = [i_idx.min(), i_idx.max(), j_idx.min(), j_idx.max()]
         cx, cy = (box[0] + box[1]) / 2, (box[2] + box[3]) / 2
 
         def centre(label):
-            return (stats[label, cv2.CC_STAT_LEFT] + stats[label, cv2.CC_STAT_WIDTH] / 2,
-                    stats[label, cv2.CC_STAT_TOP] + stats[label, cv2.CC_STAT_HEIGHT] / 2)
+            return (
+                stats[label, cv2.CC_STAT_LEFT] + stats[label, cv2.CC_STAT_WIDTH] / 2,
+                stats[label, cv2.CC_STAT_TOP] + stats[label, cv2.CC_STAT_HEIGHT] / 2,
+            )
 
         span_cells = LEG_SPAN_M / res
         joined = [(cx, cy)]
@@ -330,7 +363,8 @@ class LocationTypeClassifier:
                 # Under a desk the laser sees free floor; inside a sofa it sees nothing.
                 # A wall across stops it; side walls touching the line's ends do not.
                 return line(k, walls).mean() < 0.5 and (
-                    away_from is not None or line(k, free).mean() < 0.5)
+                    away_from is not None or line(k, free).mean() < 0.5
+                )
 
             probe = range(1, 4)
             free_below = sum(line(lo - d, free).mean() for d in probe if lo - d >= 0)
@@ -397,7 +431,8 @@ def _room_orientation(occupied, view, x, y, window_m):
         u = np.floor((c * px + s * py) / view.resolution).astype(np.int64) + bins // 2
         v = np.floor((-s * px + c * py) / view.resolution).astype(np.int64) + bins // 2
         score = (np.bincount(np.clip(u, 0, bins - 1), minlength=bins) ** 2).sum() + (
-            np.bincount(np.clip(v, 0, bins - 1), minlength=bins) ** 2).sum()
+            np.bincount(np.clip(v, 0, bins - 1), minlength=bins) ** 2
+        ).sum()
         if score > best_score:
             best, best_score = float(angle), score
     return best
@@ -422,8 +457,9 @@ def _aligned_raster(occupied, view, x, y, theta, window_m):
     raster = np.zeros((size, size), bool)
     raster[j[keep], i[keep]] = True
     if abs(theta) > 1e-9:
-        closed = cv2.morphologyEx(raster.astype(np.uint8), cv2.MORPH_CLOSE,
-                                  np.ones((3, 3), np.uint8))
+        closed = cv2.morphologyEx(
+            raster.astype(np.uint8), cv2.MORPH_CLOSE, np.ones((3, 3), np.uint8)
+        )
         raster = closed.astype(bool)
     return raster
 
@@ -466,8 +502,9 @@ def _wall_lines(occupied, free, min_cells, reach_cells):
 def _wall_rows(occupied, free, min_cells, reach_cells):
     """:func:`_wall_lines` along rows only: (line cells, hidden cells) masks."""
     cells = occupied.astype(np.uint8)
-    lines = cv2.morphologyEx(cv2.dilate(cells, np.ones((3, 1), np.uint8)), cv2.MORPH_CLOSE,
-                             np.ones((1, 3), np.uint8)).astype(bool)
+    lines = cv2.morphologyEx(
+        cv2.dilate(cells, np.ones((3, 1), np.uint8)), cv2.MORPH_CLOSE, np.ones((1, 3), np.uint8)
+    ).astype(bool)
     wall = np.zeros(occupied.shape, bool)
     hidden = np.zeros(occupied.shape, bool)
     padded = np.zeros((lines.shape[0], lines.shape[1] + 2), np.int8)
@@ -518,16 +555,20 @@ def _count_components(mask):
 
 def _wall_to_wall(stat, component, near_wall):
     """Whether a component is a thin straight run whose two ends touch walls."""
-    x, y, w, h = (stat[cv2.CC_STAT_LEFT], stat[cv2.CC_STAT_TOP], stat[cv2.CC_STAT_WIDTH],
-                  stat[cv2.CC_STAT_HEIGHT])
+    x, y, w, h = (
+        stat[cv2.CC_STAT_LEFT],
+        stat[cv2.CC_STAT_TOP],
+        stat[cv2.CC_STAT_WIDTH],
+        stat[cv2.CC_STAT_HEIGHT],
+    )
     if min(w, h) > 3 or max(w, h) < 4:
         return False
     if w >= h:
-        ends = (component[y:y + h, x], component[y:y + h, x + w - 1])
-        walls = (near_wall[y:y + h, x], near_wall[y:y + h, x + w - 1])
+        ends = (component[y : y + h, x], component[y : y + h, x + w - 1])
+        walls = (near_wall[y : y + h, x], near_wall[y : y + h, x + w - 1])
     else:
-        ends = (component[y, x:x + w], component[y + h - 1, x:x + w])
-        walls = (near_wall[y, x:x + w], near_wall[y + h - 1, x:x + w])
+        ends = (component[y, x : x + w], component[y + h - 1, x : x + w])
+        walls = (near_wall[y, x : x + w], near_wall[y + h - 1, x : x + w])
     return all((end & wall).any() for end, wall in zip(ends, walls))
 
 
@@ -537,6 +578,7 @@ def _far_spans(blob, walls, half, min_depth):
     between them and the person (raster cell (half, half)): walls, not the piece's own
     face.  A piece's back face is as long as its front and a thick face is one face, so
     neither is taken for a wall."""
+
     def row_spans(mask, anchor):
         found = np.zeros_like(mask)
         lengths = _run_lengths(mask)
@@ -554,8 +596,11 @@ def _far_spans(blob, walls, half, min_depth):
                 i = end
                 if not (grown[j, start] and grown[j, end - 1]):
                     continue
-                between = (slice(j + min_depth, half) if j < half
-                           else slice(half + 1, max(half + 1, j - min_depth + 1)))
+                between = (
+                    slice(j + min_depth, half)
+                    if j < half
+                    else slice(half + 1, max(half + 1, j - min_depth + 1))
+                )
                 facing = mask[between, start:end].mean(axis=1) if j != half else ()
                 if len(facing) and 0.5 <= facing.max() < 1.0 - 1.5 / (end - start):
                     found[j, start:end] = True
@@ -571,12 +616,16 @@ def _wall_stubs(cells, anchor, max_thickness):
     has depth, and a neighbouring piece is not a wall."""
     if not anchor.any() or not cells.any():
         return np.zeros_like(cells)
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(cells.astype(np.uint8),
-                                                               connectivity=8)
+    count, labels, stats, _ = cv2.connectedComponentsWithStats(
+        cells.astype(np.uint8), connectivity=8
+    )
     grown = cv2.dilate(anchor.astype(np.uint8), np.ones((3, 3), np.uint8)).astype(bool)
-    touching = [label for label in np.unique(labels[grown & cells]) if label > 0
-                and min(stats[label, cv2.CC_STAT_WIDTH], stats[label, cv2.CC_STAT_HEIGHT])
-                <= max_thickness]
+    touching = [
+        label
+        for label in np.unique(labels[grown & cells])
+        if label > 0
+        and min(stats[label, cv2.CC_STAT_WIDTH], stats[label, cv2.CC_STAT_HEIGHT]) <= max_thickness
+    ]
     return np.isin(labels, touching)
 
 

@@ -68,8 +68,9 @@ class LaserLog:
         return reader(self.path)
 
 
-def open_log(path: str | os.PathLike, log_format: str | None = None,
-             topics: "RosTopicNames | None" = None) -> "LaserLog | RosBagLog | RecordingLog":
+def open_log(
+    path: str | os.PathLike, log_format: str | None = None, topics: "RosTopicNames | None" = None
+) -> "LaserLog | RosBagLog | RecordingLog":
     """Open a log in ``mines``, ``actimap`` or ``ros2`` format (guessed from its first
     bytes if None: MCAP's magic or a rosbag2 folder is ``ros2``).  ``topics``: the
     :class:`RosTopicNames` a ROS 2 bag is read with (default: the REP-105 names)."""
@@ -111,8 +112,7 @@ def _bag_kind(path):
     from actimap.host.rosbag import HEADER_TOPIC
 
     with _bag(path) as reader:
-        return ("recording" if any(c.topic == HEADER_TOPIC for c in reader.connections)
-                else "ros2")
+        return "recording" if any(c.topic == HEADER_TOPIC for c in reader.connections) else "ros2"
 
 
 def mines_scan(t: float, ranges_mm: Sequence[float]) -> LaserScan:
@@ -129,11 +129,16 @@ def mines_scan(t: float, ranges_mm: Sequence[float]) -> LaserScan:
     ranges[(values > 0) & (values < _URG_MIN_MM)] = math.nan
     step = 2.0 * math.pi / _URG_ARES
     time_increment = _URG_SCAN_S / _URG_ARES
-    return LaserScan(t=t - (len(values) - 1) * time_increment,
-                     angle_min=(_URG_AMIN - _URG_AFRT) * step, angle_increment=step,
-                     time_increment=time_increment, scan_time=_URG_SCAN_S,
-                     range_min=_URG_MIN_MM / 1000.0, range_max=_URG_MAX_MM / 1000.0,
-                     ranges=ranges)
+    return LaserScan(
+        t=t - (len(values) - 1) * time_increment,
+        angle_min=(_URG_AMIN - _URG_AFRT) * step,
+        angle_increment=step,
+        time_increment=time_increment,
+        scan_time=_URG_SCAN_S,
+        range_min=_URG_MIN_MM / 1000.0,
+        range_max=_URG_MAX_MM / 1000.0,
+        ranges=ranges,
+    )
 
 
 class WheelOdometry:
@@ -144,11 +149,10 @@ class WheelOdometry:
     its mean heading.
     """
 
-    def __init__(self, ticks_per_turn: float, wheel_radius_m: float,
-                 half_axle_m: float) -> None:
+    def __init__(self, ticks_per_turn: float, wheel_radius_m: float, half_axle_m: float) -> None:
         self._metres_per_tick = 2.0 * math.pi * wheel_radius_m / ticks_per_turn
         self._axle_m = 2.0 * half_axle_m
-        self._last: tuple[float, int, int] | None = None   # (t, left, right) counts
+        self._last: tuple[float, int, int] | None = None  # (t, left, right) counts
         self.x = self.y = self.yaw = 0.0
 
     def update(self, t: float, left_counts: int, right_counts: int) -> Odometry:
@@ -178,16 +182,19 @@ def _read_mines(path):
             if not tokens:
                 continue
             if len(tokens) != _MINES_TOKENS:
-                raise InputError(f"{path}:{number}: expected {_MINES_TOKENS} numbers "
-                                 f"(timestamp, encoders, 683 ranges), found {len(tokens)}")
+                raise InputError(
+                    f"{path}:{number}: expected {_MINES_TOKENS} numbers "
+                    f"(timestamp, encoders, 683 ranges), found {len(tokens)}"
+                )
             try:
                 stamp, left, right = int(tokens[0]), int(tokens[2]), int(tokens[3])
                 ranges_mm = np.array(tokens[_MINES_FIRST_RANGE:], dtype=np.int64)
                 if not all(-_INT64 <= v < _INT64 for v in (stamp, left, right)):
                     raise OverflowError
             except (ValueError, OverflowError):
-                raise InputError(f"{path}:{number}: timestamp, encoder counts and ranges "
-                                 f"must be 64-bit integers") from None
+                raise InputError(
+                    f"{path}:{number}: timestamp, encoder counts and ranges must be 64-bit integers"
+                ) from None
             t = stamp * 1e-6
             yield odometry.update(t, left, right)
             yield mines_scan(t, ranges_mm)
@@ -205,11 +212,12 @@ def _open_text(path):
 
 def _lines(path, handle):
     """(number, line) from 1, each line read no further than ``MAX_LINE_CHARS``."""
-    for number, line in enumerate(iter(lambda: handle.readline(MAX_LINE_CHARS + 1), ""),
-                                  start=1):
+    for number, line in enumerate(iter(lambda: handle.readline(MAX_LINE_CHARS + 1), ""), start=1):
         if len(line) > MAX_LINE_CHARS:
-            raise InputError(f"{path}:{number}: longer than {MAX_LINE_CHARS} characters, "
-                             "so not a log line (docs/limits.md)")
+            raise InputError(
+                f"{path}:{number}: longer than {MAX_LINE_CHARS} characters, "
+                "so not a log line (docs/limits.md)"
+            )
         yield number, line
 
 
@@ -223,8 +231,10 @@ def _read_actimap_header(path):
         _, first = next(_lines(path, handle), (1, ""))
     header = _json_line(path, 1, first)
     if header.get("type") != "header" or header.get("version") != ACTIMAP_LOG_VERSION:
-        raise InputError(f"{path}:1: expected the header "
-                         f'{{"type": "header", "version": {ACTIMAP_LOG_VERSION}, ...}}')
+        raise InputError(
+            f"{path}:1: expected the header "
+            f'{{"type": "header", "version": {ACTIMAP_LOG_VERSION}, ...}}'
+        )
     pose = header.get("laser_pose", [0.0, 0.0, 0.0])
     try:
         if not (isinstance(pose, list) and len(pose) == 3):
@@ -240,15 +250,22 @@ def _json_line(path, number, line):
         record = json.loads(line)
     except json.JSONDecodeError as err:
         raise InputError(f"{path}:{number}: not a JSON record ({err.msg})") from None
-    except (ValueError, RecursionError):   # a 5000-digit number; arrays nested 10^5 deep
+    except (ValueError, RecursionError):  # a 5000-digit number; arrays nested 10^5 deep
         raise InputError(f"{path}:{number}: not a JSON record of a log") from None
     if not isinstance(record, dict):
         raise InputError(f"{path}:{number}: expected a JSON object")
     return record
 
 
-_SCAN_KEYS = ("t", "angle_min", "angle_increment", "time_increment", "scan_time",
-              "range_min", "range_max")
+_SCAN_KEYS = (
+    "t",
+    "angle_min",
+    "angle_increment",
+    "time_increment",
+    "scan_time",
+    "range_min",
+    "range_max",
+)
 _ODOM_KEYS = ("t", "x", "y", "yaw")
 
 
@@ -263,24 +280,33 @@ def _read_actimap_records(path):
                 if kind == "scan":
                     yield _scan_from_record(record)
                 elif kind == "odom":
-                    yield Odometry(t=float(record["t"]), x=float(record["x"]),
-                                   y=float(record["y"]), yaw=float(record["yaw"]),
-                                   v_mps=float(record.get("v_mps", 0.0)),
-                                   w_rps=float(record.get("w_rps", 0.0)),
-                                   bumped=bool(record.get("bumped", False)))
+                    yield Odometry(
+                        t=float(record["t"]),
+                        x=float(record["x"]),
+                        y=float(record["y"]),
+                        yaw=float(record["yaw"]),
+                        v_mps=float(record.get("v_mps", 0.0)),
+                        w_rps=float(record.get("w_rps", 0.0)),
+                        bumped=bool(record.get("bumped", False)),
+                    )
                 else:
-                    raise InputError(f"{path}:{number}: unknown record type {kind!r} "
-                                     f"(expected 'scan' or 'odom')")
+                    raise InputError(
+                        f"{path}:{number}: unknown record type {kind!r} (expected 'scan' or 'odom')"
+                    )
             except KeyError as err:
                 raise InputError(f"{path}:{number}: {kind} record lacks {err.args[0]!r}") from None
             except (TypeError, ValueError, OverflowError):
-                raise InputError(f"{path}:{number}: {kind} record has a non-numeric field") from None
+                raise InputError(
+                    f"{path}:{number}: {kind} record has a non-numeric field"
+                ) from None
 
 
 def _scan_from_record(record):
     fields = {key: float(record[key]) for key in _SCAN_KEYS}
-    ranges = np.array([math.nan if value is None else float(value)
-                       for value in record["ranges"]], dtype=np.float64)
+    ranges = np.array(
+        [math.nan if value is None else float(value) for value in record["ranges"]],
+        dtype=np.float64,
+    )
     return LaserScan(ranges=ranges, **fields)
 
 
@@ -292,12 +318,21 @@ def record_line(message: LaserScan | Odometry) -> str:
         record.update({key: getattr(message, key) for key in _SCAN_KEYS})
         record["ranges"] = [_range_value(r) for r in message.ranges.tolist()]
     elif isinstance(message, Odometry):
-        record = {"type": "odom", "t": message.t, "x": message.x, "y": message.y,
-                  "yaw": message.yaw, "v_mps": message.v_mps, "w_rps": message.w_rps}
+        record = {
+            "type": "odom",
+            "t": message.t,
+            "x": message.x,
+            "y": message.y,
+            "yaw": message.yaw,
+            "v_mps": message.v_mps,
+            "w_rps": message.w_rps,
+        }
         if message.bumped:
             record["bumped"] = True
     else:
-        raise TypeError(f"an actimap log holds LaserScan and Odometry, not {type(message).__name__}")
+        raise TypeError(
+            f"an actimap log holds LaserScan and Odometry, not {type(message).__name__}"
+        )
     return json.dumps(record, separators=(",", ":"), allow_nan=False)
 
 
@@ -311,15 +346,22 @@ def _range_value(metres):
 
 def header_line(laser_pose: Sequence[float] = (0.0, 0.0, 0.0), source: str = "") -> str:
     """The first line of an actimap log."""
-    header = {"type": "header", "version": ACTIMAP_LOG_VERSION,
-              "laser_pose": [float(v) for v in laser_pose]}
+    header = {
+        "type": "header",
+        "version": ACTIMAP_LOG_VERSION,
+        "laser_pose": [float(v) for v in laser_pose],
+    }
     if source:
         header["source"] = source
     return json.dumps(header, separators=(",", ":"))
 
 
-def write_actimap_log(path: str | os.PathLike, messages: Iterable[LaserScan | Odometry],
-                      laser_pose: Sequence[float] = (0.0, 0.0, 0.0), source: str = "") -> None:
+def write_actimap_log(
+    path: str | os.PathLike,
+    messages: Iterable[LaserScan | Odometry],
+    laser_pose: Sequence[float] = (0.0, 0.0, 0.0),
+    source: str = "",
+) -> None:
     """Write ``messages`` (Odometry / LaserScan, time order) as an actimap log, atomically."""
     lines = [header_line(laser_pose, source)]
     lines.extend(record_line(message) for message in messages)
@@ -382,17 +424,21 @@ class RosBagLog:
             kinds = {c.topic: c.msgtype for c in reader.connections}
             if kinds.get(topics.scan) != _SCAN_TYPE:
                 found = sorted(t for t, k in kinds.items() if k == _SCAN_TYPE)
-                raise InputError(f"{path}: no {_SCAN_TYPE} topic {topics.scan} (LaserScan "
-                                 f"topics: {', '.join(found) or 'none'}); choose one with "
-                                 "--scan-topic")
+                raise InputError(
+                    f"{path}: no {_SCAN_TYPE} topic {topics.scan} (LaserScan "
+                    f"topics: {', '.join(found) or 'none'}); choose one with "
+                    "--scan-topic"
+                )
             if kinds.get(topics.odom) == _ODOM_TYPE:
                 odometry_topic = topics.odom
             elif kinds.get(topics.tf) == _TF_TYPE:
                 odometry_topic = topics.tf
             else:
-                raise InputError(f"{path}: no odometry: neither {_ODOM_TYPE} on "
-                                 f"{topics.odom} nor {_TF_TYPE} on {topics.tf}; name them "
-                                 "with --odom-topic or --tf-topic")
+                raise InputError(
+                    f"{path}: no odometry: neither {_ODOM_TYPE} on "
+                    f"{topics.odom} nor {_TF_TYPE} on {topics.tf}; name them "
+                    "with --odom-topic or --tf-topic"
+                )
             scans = sum(c.msgcount for c in reader.connections if c.topic == topics.scan)
             laser_pose = _laser_pose(reader, topics)
         return cls(os.fspath(path), "ros2", laser_pose, topics, odometry_topic, scans)
@@ -401,8 +447,9 @@ class RosBagLog:
         topics = self.topics
         odom_frame, base_frame = _frame(topics.odom_frame), _frame(topics.base_frame)
         with _bag(self.path) as reader:
-            wanted = [c for c in reader.connections
-                      if c.topic in (topics.scan, self.odometry_topic)]
+            wanted = [
+                c for c in reader.connections if c.topic in (topics.scan, self.odometry_topic)
+            ]
             last = None
             messages = reader.messages(connections=wanted)
             read = 0
@@ -412,27 +459,39 @@ class RosBagLog:
                     msg = reader.deserialize(raw, connection.msgtype)
                 except StopIteration:
                     break
-                except Exception as err:    # rosbags' ReaderError, SerdeError: a damaged bag
-                    raise InputError(f"{self.path}: damaged after {read} of the messages "
-                                     f"mapped from it ({err}); the rest cannot be read") from None
+                except Exception as err:  # rosbags' ReaderError, SerdeError: a damaged bag
+                    raise InputError(
+                        f"{self.path}: damaged after {read} of the messages "
+                        f"mapped from it ({err}); the rest cannot be read"
+                    ) from None
                 read += 1
                 if connection.topic == topics.scan:
-                    yield LaserScan(t=_stamp(msg.header), angle_min=float(msg.angle_min),
-                                    angle_increment=float(msg.angle_increment),
-                                    time_increment=float(msg.time_increment),
-                                    scan_time=float(msg.scan_time),
-                                    range_min=float(msg.range_min),
-                                    range_max=float(msg.range_max),
-                                    ranges=np.asarray(msg.ranges, dtype=np.float64))
+                    yield LaserScan(
+                        t=_stamp(msg.header),
+                        angle_min=float(msg.angle_min),
+                        angle_increment=float(msg.angle_increment),
+                        time_increment=float(msg.time_increment),
+                        scan_time=float(msg.scan_time),
+                        range_min=float(msg.range_min),
+                        range_max=float(msg.range_max),
+                        ranges=np.asarray(msg.ranges, dtype=np.float64),
+                    )
                 elif connection.msgtype == _ODOM_TYPE:
                     pose, twist = msg.pose.pose, msg.twist.twist
-                    yield Odometry(t=_stamp(msg.header), x=float(pose.position.x),
-                                   y=float(pose.position.y), yaw=_yaw(pose.orientation),
-                                   v_mps=float(twist.linear.x), w_rps=float(twist.angular.z))
+                    yield Odometry(
+                        t=_stamp(msg.header),
+                        x=float(pose.position.x),
+                        y=float(pose.position.y),
+                        yaw=_yaw(pose.orientation),
+                        v_mps=float(twist.linear.x),
+                        w_rps=float(twist.angular.z),
+                    )
                 else:
                     for transform in msg.transforms:
-                        if (_frame(transform.header.frame_id) != odom_frame
-                                or _frame(transform.child_frame_id) != base_frame):
+                        if (
+                            _frame(transform.header.frame_id) != odom_frame
+                            or _frame(transform.child_frame_id) != base_frame
+                        ):
                             continue
                         last = _tf_odometry(transform, last)
                         yield last
@@ -450,7 +509,7 @@ def _bag(path):
     try:
         reader = AnyReader([Path(path)])
         reader.open()
-    except Exception as err:    # rosbags' AnyReaderError and friends: not a readable bag
+    except Exception as err:  # rosbags' AnyReaderError and friends: not a readable bag
         raise InputError(f"{path}: not a readable ROS bag ({err})") from None
     try:
         yield reader
@@ -461,8 +520,9 @@ def _bag(path):
 def _laser_pose(reader, topics):
     """The scan frame in ``base_frame`` from the first matching static transform."""
     scan = next((c for c in reader.connections if c.topic == topics.scan), None)
-    static = [c for c in reader.connections if c.topic == topics.tf_static
-              and c.msgtype == _TF_TYPE]
+    static = [
+        c for c in reader.connections if c.topic == topics.tf_static and c.msgtype == _TF_TYPE
+    ]
     if scan is None or not static:
         return (0.0, 0.0, 0.0)
     for _, _, raw in reader.messages(connections=[scan]):
@@ -472,8 +532,10 @@ def _laser_pose(reader, topics):
         return (0.0, 0.0, 0.0)
     for connection, _, raw in reader.messages(connections=static):
         for transform in reader.deserialize(raw, connection.msgtype).transforms:
-            if (_frame(transform.header.frame_id) == _frame(topics.base_frame)
-                    and _frame(transform.child_frame_id) == laser_frame):
+            if (
+                _frame(transform.header.frame_id) == _frame(topics.base_frame)
+                and _frame(transform.child_frame_id) == laser_frame
+            ):
                 offset = transform.transform.translation
                 return (float(offset.x), float(offset.y), _yaw(transform.transform.rotation))
     return (0.0, 0.0, 0.0)
@@ -482,14 +544,23 @@ def _laser_pose(reader, topics):
 def _tf_odometry(transform, last):
     """Odometry of one ``odom → base_link`` transform, its speeds from the previous one."""
     offset = transform.transform.translation
-    odom = Odometry(t=_stamp(transform.header), x=float(offset.x), y=float(offset.y),
-                    yaw=_yaw(transform.transform.rotation))
+    odom = Odometry(
+        t=_stamp(transform.header),
+        x=float(offset.x),
+        y=float(offset.y),
+        yaw=_yaw(transform.transform.rotation),
+    )
     if last is not None and odom.t > last.t:
         dt = odom.t - last.t
-        odom = Odometry(t=odom.t, x=odom.x, y=odom.y, yaw=odom.yaw,
-                        v_mps=((odom.x - last.x) * math.cos(last.yaw)
-                               + (odom.y - last.y) * math.sin(last.yaw)) / dt,
-                        w_rps=wrap(odom.yaw - last.yaw) / dt)
+        odom = Odometry(
+            t=odom.t,
+            x=odom.x,
+            y=odom.y,
+            yaw=odom.yaw,
+            v_mps=((odom.x - last.x) * math.cos(last.yaw) + (odom.y - last.y) * math.sin(last.yaw))
+            / dt,
+            w_rps=wrap(odom.yaw - last.yaw) / dt,
+        )
     return odom
 
 
@@ -512,15 +583,17 @@ class RecordingLog:
         from actimap.host.recording import open_recording
         from actimap.host.rosbag import INPUT_TOPICS, BagRecording
 
-        recording = open_recording(path)      # checks the header: one line if it is wrong
+        recording = open_recording(path)  # checks the header: one line if it is wrong
         if isinstance(recording, BagRecording):
             topic = INPUT_TOPICS[LaserScan][0]
             with _bag(path) as reader:
                 scans = sum(c.msgcount for c in reader.connections if c.topic == topic)
         else:
             with open(path, "rb") as handle:
-                scans = sum(line.startswith(b'{"type":"LaserScan"')
-                            for line in iter(lambda: handle.readline(MAX_LINE_CHARS), b""))
+                scans = sum(
+                    line.startswith(b'{"type":"LaserScan"')
+                    for line in iter(lambda: handle.readline(MAX_LINE_CHARS), b"")
+                )
         return cls(os.fspath(path), "recording", SlamConfig().laser_pose, scans)
 
     def __iter__(self):

@@ -35,7 +35,7 @@ from actimap.host.messages import DailyActivity, PlaceBelief
 from actimap.host.tuning import choice, tunable
 from actimap.vocabulary import LOCATION_TYPES
 
-if TYPE_CHECKING:   # the grid module does not import this one either: no cycle, no cost
+if TYPE_CHECKING:  # the grid module does not import this one either: no cycle, no cost
     from actimap.host.mapping.grid import OccupancyGrid
 
 #: a hard label, or the recogniser's posterior over activity names
@@ -55,9 +55,18 @@ HOUSEHOLD_MODEL_PATH = os.path.join(os.path.dirname(__file__), "models", "househ
 SUM_TOLERANCE = 0.011
 
 _MODEL_KEYS = {
-    "version", "name", "description", "furniture", "activities", "observations",
-    "location_types", "activity_given_furniture", "location_given_furniture",
-    "observation_given_activity", "observation_given_activity_by_mode", "activity_prior",
+    "version",
+    "name",
+    "description",
+    "furniture",
+    "activities",
+    "observations",
+    "location_types",
+    "activity_given_furniture",
+    "location_given_furniture",
+    "observation_given_activity",
+    "observation_given_activity_by_mode",
+    "activity_prior",
     "footprint",
 }
 
@@ -91,16 +100,21 @@ class SemanticModel:
     ``footprints`` maps a furniture type to its typical ``(width_m, depth_m)``.
     """
 
-    def __init__(self, furniture: Sequence[str], activities: Sequence[str],
-                 activity_given_furniture: ArrayLike, location_given_furniture: ArrayLike,
-                 observation_given_activity: ArrayLike | None = None,
-                 observations: Sequence[str] | None = None,
-                 location_types: Sequence[str] = LOCATION_TYPES,
-                 activity_prior: ArrayLike | None = None,
-                 footprints: Mapping[str, tuple[float, float]] | None = None,
-                 name: str = "custom", description: str = "",
-                 observation_given_activity_by_mode: Mapping[Any, ArrayLike] | None = None,
-                 ) -> None:
+    def __init__(
+        self,
+        furniture: Sequence[str],
+        activities: Sequence[str],
+        activity_given_furniture: ArrayLike,
+        location_given_furniture: ArrayLike,
+        observation_given_activity: ArrayLike | None = None,
+        observations: Sequence[str] | None = None,
+        location_types: Sequence[str] = LOCATION_TYPES,
+        activity_prior: ArrayLike | None = None,
+        footprints: Mapping[str, tuple[float, float]] | None = None,
+        name: str = "custom",
+        description: str = "",
+        observation_given_activity_by_mode: Mapping[Any, ArrayLike] | None = None,
+    ) -> None:
         self.name = str(name)
         self.description = str(description)
         self.furniture = tuple(furniture)
@@ -110,11 +124,14 @@ class SemanticModel:
         self.activity_given_furniture = np.array(activity_given_furniture, dtype=np.float64)
         self.location_given_furniture = np.array(location_given_furniture, dtype=np.float64)
         self.observation_given_activity = (
-            None if observation_given_activity is None
-            else np.array(observation_given_activity, dtype=np.float64))
+            None
+            if observation_given_activity is None
+            else np.array(observation_given_activity, dtype=np.float64)
+        )
         self.observation_given_activity_by_mode: dict[str | None, np.ndarray] = {
             str(mode): np.array(matrix, dtype=np.float64)
-            for mode, matrix in dict(observation_given_activity_by_mode or {}).items()}
+            for mode, matrix in dict(observation_given_activity_by_mode or {}).items()
+        }
         if activity_prior is None:
             activity_prior = np.full(len(self.activities), 1.0 / len(self.activities))
         self.activity_prior = np.array(activity_prior, dtype=np.float64)
@@ -126,15 +143,24 @@ class SemanticModel:
         self._location_index = {lt: i for i, lt in enumerate(self.location_types)}
 
     def _check_shapes(self):
-        n_f, n_a, n_l, n_o = (len(self.furniture), len(self.activities),
-                              len(self.location_types), len(self.observations))
-        for names, what in ((self.furniture, "furniture"), (self.activities, "activities"),
-                            (self.location_types, "location_types"),
-                            (self.observations, "observations")):
+        n_f, n_a, n_l, n_o = (
+            len(self.furniture),
+            len(self.activities),
+            len(self.location_types),
+            len(self.observations),
+        )
+        for names, what in (
+            (self.furniture, "furniture"),
+            (self.activities, "activities"),
+            (self.location_types, "location_types"),
+            (self.observations, "observations"),
+        ):
             if not names or len(set(names)) != len(names):
                 raise ValueError(f"{what} must be a non-empty list of distinct names")
-        expected = [(self.activity_given_furniture, (n_a, n_f), "P(A|F)"),
-                    (self.location_given_furniture, (n_l, n_f), "P(LT|F)")]
+        expected = [
+            (self.activity_given_furniture, (n_a, n_f), "P(A|F)"),
+            (self.location_given_furniture, (n_l, n_f), "P(LT|F)"),
+        ]
         if self.observation_given_activity is not None:
             expected.append((self.observation_given_activity, (n_o, n_a), "P(O|A)"))
         for mode, matrix in self.observation_given_activity_by_mode.items():
@@ -180,6 +206,7 @@ class SemanticModel:
     @classmethod
     def from_dict(cls, data: Any, source: str = "model") -> "SemanticModel":
         """Build a model from the file layout of ``docs/semantic-model.md``."""
+
         def fail(message):
             raise InputError(f"{source}: {message}")
 
@@ -198,15 +225,20 @@ class SemanticModel:
         p_l_f = _conditional(data, "location_given_furniture", furniture, location_types, fail)
         p_o_a = None
         if "observation_given_activity" in data:
-            p_o_a = _conditional(data, "observation_given_activity", activities, observations,
-                                 fail)
+            p_o_a = _conditional(data, "observation_given_activity", activities, observations, fail)
         by_mode = data.get("observation_given_activity_by_mode", {})
         if not isinstance(by_mode, Mapping):
             fail("observation_given_activity_by_mode must be a table of modes")
-        by_mode = {mode: _conditional({f"observation_given_activity_by_mode.{mode}": tables},
-                                      f"observation_given_activity_by_mode.{mode}",
-                                      activities, observations, fail)
-                   for mode, tables in by_mode.items()}
+        by_mode = {
+            mode: _conditional(
+                {f"observation_given_activity_by_mode.{mode}": tables},
+                f"observation_given_activity_by_mode.{mode}",
+                activities,
+                observations,
+                fail,
+            )
+            for mode, tables in by_mode.items()
+        }
         prior = None
         if "activity_prior" in data:
             prior = _distribution(data["activity_prior"], activities, "activity_prior", fail)
@@ -223,14 +255,28 @@ class SemanticModel:
             if not (width > 0 and depth > 0):
                 fail(f"footprint.{ftype}: width_m and depth_m must be positive")
             footprints[ftype] = (width, depth)
-        return cls(furniture, activities, p_a_f, p_l_f, p_o_a, observations, location_types,
-                   prior, footprints, name=data.get("name", os.path.basename(str(source))),
-                   description=data.get("description", ""),
-                   observation_given_activity_by_mode=by_mode)
+        return cls(
+            furniture,
+            activities,
+            p_a_f,
+            p_l_f,
+            p_o_a,
+            observations,
+            location_types,
+            prior,
+            footprints,
+            name=data.get("name", os.path.basename(str(source))),
+            description=data.get("description", ""),
+            observation_given_activity_by_mode=by_mode,
+        )
 
-    def with_observation_model(self, confusion: Any, labels: Sequence[str] | None = None,
-                               source: str = "confusion",
-                               mode: str | None = None) -> "SemanticModel":
+    def with_observation_model(
+        self,
+        confusion: Any,
+        labels: Sequence[str] | None = None,
+        source: str = "confusion",
+        mode: str | None = None,
+    ) -> "SemanticModel":
         """A copy of this model with ``P(O|A)`` taken from the recogniser's own evaluation.
 
         ``confusion`` is what ``actimap evaluate --json`` prints: a square matrix with
@@ -249,20 +295,25 @@ class SemanticModel:
             labels = list(confusion)
             observed = sorted({o for col in confusion.values() for o in col} - set(labels))
             labels += observed
-            matrix = np.array([[float(confusion.get(a, {}).get(o, 0.0)) for a in labels]
-                               for o in labels])
+            matrix = np.array(
+                [[float(confusion.get(a, {}).get(o, 0.0)) for a in labels] for o in labels]
+            )
         else:
             matrix = np.array(confusion, dtype=np.float64)
             if labels is None:
                 labels = list(self.activities)
         labels = [str(name) for name in labels]
         if matrix.ndim != 2 or matrix.shape != (len(labels), len(labels)):
-            raise InputError(f"{source}: the confusion matrix must be square over its "
-                             f"{len(labels)} labels, got shape {matrix.shape}")
+            raise InputError(
+                f"{source}: the confusion matrix must be square over its "
+                f"{len(labels)} labels, got shape {matrix.shape}"
+            )
         missing = [a for a in self.activities if a not in labels]
         if missing:
-            raise InputError(f"{source}: no column for activity {missing[0]!r}; the "
-                             "recogniser must be evaluated on every activity of the model")
+            raise InputError(
+                f"{source}: no column for activity {missing[0]!r}; the "
+                "recogniser must be evaluated on every activity of the model"
+            )
         columns = [labels.index(a) for a in self.activities]
         p_o_a = matrix[:, columns]
         sums = p_o_a.sum(axis=0)
@@ -272,40 +323,65 @@ class SemanticModel:
         default, by_mode = p_o_a, dict(self.observation_given_activity_by_mode)
         if mode is not None:
             if labels != list(self.observations):
-                raise InputError(f"{source}: a mode's confusion must be over the model's "
-                                 f"observations ({', '.join(self.observations)})")
-            default, by_mode[str(mode)], labels = (self.observation_given_activity, p_o_a,
-                                                   self.observations)
-        return SemanticModel(self.furniture, self.activities, self.activity_given_furniture,
-                             self.location_given_furniture, default, labels,
-                             self.location_types, self.activity_prior, self.footprints,
-                             name=self.name, description=self.description,
-                             observation_given_activity_by_mode=by_mode)
+                raise InputError(
+                    f"{source}: a mode's confusion must be over the model's "
+                    f"observations ({', '.join(self.observations)})"
+                )
+            default, by_mode[str(mode)], labels = (
+                self.observation_given_activity,
+                p_o_a,
+                self.observations,
+            )
+        return SemanticModel(
+            self.furniture,
+            self.activities,
+            self.activity_given_furniture,
+            self.location_given_furniture,
+            default,
+            labels,
+            self.location_types,
+            self.activity_prior,
+            self.footprints,
+            name=self.name,
+            description=self.description,
+            observation_given_activity_by_mode=by_mode,
+        )
 
     def to_dict(self) -> dict[str, Any]:
         """The model in the model-file layout (round-trips through :meth:`from_dict`)."""
+
         def table(matrix, outer, inner):
-            return {c: {r: float(matrix[i, j]) for i, r in enumerate(inner)}
-                    for j, c in enumerate(outer)}
+            return {
+                c: {r: float(matrix[i, j]) for i, r in enumerate(inner)}
+                for j, c in enumerate(outer)
+            }
 
         data = {
-            "version": 1, "name": self.name, "description": self.description,
-            "furniture": list(self.furniture), "activities": list(self.activities),
-            "observations": list(self.observations), "location_types": list(self.location_types),
-            "activity_given_furniture": table(self.activity_given_furniture, self.furniture,
-                                              self.activities),
-            "location_given_furniture": table(self.location_given_furniture, self.furniture,
-                                              self.location_types),
+            "version": 1,
+            "name": self.name,
+            "description": self.description,
+            "furniture": list(self.furniture),
+            "activities": list(self.activities),
+            "observations": list(self.observations),
+            "location_types": list(self.location_types),
+            "activity_given_furniture": table(
+                self.activity_given_furniture, self.furniture, self.activities
+            ),
+            "location_given_furniture": table(
+                self.location_given_furniture, self.furniture, self.location_types
+            ),
             "activity_prior": {a: float(p) for a, p in zip(self.activities, self.activity_prior)},
             "footprint": {f: {"width_m": w, "depth_m": d} for f, (w, d) in self.footprints.items()},
         }
         if self.observation_given_activity is not None:
-            data["observation_given_activity"] = table(self.observation_given_activity,
-                                                       self.activities, self.observations)
+            data["observation_given_activity"] = table(
+                self.observation_given_activity, self.activities, self.observations
+            )
         if self.observation_given_activity_by_mode:
             data["observation_given_activity_by_mode"] = {
                 mode: table(matrix, self.activities, self.observations)
-                for mode, matrix in self.observation_given_activity_by_mode.items()}
+                for mode, matrix in self.observation_given_activity_by_mode.items()
+            }
         return data
 
     # -- indices and derived models ----------------------------------------------------
@@ -338,8 +414,10 @@ class SemanticModel:
         """
         p_o_a = self.observation_given_activity_by_mode.get(mode, self.observation_given_activity)
         if p_o_a is None:
-            raise ValueError(f"model {self.name!r} has no P(O|A): supply the recogniser's "
-                             "confusion matrix (with_observation_model) or use soft evidence")
+            raise ValueError(
+                f"model {self.name!r} has no P(O|A): supply the recogniser's "
+                "confusion matrix (with_observation_model) or use soft evidence"
+            )
         return p_o_a @ self.activity_given_furniture
 
     def footprint(self, furniture_type: str) -> tuple[float, float] | None:
@@ -354,7 +432,8 @@ class SemanticModel:
         recogniser's own ``P(O|A)``, which is why a fleet shares it (docs/fleet.md)."""
         if isinstance(evidence, str):
             p_o_a = self.observation_given_activity_by_mode.get(
-                mode, self.observation_given_activity)
+                mode, self.observation_given_activity
+            )
             if p_o_a is None:
                 raise ValueError(f"model {self.name!r} has no P(O|A) for a hard label")
             return p_o_a[self.observation_index(evidence)].copy()
@@ -372,8 +451,7 @@ def _name_list(data, key, fail, default=None):
             fail(f"missing {key!r} (a list of names)")
         return tuple(default)
     names = data[key]
-    if (not isinstance(names, list) or not names
-            or not all(isinstance(n, str) and n for n in names)):
+    if not isinstance(names, list) or not names or not all(isinstance(n, str) and n for n in names):
         fail(f"{key!r} must be a non-empty list of names")
     if len(set(names)) != len(names):
         fail(f"{key!r} names a value twice")
@@ -422,8 +500,9 @@ class BeliefUpdate:
 
     __slots__ = ("entropy_before_bits", "entropy_bits", "label", "applied")
 
-    def __init__(self, entropy_before_bits: float, entropy_bits: float, label: str,
-                 applied: bool = True) -> None:
+    def __init__(
+        self, entropy_before_bits: float, entropy_bits: float, label: str, applied: bool = True
+    ) -> None:
         self.entropy_before_bits = entropy_before_bits
         self.entropy_bits = entropy_bits
         self.label = label
@@ -445,8 +524,9 @@ class FurnitureBelief:
     def __init__(self, model: SemanticModel, prior: ArrayLike | None = None) -> None:
         self.model = model
         n = len(model.furniture)
-        self.probabilities = (np.full(n, 1.0 / n) if prior is None
-                              else _normalised(np.array(prior, dtype=np.float64)))
+        self.probabilities = (
+            np.full(n, 1.0 / n) if prior is None else _normalised(np.array(prior, dtype=np.float64))
+        )
 
     @property
     def label(self) -> str:
@@ -460,8 +540,9 @@ class FurnitureBelief:
     def as_dict(self) -> dict[str, float]:
         return {f: float(p) for f, p in zip(self.model.furniture, self.probabilities)}
 
-    def update(self, evidence: Evidence, location_type: str | None = None,
-               mode: str | None = None) -> BeliefUpdate:
+    def update(
+        self, evidence: Evidence, location_type: str | None = None, mode: str | None = None
+    ) -> BeliefUpdate:
         """One update from a hard label (str) or the recogniser's posterior (mapping).
 
         ``location_type`` (a name of the model's location types, or None when no grid
@@ -472,8 +553,9 @@ class FurnitureBelief:
             return self.update_hard(evidence, location_type, mode)
         return self.update_soft(evidence, location_type)
 
-    def update_hard(self, observed: str, location_type: str | None = None,
-                    mode: str | None = None) -> BeliefUpdate:
+    def update_hard(
+        self, observed: str, location_type: str | None = None, mode: str | None = None
+    ) -> BeliefUpdate:
         """Eq. 2's update with a hard label: ``P_t(F) ∝ P(O|F) P(LT|F) P_{t−1}(F)``.
 
         ``P(O|F)`` comes from eq. 1 with the model's ``P(O|A)`` for the recognition
@@ -485,8 +567,9 @@ class FurnitureBelief:
         likelihood = self.model.observation_given_furniture(mode)[row]
         return self._apply(likelihood, location_type)
 
-    def update_soft(self, activity_posterior: Mapping[str, float],
-                    location_type: str | None = None) -> BeliefUpdate:
+    def update_soft(
+        self, activity_posterior: Mapping[str, float], location_type: str | None = None
+    ) -> BeliefUpdate:
         """The update from the recogniser's posterior ``q(A|x)`` instead of its label.
 
         Derivation (virtual evidence, Pearl 1988).  The recogniser saw sensor data ``x``
@@ -517,11 +600,13 @@ class FurnitureBelief:
         ``activity_posterior`` maps labels to probabilities (it need not be normalised);
         labels the model does not know carry no evidence for any furniture type.
         """
-        return self.update_likelihood(self.model.activity_likelihood(activity_posterior),
-                                      location_type)
+        return self.update_likelihood(
+            self.model.activity_likelihood(activity_posterior), location_type
+        )
 
-    def update_likelihood(self, activity_likelihood: ArrayLike,
-                          location_type: str | None = None) -> BeliefUpdate:
+    def update_likelihood(
+        self, activity_likelihood: ArrayLike, location_type: str | None = None
+    ) -> BeliefUpdate:
         """The update from an activity likelihood ``λ(A)`` itself
         (:meth:`SemanticModel.activity_likelihood`; what a fleet message carries):
         ``P_t(F) ∝ [Σ_A λ(A) P(A|F)] P(LT|F) P_{t−1}(F)``."""
@@ -531,8 +616,10 @@ class FurnitureBelief:
     def _apply(self, likelihood, location_type):
         before = self.entropy_bits
         if location_type is not None:
-            likelihood = likelihood * self.model.location_given_furniture[
-                self.model.location_index(location_type)]
+            likelihood = (
+                likelihood
+                * self.model.location_given_furniture[self.model.location_index(location_type)]
+            )
         unnormalised = likelihood * self.probabilities
         total = unnormalised.sum()
         if not total > 0.0:
@@ -579,10 +666,17 @@ class Place:
         return self.belief.label
 
     def to_message(self, t: float) -> PlaceBelief:
-        return PlaceBelief(t=t, place_id=self.id, x=self.x, y=self.y, label=self.label,
-                           posterior=self.belief.as_dict(),
-                           entropy_bits=self.belief.entropy_bits,
-                           location_type=self.location_type, observations=self.observations)
+        return PlaceBelief(
+            t=t,
+            place_id=self.id,
+            x=self.x,
+            y=self.y,
+            label=self.label,
+            posterior=self.belief.as_dict(),
+            entropy_bits=self.belief.entropy_bits,
+            location_type=self.location_type,
+            observations=self.observations,
+        )
 
 
 @dataclass(frozen=True)
@@ -617,15 +711,18 @@ class SemanticMap:
     footprints); a place observed with no grid keeps no ``P(LT|F)`` factor for that update.
     """
 
-    def __init__(self, model: SemanticModel | None = None,
-                 config: SemanticConfig | None = None,
-                 location_classifier: LocationClassifier | None = None) -> None:
+    def __init__(
+        self,
+        model: SemanticModel | None = None,
+        config: SemanticConfig | None = None,
+        location_classifier: LocationClassifier | None = None,
+    ) -> None:
         self.model = model if model is not None else SemanticModel.default()
         self.config = config or SemanticConfig()
         if location_classifier is None:
             from actimap.host.mapping.location_type import LocationTypeClassifier
-            location_classifier = LocationTypeClassifier(
-                footprints=self.model.footprints).classify
+
+            location_classifier = LocationTypeClassifier(footprints=self.model.footprints).classify
         self.location_classifier = location_classifier
         self.places: list[Place] = []
 
@@ -641,14 +738,27 @@ class SemanticMap:
     def status(self) -> list[dict[str, Any]]:
         """Each place as the status document shows it (id, position, label, its
         probability, observations, location type)."""
-        return [{"id": p.id, "position": [round(p.x, 3), round(p.y, 3)], "label": p.label,
-                 "probability": round(float(p.belief.as_dict()[p.label]), 4),
-                 "observations": p.observations, "location_type": p.location_type}
-                for p in self.places]
+        return [
+            {
+                "id": p.id,
+                "position": [round(p.x, 3), round(p.y, 3)],
+                "label": p.label,
+                "probability": round(float(p.belief.as_dict()[p.label]), 4),
+                "observations": p.observations,
+                "location_type": p.location_type,
+            }
+            for p in self.places
+        ]
 
-    def observe(self, t: float, x: float, y: float, activity: DailyActivity | str,
-                grid: "OccupancyGrid | None" = None,
-                sigma_m: float | None = None) -> PlaceBelief:
+    def observe(
+        self,
+        t: float,
+        x: float,
+        y: float,
+        activity: DailyActivity | str,
+        grid: "OccupancyGrid | None" = None,
+        sigma_m: float | None = None,
+    ) -> PlaceBelief:
         """Fold one activity observation at person position (x, y) into the map.
 
         ``activity``: a ``DailyActivity`` (anything with ``label`` and ``posterior``, and
@@ -667,7 +777,7 @@ class SemanticMap:
             self.places.append(place)
             place.position_sigma_m = None if sigma_m is None else max(float(sigma_m), 1e-3)
         elif sigma_m is not None and place.position_sigma_m is not None:
-            held, weight = place.position_sigma_m ** -2, max(sigma_m, 1e-3) ** -2
+            held, weight = place.position_sigma_m**-2, max(sigma_m, 1e-3) ** -2
             place.x = (place.x * held + x * weight) / (held + weight)
             place.y = (place.y * held + y * weight) / (held + weight)
             place.position_sigma_m = math.sqrt(1.0 / (held + weight))
@@ -678,17 +788,27 @@ class SemanticMap:
             place.position_sigma_m = None
         if grid is not None:
             place.location_type = self.location_classifier(grid, place.x, place.y)
-        update = place.belief.update(evidence, place.location_type if grid is not None else None,
-                                     getattr(activity, "mode", None))
+        update = place.belief.update(
+            evidence,
+            place.location_type if grid is not None else None,
+            getattr(activity, "mode", None),
+        )
         place.observations += 1
-        place.evidence.append((evidence, place.location_type if grid is not None else None,
-                               getattr(activity, "mode", None)))
-        place.history.append({
-            "t": float(t),
-            "activity": _activity_label(activity, evidence),
-            "location_type": place.location_type if grid is not None else None,
-            "entropy_bits": update.entropy_bits,
-        })
+        place.evidence.append(
+            (
+                evidence,
+                place.location_type if grid is not None else None,
+                getattr(activity, "mode", None),
+            )
+        )
+        place.history.append(
+            {
+                "t": float(t),
+                "activity": _activity_label(activity, evidence),
+                "location_type": place.location_type if grid is not None else None,
+                "entropy_bits": update.entropy_bits,
+            }
+        )
         return place.to_message(t)
 
     def _evidence(self, activity):
@@ -713,18 +833,20 @@ class SemanticMap:
         it from the start: its kept evidence replayed in order (exact, not approximate; the
         history's entropies follow).  ``model`` must share this model's activities and
         location types (a fleet model does: docs/fleet.md)."""
-        if (model.activities, model.location_types) != (self.model.activities,
-                                                       self.model.location_types):
-            raise ValueError("a re-scoring model must have the same activities and "
-                             "location types")
+        if (model.activities, model.location_types) != (
+            self.model.activities,
+            self.model.location_types,
+        ):
+            raise ValueError("a re-scoring model must have the same activities and location types")
         self.model = model
         for place in self.places:
             if len(place.evidence) != len(place.history):
-                continue            # read from a file without its evidence: kept as read
+                continue  # read from a file without its evidence: kept as read
             place.belief = FurnitureBelief(model)
             for (evidence, location_type, mode), entry in zip(place.evidence, place.history):
-                entry["entropy_bits"] = place.belief.update(evidence, location_type,
-                                                            mode).entropy_bits
+                entry["entropy_bits"] = place.belief.update(
+                    evidence, location_type, mode
+                ).entropy_bits
 
     def evidence_records(self, place: Place) -> list[dict[str, Any]]:
         """A place's kept evidence as documents: ``{"t", "likelihood": [λ over the model's
@@ -735,9 +857,13 @@ class SemanticMap:
             likelihood = self.model.activity_likelihood(evidence, mode)
             total = likelihood.sum()
             if total > 0:
-                records.append({"t": entry["t"],
-                                "likelihood": [float(v) for v in likelihood / total],
-                                "location_type": location_type})
+                records.append(
+                    {
+                        "t": entry["t"],
+                        "likelihood": [float(v) for v in likelihood / total],
+                        "location_type": location_type,
+                    }
+                )
         return records
 
 

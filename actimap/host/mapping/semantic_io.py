@@ -74,26 +74,32 @@ def to_document(semantic_map: SemanticMap, map_name: str = "map.yaml") -> dict[s
     places = []
     for place in semantic_map.places:
         posterior = place.belief.as_dict()
-        places.append({
-            "id": place.id,
-            "position": [place.x, place.y],
-            "position_sigma_m": place.position_sigma_m,
-            "label": place.label,
-            "label_probability": posterior[place.label],
-            "posterior": posterior,
-            "entropy_bits": place.belief.entropy_bits,
-            "observations": place.observations,
-            "location_type": place.location_type,
-            "history": [dict(entry) for entry in place.history],
-            "evidence": semantic_map.evidence_records(place),
-        })
-    return {"version": VERSION, "map": map_name,
-            "model": {"name": model.name, "furniture": list(model.furniture)},
-            "places": places}
+        places.append(
+            {
+                "id": place.id,
+                "position": [place.x, place.y],
+                "position_sigma_m": place.position_sigma_m,
+                "label": place.label,
+                "label_probability": posterior[place.label],
+                "posterior": posterior,
+                "entropy_bits": place.belief.entropy_bits,
+                "observations": place.observations,
+                "location_type": place.location_type,
+                "history": [dict(entry) for entry in place.history],
+                "evidence": semantic_map.evidence_records(place),
+            }
+        )
+    return {
+        "version": VERSION,
+        "map": map_name,
+        "model": {"name": model.name, "furniture": list(model.furniture)},
+        "places": places,
+    }
 
 
-def save_semantic_json(path: str | os.PathLike, semantic_map: SemanticMap,
-                       map_name: str = "map.yaml") -> None:
+def save_semantic_json(
+    path: str | os.PathLike, semantic_map: SemanticMap, map_name: str = "map.yaml"
+) -> None:
     """Write ``semantic.json`` atomically."""
     save_document(path, to_document(semantic_map, map_name))
 
@@ -124,11 +130,13 @@ def load_semantic_json(path: str | os.PathLike, semantic_map: SemanticMap) -> Se
             posterior = entry["posterior"]
             unknown = sorted(set(posterior) - set(model.furniture))
             if unknown:
-                raise InputError(f"{where}: furniture type {unknown[0]!r} is not in model "
-                                 f"{model.name!r}")
+                raise InputError(
+                    f"{where}: furniture type {unknown[0]!r} is not in model {model.name!r}"
+                )
             place = Place(int(entry["id"]), x, y, model)
             place.belief = FurnitureBelief(
-                model, [float(posterior.get(f, 0.0)) for f in model.furniture])
+                model, [float(posterior.get(f, 0.0)) for f in model.furniture]
+            )
             place.observations = int(entry["observations"])
             sigma = entry.get("position_sigma_m")
             place.position_sigma_m = None if sigma is None else float(sigma)
@@ -146,8 +154,9 @@ def load_semantic_json(path: str | os.PathLike, semantic_map: SemanticMap) -> Se
 # -- semantic.png -----------------------------------------------------------------------
 
 
-def render_semantic_png(grid: OccupancyGrid | None, places: Sequence[Any],
-                        scale: int | None = None) -> Image.Image:
+def render_semantic_png(
+    grid: OccupancyGrid | None, places: Sequence[Any], scale: int | None = None
+) -> Image.Image:
     """A picture of the map with every place labelled.
 
     ``grid``: anything :func:`host.mapping.location_type.as_occupancy` accepts (the SLAM
@@ -168,25 +177,37 @@ def render_semantic_png(grid: OccupancyGrid | None, places: Sequence[Any],
     types = sorted({_place_fields(p)[0] for p in places})
     # The legend and scale bar live in a panel right of the map, so they never hide a place.
     probe = ImageDraw.Draw(floor)
-    panel = int(40 + max([probe.textlength(t.replace("_", " "), font=small) for t in types]
-                         + [probe.textlength("1 m", font=small), 1.0 / view.resolution * scale]))
-    picture = Image.new("RGB", (floor.width + panel, max(floor.height, 30 + 18 * len(types))),
-                        (255, 255, 255))
+    panel = int(
+        40
+        + max(
+            [probe.textlength(t.replace("_", " "), font=small) for t in types]
+            + [probe.textlength("1 m", font=small), 1.0 / view.resolution * scale]
+        )
+    )
+    picture = Image.new(
+        "RGB", (floor.width + panel, max(floor.height, 30 + 18 * len(types))), (255, 255, 255)
+    )
     picture.paste(floor, (0, 0))
 
     def to_px(x, y):
-        return ((x - view.origin[0]) / view.resolution * scale,
-                height_px - (y - view.origin[1]) / view.resolution * scale)
+        return (
+            (x - view.origin[0]) / view.resolution * scale,
+            height_px - (y - view.origin[1]) / view.resolution * scale,
+        )
 
     draw = ImageDraw.Draw(picture)
     radius = max(5, int(0.15 / view.resolution * scale))
-    taken: list[tuple[int, int, int, int]] = []   # label boxes drawn so far
+    taken: list[tuple[int, int, int, int]] = []  # label boxes drawn so far
     for place in places:
         label, probability, x, y = _place_fields(place)
         colour = type_colour(label)
         u, v = to_px(x, y)
-        draw.ellipse((u - radius, v - radius, u + radius, v + radius), fill=colour,
-                     outline=(0, 0, 0), width=2)
+        draw.ellipse(
+            (u - radius, v - radius, u + radius, v + radius),
+            fill=colour,
+            outline=(0, 0, 0),
+            width=2,
+        )
         text = f"{label.replace('_', ' ')} {probability:.2f}"
         box = _place_text(draw, text, font, u, v, radius, picture.size, taken)
         draw.rectangle(box, fill=(255, 255, 255), outline=colour, width=2)
@@ -196,16 +217,21 @@ def render_semantic_png(grid: OccupancyGrid | None, places: Sequence[Any],
     return picture
 
 
-def save_semantic_png(path: str | os.PathLike, grid: OccupancyGrid | None,
-                      places: Sequence[Any], scale: int | None = None) -> None:
+def save_semantic_png(
+    path: str | os.PathLike,
+    grid: OccupancyGrid | None,
+    places: Sequence[Any],
+    scale: int | None = None,
+) -> None:
     """Write :func:`render_semantic_png` as a PNG, atomically."""
     buffer = io.BytesIO()
     render_semantic_png(grid, places, scale).save(buffer, format="PNG", compress_level=1)
     write_bytes(path, buffer.getvalue())
 
 
-def save_outputs(folder: str, semantic_map: SemanticMap, grid: OccupancyGrid | None,
-                 map_name: str = "map.yaml") -> None:
+def save_outputs(
+    folder: str, semantic_map: SemanticMap, grid: OccupancyGrid | None, map_name: str = "map.yaml"
+) -> None:
     """``semantic.json`` and ``semantic.png`` into ``folder`` (both atomic)."""
     save_semantic_json(os.path.join(folder, "semantic.json"), semantic_map, map_name)
     save_semantic_png(os.path.join(folder, "semantic.png"), grid, semantic_map.places)
@@ -249,8 +275,12 @@ def _place_text(draw, text, font, u, v, radius, size, taken):
     """A label box beside the disc that stays inside the picture and off other labels."""
     left, top, right, bottom = draw.textbbox((0, 0), text, font=font)
     w, h = right - left + 8, bottom - top + 6
-    candidates = [(u + radius + 4, v - h / 2), (u - radius - 4 - w, v - h / 2),
-                  (u - w / 2, v - radius - 4 - h), (u - w / 2, v + radius + 4)]
+    candidates = [
+        (u + radius + 4, v - h / 2),
+        (u - radius - 4 - w, v - h / 2),
+        (u - w / 2, v - radius - 4 - h),
+        (u - w / 2, v + radius + 4),
+    ]
     shifts = [0.0] + [sign * k * (h + 2) for k in range(1, 4) for sign in (1, -1)]
     for shift in shifts:
         for cu, cv in candidates:
@@ -273,8 +303,7 @@ def _legend(draw, types, font, x0) -> None:
     line = 18
     for n, ftype in enumerate(types):
         cy = 12 + n * line + line / 2
-        draw.ellipse((x0 + 4, cy - 6, x0 + 16, cy + 6), fill=type_colour(ftype),
-                     outline=(0, 0, 0))
+        draw.ellipse((x0 + 4, cy - 6, x0 + 16, cy + 6), fill=type_colour(ftype), outline=(0, 0, 0))
         draw.text((x0 + 22, cy - 7), ftype.replace("_", " "), fill=(0, 0, 0), font=font)
 
 

@@ -40,6 +40,7 @@ from actimap.host.tuning import tunable
 
 # -- configuration ----------------------------------------------------------------------
 
+
 @dataclass(frozen=True)
 class SlamConfig:
     """Tuning of :class:`Slam`; the defaults suit a URG-04LX at 10 Hz indoors.
@@ -105,16 +106,15 @@ class Slam:
     ``slam.grid``; the path so far ``slam.trajectory``.
     """
 
-    def __init__(self, config: SlamConfig | None = None,
-                 grid: OccupancyGrid | None = None) -> None:
+    def __init__(self, config: SlamConfig | None = None, grid: OccupancyGrid | None = None) -> None:
         self.config = config or SlamConfig()
         self.grid = grid or OccupancyGrid(self.config.resolution_m)
         self.trajectory: list[Pose2D] = []
         self.last_match: MatchResult | None = None
         self._pose = (0.0, 0.0, 0.0)
-        self._odom: tuple[float, float, float] | None = None   # latest odometry pose in odom
+        self._odom: tuple[float, float, float] | None = None  # latest odometry pose in odom
         self._odom_t: float | None = None
-        self._odom_at_scan: tuple[float, float, float] | None = None   # odometry at the last scan
+        self._odom_at_scan: tuple[float, float, float] | None = None  # odometry at the last scan
         self._last_motion = (0.0, 0.0, 0.0)
         # of base_link at the last scan, m/s and rad/s
         self._velocity: tuple[float, ...] = (0.0, 0.0, 0.0)
@@ -143,8 +143,9 @@ class Slam:
     def add_scan(self, scan: LaserScan) -> Pose2D:
         reference_t = self._reference_time(scan)
         motion = self._predicted_motion()
-        ends, valid, ranges = self._scan_points(scan, reference_t, self._sweep_velocity(
-            motion, reference_t))
+        ends, valid, ranges = self._scan_points(
+            scan, reference_t, self._sweep_velocity(motion, reference_t)
+        )
         points = ends[valid]
         predicted = compose(self._pose, motion)
         if self.trajectory and len(points) >= 10:
@@ -223,8 +224,13 @@ class Slam:
         vx, vy, w = velocity
         tau = first_ray_s + time_increment * np.arange(len(ends))
         c, s = np.cos(w * tau), np.sin(w * tau)
-        return np.stack([c * ends[:, 0] - s * ends[:, 1] + vx * tau,
-                         s * ends[:, 0] + c * ends[:, 1] + vy * tau], axis=1)
+        return np.stack(
+            [
+                c * ends[:, 0] - s * ends[:, 1] + vx * tau,
+                s * ends[:, 0] + c * ends[:, 1] + vy * tau,
+            ],
+            axis=1,
+        )
 
     def _integrate(self, ends, valid, ranges, pose) -> None:
         if not valid.any():
@@ -235,8 +241,12 @@ class Slam:
 
     # -- matching -------------------------------------------------------------------------
 
-    def match(self, points: np.ndarray, predicted: tuple[float, float, float],
-              motion: tuple[float, float, float] = (0.0, 0.0, 0.0)) -> MatchResult:
+    def match(
+        self,
+        points: np.ndarray,
+        predicted: tuple[float, float, float],
+        motion: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> MatchResult:
         """Fit base-frame ``points`` to the map near ``predicted``; returns a MatchResult."""
         cfg = self.config
         sparse = thin(points, cfg.match_cell_m)
@@ -246,9 +256,12 @@ class Slam:
         normals, planar = scan_normals(sparse)
         travelled = math.hypot(motion[0], motion[1])
         sigma_xy = cfg.prior_xy_base_m + cfg.prior_xy_per_m * travelled
-        sigma_yaw = (cfg.prior_yaw_base_rad + cfg.prior_yaw_per_rad * abs(motion[2])
-                     + cfg.prior_yaw_per_m * travelled)
-        prior_info = np.array([1.0 / sigma_xy ** 2, 1.0 / sigma_xy ** 2, 1.0 / sigma_yaw ** 2])
+        sigma_yaw = (
+            cfg.prior_yaw_base_rad
+            + cfg.prior_yaw_per_rad * abs(motion[2])
+            + cfg.prior_yaw_per_m * travelled
+        )
+        prior_info = np.array([1.0 / sigma_xy**2, 1.0 / sigma_xy**2, 1.0 / sigma_yaw**2])
         start = predicted
         if abs(motion[2]) > cfg.search_when_turn_rad:
             start = self._search_heading(field, sparse, predicted)
@@ -256,7 +269,7 @@ class Slam:
         prior = np.array(predicted, dtype=np.float64)
         # Per-point residual variance: the map's own blur plus the laser's range noise.
         ranges = np.hypot(sparse[:, 0] - self._laser[0], sparse[:, 1] - self._laser[1])
-        variance = cfg.residual_scale_m ** 2 + (cfg.range_noise_fraction * ranges) ** 2
+        variance = cfg.residual_scale_m**2 + (cfg.range_noise_fraction * ranges) ** 2
         # Each point is a point-to-line residual along its surface normal plus a weak
         # point-to-point pair; corners and lone points are point-to-point only.
         point_share = np.where(planar, cfg.along_wall_weight, 1.0)
@@ -265,10 +278,10 @@ class Slam:
         # cost is numpy's per-call overhead, not arithmetic: the rows live in preallocated
         # arrays and each iteration is a few whole-array calls.
         n = len(sparse)
-        rows = np.zeros((3 * n, 3))             # d(residual)/d(x, y, yaw)
-        rows[n:2 * n, 0] = 1.0
-        rows[2 * n:, 1] = 1.0
-        row_yaw = rows[n:, 2].reshape(2, n)     # views: the point rows' yaw column, x then y
+        rows = np.zeros((3 * n, 3))  # d(residual)/d(x, y, yaw)
+        rows[n : 2 * n, 0] = 1.0
+        rows[2 * n :, 1] = 1.0
+        row_yaw = rows[n:, 2].reshape(2, n)  # views: the point rows' yaw column, x then y
         residual = np.empty(3 * n)
         point_residual = residual[n:].reshape(2, n)
         weights = np.empty(3 * n)
@@ -281,16 +294,18 @@ class Slam:
             limit2 = truncation * truncation
             for _ in range(cfg.iterations_per_stage):
                 c, s = math.cos(pose[2]), math.sin(pose[2])
-                arm = sparse @ np.array([[c, s], [-s, c]])   # rotated points, base at origin
+                arm = sparse @ np.array([[c, s], [-s, c]])  # rotated points, base at origin
                 moved = arm + pose[:2]
                 wall, known = field.nearest_xy(moved)
                 error_xy = moved - wall
                 d_yaw = arm @ swap
-                along = np.einsum("ij,ij->i", normal, error_xy)    # point-to-line error
+                along = np.einsum("ij,ij->i", normal, error_xy)  # point-to-line error
                 square = np.einsum("ij,ij->i", error_xy, error_xy)
-                weight = np.where(known & (square < limit2),
-                                  1.0 / (variance + along * along + point_share * square),
-                                  0.0)                                    # Cauchy IRLS
+                weight = np.where(
+                    known & (square < limit2),
+                    1.0 / (variance + along * along + point_share * square),
+                    0.0,
+                )  # Cauchy IRLS
                 rows[:n, 2] = np.einsum("ij,ij->i", normal, d_yaw)
                 row_yaw[...] = d_yaw.T
                 residual[:n] = along
@@ -308,7 +323,10 @@ class Slam:
                 pose[0] -= step[0]
                 pose[1] -= step[1]
                 pose[2] -= step[2]
-                if abs(step[0]) + abs(step[1]) < cfg.converged_m and abs(step[2]) < cfg.converged_rad:
+                if (
+                    abs(step[0]) + abs(step[1]) < cfg.converged_m
+                    and abs(step[2]) < cfg.converged_rad
+                ):
                     break
         pose[2] = wrap(pose[2])
         result = (float(pose[0]), float(pose[1]), float(pose[2]))
@@ -323,10 +341,18 @@ class Slam:
         cfg = self.config
         field = self._field
         lo, hi = scan_xy.min(axis=0), scan_xy.max(axis=0)
-        if (field is None or self._field_age >= cfg.field_rebuild_scans
-                or not field.covers(lo, hi, max(cfg.truncation_m))):
-            field = WallField(self.grid, lo, hi, margin_m=cfg.field_margin_m,
-                              occupied_log_odds=cfg.occupied_log_odds)
+        if (
+            field is None
+            or self._field_age >= cfg.field_rebuild_scans
+            or not field.covers(lo, hi, max(cfg.truncation_m))
+        ):
+            field = WallField(
+                self.grid,
+                lo,
+                hi,
+                margin_m=cfg.field_margin_m,
+                occupied_log_odds=cfg.occupied_log_odds,
+            )
             self._field = field
             self._field_age = 0
         self._field_age += 1
@@ -335,14 +361,15 @@ class Slam:
     def _search_heading(self, field, sparse, predicted):
         """Best heading near the prediction by the correlative score of the thinned scan."""
         cfg = self.config
-        offsets = np.arange(-cfg.search_yaw_span_rad, cfg.search_yaw_span_rad + 1e-12,
-                            cfg.search_yaw_step_rad)
+        offsets = np.arange(
+            -cfg.search_yaw_span_rad, cfg.search_yaw_span_rad + 1e-12, cfg.search_yaw_step_rad
+        )
         yaws = predicted[2] + offsets
         c, s = np.cos(yaws)[:, None], np.sin(yaws)[:, None]
         wx = c * sparse[None, :, 0] - s * sparse[None, :, 1] + predicted[0]
         wy = s * sparse[None, :, 0] + c * sparse[None, :, 1] + predicted[1]
         d = field.distance(wx.ravel(), wy.ravel()).reshape(wx.shape)
-        score = np.exp(-(d / cfg.truncation_m[-1]) ** 2).sum(axis=1)
+        score = np.exp(-((d / cfg.truncation_m[-1]) ** 2)).sum(axis=1)
         best = int(np.argmax(score))
         return (predicted[0], predicted[1], wrap(float(yaws[best])))
 
@@ -367,8 +394,13 @@ def solve3(a: Sequence[Sequence[float]], b: Sequence[float]) -> tuple[float, flo
 def transform(points: np.ndarray, pose: Sequence[float]) -> np.ndarray:
     """Points (N, 2) in a frame at ``pose`` → the parent frame."""
     c, s = math.cos(pose[2]), math.sin(pose[2])
-    return np.stack([c * points[:, 0] - s * points[:, 1] + pose[0],
-                     s * points[:, 0] + c * points[:, 1] + pose[1]], axis=1)
+    return np.stack(
+        [
+            c * points[:, 0] - s * points[:, 1] + pose[0],
+            s * points[:, 0] + c * points[:, 1] + pose[1],
+        ],
+        axis=1,
+    )
 
 
 def thin(points: np.ndarray, cell_m: float) -> np.ndarray:
@@ -384,8 +416,9 @@ def thin(points: np.ndarray, cell_m: float) -> np.ndarray:
     return points[np.sort(first)]
 
 
-def scan_normals(points: np.ndarray, max_gap_m: float = 0.3,
-                 max_bend: float = 0.5) -> tuple[np.ndarray, np.ndarray]:
+def scan_normals(
+    points: np.ndarray, max_gap_m: float = 0.3, max_bend: float = 0.5
+) -> tuple[np.ndarray, np.ndarray]:
     """Unit surface normals of a thinned scan (N, 2) from each point's scan neighbours.
 
     A point has a normal (``planar`` True) when both neighbours are within ``max_gap_m``
@@ -401,7 +434,8 @@ def scan_normals(points: np.ndarray, max_gap_m: float = 0.3,
     len_back = np.hypot(back[:, 0], back[:, 1])
     len_ahead = np.hypot(ahead[:, 0], ahead[:, 1])
     bend = np.abs(back[:, 0] * ahead[:, 1] - back[:, 1] * ahead[:, 0]) / np.maximum(
-        len_back * len_ahead, 1e-12)
+        len_back * len_ahead, 1e-12
+    )
     chord = points[2:] - points[:-2]
     length = np.maximum(np.hypot(chord[:, 0], chord[:, 1]), 1e-12)
     normals[1:-1, 0] = -chord[:, 1] / length
@@ -419,8 +453,14 @@ class WallField:
     window, or in a window with no walls, are ``known = False``.
     """
 
-    def __init__(self, grid: OccupancyGrid, lo: ArrayLike, hi: ArrayLike, margin_m: float,
-                 occupied_log_odds: float = 0.0) -> None:
+    def __init__(
+        self,
+        grid: OccupancyGrid,
+        lo: ArrayLike,
+        hi: ArrayLike,
+        margin_m: float,
+        occupied_log_odds: float = 0.0,
+    ) -> None:
         res = grid.resolution
         lo = np.asarray(lo) - margin_m
         hi = np.asarray(hi) + margin_m
@@ -438,11 +478,13 @@ class WallField:
             return
         free = (~occupied).astype(np.uint8)
         cell_distance, labels = cv2.distanceTransformWithLabels(
-            free, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL)
+            free, cv2.DIST_L2, cv2.DIST_MASK_5, labelType=cv2.DIST_LABEL_PIXEL
+        )
         # Labels number the occupied cells 1, 2, ... in raster order, as np.nonzero lists them.
         wall_x, wall_y = grid.wall_points(x0, y0, x1, y1)
-        self._wall_xy = np.concatenate([[[np.nan, np.nan]],
-                                        np.stack([wall_x[occupied], wall_y[occupied]], axis=1)])
+        self._wall_xy = np.concatenate(
+            [[[np.nan, np.nan]], np.stack([wall_x[occupied], wall_y[occupied]], axis=1)]
+        )
         self._corner = np.array([self.left, self.bottom])
         self._per_cell = 1.0 / res
         self._size = np.array([self.width, self.height])
@@ -452,9 +494,12 @@ class WallField:
 
     def covers(self, lo: Sequence[float], hi: Sequence[float], margin_m: float) -> bool:
         """Whether the box [lo, hi] plus ``margin_m`` lies inside the window."""
-        return (lo[0] - margin_m >= self.left and lo[1] - margin_m >= self.bottom
-                and hi[0] + margin_m <= self.left + self.width * self.res
-                and hi[1] + margin_m <= self.bottom + self.height * self.res)
+        return (
+            lo[0] - margin_m >= self.left
+            and lo[1] - margin_m >= self.bottom
+            and hi[0] + margin_m <= self.left + self.width * self.res
+            and hi[1] + margin_m <= self.bottom + self.height * self.res
+        )
 
     def _cells(self, x, y):
         u = np.floor((x - self.left) / self.res).astype(np.int64)

@@ -40,23 +40,25 @@ from actimap.host.messages import BodyActivity, DailyActivity, PersonFix
 class Visit:
     """One activity bout at one place: what the semantic map observes."""
 
-    t: float                      # when the bout ended (s)
+    t: float  # when the bout ended (s)
     t_start: float
-    x: float                      # person position, map frame (m)
+    x: float  # person position, map frame (m)
     y: float
-    activity: DailyActivity       # the bout's final recogniser output (label + posterior)
-    fixes: int                    # how many camera fixes the position is the mean of
-    sigma_m: Optional[float] = None   # the position's 1-sigma uncertainty (m), if known
+    activity: DailyActivity  # the bout's final recogniser output (label + posterior)
+    fixes: int  # how many camera fixes the position is the mean of
+    sigma_m: Optional[float] = None  # the position's 1-sigma uncertainty (m), if known
 
 
 class VisitSegmenter:
     """Group daily-activity emissions into visits; see the module docstring."""
 
-    def __init__(self, min_duration_s: float = 8.0, walk_end_s: float = 2.0, min_confidence: float = 0.05) -> None:
+    def __init__(
+        self, min_duration_s: float = 8.0, walk_end_s: float = 2.0, min_confidence: float = 0.05
+    ) -> None:
         self.min_duration_s = float(min_duration_s)
         self.walk_end_s = float(walk_end_s)
         self.min_confidence = float(min_confidence)
-        self._open: dict[str, Any] | None = None   # {"t_start", "best", "last": DailyActivity}
+        self._open: dict[str, Any] | None = None  # {"t_start", "best", "last": DailyActivity}
         self._walking_since: float | None = None
         # recent (t, x, y, weight, sigma_m) map-frame fixes
         self._fixes: list[tuple[float, float, float, float, float | None]] = []
@@ -130,8 +132,17 @@ class VisitSegmenter:
         sigma_m = None
         if all(f[4] is not None for f in inside):
             sigma_m = math.sqrt(len(inside) / weight)
-        return [Visit(t=float(t), t_start=visit["t_start"], x=x, y=y, activity=visit["best"],
-                      fixes=len(inside), sigma_m=sigma_m)]
+        return [
+            Visit(
+                t=float(t),
+                t_start=visit["t_start"],
+                x=x,
+                y=y,
+                activity=visit["best"],
+                fixes=len(inside),
+                sigma_m=sigma_m,
+            )
+        ]
 
 
 def _confidence(daily):

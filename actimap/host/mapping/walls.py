@@ -21,8 +21,9 @@ def near_wall(grid: OccupancyGrid, x: float, y: float, radius_m: float = 0.1) ->
     return bool(near_walls(grid, np.array([x], float), np.array([y], float), radius_m)[0])
 
 
-def near_walls(grid: OccupancyGrid, xs: ArrayLike, ys: ArrayLike,
-               radius_m: float = 0.1) -> np.ndarray:
+def near_walls(
+    grid: OccupancyGrid, xs: ArrayLike, ys: ArrayLike, radius_m: float = 0.1
+) -> np.ndarray:
     """``near_wall`` for arrays of points at once (a boolean array); off the map is free.
 
     One look at the cells round the points' bounding box (grown by ``radius_m``), dilated

@@ -23,8 +23,15 @@ from numpy.typing import ArrayLike
 class CameraModel:
     """Pinhole intrinsics plus the mount (height, pitch, offset) of the robot's camera."""
 
-    def __init__(self, width: int = 640, height: int = 480, hfov_rad: float = math.radians(90.0),
-                 height_m: float = 1.0, pitch_rad: float = 0.0, mount_x_m: float = 0.0) -> None:
+    def __init__(
+        self,
+        width: int = 640,
+        height: int = 480,
+        hfov_rad: float = math.radians(90.0),
+        height_m: float = 1.0,
+        pitch_rad: float = 0.0,
+        mount_x_m: float = 0.0,
+    ) -> None:
         if not 0 < hfov_rad < math.pi:
             raise ValueError(f"horizontal field of view must be in (0, pi) rad, got {hfov_rad!r}")
         self.width = int(width)
@@ -38,14 +45,17 @@ class CameraModel:
         self.cy = (self.height - 1) / 2.0
 
     def __repr__(self) -> str:
-        return (f"CameraModel({self.width}x{self.height}, hfov {math.degrees(self.hfov_rad):.1f} deg,"
-                f" f {self.fx:.1f} px, height {self.height_m} m,"
-                f" pitch {math.degrees(self.pitch_rad):.1f} deg)")
+        return (
+            f"CameraModel({self.width}x{self.height}, hfov {math.degrees(self.hfov_rad):.1f} deg,"
+            f" f {self.fx:.1f} px, height {self.height_m} m,"
+            f" pitch {math.degrees(self.pitch_rad):.1f} deg)"
+        )
 
     def resized(self, width: int, height: int) -> "CameraModel":
         """The same lens and mount at another image size (same horizontal field of view)."""
-        return CameraModel(width, height, self.hfov_rad, self.height_m, self.pitch_rad,
-                           self.mount_x_m)
+        return CameraModel(
+            width, height, self.hfov_rad, self.height_m, self.pitch_rad, self.mount_x_m
+        )
 
     @property
     def matrix(self) -> np.ndarray:

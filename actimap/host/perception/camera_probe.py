@@ -27,8 +27,10 @@ def probe(port_url, out, baudrate=None):
     capture = CameraCapture(port_url, timeout_s=PROBE_WAIT_S)
     with capture.open():
         backend, width, height, fps = capture.properties()
-        print(f"camera: {port_url}: opened ({backend}), {width}x{height}, "
-              f"reports {fps:.1f} frames/s", file=out)
+        print(
+            f"camera: {port_url}: opened ({backend}), {width}x{height}, reports {fps:.1f} frames/s",
+            file=out,
+        )
         tracker = None
         wall0 = time.monotonic()
         times = []
@@ -43,17 +45,28 @@ def probe(port_url, out, baudrate=None):
             if tracker is None:
                 tracker = ColourTracker(CameraModel().resized(frame.shape[1], frame.shape[0]))
             fix = tracker.track(frame, t)
-            seen = ("no person-coloured blob" if fix is None else
-                    f"person at bearing {math.degrees(fix.bearing_rad):+.1f} deg, "
-                    f"range {fix.range_m:.2f} m, confidence {fix.confidence:.2f}")
-            print(f"  frame {len(times)}: {frame.shape[1]}x{frame.shape[0]}, "
-                  f"mean level {float(frame.mean()):.0f}/255, {seen}", file=out)
+            seen = (
+                "no person-coloured blob"
+                if fix is None
+                else f"person at bearing {math.degrees(fix.bearing_rad):+.1f} deg, "
+                f"range {fix.range_m:.2f} m, confidence {fix.confidence:.2f}"
+            )
+            print(
+                f"  frame {len(times)}: {frame.shape[1]}x{frame.shape[0]}, "
+                f"mean level {float(frame.mean()):.0f}/255, {seen}",
+                file=out,
+            )
         if not times:
-            raise DeviceError(f"camera: {port_url}: opened but no frame arrived within "
-                              f"{PROBE_WAIT_S:.0f} s; check the camera is streaming "
-                              "(power, cable, URL path)")
+            raise DeviceError(
+                f"camera: {port_url}: opened but no frame arrived within "
+                f"{PROBE_WAIT_S:.0f} s; check the camera is streaming "
+                "(power, cable, URL path)"
+            )
         if len(times) > 1 and times[-1] > times[0]:
             print(f"  measured {(len(times) - 1) / (times[-1] - times[0]):.1f} frames/s", file=out)
         if capture.bad_frames:
-            print(f"  {capture.bad_frames} frame(s) dropped: would not decode, or stated more "
-                  "than 4096 x 4096 pixels", file=out)
+            print(
+                f"  {capture.bad_frames} frame(s) dropped: would not decode, or stated more "
+                "than 4096 x 4096 pixels",
+                file=out,
+            )

@@ -76,20 +76,31 @@ ORANGE_HSV_HIGH = (22, 255, 255)
 class ColourTracker:
     """HSV colour-blob tracker: frame -> :class:`PersonFix` (or None when nothing is seen)."""
 
-    def __init__(self, camera: CameraModel | None = None,
-                 hsv_low: tuple[int, int, int] = ORANGE_HSV_LOW,
-                 hsv_high: tuple[int, int, int] = ORANGE_HSV_HIGH,
-                 shirt: ShirtModel = ShirtModel(), open_px: int = 3, close_px: int = 7,
-                 min_area_px: int = 80) -> None:
+    def __init__(
+        self,
+        camera: CameraModel | None = None,
+        hsv_low: tuple[int, int, int] = ORANGE_HSV_LOW,
+        hsv_high: tuple[int, int, int] = ORANGE_HSV_HIGH,
+        shirt: ShirtModel = ShirtModel(),
+        open_px: int = 3,
+        close_px: int = 7,
+        min_area_px: int = 80,
+    ) -> None:
         self.camera = camera or CameraModel()
         self.hsv_low = tuple(int(c) for c in hsv_low)
         self.hsv_high = tuple(int(c) for c in hsv_high)
         self.shirt = shirt
         self.min_area_px = int(min_area_px)
-        self._open = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px)) \
-            if open_px > 1 else None
-        self._close = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px)) \
-            if close_px > 1 else None
+        self._open = (
+            cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (open_px, open_px))
+            if open_px > 1
+            else None
+        )
+        self._close = (
+            cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (close_px, close_px))
+            if close_px > 1
+            else None
+        )
         # Round the coarse box: the sampling gap, then room for the opening and closing.
         self._margin_px = 2 + 2 * (max(open_px, 1) + max(close_px, 1))
 
@@ -107,8 +118,9 @@ class ColourTracker:
         """
         height, width = frame.shape[:2]
         full = np.zeros((height, width), np.uint8)
-        coarse = cv2.resize(frame, (max(width // 2, 1), max(height // 2, 1)),
-                            interpolation=cv2.INTER_NEAREST)
+        coarse = cv2.resize(
+            frame, (max(width // 2, 1), max(height // 2, 1)), interpolation=cv2.INTER_NEAREST
+        )
         left, top, box_w, box_h = cv2.boundingRect(self._in_range(coarse))
         if box_w == 0 or box_h == 0:
             return full
@@ -150,8 +162,15 @@ class ColourTracker:
             return None
         left, top, width, height = cv2.boundingRect(contours[best])
         right, bottom = left + width - 1, top + height - 1
-        return Blob(int(round(areas[best])), (left + right) / 2.0, (top + bottom) / 2.0,
-                    left, top, right, bottom)
+        return Blob(
+            int(round(areas[best])),
+            (left + right) / 2.0,
+            (top + bottom) / 2.0,
+            left,
+            top,
+            right,
+            bottom,
+        )
 
     # ------------------------------------------------------------------ geometry
 
@@ -161,12 +180,13 @@ class ColourTracker:
             self.camera = cam = cam.resized(frame.shape[1], frame.shape[0])
         return cam
 
-    def locate(self, blob: Blob,
-               camera: CameraModel | None = None) -> tuple[float, float, float]:
+    def locate(self, blob: Blob, camera: CameraModel | None = None) -> tuple[float, float, float]:
         """(bearing rad, range m, confidence) of a blob, relative to the robot's centre."""
         cam = camera or self.camera
         shirt = self.shirt
-        bearing = 0.5 * float(cam.bearing(blob.left - 0.5, blob.v) + cam.bearing(blob.right + 0.5, blob.v))
+        bearing = 0.5 * float(
+            cam.bearing(blob.left - 0.5, blob.v) + cam.bearing(blob.right + 0.5, blob.v)
+        )
         # Pixel edges, not pixel centres: the shirt spans from the top of its first row to
         # the bottom of its last.
         tan_top = float(cam.elevation_tan(blob.u, blob.top - 0.5))
@@ -174,8 +194,9 @@ class ColourTracker:
         cut_top = blob.top <= 0
         cut_bottom = blob.bottom >= cam.height - 1
         cut_side = blob.left <= 0 or blob.right >= cam.width - 1
-        angular_width = abs(float(cam.bearing(blob.left - 0.5, blob.v)
-                                  - cam.bearing(blob.right + 0.5, blob.v)))
+        angular_width = abs(
+            float(cam.bearing(blob.left - 0.5, blob.v) - cam.bearing(blob.right + 0.5, blob.v))
+        )
         angular_height = math.atan(tan_top) - math.atan(tan_bottom)
         confidence = min(1.0, max(0.0, (blob.fill - 0.3) / 0.5))
         confidence *= min(1.0, blob.area_px / (4.0 * self.min_area_px))
@@ -202,8 +223,9 @@ class ColourTracker:
             confidence *= 0.3
         if cut_side:
             confidence *= 0.7
-        camera_range = front_m + self._centre_behind_front(front_m, angular_width,
-                                                          reliable=upright and not cut_side)
+        camera_range = front_m + self._centre_behind_front(
+            front_m, angular_width, reliable=upright and not cut_side
+        )
         x = cam.mount_x_m + camera_range * math.cos(bearing)
         y = camera_range * math.sin(bearing)
         return math.atan2(y, x), math.hypot(x, y), confidence
@@ -242,8 +264,11 @@ class ColourTracker:
 
 def _from_one_edge(edge_above_camera_m, tan_edge):
     """Horizontal distance to an edge of known height (relative to the camera) and elevation."""
-    if abs(edge_above_camera_m) < 0.05 or abs(tan_edge) < 1e-3 \
-            or (edge_above_camera_m > 0) != (tan_edge > 0):
+    if (
+        abs(edge_above_camera_m) < 0.05
+        or abs(tan_edge) < 1e-3
+        or (edge_above_camera_m > 0) != (tan_edge > 0)
+    ):
         return None
     return edge_above_camera_m / tan_edge
 
@@ -251,5 +276,6 @@ def _from_one_edge(edge_above_camera_m, tan_edge):
 def person_in_map(fix: PersonFix, pose: Any) -> PersonFix:
     """``fix`` with the person's map position from the robot's pose (paper §3.3)."""
     heading = pose.yaw + fix.bearing_rad
-    return dataclasses.replace(fix, x=pose.x + fix.range_m * math.cos(heading),
-                               y=pose.y + fix.range_m * math.sin(heading))
+    return dataclasses.replace(
+        fix, x=pose.x + fix.range_m * math.cos(heading), y=pose.y + fix.range_m * math.sin(heading)
+    )

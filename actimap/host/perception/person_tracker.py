@@ -118,10 +118,10 @@ class PersonTracker:
 
     def __init__(self, config: TrackerConfig | None = None) -> None:
         self.config = config or TrackerConfig()
-        self.state: Optional[np.ndarray] = None     # x, y, vx, vy
+        self.state: Optional[np.ndarray] = None  # x, y, vx, vy
         self.cov: Optional[np.ndarray] = None
         self.t: Optional[float] = None
-        self.fix_t: Optional[float] = None          # newest camera fix folded in
+        self.fix_t: Optional[float] = None  # newest camera fix folded in
         self.counts = {"fixes": 0, "laser": 0, "size": 0, "wearer": 0, "resets": 0}
 
     # ------------------------------------------------------------------ steps
@@ -140,20 +140,26 @@ class PersonTracker:
             # Standing still since the last step: the velocity is zero (before it carries
             # the position anywhere).
             h = np.array([[0.0, 0.0, 1.0, 0.0], [0.0, 0.0, 0.0, 1.0]])
-            self._update(np.zeros(2), h @ self.state, h,
-                         np.eye(2) * self.config.still_speed_sigma_mps ** 2)
+            self._update(
+                np.zeros(2), h @ self.state, h, np.eye(2) * self.config.still_speed_sigma_mps**2
+            )
         f = np.eye(4)
         f[0, 2] = f[1, 3] = dt
         q = (self.config.still_accel_mps2 if still else self.config.walk_accel_mps2) ** 2
-        block = q * np.array([[dt ** 3 / 3.0, dt ** 2 / 2.0], [dt ** 2 / 2.0, dt]])
+        block = q * np.array([[dt**3 / 3.0, dt**2 / 2.0], [dt**2 / 2.0, dt]])
         noise = np.zeros((4, 4))
-        noise[0::2, 0::2] = block     # x, vx
-        noise[1::2, 1::2] = block     # y, vy
+        noise[0::2, 0::2] = block  # x, vx
+        noise[1::2, 1::2] = block  # y, vy
         self.state = f @ self.state
         self.cov = f @ self.cov @ f.T + noise
 
-    def on_camera(self, fix: PersonFix, pose: tuple[float, float, float],
-                  scan: Optional[LaserScan], walking: Optional[bool]) -> TrackedFix:
+    def on_camera(
+        self,
+        fix: PersonFix,
+        pose: tuple[float, float, float],
+        scan: Optional[LaserScan],
+        walking: Optional[bool],
+    ) -> TrackedFix:
         """Fold in one colour-tracker fix (robot-frame bearing and apparent-size range)
         seen from the robot's map ``pose``, ranged by ``scan``'s legs where they lie along
         its bearing; returns the filtered position."""
@@ -183,29 +189,40 @@ class PersonTracker:
         self.fix_t = fix.t
         self.counts["fixes"] += 1
         self.counts[ranged_by] += 1
-        assert self.state is not None and self.cov is not None   # started or updated above
-        reported = self.cov[:2, :2] + np.eye(2) * self.config.systematic_m ** 2
+        assert self.state is not None and self.cov is not None  # started or updated above
+        reported = self.cov[:2, :2] + np.eye(2) * self.config.systematic_m**2
         if ranged_by == "size":
             ray = np.array([math.cos(heading), math.sin(heading)])
-            reported += np.outer(ray, ray) * (self.config.size_systematic_fraction * fix.range_m) ** 2
-        return TrackedFix(fix.t, float(self.state[0]), float(self.state[1]),
-                          float(reported[0, 0]), float(reported[0, 1]), float(reported[1, 1]),
-                          ranged_by)
+            reported += (
+                np.outer(ray, ray) * (self.config.size_systematic_fraction * fix.range_m) ** 2
+            )
+        return TrackedFix(
+            fix.t,
+            float(self.state[0]),
+            float(self.state[1]),
+            float(reported[0, 0]),
+            float(reported[0, 1]),
+            float(reported[1, 1]),
+            ranged_by,
+        )
 
-    def on_wearer(self, t: float, estimate: Optional[WearerEstimate],
-                  walking: Optional[bool]) -> None:
+    def on_wearer(
+        self, t: float, estimate: Optional[WearerEstimate], walking: Optional[bool]
+    ) -> None:
         """Out of view: fold in the wearer's dead-reckoned position
         (:class:`~host.perception.wearer.WearerEstimate`) while they walk on."""
         if self.state is None or estimate is None or self.fix_t is None:
             return
-        if t - self.fix_t < self.config.wearer_after_s or estimate.fix_t < self.fix_t \
-                or not estimate.walking:
+        if (
+            t - self.fix_t < self.config.wearer_after_s
+            or estimate.fix_t < self.fix_t
+            or not estimate.walking
+        ):
             return
         self.predict(t, walking)
         sigma = self.config.wearer_sigma_m + self.config.wearer_drift * estimate.walked_m
         h = np.array([[1.0, 0.0, 0.0, 0.0], [0.0, 1.0, 0.0, 0.0]])
-        self._update(np.array([estimate.x, estimate.y]), h @ self.state, h,
-                     np.eye(2) * sigma ** 2)
+        self._update(np.array([estimate.x, estimate.y]), h @ self.state, h, np.eye(2) * sigma**2)
         self.counts["wearer"] += 1
 
     # ------------------------------------------------------------------ parts
@@ -218,8 +235,10 @@ class PersonTracker:
         best, best_score = None, math.inf
         for lx, ly in leg_clusters(x, y):
             r = math.hypot(lx, ly)
-            if abs(wrap(math.atan2(ly, lx) - fix.bearing_rad)) > self.config.leg_bearing_gate_rad \
-                    or not 0.3 <= r <= fix.range_m + self.config.leg_slack_m:
+            if (
+                abs(wrap(math.atan2(ly, lx) - fix.bearing_rad)) > self.config.leg_bearing_gate_rad
+                or not 0.3 <= r <= fix.range_m + self.config.leg_slack_m
+            ):
                 continue
             # The legs' axes lie behind the faces the laser sees.
             scale = (r + self.config.leg_offset_m) / r
@@ -228,7 +247,7 @@ class PersonTracker:
                 score = abs(r - fix.range_m)
             else:
                 d = np.array([mx - self.state[0], my - self.state[1]])
-                gate = self.cov[:2, :2] + np.eye(2) * self.config.leg_sigma_m ** 2
+                gate = self.cov[:2, :2] + np.eye(2) * self.config.leg_sigma_m**2
                 score = float(d @ np.linalg.solve(gate, d))
                 if score > self.config.leg_gate_chi2:
                     continue
@@ -244,10 +263,16 @@ class PersonTracker:
             range_sigma = self.config.leg_sigma_m
         else:
             weak = 1.0 - min(max(confidence, 0.0), 1.0)
-            range_sigma = range_m * (self.config.size_range_fraction + self.config.weak_range_fraction * weak)
-        bearing_sigma = math.hypot(self.config.bearing_sigma_rad, self.config.pose_sigma_m / range_m)
-        return (np.array([math.atan2(dy, dx), range_m]),
-                np.diag([bearing_sigma ** 2, range_sigma ** 2 + self.config.pose_sigma_m ** 2]))
+            range_sigma = range_m * (
+                self.config.size_range_fraction + self.config.weak_range_fraction * weak
+            )
+        bearing_sigma = math.hypot(
+            self.config.bearing_sigma_rad, self.config.pose_sigma_m / range_m
+        )
+        return (
+            np.array([math.atan2(dy, dx), range_m]),
+            np.diag([bearing_sigma**2, range_sigma**2 + self.config.pose_sigma_m**2]),
+        )
 
     def _polar_model(self, rx, ry):
         """Predicted (bearing, range) of the estimate from the robot, and its Jacobian."""
@@ -267,7 +292,7 @@ class PersonTracker:
         self.state = np.array([mx, my, 0.0, 0.0])
         self.cov = np.zeros((4, 4))
         self.cov[:2, :2] = j @ r_cov @ j.T
-        self.cov[2, 2] = self.cov[3, 3] = self.config.initial_speed_sigma_mps ** 2
+        self.cov[2, 2] = self.cov[3, 3] = self.config.initial_speed_sigma_mps**2
         self.t = t
 
     def _update(self, z, predicted, h, r_cov, angle_row=None) -> None:

@@ -65,11 +65,25 @@ class WearerEstimate(NamedTuple):
 class WearerDeadReckoning:
     """Carries the wearer on from the last camera fix; see the module docstring."""
 
-    def __init__(self, location: str = "waist", min_confidence: float = 0.3, default_pace_mps: float = 1.0,
-                 gait_window_s: float = 0.6, gait_threshold_mps2: float = 0.5, calibration_span_s=(0.8, 2.0),
-                 calibration_min_m: float = 0.5, calibration_blend: float = 0.3, min_calibrations=2,
-                 max_age_s: float = 30.0, max_step_s: float = 0.2, walls_at=None, particles=100,
-                 heading_spread_rad=math.radians(10.0), pace_spread: float = 0.2, seed=0) -> None:
+    def __init__(
+        self,
+        location: str = "waist",
+        min_confidence: float = 0.3,
+        default_pace_mps: float = 1.0,
+        gait_window_s: float = 0.6,
+        gait_threshold_mps2: float = 0.5,
+        calibration_span_s=(0.8, 2.0),
+        calibration_min_m: float = 0.5,
+        calibration_blend: float = 0.3,
+        min_calibrations=2,
+        max_age_s: float = 30.0,
+        max_step_s: float = 0.2,
+        walls_at=None,
+        particles=100,
+        heading_spread_rad=math.radians(10.0),
+        pace_spread: float = 0.2,
+        seed=0,
+    ) -> None:
         self.location = location
         self.min_confidence = min_confidence
         self.pace_mps = default_pace_mps
@@ -83,7 +97,7 @@ class WearerDeadReckoning:
         self.max_step_s = max_step_s
         self.walls_at = walls_at
         self.heading_spread_rad, self.pace_spread = heading_spread_rad, pace_spread
-        self._rng = np.random.default_rng(seed)   # seeded: a replay gives the same cloud
+        self._rng = np.random.default_rng(seed)  # seeded: a replay gives the same cloud
         self._n = particles
         # the particle cloud: positions (m), heading biases (rad), pace factors; None: no fix yet
         self._px: np.ndarray | None = None
@@ -91,16 +105,16 @@ class WearerDeadReckoning:
         self._bias: np.ndarray | None = None
         self._pace: np.ndarray | None = None
         self.calibrations = 0
-        self._offset = (0.0, 0.0)          # running mean of the offset as a unit vector
-        self._accel: deque[tuple[float, float]] = deque()   # (t, |a|) over the gait window
-        self._yaws: deque[tuple[float, float]] = deque()    # (t, yaw) over the calibration span
+        self._offset = (0.0, 0.0)  # running mean of the offset as a unit vector
+        self._accel: deque[tuple[float, float]] = deque()  # (t, |a|) over the gait window
+        self._yaws: deque[tuple[float, float]] = deque()  # (t, yaw) over the calibration span
         # (t, x, y) over the calibration span
         self._fixes: deque[tuple[float, float, float]] = deque()
         self._walking = False
-        self._walk_since: float | None = None   # when the gait last came on (None: still)
+        self._walk_since: float | None = None  # when the gait last came on (None: still)
         self._imu_t = None
         self._yaw = None
-        self._origin: tuple[float, float, float] | None = None   # (t, x, y) of the newest fix
+        self._origin: tuple[float, float, float] | None = None  # (t, x, y) of the newest fix
         self._x: float | None = None
         self._y: float | None = None
         self._walked_m = 0.0
@@ -121,14 +135,18 @@ class WearerDeadReckoning:
         ax, ay, az = sample.accel_mps2
         self._push_gait(t, math.sqrt(ax * ax + ay * ay + az * az))
         if sample.accel_only:
-            self._imu_t = t           # the ADXL362 alone (the VN-100 is booting): no heading
+            self._imu_t = t  # the ADXL362 alone (the VN-100 is booting): no heading
             return
         yaw = sample.attitude_rad[2]
         self._yaws.append((t, yaw))
         while self._yaws and t - self._yaws[0][0] > self.calibration_span_s[1] + 0.5:
             self._yaws.popleft()
-        if self._origin is not None and self._walking and self.calibrated \
-                and self._imu_t is not None:
+        if (
+            self._origin is not None
+            and self._walking
+            and self.calibrated
+            and self._imu_t is not None
+        ):
             dt = min(max(t - self._imu_t, 0.0), self.max_step_s)
             heading = yaw + self.offset_rad
             step = self.pace_mps * dt
@@ -177,8 +195,9 @@ class WearerDeadReckoning:
         """Where the wearer is now, or None (never seen, not calibrated, or too long ago)."""
         if self._origin is None or not self.calibrated or t - self._origin[0] > self.max_age_s:
             return None
-        return WearerEstimate(t, self._x, self._y, self._walking, self._heading,
-                              self._walked_m, self._origin[0])
+        return WearerEstimate(
+            t, self._x, self._y, self._walking, self._heading, self._walked_m, self._origin[0]
+        )
 
     # ------------------------------------------------------------------ steps
 
@@ -193,20 +212,24 @@ class WearerDeadReckoning:
         else:
             mean = sum(v for _, v in window) / n
             var = sum((v - mean) ** 2 for _, v in window) / n
-            walking = var > self.gait_threshold_mps2 ** 2
+            walking = var > self.gait_threshold_mps2**2
         if walking and not self._walking:
             self._walk_since = t
         self._walking = walking
 
     def _step(self, heading, step_m) -> None:
-        assert self._px is not None and self._py is not None and self._bias is not None \
-            and self._pace is not None        # the cloud exists from the first fix on
+        assert (
+            self._px is not None
+            and self._py is not None
+            and self._bias is not None
+            and self._pace is not None
+        )  # the cloud exists from the first fix on
         x = self._px + step_m * self._pace * np.cos(heading + self._bias)
         y = self._py + step_m * self._pace * np.sin(heading + self._bias)
         if self.walls_at is not None:
             stopped = self.walls_at(x, y) & ~self.walls_at(self._px, self._py)
             if stopped.all():
-                return                  # every way is a wall: the person stands still
+                return  # every way is a wall: the person stands still
             if stopped.any():
                 free = np.flatnonzero(~stopped)
                 take = free[self._rng.integers(0, len(free), int(stopped.sum()))]
@@ -236,6 +259,7 @@ class WearerDeadReckoning:
         norm = math.hypot(cx, cy) or 1.0
         self._offset = (cx / norm, cy / norm)
         pace = distance / (fix.t - t0)
-        self.pace_mps = pace if self.calibrations == 0 else \
-            self.pace_mps + blend * (pace - self.pace_mps)
+        self.pace_mps = (
+            pace if self.calibrations == 0 else self.pace_mps + blend * (pace - self.pace_mps)
+        )
         self.calibrations += 1

@@ -37,15 +37,22 @@ from actimap.vocabulary import BODY_ACTIVITIES
 BODY_SUBSETS = (BODY_LOCATIONS, ("waist",), ("thigh",))
 
 
-def fusion_inputs(coarse: Mapping[str, np.ndarray], feats: Mapping[str, np.ndarray],
-                  subset: Sequence[str] = BODY_LOCATIONS, features: str = "raw") -> np.ndarray:
+def fusion_inputs(
+    coarse: Mapping[str, np.ndarray],
+    feats: Mapping[str, np.ndarray],
+    subset: Sequence[str] = BODY_LOCATIONS,
+    features: str = "raw",
+) -> np.ndarray:
     """Fusion network input of the nodes in ``subset``: their coarse posteriors, postures
     and posture changes (``coarse``/``feats``: location -> (W, ·), ``feats`` in the
     feature set ``features`` of ``BODY_FEATURE_SETS``: 9 columns a node raw, 7 invariant)."""
     _, posture, drift = BODY_FEATURE_SETS[features]
-    return np.concatenate([coarse[loc] for loc in subset]
-                          + [feats[loc][:, posture] for loc in subset]
-                          + [feats[loc][:, drift] for loc in subset], axis=1)
+    return np.concatenate(
+        [coarse[loc] for loc in subset]
+        + [feats[loc][:, posture] for loc in subset]
+        + [feats[loc][:, drift] for loc in subset],
+        axis=1,
+    )
 
 
 def _suffix(subset):
@@ -69,9 +76,17 @@ class BodyModel:
 
     kind = "body"
 
-    def __init__(self, nn_waist: Mlp, nn_thigh: Mlp, fusions: Mapping[tuple[str, ...], Mlp],
-                 start: ArrayLike, trans: ArrayLike, priors: Mapping[tuple[str, ...], ArrayLike],
-                 max_delay: int, meta: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        nn_waist: Mlp,
+        nn_thigh: Mlp,
+        fusions: Mapping[tuple[str, ...], Mlp],
+        start: ArrayLike,
+        trans: ArrayLike,
+        priors: Mapping[tuple[str, ...], ArrayLike],
+        max_delay: int,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
         self.coarse_nets = {"waist": nn_waist, "thigh": nn_thigh}
         self.fusions = {tuple(k): v for k, v in fusions.items()}
         self.start = np.asarray(start, float)
@@ -101,22 +116,29 @@ class BodyModel:
         present = tuple(loc for loc in BODY_LOCATIONS if loc in locations)
         return present if present in self.fusions else ()
 
-    def posterior(self, feat_waist: np.ndarray | None = None,
-                  feat_thigh: np.ndarray | None = None) -> np.ndarray:
+    def posterior(
+        self, feat_waist: np.ndarray | None = None, feat_thigh: np.ndarray | None = None
+    ) -> np.ndarray:
         """Fusion posterior over body activities (W, 6) of window features (W, 11) of the
         nodes that delivered (None for one that did not)."""
-        feats = {loc: self._transform(f) for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
-                 if f is not None}
+        feats = {
+            loc: self._transform(f)
+            for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
+            if f is not None
+        }
         subset = tuple(feats)
         coarse = {loc: self.coarse_nets[loc].predict_proba(f) for loc, f in feats.items()}
         return self.fusions[subset].predict_proba(
-            fusion_inputs(coarse, feats, subset, self.features))
+            fusion_inputs(coarse, feats, subset, self.features)
+        )
 
-    def likelihood(self, feat_waist: np.ndarray | None = None,
-                   feat_thigh: np.ndarray | None = None) -> np.ndarray:
+    def likelihood(
+        self, feat_waist: np.ndarray | None = None, feat_thigh: np.ndarray | None = None
+    ) -> np.ndarray:
         """HMM observation likelihoods (W, 6), up to a constant per window."""
-        subset = tuple(loc for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh))
-                       if f is not None)
+        subset = tuple(
+            loc for loc, f in zip(BODY_LOCATIONS, (feat_waist, feat_thigh)) if f is not None
+        )
         return self.posterior(feat_waist, feat_thigh) / self.priors[subset]
 
     def decoder(self) -> BoundedViterbi:
@@ -129,22 +151,36 @@ class BodyModel:
         for subset, net in self.fusions.items():
             arrays["prior" + _suffix(subset)] = self.priors[subset]
             arrays.update(net.to_arrays("fusion" + _suffix(subset)))
-        modelfile.save(path, self.kind, arrays, dict(
-            self.meta, max_delay=self.max_delay, classes=list(BODY_ACTIVITIES),
-            subsets=["+".join(s) for s in self.fusions]))
+        modelfile.save(
+            path,
+            self.kind,
+            arrays,
+            dict(
+                self.meta,
+                max_delay=self.max_delay,
+                classes=list(BODY_ACTIVITIES),
+                subsets=["+".join(s) for s in self.fusions],
+            ),
+        )
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> "BodyModel":
         path = path or modelfile.model_path(cls.kind)
         arrays, meta = modelfile.load(path, cls.kind)
         if meta.get("features", "raw") not in BODY_FEATURE_SETS:
-            raise InputError(f"{path}: body features {meta['features']!r} unknown to this "
-                             f"actimap (it knows {', '.join(BODY_FEATURE_SETS)}); retrain "
-                             "with actimap train")
+            raise InputError(
+                f"{path}: body features {meta['features']!r} unknown to this "
+                f"actimap (it knows {', '.join(BODY_FEATURE_SETS)}); retrain "
+                "with actimap train"
+            )
         present = [s for s in BODY_SUBSETS if f"fusion{_suffix(s)}.layers" in arrays]
-        return cls(Mlp.from_arrays(arrays, "nn_waist", COARSE_CLASSES),
-                   Mlp.from_arrays(arrays, "nn_thigh", COARSE_CLASSES),
-                   {s: Mlp.from_arrays(arrays, "fusion" + _suffix(s), BODY_ACTIVITIES)
-                    for s in present},
-                   arrays["start"], arrays["trans"],
-                   {s: arrays["prior" + _suffix(s)] for s in present}, meta["max_delay"], meta)
+        return cls(
+            Mlp.from_arrays(arrays, "nn_waist", COARSE_CLASSES),
+            Mlp.from_arrays(arrays, "nn_thigh", COARSE_CLASSES),
+            {s: Mlp.from_arrays(arrays, "fusion" + _suffix(s), BODY_ACTIVITIES) for s in present},
+            arrays["start"],
+            arrays["trans"],
+            {s: arrays["prior" + _suffix(s)] for s in present},
+            meta["max_delay"],
+            meta,
+        )

@@ -53,9 +53,12 @@ from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
 _STATIONARY_IDX = [BODY_ACTIVITIES.index(name) for name in STATIONARY]
 
 
-def daily_inputs(body_posterior: np.ndarray, feats: Mapping[str, np.ndarray],
-                 tilt: Mapping[str, ArrayLike],
-                 hand: tuple[np.ndarray, ...] | None = None) -> np.ndarray:
+def daily_inputs(
+    body_posterior: np.ndarray,
+    feats: Mapping[str, np.ndarray],
+    tilt: Mapping[str, ArrayLike],
+    hand: tuple[np.ndarray, ...] | None = None,
+) -> np.ndarray:
     """The daily network's input (W, ·) of one mode, from per-window pieces (each (W, ·)).
 
     ``feats``/``tilt``: location -> body features (W, F) / tilt (W,) of the body nodes the
@@ -96,8 +99,7 @@ class UprightReference:
         self.ref = {loc: np.array([0.0, 0.0, 1.0]) for loc in BODY_LOCATIONS}
         self.n = dict.fromkeys(BODY_LOCATIONS, 0)
 
-    def step(self, body_posterior: np.ndarray,
-             means: Mapping[str, ArrayLike]) -> dict[str, float]:
+    def step(self, body_posterior: np.ndarray, means: Mapping[str, ArrayLike]) -> dict[str, float]:
         """Update on an upright window, then the tilts {location: rad} of this window's
         nodes (``means``: location -> mean specific force (3,) of the nodes it has)."""
         upright = body_posterior[_UPRIGHT_IDX].sum() >= 0.9
@@ -117,14 +119,16 @@ def tilts(body_posterior: np.ndarray, feats: Mapping[str, np.ndarray]) -> dict[s
     """``UprightReference`` tilts {location: (W,)} over a recording's windows, as online
     (``feats``: location -> body features (W, F) of the nodes the mode has)."""
     upright = UprightReference()
-    rows = [upright.step(p, {loc: f[i, BODY_MEAN] for loc, f in feats.items()})
-            for i, p in enumerate(body_posterior)]
+    rows = [
+        upright.step(p, {loc: f[i, BODY_MEAN] for loc, f in feats.items()})
+        for i, p in enumerate(body_posterior)
+    ]
     return {loc: np.array([r[loc] for r in rows]) for loc in feats}
 
 
 #: Hand-feature columns averaged over the bout: movement and rotation energy.
 HAND_ENERGY = slice(6, 8)
-CONTEXT_TAU_HOPS = 40     # 10 s at the shipped hop
+CONTEXT_TAU_HOPS = 40  # 10 s at the shipped hop
 
 
 class DailyContext:
@@ -142,8 +146,9 @@ class DailyContext:
         self.mean = np.zeros(self.size)
         self.n = 0
 
-    def step(self, spot_p: float, gesture_posterior: np.ndarray,
-             hand_feat: np.ndarray) -> np.ndarray:
+    def step(
+        self, spot_p: float, gesture_posterior: np.ndarray, hand_feat: np.ndarray
+    ) -> np.ndarray:
         """Add one window's evidence; returns the context vector after it."""
         x = np.empty(self.size)
         x[0] = spot_p
@@ -164,8 +169,13 @@ def bout_postures(body_posterior: ArrayLike) -> np.ndarray:
     return np.where(still.sum(axis=1) >= 0.5, out, -1)
 
 
-def contexts(postures: Sequence[int], spot_p: np.ndarray, gesture_posterior: np.ndarray,
-             hand_feat: np.ndarray, n_gestures: int) -> np.ndarray:
+def contexts(
+    postures: Sequence[int],
+    spot_p: np.ndarray,
+    gesture_posterior: np.ndarray,
+    hand_feat: np.ndarray,
+    n_gestures: int,
+) -> np.ndarray:
     """The ``DailyContext`` of every window of a recording (W, G + 3), as the online tracker
     computes it (restarted at every bout boundary); rows outside bouts are zeros."""
     ctx = DailyContext(n_gestures)
@@ -184,8 +194,9 @@ class DailyHead:
     """One mode's network, the class prior it was trained under and its output
     calibration (``temperature``, ``floor``; see :meth:`DailyModel.calibrate`)."""
 
-    def __init__(self, network: Mlp, prior: ArrayLike, temperature: float = 1.0,
-                 floor: float = 0.0) -> None:
+    def __init__(
+        self, network: Mlp, prior: ArrayLike, temperature: float = 1.0, floor: float = 0.0
+    ) -> None:
         self.network = network
         self.prior = np.asarray(prior, float)
         self.temperature = float(temperature)
@@ -198,9 +209,14 @@ class DailyModel:
 
     kind = "daily"
 
-    def __init__(self, heads: Mapping[str, DailyHead], stay_prob: float = 0.9999,
-                 temper: float = 0.35, emit_every: int = 4,
-                 meta: Mapping[str, Any] | None = None) -> None:
+    def __init__(
+        self,
+        heads: Mapping[str, DailyHead],
+        stay_prob: float = 0.9999,
+        temper: float = 0.35,
+        emit_every: int = 4,
+        meta: Mapping[str, Any] | None = None,
+    ) -> None:
         self.heads = dict(heads)
         self.stay_prob = float(stay_prob)
         self.temper = float(temper)
@@ -223,8 +239,13 @@ class DailyModel:
         head = self.heads[mode]
         return (head.network.predict_proba(inputs) / head.prior) ** self.temper
 
-    def calibrate(self, belief: np.ndarray, mode: str = FULL_MODE,
-                  temperature: float | None = None, floor: float | None = None) -> np.ndarray:
+    def calibrate(
+        self,
+        belief: np.ndarray,
+        mode: str = FULL_MODE,
+        temperature: float | None = None,
+        floor: float | None = None,
+    ) -> np.ndarray:
         """The emitted posterior (..., A) of filter beliefs: flattened by the mode's
         ``temperature`` and mixed with its ``floor`` of the uniform distribution, so
         evidence piled up over a long bout never claims more certainty than the recogniser
@@ -253,9 +274,20 @@ class DailyModel:
             arrays.update(head.network.to_arrays(self._prefix("network", mode)))
             modes[mode] = {"temperature": head.temperature, "floor": head.floor}
         full = modes.get(FULL_MODE, {})
-        modelfile.save(path, self.kind, arrays, dict(
-            self.meta, classes=list(self.classes), stay_prob=self.stay_prob,
-            temper=self.temper, emit_every=self.emit_every, modes=modes, **full))
+        modelfile.save(
+            path,
+            self.kind,
+            arrays,
+            dict(
+                self.meta,
+                classes=list(self.classes),
+                stay_prob=self.stay_prob,
+                temper=self.temper,
+                emit_every=self.emit_every,
+                modes=modes,
+                **full,
+            ),
+        )
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> "DailyModel":
@@ -263,11 +295,21 @@ class DailyModel:
         classes = meta.get("classes", list(DAILY_ACTIVITIES))
         # Files from before the degraded modes hold the full mode only, its calibration
         # at the top level.
-        modes = meta.get("modes") or {FULL_MODE: {"temperature": meta.get("temperature", 1.0),
-                                                  "floor": meta.get("floor", 0.0)}}
-        heads = {mode: DailyHead(Mlp.from_arrays(arrays, cls._prefix("network", mode), classes),
-                                 arrays[cls._prefix("prior", mode)], c["temperature"], c["floor"])
-                 for mode, c in modes.items()}
+        modes = meta.get("modes") or {
+            FULL_MODE: {
+                "temperature": meta.get("temperature", 1.0),
+                "floor": meta.get("floor", 0.0),
+            }
+        }
+        heads = {
+            mode: DailyHead(
+                Mlp.from_arrays(arrays, cls._prefix("network", mode), classes),
+                arrays[cls._prefix("prior", mode)],
+                c["temperature"],
+                c["floor"],
+            )
+            for mode, c in modes.items()
+        }
         return cls(heads, meta["stay_prob"], meta["temper"], meta["emit_every"], meta)
 
 
@@ -281,7 +323,7 @@ class DailyTracker:
         self.belief: np.ndarray | None = None
         self.posture = -1
         self.t_start = 0.0
-        self.mode: str | None = None   # the mode that gave most of this bout's evidence
+        self.mode: str | None = None  # the mode that gave most of this bout's evidence
         self._mode_windows: dict[str, int] = {}
         self._since_emit = 0
         self._evidence = 0
@@ -316,8 +358,9 @@ class DailyTracker:
         self._since_emit = 0
         return True
 
-    def step_likelihood(self, t_end: float, posture: int, likelihood: np.ndarray | None,
-                        mode: str = FULL_MODE) -> bool:
+    def step_likelihood(
+        self, t_end: float, posture: int, likelihood: np.ndarray | None, mode: str = FULL_MODE
+    ) -> bool:
         """``step`` with the window's likelihood (A,) of ``mode`` already computed (training
         replays a whole recording's windows in one batch); True when an emission is due."""
         if posture < 0:
@@ -327,8 +370,9 @@ class DailyTracker:
             self._start(t_end, posture)
         return self._filter(likelihood, mode)
 
-    def step(self, t_end: float, posture: int,
-             window: tuple[Any, ...] | None) -> list[DailyActivity]:
+    def step(
+        self, t_end: float, posture: int, window: tuple[Any, ...] | None
+    ) -> list[DailyActivity]:
         """Feed one hop.  ``posture``: the still posture held (``bout_postures``; -1 when
         not stationary); ``window``: (body posterior (1, 6), body features {location:
         (1, F)}, tilts {location: rad}, hand) with hand = (hand features (1, 8), gesture
@@ -352,15 +396,21 @@ class DailyTracker:
                 hand_feat, gesture, spot = hand
                 ctx = self.context.step(spot[0], gesture[0], hand_feat[0])
                 hand = (hand_feat, gesture, spot, ctx[None])
-            likelihood = m.likelihood(daily_inputs(body, feats, {k: [v] for k, v in tilt.items()},
-                                                   hand), mode)[0]
+            likelihood = m.likelihood(
+                daily_inputs(body, feats, {k: [v] for k, v in tilt.items()}, hand), mode
+            )[0]
         if not self._filter(likelihood, mode):
-            return []   # not due, or nothing observed in this bout yet
+            return []  # not due, or nothing observed in this bout yet
         names = m.classes
         # _filter said yes: this bout has evidence, so a belief and the mode it came from
         assert self.belief is not None and self.mode is not None
         post = m.calibrate(self.belief, self.mode)
-        return [DailyActivity(t=t_end, label=names[int(np.argmax(post))],
-                              t_start=self.t_start,
-                              posterior={n: float(p) for n, p in zip(names, post)},
-                              mode=self.mode)]
+        return [
+            DailyActivity(
+                t=t_end,
+                label=names[int(np.argmax(post))],
+                t_start=self.t_start,
+                posterior={n: float(p) for n, p in zip(names, post)},
+                mode=self.mode,
+            )
+        ]

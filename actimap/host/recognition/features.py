@@ -50,15 +50,21 @@ def body_features(accel: ArrayLike) -> np.ndarray:
     a = np.asarray(accel, float)
     half = max(a.shape[1] // 2, 1)
     norm = _norm(a)
-    drift = (_mean(a[:, half:], 1) - _mean(a[:, :half], 1)) / G_MPS2 if a.shape[1] > 1 \
+    drift = (
+        (_mean(a[:, half:], 1) - _mean(a[:, :half], 1)) / G_MPS2
+        if a.shape[1] > 1
         else np.zeros((a.shape[0], 3))
-    return np.concatenate([
-        _mean(a, 1) / G_MPS2,
-        _log_var(a, 1),
-        _mean(norm, 1)[:, None] / G_MPS2,
-        _log_var(norm, 1)[:, None],
-        drift,
-    ], axis=1)
+    )
+    return np.concatenate(
+        [
+            _mean(a, 1) / G_MPS2,
+            _log_var(a, 1),
+            _mean(norm, 1)[:, None] / G_MPS2,
+            _log_var(norm, 1)[:, None],
+            drift,
+        ],
+        axis=1,
+    )
 
 
 #: Column layout of ``invariant_body_features``: the posture (the gravity direction's
@@ -89,11 +95,17 @@ def invariant_body_features(feats: ArrayLike) -> np.ndarray:
     mean, drift = f[:, BODY_MEAN], f[:, BODY_DRIFT]
     up = mean / np.maximum(_norm(mean), 1e-6)[:, None]
     var = 10.0 ** f[:, 3:6]
-    return np.column_stack([
-        up[:, 2],
-        np.log10(var[:, 0] + var[:, 1]), f[:, 5], f[:, 7],
-        _norm(drift), np.add.reduce(drift * up, axis=1), drift[:, 2],
-    ])
+    return np.column_stack(
+        [
+            up[:, 2],
+            np.log10(var[:, 0] + var[:, 1]),
+            f[:, 5],
+            f[:, 7],
+            _norm(drift),
+            np.add.reduce(drift * up, axis=1),
+            drift[:, 2],
+        ]
+    )
 
 
 #: Feature sets a body model can be trained on: the name in its file -> (transform of
@@ -107,11 +119,14 @@ BODY_FEATURE_SETS = {
 def motion_features(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
     """``body_features`` plus rotation features (W, 15) when a gyro is there too."""
     w = np.asarray(gyro, float)
-    return np.concatenate([
-        body_features(accel),
-        _log_var(w, 1),
-        np.log10(_mean(np.add.reduce(w * w, axis=2), 1) + VAR_FLOOR)[:, None],
-    ], axis=1)
+    return np.concatenate(
+        [
+            body_features(accel),
+            _log_var(w, 1),
+            np.log10(_mean(np.add.reduce(w * w, axis=2), 1) + VAR_FLOOR)[:, None],
+        ],
+        axis=1,
+    )
 
 
 def hand_features(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
@@ -123,12 +138,15 @@ def hand_features(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
     a = np.asarray(accel, float)
     w = np.asarray(gyro, float)
     norm = _norm(a)
-    return np.concatenate([
-        _mean(a, 1) / G_MPS2,
-        _log_var(a, 1),
-        _log_var(norm, 1)[:, None],
-        np.log10(_mean(np.add.reduce(w * w, axis=2), 1) + VAR_FLOOR)[:, None],
-    ], axis=1)
+    return np.concatenate(
+        [
+            _mean(a, 1) / G_MPS2,
+            _log_var(a, 1),
+            _log_var(norm, 1)[:, None],
+            np.log10(_mean(np.add.reduce(w * w, axis=2), 1) + VAR_FLOOR)[:, None],
+        ],
+        axis=1,
+    )
 
 
 def hand_frame_vectors(accel: ArrayLike, gyro: ArrayLike) -> np.ndarray:
@@ -154,8 +172,9 @@ def short_frame_statistics(vectors: ArrayLike, frame_samples: int) -> np.ndarray
     if frame_samples == 1:
         return v
     frames = sliding_windows(v, max(min(frame_samples, len(v)), 1), 1)
-    return np.concatenate([frames.mean(axis=1),
-                           np.log10(frames.var(axis=1) + FRAME_VAR_FLOOR)], axis=1)
+    return np.concatenate(
+        [frames.mean(axis=1), np.log10(frames.var(axis=1) + FRAME_VAR_FLOOR)], axis=1
+    )
 
 
 def sliding_windows(values: ArrayLike, length: int, hop: int) -> np.ndarray:

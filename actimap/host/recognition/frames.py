@@ -15,8 +15,11 @@ NED_TO_FLU = np.array([1.0, -1.0, -1.0])
 TESLA_PER_GAUSS = 1e-4
 
 
-def vn100_to_rep103(accel_mps2: ArrayLike, gyro_rps: ArrayLike, mag_gauss: ArrayLike | None = None,
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
+def vn100_to_rep103(
+    accel_mps2: ArrayLike,
+    gyro_rps: ArrayLike,
+    mag_gauss: ArrayLike | None = None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """(accel m/s², gyro rad/s, field T) in REP-103 body axes from VN-100 NED-body arrays (..., 3).
 
     At rest upright the VN-100 reads about -9.81 on z; the result reads +9.81, as ROS

@@ -40,10 +40,18 @@ class GestureModel:
 
     kind = "gesture"
 
-    def __init__(self, spotter: Mlp, codebook: Codebook, hmms: DiscreteHmmBank,
-                 classes: Sequence[str] = GESTURES, open_windows: int = 2,
-                 close_windows: int = 3, emit_every: int = 4,
-                 meta: Mapping[str, Any] | None = None, frame_samples: int = 1) -> None:
+    def __init__(
+        self,
+        spotter: Mlp,
+        codebook: Codebook,
+        hmms: DiscreteHmmBank,
+        classes: Sequence[str] = GESTURES,
+        open_windows: int = 2,
+        close_windows: int = 3,
+        emit_every: int = 4,
+        meta: Mapping[str, Any] | None = None,
+        frame_samples: int = 1,
+    ) -> None:
         self.spotter = spotter
         self.codebook = codebook
         self.hmms = hmms
@@ -67,8 +75,9 @@ class GestureModel:
         """Per-gesture log-likelihoods (G,) of one window of hand vectors (n, 6)."""
         return self.hmms.log_likelihood(self.symbols(vectors))
 
-    def classify_segment(self, vectors: np.ndarray, window: int,
-                         hop: int) -> tuple[int, np.ndarray]:
+    def classify_segment(
+        self, vectors: np.ndarray, window: int, hop: int
+    ) -> tuple[int, np.ndarray]:
         """Majority vote of the 1 s sliding windows over a whole segment's vectors (n, 6).
 
         ``window`` and ``hop`` are in samples.  Returns (label index, votes (G,)); the
@@ -77,8 +86,12 @@ class GestureModel:
         """
         symbols = self.symbols(vectors)
         window = max(window - self.frame_samples + 1, 1)
-        windows = np.stack([symbols[start:start + window]
-                            for start in range(0, max(len(symbols) - window, 0) + 1, hop)])
+        windows = np.stack(
+            [
+                symbols[start : start + window]
+                for start in range(0, max(len(symbols) - window, 0) + 1, hop)
+            ]
+        )
         best = np.argmax(self.hmms.log_likelihood(windows), axis=1)
         votes = np.bincount(best, minlength=len(self.classes)).astype(float)
         return int(np.argmax(votes)), votes
@@ -91,20 +104,35 @@ class GestureModel:
         arrays.update(self.spotter.to_arrays("spotter"))
         arrays.update(self.codebook.to_arrays("codebook"))
         arrays.update(self.hmms.to_arrays("hmms"))
-        modelfile.save(path, self.kind, arrays, dict(
-            self.meta, classes=list(self.classes), open_windows=self.open_windows,
-            close_windows=self.close_windows, emit_every=self.emit_every,
-            frame_samples=self.frame_samples))
+        modelfile.save(
+            path,
+            self.kind,
+            arrays,
+            dict(
+                self.meta,
+                classes=list(self.classes),
+                open_windows=self.open_windows,
+                close_windows=self.close_windows,
+                emit_every=self.emit_every,
+                frame_samples=self.frame_samples,
+            ),
+        )
 
     @classmethod
     def load(cls, path: str | os.PathLike | None = None) -> "GestureModel":
         arrays, meta = modelfile.load(path or modelfile.model_path(cls.kind), cls.kind)
-        return cls(Mlp.from_arrays(arrays, "spotter", ("none", "gesture")),
-                   Codebook.from_arrays(arrays, "codebook"),
-                   DiscreteHmmBank.from_arrays(arrays, "hmms"), meta["classes"],
-                   meta["open_windows"], meta["close_windows"], meta["emit_every"], meta,
-                   # Models saved before frames existed quantise single samples.
-                   meta.get("frame_samples", 1))
+        return cls(
+            Mlp.from_arrays(arrays, "spotter", ("none", "gesture")),
+            Codebook.from_arrays(arrays, "codebook"),
+            DiscreteHmmBank.from_arrays(arrays, "hmms"),
+            meta["classes"],
+            meta["open_windows"],
+            meta["close_windows"],
+            meta["emit_every"],
+            meta,
+            # Models saved before frames existed quantise single samples.
+            meta.get("frame_samples", 1),
+        )
 
 
 class GestureTracker:
@@ -133,8 +161,7 @@ class GestureTracker:
         v = self.votes + VOTE_PRIOR
         return v / v.sum()
 
-    def step(self, t_end: float, spot_p: float | None,
-             loglik: np.ndarray | None) -> list[Gesture]:
+    def step(self, t_end: float, spot_p: float | None, loglik: np.ndarray | None) -> list[Gesture]:
         """Feed one hand window ending at ``t_end``; returns the Gesture records it yields.
 
         ``spot_p`` is the spotter's probability (None when the hand's samples were lost:
@@ -172,5 +199,9 @@ class GestureTracker:
     def record(self, t_end: float) -> Gesture:
         post = self.posterior
         names = self.model.classes
-        return Gesture(t=t_end, label=names[int(np.argmax(post))], t_start=self.t_start,
-                       posterior={name: float(p) for name, p in zip(names, post)})
+        return Gesture(
+            t=t_end,
+            label=names[int(np.argmax(post))],
+            t_start=self.t_start,
+            posterior={name: float(p) for name, p in zip(names, post)},
+        )

@@ -18,8 +18,14 @@ TINY = 1e-300
 PROB_FLOOR = 1e-6
 
 
-def baum_welch(chunks: ArrayLike, start: np.ndarray, trans: np.ndarray, emit: np.ndarray,
-               n_iter: int, tol: float) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def baum_welch(
+    chunks: ArrayLike,
+    start: np.ndarray,
+    trans: np.ndarray,
+    emit: np.ndarray,
+    n_iter: int,
+    tol: float,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Baum–Welch re-estimation of one discrete HMM from equal-length symbol chunks (B, T).
 
     Starts from ``start`` (S,), ``trans`` (S, S), ``emit`` (S, K); the scaled forward and
@@ -36,7 +42,7 @@ def baum_welch(chunks: ArrayLike, start: np.ndarray, trans: np.ndarray, emit: np
     scale = np.empty((length, n_chunks))
     previous = -np.inf
     for _ in range(n_iter):
-        e = emit.T[chunks.T]                      # (T, B, S)
+        e = emit.T[chunks.T]  # (T, B, S)
         a = start * e[0]
         for t in range(length):
             if t:
@@ -47,13 +53,19 @@ def baum_welch(chunks: ArrayLike, start: np.ndarray, trans: np.ndarray, emit: np
         for t in range(length - 2, -1, -1):
             beta[t] = ((beta[t + 1] * e[t + 1]) @ trans.T) / scale[t + 1, :, None]
         gamma = (alpha * beta).reshape(-1, n_states)
-        xi = trans * (alpha[:-1].reshape(-1, n_states).T
-                      @ (beta[1:] * e[1:] / scale[1:, :, None]).reshape(-1, n_states))
+        xi = trans * (
+            alpha[:-1].reshape(-1, n_states).T
+            @ (beta[1:] * e[1:] / scale[1:, :, None]).reshape(-1, n_states)
+        )
         start = (alpha[0] * beta[0]).sum(axis=0)
         start = start / start.sum()
         trans = xi / np.maximum(xi.sum(axis=1, keepdims=True), TINY)
-        emit = np.stack([np.bincount(by_time, weights=gamma[:, s], minlength=n_symbols)
-                         for s in range(n_states)])
+        emit = np.stack(
+            [
+                np.bincount(by_time, weights=gamma[:, s], minlength=n_symbols)
+                for s in range(n_states)
+            ]
+        )
         emit = emit / np.maximum(emit.sum(axis=1, keepdims=True), TINY)
         log_likelihood = np.log(scale).sum()
         if log_likelihood - previous < tol * abs(log_likelihood):
@@ -91,7 +103,7 @@ class DiscreteHmmBank:
         self._start_flat = self.start.reshape(g * s)
         self._block = np.zeros((g * s, g * s))
         for m in range(g):
-            self._block[m * s:(m + 1) * s, m * s:(m + 1) * s] = self.trans[m]
+            self._block[m * s : (m + 1) * s, m * s : (m + 1) * s] = self.trans[m]
         self._emit_flat = np.ascontiguousarray(np.moveaxis(self.emit, 2, 0)).reshape(k, g * s)
 
     @property
@@ -111,7 +123,7 @@ class DiscreteHmmBank:
         w, steps = batch.shape
         if not steps:
             return np.zeros(symbols.shape[:-1] + (g,))
-        emitted = self._emit_flat[batch]                  # (W, T, G·S)
+        emitted = self._emit_flat[batch]  # (W, T, G·S)
         total = np.zeros((w, g))
         alpha = self._start_flat * emitted[:, 0]
         for t in range(steps):
@@ -125,9 +137,17 @@ class DiscreteHmmBank:
         return total.reshape(symbols.shape[:-1] + (g,))
 
     @classmethod
-    def fit(cls, symbols_by_class: Sequence[Sequence[np.ndarray]], n_states: int, n_symbols: int,
-            seed: int, chunk_length: int = 40, n_iter: int = 20, tol: float = 1e-3,
-            emit_floor: float = 1e-3) -> "DiscreteHmmBank":
+    def fit(
+        cls,
+        symbols_by_class: Sequence[Sequence[np.ndarray]],
+        n_states: int,
+        n_symbols: int,
+        seed: int,
+        chunk_length: int = 40,
+        n_iter: int = 20,
+        tol: float = 1e-3,
+        emit_floor: float = 1e-3,
+    ) -> "DiscreteHmmBank":
         """One HMM per class by Baum–Welch on its symbol sequences cut into chunks.
 
         ``symbols_by_class[c]`` is a list of symbol sequences of class c.  The chunks
@@ -141,18 +161,33 @@ class DiscreteHmmBank:
         uniform = np.full(n_states, 1.0 / n_states)
         fitted = []
         for sequences in symbols_by_class:
-            chunks = [q[s:s + chunk_length] for q in sequences
-                      for s in range(0, len(q) - chunk_length + 1, chunk_length)]
+            chunks = [
+                q[s : s + chunk_length]
+                for q in sequences
+                for s in range(0, len(q) - chunk_length + 1, chunk_length)
+            ]
             emit = rng.random((n_states, n_symbols))
-            fitted.append(baum_welch(chunks, uniform, np.tile(uniform, (n_states, 1)),
-                                     emit / emit.sum(axis=1, keepdims=True), n_iter, tol))
+            fitted.append(
+                baum_welch(
+                    chunks,
+                    uniform,
+                    np.tile(uniform, (n_states, 1)),
+                    emit / emit.sum(axis=1, keepdims=True),
+                    n_iter,
+                    tol,
+                )
+            )
         start, trans, emit = (np.array(p) for p in zip(*fitted))
-        return cls(_floored(start, PROB_FLOOR), _floored(trans, PROB_FLOOR),
-                   _floored(emit, emit_floor))
+        return cls(
+            _floored(start, PROB_FLOOR), _floored(trans, PROB_FLOOR), _floored(emit, emit_floor)
+        )
 
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
-        return {f"{prefix}.start": self.start, f"{prefix}.trans": self.trans,
-                f"{prefix}.emit": self.emit}
+        return {
+            f"{prefix}.start": self.start,
+            f"{prefix}.trans": self.trans,
+            f"{prefix}.emit": self.emit,
+        }
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str) -> "DiscreteHmmBank":

@@ -24,8 +24,14 @@ class Mlp:
     (out,).  ``classes`` names the outputs in order.
     """
 
-    def __init__(self, mean: ArrayLike, scale: ArrayLike, weights: Sequence[ArrayLike],
-                 biases: Sequence[ArrayLike], classes: Sequence[str]) -> None:
+    def __init__(
+        self,
+        mean: ArrayLike,
+        scale: ArrayLike,
+        weights: Sequence[ArrayLike],
+        biases: Sequence[ArrayLike],
+        classes: Sequence[str],
+    ) -> None:
         self.mean = np.asarray(mean, float)
         self.scale = np.asarray(scale, float)
         self.weights = [np.asarray(w, float) for w in weights]
@@ -47,17 +53,25 @@ class Mlp:
 
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
         """Named arrays for a model file (``models.save``)."""
-        out = {f"{prefix}.mean": self.mean, f"{prefix}.scale": self.scale,
-               f"{prefix}.layers": np.array(len(self.weights))}
+        out = {
+            f"{prefix}.mean": self.mean,
+            f"{prefix}.scale": self.scale,
+            f"{prefix}.layers": np.array(len(self.weights)),
+        }
         for i, (w, b) in enumerate(zip(self.weights, self.biases)):
             out[f"{prefix}.w{i}"] = w
             out[f"{prefix}.b{i}"] = b
         return out
 
     @classmethod
-    def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str,
-                    classes: Sequence[str]) -> "Mlp":
+    def from_arrays(
+        cls, arrays: Mapping[str, np.ndarray], prefix: str, classes: Sequence[str]
+    ) -> "Mlp":
         layers = int(arrays[f"{prefix}.layers"])
-        return cls(arrays[f"{prefix}.mean"], arrays[f"{prefix}.scale"],
-                   [arrays[f"{prefix}.w{i}"] for i in range(layers)],
-                   [arrays[f"{prefix}.b{i}"] for i in range(layers)], classes)
+        return cls(
+            arrays[f"{prefix}.mean"],
+            arrays[f"{prefix}.scale"],
+            [arrays[f"{prefix}.w{i}"] for i in range(layers)],
+            [arrays[f"{prefix}.b{i}"] for i in range(layers)],
+            classes,
+        )

@@ -29,14 +29,17 @@ def model_path(kind: str, folder: str | None = None) -> str:
     return os.path.join(folder or MODEL_DIR, FILE_NAMES[kind])
 
 
-def save(path: str | os.PathLike, kind: str, arrays: Mapping[str, ArrayLike],
-         meta: Mapping[str, Any]) -> None:
+def save(
+    path: str | os.PathLike, kind: str, arrays: Mapping[str, ArrayLike], meta: Mapping[str, Any]
+) -> None:
     """Write ``arrays`` (name -> ndarray) and ``meta`` (JSON-able dict) to ``path``."""
     header = dict(meta, kind=kind, format_version=FORMAT_VERSION)
     buffer = io.BytesIO()
     # Any values: numpy's stub checks a **mapping against allow_pickle: bool too
-    named: dict[str, Any] = {"__meta__": np.array(json.dumps(header, sort_keys=True)),
-                             **{k: np.asarray(v) for k, v in arrays.items()}}
+    named: dict[str, Any] = {
+        "__meta__": np.array(json.dumps(header, sort_keys=True)),
+        **{k: np.asarray(v) for k, v in arrays.items()},
+    }
     np.savez_compressed(buffer, **named)
     write_bytes(path, buffer.getvalue())
 
@@ -58,6 +61,8 @@ def load(path: str | os.PathLike, kind: str) -> tuple[dict[str, np.ndarray], dic
     if meta.get("kind") != kind:
         raise InputError(f"{path}: holds a {meta.get('kind')!r} model, expected {kind!r}")
     if meta.get("format_version") != FORMAT_VERSION:
-        raise InputError(f"{path}: model format {meta.get('format_version')!r}, this actimap "
-                         f"reads {FORMAT_VERSION}; {hint}")
+        raise InputError(
+            f"{path}: model format {meta.get('format_version')!r}, this actimap "
+            f"reads {FORMAT_VERSION}; {hint}"
+        )
     return arrays, meta

@@ -68,15 +68,17 @@ from actimap.host.recognition.vocabulary import BODY_LOCATIONS, DEFAULT_NODE_LOC
 from actimap.host.tuning import tunable
 from actimap.vocabulary import BODY_ACTIVITIES, LOCATIONS
 
-SAMPLE_PERIOD_S = 0.05   # the nodes sample at 20 Hz (paper §4.1)
+SAMPLE_PERIOD_S = 0.05  # the nodes sample at 20 Hz (paper §4.1)
 
 
 def load_models(folder: str | None = None) -> tuple[BodyModel, GestureModel, DailyModel]:
     """(body, gesture, daily) models from ``folder`` (``actimap train``'s output), by
     default the shipped ones in ``host/recognition/models``."""
-    return (BodyModel.load(modelfile.model_path("body", folder)),
-            GestureModel.load(modelfile.model_path("gesture", folder)),
-            DailyModel.load(modelfile.model_path("daily", folder)))
+    return (
+        BodyModel.load(modelfile.model_path("body", folder)),
+        GestureModel.load(modelfile.model_path("gesture", folder)),
+        DailyModel.load(modelfile.model_path("daily", folder)),
+    )
 
 
 @lru_cache(maxsize=1)
@@ -144,38 +146,49 @@ class ActivityRecognizer:
     body locations for samples whose ``location`` is not one of waist/thigh/hand.
     """
 
-    def __init__(self, body: BodyModel | None = None, gesture: GestureModel | None = None,
-                 daily: DailyModel | None = None,
-                 node_locations: Mapping[int, str] | None = None,
-                 config: RecognitionConfig | None = None) -> None:
+    def __init__(
+        self,
+        body: BodyModel | None = None,
+        gesture: GestureModel | None = None,
+        daily: DailyModel | None = None,
+        node_locations: Mapping[int, str] | None = None,
+        config: RecognitionConfig | None = None,
+    ) -> None:
         if body is None or gesture is None or daily is None:
             shipped = shipped_models()
-            body, gesture, daily = (body or shipped[0], gesture or shipped[1],
-                                    daily or shipped[2])
+            body, gesture, daily = (body or shipped[0], gesture or shipped[1], daily or shipped[2])
         self.body, self.gesture, self.daily = body, gesture, daily
-        self.node_locations = dict(DEFAULT_NODE_LOCATIONS if node_locations is None
-                                   else node_locations)
+        self.node_locations = dict(
+            DEFAULT_NODE_LOCATIONS if node_locations is None else node_locations
+        )
         self.config = config = config or RecognitionConfig()
         # A node still this long may sleep; 0.8x: the node's own timer started earlier.
         self._sleep_still_s = 0.8 * config.sleep_after_s
         # per location: [reference acceleration or None, still since, last sample] (s)
-        self._still: dict[str, list[Any]] = {loc: [None, -math.inf, -math.inf]
-                                             for loc in LOCATIONS}
+        self._still: dict[str, list[Any]] = {loc: [None, -math.inf, -math.inf] for loc in LOCATIONS}
         # host time of a "sleep" NodeStatus
         self._sleep_reported: dict[str, float | None] = dict.fromkeys(LOCATIONS)
         # Per node: the end of the first window, since its last sample, in which another
         # body node moved enough to wake it (None: none yet).
         self._should_wake: dict[str, float | None] = dict.fromkeys(LOCATIONS)
-        self.min_samples = max(2, int(round(config.min_fill * config.window_s
-                                            / SAMPLE_PERIOD_S)))
+        self.min_samples = max(2, int(round(config.min_fill * config.window_s / SAMPLE_PERIOD_S)))
         capacity = int(4 * (self.config.window_s + self.config.slack_s) / SAMPLE_PERIOD_S) + 16
         self._rings = {loc: _Ring(capacity) for loc in LOCATIONS}
-        self.stats: dict[str, Any] = {"samples": 0, "late": 0, "unroutable": 0, "windows": 0,
-                      "missing": {loc: 0 for loc in LOCATIONS},
-                      "asleep": {loc: 0 for loc in LOCATIONS},
-                      "gone": {loc: 0 for loc in LOCATIONS}, "restarts": 0,
-                      "mode": None, "mode_since": None, "mode_changes": 0, "mode_windows": {},
-                      "nodes": dict.fromkeys(LOCATIONS, "silent")}
+        self.stats: dict[str, Any] = {
+            "samples": 0,
+            "late": 0,
+            "unroutable": 0,
+            "windows": 0,
+            "missing": {loc: 0 for loc in LOCATIONS},
+            "asleep": {loc: 0 for loc in LOCATIONS},
+            "gone": {loc: 0 for loc in LOCATIONS},
+            "restarts": 0,
+            "mode": None,
+            "mode_since": None,
+            "mode_changes": 0,
+            "mode_windows": {},
+            "nodes": dict.fromkeys(LOCATIONS, "silent"),
+        }
         self._now = -math.inf
         self._next_end: float | None = None
         self._start_decoders()
@@ -219,7 +232,7 @@ class ActivityRecognizer:
             self.stats["unroutable"] += 1
             return []
         if self._next_end is not None and t < self._next_end - self.config.window_s:
-            self.stats["late"] += 1      # its windows are already processed
+            self.stats["late"] += 1  # its windows are already processed
             return []
         self.stats["samples"] += 1
         accel = sample.accel_mps2
@@ -227,17 +240,22 @@ class ActivityRecognizer:
         self._should_wake[loc] = None
         reported = self._sleep_reported[loc]
         if reported is not None and t > reported:
-            self._sleep_reported[loc] = None   # a sample after its sleep report: awake
+            self._sleep_reported[loc] = None  # a sample after its sleep report: awake
         still = self._still[loc]
         ref = still[0]
-        if ref is None or max(abs(accel[0] - ref[0]), abs(accel[1] - ref[1]),
-                              abs(accel[2] - ref[2])) > self.config.still_mps2:
+        if (
+            ref is None
+            or max(abs(accel[0] - ref[0]), abs(accel[1] - ref[1]), abs(accel[2] - ref[2]))
+            > self.config.still_mps2
+        ):
             still[0], still[1] = (float(accel[0]), float(accel[1]), float(accel[2])), t
         still[2] = max(still[2], t)
         if self._next_end is None:
-            self._next_end = math.ceil((t + self.config.window_s) / self.config.hop_s) * self.config.hop_s
+            self._next_end = (
+                math.ceil((t + self.config.window_s) / self.config.hop_s) * self.config.hop_s
+            )
         if t <= self._now:
-            return []   # stored; windows up to here are already scheduled
+            return []  # stored; windows up to here are already scheduled
         self._now = t
         return self._process_until(t - self.config.slack_s)
 
@@ -268,8 +286,10 @@ class ActivityRecognizer:
             out.extend(self._body_records(self._viterbi.flush()))
             self._start_decoders()
             self.stats["restarts"] += 1
-            self._next_end = math.ceil((horizon - self.config.window_s) / self.config.hop_s) * self.config.hop_s \
+            self._next_end = (
+                math.ceil((horizon - self.config.window_s) / self.config.hop_s) * self.config.hop_s
                 + self.config.window_s
+            )
         while self._next_end <= horizon:
             out.extend(self._process_window(self._next_end))
             self._next_end += self.config.hop_s
@@ -283,16 +303,19 @@ class ActivityRecognizer:
         data = {}
         nodes = self.stats["nodes"]
         windows = {loc: ring.window(t0, t1) for loc, ring in self._rings.items()}
-        moved = any(len(windows[loc][0]) >= self.min_samples
-                    and np.ptp(windows[loc][0], axis=0).max() > self.config.wake_mps2
-                    for loc in BODY_LOCATIONS)
+        moved = any(
+            len(windows[loc][0]) >= self.min_samples
+            and np.ptp(windows[loc][0], axis=0).max() > self.config.wake_mps2
+            for loc in BODY_LOCATIONS
+        )
         for loc, ring in self._rings.items():
             accel, gyro = windows[loc]
             nodes[loc] = "live"
             if len(accel) < self.min_samples and self._asleep(loc, t0, end, moved):
                 last = self._still[loc][2]
-                accel, gyro = ring.window(last - self.config.window_s + SAMPLE_PERIOD_S / 2,
-                                          last + SAMPLE_PERIOD_S / 2)
+                accel, gyro = ring.window(
+                    last - self.config.window_s + SAMPLE_PERIOD_S / 2, last + SAMPLE_PERIOD_S / 2
+                )
                 self.stats["asleep"][loc] += 1
                 nodes[loc] = "asleep"
             if len(accel) >= self.min_samples:
@@ -303,8 +326,11 @@ class ActivityRecognizer:
         self._count_mode(mode_name(data), end)
         feats = {loc: body_features(data[loc][0]) for loc in BODY_LOCATIONS if loc in data}
         feats = {loc: feats[loc] for loc in self.body.subset_of(feats)}
-        lik = self.body.likelihood(*(feats.get(loc) for loc in BODY_LOCATIONS))[0] if feats \
+        lik = (
+            self.body.likelihood(*(feats.get(loc) for loc in BODY_LOCATIONS))[0]
+            if feats
             else np.ones(len(BODY_ACTIVITIES))
+        )
         self._pending_ends.append(end)
         out = self._body_records(self._viterbi.step(lik))
         filtered = self._viterbi.filtered[None]
@@ -319,7 +345,9 @@ class ActivityRecognizer:
 
         window = None
         if feats:
-            tilt = self._upright.step(filtered[0], {loc: f[0, BODY_MEAN] for loc, f in feats.items()})
+            tilt = self._upright.step(
+                filtered[0], {loc: f[0, BODY_MEAN] for loc, f in feats.items()}
+            )
             hand_part = None if hand is None else (hand, self._gestures.posterior[None], [spot_p])
             if window_mode(feats, hand_part) in self.daily.heads:
                 window = (filtered, feats, tilt, hand_part)
@@ -339,8 +367,10 @@ class ActivityRecognizer:
         or said it went to sleep, and has not missed ``wake_grace_s`` of a body movement
         (``moved``: a body node's window ending at ``end`` moved enough to wake it)."""
         _, since, last = self._still[loc]
-        if not (last < t0 and (last - since >= self._sleep_still_s
-                               or self._sleep_reported[loc] is not None)):
+        if not (
+            last < t0
+            and (last - since >= self._sleep_still_s or self._sleep_reported[loc] is not None)
+        ):
             return False
         if moved and self._should_wake[loc] is None:
             self._should_wake[loc] = end
@@ -354,6 +384,11 @@ class ActivityRecognizer:
         out = []
         for _, state, post in decisions:
             end = self._pending_ends.pop(0)
-            out.append(BodyActivity(t=end, label=BODY_ACTIVITIES[state],
-                                    posterior={n: float(p) for n, p in zip(BODY_ACTIVITIES, post)}))
+            out.append(
+                BodyActivity(
+                    t=end,
+                    label=BODY_ACTIVITIES[state],
+                    posterior={n: float(p) for n, p in zip(BODY_ACTIVITIES, post)},
+                )
+            )
         return out

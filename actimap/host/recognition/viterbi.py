@@ -46,8 +46,8 @@ class BoundedViterbi:
         self._alphas: list[np.ndarray] = []
         self._likelihoods: list[np.ndarray] = []
         self._alpha = None
-        self.decided = 0         # index of the oldest undecided step
-        self.seen = 0            # steps fed so far
+        self.decided = 0  # index of the oldest undecided step
+        self.seen = 0  # steps fed so far
 
     @property
     def filtered(self) -> np.ndarray:

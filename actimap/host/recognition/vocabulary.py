@@ -16,9 +16,12 @@ COARSE_CLASSES = ("zero_displacement", "transitional", "strong_displacement")
 
 #: Which coarse class each body activity belongs to.
 BODY_TO_COARSE = {
-    "lying": "zero_displacement", "sitting": "zero_displacement",
-    "standing": "zero_displacement", "walking": "strong_displacement",
-    "sit_to_stand": "transitional", "stand_to_sit": "transitional",
+    "lying": "zero_displacement",
+    "sitting": "zero_displacement",
+    "standing": "zero_displacement",
+    "walking": "strong_displacement",
+    "sit_to_stand": "transitional",
+    "stand_to_sit": "transitional",
 }
 
 #: Body activities during which the person stays at one place (daily activities happen).

@@ -13,7 +13,7 @@ class Codebook:
         self.centres = np.asarray(centres, float)
         self.mean = np.asarray(mean, float)
         self.scale = np.asarray(scale, float)
-        self._centre_sq = (self.centres ** 2).sum(axis=1)
+        self._centre_sq = (self.centres**2).sum(axis=1)
 
     @property
     def size(self) -> int:
@@ -28,8 +28,11 @@ class Codebook:
         return np.argmin(dist, axis=1)
 
     def to_arrays(self, prefix: str) -> dict[str, np.ndarray]:
-        return {f"{prefix}.centres": self.centres, f"{prefix}.mean": self.mean,
-                f"{prefix}.scale": self.scale}
+        return {
+            f"{prefix}.centres": self.centres,
+            f"{prefix}.mean": self.mean,
+            f"{prefix}.scale": self.scale,
+        }
 
     @classmethod
     def from_arrays(cls, arrays: Mapping[str, np.ndarray], prefix: str) -> "Codebook":

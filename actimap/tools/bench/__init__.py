@@ -13,8 +13,17 @@ from dataclasses import dataclass
 
 HELP = "print the project's performance figures (rates and ratios, measured now)"
 
-AREAS = ("protocol", "emulate", "firmware", "drivers", "recognition", "slam", "pipeline", "sim",
-         "fleet")
+AREAS = (
+    "protocol",
+    "emulate",
+    "firmware",
+    "drivers",
+    "recognition",
+    "slam",
+    "pipeline",
+    "sim",
+    "fleet",
+)
 
 
 @dataclass(frozen=True)
@@ -50,15 +59,18 @@ class Stopwatch:
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("area", nargs="*", choices=AREAS,
-                        help="areas to measure (default: all)")
+    parser.add_argument("area", nargs="*", choices=AREAS, help="areas to measure (default: all)")
     parser.add_argument("--quick", action="store_true", help="short runs, rough figures")
-    parser.add_argument("--view", action="store_true",
-                        help="pipeline: also the live Foxglove view's cost, one client "
-                             "subscribed to every topic")
-    parser.add_argument("--ros2", action="store_true",
-                        help="pipeline: also the ROS 2 node's cost, one Zenoh peer "
-                             "subscribed to every topic")
+    parser.add_argument(
+        "--view",
+        action="store_true",
+        help="pipeline: also the live Foxglove view's cost, one client subscribed to every topic",
+    )
+    parser.add_argument(
+        "--ros2",
+        action="store_true",
+        help="pipeline: also the ROS 2 node's cost, one Zenoh peer subscribed to every topic",
+    )
 
 
 def _measure(area, quick, watch=None):
@@ -72,7 +84,7 @@ def run(args: argparse.Namespace) -> int:
     areas = args.area or AREAS
     for area in areas:
         try:
-            watch = ({"view": args.view, "ros2": args.ros2} if area == "pipeline" else None)
+            watch = {"view": args.view, "ros2": args.ros2} if area == "pipeline" else None
             figures = _measure(area, args.quick, watch)
         except ModuleNotFoundError as err:
             if err.name == f"actimap.tools.bench.{area}":

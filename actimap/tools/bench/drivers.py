@@ -24,8 +24,16 @@ from actimap.protocol.scip import (
 from actimap.tools.bench import Figure, Stopwatch, rate
 from actimap.tools.emulators.world import World
 
-URG_PP = {"MODL": "URG-04LX", "DMIN": "20", "DMAX": "5600", "ARES": "1024", "AMIN": "44",
-          "AMAX": "725", "AFRT": "384", "SCAN": "600"}
+URG_PP = {
+    "MODL": "URG-04LX",
+    "DMIN": "20",
+    "DMAX": "5600",
+    "ARES": "1024",
+    "AMIN": "44",
+    "AMAX": "725",
+    "AFRT": "384",
+    "SCAN": "600",
+}
 
 
 def _md_stream(request, count):
@@ -53,11 +61,16 @@ def scip_scans(quick):
     scans = []
     with Stopwatch() as watch:
         for i in range(0, len(stream), 4096):  # as a port delivers it
-            scans += driver.decode(stream[i:i + 4096])
+            scans += driver.decode(stream[i : i + 4096])
     assert len(scans) == count and len(scans[0].ranges) == 682
-    return [Figure("SCIP scans decoded per second (682 points, MD)",
-                   rate(count, watch.cpu), "scans/s",
-                   f"{rate(count, watch.cpu) / 10:.0f}x the URG-04LX's 10 scans/s, one core")]
+    return [
+        Figure(
+            "SCIP scans decoded per second (682 points, MD)",
+            rate(count, watch.cpu),
+            "scans/s",
+            f"{rate(count, watch.cpu) / 10:.0f}x the URG-04LX's 10 scans/s, one core",
+        )
+    ]
 
 
 CAMERA_RATE_HZ = 15.0  # the camera emulator's (and a typical IP camera's) frame rate
@@ -91,14 +104,22 @@ def colour_tracking(quick):
     cv2.setNumThreads(1)
     try:
         with Stopwatch() as watch:
-            seen = sum(tracker.track(frames[k % len(frames)], 0.0) is not None for k in range(count))
+            seen = sum(
+                tracker.track(frames[k % len(frames)], 0.0) is not None for k in range(count)
+            )
     finally:
         cv2.setNumThreads(threads)
     assert seen > count // 2, "the person should be in most bench frames"
     fps = rate(count, watch.cpu)
-    return [Figure("colour tracking frames per second (640x480)", fps, "frames/s",
-                   f"{fps / CAMERA_RATE_HZ:.0f}x the camera's {CAMERA_RATE_HZ:.0f} frames/s, "
-                   "one core; goal >= 10x")]
+    return [
+        Figure(
+            "colour tracking frames per second (640x480)",
+            fps,
+            "frames/s",
+            f"{fps / CAMERA_RATE_HZ:.0f}x the camera's {CAMERA_RATE_HZ:.0f} frames/s, "
+            "one core; goal >= 10x",
+        )
+    ]
 
 
 def _coordinator_stream(batches_per_node, nodes=(1, 2, 3)):
@@ -107,8 +128,9 @@ def _coordinator_stream(batches_per_node, nodes=(1, 2, 3)):
     out = bytearray()
     for k in range(batches_per_node):
         for node_id in nodes:
-            batch = motion.MotionBatch(node_id, node_id - 1, 0, k & 0xFFFF, 50 * 3 * k, 50,
-                                       array("h", sample * 3))
+            batch = motion.MotionBatch(
+                node_id, node_id - 1, 0, k & 0xFFFF, 50 * 3 * k, 50, array("h", sample * 3)
+            )
             out += xbee.encode(xbee.rx16(node_id, -45, batch.encode()))
     return bytes(out)
 
@@ -117,16 +139,23 @@ def xbee_samples(quick):
     """XBee samples decoded per second: API-2 frames → payload → ImuSample in SI, clock map."""
     batches = 300 if quick else 3000
     stream = _coordinator_stream(batches)
-    driver = XBeeCoordinator("loop://", nodes={1: "waist", 2: "thigh", 3: "hand"},
-                             clock=lambda: 0.0)
+    driver = XBeeCoordinator(
+        "loop://", nodes={1: "waist", 2: "thigh", 3: "hand"}, clock=lambda: 0.0
+    )
     count = 0
     with Stopwatch() as watch:
         for i in range(0, len(stream), 4096):  # as a port delivers it
-            count += len(driver.feed(stream[i:i + 4096], t=i * 1e-6))
+            count += len(driver.feed(stream[i : i + 4096], t=i * 1e-6))
     assert count == 3 * 3 * batches
     samples_per_s = rate(count, watch.cpu)
-    return [Figure("XBee samples decoded per second (3 nodes, AP=2)", samples_per_s,
-                   "samples/s", f"{samples_per_s / 60:.0f}x three nodes at 20 Hz, one core")]
+    return [
+        Figure(
+            "XBee samples decoded per second (3 nodes, AP=2)",
+            samples_per_s,
+            "samples/s",
+            f"{samples_per_s / 60:.0f}x three nodes at 20 Hz, one core",
+        )
+    ]
 
 
 #: Measuring functions, in the order their figures print.

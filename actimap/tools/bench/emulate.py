@@ -79,7 +79,7 @@ def _reader(name, period_s, read, marker):
             if data:
                 chunk = tail + data
                 counted[0] += chunk.count(marker) - tail.count(marker)
-                tail = chunk[-(len(marker) - 1):] if len(marker) > 1 else b""
+                tail = chunk[-(len(marker) - 1) :] if len(marker) > 1 else b""
 
     thread = threading.Thread(target=loop, name=f"bench-{name}", daemon=True)
     thread.start()
@@ -178,8 +178,13 @@ def _rig_labels():
     from actimap.tools.emulators.cli import NODES
 
     where = list(NODES.values())
-    return ([f"vn100 {w}" for w in where] + [f"adxl362 {w}" for w in where] + ["xbee"]
-            + [f"xbee node {n}" for n in NODES] + ["hokuyo", "create", "camera"])
+    return (
+        [f"vn100 {w}" for w in where]
+        + [f"adxl362 {w}" for w in where]
+        + ["xbee"]
+        + [f"xbee node {n}" for n in NODES]
+        + ["hokuyo", "create", "camera"]
+    )
 
 
 def _tree_cpu_s(pid):
@@ -212,25 +217,38 @@ class _Rig:
         from actimap.tools.emulators.process import repo_env
 
         self.folder = tempfile.mkdtemp(prefix="actimap-bench-rig-")
-        command = [sys.executable, "-m", "actimap.host.cli", "emulate", "rig", "--speed", repr(speed),
-                   "--seed", str(seed), "--link", self.folder]
+        command = [
+            sys.executable,
+            "-m",
+            "actimap.host.cli",
+            "emulate",
+            "rig",
+            "--speed",
+            repr(speed),
+            "--seed",
+            str(seed),
+            "--link",
+            self.folder,
+        ]
         if camera:
             command += ["--camera", camera]
         self._log = open(os.path.join(self.folder, "stderr.txt"), "w+")
-        self.proc = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=self._log, text=True,
-                                     env=repo_env())
+        self.proc = subprocess.Popen(
+            command, stdout=subprocess.PIPE, stderr=self._log, text=True, env=repo_env()
+        )
         self.endpoints: dict[str, str] = {}
         watchdog = threading.Timer(READY_TIMEOUT_S, self.proc.kill)
         watchdog.start()
-        assert self.proc.stdout is not None   # stdout=PIPE
+        assert self.proc.stdout is not None  # stdout=PIPE
         try:
             wanted = set(_rig_labels())
             while not wanted <= set(self.endpoints):
                 line = self.proc.stdout.readline()
                 if not line:
                     self._log.seek(0)
-                    raise RuntimeError(f"actimap emulate rig ended before it was ready: "
-                                       f"{self._log.read()[-2000:]}")
+                    raise RuntimeError(
+                        f"actimap emulate rig ended before it was ready: {self._log.read()[-2000:]}"
+                    )
                 label, _, endpoint = line.rstrip("\n").partition(" ready: ")
                 self.endpoints[label] = endpoint
         except BaseException:
@@ -286,8 +304,9 @@ def run_rig(speed, window_s, warmup_s: float = 1.0, seed=0, camera=None):
         for stream in streams:
             stream.stop()
         rig.close()
-    delivered = {s.name: (after[s.name] - before[s.name]) * s.period_s / watch.seconds
-                 for s in streams}
+    delivered = {
+        s.name: (after[s.name] - before[s.name]) * s.period_s / watch.seconds for s in streams
+    }
     return delivered, label, cpu / watch.seconds
 
 
@@ -300,13 +319,19 @@ def _ladder(camera, speeds, window_s):
         factor = delivered[slowest]
         best = max(best, factor)
         detail = ", ".join(f"{name} {value:.1f}" for name, value in sorted(delivered.items()))
-        figures.append(Figure(f"rig world s per wall s, asked for {speed:g}x", factor, "x",
-                              f"{label}; slowest: {slowest}; {detail}; "
-                              f"rig CPU {cpu:.2f} s per s"))
+        figures.append(
+            Figure(
+                f"rig world s per wall s, asked for {speed:g}x",
+                factor,
+                "x",
+                f"{label}; slowest: {slowest}; {detail}; rig CPU {cpu:.2f} s per s",
+            )
+        )
         if factor < BEHIND * speed:
             break
-    figures.append(Figure("rig maximum speed (world s per wall s)", best, "x",
-                          f"{label}; goal >= 10x"))
+    figures.append(
+        Figure("rig maximum speed (world s per wall s)", best, "x", f"{label}; goal >= 10x")
+    )
     return figures
 
 

@@ -27,8 +27,7 @@ def measure_wake(wakes):
     from actimap.tools.emulators.node import find_micropython
 
     if not find_micropython():
-        return [Figure("wake: onset-to-data gap", float("nan"), "ms",
-                       "micropython not installed")]
+        return [Figure("wake: onset-to-data gap", float("nan"), "ms", "micropython not installed")]
     run = wake_rig(wakes)
     if not run["alive"]:
         raise RuntimeError("firmware died in the wake bench: %s" % run["tail"])
@@ -36,20 +35,33 @@ def measure_wake(wakes):
     coverage = [onset_coverage(run["samples"], t0, period_ms) for t0 in run["onsets"]]
     latencies = [wake_latencies_ms(run["statuses"], t0) for t0 in run["onsets"]]
     if None in coverage or None in latencies:
-        raise RuntimeError("a wake of the bench did not complete: %r %r" % (coverage,
-                                                                          latencies))
+        raise RuntimeError("a wake of the bench did not complete: %r %r" % (coverage, latencies))
     leads = [c["lead_ms"] for c in coverage]
     return [
-        Figure("wake: onset-to-data gap", max(c["max_gap_ms"] for c in coverage), "ms",
-               "worst of %d wakes at 20 Hz (%d ms period), t0 to the first VN-100 sample; "
-               "data from %s ms before t0" % (
-                   len(coverage), period_ms,
-                   "-" if None in leads else "%.0f-%.0f" % (min(leads), max(leads)))),
-        Figure("wake: latency to the first VN-100 sample", max(latencies), "ms",
-               "node-reported INT1 -> first sample, worst of %d (VN-100 boot 1 s, [U]); "
-               "onset -> first VN-100 sample %.0f-%.0f ms, the gap without the FIFO" % (
-                   len(latencies), min(c["vn_ms"] for c in coverage),
-                   max(c["vn_ms"] for c in coverage))),
+        Figure(
+            "wake: onset-to-data gap",
+            max(c["max_gap_ms"] for c in coverage),
+            "ms",
+            "worst of %d wakes at 20 Hz (%d ms period), t0 to the first VN-100 sample; "
+            "data from %s ms before t0"
+            % (
+                len(coverage),
+                period_ms,
+                "-" if None in leads else "%.0f-%.0f" % (min(leads), max(leads)),
+            ),
+        ),
+        Figure(
+            "wake: latency to the first VN-100 sample",
+            max(latencies),
+            "ms",
+            "node-reported INT1 -> first sample, worst of %d (VN-100 boot 1 s, [U]); "
+            "onset -> first VN-100 sample %.0f-%.0f ms, the gap without the FIFO"
+            % (
+                len(latencies),
+                min(c["vn_ms"] for c in coverage),
+                max(c["vn_ms"] for c in coverage),
+            ),
+        ),
     ]
 
 
@@ -111,16 +123,29 @@ def measure_node(samples, speed: float = 10.0):
     from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
     if not find_micropython():
-        return [Figure("node: sample path on the unix port", float("nan"), "µs/sample",
-                       "micropython not installed")]
+        return [
+            Figure(
+                "node: sample path on the unix port",
+                float("nan"),
+                "µs/sample",
+                "micropython not installed",
+            )
+        ]
     sim = Simulation(seed=1, speed=speed)
     net = XBeeNetworkEmulator(sim, nodes=[1], sleep_sockets=True).start()
     tap = CoordinatorTap(sim, net)
     with tempfile.TemporaryDirectory(prefix="actimap-bench-fw-") as tmp:
         script = Path(tmp) / "harness.py"
         script.write_text(_HARNESS % {"samples": samples})
-        node = FirmwareNode(sim, 1, "waist", net, entry=script, workdir=Path(tmp) / "work",
-                            config={"inactivity_s": 3600, "heartbeat_s": 10})
+        node = FirmwareNode(
+            sim,
+            1,
+            "waist",
+            net,
+            entry=script,
+            workdir=Path(tmp) / "work",
+            config={"inactivity_s": 3600, "heartbeat_s": 10},
+        )
         try:
             node.start()
             cpu = 0.0
@@ -135,7 +160,7 @@ def measure_node(samples, speed: float = 10.0):
     if "RESULT" not in words:
         raise RuntimeError("firmware bench harness failed: %s" % tail)
     k = words.index("RESULT")
-    us, count, uart_bytes, world_ms, frames = (float(w) for w in words[k + 1:k + 6])
+    us, count, uart_bytes, world_ms, frames = (float(w) for w in words[k + 1 : k + 6])
     air = 0
     air_frames = 0
     got = 0
@@ -147,16 +172,32 @@ def measure_node(samples, speed: float = 10.0):
         if isinstance(payload, motion.MotionBatch):
             got += payload.count
     return [
-        Figure("node: sample path on the unix port", us, "µs/sample",
-               "real node loop on the emulators, best 100-sample stretch of %d, excluding "
-               "waits" % count),
-        Figure("node: firmware process CPU per sample", 1e6 * cpu / max(got, 1), "µs/sample",
-               "whole process incl. start-up and idle polling, rig at %gx" % speed),
-        Figure("node: bytes on air per sample", air / max(got, 1), "bytes",
-               "802.15.4 PHY+MAC+ACK, motion batches and statuses"),
+        Figure(
+            "node: sample path on the unix port",
+            us,
+            "µs/sample",
+            "real node loop on the emulators, best 100-sample stretch of %d, excluding "
+            "waits" % count,
+        ),
+        Figure(
+            "node: firmware process CPU per sample",
+            1e6 * cpu / max(got, 1),
+            "µs/sample",
+            "whole process incl. start-up and idle polling, rig at %gx" % speed,
+        ),
+        Figure(
+            "node: bytes on air per sample",
+            air / max(got, 1),
+            "bytes",
+            "802.15.4 PHY+MAC+ACK, motion batches and statuses",
+        ),
         Figure("node: UART bytes per sample", uart_bytes / count, "bytes", "API-2 escaped"),
-        Figure("node: frames per second", frames / (world_ms / 1000.0), "frames/s",
-               "world time, 20 Hz, 3 samples per batch, heartbeat 10 s"),
+        Figure(
+            "node: frames per second",
+            frames / (world_ms / 1000.0),
+            "frames/s",
+            "world time, 20 Hz, 3 samples per batch, heartbeat 10 s",
+        ),
     ]
 
 
@@ -176,9 +217,17 @@ def keeps_up(speed, world_s: float = 20.0, devices_process: bool = True):
     sim = Simulation(seed=2, speed=speed)
     net = XBeeNetworkEmulator(sim, nodes=[1, 2, 3], sleep_sockets=True).start()
     tap = CoordinatorTap(sim, net)
-    nodes = [FirmwareNode(sim, i, loc, net, config={"inactivity_s": 3600, "heartbeat_s": 10},
-                          devices_process=devices_process)
-             for i, loc in ((1, "waist"), (2, "thigh"), (3, "hand"))]
+    nodes = [
+        FirmwareNode(
+            sim,
+            i,
+            loc,
+            net,
+            config={"inactivity_s": 3600, "heartbeat_s": 10},
+            devices_process=devices_process,
+        )
+        for i, loc in ((1, "waist"), (2, "thigh"), (3, "hand"))
+    ]
     try:
         for node in nodes:
             node.start()
@@ -191,12 +240,15 @@ def keeps_up(speed, world_s: float = 20.0, devices_process: bool = True):
         c1 = [node.vn100_counters() for node in nodes]
         sent = [b["async_sent"] - a["async_sent"] for a, b in zip(c0, c1)]
         recoveries = sum(b["lines"] - a["lines"] for a, b in zip(c0, c1))
-        tap.run_until(sim.now() + 0.5)              # frames still on their way
+        tap.run_until(sim.now() + 0.5)  # frames still on their way
         forwarded = emitted = 1.0
         for node, count, a, b in zip(nodes, sent, c0, c1):
             # samples stamped (node clock = world time) while the counters advanced
-            got = sum(batch.count for _, batch in tap.batches(node.node_id)
-                      if a["t"] <= batch.node_t_ms / 1000.0 < b["t"])
+            got = sum(
+                batch.count
+                for _, batch in tap.batches(node.node_id)
+                if a["t"] <= batch.node_t_ms / 1000.0 < b["t"]
+            )
             forwarded = min(forwarded, got / max(count, 1))
             emitted = min(emitted, count / (20.0 * (b["t"] - a["t"])))
         stats = tap.coordinator.stats()["nodes"]
@@ -217,14 +269,24 @@ def measure_speed(speeds):
     for speed in speeds:
         forwarded, emitted, lost, recoveries, alive = keeps_up(speed)
         ok = alive and forwarded >= 0.97 and lost == 0 and recoveries == 0
-        notes.append("%gx: fw %.0f%% of sent, emulators %.0f%% of 20 Hz%s%s" % (
-            speed, 100 * forwarded, 100 * emitted, ", lost %d" % lost if lost else "",
-            ", VN-100 recoveries" if recoveries else ""))
+        notes.append(
+            "%gx: fw %.0f%% of sent, emulators %.0f%% of 20 Hz%s%s"
+            % (
+                speed,
+                100 * forwarded,
+                100 * emitted,
+                ", lost %d" % lost if lost else "",
+                ", VN-100 recoveries" if recoveries else "",
+            )
+        )
         if not ok:
             break
         best = speed
-    return [Figure("rig: max speed 3 firmware nodes keep up with", best, "x world time",
-                   "; ".join(notes))]
+    return [
+        Figure(
+            "rig: max speed 3 firmware nodes keep up with", best, "x world time", "; ".join(notes)
+        )
+    ]
 
 
 def measure(quick: bool = False) -> list[Figure]:

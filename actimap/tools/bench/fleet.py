@@ -49,13 +49,25 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
     service = subprocess.Popen(
-        [sys.executable, "-m", "actimap.host.cli", "fleet", "serve", "--listen", endpoint,
-         "--learn-period", "1"], stdout=subprocess.DEVNULL, stderr=subprocess.PIPE)
+        [
+            sys.executable,
+            "-m",
+            "actimap.host.cli",
+            "fleet",
+            "serve",
+            "--listen",
+            endpoint,
+            "--learn-period",
+            "1",
+        ],
+        stdout=subprocess.DEVNULL,
+        stderr=subprocess.PIPE,
+    )
     links, published, arrivals = [], {}, []
     watcher = None
     try:
-        assert service.stderr is not None                # stderr=PIPE
-        service.stderr.readline()                        # "fleet: serving on ..."
+        assert service.stderr is not None  # stderr=PIPE
+        service.stderr.readline()  # "fleet: serving on ..."
         model = SemanticModel.household()
         watcher = open_session(connect=[endpoint], mode="client")
 
@@ -79,21 +91,25 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
             for j, (at, i) in enumerate(due):
                 link = links[i]
                 if at <= now:
-                    assert link.agent is not None                # started above
+                    assert link.agent is not None  # started above
                     semantic = link.agent.pipeline.semantic_map
                     k = len(semantic.places)
                     label = _ACTIVITIES[(i + k) % len(_ACTIVITIES)]
                     posterior = {a: (0.95 if a == label else 0.05 / 8) for a in model.activities}
-                    record = semantic.observe(now, float(k % 7), float(k // 7),
-                                              DailyActivity(t=now, label=label,
-                                                            posterior=posterior), grid=object())
+                    record = semantic.observe(
+                        now,
+                        float(k % 7),
+                        float(k // 7),
+                        DailyActivity(t=now, label=label, posterior=posterior),
+                        grid=object(),
+                    )
                     link.on_record(Tick(t=now), [record])
                     published[(f"home-{i}/robot/{link.run_id}", link.seq)] = time.monotonic()
                     due[j] = (at + period, i)
                 else:
-                    link.on_record(Tick(t=now), [])         # its status, when one is due
+                    link.on_record(Tick(t=now), [])  # its status, when one is due
             time.sleep(0.01)
-        time.sleep(1.5)                                  # the last learning pass
+        time.sleep(1.5)  # the last learning pass
         wall = time.monotonic() - wall0
         cpu = _cpu_s(service.pid) - cpu0
         sent = sum(link.published for link in links)
@@ -115,13 +131,24 @@ def _one(n_agents: int, seconds: float) -> list[Figure]:
     median = latencies[len(latencies) // 2] if latencies else float("nan")
     worst = latencies[-1] if latencies else float("nan")
     return [
-        Figure(f"{n_agents} agents: messages published", sent / seconds, "msg/s",
-               f"places every {VISIT_PERIOD_S:.0f} s + status every {STATUS_PERIOD_S:.0f} s "
-               "per agent"),
-        Figure(f"{n_agents} agents: service CPU share", cpu / wall, "of a core",
-               f"{cpu:.2f} s CPU over {wall:.1f} s"),
-        Figure(f"{n_agents} agents: observation -> model, median", median, "s",
-               f"{len(latencies)} of {len(published)} observations seen in a model"),
+        Figure(
+            f"{n_agents} agents: messages published",
+            sent / seconds,
+            "msg/s",
+            f"places every {VISIT_PERIOD_S:.0f} s + status every {STATUS_PERIOD_S:.0f} s per agent",
+        ),
+        Figure(
+            f"{n_agents} agents: service CPU share",
+            cpu / wall,
+            "of a core",
+            f"{cpu:.2f} s CPU over {wall:.1f} s",
+        ),
+        Figure(
+            f"{n_agents} agents: observation -> model, median",
+            median,
+            "s",
+            f"{len(latencies)} of {len(published)} observations seen in a model",
+        ),
         Figure(f"{n_agents} agents: observation -> model, max", worst, "s"),
     ]
 

@@ -49,8 +49,9 @@ def _record(path, world_s):
     metadata = {"camera": {"width": 320, "height": 240, "hfov_deg": 90.0}}
     pipeline = pipeline_for(metadata)
     feed = SimFeed(seed=0)
-    with BagRecorder(path, pipeline, metadata,
-                     laser_pose=pipeline.slam.config.laser_pose) as recorder:
+    with BagRecorder(
+        path, pipeline, metadata, laser_pose=pipeline.slam.config.laser_pose
+    ) as recorder:
         for message in feed.messages(0.0, world_s):
             recorder.write(message)
             recorder.on_record(message, pipeline.process(message))
@@ -140,8 +141,12 @@ def _ros2(pipeline):
     from actimap.host.ros2_zenoh import Ros2Node
 
     endpoint = f"tcp/127.0.0.1:{_free_port()}"
-    peer = subprocess.Popen([sys.executable, "-c", _PEER, endpoint],
-                            stdin=subprocess.PIPE, stdout=subprocess.PIPE, text=True)
+    peer = subprocess.Popen(
+        [sys.executable, "-c", _PEER, endpoint],
+        stdin=subprocess.PIPE,
+        stdout=subprocess.PIPE,
+        text=True,
+    )
     peer.stdout.readline()
     node = Ros2Node(pipeline, endpoint=endpoint)
     deadline = time.monotonic() + 5.0
@@ -172,8 +177,11 @@ def _read_s(path):
 
 def measure(quick=False, view=False, ros2=False):
     path = os.environ.get("ACTIMAP_BENCH_RECORDING")
-    watches = {name: make for name, make, asked in
-               (("view", _view, view), ("ROS 2 node", _ros2, ros2)) if asked}
+    watches = {
+        name: make
+        for name, make, asked in (("view", _view, view), ("ROS 2 node", _ros2, ros2))
+        if asked
+    }
     decode_s = alone_s = math.inf
     watched = {name: (math.inf, math.inf, 0) for name in watches}
     with tempfile.TemporaryDirectory() as folder:
@@ -199,20 +207,38 @@ def measure(quick=False, view=False, ros2=False):
     span = pipeline.t - pipeline.first_t
     kind = "bag" if path.endswith(".mcap") or os.path.isdir(path) else "JSON Lines"
     figures = [
-        Figure("real-time factor, full pipeline (one core)", span / alone_s, "x",
-               f"goal >= {GOAL:g}x; {span:.0f} world s, {len(messages)} messages"),
-        Figure("real-time factor incl. reading the recording", read_share * span / alone_s, "x",
-               f"{100.0 * read_share:.0f} % of the pipeline alone (goal >= 80 %); {kind}"),
+        Figure(
+            "real-time factor, full pipeline (one core)",
+            span / alone_s,
+            "x",
+            f"goal >= {GOAL:g}x; {span:.0f} world s, {len(messages)} messages",
+        ),
+        Figure(
+            "real-time factor incl. reading the recording",
+            read_share * span / alone_s,
+            "x",
+            f"{100.0 * read_share:.0f} % of the pipeline alone (goal >= 80 %); {kind}",
+        ),
     ]
     for stage, cpu in pipeline.stage_seconds.items():
-        figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / alone_s, "%",
-                              f"{cpu:.2f} s"))
+        figures.append(Figure(f"  {stage} CPU share", 100.0 * cpu / alone_s, "%", f"{cpu:.2f} s"))
     figures.append(Figure("  decode CPU", decode_s, "s", f"{len(messages)} messages"))
     for name, (seconds, observing, sent) in watched.items():
-        figures.append(Figure(f"{name} cost, every topic subscribed",
-                              100.0 * (seconds - alone_s) / alone_s, "%",
-                              f"goal <= {WATCH_GOAL_PERCENT:g} %; {seconds - alone_s:.2f} s "
-                              f"over {span:.0f} world s, {sent} messages sent"))
-        figures.append(Figure(f"  {name}'s own calls", 100.0 * observing / alone_s, "%",
-                              f"{observing:.2f} s in on_record/on_finish"))
+        figures.append(
+            Figure(
+                f"{name} cost, every topic subscribed",
+                100.0 * (seconds - alone_s) / alone_s,
+                "%",
+                f"goal <= {WATCH_GOAL_PERCENT:g} %; {seconds - alone_s:.2f} s "
+                f"over {span:.0f} world s, {sent} messages sent",
+            )
+        )
+        figures.append(
+            Figure(
+                f"  {name}'s own calls",
+                100.0 * observing / alone_s,
+                "%",
+                f"{observing:.2f} s in on_record/on_finish",
+            )
+        )
     return figures

@@ -16,6 +16,7 @@ HELP = "recognition throughput"
 def measure(quick: bool = False) -> list[Figure]:
     from actimap.host.recognition import ActivityRecognizer
     from actimap.tools.recognition_data import record_subject, sample_stream
+
     rec = record_subject(424242, steps=3 if quick else 12)
     if quick:
         keep = rec.t < 60.0
@@ -32,10 +33,18 @@ def measure(quick: bool = False) -> list[Figure]:
     stream_s = float(rec.t[-1] - rec.t[0])
     windows = recognizer.stats["windows"]
     return [
-        Figure("windows per second (3 sensors each)", rate(windows, watch.cpu), "windows/s",
-               f"{windows} windows, hop {recognizer.config.hop_s} s"),
+        Figure(
+            "windows per second (3 sensors each)",
+            rate(windows, watch.cpu),
+            "windows/s",
+            f"{windows} windows, hop {recognizer.config.hop_s} s",
+        ),
         Figure("sensor windows per second", rate(3 * windows, watch.cpu), "windows/s"),
         Figure("samples per second", rate(len(samples), watch.cpu), "samples/s"),
-        Figure("real-time factor (one core)", stream_s / watch.cpu if watch.cpu > 0 else float("inf"),
-               "x", f"{stream_s:.0f} s of 3-node data in {watch.cpu:.2f} s CPU, {records} records"),
+        Figure(
+            "real-time factor (one core)",
+            stream_s / watch.cpu if watch.cpu > 0 else float("inf"),
+            "x",
+            f"{stream_s:.0f} s of 3-node data in {watch.cpu:.2f} s CPU, {records} records",
+        ),
     ]

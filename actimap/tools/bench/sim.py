@@ -24,10 +24,18 @@ from typing import Any
 from actimap.tools.bench import Figure
 
 #: process name → component (anything else is listed under its own name)
-GROUPS = {"urg-emulator": "emulators", "create-emulator": "emulators",
-          "camera-emulator": "emulators", "xbee air": "emulators",
-          "create-driver": "drivers", "scip-driver": "drivers", "xbee coordinator": "drivers",
-          "camera": "drivers", "agent": "agent", "output-writer": "writer"}
+GROUPS = {
+    "urg-emulator": "emulators",
+    "create-emulator": "emulators",
+    "camera-emulator": "emulators",
+    "xbee air": "emulators",
+    "create-driver": "drivers",
+    "scip-driver": "drivers",
+    "xbee coordinator": "drivers",
+    "camera": "drivers",
+    "agent": "agent",
+    "output-writer": "writer",
+}
 
 
 def _group(name: str) -> str:
@@ -40,9 +48,11 @@ def _group(name: str) -> str:
 
 def _measured(captured: dict):
     """The rig hook: keep the rig, and have its kernel time each process's CPU."""
+
     def hook(rig) -> None:
         rig.kernel.measure = True
         captured["rig"] = rig
+
     return hook
 
 
@@ -59,8 +69,7 @@ def _simulate(quick: bool, on_rig=None) -> tuple[dict, float, float]:
             argv += ["--duration", "30"]
         args = parser.parse_args(argv)
         wall0, cpu0 = time.perf_counter(), time.thread_time()
-        summary = run_command.simulate(args, World.default(), lambda line: None,
-                                       on_rig=on_rig)
+        summary = run_command.simulate(args, World.default(), lambda line: None, on_rig=on_rig)
         return summary, time.perf_counter() - wall0, time.thread_time() - cpu0
 
 
@@ -69,11 +78,17 @@ def measure(quick: bool = False) -> list[Figure]:
     summary, wall_s, _ = _simulate(quick, on_rig=lambda rig: timed.setdefault("rig", rig))
     kernel = timed["rig"].kernel
     world_s = summary["world_s"]
-    figures = [Figure("simulated world s per wall s (default world)", world_s / wall_s, "x",
-                      f"{world_s:.0f} world s in {wall_s:.1f} wall s"),
-               Figure("wall seconds for the run", wall_s, "s"),
-               Figure("kernel events per wall s", kernel.events_run / wall_s, "/s"),
-               Figure("process switches per wall s", kernel.switches / wall_s, "/s")]
+    figures = [
+        Figure(
+            "simulated world s per wall s (default world)",
+            world_s / wall_s,
+            "x",
+            f"{world_s:.0f} world s in {wall_s:.1f} wall s",
+        ),
+        Figure("wall seconds for the run", wall_s, "s"),
+        Figure("kernel events per wall s", kernel.events_run / wall_s, "/s"),
+        Figure("process switches per wall s", kernel.switches / wall_s, "/s"),
+    ]
     captured: dict[str, Any] = {}
     summary, _, kernel_cpu_s = _simulate(quick, on_rig=_measured(captured))
     rig = captured["rig"]
@@ -86,6 +101,7 @@ def measure(quick: bool = False) -> list[Figure]:
     by_group["kernel"] = kernel_cpu_s - sum(rig.kernel.cpu_by_process().values())
     total = sum(by_group.values())
     for name, cpu in sorted(by_group.items(), key=lambda kv: -kv[1]):
-        figures.append(Figure(f"share: {name}", 100.0 * cpu / total if total else 0.0, "%",
-                              f"{cpu:.2f} CPU s"))
+        figures.append(
+            Figure(f"share: {name}", 100.0 * cpu / total if total else 0.0, "%", f"{cpu:.2f} CPU s")
+        )
     return figures

@@ -34,8 +34,14 @@ LOG_RATE_HZ = 10.0
 def _log_figures(quick):
     path = DATA_DIR / "exp2.dat"
     if not path.is_file():
-        return [Figure("slam exp2.dat", math.nan, "scans/s",
-                       f"skipped: {path} not found (the recorded logs ship beside the repository)")]
+        return [
+            Figure(
+                "slam exp2.dat",
+                math.nan,
+                "scans/s",
+                f"skipped: {path} not found (the recorded logs ship beside the repository)",
+            )
+        ]
     log = open_log(path, "mines")
     with Stopwatch() as parse:
         messages = list(log)
@@ -52,8 +58,12 @@ def _log_figures(quick):
                 slam.add_odometry(message)
     speed = rate(scans, run.cpu)
     return [
-        Figure("slam exp2.dat, one core", speed, "scans/s",
-               f"{scans} scans, CPU time; goal >= 200, C tinySLAM ~190"),
+        Figure(
+            "slam exp2.dat, one core",
+            speed,
+            "scans/s",
+            f"{scans} scans, CPU time; goal >= 200, C tinySLAM ~190",
+        ),
         Figure("slam exp2.dat incl. reading the log", rate(scans, run.cpu + parse.cpu), "scans/s"),
         Figure("slam exp2.dat vs the log's real time", speed / LOG_RATE_HZ, "x"),
     ]
@@ -72,10 +82,17 @@ def _quality_figures(quick):
     return [
         Figure("slam ATE RMS", ate, "m", note + "; goal <= 0.05"),
         Figure("slam heading RMS", math.degrees(heading), "deg", "goal <= 2"),
-        Figure("slam occupied cells within one cell of a wall",
-               100.0 * float(np.mean(offsets <= slam.grid.resolution)), "%"),
-        Figure("slam true walls in view, in the map", 100.0 * in_map, "%",
-               f"{seen} of {samples} wall points hit by the laser; goal >= 90"),
+        Figure(
+            "slam occupied cells within one cell of a wall",
+            100.0 * float(np.mean(offsets <= slam.grid.resolution)),
+            "%",
+        ),
+        Figure(
+            "slam true walls in view, in the map",
+            100.0 * in_map,
+            "%",
+            f"{seen} of {samples} wall points hit by the laser; goal >= 90",
+        ),
     ]
 
 

@@ -107,8 +107,15 @@ FIFO_CAPACITY = 512
 WRITABLE = range(THRESH_ACT_L, SELF_TEST + 1)
 
 #: datasheet "Register Summary" reset values (all others 0).
-RESET_VALUES = {DEVID_AD: 0xAD, DEVID_MST: 0x1D, PARTID: 0xF2, REVID: 0x02,
-                STATUS: AWAKE, FIFO_SAMPLES: 0x80, FILTER_CTL: 0x13}
+RESET_VALUES = {
+    DEVID_AD: 0xAD,
+    DEVID_MST: 0x1D,
+    PARTID: 0xF2,
+    REVID: 0x02,
+    STATUS: AWAKE,
+    FIFO_SAMPLES: 0x80,
+    FILTER_CTL: 0x13,
+}
 
 #: temperature output: ~0.065 °C/LSB; the 25 °C code is a typical bias [U].
 TEMP_BIAS_LSB, TEMP_SCALE_C_PER_LSB = 350, 0.065
@@ -147,7 +154,7 @@ class Adxl362:
         self.fifo = collections.deque(maxlen=FIFO_CAPACITY)
         self._fifo_low_byte = None
         self._next_sample_t = None
-        self._block = None      # (first sample time, period, lsb, codes) ahead of sampling
+        self._block = None  # (first sample time, period, lsb, codes) ahead of sampling
         self._restart_detection()
         self._last_t = t
         self._metered(t)
@@ -253,7 +260,8 @@ class Adxl362:
     def _codes(self, g_rows):
         """True accelerations (g) -> noisy 12-bit codes in the range in force, as tuples."""
         noisy = np.asarray(g_rows, dtype=float) + self._rng.normal(
-            0.0, NOISE_G_RMS, (len(g_rows), 3))
+            0.0, NOISE_G_RMS, (len(g_rows), 3)
+        )
         codes = np.clip(np.rint(noisy / self.lsb_g), -2048, 2047).astype(int)
         return [tuple(row) for row in codes.tolist()]
 
@@ -268,7 +276,7 @@ class Adxl362:
         if block is not None and block[1] == period:
             i = int(round((t - block[0]) / period))
             if 0 <= i < len(block[2]) and abs(block[0] + i * period - t) < 1e-6:
-                return block[2][i:i + k]
+                return block[2][i : i + k]
         times = t + period * np.arange(max(k, int(round(BLOCK_S / period))))
         if self._accel_g_at is not None:
             rows = self._accel_g_at(times)
@@ -308,7 +316,7 @@ class Adxl362:
         mode = self.link_mode
         thresh_act, time_act, thresh_inact, time_inact = self._thresholds()
         if self.sample_rate_hz == WAKEUP_RATE_HZ:
-            time_act = 1            # wake-up mode has no activity timer
+            time_act = 1  # wake-up mode has no activity timer
         act_ref = ctl & ACT_REF
         inact_ref = ctl & INACT_REF
         for i, sample in enumerate(run):
@@ -323,8 +331,11 @@ class Adxl362:
                         self._act_ref = sample  # the first sample once detection is engaged
                         moved = False
                     else:
-                        moved = (abs(x - ref[0]) > thresh_act or abs(y - ref[1]) > thresh_act
-                                 or abs(z - ref[2]) > thresh_act)
+                        moved = (
+                            abs(x - ref[0]) > thresh_act
+                            or abs(y - ref[1]) > thresh_act
+                            or abs(z - ref[2]) > thresh_act
+                        )
                 else:
                     moved = abs(x) > thresh_act or abs(y) > thresh_act or abs(z) > thresh_act
                 if moved:
@@ -336,16 +347,19 @@ class Adxl362:
             if ctl & INACT_EN and (not mode or awake):
                 if inact_ref:
                     ref = self._inact_ref
-                    if ref is None or (abs(x - ref[0]) > thresh_inact
-                                       or abs(y - ref[1]) > thresh_inact
-                                       or abs(z - ref[2]) > thresh_inact):
+                    if ref is None or (
+                        abs(x - ref[0]) > thresh_inact
+                        or abs(y - ref[1]) > thresh_inact
+                        or abs(z - ref[2]) > thresh_inact
+                    ):
                         self._inact_ref = sample  # moved: the still period restarts here
                         still = False
                     else:
                         still = True
                 else:
-                    still = abs(x) < thresh_inact and abs(y) < thresh_inact \
-                        and abs(z) < thresh_inact
+                    still = (
+                        abs(x) < thresh_inact and abs(y) < thresh_inact and abs(z) < thresh_inact
+                    )
                 if still:
                     self._inact_count += 1
                     if self._inact_count >= time_inact:
@@ -373,8 +387,7 @@ class Adxl362:
         if not fifo_mode:
             return
         entries = []
-        temp = (0xC000 | (self._temperature_code() & 0x3FFF)
-                if self.regs[FIFO_CTL] & 0x04 else None)
+        temp = 0xC000 | (self._temperature_code() & 0x3FFF) if self.regs[FIFO_CTL] & 0x04 else None
         for x, y, z in run:
             entries += (x & 0x3FFF, 0x4000 | (y & 0x3FFF), 0x8000 | (z & 0x3FFF))
             if temp is not None:
@@ -383,7 +396,7 @@ class Adxl362:
         if len(entries) > room:
             self.regs[STATUS] |= FIFO_OVERRUN
             if fifo_mode == 1:
-                entries = entries[:room]     # oldest saved: new data is dropped
+                entries = entries[:room]  # oldest saved: new data is dropped
         self.fifo.extend(entries)
 
     def _fifo_read(self, n):
@@ -430,7 +443,7 @@ class Adxl362:
         return self.regs[addr]
 
     def _write_register(self, addr, value, t):
-        self._block = None              # range or rate may change: recompute ahead
+        self._block = None  # range or rate may change: recompute ahead
         if addr == SOFT_RESET:
             if value == SOFT_RESET_KEY:
                 self._reset(t)
@@ -482,8 +495,11 @@ def worn_by(person, location, seed=0):
     both the socket server below and the simulated-time board (``tools.simtime.board``)
     drive."""
     at = getattr(person, "accel_g_at", None)
-    return Adxl362(lambda t: person.accel_g(t, location), seed=seed,
-                   accel_g_at=None if at is None else (lambda times: at(times, location)))
+    return Adxl362(
+        lambda t: person.accel_g(t, location),
+        seed=seed,
+        accel_g_at=None if at is None else (lambda times: at(times, location)),
+    )
 
 
 class Adxl362Emulator:
@@ -589,8 +605,8 @@ class Adxl362Emulator:
                 (length,) = struct.unpack_from("<H", inbox, 1)
                 if len(inbox) < 3 + length:
                     break
-                mosi = bytes(inbox[3:3 + length])
-                del inbox[:3 + length]
+                mosi = bytes(inbox[3 : 3 + length])
+                del inbox[: 3 + length]
                 miso = self.device.transfer(mosi, self.sim.clock.now())
                 self.transactions += 1
                 client.sendall(b"T" + miso)

@@ -141,7 +141,8 @@ class _Cylinder:
         nx, ny = hx / self.semi[0], hy / self.semi[1]
         with np.errstate(invalid="ignore"):
             incidence = np.abs(nx * qx * self.semi[0] + ny * qy * self.semi[1]) / (
-                np.hypot(nx, ny) * np.hypot(qx * self.semi[0], qy * self.semi[1]))
+                np.hypot(nx, ny) * np.hypot(qx * self.semi[0], qy * self.semi[1])
+            )
         t_in = np.where(ok, t_in, np.inf)
         return t_in, t_in, np.where(ok, incidence, 0.0)
 
@@ -186,16 +187,20 @@ def person_parts(state, scale=1.0):
         # tools.emulators.person: lying, the feet point along yaw and the head the other way.
         hx, hy = at(-0.42 * k, 0.0)
         lx, ly = at(0.75 * k, 0.0)
-        return [_Box(x, y, yaw, 0.30 * k, 0.21 * k, z0, z0 + 0.24 * k, SHIRT),
-                _Box(lx, ly, yaw, 0.45 * k, 0.16 * k, z0, z0 + 0.20 * k, JEANS),
-                _Box(hx, hy, yaw, 0.11 * k, 0.09 * k, z0, z0 + 0.20 * k, SKIN)]
+        return [
+            _Box(x, y, yaw, 0.30 * k, 0.21 * k, z0, z0 + 0.24 * k, SHIRT),
+            _Box(lx, ly, yaw, 0.45 * k, 0.16 * k, z0, z0 + 0.20 * k, JEANS),
+            _Box(hx, hy, yaw, 0.11 * k, 0.09 * k, z0, z0 + 0.20 * k, SKIN),
+        ]
     hem = {"sitting": 0.50, "sit_to_stand": 0.68, "stand_to_sit": 0.68}.get(posture, 0.85)
     hem *= k
     top = hem + 0.60 * k
     parts = [_Cylinder(x, y, yaw, 0.12 * k, 0.21 * k, hem, top, SHIRT)]
     for side in (1, -1):
         ax, ay = at(0.0, side * 0.255 * k)
-        parts.append(_Cylinder(ax, ay, yaw, 0.045 * k, 0.045 * k, top - 0.55 * k, top - 0.03 * k, SKIN))
+        parts.append(
+            _Cylinder(ax, ay, yaw, 0.045 * k, 0.045 * k, top - 0.55 * k, top - 0.03 * k, SKIN)
+        )
     if hem < 0.8 * k:  # seated: thighs forward at seat height, shins down
         tx, ty = at(0.27 * k, 0.0)
         sx, sy = at(0.46 * k, 0.0)
@@ -223,8 +228,9 @@ class SceneRenderer:
         self._noise = []
         for _ in range(4 if noise > 0 else 0):
             n = np.rint(rng.normal(0.0, noise, (camera.height, camera.width, 3)))
-            self._noise.append((np.clip(n, 0, 255).astype(np.uint8),
-                                np.clip(-n, 0, 255).astype(np.uint8)))
+            self._noise.append(
+                (np.clip(n, 0, 255).astype(np.uint8), np.clip(-n, 0, 255).astype(np.uint8))
+            )
 
     def _setup_canvas(self):
         cam = self.camera
@@ -248,23 +254,34 @@ class SceneRenderer:
             self._w = int(math.ceil(max(us) + self._cx + 1.0))
             self._h = int(math.ceil(max(vs) + self._cy + 1.0))
             row_w = np.array([0.0, sp / f, cp - cam.cy * sp / f])
-            self._warp = np.vstack([self._cx * row_w + [1.0, 0.0, -cam.cx],
-                                    self._cy * row_w + [0.0, cp, -cam.cy * cp - f * sp],
-                                    row_w])
+            self._warp = np.vstack(
+                [
+                    self._cx * row_w + [1.0, 0.0, -cam.cx],
+                    self._cy * row_w + [0.0, cp, -cam.cy * cp - f * sp],
+                    row_w,
+                ]
+            )
         f, hc = cam.fx, cam.height_m
         rows = np.arange(self._h, dtype=np.float64)
         below = rows - self._cy
         with np.errstate(divide="ignore"):
-            depth = np.where(below > 0, f * hc / below,
-                             np.where(below < 0, f * (CEILING_M - hc) / -below, np.inf))
+            depth = np.where(
+                below > 0,
+                f * hc / below,
+                np.where(below < 0, f * (CEILING_M - hc) / -below, np.inf),
+            )
         shade = 1.0 / (1.0 + 0.06 * np.minimum(depth, 40.0))
         floor = np.array(FLOOR, float)[None] * (0.55 + 0.6 * shade[:, None])
         ceiling = np.array(CEILING, float)[None] * (0.65 + 0.4 * shade[:, None])
         colour = np.where((below > 0)[:, None], floor, ceiling)
-        self._background = np.ascontiguousarray(np.broadcast_to(
-            np.clip(colour, 0, 255).astype(np.uint8)[:, None, :], (self._h, self._w, 3)))
-        self._background_depth = np.ascontiguousarray(np.broadcast_to(
-            depth.astype(np.float32)[:, None], (self._h, self._w)))
+        self._background = np.ascontiguousarray(
+            np.broadcast_to(
+                np.clip(colour, 0, 255).astype(np.uint8)[:, None, :], (self._h, self._w, 3)
+            )
+        )
+        self._background_depth = np.ascontiguousarray(
+            np.broadcast_to(depth.astype(np.float32)[:, None], (self._h, self._w))
+        )
         self._rows = rows
         a = (np.arange(self._w, dtype=np.float64) - self._cx) / f
         self._a = a
@@ -393,9 +410,13 @@ class SceneRenderer:
             for shape in person_parts(person, person_scale):
                 self._draw(image, zbuf, shape, ox, oy, dx, dy, pose[2])
         if self._warp is not None:
-            image = cv2.warpPerspective(image, self._warp, (self.camera.width, self.camera.height),
-                                        flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
-                                        borderMode=cv2.BORDER_REPLICATE)
+            image = cv2.warpPerspective(
+                image,
+                self._warp,
+                (self.camera.width, self.camera.height),
+                flags=cv2.INTER_LINEAR | cv2.WARP_INVERSE_MAP,
+                borderMode=cv2.BORDER_REPLICATE,
+            )
         if self._noise:
             up, down = self._noise[frame_index % len(self._noise)]
             cv2.add(image, up, dst=image)
@@ -415,15 +436,25 @@ MAX_REQUEST_BYTES = 8192
 
 BOUNDARY = b"actimapframe"
 STREAM_PATHS = ("/", "/stream.mjpg", "/video", "/mjpg/video.mjpg")
-STREAM_HEADERS = (("Content-Type", "multipart/x-mixed-replace; boundary=" + BOUNDARY.decode()),
-                  ("Cache-Control", "no-cache"), ("Connection", "close"))
+STREAM_HEADERS = (
+    ("Content-Type", "multipart/x-mixed-replace; boundary=" + BOUNDARY.decode()),
+    ("Cache-Control", "no-cache"),
+    ("Connection", "close"),
+)
 SERVER = "actimap-camera/1"
 
 
 def mjpeg_part(data: bytes) -> bytes:
     """One part of the multipart stream: boundary, headers, the JPEG ``data``, CRLF."""
-    return (b"--" + BOUNDARY + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
-            + str(len(data)).encode() + b"\r\n\r\n" + data + b"\r\n")
+    return (
+        b"--"
+        + BOUNDARY
+        + b"\r\nContent-Type: image/jpeg\r\nContent-Length: "
+        + str(len(data)).encode()
+        + b"\r\n\r\n"
+        + data
+        + b"\r\n"
+    )
 
 
 class CameraEmulator:
@@ -438,13 +469,28 @@ class CameraEmulator:
     (docs/camera.md); ``rate_hz`` frames per world second.
     """
 
-    def __init__(self, sim, port=0, width=640, height=480, hfov_deg=90.0, height_m=1.0,
-                 pitch_deg=0.0, mount_x_m=0.0, rate_hz=15.0, jpeg_quality=85, noise=2.5,
-                 seed=0, latency_s=LATENCY_S, link_baud=ETHERNET_BAUD):
+    def __init__(
+        self,
+        sim,
+        port=0,
+        width=640,
+        height=480,
+        hfov_deg=90.0,
+        height_m=1.0,
+        pitch_deg=0.0,
+        mount_x_m=0.0,
+        rate_hz=15.0,
+        jpeg_quality=85,
+        noise=2.5,
+        seed=0,
+        latency_s=LATENCY_S,
+        link_baud=ETHERNET_BAUD,
+    ):
         self.sim = sim
         self.port = int(port)
-        self.model = CameraModel(width, height, math.radians(hfov_deg), height_m,
-                                 math.radians(pitch_deg), mount_x_m)
+        self.model = CameraModel(
+            width, height, math.radians(hfov_deg), height_m, math.radians(pitch_deg), mount_x_m
+        )
         self.rate_hz = float(rate_hz)
         self.latency_s = float(latency_s)
         if self.latency_s < 0.0:
@@ -473,14 +519,15 @@ class CameraEmulator:
 
     def render(self, t):
         """The BGR frame the camera takes at world time ``t`` (s)."""
-        person = self.sim.person_state(t)   # first: the robot's bumpers then reuse it
+        person = self.sim.person_state(t)  # first: the robot's bumpers then reuse it
         # The robot as it stands when the frame is rendered (the base may have moved on
         # since ``t``): a frame that is late is exposed late, and the host stamps frames as
         # they arrive, so this is the pose its stamp refers to.
         robot = self.sim.robot
         robot.advance(t)
-        return self.renderer.render(robot.pose, person, self.person_scale,
-                                    frame_index=int(t * self.rate_hz))
+        return self.renderer.render(
+            robot.pose, person, self.person_scale, frame_index=int(t * self.rate_hz)
+        )
 
     def jpeg(self, frame_index):
         """JPEG bytes of frame ``frame_index`` (taken at ``frame_index / rate_hz``), cached."""
@@ -534,8 +581,9 @@ class CameraEmulator:
         self._server = ThreadingHTTPServer(("127.0.0.1", self.port), Handler)
         self._server.daemon_threads = True
         self.port = self._server.server_address[1]
-        self._thread = threading.Thread(target=self._server.serve_forever, name="camera-http",
-                                        daemon=True)
+        self._thread = threading.Thread(
+            target=self._server.serve_forever, name="camera-http", daemon=True
+        )
         self._thread.start()
         return self
 
@@ -563,9 +611,14 @@ class CameraEmulator:
         self.stop()
         return False
 
-    def serve(self, path: str, start: Callable[[HTTPStatus, Iterable[tuple[str, str]]], None],
-              write: Callable[[bytes], object],
-              wait_until: Callable[[float], bool] | None = None, latency_s: float = 0.0) -> None:
+    def serve(
+        self,
+        path: str,
+        start: Callable[[HTTPStatus, Iterable[tuple[str, str]]], None],
+        write: Callable[[bytes], object],
+        wait_until: Callable[[float], bool] | None = None,
+        latency_s: float = 0.0,
+    ) -> None:
         """Answer ``GET path`` — the one routing for the HTTP server and the simulated link.
 
         ``start(status, headers)`` sends the response head, ``write(data)`` body bytes;
@@ -577,13 +630,16 @@ class CameraEmulator:
             self.stream(write, wait_until, latency_s)
         elif path == "/snapshot.jpg":
             data = self.jpeg(self._index_now())
-            start(HTTPStatus.OK, (("Content-Type", "image/jpeg"),
-                                  ("Content-Length", str(len(data)))))
+            start(
+                HTTPStatus.OK, (("Content-Type", "image/jpeg"), ("Content-Length", str(len(data))))
+            )
             write(data)
         else:
             body = b"no such stream; try /stream.mjpg or /snapshot.jpg\n"
-            start(HTTPStatus.NOT_FOUND, (("Content-Type", "text/plain"),
-                                         ("Content-Length", str(len(body)))))
+            start(
+                HTTPStatus.NOT_FOUND,
+                (("Content-Type", "text/plain"), ("Content-Length", str(len(body)))),
+            )
             write(body)
 
     def _wait_until(self, world_t):
@@ -596,8 +652,12 @@ class CameraEmulator:
             self._stopping.wait(min(clock.wall_seconds(left), 0.2))
         return False
 
-    def stream(self, write: Callable[[bytes], object],
-               wait_until: Callable[[float], bool] | None = None, latency_s: float = 0.0) -> None:
+    def stream(
+        self,
+        write: Callable[[bytes], object],
+        wait_until: Callable[[float], bool] | None = None,
+        latency_s: float = 0.0,
+    ) -> None:
         """Write the MJPEG parts of the stream through ``write`` until stopped or it fails.
 
         Frame ``k`` is rendered at its exposure time ``k / rate_hz`` and written
@@ -644,8 +704,13 @@ class CameraEmulator:
             self._request[:] = rest
             words = head.split(b"\r\n", 1)[0].split()
             if len(words) == 3 and words[0] == b"GET":
-                self.serve(words[1].decode("latin-1"), self._link_start, self.link.write,
-                           self._link_wait_until, self.latency_s)
+                self.serve(
+                    words[1].decode("latin-1"),
+                    self._link_start,
+                    self.link.write,
+                    self._link_wait_until,
+                    self.latency_s,
+                )
             else:
                 self._link_start(HTTPStatus.NOT_IMPLEMENTED, (("Content-Length", "0"),))
 

@@ -39,30 +39,62 @@ NODES = {1: "waist", 2: "thigh", 3: "hand"}
 
 def add_arguments(parser):
     parser.add_argument("device", choices=DEVICES, help="which device ('rig': all of them)")
-    parser.add_argument("--world", metavar="FILE", help="world file (default: the paper's apartment)")
-    parser.add_argument("--link", metavar="PATH",
-                        help="symlink to the serial port (rig: a directory for all of them)")
-    parser.add_argument("--port", type=int, metavar="N",
-                        help="TCP port on 127.0.0.1 (hokuyo as an Ethernet model, camera); 0 = any free")
-    parser.add_argument("--speed", type=float, default=1.0, metavar="X",
-                        help="world seconds per wall second (default 1: real time)")
+    parser.add_argument(
+        "--world", metavar="FILE", help="world file (default: the paper's apartment)"
+    )
+    parser.add_argument(
+        "--link",
+        metavar="PATH",
+        help="symlink to the serial port (rig: a directory for all of them)",
+    )
+    parser.add_argument(
+        "--port",
+        type=int,
+        metavar="N",
+        help="TCP port on 127.0.0.1 (hokuyo as an Ethernet model, camera); 0 = any free",
+    )
+    parser.add_argument(
+        "--speed",
+        type=float,
+        default=1.0,
+        metavar="X",
+        help="world seconds per wall second (default 1: real time)",
+    )
     parser.add_argument("--seed", type=int, default=0, help="seed of the person and the noise")
-    parser.add_argument("--model", choices=("create1", "create2"), default="create2",
-                        help="which iRobot Create (default create2)")
-    parser.add_argument("--location", choices=tuple(NODES.values()), default="waist",
-                        help="where the VN-100 is worn (vn100 and board; default waist)")
-    parser.add_argument("--duration", type=float, metavar="S",
-                        help="stop after S world seconds (default: run until interrupted)")
-    parser.add_argument("--camera", metavar="WxH@HZ",
-                        help="camera frame size and rate (camera: default 640x480@15; rig: "
-                             "default the agent's emulated rig's, 320x240@5)")
-    parser.add_argument("--fs", metavar="DIR",
-                        help="board: the folder that is its filesystem, kept (default: a "
-                             "temporary folder removed at exit)")
+    parser.add_argument(
+        "--model",
+        choices=("create1", "create2"),
+        default="create2",
+        help="which iRobot Create (default create2)",
+    )
+    parser.add_argument(
+        "--location",
+        choices=tuple(NODES.values()),
+        default="waist",
+        help="where the VN-100 is worn (vn100 and board; default waist)",
+    )
+    parser.add_argument(
+        "--duration",
+        type=float,
+        metavar="S",
+        help="stop after S world seconds (default: run until interrupted)",
+    )
+    parser.add_argument(
+        "--camera",
+        metavar="WxH@HZ",
+        help="camera frame size and rate (camera: default 640x480@15; rig: "
+        "default the agent's emulated rig's, 320x240@5)",
+    )
+    parser.add_argument(
+        "--fs",
+        metavar="DIR",
+        help="board: the folder that is its filesystem, kept (default: a "
+        "temporary folder removed at exit)",
+    )
 
 
 def _check(args):
-    if not 0 < args.speed < math.inf:      # inf: world time would race the CPU
+    if not 0 < args.speed < math.inf:  # inf: world time would race the CPU
         raise InputError(f"--speed must be > 0 and finite, got {args.speed}")
     if args.duration is not None and not 0 < args.duration < math.inf:
         raise InputError(f"--duration must be > 0 and finite, got {args.duration}")
@@ -71,7 +103,9 @@ def _check(args):
     if args.port is not None and args.device not in ("hokuyo", "camera", "rig"):
         raise InputError(f"--port is for hokuyo (Ethernet model) and camera, not {args.device}")
     if args.device == "rig" and args.link and not os.path.isdir(args.link):
-        raise InputError(f"--link {args.link}: for rig, give an existing directory for the symlinks")
+        raise InputError(
+            f"--link {args.link}: for rig, give an existing directory for the symlinks"
+        )
     if getattr(args, "fs", None) is not None and args.device != "board":
         raise InputError(f"--fs is for board, not {args.device}")
     if args.device == "camera" and args.link:
@@ -101,13 +135,19 @@ def camera_mode(text):
     except ValueError:
         mode = None
     if mode is None or mode["width"] <= 0 or mode["height"] <= 0 or not mode["rate_hz"] > 0:
-        raise InputError(f"--camera {text}: give width x height @ frames per second, "
-                         "such as 640x480@15")
-    if (mode["width"] > MAX_CAMERA_SIDE or mode["height"] > MAX_CAMERA_SIDE
-            or not mode["rate_hz"] <= MAX_CAMERA_HZ):
-        raise InputError(f"--camera {text}: at most {MAX_CAMERA_SIDE} x {MAX_CAMERA_SIDE} "
-                         f"pixels (what the host's camera driver takes) and {MAX_CAMERA_HZ:g} "
-                         "frames per second")
+        raise InputError(
+            f"--camera {text}: give width x height @ frames per second, such as 640x480@15"
+        )
+    if (
+        mode["width"] > MAX_CAMERA_SIDE
+        or mode["height"] > MAX_CAMERA_SIDE
+        or not mode["rate_hz"] <= MAX_CAMERA_HZ
+    ):
+        raise InputError(
+            f"--camera {text}: at most {MAX_CAMERA_SIDE} x {MAX_CAMERA_SIDE} "
+            f"pixels (what the host's camera driver takes) and {MAX_CAMERA_HZ:g} "
+            "frames per second"
+        )
     return mode
 
 
@@ -149,8 +189,11 @@ def _link_paths(args) -> list:
     device = args.device
     paths = []
     if device in ("vn100", "rig"):
-        paths += [_link(args, f"vn100-{location}") for location in NODES.values()
-                  if device == "rig" or location == args.location]
+        paths += [
+            _link(args, f"vn100-{location}")
+            for location in NODES.values()
+            if device == "rig" or location == args.location
+        ]
     if device in ("xbee", "rig"):
         paths += [_link(args, "xbee")] + [_node_link(args, node_id) for node_id in NODES]
     if device in ("hokuyo", "rig") and not (device == "hokuyo" and args.port is not None):
@@ -187,21 +230,30 @@ def _worn_devices(args, sim):
         for node_id, location in NODES.items():
             if device == "vn100" and location != args.location:
                 continue
-            emulator = Vn100Emulator(sim, location, link=_link(args, f"vn100-{location}"),
-                                     node_seed=args.seed * 10 + node_id)
+            emulator = Vn100Emulator(
+                sim,
+                location,
+                link=_link(args, f"vn100-{location}"),
+                node_seed=args.seed * 10 + node_id,
+            )
             built.append(("vn100" if device == "vn100" else f"vn100 {location}", emulator))
     if device == "rig":
         from actimap.tools.emulators.adxl362 import Adxl362Emulator
 
         for node_id, location in NODES.items():
-            built.append((f"adxl362 {location}",
-                          Adxl362Emulator(sim, location, seed=args.seed * 10 + node_id)))
+            built.append(
+                (
+                    f"adxl362 {location}",
+                    Adxl362Emulator(sim, location, seed=args.seed * 10 + node_id),
+                )
+            )
     if device in ("xbee", "rig"):
         from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
         nodes = [{"node_id": node_id, "link": _node_link(args, node_id)} for node_id in NODES]
-        network = XBeeNetworkEmulator(sim, nodes=nodes, seed=args.seed,
-                                      coordinator_link=_link(args, "xbee"))
+        network = XBeeNetworkEmulator(
+            sim, nodes=nodes, seed=args.seed, coordinator_link=_link(args, "xbee")
+        )
         built.append(("xbee", network))
         for node_id, radio in network.radios.items():
             built.append((f"xbee node {node_id}", radio))
@@ -225,8 +277,12 @@ def _robot_devices(args, sim):
     if device in ("camera", "rig"):
         from actimap.tools.emulators.camera import CameraEmulator
 
-        built.append(("camera", CameraEmulator(sim, port=args.port or 0, seed=args.seed,
-                                               **camera_options(args))))
+        built.append(
+            (
+                "camera",
+                CameraEmulator(sim, port=args.port or 0, seed=args.seed, **camera_options(args)),
+            )
+        )
     return built
 
 
@@ -244,13 +300,24 @@ class WornProcess:
         ready = os.path.join(self.folder, "ready.json")
         spec_path = os.path.join(self.folder, "spec.json")
         with open(spec_path, "w") as f:
-            json.dump({"world": args.world, "seed": args.seed, "link": args.link,
-                       "mapping": sim.clock.mapping(), "ready": ready}, f)
+            json.dump(
+                {
+                    "world": args.world,
+                    "seed": args.seed,
+                    "link": args.link,
+                    "mapping": sim.clock.mapping(),
+                    "ready": ready,
+                },
+                f,
+            )
         self._log = open(os.path.join(self.folder, "log.txt"), "wb")
         self.process = subprocess.Popen(
             [sys.executable, "-m", "actimap.tools.emulators.cli", "--worn", spec_path],
-            stdin=subprocess.PIPE, stdout=self._log, stderr=subprocess.STDOUT,
-            env=repo_env())
+            stdin=subprocess.PIPE,
+            stdout=self._log,
+            stderr=subprocess.STDOUT,
+            env=repo_env(),
+        )
         deadline = time.monotonic() + WORN_READY_TIMEOUT_S
         while not os.path.exists(ready):
             if self.process.poll() is not None or time.monotonic() > deadline:
@@ -299,7 +366,7 @@ def _serve_worn(spec_path):
     from actimap.tools.emulators.sim import Simulation
     from actimap.tools.emulators.world import World
 
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     # a SIGTERM to the whole process group (a supervisor, a shell) reaches this child too:
     # stop as when stdin closes, so its links and sockets' folders go with it
     signal.signal(signal.SIGTERM, _interrupt)
@@ -376,7 +443,7 @@ def run(args):
         pass
     finally:
         try:
-            with uninterrupted():   # a second signal must not cut the clean-up short
+            with uninterrupted():  # a second signal must not cut the clean-up short
                 for _label, emulator in reversed(built):
                     if _startable(emulator):
                         emulator.stop()

@@ -29,16 +29,30 @@ STREAM_HEADER = 19
 
 #: Packet id → (bytes, signed) for single packets 7–58 (Create 2 OI spec; 7–42 on Create 1).
 PACKETS = {pid: (1, False) for pid in range(7, 59)}
-PACKETS.update({pid: (2, False) for pid in (22, 25, 26, 27, 28, 29, 30, 31, 33, 43, 44,
-                                            46, 47, 48, 49, 50, 51)})
+PACKETS.update(
+    {
+        pid: (2, False)
+        for pid in (22, 25, 26, 27, 28, 29, 30, 31, 33, 43, 44, 46, 47, 48, 49, 50, 51)
+    }
+)
 PACKETS.update({pid: (2, True) for pid in (19, 20, 23, 39, 40, 41, 42, 54, 55, 56, 57)})
 PACKETS[24] = (1, True)
 PACKETS[15] = (1, True)
 
 #: Group packet id → the single packets it concatenates.
-GROUPS = {0: range(7, 27), 1: range(7, 17), 2: range(17, 21), 3: range(21, 27),
-          4: range(27, 35), 5: range(35, 43), 6: range(7, 43), 100: range(7, 59),
-          101: range(43, 59), 106: range(46, 52), 107: range(54, 59)}
+GROUPS = {
+    0: range(7, 27),
+    1: range(7, 17),
+    2: range(17, 21),
+    3: range(21, 27),
+    4: range(27, 35),
+    5: range(35, 43),
+    6: range(7, 43),
+    100: range(7, 59),
+    101: range(43, 59),
+    106: range(46, 52),
+    107: range(54, 59),
+}
 
 #: Baud opcode code → bits per second (hardware.md §3).
 BAUD_CODES = (300, 600, 1200, 2400, 4800, 9600, 14400, 19200, 28800, 38400, 57600, 115200)
@@ -67,18 +81,50 @@ class CreateModel:
 
 # Fixed-length opcodes → data byte count.  Song (140), Stream (148), Query List (149) and
 # Create 1's Script (152) are variable and parsed separately.
-_COMMON = {128: 0, 129: 1, 130: 0, 131: 0, 132: 0, 134: 0, 135: 0, 136: 0, 137: 4, 138: 1,
-           139: 3, 141: 1, 142: 1, 143: 0, 144: 3, 145: 4, 150: 1}
-CREATE1 = CreateModel("create1", 57600, 0.258, 42, (0, 1, 2, 3, 4, 5, 6), 16, {
-    **_COMMON, 136: 1, 146: 1, 147: 1, 151: 1, 153: 0, 154: 0, 155: 1, 156: 2, 157: 2, 158: 1})
-CREATE2 = CreateModel("create2", 115200, 0.235, 58, (0, 1, 2, 3, 4, 5, 6, 100, 101, 106, 107),
-                      5, {**_COMMON, 7: 0, 133: 0, 146: 4, 162: 2, 163: 4, 164: 4, 165: 1,
-                          167: 15, 168: 3, 173: 0})
+_COMMON = {
+    128: 0,
+    129: 1,
+    130: 0,
+    131: 0,
+    132: 0,
+    134: 0,
+    135: 0,
+    136: 0,
+    137: 4,
+    138: 1,
+    139: 3,
+    141: 1,
+    142: 1,
+    143: 0,
+    144: 3,
+    145: 4,
+    150: 1,
+}
+CREATE1 = CreateModel(
+    "create1",
+    57600,
+    0.258,
+    42,
+    (0, 1, 2, 3, 4, 5, 6),
+    16,
+    {**_COMMON, 136: 1, 146: 1, 147: 1, 151: 1, 153: 0, 154: 0, 155: 1, 156: 2, 157: 2, 158: 1},
+)
+CREATE2 = CreateModel(
+    "create2",
+    115200,
+    0.235,
+    58,
+    (0, 1, 2, 3, 4, 5, 6, 100, 101, 106, 107),
+    5,
+    {**_COMMON, 7: 0, 133: 0, 146: 4, 162: 2, 163: 4, 164: 4, 165: 1, 167: 15, 168: 3, 173: 0},
+)
 MODELS = {"create1": CREATE1, "create2": CREATE2}
 
 #: What a Create 2 prints after Reset (7), shortened (pycreate2 documents the real text).
-BOOT_TEXT = (b"bl-start\r\nSTR730\r\nbootloader id: #x47186549 82ECCFFF\r\n"
-             b"2015-08-24-1648-L   \r\nRoomba by iRobot!\r\n")
+BOOT_TEXT = (
+    b"bl-start\r\nSTR730\r\nbootloader id: #x47186549 82ECCFFF\r\n"
+    b"2015-08-24-1648-L   \r\nRoomba by iRobot!\r\n"
+)
 
 WHEEL_MAX_MM_S = 500
 
@@ -104,8 +150,8 @@ class OpenInterface:
         self.song_end_t = -1.0
         self.leds = (0, 0, 0)
         self.digits = b"    "
-        self.requested = (0, 0)       # velocity mm/s, radius mm (packets 39/40)
-        self.wheels_mm_s = (0, 0)     # right, left (packets 41/42)
+        self.requested = (0, 0)  # velocity mm/s, radius mm (packets 39/40)
+        self.wheels_mm_s = (0, 0)  # right, left (packets 41/42)
         self.lifted = False
         self._last_counts = None
         self._distance_mm = 0.0
@@ -232,11 +278,13 @@ class OpenInterface:
         if radius == 1:
             return velocity, -velocity  # spin counter-clockwise
         if radius == 0:
-            return velocity, velocity   # not in the OI's range (±2000 mm): driven straight
+            return velocity, velocity  # not in the OI's range (±2000 mm): driven straight
         half = self.model.wheel_base_m * 500.0
         radius = _clamp(radius, 2000)
-        return (int(round(velocity * (radius + half) / radius)),
-                int(round(velocity * (radius - half) / radius)))
+        return (
+            int(round(velocity * (radius + half) / radius)),
+            int(round(velocity * (radius - half) / radius)),
+        )
 
     def _set_wheels(self, right, left):
         """New wheel speeds from now on (the robot has moved at the old ones until now)."""
@@ -253,8 +301,9 @@ class OpenInterface:
         robot.advance(now)
         counts = tuple(int(c) & 0xFFFF for c in robot.encoder_counts)
         if self._last_counts is not None:
-            left, right = (((c - p + 0x8000) & 0xFFFF) - 0x8000
-                           for c, p in zip(counts, self._last_counts))
+            left, right = (
+                ((c - p + 0x8000) & 0xFFFF) - 0x8000 for c, p in zip(counts, self._last_counts)
+            )
             mm_per_count = robot.model.m_per_count * 1000.0
             left_mm, right_mm = left * mm_per_count, right * mm_per_count
             self._distance_mm += (left_mm + right_mm) / 2.0
@@ -284,18 +333,31 @@ class OpenInterface:
         ids = self.model.packet_ids(pid)
         layout = _LAYOUTS.get(tuple(ids))
         if layout is None:
-            layout = _LAYOUTS[tuple(ids)] = struct.Struct(">" + "".join(
-                _FORMATS[PACKETS[one]] for one in ids))
+            layout = _LAYOUTS[tuple(ids)] = struct.Struct(
+                ">" + "".join(_FORMATS[PACKETS[one]] for one in ids)
+            )
         table = self._table()
         return layout.pack(*[self._value(one, table) for one in ids])
 
     def _table(self):
         """The plain-state packets' values, built once per request rather than per packet."""
-        return {22: 15400, 23: -280 - abs(self.wheels_mm_s[0]) - abs(self.wheels_mm_s[1]),
-                24: 27, 25: 2400, 26: 2696, 35: self.mode, 36: self.song_number,
-                37: int(self._now < self.song_end_t), 38: len(self.stream_ids),
-                39: self.requested[0], 40: self.requested[1], 41: self.wheels_mm_s[0],
-                42: self.wheels_mm_s[1], 43: self._encoders[0], 44: self._encoders[1]}
+        return {
+            22: 15400,
+            23: -280 - abs(self.wheels_mm_s[0]) - abs(self.wheels_mm_s[1]),
+            24: 27,
+            25: 2400,
+            26: 2696,
+            35: self.mode,
+            36: self.song_number,
+            37: int(self._now < self.song_end_t),
+            38: len(self.stream_ids),
+            39: self.requested[0],
+            40: self.requested[1],
+            41: self.wheels_mm_s[0],
+            42: self.wheels_mm_s[1],
+            43: self._encoders[0],
+            44: self._encoders[1],
+        }
 
     def _value(self, pid, table):
         if pid == 7:

@@ -29,32 +29,94 @@ class Current:
 
 #: (part, state) -> its current.  The XBee 802.15.4 figures are from Digi's product manual
 #: 90000982 (v1.xEx, "Sleep Mode" section and Table 9).
-CURRENTS: dict[tuple[str, str], Current] = {c[:2]: Current(*c[2:]) for c in (
-    ("vn100", "on", "VN-100", "on (streaming)", 45.0,
-     "[U] hardware.md §1: no confirmed figure ('tens of mA'); 45 mA at 3.3 V assumed"),
-    ("vn100", "off", "VN-100", "supply off", 0.0, "[S] high-side switch open"),
-    ("xbee", "receiving", "XBee 802.15.4 (S1)", "awake: idle / receiving", 50.0,
-     "[U] hardware.md §4: XBee S1 RX ~50 mA at 3.3 V (idle = receive current)"),
-    ("xbee", "transmitting", "XBee 802.15.4 (S1)", "transmitting", 45.0,
-     "[U] hardware.md §4: XBee S1 TX ~45 mA at 3.3 V"),
-    ("xbee", "waking", "XBee 802.15.4 (S1)", "waking from pin sleep", 50.0,
-     "[S] 802.15.4 manual, Sleep Mode: the wake transient ramps up to and never exceeds "
-     "the idle current (counted at the idle current: an upper bound)"),
-    ("xbee", "hibernate", "XBee 802.15.4 (S1)", "pin hibernate (SM=1)", 0.010,
-     "[S] 802.15.4 manual Table 9: < 10 µA at 3.0 V"),
-    ("xbee", "doze", "XBee 802.15.4 (S1)", "pin doze (SM=2)", 0.050,
-     "[S] 802.15.4 manual Table 9: < 50 µA"),
-    ("mcu", "run", "RP2040 (Pico)", "running", 20.0,
-     "[U] Raspberry Pi Pico datasheet, typical idle-loop figure ~20 mA"),
-    ("mcu", "light sleep", "RP2040 (Pico)", "light sleep", 1.3,
-     "[U] Raspberry Pi Pico datasheet, SLEEP ~1.3 mA"),
-    ("adxl362", "measure", "ADXL362", "measuring, 100 Hz ODR", 0.0018,
-     "[S] hardware.md §5, ADXL362 Rev D: 1.8 µA at 100 Hz ODR (2.0 V supply)"),
-    ("adxl362", "wake-up", "ADXL362", "wake-up mode (~6 Hz)", 0.00027,
-     "[S] hardware.md §5: 270 nA in motion-activated wake-up mode"),
-    ("adxl362", "standby", "ADXL362", "standby", 0.00001,
-     "[S] hardware.md §5: 10 nA standby"),
-)}
+CURRENTS: dict[tuple[str, str], Current] = {
+    c[:2]: Current(*c[2:])
+    for c in (
+        (
+            "vn100",
+            "on",
+            "VN-100",
+            "on (streaming)",
+            45.0,
+            "[U] hardware.md §1: no confirmed figure ('tens of mA'); 45 mA at 3.3 V assumed",
+        ),
+        ("vn100", "off", "VN-100", "supply off", 0.0, "[S] high-side switch open"),
+        (
+            "xbee",
+            "receiving",
+            "XBee 802.15.4 (S1)",
+            "awake: idle / receiving",
+            50.0,
+            "[U] hardware.md §4: XBee S1 RX ~50 mA at 3.3 V (idle = receive current)",
+        ),
+        (
+            "xbee",
+            "transmitting",
+            "XBee 802.15.4 (S1)",
+            "transmitting",
+            45.0,
+            "[U] hardware.md §4: XBee S1 TX ~45 mA at 3.3 V",
+        ),
+        (
+            "xbee",
+            "waking",
+            "XBee 802.15.4 (S1)",
+            "waking from pin sleep",
+            50.0,
+            "[S] 802.15.4 manual, Sleep Mode: the wake transient ramps up to and never exceeds "
+            "the idle current (counted at the idle current: an upper bound)",
+        ),
+        (
+            "xbee",
+            "hibernate",
+            "XBee 802.15.4 (S1)",
+            "pin hibernate (SM=1)",
+            0.010,
+            "[S] 802.15.4 manual Table 9: < 10 µA at 3.0 V",
+        ),
+        (
+            "xbee",
+            "doze",
+            "XBee 802.15.4 (S1)",
+            "pin doze (SM=2)",
+            0.050,
+            "[S] 802.15.4 manual Table 9: < 50 µA",
+        ),
+        (
+            "mcu",
+            "run",
+            "RP2040 (Pico)",
+            "running",
+            20.0,
+            "[U] Raspberry Pi Pico datasheet, typical idle-loop figure ~20 mA",
+        ),
+        (
+            "mcu",
+            "light sleep",
+            "RP2040 (Pico)",
+            "light sleep",
+            1.3,
+            "[U] Raspberry Pi Pico datasheet, SLEEP ~1.3 mA",
+        ),
+        (
+            "adxl362",
+            "measure",
+            "ADXL362",
+            "measuring, 100 Hz ODR",
+            0.0018,
+            "[S] hardware.md §5, ADXL362 Rev D: 1.8 µA at 100 Hz ODR (2.0 V supply)",
+        ),
+        (
+            "adxl362",
+            "wake-up",
+            "ADXL362",
+            "wake-up mode (~6 Hz)",
+            0.00027,
+            "[S] hardware.md §5: 270 nA in motion-activated wake-up mode",
+        ),
+        ("adxl362", "standby", "ADXL362", "standby", 0.00001, "[S] hardware.md §5: 10 nA standby"),
+    )
+}
 
 #: 802.15.4 at 250 kbit/s [S hardware.md §4]; per frame 6 PHY + 9 MAC header + 2 FCS bytes.
 AIR_BPS = 250000
@@ -97,8 +159,9 @@ class StateMeter:
         if seconds > 0:
             self._seconds[state] = self._seconds.get(state, 0.0) + seconds
 
-    def set(self, state: str, now: float, until: float | None = None,
-            then: str | None = None) -> None:
+    def set(
+        self, state: str, now: float, until: float | None = None, then: str | None = None
+    ) -> None:
         self._settle(now)
         if until is not None and until <= now:
             state, until = then or state, None
@@ -126,8 +189,11 @@ def charge(meters: Iterable[StateMeter], now: float) -> list[tuple[Current, floa
             if key not in CURRENTS:
                 raise KeyError("no current for %s in state %r" % key)
             seconds[key] = seconds.get(key, 0.0) + s
-    return [(CURRENTS[key], seconds[key], seconds[key] * CURRENTS[key].ma)
-            for key in CURRENTS if seconds.get(key, 0.0) > 0]
+    return [
+        (CURRENTS[key], seconds[key], seconds[key] * CURRENTS[key].ma)
+        for key in CURRENTS
+        if seconds.get(key, 0.0) > 0
+    ]
 
 
 def by_part(rows: Iterable[tuple[Current, float, float]]) -> Mapping[str, float]:

@@ -28,8 +28,7 @@ class SimFeed:
     def __init__(self, world=None, seed=0, camera_size=(320, 240)):
         self.sim = Simulation(world, seed=seed)
         width, height = camera_size
-        self.camera = CameraEmulator(self.sim, width=width, height=height, rate_hz=5.0,
-                                     seed=seed)
+        self.camera = CameraEmulator(self.sim, width=width, height=height, rate_hz=5.0, seed=seed)
         self._angles = URG_ANGLE_MIN + URG_INCREMENT * np.arange(URG_STEPS)
 
     def messages(self, t0, t1):
@@ -48,17 +47,33 @@ class SimFeed:
             elif kind == 1:
                 yield Odometry(t=t, x=0.0, y=0.0, yaw=0.0)
                 ranges = self.sim.scan(self._angles, 5.6, t)
-                yield LaserScan(t=t, angle_min=URG_ANGLE_MIN, angle_increment=URG_INCREMENT,
-                                time_increment=0.1 / 1024, scan_time=0.1, range_min=0.02,
-                                range_max=5.6, ranges=ranges)
+                yield LaserScan(
+                    t=t,
+                    angle_min=URG_ANGLE_MIN,
+                    angle_increment=URG_INCREMENT,
+                    time_increment=0.1 / 1024,
+                    scan_time=0.1,
+                    range_min=0.02,
+                    range_max=5.6,
+                    ranges=ranges,
+                )
             else:
                 yield CameraFrame(t=t, image=self.camera.render(t))
 
     def _imu(self, t, k):
         for node_id, location in NODES:
             r = self.sim.person.imu(t, location)
-            attitude, accel, gyro, mag = ymr_to_si((r.yaw_deg, r.pitch_deg, r.roll_deg),
-                                                   r.mag_gauss, r.accel_mps2, r.gyro_rps)
-            yield ImuSample(t=t, node_id=node_id, location=location, accel_mps2=accel,
-                            gyro_rps=gyro, mag_t=mag, attitude_rad=attitude,
-                            seq=k & 0xFFFF, node_t_ms=int(round(t * 1000)))
+            attitude, accel, gyro, mag = ymr_to_si(
+                (r.yaw_deg, r.pitch_deg, r.roll_deg), r.mag_gauss, r.accel_mps2, r.gyro_rps
+            )
+            yield ImuSample(
+                t=t,
+                node_id=node_id,
+                location=location,
+                accel_mps2=accel,
+                gyro_rps=gyro,
+                mag_t=mag,
+                attitude_rad=attitude,
+                seq=k & 0xFFFF,
+                node_t_ms=int(round(t * 1000)),
+            )

@@ -57,7 +57,11 @@ RHYTHMS = {
     "browse": ((0.4, 0.8), _pose(0.03, 0.03, 0.02, 5, 5, 10), np.array([0, 1.6, 0.7, 1.6, 0, 0])),
     "stir": ((0.8, 1.3), _pose(0.04, 0.04, 0.0, 10, 6, 0), np.array([0, 1.571, 0, 1.571, 0, 0])),
     "chop": ((2.5, 3.5), _pose(0.0, 0.0, 0.04, 0, 12, 0), np.zeros(6)),
-    "tremor": ((4.0, 6.0), _pose(0.001, 0.001, 0.001, 0.3, 0.3, 0.3), np.array([0, 1, 2, 3, 4, 5.0])),
+    "tremor": (
+        (4.0, 6.0),
+        _pose(0.001, 0.001, 0.001, 0.3, 0.3, 0.3),
+        np.array([0, 1, 2, 3, 4, 5.0]),
+    ),
     "type": ((5.0, 8.0), _pose(0.0, 0.002, 0.004, 1, 2, 1.5), np.array([0, 0.9, 0, 2.1, 0, 1.3])),
     "mouse": ((0.6, 1.0), _pose(0.02, 0.02, 0.0, 4, 0, 0), np.array([0, 1.571, 0, 0, 0, 0])),
 }
@@ -104,16 +108,21 @@ class _Plan:
         while len(self.t) > 1 and self.t[-1] > limit:
             self.t.pop()
             self.poses.pop()
-        self.windows = [(t0, min(t1, limit), f, a, ph) for t0, t1, f, a, ph in self.windows
-                        if t0 < limit - 0.2]
+        self.windows = [
+            (t0, min(t1, limit), f, a, ph) for t0, t1, f, a, ph in self.windows if t0 < limit - 0.2
+        ]
         if limit > self.now:
             self.move(self.poses[-1], limit - self.now)
         self.move(self.rest, self.duration - self.now)
         return np.array(self.t), np.stack(self.poses)
 
     def jitter(self, pose, metres=0.03, degrees=8):
-        offset = np.concatenate([self.rng.uniform(-metres, metres, 3),
-                                 np.radians(self.rng.uniform(-degrees, degrees, 3))])
+        offset = np.concatenate(
+            [
+                self.rng.uniform(-metres, metres, 3),
+                np.radians(self.rng.uniform(-degrees, degrees, 3)),
+            ]
+        )
         return np.asarray(pose, float) + offset
 
 
@@ -218,6 +227,14 @@ def hold(activity, subject, pose, duration, rng, standing=True):
     else:
         _resting(plan)
     keys = plan.finish()
-    sway = Sway(rng, duration, {TRUNK_PITCH: D(0.6), TRUNK_ROLL: D(0.4), YAW: D(1.0),
-                                THIGH_PITCH: D(0.3 if standing else 0.8)})
+    sway = Sway(
+        rng,
+        duration,
+        {
+            TRUNK_PITCH: D(0.6),
+            TRUNK_ROLL: D(0.4),
+            YAW: D(1.0),
+            THIGH_PITCH: D(0.3 if standing else 0.8),
+        },
+    )
     return Hold(pose, duration, keys=keys, oscillations=plan.windows, sway=sway)

@@ -55,7 +55,7 @@ class Urg04lx:
 
 
 #: Error codes the sensor puts in place of a distance (spec table 3).
-NO_RETURN = 1        # "reflected light has low intensity": nothing within range
+NO_RETURN = 1  # "reflected light has low intensity": nothing within range
 NON_MEASURABLE = 19  # steps outside AMIN..AMAX (the housing) and random dropouts
 
 
@@ -114,12 +114,17 @@ class UrgSensor:
         spec = self.spec
         valid = slice(spec.amin, spec.amax + 1)
         step_s = spec.scan_period_s / spec.ares
-        true_m = self.sim.scan(self.step_angles[valid], spec.dmax_mm / 1000.0,
-                               t0 + spec.amin * step_s, time_increment_s=step_s)
+        true_m = self.sim.scan(
+            self.step_angles[valid],
+            spec.dmax_mm / 1000.0,
+            t0 + spec.amin * step_s,
+            time_increment_s=step_s,
+        )
         true_mm = np.asarray(true_m, dtype=np.float64) * 1000.0
         hit = np.isfinite(true_mm)
         noisy = true_mm + self.rng.normal(0.0, 1.0, true_mm.shape) * range_sigma_mm(
-            np.where(hit, true_mm, 0.0))
+            np.where(hit, true_mm, 0.0)
+        )
         values = np.full(len(self.steps), NON_MEASURABLE, dtype=np.int64)
         measured = np.where(hit, np.rint(noisy), NO_RETURN).astype(np.int64)
         measured[hit & ((noisy < spec.dmin_mm) | (noisy > spec.dmax_mm))] = NO_RETURN
@@ -129,7 +134,7 @@ class UrgSensor:
 
     def encode_scan(self, values, start, end, cluster, chars):
         """Steps start..end grouped by ``cluster`` (minimum non-error value), SCIP-encoded."""
-        picked = values[start:end + 1]
+        picked = values[start : end + 1]
         if cluster > 1:
             pad = (-len(picked)) % cluster
             groups = np.concatenate([picked, np.full(pad, -1)]).reshape(-1, cluster)
@@ -157,8 +162,9 @@ class UrgSensor:
         if any(c not in STRING_CHARS for c in string):
             return self._status(line, b"0H")
         handler = self._handler(command)
-        if handler is None or (self.time_adjust and command[:2] not in (b"TM", b"VV", b"II",
-                                                                         b"RS", b"%S")):
+        if handler is None or (
+            self.time_adjust and command[:2] not in (b"TM", b"VV", b"II", b"RS", b"%S")
+        ):
             return self._status(line, b"0E")
         return handler(line, command)
 
@@ -167,10 +173,19 @@ class UrgSensor:
             return lambda line, _: self._status(line, b"0E")
         if command == b"%ST":
             return self._state
-        return {b"VV": self._version, b"PP": self._parameters, b"II": self._info,
-                b"BM": self._laser_on, b"QT": self._quit, b"RS": self._reset,
-                b"TM": self._time, b"GD": self._single, b"GS": self._single,
-                b"MD": self._multi, b"MS": self._multi}.get(command[:2])
+        return {
+            b"VV": self._version,
+            b"PP": self._parameters,
+            b"II": self._info,
+            b"BM": self._laser_on,
+            b"QT": self._quit,
+            b"RS": self._reset,
+            b"TM": self._time,
+            b"GD": self._single,
+            b"GS": self._single,
+            b"MD": self._multi,
+            b"MS": self._multi,
+        }.get(command[:2])
 
     def _status(self, echo, status):
         if status not in (b"00", b"99"):
@@ -178,39 +193,69 @@ class UrgSensor:
         return echo + LF + status_line(status) + LF
 
     def _info_reply(self, echo, fields):
-        return echo + LF + status_line(b"00") + b"".join(
-            info_line(k, v) for k, v in fields) + LF
+        return echo + LF + status_line(b"00") + b"".join(info_line(k, v) for k, v in fields) + LF
 
     def _version(self, line, command):
         if command != b"VV":
             return self._status(line, b"0C")
         s = self.spec
-        return self._info_reply(line, [("VEND", s.vendor), ("PROD", s.product),
-                                       ("FIRM", s.firmware), ("PROT", "SCIP 2.0"),
-                                       ("SERI", s.serial)])
+        return self._info_reply(
+            line,
+            [
+                ("VEND", s.vendor),
+                ("PROD", s.product),
+                ("FIRM", s.firmware),
+                ("PROT", "SCIP 2.0"),
+                ("SERI", s.serial),
+            ],
+        )
 
     def _parameters(self, line, command):
         if command != b"PP":
             return self._status(line, b"0C")
         s = self.spec
-        return self._info_reply(line, [("MODL", s.model), ("DMIN", s.dmin_mm),
-                                       ("DMAX", s.dmax_mm), ("ARES", s.ares), ("AMIN", s.amin),
-                                       ("AMAX", s.amax), ("AFRT", s.afrt), ("SCAN", s.scan_rpm)])
+        return self._info_reply(
+            line,
+            [
+                ("MODL", s.model),
+                ("DMIN", s.dmin_mm),
+                ("DMAX", s.dmax_mm),
+                ("ARES", s.ares),
+                ("AMIN", s.amin),
+                ("AMAX", s.amax),
+                ("AFRT", s.afrt),
+                ("SCAN", s.scan_rpm),
+            ],
+        )
 
     def _info(self, line, command):
         if command != b"II":
             return self._status(line, b"0C")
         s = self.spec
-        return self._info_reply(line, [
-            ("MODL", s.model), ("LASR", "ON" if self.laser_on else "OFF"),
-            ("SCSP", f"Initial({s.scan_rpm}[rpm])"), ("MESM", "Measuring by Normal Mode"),
-            ("SBPS", "USB only"), ("TIME", f"{self.timer_ms(self.sim.clock.now()):06X}"),
-            ("STAT", "Stable 000 no error.")])
+        return self._info_reply(
+            line,
+            [
+                ("MODL", s.model),
+                ("LASR", "ON" if self.laser_on else "OFF"),
+                ("SCSP", f"Initial({s.scan_rpm}[rpm])"),
+                ("MESM", "Measuring by Normal Mode"),
+                ("SBPS", "USB only"),
+                ("TIME", f"{self.timer_ms(self.sim.clock.now()):06X}"),
+                ("STAT", "Stable 000 no error."),
+            ],
+        )
 
     def _state(self, line, command):
         """``%ST`` (UST firmware): 000 standby, 002 time adjust, 003 laser on, 004 streaming."""
-        state = b"002" if self.time_adjust else b"004" if self.stream else \
-            b"003" if self.laser_on else b"000"
+        state = (
+            b"002"
+            if self.time_adjust
+            else b"004"
+            if self.stream
+            else b"003"
+            if self.laser_on
+            else b"000"
+        )
         return line + LF + status_line(b"00") + state + scip_sum(state) + LF + LF
 
     def _laser_on(self, line, command):
@@ -269,8 +314,7 @@ class UrgSensor:
     def _scan_reply(self, echo, status, t0, parsed, three_chars):
         start, end, cluster = parsed[:3]
         stamp = encode_int(self.timer_ms(t0), 4)
-        data = self.encode_scan(self.measure(t0), start, end, cluster,
-                                3 if three_chars else 2)
+        data = self.encode_scan(self.measure(t0), start, end, cluster, 3 if three_chars else 2)
         return echo + LF + status_line(status) + stamp + scip_sum(stamp) + LF + data + LF
 
     def _multi(self, line, command):
@@ -280,9 +324,15 @@ class UrgSensor:
         now = self.sim.clock.now()
         first = int(math.ceil((now - self.boot_t) / self.spec.scan_period_s))
         self.laser_on = True
-        self.stream = {"echo": command[:13], "string": line[len(command):], "parsed": parsed,
-                       "next": first, "remaining": parsed[4], "endless": parsed[4] == 0,
-                       "three_chars": command[1:2] == b"D"}
+        self.stream = {
+            "echo": command[:13],
+            "string": line[len(command) :],
+            "parsed": parsed,
+            "next": first,
+            "remaining": parsed[4],
+            "endless": parsed[4] == 0,
+            "three_chars": command[1:2] == b"D",
+        }
         return self._status(line, b"00")
 
     # -- the stream ----------------------------------------------------------------------
@@ -511,7 +561,9 @@ class UrgEmulator:
         clock = self.sim.clock
         while not self._stop.is_set() and not clock.stopped:
             due = self.sensor.next_due()
-            wait = 0.02 if due is None else min(0.02, max(0.0, clock.wall_seconds(due - clock.now())))
+            wait = (
+                0.02 if due is None else min(0.02, max(0.0, clock.wall_seconds(due - clock.now())))
+            )
             data = self.end.read(wait)
             with self._lock:
                 while self._injected:

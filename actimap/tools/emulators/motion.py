@@ -57,13 +57,13 @@ class MotionConfig:
     step_frequency_hz: tuple = (1.6, 2.1)
     walk_speed_mps: tuple = (0.9, 1.35)
     body_height_m: tuple = (1.55, 1.90)
-    vertical_bob_m: tuple = (0.015, 0.025)       # pelvis amplitude at the step frequency
-    mount_angle_deg: float = 15.0                # each axis, uniform ±
-    transition_s: tuple = (1.7, 2.4)             # stand-to-sit, sit-to-stand
-    lie_transition_s: tuple = (2.5, 3.5)         # sitting <-> lying
-    sofa_recline_deg: tuple = (20.0, 35.0)       # trunk leaning back on a sofa
-    chair_lean_deg: tuple = (-8.0, 4.0)          # trunk on an upright chair (+ = back)
-    gesture_speed: tuple = (0.8, 1.25)           # multiplies every gesture's tempo
+    vertical_bob_m: tuple = (0.015, 0.025)  # pelvis amplitude at the step frequency
+    mount_angle_deg: float = 15.0  # each axis, uniform ±
+    transition_s: tuple = (1.7, 2.4)  # stand-to-sit, sit-to-stand
+    lie_transition_s: tuple = (2.5, 3.5)  # sitting <-> lying
+    sofa_recline_deg: tuple = (20.0, 35.0)  # trunk leaning back on a sofa
+    chair_lean_deg: tuple = (-8.0, 4.0)  # trunk on an upright chair (+ = back)
+    gesture_speed: tuple = (0.8, 1.25)  # multiplies every gesture's tempo
     accel_noise_mps2: float = 0.02
     gyro_noise_rps: float = 0.002
     mag_noise_gauss: float = 0.002
@@ -72,13 +72,13 @@ class MotionConfig:
     gyro_bias_rps: float = 0.003
     adxl_noise_g: float = 0.001
     adxl_offset_g: float = 0.03
-    accel_scale_error: tuple = (0.0, 0.0)        # per sensor and axis: gain 1 + error
-    mount_yaw_deg: float = 0.0                   # extra turn about the sensor's z (on a belt)
-    lying_side_deg: float = 0.0                  # lying turned onto a side by up to this
-    transition_spread: tuple = (1.0, 1.0)        # each transition's duration x this
-    transition_vigour: tuple = (1.0, 1.0)        # each transition's trunk lean x this
-    transition_twist_deg: float = 0.0            # trunk roll at mid-transition, ±
-    breathing_deg: tuple = (0.0, 0.0)            # trunk pitch amplitude of breathing
+    accel_scale_error: tuple = (0.0, 0.0)  # per sensor and axis: gain 1 + error
+    mount_yaw_deg: float = 0.0  # extra turn about the sensor's z (on a belt)
+    lying_side_deg: float = 0.0  # lying turned onto a side by up to this
+    transition_spread: tuple = (1.0, 1.0)  # each transition's duration x this
+    transition_vigour: tuple = (1.0, 1.0)  # each transition's trunk lean x this
+    transition_twist_deg: float = 0.0  # trunk roll at mid-transition, ±
+    breathing_deg: tuple = (0.0, 0.0)  # trunk pitch amplitude of breathing
     breathing_hz: tuple = (0.2, 0.33)
 
     @classmethod
@@ -96,12 +96,20 @@ class MotionConfig:
         - transitions from 0.8 s to 5 s (quick and vigorous ones, slow 3-5 s ones), trunk
           lean 0.6-1.8x, twisting up to 12°; lying on the back or turned onto a side.
         """
-        return cls(transition_s=(1.0, 3.0), lie_transition_s=(1.5, 3.5),
-                   mount_angle_deg=25.0, mount_yaw_deg=60.0, accel_noise_mps2=0.11,
-                   accel_bias_mps2=0.3, accel_scale_error=(-0.02, 0.05),
-                   lying_side_deg=90.0, transition_spread=(0.8, 1.6),
-                   transition_vigour=(0.6, 1.8), transition_twist_deg=12.0,
-                   breathing_deg=(0.3, 1.0))
+        return cls(
+            transition_s=(1.0, 3.0),
+            lie_transition_s=(1.5, 3.5),
+            mount_angle_deg=25.0,
+            mount_yaw_deg=60.0,
+            accel_noise_mps2=0.11,
+            accel_bias_mps2=0.3,
+            accel_scale_error=(-0.02, 0.05),
+            lying_side_deg=90.0,
+            transition_spread=(0.8, 1.6),
+            transition_vigour=(0.6, 1.8),
+            transition_twist_deg=12.0,
+            breathing_deg=(0.3, 1.0),
+        )
 
 
 def _uniform(rng, bounds):
@@ -122,14 +130,14 @@ class Subject:
     chair_lean: float
     lying_roll: float
     gesture_speed: float
-    mounts: dict          # location -> (3, 3) sensor-to-segment rotation
-    accel_bias: dict      # location -> (3,) m/s²
-    gyro_bias: dict       # location -> (3,) rad/s
-    adxl_offset: dict     # location -> (3,) g
+    mounts: dict  # location -> (3, 3) sensor-to-segment rotation
+    accel_bias: dict  # location -> (3,) m/s²
+    gyro_bias: dict  # location -> (3,) rad/s
+    adxl_offset: dict  # location -> (3,) g
     config: MotionConfig
-    accel_gain: dict | None = None   # location -> (3,) gain per axis (None: exact)
-    lying_side: float = 0.0   # rad, turn about the spine when lying (0: on the back)
-    breathing: tuple = (0.0, 0.0, 0.0)   # trunk pitch amplitude (rad), frequency (Hz), phase
+    accel_gain: dict | None = None  # location -> (3,) gain per axis (None: exact)
+    lying_side: float = 0.0  # rad, turn about the spine when lying (0: on the back)
+    breathing: tuple = (0.0, 0.0, 0.0)  # trunk pitch amplitude (rad), frequency (Hz), phase
 
     @classmethod
     def draw(cls, seed, config=None):
@@ -151,23 +159,31 @@ class Subject:
             if yaw > 0:
                 mounts[loc] = mounts[loc] @ euler_matrix(0.0, 0.0, turn)
         side = math.radians(config.lying_side_deg) * float(extra.choice([-1.0, 0.0, 1.0]))
-        breathing = (math.radians(_uniform(extra, config.breathing_deg)),
-                     _uniform(extra, config.breathing_hz), float(extra.uniform(0, 2 * np.pi)))
-        return cls(height_m=_uniform(rng, config.body_height_m),
-                   step_hz=_uniform(rng, config.step_frequency_hz),
-                   speed_mps=_uniform(rng, config.walk_speed_mps),
-                   bob_m=_uniform(rng, config.vertical_bob_m),
-                   transition_s=_uniform(rng, config.transition_s),
-                   lie_transition_s=_uniform(rng, config.lie_transition_s),
-                   sofa_recline=math.radians(_uniform(rng, config.sofa_recline_deg)),
-                   chair_lean=math.radians(_uniform(rng, config.chair_lean_deg)),
-                   lying_roll=math.radians(float(rng.uniform(-12, 12))),
-                   gesture_speed=_uniform(rng, config.gesture_speed),
-                   mounts=mounts, accel_bias=accel_bias, gyro_bias=gyro_bias,
-                   adxl_offset=adxl, config=config,
-                   accel_gain=gain if config.accel_scale_error != (0.0, 0.0) else None,
-                   lying_side=side * (1.0 + 0.15 * float(extra.uniform(-1, 1))),
-                   breathing=breathing)
+        breathing = (
+            math.radians(_uniform(extra, config.breathing_deg)),
+            _uniform(extra, config.breathing_hz),
+            float(extra.uniform(0, 2 * np.pi)),
+        )
+        return cls(
+            height_m=_uniform(rng, config.body_height_m),
+            step_hz=_uniform(rng, config.step_frequency_hz),
+            speed_mps=_uniform(rng, config.walk_speed_mps),
+            bob_m=_uniform(rng, config.vertical_bob_m),
+            transition_s=_uniform(rng, config.transition_s),
+            lie_transition_s=_uniform(rng, config.lie_transition_s),
+            sofa_recline=math.radians(_uniform(rng, config.sofa_recline_deg)),
+            chair_lean=math.radians(_uniform(rng, config.chair_lean_deg)),
+            lying_roll=math.radians(float(rng.uniform(-12, 12))),
+            gesture_speed=_uniform(rng, config.gesture_speed),
+            mounts=mounts,
+            accel_bias=accel_bias,
+            gyro_bias=gyro_bias,
+            adxl_offset=adxl,
+            config=config,
+            accel_gain=gain if config.accel_scale_error != (0.0, 0.0) else None,
+            lying_side=side * (1.0 + 0.15 * float(extra.uniform(-1, 1))),
+            breathing=breathing,
+        )
 
     # Body proportions (fractions of height, after anthropometric tables).
     @property
@@ -185,30 +201,36 @@ class Subject:
 
 # ----------------------------------------------------------------------- rotations
 
+
 def _rz(a):
     c, s = np.cos(a), np.sin(a)
     z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, -s, z], -1), np.stack([s, c, z], -1),
-                     np.stack([z, z, o], -1)], -2)
+    return np.stack(
+        [np.stack([c, -s, z], -1), np.stack([s, c, z], -1), np.stack([z, z, o], -1)], -2
+    )
 
 
 def _ry(a):
     c, s = np.cos(a), np.sin(a)
     z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([c, z, s], -1), np.stack([z, o, z], -1),
-                     np.stack([-s, z, c], -1)], -2)
+    return np.stack(
+        [np.stack([c, z, s], -1), np.stack([z, o, z], -1), np.stack([-s, z, c], -1)], -2
+    )
 
 
 def _rx(a):
     c, s = np.cos(a), np.sin(a)
     z, o = np.zeros_like(c), np.ones_like(c)
-    return np.stack([np.stack([o, z, z], -1), np.stack([z, c, -s], -1),
-                     np.stack([z, s, c], -1)], -2)
+    return np.stack(
+        [np.stack([o, z, z], -1), np.stack([z, c, -s], -1), np.stack([z, s, c], -1)], -2
+    )
 
 
 def euler_matrix(roll, pitch, yaw):
     """Body-to-NED rotation of 3-2-1 Euler angles (rad): Rz(yaw) Ry(pitch) Rx(roll)."""
-    return _rz(np.asarray(yaw, float)) @ _ry(np.asarray(pitch, float)) @ _rx(np.asarray(roll, float))
+    return (
+        _rz(np.asarray(yaw, float)) @ _ry(np.asarray(pitch, float)) @ _rx(np.asarray(roll, float))
+    )
 
 
 def euler_angles(R):
@@ -220,6 +242,7 @@ def euler_angles(R):
 
 
 # ----------------------------------------------------------------------- profiles
+
 
 def _unit(u):
     """``u`` clipped to [0, 1]: ``np.clip``'s result without its per-call overhead, which
@@ -244,8 +267,6 @@ def envelope(tau, duration, ramp_s):
     if ramp <= 0:
         return np.ones_like(tau)
     return min_jerk(tau / ramp) * min_jerk((duration - tau) / ramp)
-
-
 
 
 # ----------------------------------------------------------------------- postures
@@ -290,6 +311,7 @@ def posture_pose(subject, posture, x=0.0, y=0.0, yaw=0.0):
 
 # ----------------------------------------------------------------------- movements
 
+
 class Movement:
     """A stretch of the timeline: ``channels(tau)`` for tau in [0, duration] seconds."""
 
@@ -322,13 +344,21 @@ class Sway:
         self.terms = []
         for column, amp in amplitudes.items():
             for _ in range(self.TERMS_PER_CHANNEL):
-                self.terms.append((column, amp * rng.uniform(0.3, 1.0),
-                                   rng.uniform(0.05, 0.5), rng.uniform(0, 2 * np.pi)))
+                self.terms.append(
+                    (
+                        column,
+                        amp * rng.uniform(0.3, 1.0),
+                        rng.uniform(0.05, 0.5),
+                        rng.uniform(0, 2 * np.pi),
+                    )
+                )
         # The terms as arrays, so one call evaluates them all: the emulators ask for one
         # sample at a time, where a numpy call per term would cost more than the maths.
         self._columns = np.array([term[0] for term in self.terms], dtype=int)
         self.columns = frozenset(amplitudes)
-        self._amps, freqs, self._phases = np.array([term[1:] for term in self.terms]).reshape(-1, 3).T
+        self._amps, freqs, self._phases = (
+            np.array([term[1:] for term in self.terms]).reshape(-1, 3).T
+        )
         self._omegas = 2 * np.pi * freqs
 
     def add_to(self, out, tau):
@@ -336,7 +366,9 @@ class Sway:
         waves = (env[:, None] * self._amps) * np.sin(self._omegas * tau[:, None] + self._phases)
         # Term k of each channel is added in round k, in the order the terms were drawn.
         for k in range(self.TERMS_PER_CHANNEL):
-            out[:, self._columns[k::self.TERMS_PER_CHANNEL]] += waves[:, k::self.TERMS_PER_CHANNEL]
+            out[:, self._columns[k :: self.TERMS_PER_CHANNEL]] += waves[
+                :, k :: self.TERMS_PER_CHANNEL
+            ]
 
 
 class Hold(Movement):
@@ -359,8 +391,9 @@ class Hold(Movement):
 
     def channels(self, tau):
         out = np.repeat(self.pose[None], len(tau), axis=0)
-        j = np.minimum(np.maximum(np.searchsorted(self.key_t, tau, side="right") - 1, 0),
-                       len(self.key_t) - 2)
+        j = np.minimum(
+            np.maximum(np.searchsorted(self.key_t, tau, side="right") - 1, 0), len(self.key_t) - 2
+        )
         span = np.maximum(self.key_t[j + 1] - self.key_t[j], 1e-9)
         s = min_jerk((tau - self.key_t[j]) / span)[:, None]
         out[:, HAND] = self.key_hand[j] + (self.key_hand[j + 1] - self.key_hand[j]) * s
@@ -402,7 +435,7 @@ class Turn(Movement):
         return out
 
     def floor_xy(self, tau):
-        return float(self.pose[PX]), float(self.pose[PY])   # turning on the spot
+        return float(self.pose[PX]), float(self.pose[PY])  # turning on the spot
 
 
 class Transition(Movement):
@@ -448,8 +481,8 @@ class Walk(Movement):
     SAMPLE_M = 0.02
     SMOOTH_M = 0.25
     TIME_STEP_S = 0.02
-    ACCEL_MPS2 = 1.2            # starting and stopping
-    TURN_RATE_RPS = 2.0         # people slow down rather than spin faster in tight turns
+    ACCEL_MPS2 = 1.2  # starting and stopping
+    TURN_RATE_RPS = 2.0  # people slow down rather than spin faster in tight turns
 
     def __init__(self, subject, path_xy, start_pose, ramp_s=0.6):
         path = np.asarray(path_xy, float)
@@ -466,11 +499,12 @@ class Walk(Movement):
         cum = np.concatenate([[0.0], np.cumsum(np.hypot(*(np.diff(verts, axis=0).T)))])
         self.length = float(cum[-1])
         n = max(int(math.ceil(self.length / self.SAMPLE_M)) + 1, 3)
-        self.grid = np.linspace(0.0, self.length, n)     # arc length of the planned path
+        self.grid = np.linspace(0.0, self.length, n)  # arc length of the planned path
         self.step = self.grid[1] - self.grid[0]
         sigma = self.SMOOTH_M / self.step
-        xy = np.column_stack([_smooth(np.interp(self.grid, cum, verts[:, k]), sigma)
-                              for k in (0, 1)])
+        xy = np.column_stack(
+            [_smooth(np.interp(self.grid, cum, verts[:, k]), sigma) for k in (0, 1)]
+        )
         tangent = np.gradient(xy, self.step, axis=0)
         yaw = np.unwrap(np.arctan2(tangent[:, 1], tangent[:, 0]))
         self.samples = np.column_stack([xy, yaw])
@@ -487,8 +521,9 @@ class Walk(Movement):
         continuous.
         """
         du = self.step
-        speed = np.minimum(self.subject.speed_mps,
-                           self.TURN_RATE_RPS / np.maximum(_smooth(curvature, 5.0), 1e-6))
+        speed = np.minimum(
+            self.subject.speed_mps, self.TURN_RATE_RPS / np.maximum(_smooth(curvature, 5.0), 1e-6)
+        )
         speed[0] = speed[-1] = 0.0
         for k in range(1, len(speed)):
             speed[k] = min(speed[k], math.sqrt(speed[k - 1] ** 2 + 2 * self.ACCEL_MPS2 * du))
@@ -531,7 +566,7 @@ class Walk(Movement):
         sway = e * 0.02 * np.sin(stride)
         out = np.repeat(self.base[None], len(tau), axis=0)
         c, s = np.cos(yaw), np.sin(yaw)
-        out[:, PX] = x + c * surge + s * sway   # sway is to the right: (sin, -cos)
+        out[:, PX] = x + c * surge + s * sway  # sway is to the right: (sin, -cos)
         out[:, PY] = y + s * surge - c * sway
         out[:, YAW] = yaw + e * math.radians(3) * np.sin(stride)
         out[:, HIP_Z] = sub.hip_height_m - e * sub.bob_m * np.cos(phase)
@@ -570,11 +605,13 @@ def _hermite(grid, values, slopes, step, tau):
     h10 = u**3 - 2 * u**2 + u
     h01 = -2 * u**3 + 3 * u**2
     h11 = u**3 - u**2
-    return (h00 * values[j] + h10 * step * slopes[j] + h01 * values[j + 1]
-            + h11 * step * slopes[j + 1])
+    return (
+        h00 * values[j] + h10 * step * slopes[j] + h01 * values[j + 1] + h11 * step * slopes[j + 1]
+    )
 
 
 # ----------------------------------------------------------------------- sensors
+
 
 def segment_frames(channels, subject, location):
     """Each sensor's body-to-NED rotation (n, 3, 3) and NED position (n, 3) in metres.
@@ -621,11 +658,11 @@ def true_motion(channel_fn, times, subject, location):
     h = DIFF_STEP_S
     n = len(t)
     rot, pos = segment_frames(channel_fn(np.concatenate([t - h, t, t + h])), subject, location)
-    r_prev, r_now, r_next = rot[:n], rot[n:2 * n], rot[2 * n:]
-    accel_ned = (pos[2 * n:] - 2 * pos[n:2 * n] + pos[:n]) / (h * h)
+    r_prev, r_now, r_next = rot[:n], rot[n : 2 * n], rot[2 * n :]
+    accel_ned = (pos[2 * n :] - 2 * pos[n : 2 * n] + pos[:n]) / (h * h)
     specific_ned = accel_ned - np.array([0.0, 0.0, G_MPS2])
     specific_body = np.einsum("nji,nj->ni", r_now, specific_ned)
-    delta = np.einsum("nji,njk->nik", r_prev, r_next)   # R(t-h)^T R(t+h) = exp(2h [w]x)
+    delta = np.einsum("nji,njk->nik", r_prev, r_next)  # R(t-h)^T R(t+h) = exp(2h [w]x)
     skew = delta - np.swapaxes(delta, 1, 2)
     rate = np.column_stack([skew[:, 2, 1], skew[:, 0, 2], skew[:, 1, 0]]) / (4 * h)
     return r_now, specific_body, rate
@@ -648,7 +685,7 @@ def noise_key(seed, location, stream):
     """A 64-bit key per (seed, location, stream) for :func:`hashed_normals`."""
     text = f"{int(seed)}/{location}/{stream}".encode()
     key = 0xCBF29CE484222325
-    for byte in text:   # FNV-1a: stable across runs, unlike hash()
+    for byte in text:  # FNV-1a: stable across runs, unlike hash()
         key = ((key ^ byte) * 0x100000001B3) & 0xFFFFFFFFFFFFFFFF
     return key
 
@@ -663,13 +700,18 @@ def sensor_readings(channel_fn, times, subject, seed, location):
         specific = specific * subject.accel_gain[location]
     accel = specific + subject.accel_bias[location] + cfg.accel_noise_mps2 * noise[:, 0:3]
     gyro = rate + subject.gyro_bias[location] + cfg.gyro_noise_rps * noise[:, 3:6]
-    mag = (np.einsum("nji,j->ni", rot, EARTH_FIELD_NED_GAUSS)
-           + cfg.mag_noise_gauss * noise[:, 6:9])
+    mag = np.einsum("nji,j->ni", rot, EARTH_FIELD_NED_GAUSS) + cfg.mag_noise_gauss * noise[:, 6:9]
     yaw, pitch, roll = (np.degrees(a) for a in euler_angles(rot))
     att = cfg.attitude_noise_deg * noise[:, 9:12]
-    return ImuBlock(t=t, yaw_deg=wrap_degrees(yaw + 6 * att[:, 0]), pitch_deg=pitch + att[:, 1],
-                    roll_deg=wrap_degrees(roll + att[:, 2]), mag_gauss=mag,
-                    accel_mps2=accel, gyro_rps=gyro)
+    return ImuBlock(
+        t=t,
+        yaw_deg=wrap_degrees(yaw + 6 * att[:, 0]),
+        pitch_deg=pitch + att[:, 1],
+        roll_deg=wrap_degrees(roll + att[:, 2]),
+        mag_gauss=mag,
+        accel_mps2=accel,
+        gyro_rps=gyro,
+    )
 
 
 def adxl_readings(channel_fn, times, subject, seed, location):
@@ -685,5 +727,3 @@ def adxl_readings(channel_fn, times, subject, seed, location):
     g = specific / G_MPS2 * np.array([1.0, -1.0, -1.0])
     noise = hashed_normals(noise_key(seed, location, "adxl362"), t, 3)
     return g + subject.adxl_offset[location] + cfg.adxl_noise_g * noise
-
-

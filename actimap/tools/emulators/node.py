@@ -96,9 +96,21 @@ def find_micropython():
 class FirmwareNode:
     """One body-worn node: emulated VN-100 + ADXL362 + the firmware process."""
 
-    def __init__(self, sim, node_id, location, xbee_net, *, interpreter=None, config=None,
-                 workdir=None, vn100_options=None, battery_mv=3900, entry=None,
-                 devices_process=True):
+    def __init__(
+        self,
+        sim,
+        node_id,
+        location,
+        xbee_net,
+        *,
+        interpreter=None,
+        config=None,
+        workdir=None,
+        vn100_options=None,
+        battery_mv=3900,
+        entry=None,
+        devices_process=True,
+    ):
         if node_id not in xbee_net.radios:
             raise ValueError("node %r has no radio in the XBee network" % (node_id,))
         self.sim = sim
@@ -116,8 +128,9 @@ class FirmwareNode:
         if interpreter is None:
             interpreter = find_micropython() or sys.executable
         self.interpreter = str(interpreter)
-        self.interpreter_name = ("micropython" if "micropython" in Path(self.interpreter).name
-                                 else "cpython")
+        self.interpreter_name = (
+            "micropython" if "micropython" in Path(self.interpreter).name else "cpython"
+        )
         #: run this node's VN-100 and ADXL362 emulators in a child process of their own
         #: (same person, same world clock), so several nodes' emulators use several cores
         #: instead of sharing one interpreter lock (default); ``vn100``/``adxl362`` are
@@ -149,20 +162,28 @@ class FirmwareNode:
         if self.devices_process:
             endpoints = self._start_device_process(options, (wall0, world0, speed))
         else:
-            self.vn100 = _tolerate_lag(Vn100Emulator(self.sim, self.location, **options),
-                                       speed).start()
+            self.vn100 = _tolerate_lag(
+                Vn100Emulator(self.sim, self.location, **options), speed
+            ).start()
             self.adxl362 = Adxl362Emulator(self.sim, self.location, seed=self.node_id).start()
-            endpoints = {"vn100_uart": self.vn100.endpoint,
-                         "vn100_power": self.vn100.power_socket,
-                         "adxl362_spi": self.adxl362.endpoint}
+            endpoints = {
+                "vn100_uart": self.vn100.endpoint,
+                "vn100_power": self.vn100.power_socket,
+                "adxl362_spi": self.adxl362.endpoint,
+            }
         wiring = dict(endpoints)
-        wiring.update({
-            "xbee_uart": self.xbee_net.radios[self.node_id].endpoint,
-            "xbee_sleep": self.xbee_net.sleep_socket(self.node_id),
-            "battery_mv": self.battery_mv,
-            "clock": {"wall0_us": int(round(wall0 * 1e6)), "world0_us": int(round(world0 * 1e6)),
-                      "speed_milli": int(round(speed * 1000))},
-        })
+        wiring.update(
+            {
+                "xbee_uart": self.xbee_net.radios[self.node_id].endpoint,
+                "xbee_sleep": self.xbee_net.sleep_socket(self.node_id),
+                "battery_mv": self.battery_mv,
+                "clock": {
+                    "wall0_us": int(round(wall0 * 1e6)),
+                    "world0_us": int(round(world0 * 1e6)),
+                    "speed_milli": int(round(speed * 1000)),
+                },
+            }
+        )
         (self.workdir / "wiring.json").write_text(json.dumps(wiring, indent=1))
         (self.workdir / "node_config.json").write_text(json.dumps(self.config, indent=1))
         env = dict(os.environ)
@@ -178,31 +199,50 @@ class FirmwareNode:
             env["PYTHONDONTWRITEBYTECODE"] = "1"
         self._stdout = open(self.workdir / "stdout.txt", "wb")
         self._stderr = open(self.workdir / "stderr.txt", "wb")
-        self.process = subprocess.Popen([self.interpreter, self.entry],
-                                        cwd=str(self.workdir), env=env,
-                                        stdout=self._stdout, stderr=self._stderr)
+        self.process = subprocess.Popen(
+            [self.interpreter, self.entry],
+            cwd=str(self.workdir),
+            env=env,
+            stdout=self._stdout,
+            stderr=self._stderr,
+        )
         return self
 
     def _start_device_process(self, vn100_options, mapping):
         spec = self.workdir / "devices.pickle"
         ready = self.workdir / "devices.json"
         with open(spec, "wb") as f:
-            _dump_for_child({"person": self.sim.person, "location": self.location,
-                             "node_id": self.node_id, "mapping": mapping,
-                             "vn100_options": vn100_options, "ready": str(ready)}, f)
+            _dump_for_child(
+                {
+                    "person": self.sim.person,
+                    "location": self.location,
+                    "node_id": self.node_id,
+                    "mapping": mapping,
+                    "vn100_options": vn100_options,
+                    "ready": str(ready),
+                },
+                f,
+            )
         env = dict(os.environ)
-        env["PYTHONPATH"] = os.pathsep.join([str(PACKAGE_DIR.parent)] + (
-            [env["PYTHONPATH"]] if env.get("PYTHONPATH") else []))
+        env["PYTHONPATH"] = os.pathsep.join(
+            [str(PACKAGE_DIR.parent)] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+        )
         self._devices_log = open(self.workdir / "devices.log", "wb")
         self.devices = subprocess.Popen(
             [sys.executable, "-m", "actimap.tools.emulators.node", "--devices", str(spec)],
-            cwd=str(self.workdir), env=env, stdin=subprocess.PIPE,
-            stdout=self._devices_log, stderr=subprocess.STDOUT)
+            cwd=str(self.workdir),
+            env=env,
+            stdin=subprocess.PIPE,
+            stdout=self._devices_log,
+            stderr=subprocess.STDOUT,
+        )
         deadline = time.monotonic() + 60.0
         while not ready.exists():
             if self.devices.poll() is not None or time.monotonic() > deadline:
-                raise RuntimeError("node %d device emulators did not start: %s" % (
-                    self.node_id, (self.workdir / "devices.log").read_text()[-2000:]))
+                raise RuntimeError(
+                    "node %d device emulators did not start: %s"
+                    % (self.node_id, (self.workdir / "devices.log").read_text()[-2000:])
+                )
             time.sleep(0.02)
         return json.loads(ready.read_text())
 
@@ -266,7 +306,7 @@ class FirmwareNode:
         self.vn100 = self.adxl362 = None
         if self.devices is not None:
             try:
-                self.devices.stdin.close()        # the child stops when its stdin closes
+                self.devices.stdin.close()  # the child stops when its stdin closes
                 self.devices.wait(timeout=5)
             except (OSError, subprocess.TimeoutExpired):
                 self.devices.kill()
@@ -313,6 +353,7 @@ class CoordinatorTap:
         not the end of a read timeout."""
         from actimap.protocol import motion
         from actimap.protocol import xbee as codec
+
         data = self.port.read(1)
         if not data:
             return 0
@@ -335,26 +376,33 @@ class CoordinatorTap:
             self.poll()
 
     def _of(self, kinds, node_id):
-        return [(t, p) for t, p in self.payloads if isinstance(p, kinds)
-                and (node_id is None or p.node_id == node_id)]
+        return [
+            (t, p)
+            for t, p in self.payloads
+            if isinstance(p, kinds) and (node_id is None or p.node_id == node_id)
+        ]
 
     def batches(self, node_id=None):
         """(world t, MotionBatch): the VN-100 samples."""
         from actimap.protocol import motion
+
         return self._of(motion.MotionBatch, node_id)
 
     def accel_batches(self, node_id=None):
         """(world t, AccelBatch): the ADXL362 FIFO's samples sent around wakes."""
         from actimap.protocol import motion
+
         return self._of(motion.AccelBatch, node_id)
 
     def data_batches(self, node_id=None):
         """Both kinds in arrival order (they share one sequence counter per node)."""
         from actimap.protocol import motion
+
         return self._of((motion.MotionBatch, motion.AccelBatch), node_id)
 
     def statuses(self, node_id=None):
         from actimap.protocol import motion
+
         return self._of(motion.NodeStatus, node_id)
 
     def close(self):
@@ -389,8 +437,9 @@ def _stop_on_sigterm(signum, frame):
 def _serve_devices_until_stdin_closes(world, spec, made):
     """Start the VN-100 and the ADXL362 (each into ``made`` as soon as it exists, so the
     caller stops what was made however this ends) and serve until stdin closes."""
-    vn = _tolerate_lag(Vn100Emulator(world, spec["location"], **spec["vn100_options"]),
-                       world.clock.speed)
+    vn = _tolerate_lag(
+        Vn100Emulator(world, spec["location"], **spec["vn100_options"]), world.clock.speed
+    )
     made.append(vn)
     vn.start()
     adxl = Adxl362Emulator(world, spec["location"], seed=spec["node_id"])
@@ -398,18 +447,32 @@ def _serve_devices_until_stdin_closes(world, spec, made):
     adxl.start()
     ready = Path(spec["ready"])
     tmp = ready.with_suffix(".tmp")
-    tmp.write_text(json.dumps({"vn100_uart": vn.endpoint, "vn100_power": vn.power_socket,
-                               "adxl362_spi": adxl.endpoint}))
+    tmp.write_text(
+        json.dumps(
+            {
+                "vn100_uart": vn.endpoint,
+                "vn100_power": vn.power_socket,
+                "adxl362_spi": adxl.endpoint,
+            }
+        )
+    )
     os.replace(tmp, ready)
     counters = ready.with_name("counters.json")
 
     def publish():
         while not world.clock.stopped:
             tmp = counters.with_suffix(".tmp")
-            tmp.write_text(json.dumps({"t": world.clock.now(), "vn100": vn.counters,
-                                       "adxl362": {"transactions": adxl.transactions}}))
+            tmp.write_text(
+                json.dumps(
+                    {
+                        "t": world.clock.now(),
+                        "vn100": vn.counters,
+                        "adxl362": {"transactions": adxl.transactions},
+                    }
+                )
+            )
             os.replace(tmp, counters)
-            world.clock.sleep(world.clock.speed * 0.02)    # every 20 ms of wall time
+            world.clock.sleep(world.clock.speed * 0.02)  # every 20 ms of wall time
 
     threading.Thread(target=publish, daemon=True).start()
     sys.stdin.buffer.read()

@@ -48,29 +48,45 @@ from actimap.vocabulary import DAILY_ACTIVITIES
 
 #: The posture each daily activity is done in (on a seat, "standing" becomes sitting).
 ACTIVITY_POSTURE = {
-    "lying": "lying", "using_sink": "standing", "opening_fridge": "standing",
-    "eating": "sitting", "sitting_on_sofa": "sitting", "sitting_on_chair": "sitting",
-    "cooking": "standing", "reading": "standing", "using_computer": "sitting",
+    "lying": "lying",
+    "using_sink": "standing",
+    "opening_fridge": "standing",
+    "eating": "sitting",
+    "sitting_on_sofa": "sitting",
+    "sitting_on_chair": "sitting",
+    "cooking": "standing",
+    "reading": "standing",
+    "using_computer": "sitting",
 }
 #: The furniture a random subject does each activity at.
 ACTIVITY_FURNITURE = {
-    "lying": "bed", "using_sink": "bath_sink", "opening_fridge": "refrigerator",
-    "eating": "table", "sitting_on_sofa": "sofa", "sitting_on_chair": "chair",
-    "cooking": "kitchen_counter", "reading": "shelf", "using_computer": "desk",
+    "lying": "bed",
+    "using_sink": "bath_sink",
+    "opening_fridge": "refrigerator",
+    "eating": "table",
+    "sitting_on_sofa": "sofa",
+    "sitting_on_chair": "chair",
+    "cooking": "kitchen_counter",
+    "reading": "shelf",
+    "using_computer": "desk",
 }
 SEATS = frozenset(("bed", "sofa", "chair"))
-POSTURE_LABEL = {"standing": "standing", "sitting": "sitting", "sitting_reclined": "sitting",
-                 "lying": "lying"}
+POSTURE_LABEL = {
+    "standing": "standing",
+    "sitting": "sitting",
+    "sitting_reclined": "sitting",
+    "lying": "lying",
+}
 
-BODY_RADIUS_M = 0.20        # a walking person's centre keeps at least this far from obstacles
-PLAN_CLEARANCE_M = 0.28     # the planner's grid keeps this far, leaving room for smoothing
+BODY_RADIUS_M = 0.20  # a walking person's centre keeps at least this far from obstacles
+PLAN_CLEARANCE_M = 0.28  # the planner's grid keeps this far, leaving room for smoothing
 GRID_CELL_M = 0.1
-STAND_OFF_M = 0.38          # body centre in front of a sink, refrigerator, worktop, shelf
-TABLE_STAND_M = 0.50        # standing at a table or desk before sitting down
-TABLE_SEAT_M = 0.42         # sitting at a table or desk (on an implied chair)
-SEAT_STAND_M = 0.35         # standing in front of a seat before sitting on it
+STAND_OFF_M = 0.38  # body centre in front of a sink, refrigerator, worktop, shelf
+TABLE_STAND_M = 0.50  # standing at a table or desk before sitting down
+TABLE_SEAT_M = 0.42  # sitting at a table or desk (on an implied chair)
+SEAT_STAND_M = 0.35  # standing in front of a seat before sitting on it
 LEAN_RAD = math.radians(32)  # forward trunk lean at mid sit-to-stand
-SETTLE_S = 0.8              # sitting on the bed's edge between sitting down and lying down
+SETTLE_S = 0.8  # sitting on the bed's edge between sitting down and lying down
 HOUSEHOLD_WORLD = WORLDS_DIR / "household.toml"
 #: ``imu(t)`` and ``accel_g(t)`` read a grid of this step (200 Hz, the VN-100's fastest
 #: output rate; every VN-100 and ADXL362 rate up to 200 Hz lands on it), computed a block
@@ -179,7 +195,8 @@ class FloorPlan:
         """A polyline [(x, y), ...] from start to goal, or None if no way exists."""
         start, goal = tuple(map(float, start)), tuple(map(float, goal))
         if self.line_clear(start, goal, self.clearance) or (
-                math.dist(start, goal) < 0.6 and self.line_clear(start, goal)):
+            math.dist(start, goal) < 0.6 and self.line_clear(start, goal)
+        ):
             return [start, goal]
         a, b = self._snap(start), self._snap(goal)
         if a is None or b is None:
@@ -191,9 +208,13 @@ class FloorPlan:
         return self._straighten(points)
 
     def _astar(self, a, b):
-        penalty = np.maximum(0.0, 0.6 - self.room) * 2.0   # prefer the middle of corridors
-        steps = [(di, dj, math.hypot(di, dj) * self.cell) for di in (-1, 0, 1)
-                 for dj in (-1, 0, 1) if di or dj]
+        penalty = np.maximum(0.0, 0.6 - self.room) * 2.0  # prefer the middle of corridors
+        steps = [
+            (di, dj, math.hypot(di, dj) * self.cell)
+            for di in (-1, 0, 1)
+            for dj in (-1, 0, 1)
+            if di or dj
+        ]
         goal = self._centre(b)
         frontier = [(0.0, 0.0, a)]
         came = {a: None}
@@ -212,8 +233,12 @@ class FloorPlan:
                 nxt = (cur[0] + di, cur[1] + dj)
                 if not (0 <= nxt[0] < self.nx and 0 <= nxt[1] < self.ny) or not self.free[nxt]:
                     continue
-                if di and dj and not (self.free[cur[0] + di, cur[1]] and self.free[cur[0], cur[1] + dj]):
-                    continue   # no cutting corners between blocked cells
+                if (
+                    di
+                    and dj
+                    and not (self.free[cur[0] + di, cur[1]] and self.free[cur[0], cur[1] + dj])
+                ):
+                    continue  # no cutting corners between blocked cells
                 new = g + length * (1.0 + penalty[nxt])
                 if new < cost.get(nxt, math.inf):
                     cost[nxt] = new
@@ -270,9 +295,12 @@ class Person:
         """
         world = world or World.load(HOUSEHOLD_WORLD)
         rng = np.random.default_rng([int(seed), 0x5C817])
-        options = [(activity, i) for activity in DAILY_ACTIVITIES
-                   for i, item in enumerate(world.furniture)
-                   if item.type == ACTIVITY_FURNITURE[activity]]
+        options = [
+            (activity, i)
+            for activity in DAILY_ACTIVITIES
+            for i, item in enumerate(world.furniture)
+            if item.type == ACTIVITY_FURNITURE[activity]
+        ]
         if not options:
             raise InputError(f"{world.source}: no furniture for any daily activity")
         by_activity = {}
@@ -288,8 +316,9 @@ class Person:
             place = int(rng.choice(by_activity[activity]))
             if script and script[-1].furniture_index == place and len(options) > 1:
                 continue
-            script.append(ScriptStep(activity, place,
-                                     float(rng.uniform(duration_s[0], duration_s[1]))))
+            script.append(
+                ScriptStep(activity, place, float(rng.uniform(duration_s[0], duration_s[1])))
+            )
         return cls(world, seed=seed, script=script, config=config)
 
     def _add(self, t, movement, label):
@@ -301,8 +330,9 @@ class Person:
         else:
             edges = [f for f, _ in label] + [1.0]
             for (f0, name), f1 in zip(label, edges[1:]):
-                self._labels.append(BodySegment(t + f0 * movement.duration,
-                                                t + f1 * movement.duration, name))
+                self._labels.append(
+                    BodySegment(t + f0 * movement.duration, t + f1 * movement.duration, name)
+                )
         return end
 
     def _placement(self, activity, item):
@@ -317,9 +347,13 @@ class Person:
         if posture == "standing":
             return posture, on, (*item.front_point(STAND_OFF_M), facing_in), None
         if not on:
-            return (posture, on, (*item.front_point(TABLE_STAND_M), facing_in),
-                    (*item.front_point(TABLE_SEAT_M), facing_in))
-        edge_in = min(0.3, item.depth / 2)   # sit this far inside the front edge
+            return (
+                posture,
+                on,
+                (*item.front_point(TABLE_STAND_M), facing_in),
+                (*item.front_point(TABLE_SEAT_M), facing_in),
+            )
+        edge_in = min(0.3, item.depth / 2)  # sit this far inside the front edge
         seat = item.front_point(-edge_in) if item.type != "chair" else (item.x, item.y)
         return posture, on, (*item.front_point(SEAT_STAND_M), item.yaw), (*seat, item.yaw)
 
@@ -330,8 +364,7 @@ class Person:
         x, y, yaw = world.person_start
         pose = posture_pose(sub, "standing", x, y, yaw)
         rng = np.random.default_rng([self.seed, 0xDA7])
-        t = self._add(0.0, Hold(pose, 2.0, sway=Sway(rng, 2.0, {TRUNK_PITCH: 0.01})),
-                      "standing")
+        t = self._add(0.0, Hold(pose, 2.0, sway=Sway(rng, 2.0, {TRUNK_PITCH: 0.01})), "standing")
         for index, step in enumerate(self.script):
             item = world.furniture[step.furniture_index]
             step_rng = np.random.default_rng([self.seed, index, 0x57E9])
@@ -343,7 +376,8 @@ class Person:
                     raise InputError(
                         f"{world.source}: script[{index}]: no walking path to "
                         f"{item.name!r} (its front at ({stand[0]:.2f}, {stand[1]:.2f}) is "
-                        "blocked or unreachable); move the furniture or turn it")
+                        "blocked or unreachable); move the furniture or turn it"
+                    )
                 walk = Walk(sub, path, pose)
                 t = self._turn(t, pose, walk.start_yaw)
                 pose = self._phases[-1].movement.end_pose
@@ -354,16 +388,33 @@ class Person:
             t_arrive = t
             t, seated = self._sit_down(t, posture, on, item, stand, seat, pose)
             t_start = t
-            held = gestures.hold(step.activity, sub, seated, step.duration_s, step_rng,
-                                 standing=posture == "standing")
+            held = gestures.hold(
+                step.activity,
+                sub,
+                seated,
+                step.duration_s,
+                step_rng,
+                standing=posture == "standing",
+            )
             t = self._add(t, held, POSTURE_LABEL[posture])
             t_end = t
             t = self._get_up(t, posture, on, item, stand, seat, seated)
-            self.steps.append(StepTruth(
-                index=index, activity=step.activity, furniture_index=step.furniture_index,
-                furniture_type=item.type, furniture_name=item.name, posture=posture,
-                place=(float(seated[PX]), float(seated[PY])), t_depart=t_depart,
-                t_arrive=t_arrive, t_start=t_start, t_end=t_end, t_leave=t))
+            self.steps.append(
+                StepTruth(
+                    index=index,
+                    activity=step.activity,
+                    furniture_index=step.furniture_index,
+                    furniture_type=item.type,
+                    furniture_name=item.name,
+                    posture=posture,
+                    place=(float(seated[PX]), float(seated[PY])),
+                    t_depart=t_depart,
+                    t_arrive=t_arrive,
+                    t_start=t_start,
+                    t_end=t_end,
+                    t_leave=t,
+                )
+            )
         self.duration_s = t
         self._add(t, Hold(pose, 1e9), "standing")
 
@@ -389,16 +440,23 @@ class Person:
             return t, standing_pose
         if posture != "lying":
             seated = posture_pose(sub, posture, *seat)
-            t = self._add(t, self._transition(standing_pose, seated, sub.transition_s, LEAN_RAD),
-                          "stand_to_sit")
+            t = self._add(
+                t,
+                self._transition(standing_pose, seated, sub.transition_s, LEAN_RAD),
+                "stand_to_sit",
+            )
             return t, seated
         edge = posture_pose(sub, "sitting", *seat)
-        t = self._add(t, self._transition(standing_pose, edge, sub.transition_s, LEAN_RAD),
-                      "stand_to_sit")
+        t = self._add(
+            t, self._transition(standing_pose, edge, sub.transition_s, LEAN_RAD), "stand_to_sit"
+        )
         t = self._add(t, Hold(edge, SETTLE_S), "sitting")
         lying = posture_pose(sub, "lying", *self._lying_spot(item, on, seat))
-        t = self._add(t, self._transition(edge, lying, sub.lie_transition_s),
-                      [(0.0, "sitting"), (0.5, "lying")])
+        t = self._add(
+            t,
+            self._transition(edge, lying, sub.lie_transition_s),
+            [(0.0, "sitting"), (0.5, "lying")],
+        )
         return t, lying
 
     def _get_up(self, t, posture, on, item, stand, seat, held_pose):
@@ -408,12 +466,16 @@ class Person:
             return t
         if posture == "lying":
             edge = posture_pose(sub, "sitting", *seat)
-            t = self._add(t, self._transition(held_pose, edge, sub.lie_transition_s),
-                          [(0.0, "lying"), (0.5, "sitting")])
+            t = self._add(
+                t,
+                self._transition(held_pose, edge, sub.lie_transition_s),
+                [(0.0, "lying"), (0.5, "sitting")],
+            )
             t = self._add(t, Hold(edge, SETTLE_S), "sitting")
             held_pose = edge
-        return self._add(t, self._transition(held_pose, standing, sub.transition_s, LEAN_RAD),
-                         "sit_to_stand")
+        return self._add(
+            t, self._transition(held_pose, standing, sub.transition_s, LEAN_RAD), "sit_to_stand"
+        )
 
     @staticmethod
     def _lying_spot(item, on, seat):
@@ -427,9 +489,10 @@ class Person:
     def channels(self, times):
         """Body channels (n, 13) at world ``times`` (see :mod:`tools.emulators.motion`)."""
         t = np.asarray(times, float)
-        idx = np.minimum(np.maximum(np.searchsorted(self._starts, t, side="right") - 1, 0),
-                         len(self._phases) - 1)
-        if len(t) == 1:   # the emulators' one-instant questions: no grouping by phase
+        idx = np.minimum(
+            np.maximum(np.searchsorted(self._starts, t, side="right") - 1, 0), len(self._phases) - 1
+        )
+        if len(t) == 1:  # the emulators' one-instant questions: no grouping by phase
             phase = self._phases[idx[0]]
             out = phase.movement.channels(np.maximum(t - phase.t0, 0.0))
         else:
@@ -439,15 +502,16 @@ class Person:
                 phase = self._phases[k]
                 out[sel] = phase.movement.channels(np.maximum(t[sel] - phase.t0, 0.0))
         amplitude, freq_hz, phase0 = self.subject.breathing
-        if amplitude:   # breathing rocks the trunk all day, whatever else it does
+        if amplitude:  # breathing rocks the trunk all day, whatever else it does
             out[:, TRUNK_PITCH] += amplitude * np.sin(2 * np.pi * freq_hz * t + phase0)
         return out
 
     def floor_xy(self, t):
         """Pelvis (x, y) on the floor (m, map) at world time ``t``: ``channels``' PX, PY."""
         t = float(t)
-        k = min(max(int(np.searchsorted(self._starts, t, side="right")) - 1, 0),
-                len(self._phases) - 1)
+        k = min(
+            max(int(np.searchsorted(self._starts, t, side="right")) - 1, 0), len(self._phases) - 1
+        )
         phase = self._phases[k]
         return phase.movement.floor_xy(max(t - phase.t0, 0.0))
 
@@ -471,10 +535,17 @@ class Person:
             times = (block * TICKS_PER_BLOCK + np.arange(TICKS_PER_BLOCK)) * TICK_S
             if kind == "imu":
                 b = self.imu_at(times, location)
-                data = [ImuReading(*r) for r in zip(
-                    b.yaw_deg.tolist(), b.pitch_deg.tolist(), b.roll_deg.tolist(),
-                    map(tuple, b.mag_gauss.tolist()), map(tuple, b.accel_mps2.tolist()),
-                    map(tuple, b.gyro_rps.tolist()))]
+                data = [
+                    ImuReading(*r)
+                    for r in zip(
+                        b.yaw_deg.tolist(),
+                        b.pitch_deg.tolist(),
+                        b.roll_deg.tolist(),
+                        map(tuple, b.mag_gauss.tolist()),
+                        map(tuple, b.accel_mps2.tolist()),
+                        map(tuple, b.gyro_rps.tolist()),
+                    )
+                ]
             else:
                 data = [tuple(r) for r in self.accel_g_at(times, location).tolist()]
             entry = (block, data)
@@ -504,8 +575,10 @@ class Person:
     def body_activities(self, times):
         """Body activity label at each world time (numpy array of str)."""
         t = np.asarray(times, float)
-        idx = np.minimum(np.maximum(np.searchsorted(self._seg_starts, t, side="right") - 1, 0),
-                         len(self.body_segments) - 1)
+        idx = np.minimum(
+            np.maximum(np.searchsorted(self._seg_starts, t, side="right") - 1, 0),
+            len(self.body_segments) - 1,
+        )
         return self._seg_labels[idx]
 
     def daily_activities(self, times):
@@ -527,16 +600,23 @@ class Person:
         ch = self.channels(np.array([float(t)]))[0]
         step = self.step_at(t)
         daily = step.activity if step is not None and step.t_start <= t < step.t_end else None
-        return PersonState(x=float(ch[PX]), y=float(ch[PY]), yaw=float(wrap_mod(ch[YAW])),
-                           body_activity=str(self.body_activities(np.array([float(t)]))[0]),
-                           daily_activity=daily,
-                           furniture_index=None if step is None else step.furniture_index,
-                           step_index=None if step is None else step.index)
+        return PersonState(
+            x=float(ch[PX]),
+            y=float(ch[PY]),
+            yaw=float(wrap_mod(ch[YAW])),
+            body_activity=str(self.body_activities(np.array([float(t)]))[0]),
+            daily_activity=daily,
+            furniture_index=None if step is None else step.furniture_index,
+            step_index=None if step is None else step.index,
+        )
 
     def walks(self):
         """(t0, t1, Walk) of every walking phase, for checks and plots."""
-        return [(p.t0, p.t0 + p.movement.duration, p.movement) for p in self._phases
-                if isinstance(p.movement, Walk)]
+        return [
+            (p.t0, p.t0 + p.movement.duration, p.movement)
+            for p in self._phases
+            if isinstance(p.movement, Walk)
+        ]
 
 
 def _merge(segments):

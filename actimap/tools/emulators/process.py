@@ -18,6 +18,7 @@ def repo_env() -> dict[str, str]:
     """This environment with this checkout first on ``PYTHONPATH``, so a child process
     runs the same code as its parent whatever its working directory."""
     env = dict(os.environ)
-    env["PYTHONPATH"] = os.pathsep.join([REPO] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH")
-                                                  else []))
+    env["PYTHONPATH"] = os.pathsep.join(
+        [REPO] + ([env["PYTHONPATH"]] if env.get("PYTHONPATH") else [])
+    )
     return env

@@ -25,8 +25,11 @@ from actimap.host.errors import InputError
 from actimap.host.signals import uninterrupted
 
 #: termios speed constant -> bit/s.
-_SPEEDS = {getattr(termios, name): int(name[1:]) for name in dir(termios)
-           if name[:1] == "B" and name[1:].isdigit()}
+_SPEEDS = {
+    getattr(termios, name): int(name[1:])
+    for name in dir(termios)
+    if name[:1] == "B" and name[1:].isdigit()
+}
 
 
 def check_link(path: str) -> None:
@@ -85,7 +88,7 @@ class PtyLink:
         if self.link:
             try:
                 place_link(self.path, self.link)
-            except BaseException:    # a refusal, or a Ctrl-C acted on once the link was made
+            except BaseException:  # a refusal, or a Ctrl-C acted on once the link was made
                 remove_link(self.link, self.path)
                 self.unplug()
                 raise

@@ -74,9 +74,16 @@ class RigView:
 
     def truth(self):
         """Ground truth: per script step (furniture name, type, place x/y in the world)."""
-        return [{"furniture": step.furniture_name, "type": step.furniture_type,
-                 "x": step.place[0], "y": step.place[1], "activity": step.activity}
-                for step in self.sim.person.steps]
+        return [
+            {
+                "furniture": step.furniture_name,
+                "type": step.furniture_type,
+                "x": step.place[0],
+                "y": step.place[1],
+                "activity": step.activity,
+            }
+            for step in self.sim.person.steps
+        ]
 
     def map_to_world(self, x, y):
         """A point of the agent's map (origin = where the robot started) in world axes."""
@@ -89,10 +96,15 @@ class RigView:
             nodes=tuple(NodeConfig(n, loc) for n, loc in NODES),
             hokuyo=DeviceConfig(port=endpoints["hokuyo"], baud=115200),
             create=CreateConfig(port=endpoints["create"], model="create2", baud=115200),
-            camera=CameraConfig(port=endpoints["camera"], hfov_deg=CAMERA["hfov_deg"],
-                                width=CAMERA["width"], height=CAMERA["height"]),
+            camera=CameraConfig(
+                port=endpoints["camera"],
+                hfov_deg=CAMERA["hfov_deg"],
+                width=CAMERA["width"],
+                height=CAMERA["height"],
+            ),
             agent=AgentConfig(id=agent_id),
-            source="(emulated rig)")
+            source="(emulated rig)",
+        )
 
 
 def node_config_overrides(pairs: Sequence[str] | None) -> dict[str, int]:
@@ -112,8 +124,9 @@ def node_config_overrides(pairs: Sequence[str] | None) -> dict[str, int]:
     for pair in pairs or ():
         key, equals, value = pair.partition("=")
         if key not in keys or not equals:
-            raise InputError(f"--node-config {pair!r}: want KEY=VALUE with KEY one of "
-                             f"{', '.join(keys)}")
+            raise InputError(
+                f"--node-config {pair!r}: want KEY=VALUE with KEY one of {', '.join(keys)}"
+            )
         try:
             config[key] = int(value)
         except ValueError:
@@ -126,12 +139,14 @@ class EmulatedRig(RigView):
     module docstring.  ``node_config`` (extra firmware config) and ``interpreter`` (the
     firmware's interpreter; default ``micropython`` where installed) go to the nodes."""
 
-    def __init__(self, world=None, seed=0, speed=4.0, loss=0.0, node_config=None,
-                 interpreter=None, log=None):
+    def __init__(
+        self, world=None, seed=0, speed=4.0, loss=0.0, node_config=None, interpreter=None, log=None
+    ):
         self.world = world if world is not None else World.default()
         if not os.path.isfile(self.world.source):
-            raise ValueError(f"the emulated rig loads its world from a file; "
-                             f"{self.world.source!r} is not one")
+            raise ValueError(
+                f"the emulated rig loads its world from a file; {self.world.source!r} is not one"
+            )
         self.seed = int(seed)
         self.loss = float(loss)
         # The clock and the person's script; the devices' own copy lives in the child.
@@ -160,18 +175,27 @@ class EmulatedRig(RigView):
         wait for the child is interruptible."""
         with uninterrupted():
             self._folder = tempfile.mkdtemp(prefix="actimap-rig-")
-        spec = {"world": os.path.abspath(self.world.source), "seed": self.seed,
-                "loss": self.loss, "mapping": self.sim.clock.mapping(),
-                "node_config": self._node_config, "interpreter": self._interpreter,
-                "ready": self._path("ready.json"), "status": self._path("status.json")}
+        spec = {
+            "world": os.path.abspath(self.world.source),
+            "seed": self.seed,
+            "loss": self.loss,
+            "mapping": self.sim.clock.mapping(),
+            "node_config": self._node_config,
+            "interpreter": self._interpreter,
+            "ready": self._path("ready.json"),
+            "status": self._path("status.json"),
+        }
         with open(self._path("spec.json"), "w") as f:
             json.dump(spec, f)
         with uninterrupted():
             self._console = open(self._path("console.txt"), "wb")
             self._process = subprocess.Popen(
                 [sys.executable, "-m", "actimap.tools.emulators.rig", self._path("spec.json")],
-                stdin=subprocess.PIPE, stdout=self._console, stderr=subprocess.STDOUT,
-                env=repo_env())
+                stdin=subprocess.PIPE,
+                stdout=self._console,
+                stderr=subprocess.STDOUT,
+                env=repo_env(),
+            )
         deadline = time.monotonic() + READY_TIMEOUT_S
         while not os.path.exists(spec["ready"]):
             if self._process.poll() is not None or time.monotonic() > deadline:
@@ -181,9 +205,11 @@ class EmulatedRig(RigView):
             time.sleep(0.02)
         with open(spec["ready"]) as f:
             self._ready = json.load(f)
-        self._log(f"emulated rig: {self.world.source or 'default world'}, seed {self.seed}, "
-                  f"{self.sim.clock.speed:g}x, nodes on {self._ready['interpreter']}"
-                  + (f", radio loss {self.loss:.0%}" if self.loss else ""))
+        self._log(
+            f"emulated rig: {self.world.source or 'default world'}, seed {self.seed}, "
+            f"{self.sim.clock.speed:g}x, nodes on {self._ready['interpreter']}"
+            + (f", radio loss {self.loss:.0%}" if self.loss else "")
+        )
         return self
 
     def _tail(self):
@@ -211,8 +237,9 @@ class EmulatedRig(RigView):
                 self._process.kill()
                 self._process.wait()
             if self._process.returncode not in (0, None):
-                self._log(f"emulated rig: its process exited {self._process.returncode}: "
-                          + self._tail())
+                self._log(
+                    f"emulated rig: its process exited {self._process.returncode}: " + self._tail()
+                )
             self._process = None
         if self._console is not None:
             self._console.close()
@@ -247,7 +274,6 @@ class EmulatedRig(RigView):
         return {"rig": doc}
 
 
-
 class RigDevices:
     """The child's side: every emulator of the rig on one :class:`Simulation`."""
 
@@ -260,14 +286,25 @@ class RigDevices:
         self.sim = sim
         self.seed = int(seed)
         # the node firmware reaches SLEEP_RQ over a socket live, by a call when simulated
-        self.network = XBeeNetworkEmulator(sim, nodes=[n for n, _ in NODES], loss=loss,
-                                           seed=self.seed, sleep_sockets=sim.kernel is None)
+        self.network = XBeeNetworkEmulator(
+            sim,
+            nodes=[n for n, _ in NODES],
+            loss=loss,
+            seed=self.seed,
+            sleep_sockets=sim.kernel is None,
+        )
         self.laser = UrgEmulator(sim, seed=self.seed)
         self.base = CreateEmulator(sim, model="create2")
-        self.camera = CameraEmulator(sim, port=0, seed=self.seed,
-                                     width=CAMERA["width"], height=CAMERA["height"],
-                                     hfov_deg=CAMERA["hfov_deg"], height_m=CAMERA["height_m"],
-                                     rate_hz=CAMERA["rate_hz"])
+        self.camera = CameraEmulator(
+            sim,
+            port=0,
+            seed=self.seed,
+            width=CAMERA["width"],
+            height=CAMERA["height"],
+            hfov_deg=CAMERA["hfov_deg"],
+            height_m=CAMERA["height_m"],
+            rate_hz=CAMERA["rate_hz"],
+        )
         self._node_config = dict(node_config or {})
         self._interpreter = interpreter
         self.nodes = []
@@ -294,28 +331,42 @@ class RigDevices:
         if self.sim.kernel is not None:
             from actimap.tools.simtime.node import SimNode
 
-            return SimNode(self.sim, self.network, node_id, location,
-                           config=self._node_config or None)
+            return SimNode(
+                self.sim, self.network, node_id, location, config=self._node_config or None
+            )
         from actimap.tools.emulators.node import FirmwareNode
 
-        return FirmwareNode(self.sim, node_id, location, self.network,
-                            interpreter=self._interpreter, config=self._node_config)
+        return FirmwareNode(
+            self.sim,
+            node_id,
+            location,
+            self.network,
+            interpreter=self._interpreter,
+            config=self._node_config,
+        )
 
     def endpoints(self):
-        return {"xbee": self.network.endpoint, "hokuyo": self.laser.url,
-                "create": self.base.endpoint, "camera": self.camera.url,
-                "interpreter": self.nodes[0].interpreter_name}
+        return {
+            "xbee": self.network.endpoint,
+            "hokuyo": self.laser.url,
+            "create": self.base.endpoint,
+            "camera": self.camera.url,
+            "interpreter": self.nodes[0].interpreter_name,
+        }
 
     def status(self):
-        return {"world_t": round(self.sim.now(), 2), "radio": dict(self.network.stats),
-                "nodes_alive": [node.alive for node in self.nodes]}
+        return {
+            "world_t": round(self.sim.now(), 2),
+            "radio": dict(self.network.stats),
+            "nodes_alive": [node.alive for node in self.nodes],
+        }
 
     def stop(self):
         self.sim.clock.stop()
         for emulator in reversed(self._started):
             try:
                 emulator.stop()
-            except Exception:   # shutting down: one stuck emulator must not keep the rest
+            except Exception:  # shutting down: one stuck emulator must not keep the rest
                 pass
         self._started = []
 
@@ -332,25 +383,25 @@ def _serve(spec_path):
     from actimap.tools.emulators.clock import SimClock
 
     closed = threading.Event()
-    signal.signal(signal.SIGINT, signal.SIG_IGN)   # the parent decides when to stop
+    signal.signal(signal.SIGINT, signal.SIG_IGN)  # the parent decides when to stop
     # A SIGTERM to the whole process group reaches this child too: stop cleanly, as when
     # stdin closes, so the nodes' folders and sockets go with it.  It only raises the flag:
     # raised as an exception it could land while the devices are built (before anything
     # could stop them: an xbee- folder left) or half-way through stopping them.
     signal.signal(signal.SIGTERM, lambda signum, frame: closed.set())
-    sys.setswitchinterval(SWITCH_INTERVAL_S)       # many small real-time loops, as emulate's
+    sys.setswitchinterval(SWITCH_INTERVAL_S)  # many small real-time loops, as emulate's
     with open(spec_path) as f:
         spec = json.load(f)
-    sim = Simulation(World.load(spec["world"]), seed=spec["seed"],
-                     clock=SimClock.from_mapping(*spec["mapping"]))
+    sim = Simulation(
+        World.load(spec["world"]), seed=spec["seed"], clock=SimClock.from_mapping(*spec["mapping"])
+    )
 
     def watch_stdin():
         sys.stdin.buffer.read()
         closed.set()
 
     threading.Thread(target=watch_stdin, name="rig-stdin", daemon=True).start()
-    devices = RigDevices(sim, spec["seed"], spec["loss"], spec["node_config"],
-                         spec["interpreter"])
+    devices = RigDevices(sim, spec["seed"], spec["loss"], spec["node_config"], spec["interpreter"])
     try:
         devices.start()
         _write_json(spec["status"], devices.status())

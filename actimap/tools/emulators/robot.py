@@ -47,34 +47,47 @@ class RobotModel:
 #: OI reports no encoder counts; the same count resolution is kept internally for it so
 #: both models share one odometry path.
 MODELS = {
-    "create1": RobotModel("create1", wheel_base_m=0.258, wheel_diameter_m=0.072,
-                          counts_per_rev=508.8, body_radius_m=0.165),
-    "create2": RobotModel("create2", wheel_base_m=0.235, wheel_diameter_m=0.072,
-                          counts_per_rev=508.8, body_radius_m=0.17),
+    "create1": RobotModel(
+        "create1",
+        wheel_base_m=0.258,
+        wheel_diameter_m=0.072,
+        counts_per_rev=508.8,
+        body_radius_m=0.165,
+    ),
+    "create2": RobotModel(
+        "create2",
+        wheel_base_m=0.235,
+        wheel_diameter_m=0.072,
+        counts_per_rev=508.8,
+        body_radius_m=0.17,
+    ),
 }
 
-SUBSTEP_S = 0.02          # integration step (world seconds), on a fixed grid
+SUBSTEP_S = 0.02  # integration step (world seconds), on a fixed grid
 #: Far from everything, steps skip the exact clearance query: the gap can shrink at most
 #: by the robot's own travel plus a moving obstacle's (a walking person's) speed.
 OBSTACLE_SPEED_MPS = 1.6
 SAFE_GAP_M = 0.05
-SLIP_PERIOD_S = 0.5       # each wheel's slip factor is redrawn this often
+SLIP_PERIOD_S = 0.5  # each wheel's slip factor is redrawn this often
 CONTACT_TOLERANCE_M = 0.003
-BOTH_BUMPERS_RAD = math.radians(15)   # a contact this close to dead ahead closes both
+BOTH_BUMPERS_RAD = math.radians(15)  # a contact this close to dead ahead closes both
 #: Poses kept for :meth:`Robot.pose_at` (one per integration step or advance): at the
 #: Create's 15 ms ticks, a second or more of world time, enough for a laser sweep that
 #: ended a little before the base last moved on.
 POSE_HISTORY = 160
 
-RobotState = namedtuple("RobotState", "t x y yaw left_counts right_counts left_travel_m "
-                                      "right_travel_m bump_left bump_right")
+RobotState = namedtuple(
+    "RobotState",
+    "t x y yaw left_counts right_counts left_travel_m right_travel_m bump_left bump_right",
+)
 
 
 class Robot:
     """A Create base in a world; see the module docstring."""
 
-    def __init__(self, world, seed=0, model="create2", slip=0.05, start=None, clock=None,
-                 obstacles=None):
+    def __init__(
+        self, world, seed=0, model="create2", slip=0.05, start=None, clock=None, obstacles=None
+    ):
         if model not in MODELS:
             raise ValueError(f"robot model must be one of {sorted(MODELS)}, got {model!r}")
         self.world = world
@@ -90,7 +103,7 @@ class Robot:
         self._wheels = (0.0, 0.0)
         self._travel = [0.0, 0.0]
         self._bumps = (False, False)
-        self._gap_bound = None    # a lower bound of the current gap, or None: compute it
+        self._gap_bound = None  # a lower bound of the current gap, or None: compute it
         self._slip_key = noise_key(self.seed, "robot", "slip")
         self._slip_cache = (None, None)
         self._lock = threading.RLock()
@@ -111,8 +124,10 @@ class Robot:
             if t is not None:
                 self.advance(t)
             limit = self.model.max_wheel_mps
-            self._wheels = (max(-limit, min(limit, float(left_mps))),
-                            max(-limit, min(limit, float(right_mps))))
+            self._wheels = (
+                max(-limit, min(limit, float(left_mps))),
+                max(-limit, min(limit, float(right_mps))),
+            )
 
     def advance(self, t):
         """Integrate motion up to world time ``t`` (never backwards)."""
@@ -201,8 +216,18 @@ class Robot:
                 self.advance(t)
             x, y, yaw = self.pose
             left, right = self.encoder_counts
-            return RobotState(self._t, x, y, yaw, left, right, self._travel[0],
-                              self._travel[1], self._bumps[0], self._bumps[1])
+            return RobotState(
+                self._t,
+                x,
+                y,
+                yaw,
+                left,
+                right,
+                self._travel[0],
+                self._travel[1],
+                self._bumps[0],
+                self._bumps[1],
+            )
 
     # ----------------------------------------------------------------- physics
 
@@ -258,7 +283,7 @@ class Robot:
             low, high = 0.0, 1.0
             first = self._moved(1.0 / 256, d_left, d_right, slip)
             if self._clearance(first[0], first[1])[0] < 0:
-                high = 0.0      # already pressed against it: the wheels stall at once
+                high = 0.0  # already pressed against it: the wheels stall at once
             for _ in range(8 if high else 0):
                 mid = (low + high) / 2
                 probe = self._moved(mid, d_left, d_right, slip)
@@ -286,5 +311,5 @@ class Robot:
         ahead = math.atan2(point[1] - y, point[0] - x) - yaw
         bearing = wrap(ahead)
         if abs(bearing) > math.pi / 2:
-            return (False, False)   # the bumper covers the front half only
+            return (False, False)  # the bumper covers the front half only
         return (bearing > -BOTH_BUMPERS_RAD, bearing < BOTH_BUMPERS_RAD)

@@ -20,7 +20,7 @@ from actimap.tools.emulators.world import World
 
 #: What the laser meets of a person (two legs) and what the robot bumps into (the body).
 LEG_RADIUS_M = 0.06
-LEG_SPREAD_M = 0.10        # each leg this far left/right of the pelvis
+LEG_SPREAD_M = 0.10  # each leg this far left/right of the pelvis
 BODY_RADIUS_M = 0.20
 #: How many recent person states are kept: the laser and the camera ask for the person at
 #: their scan or frame time twice (the robot's bumpers, then their own view).
@@ -90,8 +90,18 @@ class Simulation(DeviceLoops):
     loops are the same code in both.
     """
 
-    def __init__(self, world=None, seed=0, speed=1.0, model="create2", slip=0.05,
-                 person=None, robot_start=None, clock=None, kernel=None):
+    def __init__(
+        self,
+        world=None,
+        seed=0,
+        speed=1.0,
+        model="create2",
+        slip=0.05,
+        person=None,
+        robot_start=None,
+        clock=None,
+        kernel=None,
+    ):
         self.world = world if world is not None else World.default()
         self.seed = int(seed)
         self.kernel = kernel
@@ -103,8 +113,15 @@ class Simulation(DeviceLoops):
         # Started after planning (world time 0 = day 0), unless another process's rig
         # clock is given (SimClock.from_mapping) to follow.
         self.clock = clock if clock is not None else SimClock(speed=speed)
-        self.robot = Robot(self.world, seed=self.seed, model=model, slip=slip,
-                           start=robot_start, clock=self.clock, obstacles=self.person_body)
+        self.robot = Robot(
+            self.world,
+            seed=self.seed,
+            model=model,
+            slip=slip,
+            start=robot_start,
+            clock=self.clock,
+            obstacles=self.person_body,
+        )
         self._states = OrderedDict()
         self._states_lock = threading.Lock()
 
@@ -150,8 +167,10 @@ class Simulation(DeviceLoops):
         if state.body_activity == "lying":
             return []
         dx, dy = -math.sin(state.yaw) * LEG_SPREAD_M, math.cos(state.yaw) * LEG_SPREAD_M
-        return [(state.x + dx, state.y + dy, LEG_RADIUS_M),
-                (state.x - dx, state.y - dy, LEG_RADIUS_M)]
+        return [
+            (state.x + dx, state.y + dy, LEG_RADIUS_M),
+            (state.x - dx, state.y - dy, LEG_RADIUS_M),
+        ]
 
     def person_body(self, t):
         """The person as an obstacle for the robot at ``t``: one disc.
@@ -179,12 +198,14 @@ class Simulation(DeviceLoops):
         t = self._time(t)
         angles = np.asarray(angles_rad, dtype=float)
         n = len(angles)
-        legs = self.person_legs(t + time_increment_s * (n - 1) / 2)   # before the robot:
+        legs = self.person_legs(t + time_increment_s * (n - 1) / 2)  # before the robot:
         # its bumpers then find the person's state at hand
         bounds = np.linspace(0, n, min(SWEEP_GROUPS, n) + 1).astype(int)
-        poses = [self.robot_pose(t + time_increment_s * (a + b - 1) / 2)
-                 for a, b in zip(bounds[:-1], bounds[1:])]
-        if all(pose == poses[0] for pose in poses):   # still (or no sweep): one cast
+        poses = [
+            self.robot_pose(t + time_increment_s * (a + b - 1) / 2)
+            for a, b in zip(bounds[:-1], bounds[1:])
+        ]
+        if all(pose == poses[0] for pose in poses):  # still (or no sweep): one cast
             x, y, yaw = poses[0]
             return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
         counts = np.diff(bounds)

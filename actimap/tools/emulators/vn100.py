@@ -61,12 +61,23 @@ ASYNC_OUTPUTS = {
     10: ("VNMAG", lambda r: _fixed(r.mag_gauss, "%+07.4f")),
     11: ("VNACC", lambda r: _fixed(r.accel_mps2, "%+07.3f")),
     12: ("VNGYR", lambda r: _fixed(r.gyro_rps, "%+09.6f")),
-    14: ("VNYMR", lambda r: codec.ymr_register_values(
-        (r.yaw_deg, r.pitch_deg, r.roll_deg), r.mag_gauss, r.accel_mps2, r.gyro_rps)),
+    14: (
+        "VNYMR",
+        lambda r: codec.ymr_register_values(
+            (r.yaw_deg, r.pitch_deg, r.roll_deg), r.mag_gauss, r.accel_mps2, r.gyro_rps
+        ),
+    ),
 }
 
-FACTORY = {5: 115200, 6: 14, 7: 40, 30: (0, 0, 0, 0, 1, 1, 1),
-           75: (0, 0, 0, ()), 76: (0, 0, 0, ()), 77: (0, 0, 0, ())}
+FACTORY = {
+    5: 115200,
+    6: 14,
+    7: 40,
+    30: (0, 0, 0, 0, 1, 1, 1),
+    75: (0, 0, 0, ()),
+    76: (0, 0, 0, ()),
+    77: (0, 0, 0, ()),
+}
 READ_ONLY = (1, 2, 3, 4, 8, 27)
 
 ERR_BUFFER_OVERFLOW, ERR_CHECKSUM, ERR_COMMAND = 2, 3, 4
@@ -115,8 +126,17 @@ class Vn100Emulator:
     #: Async output is prepared this many world seconds of sentences at a time.
     CHUNK_S = 1.0
 
-    def __init__(self, sim, location, link=None, node_seed=0, powered=True, boot_s=1.0,
-                 check_baud=False, power_socket=False):
+    def __init__(
+        self,
+        sim,
+        location,
+        link=None,
+        node_seed=0,
+        powered=True,
+        boot_s=1.0,
+        check_baud=False,
+        power_socket=False,
+    ):
         self.sim = sim
         self.location = location
         self.link = sim.serial_link(link, "vn100-" + location, 115200)
@@ -127,8 +147,15 @@ class Vn100Emulator:
         self._lock = threading.RLock()
         self.saved = dict(FACTORY)
         self.regs = dict(FACTORY)
-        self.counters = dict(lines=0, errors_sent=0, garbled_bytes=0, ignored_off_bytes=0,
-                             async_sent=0, binary_sent=0, skipped_outputs=0)
+        self.counters = dict(
+            lines=0,
+            errors_sent=0,
+            garbled_bytes=0,
+            ignored_off_bytes=0,
+            async_sent=0,
+            binary_sent=0,
+            skipped_outputs=0,
+        )
         self._reader = codec.SentenceReader()
         self._powered = False
         #: time on and off (tools.emulators.energy): what the supply delivered
@@ -136,7 +163,7 @@ class Vn100Emulator:
         self._ready_at = None
         self._async_paused = False
         self._next_async = None
-        self._async_chunk = deque()   # (due t, output type, body) of the coming async outputs
+        self._async_chunk = deque()  # (due t, output type, body) of the coming async outputs
         self._next_binary = {}
         self._startup_t = 0.0
         self._thread = None
@@ -145,8 +172,9 @@ class Vn100Emulator:
         self._power_line = None
         if power_socket:
             self._tmpdir = tempfile.mkdtemp(prefix="vn100-")
-            self._power_line = LineSocket(os.path.join(self._tmpdir, "power.sock"),
-                                          self.power, name="vn100-power")
+            self._power_line = LineSocket(
+                os.path.join(self._tmpdir, "power.sock"), self.power, name="vn100-power"
+            )
         if powered:
             self.power(True)
 
@@ -257,8 +285,10 @@ class Vn100Emulator:
 
     def _sentence(self, body, baud=None):
         mode = self.regs[30][4]
-        self._send(codec.command(body, {0: codec.NO_CHECK, 2: codec.CRC16}.get(
-            mode, codec.CHECKSUM8)), baud)
+        self._send(
+            codec.command(body, {0: codec.NO_CHECK, 2: codec.CRC16}.get(mode, codec.CHECKSUM8)),
+            baud,
+        )
 
     def _input(self, data, now):
         if not self.ready(now):
@@ -373,8 +403,9 @@ class Vn100Emulator:
         if reg == 30:
             return ",".join("%d" % v for v in value)
         mode, divisor, groups, masks = value
-        return ",".join(["%d" % mode, "%d" % divisor, "%02X" % groups]
-                        + ["%04X" % m for m in masks])
+        return ",".join(
+            ["%d" % mode, "%d" % divisor, "%02X" % groups] + ["%04X" % m for m in masks]
+        )
 
     def _write_register(self, reg, fields, now):
         """Set register ``reg``; returns the port argument to echo (or None)."""
@@ -387,8 +418,11 @@ class Vn100Emulator:
             if port is not None and port not in ("1", "2"):
                 raise VnError(ERR_PARAMETER)
             value = self._int(fields[0])
-            allowed = {5: codec.BAUD_RATES, 6: (0,) + tuple(ASYNC_OUTPUTS),
-                       7: codec.OUTPUT_RATES_HZ}[reg]
+            allowed = {
+                5: codec.BAUD_RATES,
+                6: (0,) + tuple(ASYNC_OUTPUTS),
+                7: codec.OUTPUT_RATES_HZ,
+            }[reg]
             if value not in allowed:
                 raise VnError(ERR_PARAMETER)
             self.regs[reg] = value
@@ -487,9 +521,14 @@ class Vn100Emulator:
             return [person.imu(t, self.location) for t in times]
         ticks = np.array([int(round(t / TICK_S)) for t in times])
         block = imu_at(ticks * TICK_S, self.location)
-        rows = zip(block.yaw_deg.tolist(), block.pitch_deg.tolist(), block.roll_deg.tolist(),
-                   map(tuple, block.mag_gauss.tolist()), map(tuple, block.accel_mps2.tolist()),
-                   map(tuple, block.gyro_rps.tolist()))
+        rows = zip(
+            block.yaw_deg.tolist(),
+            block.pitch_deg.tolist(),
+            block.roll_deg.tolist(),
+            map(tuple, block.mag_gauss.tolist()),
+            map(tuple, block.accel_mps2.tolist()),
+            map(tuple, block.gyro_rps.tolist()),
+        )
         return [ImuReading(*row) for row in rows]
 
     def _skip_lag(self, due, now, period):
@@ -505,12 +544,16 @@ class Vn100Emulator:
         ypr = (reading.yaw_deg, reading.pitch_deg, reading.roll_deg)
         known = {
             "time_startup": int(round((t - self._startup_t) * 1e9)),
-            "yaw_pitch_roll": ypr, "angular_rate": tuple(reading.gyro_rps),
-            "accel": tuple(reading.accel_mps2), "mag": tuple(reading.mag_gauss),
-            "uncomp_accel": tuple(reading.accel_mps2), "uncomp_gyro": tuple(reading.gyro_rps),
+            "yaw_pitch_roll": ypr,
+            "angular_rate": tuple(reading.gyro_rps),
+            "accel": tuple(reading.accel_mps2),
+            "mag": tuple(reading.mag_gauss),
+            "uncomp_accel": tuple(reading.accel_mps2),
+            "uncomp_gyro": tuple(reading.gyro_rps),
             "uncomp_mag": tuple(reading.mag_gauss),
             "imu": tuple(reading.accel_mps2) + tuple(reading.gyro_rps),
-            "temp": 25.0, "pres": 101.325,
+            "temp": 25.0,
+            "pres": 101.325,
             "mag_pres": tuple(reading.mag_gauss) + (25.0, 101.325),
         }
         values = {}

@@ -159,8 +159,10 @@ class World:
         for item in self.furniture:
             person_polys.append(item.corners())
             robot_polys.extend(item.leg_polygons() if item.legged else [item.corners()])
-        self._polygons = {"robot": np.array(robot_polys, dtype=float).reshape(-1, 4, 2),
-                          "person": np.array(person_polys, dtype=float).reshape(-1, 4, 2)}
+        self._polygons = {
+            "robot": np.array(robot_polys, dtype=float).reshape(-1, 4, 2),
+            "person": np.array(person_polys, dtype=float).reshape(-1, 4, 2),
+        }
         self._segments = {}
         for body, polys in self._polygons.items():
             edges = list(self.walls) + [e for poly in polys for e in _edges(poly)]
@@ -171,8 +173,7 @@ class World:
     @classmethod
     def load(cls, path):
         """Read and check a world file; every problem is an InputError naming file and item."""
-        text = validate.read_text(path, "world file", "check the --world path",
-                                  MAX_WORLD_BYTES)
+        text = validate.read_text(path, "world file", "check the --world path", MAX_WORLD_BYTES)
         return cls.loads(text, source=str(path))
 
     @classmethod
@@ -217,8 +218,9 @@ class World:
         else:
             x, y = float(x), float(y)
             key = (x, y, angles.shape, angles.tobytes())
-        dist = self._last("raycast", key,
-                          lambda: segment_distances(self._segments["robot"], x, y, angles))
+        dist = self._last(
+            "raycast", key, lambda: segment_distances(self._segments["robot"], x, y, angles)
+        )
         for cx, cy, radius in circles:
             ox, oy = cx - x, cy - y
             along = ox * dx[:, 0] + oy * dy[:, 0]
@@ -241,8 +243,9 @@ class World:
         if pts.shape == (2,) and 0.0 < pts[0] < self.width and 0.0 < pts[1] < self.depth:
             dist, cx, cy = self._nearest_point(float(pts[0]), float(pts[1]), body)
             return np.array(dist), np.array([cx, cy])
-        dist, closest = self._last(("nearest", body), (pts.shape, pts.tobytes()),
-                                   lambda: self._nearest(pts, body))
+        dist, closest = self._last(
+            ("nearest", body), (pts.shape, pts.tobytes()), lambda: self._nearest(pts, body)
+        )
         return dist.copy(), closest.copy()
 
     def _nearest_point(self, px, py, body):
@@ -285,14 +288,24 @@ class World:
         ax, ay = seg[:, 0, 0], seg[:, 0, 1]
         abx, aby = seg[:, 1, 0] - ax, seg[:, 1, 1] - ay
         length2 = np.maximum(abx * abx + aby * aby, 1e-18)
-        edges = [(float(ax[i]), float(ay[i]), float(abx[i]), float(aby[i]), float(length2[i]))
-                 for i in np.nonzero(near_seg)[0]]
+        edges = [
+            (float(ax[i]), float(ay[i]), float(abx[i]), float(aby[i]), float(length2[i]))
+            for i in np.nonzero(near_seg)[0]
+        ]
         rectangles = []
         for poly in polygons[near_poly]:
             k = poly.shape[0]
-            rectangles.append([(float(poly[j, 0]), float(poly[j, 1]),
-                                float(poly[(j + 1) % k, 0] - poly[j, 0]),
-                                float(poly[(j + 1) % k, 1] - poly[j, 1])) for j in range(k)])
+            rectangles.append(
+                [
+                    (
+                        float(poly[j, 0]),
+                        float(poly[j, 1]),
+                        float(poly[(j + 1) % k, 0] - poly[j, 0]),
+                        float(poly[(j + 1) % k, 1] - poly[j, 1]),
+                    )
+                    for j in range(k)
+                ]
+            )
         return edges, rectangles
 
     def _nearest(self, pts, body):
@@ -312,8 +325,9 @@ class World:
         for start in range(0, len(flat), _NEAREST_BLOCK):
             part = slice(start, start + _NEAREST_BLOCK)
             near_seg, near_poly = _candidates(seg, polygons, flat[part])
-            dist[part], closest[part] = self._nearest_block(flat[part], seg[near_seg],
-                                                            polygons[near_poly])
+            dist[part], closest[part] = self._nearest_block(
+                flat[part], seg[near_seg], polygons[near_poly]
+            )
         return dist.reshape(pts.shape[:-1]), closest.reshape(pts.shape)
 
     def _nearest_block(self, flat, seg, polygons):
@@ -322,8 +336,9 @@ class World:
         ax, ay = seg[:, 0, 0], seg[:, 0, 1]
         abx, aby = seg[:, 1, 0] - ax, seg[:, 1, 1] - ay
         px, py = flat[:, 0:1], flat[:, 1:2]
-        frac = np.clip(((px - ax) * abx + (py - ay) * aby)
-                       / np.maximum(abx * abx + aby * aby, 1e-18), 0.0, 1.0)
+        frac = np.clip(
+            ((px - ax) * abx + (py - ay) * aby) / np.maximum(abx * abx + aby * aby, 1e-18), 0.0, 1.0
+        )
         cx, cy = ax + frac * abx, ay + frac * aby
         dx, dy = px - cx, py - cy
         dist_all = np.sqrt(dx * dx + dy * dy)
@@ -331,8 +346,12 @@ class World:
         rows = np.arange(len(flat))
         dist = dist_all[rows, which]
         closest = np.stack([cx[rows, which], cy[rows, which]], axis=-1)
-        inside = ~((flat[:, 0] > 0) & (flat[:, 0] < self.width)
-                   & (flat[:, 1] > 0) & (flat[:, 1] < self.depth))
+        inside = ~(
+            (flat[:, 0] > 0)
+            & (flat[:, 0] < self.width)
+            & (flat[:, 1] > 0)
+            & (flat[:, 1] < self.depth)
+        )
         inside |= _inside_any(polygons, flat)
         return np.where(inside, 0.0, dist), closest
 
@@ -394,7 +413,7 @@ def _inside_any(polygons, points):
         return np.zeros(len(points), dtype=bool)
     px, py = points[:, 0:1], points[:, 1:2]
     inside = np.ones((len(points), len(polygons)), dtype=bool)
-    for k in range(polygons.shape[1]):           # one edge of every rectangle at a time
+    for k in range(polygons.shape[1]):  # one edge of every rectangle at a time
         a = polygons[:, k]
         e = polygons[:, (k + 1) % polygons.shape[1]] - a
         inside &= e[:, 0] * (py - a[:, 1]) - e[:, 1] * (px - a[:, 0]) >= 0
@@ -483,8 +502,9 @@ class _Parser:
 
     def count(self, item, items, most):
         if len(items) > most:
-            self.fail(item, f"{len(items)} entries, the most a world may have is {most} "
-                            "(docs/limits.md)")
+            self.fail(
+                item, f"{len(items)} entries, the most a world may have is {most} (docs/limits.md)"
+            )
 
     def yaw(self, item, value):
         return math.radians(self.number(item, value, -MAX_YAW_DEG, MAX_YAW_DEG))
@@ -500,21 +520,38 @@ class _Parser:
         if not isinstance(data.get("description", ""), str):
             self.fail("description", "expected a string")
         width, depth, interior = self.room(data["room"])
-        outline = [((0.0, 0.0), (width, 0.0)), ((width, 0.0), (width, depth)),
-                   ((width, depth), (0.0, depth)), ((0.0, depth), (0.0, 0.0))]
+        outline = [
+            ((0.0, 0.0), (width, 0.0)),
+            ((width, 0.0), (width, depth)),
+            ((width, depth), (0.0, depth)),
+            ((0.0, depth), (0.0, 0.0)),
+        ]
         furniture = self.furniture(data["furniture"], width, depth, interior)
         script = self.script(data["script"], furniture)
-        person_start = self.start("person", data.get("person"), width, depth,
-                                  default=(width / 2, depth / 2, 0.0))
-        robot_start = self.start("robot", data.get("robot"), width, depth,
-                                 default=(width / 2, depth / 2, 0.0))
-        world = World(width=width, depth=depth, walls=outline + interior, furniture=furniture,
-                      script=script, person_start=person_start, robot_start=robot_start,
-                      name=name, source=self.source)
+        person_start = self.start(
+            "person", data.get("person"), width, depth, default=(width / 2, depth / 2, 0.0)
+        )
+        robot_start = self.start(
+            "robot", data.get("robot"), width, depth, default=(width / 2, depth / 2, 0.0)
+        )
+        world = World(
+            width=width,
+            depth=depth,
+            walls=outline + interior,
+            furniture=furniture,
+            script=script,
+            person_start=person_start,
+            robot_start=robot_start,
+            name=name,
+            source=self.source,
+        )
         for who, pose in (("person", person_start), ("robot", robot_start)):
             if world.clearance(pose[:2], body=who) < START_CLEARANCE_M:
-                self.fail(f"[{who}] start", f"({pose[0]}, {pose[1]}) is inside or within "
-                                            f"{START_CLEARANCE_M} m of a wall or furniture")
+                self.fail(
+                    f"[{who}] start",
+                    f"({pose[0]}, {pose[1]}) is inside or within "
+                    f"{START_CLEARANCE_M} m of a wall or furniture",
+                )
         return world
 
     def room(self, room):
@@ -546,34 +583,49 @@ class _Parser:
         items = []
         for i, table in enumerate(raw):
             label = f"furniture[{i}]"
-            self.keys(label, table, _FURNITURE_KEYS,
-                      required=("type", "x", "y", "width", "depth"))
+            self.keys(label, table, _FURNITURE_KEYS, required=("type", "x", "y", "width", "depth"))
             kind = table["type"]
             if not isinstance(kind, str) or kind not in FURNITURE_TYPES:
-                self.fail(label, f"unknown furniture type {validate.show(kind)} "
-                                 f"(known: {', '.join(FURNITURE_TYPES)})")
+                self.fail(
+                    label,
+                    f"unknown furniture type {validate.show(kind)} "
+                    f"(known: {', '.join(FURNITURE_TYPES)})",
+                )
             name = self.text(f"{label} name", table.get("name", kind))
             label = f"furniture[{i}] {name!r}"
             if any(other.name == name for other in items):
                 self.fail(label, "name used twice; give each piece its own name")
-            item = Furniture(type=kind, name=name,
-                             x=self.number(f"{label} x", table["x"]),
-                             y=self.number(f"{label} y", table["y"]),
-                             yaw=self.yaw(f"{label} yaw", table.get("yaw", 0.0)),
-                             width=self.number(f"{label} width", table["width"],
-                                               0.0, MAX_FURNITURE_M, above_low=True),
-                             depth=self.number(f"{label} depth", table["depth"],
-                                               0.0, MAX_FURNITURE_M, above_low=True))
+            item = Furniture(
+                type=kind,
+                name=name,
+                x=self.number(f"{label} x", table["x"]),
+                y=self.number(f"{label} y", table["y"]),
+                yaw=self.yaw(f"{label} yaw", table.get("yaw", 0.0)),
+                width=self.number(
+                    f"{label} width", table["width"], 0.0, MAX_FURNITURE_M, above_low=True
+                ),
+                depth=self.number(
+                    f"{label} depth", table["depth"], 0.0, MAX_FURNITURE_M, above_low=True
+                ),
+            )
             corners = item.corners()
             tol = TOUCH_TOLERANCE_M
-            if (corners[:, 0].min() < -tol or corners[:, 1].min() < -tol
-                    or corners[:, 0].max() > width + tol or corners[:, 1].max() > depth + tol):
+            if (
+                corners[:, 0].min() < -tol
+                or corners[:, 1].min() < -tol
+                or corners[:, 0].max() > width + tol
+                or corners[:, 1].max() > depth + tol
+            ):
                 self.fail(label, f"footprint reaches outside the {width} x {depth} m room")
             lo, hi = corners.min(axis=0) - tol, corners.max(axis=0) + tol
             for j, (a, b) in enumerate(walls):
-                if (max(a[0], b[0]) < lo[0] or min(a[0], b[0]) > hi[0]
-                        or max(a[1], b[1]) < lo[1] or min(a[1], b[1]) > hi[1]):
-                    continue    # the wall's box misses the footprint's: it cannot cross it
+                if (
+                    max(a[0], b[0]) < lo[0]
+                    or min(a[0], b[0]) > hi[0]
+                    or max(a[1], b[1]) < lo[1]
+                    or min(a[1], b[1]) > hi[1]
+                ):
+                    continue  # the wall's box misses the footprint's: it cannot cross it
                 if _polygon_crosses_segment(corners, a, b):
                     self.fail(label, f"goes through wall [room] walls[{j}] {a}-{b}")
             for other in items:
@@ -592,29 +644,40 @@ class _Parser:
             self.keys(label, table, _STEP_KEYS, required=("activity", "furniture", "duration_s"))
             activity = table["activity"]
             if not isinstance(activity, str) or activity not in DAILY_ACTIVITIES:
-                self.fail(label, f"unknown activity {validate.show(activity)} "
-                                 f"(known: {', '.join(DAILY_ACTIVITIES)})")
+                self.fail(
+                    label,
+                    f"unknown activity {validate.show(activity)} "
+                    f"(known: {', '.join(DAILY_ACTIVITIES)})",
+                )
             ref = table["furniture"]
             if isinstance(ref, bool) or not isinstance(ref, (int, str)):
                 self.fail(label, f"furniture must be an index or a name, got {validate.show(ref)}")
             if isinstance(ref, int):
                 if not 0 <= ref < len(furniture):
-                    self.fail(label, f"furniture index {ref} does not exist "
-                                     f"(there are {len(furniture)} pieces, 0-{len(furniture) - 1})")
+                    self.fail(
+                        label,
+                        f"furniture index {ref} does not exist "
+                        f"(there are {len(furniture)} pieces, 0-{len(furniture) - 1})",
+                    )
                 index = ref
             else:
                 names = [item.name for item in furniture]
                 if ref not in names:
-                    self.fail(label, f"furniture {ref!r} does not exist "
-                                     f"(known: {', '.join(names)})")
+                    self.fail(
+                        label, f"furniture {ref!r} does not exist (known: {', '.join(names)})"
+                    )
                 index = names.index(ref)
-            duration = self.number(f"{label} duration_s", table["duration_s"], 0.0, MAX_STEP_S,
-                                   above_low=True)
+            duration = self.number(
+                f"{label} duration_s", table["duration_s"], 0.0, MAX_STEP_S, above_low=True
+            )
             steps.append(ScriptStep(activity=activity, furniture_index=index, duration_s=duration))
         total = sum(step.duration_s for step in steps)
         if total > MAX_SCRIPT_S:
-            self.fail("script", f"the steps last {total:g} s in all, more than the "
-                                f"{MAX_SCRIPT_S:g} s (a day) a script may last; shorten them")
+            self.fail(
+                "script",
+                f"the steps last {total:g} s in all, more than the "
+                f"{MAX_SCRIPT_S:g} s (a day) a script may last; shorten them",
+            )
         return steps
 
     def start(self, who, table, width, depth, default):

@@ -69,22 +69,62 @@ BAUD_CODES = {0: 1200, 1: 2400, 2: 4800, 3: 9600, 4: 19200, 5: 38400, 6: 57600, 
 
 #: AT parameter -> (bytes in an API response, valid range or None for any value).
 NUMERIC_PARAMS = {
-    "AP": (1, range(0, 3)), "BD": (4, None), "MY": (2, range(0, 0x10000)),
-    "SH": (4, None), "SL": (4, None), "NP": (2, None), "SM": (1, (0, 1, 2, 4, 5)),
-    "CH": (1, range(0x0B, 0x1B)), "ID": (2, range(0, 0x10000)), "HV": (2, None),
-    "VR": (2, None), "CE": (1, range(0, 2)), "DH": (4, range(0, 1 << 32)),
-    "DL": (4, range(0, 1 << 32)), "GT": (2, range(2, 0x10000)), "CT": (2, range(2, 0x10000)),
-    "RO": (1, range(0, 256)), "DB": (1, None), "PL": (1, range(0, 5)),
-    "MM": (1, range(0, 4)), "RR": (1, range(0, 7)), "A1": (1, range(0, 16)),
-    "A2": (1, range(0, 16)), "SP": (2, range(0, 0x10000)), "ST": (2, range(1, 0x10000)),
+    "AP": (1, range(0, 3)),
+    "BD": (4, None),
+    "MY": (2, range(0, 0x10000)),
+    "SH": (4, None),
+    "SL": (4, None),
+    "NP": (2, None),
+    "SM": (1, (0, 1, 2, 4, 5)),
+    "CH": (1, range(0x0B, 0x1B)),
+    "ID": (2, range(0, 0x10000)),
+    "HV": (2, None),
+    "VR": (2, None),
+    "CE": (1, range(0, 2)),
+    "DH": (4, range(0, 1 << 32)),
+    "DL": (4, range(0, 1 << 32)),
+    "GT": (2, range(2, 0x10000)),
+    "CT": (2, range(2, 0x10000)),
+    "RO": (1, range(0, 256)),
+    "DB": (1, None),
+    "PL": (1, range(0, 5)),
+    "MM": (1, range(0, 4)),
+    "RR": (1, range(0, 7)),
+    "A1": (1, range(0, 16)),
+    "A2": (1, range(0, 16)),
+    "SP": (2, range(0, 0x10000)),
+    "ST": (2, range(1, 0x10000)),
 }
 READ_ONLY = {"SH", "SL", "NP", "HV", "VR", "DB"}
 #: Commands that act rather than hold a value.
 ACTIONS = {"WR", "RE", "AC", "CN", "FR"}
 
-FACTORY = {"AP": 0, "BD": 3, "MY": 0, "SM": 0, "CH": 0x0C, "ID": 0x3332, "CE": 0,
-           "DH": 0, "DL": 0, "GT": 0x3E8, "CT": 0x64, "RO": 3, "NP": 100, "HV": 0x1746,
-           "VR": 0x10EF, "DB": 0, "PL": 4, "MM": 0, "RR": 0, "A1": 0, "A2": 0, "NI": " ", "SP": 0, "ST": 0x1388}
+FACTORY = {
+    "AP": 0,
+    "BD": 3,
+    "MY": 0,
+    "SM": 0,
+    "CH": 0x0C,
+    "ID": 0x3332,
+    "CE": 0,
+    "DH": 0,
+    "DL": 0,
+    "GT": 0x3E8,
+    "CT": 0x64,
+    "RO": 3,
+    "NP": 100,
+    "HV": 0x1746,
+    "VR": 0x10EF,
+    "DB": 0,
+    "PL": 4,
+    "MM": 0,
+    "RR": 0,
+    "A1": 0,
+    "A2": 0,
+    "NI": " ",
+    "SP": 0,
+    "ST": 0x1388,
+}
 #: the coordinator as set once in XCTU: SP = 10 s keeps a held message 25 s, past a
 #: sleeping node's heartbeat; ST = 1 ms: a node radio is awake only around its own
 #: transmissions, so everything for it is held for its next poll (docs/protocol.md §2).
@@ -124,7 +164,7 @@ class BurstLoss:
     def __init__(self, probability: float, burst: float | None, rng: random.Random) -> None:
         self.enter, self.leave = self.rates(probability, burst)
         self.rng = rng
-        self.bad = rng.random() < probability    # the chain starts in its long-run state
+        self.bad = rng.random() < probability  # the chain starts in its long-run state
 
     @staticmethod
     def rates(probability: float, burst: float | None) -> tuple[float, float]:
@@ -138,11 +178,13 @@ class BurstLoss:
             raise ValueError(f"a mean burst is at least 1 frame, got {burst!r}")
         leave = 1.0 - probability if burst is None else 1.0 / burst
         enter = probability * leave / (1.0 - probability)
-        if burst is not None and enter > 1.0 + 1e-9:    # without a burst enter == probability
-            raise ValueError(f"a loss of {probability:g} cannot come in bursts of {burst:g} "
-                             f"frames on average: with that burst the loss is at most "
-                             f"{burst / (burst + 1):.4g} (or 1); raise burst or lower the "
-                             "probability")
+        if burst is not None and enter > 1.0 + 1e-9:  # without a burst enter == probability
+            raise ValueError(
+                f"a loss of {probability:g} cannot come in bursts of {burst:g} "
+                f"frames on average: with that burst the loss is at most "
+                f"{burst / (burst + 1):.4g} (or 1); raise burst or lower the "
+                "probability"
+            )
         return min(enter, 1.0), leave
 
     def lost(self) -> bool:
@@ -163,8 +205,9 @@ class HeldFrame(NamedTuple):
 class XBeeRadio:
     """One module: its settings, its UART (a pty) and its modes.  Driven by the network."""
 
-    def __init__(self, network, name, sl, settings, link=None, rssi_dbm=-45,
-                 check_baud=False, seed=0):
+    def __init__(
+        self, network, name, sl, settings, link=None, rssi_dbm=-45, check_baud=False, seed=0
+    ):
         self.network = network
         self.name = name
         self.saved = dict(FACTORY, SH=SH_DIGI, SL=sl)
@@ -183,9 +226,19 @@ class XBeeRadio:
         #: frames held for it (on the coordinator's side): [(expiry t, deliver), ...]
         self.held = []
         self.meter = StateMeter("xbee", "receiving", network.sim.clock.now())
-        self.counters = dict(uart_frames=0, bad_uart_bytes=0, lost_asleep_uart_bytes=0,
-                             tx=0, rx=0, lost_asleep_rx=0, baud_garbled_bytes=0,
-                             unsupported_frames=0, polls=0, held=0, purged=0)
+        self.counters = dict(
+            uart_frames=0,
+            bad_uart_bytes=0,
+            lost_asleep_uart_bytes=0,
+            tx=0,
+            rx=0,
+            lost_asleep_rx=0,
+            baud_garbled_bytes=0,
+            unsupported_frames=0,
+            polls=0,
+            held=0,
+            purged=0,
+        )
         self._reset_uart(0.0)
 
     # -- identity and state ------------------------------------------------------------
@@ -338,8 +391,9 @@ class XBeeRadio:
             if not name:
                 replies.append("OK")
                 continue
-            status, value = self.execute(name, param.encode() if name == "NI" else param,
-                                         now, text=True)
+            status, value = self.execute(
+                name, param.encode() if name == "NI" else param, now, text=True
+            )
             if status != AT_OK:
                 return "ERROR"
             replies.append(value if value is not None else "OK")
@@ -397,8 +451,9 @@ class XBeeRadio:
     def _restarted(self, now):
         self._reset_uart(now)
         if self.settings["AP"]:
-            self.uart_out(codec.encode(codec.modem_status(MODEM_HARDWARE_RESET),
-                                       self.settings["AP"] == 2))
+            self.uart_out(
+                codec.encode(codec.modem_status(MODEM_HARDWARE_RESET), self.settings["AP"] == 2)
+            )
 
     # -- API frames ----------------------------------------------------------------------
     def _api_frame(self, frame_data, now):
@@ -416,19 +471,22 @@ class XBeeRadio:
             command = bytes(frame.command).decode("ascii", "replace").upper()
             status, value = self.execute(command, frame.parameter, now)
             if frame.frame_id:
-                response = codec.at_response(frame.frame_id, frame.command, status,
-                                             value or b"")
-                self.network.after(now + self.network.response_delay_s(),
-                                   lambda t: self.api_out(response))
+                response = codec.at_response(frame.frame_id, frame.command, status, value or b"")
+                self.network.after(
+                    now + self.network.response_delay_s(), lambda t: self.api_out(response)
+                )
         elif kind == codec.TX64:
-            self.network.transmit(self, "64", frame.dest64, frame.data, frame.frame_id,
-                                  frame.options, "tx", now)
+            self.network.transmit(
+                self, "64", frame.dest64, frame.data, frame.frame_id, frame.options, "tx", now
+            )
         elif kind == codec.TX16:
-            self.network.transmit(self, "16", frame.dest16, frame.data, frame.frame_id,
-                                  frame.options, "tx", now)
+            self.network.transmit(
+                self, "16", frame.dest16, frame.data, frame.frame_id, frame.options, "tx", now
+            )
         elif kind == codec.TRANSMIT_REQUEST:
-            self.network.transmit(self, "64", frame.dest64, frame.data, frame.frame_id,
-                                  frame.options, "request", now)
+            self.network.transmit(
+                self, "64", frame.dest64, frame.data, frame.frame_id, frame.options, "request", now
+            )
         else:
             self.counters["unsupported_frames"] += 1
 
@@ -472,9 +530,19 @@ class XBeeNetworkEmulator:
     TICK_WALL_S = 0.002
     IDLE_WALL_S = 0.05
 
-    def __init__(self, sim, nodes=(1, 2, 3), loss=0.0, latency_s=0.004, jitter_s=0.0,
-                 seed=0, coordinator=None, coordinator_link=None, check_baud=True,
-                 sleep_sockets=False):
+    def __init__(
+        self,
+        sim,
+        nodes=(1, 2, 3),
+        loss=0.0,
+        latency_s=0.004,
+        jitter_s=0.0,
+        seed=0,
+        coordinator=None,
+        coordinator_link=None,
+        check_baud=True,
+        sleep_sockets=False,
+    ):
         self.sim = sim
         self.loss = loss
         self.latency_s = latency_s
@@ -483,21 +551,31 @@ class XBeeNetworkEmulator:
         self._events = []
         self._event_ids = itertools.count()
         self._wakeup = sim.event()
-        self.coordinator = XBeeRadio(self, "coordinator", 0x40B00000,
-                                     dict(COORDINATOR, **(coordinator or {})),
-                                     link=coordinator_link, check_baud=check_baud,
-                                     seed=seed * 1000 + 999)
+        self.coordinator = XBeeRadio(
+            self,
+            "coordinator",
+            0x40B00000,
+            dict(COORDINATOR, **(coordinator or {})),
+            link=coordinator_link,
+            check_baud=check_baud,
+            seed=seed * 1000 + 999,
+        )
         self.radios = {}
         for index, node in enumerate(nodes):
             spec = dict(node) if isinstance(node, dict) else {"node_id": node}
             node_id = spec.pop("node_id")
             link = spec.pop("link", None)
             rssi = spec.pop("rssi_dbm", -45 - 5 * index)
-            self.radios[node_id] = XBeeRadio(self, "node %d" % node_id, 0x40B00001 + index,
-                                             spec, link=link, rssi_dbm=rssi,
-                                             seed=seed * 1000 + index)
-        self.stats = dict(sent=0, delivered=0, lost=0, lost_asleep=0, unreachable=0,
-                          burst_lost=0)
+            self.radios[node_id] = XBeeRadio(
+                self,
+                "node %d" % node_id,
+                0x40B00001 + index,
+                spec,
+                link=link,
+                rssi_dbm=rssi,
+                seed=seed * 1000 + index,
+            )
+        self.stats = dict(sent=0, delivered=0, lost=0, lost_asleep=0, unreachable=0, burst_lost=0)
         #: node id -> the BurstLoss models on that node's link (a fault's, while it lasts)
         self.burst_losses = {}
         self._node_of = {radio: node_id for node_id, radio in self.radios.items()}
@@ -508,8 +586,10 @@ class XBeeNetworkEmulator:
             for node_id in self.radios:
                 path = os.path.join(self._tmpdir, "sleep%d.sock" % node_id)
                 self._sleep_lines[node_id] = LineSocket(
-                    path, lambda high, n=node_id: self._pin_from_socket(n, high),
-                    name="xbee-sleep-%d" % node_id)
+                    path,
+                    lambda high, n=node_id: self._pin_from_socket(n, high),
+                    name="xbee-sleep-%d" % node_id,
+                )
         self._threads = []
         self._running = False
 
@@ -580,8 +660,11 @@ class XBeeNetworkEmulator:
             if asserted:
                 radio.transparent.clear()
             radio.metered(now)
-            if woke and radio.settings["SM"] in WAKE_S \
-                    and radio.settings["A1"] & A1_POLL_ON_PIN_WAKE:
+            if (
+                woke
+                and radio.settings["SM"] in WAKE_S
+                and radio.settings["A1"] & A1_POLL_ON_PIN_WAKE
+            ):
                 self.after(radio.awake_at, lambda t: self._poll(radio, t))
 
     def _pin_from_socket(self, node_id, asserted):
@@ -603,7 +686,7 @@ class XBeeNetworkEmulator:
         """An end device's data request: the coordinator sends what it holds for it; the
         radio stays awake until the last of it has landed."""
         if radio.asleep(now):
-            return                                   # slept again before it was awake
+            return  # slept again before it was awake
         radio.counters["polls"] += 1
         radio.on_air(air_time_s(POLL_BYTES))
         radio.heard_t = now
@@ -617,8 +700,7 @@ class XBeeNetworkEmulator:
 
     def _indirect(self, sender, targets, broadcast):
         """The one sleeping end device a coordinator holds this frame for, or None."""
-        if broadcast or len(targets) != 1 or not sender.settings["CE"] \
-                or not sender.settings["SP"]:
+        if broadcast or len(targets) != 1 or not sender.settings["CE"] or not sender.settings["SP"]:
             return None
         radio = targets[0]
         if radio.settings["SM"] not in WAKE_S:
@@ -704,23 +786,28 @@ class XBeeNetworkEmulator:
     def _burst_lost(self, sender, targets):
         """Whether a burst-loss model of a node link this frame crosses loses it (each
         model on those links draws once per frame, so its chain sees every frame)."""
-        nodes = sorted({self._node_of[radio] for radio in (sender, *targets)
-                        if radio in self._node_of})
+        nodes = sorted(
+            {self._node_of[radio] for radio in (sender, *targets) if radio in self._node_of}
+        )
         draws = [model.lost() for node_id in nodes for model in self.burst_losses.get(node_id, ())]
         return any(draws)
 
     def _destinations(self, sender, mode, address):
-        broadcast = (address == codec.BROADCAST16 if mode == "16"
-                     else address == codec.BROADCAST64)
+        broadcast = address == codec.BROADCAST16 if mode == "16" else address == codec.BROADCAST64
         found = []
         for radio in self.all_radios():
             if radio is sender:
                 continue
-            if (radio.settings["CH"], radio.settings["ID"]) != (sender.settings["CH"],
-                                                                sender.settings["ID"]):
+            if (radio.settings["CH"], radio.settings["ID"]) != (
+                sender.settings["CH"],
+                sender.settings["ID"],
+            ):
                 continue
-            if broadcast or (mode == "16" and radio.settings["MY"] == address) or (
-                    mode == "64" and radio.address64 == address):
+            if (
+                broadcast
+                or (mode == "16" and radio.settings["MY"] == address)
+                or (mode == "64" and radio.address64 == address)
+            ):
                 found.append(radio)
         return found, broadcast
 
@@ -757,8 +844,10 @@ class XBeeNetworkEmulator:
             if delivered:
                 self.stats["delivered"] += 1
             status = codec.TX_STATUS_SUCCESS if delivered or not acked else codec.TX_STATUS_NO_ACK
-            sender.on_air(air_time_s(len(data)) * (1 if status == codec.TX_STATUS_SUCCESS
-                                                   or not acked else 1 + MAC_RETRIES))
+            sender.on_air(
+                air_time_s(len(data))
+                * (1 if status == codec.TX_STATUS_SUCCESS or not acked else 1 + MAC_RETRIES)
+            )
             self._status(sender, frame_id, kind, status)
 
         held_for = self._indirect(sender, targets, broadcast)

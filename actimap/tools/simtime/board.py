@@ -72,9 +72,16 @@ class SimBoard:
 
     name = "sim"
 
-    def __init__(self, kernel: Kernel, vn100_line: SimLine, xbee_line: SimLine,
-                 adxl362: Adxl362, vn_power: Callable[[bool], None],
-                 xbee_sleep_rq: Callable[[bool], None], battery_mv: int = 3900) -> None:
+    def __init__(
+        self,
+        kernel: Kernel,
+        vn100_line: SimLine,
+        xbee_line: SimLine,
+        adxl362: Adxl362,
+        vn_power: Callable[[bool], None],
+        xbee_sleep_rq: Callable[[bool], None],
+        battery_mv: int = 3900,
+    ) -> None:
         self.kernel = kernel
         self._vn = HostEnd(vn100_line)
         self._xb = HostEnd(xbee_line)
@@ -99,8 +106,8 @@ class SimBoard:
         vn100_line.host.on_data = lambda: self._received("vn100", vn100_line, VN100_RXBUF)
         xbee_line.host.on_data = lambda: self._received("xbee", xbee_line, XBEE_RXBUF)
         adxl362.advance(kernel.now)
-        self._pin = adxl362.line_levels() & 1       # INT1's level now
-        self.int1 = self._pin                       # ... as the firmware last read it
+        self._pin = adxl362.line_levels() & 1  # INT1's level now
+        self.int1 = self._pin  # ... as the firmware last read it
         self._edge = False
         self._watch: Timer | None = None
         self._arm()

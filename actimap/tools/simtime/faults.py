@@ -52,6 +52,7 @@ class FaultTarget(Protocol):
     def stall_agent(self, seconds: float) -> None:
         """Hold the agent's pipeline for ``seconds`` of world time."""
 
+
 #: Limits (docs/faults.md): a fault file is a short list written by hand or by a script.
 MAX_FILE_BYTES = 256 * 1024
 MAX_FAULTS = 1000
@@ -81,17 +82,21 @@ Schedule = tuple[Action, Action | None, float | None]
 def _choice(options: tuple[str, ...]) -> Callable[[object], str]:
     def check(value: object) -> str:
         if not isinstance(value, str) or value not in options:
-            raise validate.Invalid(f"expected one of {', '.join(options)}, "
-                                   f"got {validate.show(value)}")
+            raise validate.Invalid(
+                f"expected one of {', '.join(options)}, got {validate.show(value)}"
+            )
         return value
+
     return check
 
 
 def _node(value: object) -> int:
     node_id = validate.number(value, -math.inf, math.inf, integer=True)
     if node_id not in NODE_IDS:
-        raise validate.Invalid(f"expected a node id of the rig "
-                               f"({', '.join(map(str, NODE_IDS))}), got {validate.show(value)}")
+        raise validate.Invalid(
+            f"expected a node id of the rig "
+            f"({', '.join(map(str, NODE_IDS))}), got {validate.show(value)}"
+        )
     return node_id
 
 
@@ -110,24 +115,36 @@ def _time(value: object) -> float:
 #: kind -> parameter -> (check, default).  ``t0``/``t1`` are every kind's but a reboot's,
 #: which happens at ``t0`` and lasts ``off_s``, and a node loss's, which is for good.
 PARAMETERS: dict[str, dict[str, tuple[Callable[[object], Any], Any]]] = {
-    "radio_loss": {"node": (_node, None), "probability": (_fraction, REQUIRED),
-                   "burst": (lambda v: float(validate.number(v, 1.0, MAX_BURST_FRAMES)), None)},
-    "corrupt": {"link": (_choice(LINKS), REQUIRED),
-                "bytes_per_s": (_positive(MAX_BYTES_PER_S), REQUIRED)},
+    "radio_loss": {
+        "node": (_node, None),
+        "probability": (_fraction, REQUIRED),
+        "burst": (lambda v: float(validate.number(v, 1.0, MAX_BURST_FRAMES)), None),
+    },
+    "corrupt": {
+        "link": (_choice(LINKS), REQUIRED),
+        "bytes_per_s": (_positive(MAX_BYTES_PER_S), REQUIRED),
+    },
     "unplug": {"device": (_choice(DEVICES), REQUIRED)},
     "reboot": {"node": (_node, REQUIRED), "off_s": (_positive(MAX_OFF_S), 1.0)},
     "node_loss": {"node": (_node, REQUIRED)},
     "camera_drop": {"fraction": (_fraction, REQUIRED)},
-    "pipeline_stall": {"seconds": (_positive(MAX_STALL_S), REQUIRED),
-                       "every": (_positive(MAX_T_S), REQUIRED)},
+    "pipeline_stall": {
+        "seconds": (_positive(MAX_STALL_S), REQUIRED),
+        "every": (_positive(MAX_T_S), REQUIRED),
+    },
 }
 WINDOW_KEYS = ("t0", "t1")
 
 #: Kinds that hold one setting of one target: two of them at once on the same target
 #: would fight (the first's end undoing the second), so their windows may not overlap.
 #: kind -> the parameter naming the target (None: the rig has one).
-EXCLUSIVE = {"unplug": "device", "corrupt": "link", "camera_drop": None, "reboot": "node",
-             "node_loss": "node"}
+EXCLUSIVE = {
+    "unplug": "device",
+    "corrupt": "link",
+    "camera_drop": None,
+    "reboot": "node",
+    "node_loss": "node",
+}
 #: Kinds that happen once at ``t0`` and take no ``t1``.
 NO_T1 = ("reboot", "node_loss")
 
@@ -157,24 +174,33 @@ def _fault(index: int, table: object) -> Fault:
     """``table`` (the file's ``fault[index]``) checked and completed, or _Problem."""
     where = f"fault[{index}]"
     if not isinstance(table, dict):
-        raise _Problem(f"{where}: expected a [[fault]] table with a kind, got "
-                       f"{validate.show(table)}")
+        raise _Problem(
+            f"{where}: expected a [[fault]] table with a kind, got {validate.show(table)}"
+        )
     kind = table.get("kind", REQUIRED)
     if kind is REQUIRED:
         raise _Problem(f"{where}: needs a kind (one of {', '.join(PARAMETERS)})")
     if not isinstance(kind, str) or kind not in PARAMETERS:
-        raise _Problem(f"{where}: unknown kind {validate.show(kind)} "
-                       f"(kinds: {', '.join(PARAMETERS)})")
+        raise _Problem(
+            f"{where}: unknown kind {validate.show(kind)} (kinds: {', '.join(PARAMETERS)})"
+        )
     where = f"{where} {kind!r}"
     spec = PARAMETERS[kind]
     allowed = [*spec, "t0"] + (["t1"] if kind not in NO_T1 else [])
     for key in table:
         if key != "kind" and key not in allowed:
-            hint = {"reboot": "; a reboot lasts off_s",
-                    "node_loss": "; a lost node stays lost (a reboot comes back)"}.get(
-                        kind, "") if key == "t1" else ""
-            raise _Problem(f"{where}: unknown key {validate.show(key)} (a {kind} takes: "
-                           f"{', '.join(allowed)}){hint}")
+            hint = (
+                {
+                    "reboot": "; a reboot lasts off_s",
+                    "node_loss": "; a lost node stays lost (a reboot comes back)",
+                }.get(kind, "")
+                if key == "t1"
+                else ""
+            )
+            raise _Problem(
+                f"{where}: unknown key {validate.show(key)} (a {kind} takes: "
+                f"{', '.join(allowed)}){hint}"
+            )
     params = {}
     for key, (check, default) in spec.items():
         if key not in table:
@@ -197,16 +223,20 @@ def _fault(index: int, table: object) -> Fault:
     if kind == "reboot":
         t1 = t0 + params["off_s"]
     elif t1 <= t0:
-        raise _Problem(f"{where}: t1 ({t1:g}) is not after t0 ({t0:g}); give a window "
-                       "with t1 > t0, or leave t1 out for the rest of the run")
+        raise _Problem(
+            f"{where}: t1 ({t1:g}) is not after t0 ({t0:g}); give a window "
+            "with t1 > t0, or leave t1 out for the rest of the run"
+        )
     if kind == "radio_loss":
         try:
             BurstLoss.rates(params["probability"], params["burst"])
         except ValueError as err:
             raise _Problem(f"{where}: {err}") from None
     if kind == "pipeline_stall" and params["seconds"] >= params["every"]:
-        raise _Problem(f"{where}: a stall of {params['seconds']:g} s every "
-                       f"{params['every']:g} s never ends; make seconds < every")
+        raise _Problem(
+            f"{where}: a stall of {params['seconds']:g} s every "
+            f"{params['every']:g} s never ends; make seconds < every"
+        )
     return Fault(index, kind, t0, t1, params)
 
 
@@ -214,16 +244,17 @@ def _overlaps(faults: list[Fault]) -> list[str]:
     """A problem line for each exclusive fault whose window overlaps an earlier one's."""
     problems = []
     last: dict[tuple[str, Any], Fault] = {}
-    for fault in sorted((f for f in faults if f.kind in EXCLUSIVE),
-                        key=lambda f: (f.t0, f.index)):
+    for fault in sorted((f for f in faults if f.kind in EXCLUSIVE), key=lambda f: (f.t0, f.index)):
         key = EXCLUSIVE[fault.kind]
         target = (fault.kind, fault.params[key] if key else None)
         other = last.get(target)
         if other is not None and fault.t0 < other.t1:
             what = f" on {key} {fault.params[key]!r}" if key else ""
-            problems.append(f"{fault.label}: overlaps {other.label}{what} "
-                            f"(from t0 = {fault.t0:g} s, before that one ends at "
-                            f"{other.t1:g} s); give them windows that do not overlap")
+            problems.append(
+                f"{fault.label}: overlaps {other.label}{what} "
+                f"(from t0 = {fault.t0:g} s, before that one ends at "
+                f"{other.t1:g} s); give them windows that do not overlap"
+            )
         if other is None or fault.t1 > other.t1:
             last[target] = fault
     return problems
@@ -241,8 +272,7 @@ class FaultPlan:
     @classmethod
     def load(cls, path: str | os.PathLike) -> FaultPlan:
         """Read and check a fault file; an :class:`InputError` line for anything wrong."""
-        text = validate.read_text(path, "fault file", "check the --faults path",
-                                  MAX_FILE_BYTES)
+        text = validate.read_text(path, "fault file", "check the --faults path", MAX_FILE_BYTES)
         return cls.loads(text, os.fspath(path))
 
     @classmethod
@@ -253,8 +283,11 @@ class FaultPlan:
     def from_dict(cls, data: dict, source: str = "(faults)") -> FaultPlan:
         """Check a decoded file: every fault is checked, the first problem raised with
         how many more there are."""
-        problems = [f"unknown top-level key {key!r} (a fault file holds only [[fault]] "
-                    "tables)" for key in data if key != "fault"]
+        problems = [
+            f"unknown top-level key {key!r} (a fault file holds only [[fault]] tables)"
+            for key in data
+            if key != "fault"
+        ]
         raw = data.get("fault", [])
         faults = []
         if isinstance(raw, dict):
@@ -293,11 +326,13 @@ class FaultPlan:
         for fault, (start, _, every) in actions:
             self._at(rig.kernel, fault, fault.t0, start, every)
 
-    def _at(self, kernel: Kernel, fault: Fault, t: float, action: Action,
-            every: float | None = None) -> None:
+    def _at(
+        self, kernel: Kernel, fault: Fault, t: float, action: Action, every: float | None = None
+    ) -> None:
         """Run ``action`` at ``t``, counted in the status, and then every ``every`` s
         while before the fault's end (each run scheduling the next: an open-ended window
         is not a list of events to the end of time)."""
+
         def run() -> None:
             self.applied[fault.index] += 1
             action()
@@ -309,9 +344,12 @@ class FaultPlan:
     def status(self) -> dict[str, Any]:
         """The plan's part of the rig's status: the file, and per fault how many of its
         events (a start, an end, each stall) have happened."""
-        return {"file": self.source,
-                "applied": [{"kind": fault.kind, "events": self.applied[fault.index]}
-                            for fault in self.faults]}
+        return {
+            "file": self.source,
+            "applied": [
+                {"kind": fault.kind, "events": self.applied[fault.index]} for fault in self.faults
+            ],
+        }
 
 
 def fault_seed(run_seed: int, index: int, *salt: object) -> int:
@@ -325,9 +363,14 @@ def fault_seed(run_seed: int, index: int, *salt: object) -> int:
 def _radio_loss(fault: Fault, rig: FaultTarget) -> Schedule:
     network = rig.devices.network
     node = fault.params["node"]
-    models = {node_id: BurstLoss(fault.params["probability"], fault.params["burst"],
-                                 random.Random(fault_seed(rig.seed, fault.index, node_id)))
-              for node_id in ([node] if node is not None else NODE_IDS)}
+    models = {
+        node_id: BurstLoss(
+            fault.params["probability"],
+            fault.params["burst"],
+            random.Random(fault_seed(rig.seed, fault.index, node_id)),
+        )
+        for node_id in ([node] if node is not None else NODE_IDS)
+    }
 
     def start() -> None:
         for node_id, model in models.items():
@@ -356,8 +399,12 @@ def _corrupt(fault: Fault, rig: FaultTarget) -> Schedule:
 
 #: What ``unplug`` pulls: the laser and the base through their emulators (the URG-04LX is
 #: bus-powered, so it powers down and boots again), the others at their cable.
-_PLUGS = {"xbee": lambda d: d.network.coordinator.link, "hokuyo": lambda d: d.laser,
-          "create": lambda d: d.base, "camera": lambda d: d.camera.link}
+_PLUGS = {
+    "xbee": lambda d: d.network.coordinator.link,
+    "hokuyo": lambda d: d.laser,
+    "create": lambda d: d.base,
+    "camera": lambda d: d.camera.link,
+}
 
 
 def _unplug(fault: Fault, rig: FaultTarget) -> Schedule:
@@ -384,8 +431,11 @@ def _node_loss(fault: Fault, rig: FaultTarget) -> Schedule:
 def _camera_drop(fault: Fault, rig: FaultTarget) -> Schedule:
     camera = rig.devices.camera
     seed = fault_seed(rig.seed, fault.index)
-    return (lambda: camera.set_drop(fault.params["fraction"], seed),
-            lambda: camera.set_drop(0.0), None)
+    return (
+        lambda: camera.set_drop(fault.params["fraction"], seed),
+        lambda: camera.set_drop(0.0),
+        None,
+    )
 
 
 def _pipeline_stall(fault: Fault, rig: FaultTarget) -> Schedule:
@@ -396,6 +446,11 @@ def _pipeline_stall(fault: Fault, rig: FaultTarget) -> Schedule:
 #: Per kind: the fault's (start at t0, end at t1 or None, repeat period of the start or
 #: None) on a rig.
 _ACTIONS: dict[str, Callable[[Fault, FaultTarget], Schedule]] = {
-    "radio_loss": _radio_loss, "corrupt": _corrupt, "unplug": _unplug, "reboot": _reboot,
-    "node_loss": _node_loss, "camera_drop": _camera_drop, "pipeline_stall": _pipeline_stall,
+    "radio_loss": _radio_loss,
+    "corrupt": _corrupt,
+    "unplug": _unplug,
+    "reboot": _reboot,
+    "node_loss": _node_loss,
+    "camera_drop": _camera_drop,
+    "pipeline_stall": _pipeline_stall,
 }

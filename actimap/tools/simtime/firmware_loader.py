@@ -69,7 +69,7 @@ def load_firmware(hal: types.ModuleType) -> Firmware:
         if module is None:
             return real_import(name, globals, locals, fromlist, level)
         for attr in fromlist or ():
-            if name == "protocol" and not hasattr(module, attr):   # a codec submodule
+            if name == "protocol" and not hasattr(module, attr):  # a codec submodule
                 importlib.import_module("actimap.protocol." + attr)
         return module
 

@@ -68,7 +68,7 @@ class Kernel:
         self.measure = bool(measure)
         self._seq = itertools.count()
         self._current: SimProcess | None = None
-        self._greenlet = greenlet.getcurrent()      # the kernel's own (the caller's)
+        self._greenlet = greenlet.getcurrent()  # the kernel's own (the caller's)
         self._processes: list[SimProcess] = []
         self._failure: tuple[str, BaseException] | None = None
         self._closing = False
@@ -86,12 +86,12 @@ class Kernel:
         heapq.heappush(self._heap, (t, order, next(self._seq), timer))
         return timer
 
-    def call_later(self, delay_s: float, fn: Callable[[], None],
-                   order: int = ORDER["world"]) -> Timer:
+    def call_later(
+        self, delay_s: float, fn: Callable[[], None], order: int = ORDER["world"]
+    ) -> Timer:
         return self.call_at(self.now + max(0.0, delay_s), fn, order)
 
-    def run(self, until_s: float | None = None,
-            stop: Callable[[], bool] | None = None) -> None:
+    def run(self, until_s: float | None = None, stop: Callable[[], bool] | None = None) -> None:
         """Run events in order until none is left, the next is after ``until_s``, or
         ``stop()`` says so (checked after every event).  A failed process is re-raised
         here as :class:`SimulationError`."""
@@ -115,8 +115,9 @@ class Kernel:
             if self._failure is not None:
                 name, err = self._failure
                 self._failure = None
-                raise SimulationError(f"simulated process {name!r} failed: "
-                                      f"{type(err).__name__}: {err}") from err
+                raise SimulationError(
+                    f"simulated process {name!r} failed: {type(err).__name__}: {err}"
+                ) from err
             if stop is not None and stop():
                 break
         if until_s is not None and self.now < until_s and not heap:
@@ -124,8 +125,9 @@ class Kernel:
 
     # -- processes -----------------------------------------------------------------------
 
-    def spawn(self, target: Callable[[], None], name: str,
-              order: int = ORDER["world"]) -> "SimProcess":
+    def spawn(
+        self, target: Callable[[], None], name: str, order: int = ORDER["world"]
+    ) -> "SimProcess":
         """Start ``target`` as a process; it first runs at the current world time."""
         process = SimProcess(self, target, name, order)
         self._processes.append(process)
@@ -136,8 +138,10 @@ class Kernel:
         """The process running now; a blocking call outside any process is a bug."""
         process = self._current
         if process is None or greenlet.getcurrent() is not process._greenlet:
-            raise RuntimeError("a simulated-time wait was called outside a simulated "
-                               "process (start the code with Kernel.spawn)")
+            raise RuntimeError(
+                "a simulated-time wait was called outside a simulated "
+                "process (start the code with Kernel.spawn)"
+            )
         return process
 
     def in_process(self) -> bool:
@@ -166,14 +170,13 @@ class Kernel:
         for process in self._processes:
             if not process.done:
                 process._greenlet.switch()
-        self._heap.clear()        # the processes stay listed: their CPU times are read after
+        self._heap.clear()  # the processes stay listed: their CPU times are read after
 
 
 class SimProcess:
     """Blocking code on a stack of its own that runs only when the kernel resumes it."""
 
-    def __init__(self, kernel: Kernel, target: Callable[[], None], name: str,
-                 order: int) -> None:
+    def __init__(self, kernel: Kernel, target: Callable[[], None], name: str, order: int) -> None:
         self.kernel = kernel
         self.name = name
         self.order = order
@@ -238,8 +241,9 @@ class SimProcess:
         while not self.done and (deadline is None or kernel.now < deadline):
             if not kernel.in_process():
                 return
-            kernel.sleep_until(kernel.now + 0.01 if deadline is None
-                               else min(deadline, kernel.now + 0.01))
+            kernel.sleep_until(
+                kernel.now + 0.01 if deadline is None else min(deadline, kernel.now + 0.01)
+            )
 
     def is_alive(self) -> bool:
         return not self.done
@@ -266,10 +270,11 @@ class SimCondition:
         process = kernel.current
         self._waiters.append(process)
         if timeout is not None:
-            process._wake = kernel.call_at(kernel.now + max(0.0, timeout), process._step,
-                                           process.order)
+            process._wake = kernel.call_at(
+                kernel.now + max(0.0, timeout), process._step, process.order
+            )
         process._yield()
-        if process in self._waiters:          # resumed by the timeout
+        if process in self._waiters:  # resumed by the timeout
             self._waiters.remove(process)
             return False
         return True

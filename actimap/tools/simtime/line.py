@@ -34,11 +34,11 @@ class _End:
         self.line = line
         self.rx = bytearray()
         self.ready = SimCondition(line.kernel)
-        self.busy_until = 0.0          # when this end's transmitter is free again
+        self.busy_until = 0.0  # when this end's transmitter is free again
         self.on_data: Callable[[], None] | None = None
 
     def deliver(self, data: bytes, generation: int) -> None:
-        if generation != self.line.generation:   # sent before an unplug
+        if generation != self.line.generation:  # sent before an unplug
             return
         self.rx += data
         self.ready.notify_all()
@@ -54,8 +54,9 @@ class _End:
 class SimLine:
     """A cable between a device (``device`` end) and its host (``host`` end)."""
 
-    def __init__(self, kernel: Kernel, name: str, baud: int = 115200,
-                 order: int = 0, usb: bool = False) -> None:
+    def __init__(
+        self, kernel: Kernel, name: str, baud: int = 115200, order: int = 0, usb: bool = False
+    ) -> None:
         self.kernel = kernel
         self.name = name
         self.baud = int(baud)
@@ -131,8 +132,7 @@ class SimLine:
             end.ready.notify_all()
 
 
-def read_blocking(end: _End, max_bytes: int, timeout: float | None,
-                  want: int = 1) -> bytes:
+def read_blocking(end: _End, max_bytes: int, timeout: float | None, want: int = 1) -> bytes:
     """Up to ``max_bytes`` once ``want`` have arrived, or what there is at the timeout."""
     kernel = end.line.kernel
     deadline = None if timeout is None else kernel.now + timeout

@@ -40,10 +40,17 @@ class SimNode:
     #: rig's FirmwareNode does).
     interpreter_name = "cpython (simulation board)"
 
-    def __init__(self, sim, network, node_id: int, location: str,
-                 config: dict[str, Any] | None = None, *,
-                 vn100_options: dict[str, Any] | None = None,
-                 battery_mv: int = 3900) -> None:
+    def __init__(
+        self,
+        sim,
+        network,
+        node_id: int,
+        location: str,
+        config: dict[str, Any] | None = None,
+        *,
+        vn100_options: dict[str, Any] | None = None,
+        battery_mv: int = 3900,
+    ) -> None:
         if sim.kernel is None:
             raise ValueError("SimNode needs a Simulation in simulated time (kernel=...)")
         if node_id not in network.radios:
@@ -67,17 +74,23 @@ class SimNode:
         """A fresh MCU: its own copy of the firmware, the board and ``Node``; the UARTs'
         receive buffers empty."""
         self.firmware = load_firmware(board_hal)
-        self.config = dict(self.firmware.node.DEFAULTS, node_id=self.node_id,
-                           location=self.location)
+        self.config = dict(
+            self.firmware.node.DEFAULTS, node_id=self.node_id, location=self.location
+        )
         self.config.update(self._config or {})
         vn_line = self.vn100.link.line
         xb_line = self.network.radios[self.node_id].link.line
         for line in (vn_line, xb_line):
             line.host.rx.clear()
         self.board = SimBoard(
-            self.sim.kernel, vn_line, xb_line, self.adxl362, vn_power=self.vn100.power,
+            self.sim.kernel,
+            vn_line,
+            xb_line,
+            self.adxl362,
+            vn_power=self.vn100.power,
             xbee_sleep_rq=functools.partial(self.network.set_sleep_rq, self.node_id),
-            battery_mv=self._battery_mv)
+            battery_mv=self._battery_mv,
+        )
         self.node = self.firmware.node.Node(self.board, self.config)
 
     def start(self) -> "SimNode":
@@ -88,8 +101,9 @@ class SimNode:
             self.vn100.start()
         else:
             self._boot()
-        self.process = self.sim.kernel.spawn(self._run, "node %d firmware" % self.node_id,
-                                             ORDER["firmware"])
+        self.process = self.sim.kernel.spawn(
+            self._run, "node %d firmware" % self.node_id, ORDER["firmware"]
+        )
         return self
 
     def _run(self) -> None:
@@ -122,16 +136,27 @@ class SimNode:
         and the board's UART overruns and bytes lost to a nap."""
         node, radio, vn, adxl = self.node, self.node.radio, self.node.vn, self.node.adxl
         return {
-            "samples": node.samples, "batches": node.batches,
-            "accel_samples": node.accel_samples, "accel_batches": node.accel_batches,
-            "sleeps": node.sleeps, "wakes": node.wakes, "vn_failures": node.vn_failures,
-            "tx_frames": radio.tx_frames, "tx_ok": radio.tx_ok,
-            "tx_failures": radio.tx_failures, "tx_retries": radio.tx_retries,
-            "tx_dropped": radio.tx_dropped, "wake_failures": radio.wake_failures,
-            "vn100_bad": vn.bad, "vn100_errors": vn.errors, "vn100_no_answer": vn.no_answer,
-            "vn100_garbage": vn.reader.garbage_bytes, "fifo_lost": adxl.fifo_lost,
+            "samples": node.samples,
+            "batches": node.batches,
+            "accel_samples": node.accel_samples,
+            "accel_batches": node.accel_batches,
+            "sleeps": node.sleeps,
+            "wakes": node.wakes,
+            "vn_failures": node.vn_failures,
+            "tx_frames": radio.tx_frames,
+            "tx_ok": radio.tx_ok,
+            "tx_failures": radio.tx_failures,
+            "tx_retries": radio.tx_retries,
+            "tx_dropped": radio.tx_dropped,
+            "wake_failures": radio.wake_failures,
+            "vn100_bad": vn.bad,
+            "vn100_errors": vn.errors,
+            "vn100_no_answer": vn.no_answer,
+            "vn100_garbage": vn.reader.garbage_bytes,
+            "fifo_lost": adxl.fifo_lost,
             "vn100_overruns": self.board.overruns["vn100"],
             "xbee_overruns": self.board.overruns["xbee"],
             "vn100_napped": self.board.napped_bytes["vn100"],
-            "xbee_napped": self.board.napped_bytes["xbee"], "radio_wakes": radio.wakes,
+            "xbee_napped": self.board.napped_bytes["xbee"],
+            "radio_wakes": radio.wakes,
         }

@@ -33,8 +33,9 @@ class Serial(SerialBase):
             raise SerialException("Port must be configured before it can be used.")
         self._line = self._lookup(self._port)
         if not self._line.plugged:
-            raise SerialException(f"could not open port {self._port}: [Errno 2] "
-                                  "No such file or directory")
+            raise SerialException(
+                f"could not open port {self._port}: [Errno 2] No such file or directory"
+            )
         self._reconfigure_port()
         self.is_open = True
         self._line.host.rx.clear()
@@ -47,12 +48,11 @@ class Serial(SerialBase):
         kernel = Kernel.active
         line = kernel.lines.get(parts.netloc + parts.path) if kernel is not None else None
         if not isinstance(line, SimLine):
-            raise SerialException(f"could not open port {url}: [Errno 2] No such file "
-                                  "or directory")
+            raise SerialException(f"could not open port {url}: [Errno 2] No such file or directory")
         return line
 
     def _reconfigure_port(self) -> None:
-        if not isinstance(self._baudrate, numbers.Integral) or not 0 < int(self._baudrate) < 2 ** 32:
+        if not isinstance(self._baudrate, numbers.Integral) or not 0 < int(self._baudrate) < 2**32:
             raise ValueError(f"invalid baudrate: {self._baudrate!r}")
         line = getattr(self, "_line", None)
         if line is not None:
@@ -66,8 +66,10 @@ class Serial(SerialBase):
         if not self.is_open:
             raise SerialException("port not open")
         if not self._line.plugged:
-            raise SerialException("device reports readiness to read but returned no data "
-                                  "(device disconnected or multiple access on port?)")
+            raise SerialException(
+                "device reports readiness to read but returned no data "
+                "(device disconnected or multiple access on port?)"
+            )
         return self._line
 
     @property

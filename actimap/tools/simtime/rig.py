@@ -38,9 +38,15 @@ PACE_PERIOD_S = 0.05
 class SimulatedRig(RigView):
     """Every device of the robot and the wearer on one kernel; see the module docstring."""
 
-    def __init__(self, world: World | None = None, seed: int = 0, loss: float = 0.0,
-                 node_config: dict | None = None, log: Callable[[str], None] | None = None,
-                 faults: FaultPlan | None = None) -> None:
+    def __init__(
+        self,
+        world: World | None = None,
+        seed: int = 0,
+        loss: float = 0.0,
+        node_config: dict | None = None,
+        log: Callable[[str], None] | None = None,
+        faults: FaultPlan | None = None,
+    ) -> None:
         install()
         self.world = world if world is not None else World.default()
         self.seed = int(seed)
@@ -66,10 +72,16 @@ class SimulatedRig(RigView):
         self._started = True
         if self.faults is not None:
             self.faults.apply(self)
-        self._log(f"emulated rig (simulated time): {self.world.source or 'default world'}, "
-                  f"seed {self.seed}" + (f", radio loss {self.loss:.0%}" if self.loss else "")
-                  + (f", {len(self.faults.faults)} faults from {self.faults.source}"
-                     if self.faults is not None else ""))
+        self._log(
+            f"emulated rig (simulated time): {self.world.source or 'default world'}, "
+            f"seed {self.seed}"
+            + (f", radio loss {self.loss:.0%}" if self.loss else "")
+            + (
+                f", {len(self.faults.faults)} faults from {self.faults.source}"
+                if self.faults is not None
+                else ""
+            )
+        )
         return self
 
     def attach_agent(self, agent) -> None:
@@ -90,10 +102,14 @@ class SimulatedRig(RigView):
         coordinator's USB serial, the laser's, the base's, the camera's network link, and
         every node's VN-100 and XBee UARTs."""
         d = self.devices
-        return {"xbee": [d.network.coordinator.link.line], "hokuyo": [d.laser.end.link.line],
-                "create": [d.base.link.line], "camera": [d.camera.link.line],
-                "vn100": [node.vn100.link.line for node in d.nodes],
-                "node_xbee": [d.network.radios[node.node_id].link.line for node in d.nodes]}
+        return {
+            "xbee": [d.network.coordinator.link.line],
+            "hokuyo": [d.laser.end.link.line],
+            "create": [d.base.link.line],
+            "camera": [d.camera.link.line],
+            "vn100": [node.vn100.link.line for node in d.nodes],
+            "node_xbee": [d.network.radios[node.node_id].link.line for node in d.nodes],
+        }
 
     @property
     def config(self) -> RobotConfig:
@@ -102,16 +118,26 @@ class SimulatedRig(RigView):
         return self.robot_config(self.devices.endpoints(), f"emulated-{self.seed}")
 
     def status(self) -> dict:
-        doc = dict(self.devices.status(), simulated=True,
-                   events=self.kernel.events_run, switches=self.kernel.switches)
+        doc = dict(
+            self.devices.status(),
+            simulated=True,
+            events=self.kernel.events_run,
+            switches=self.kernel.switches,
+        )
         # (not bytes sent: the camera's HTTP request names its line, whose number grows with
         # every rig this process has built, so that count is not a function of the run)
-        doc["links"] = {name: {counter: sum(getattr(line, counter) for line in lines)
-                               for counter in ("bytes_dropped", "bytes_corrupted")}
-                        for name, lines in self.lines().items()}
+        doc["links"] = {
+            name: {
+                counter: sum(getattr(line, counter) for line in lines)
+                for counter in ("bytes_dropped", "bytes_corrupted")
+            }
+            for name, lines in self.lines().items()
+        }
         camera = self.devices.camera
-        doc["camera"] = {"frames_served": camera.frames_served,
-                         "frames_dropped": camera.frames_dropped}
+        doc["camera"] = {
+            "frames_served": camera.frames_served,
+            "frames_dropped": camera.frames_dropped,
+        }
         if self.faults is not None:
             doc["faults"] = self.faults.status()
         return {"rig": doc}
