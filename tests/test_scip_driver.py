@@ -17,6 +17,11 @@ from actimap.tools.emulators.pty_link import PtyLink
 from actimap.tools.emulators.sim import Simulation
 from actimap.tools.emulators.world import World
 
+#: The URG emulator on the wall clock over a pty or TCP: alone under pytest-xdist
+#: (tests/parallel.py).
+pytestmark = pytest.mark.wall_clock
+
+
 SPEED = 4.0
 
 
