@@ -46,7 +46,7 @@ RETRY_POLL_S = 0.02
 CLOSE_TIMEOUT_S = 5.0
 
 
-def parse_source(text):
+def parse_source(text: int | str) -> int | str:
     """A capture source from the command line: digits are a device index, else a path/URL."""
     if isinstance(text, int):
         return text
@@ -258,7 +258,7 @@ class CameraCapture(Driver):
 
     def __init__(
         self,
-        source,
+        source: int | str,
         clock: Callable[[], float] | None = None,
         backoff_s: tuple[float, float] = (0.5, 8.0),
         timeout_s: float = 5.0,

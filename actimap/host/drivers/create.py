@@ -21,11 +21,15 @@ on the floor.  The port reopens itself with backoff after an unplug, and the rob
 back into its mode and stream.
 """
 
+from __future__ import annotations
+
 import math
 import struct
 import threading
 import time
 from collections import deque
+from collections.abc import Callable, Sequence
+from typing import TextIO, TypedDict
 
 from pycreate2 import Create2
 from pycreate2.createSerial import SerialCommandInterface
@@ -37,13 +41,23 @@ from actimap.host.drivers.port import LINE_LOST, ReconnectingPort, hung_up, open
 from actimap.host.errors import DeviceError
 from actimap.host.geometry import wrap_mod
 from actimap.host.messages import Odometry
-from actimap.host.runtime import WALL
+from actimap.host.runtime import WALL, Runtime, Task
 
 STREAM_HEADER = 19
 MODE_SETTLE_S = 0.1  # pause after a mode change before the next command
 
+
+class ModelSpec(TypedDict):
+    """One Create model's link and geometry (see :data:`MODELS`)."""
+
+    baud: int
+    wheel_base_m: float
+    group: int
+    size: int
+
+
 #: Per model: default baud, axle length (m), streamed packet group and its size (bytes).
-MODELS = {
+MODELS: dict[str, ModelSpec] = {
     "create2": {
         "baud": 115200,
         "wheel_base_m": ROBOT.WHEEL_BASE / 1000.0,
@@ -69,13 +83,13 @@ class _Create2(Create2):
     driver does both jobs itself, so this wrapper skips them.
     """
 
-    def __init__(self, port):
+    def __init__(self, port: ReconnectingPort) -> None:
         self.SCI = _Link(port)
         self.decoder = None
         # pycreate2 pauses with time.sleep(sleep_timer) after a mode change; the driver
         # pauses on its runtime instead (world time on the simulated rig)
         self.sleep_timer = 0
-        self.song_list = {}
+        self.song_list: dict[int, float] = {}
 
     def __del__(self):
         pass
@@ -84,7 +98,7 @@ class _Create2(Create2):
 class _Link(SerialCommandInterface):
     """pycreate2's byte writer on our port (its destructor would close a port it did not open)."""
 
-    def __init__(self, port):
+    def __init__(self, port: ReconnectingPort) -> None:
         self.ser = port
 
     def __del__(self):
@@ -100,7 +114,7 @@ class StreamParser:
     inside a false one is still found.
     """
 
-    def __init__(self, packet_id, size):
+    def __init__(self, packet_id: int, size: int) -> None:
         self.packet_id = packet_id
         self.length = size + 1
         self._buf = bytearray()
@@ -108,14 +122,14 @@ class StreamParser:
         self.bad_frames = 0
         self.frames = 0
 
-    def clear(self):
+    def clear(self) -> None:
         """Forget a partial frame (after a flush or a reopen); not counted as garbage."""
         self._buf.clear()
 
-    def feed(self, data):
+    def feed(self, data: bytes) -> list[bytes]:
         """Append bytes; return the payloads (``size`` bytes each) of the complete frames."""
         self._buf += data
-        out = []
+        out: list[bytes] = []
         buf = self._buf
         while buf:
             start = buf.find(STREAM_HEADER)
@@ -160,8 +174,17 @@ class Reading:
         "mode",
     )
 
+    bump_left: bool
+    bump_right: bool
+    drop_left: bool
+    drop_right: bool
+    encoders: tuple[int, int] | None  # the wheels' counts (Create 2), None on a Create 1
+    distance_mm: int
+    angle_deg: int
+    mode: int
+
     @classmethod
-    def create2(cls, payload):
+    def create2(cls, payload: bytes) -> Reading:
         sensors = SensorPacketDecoder(payload)
         r = cls()
         bumps = sensors.bumps_wheeldrops
@@ -174,7 +197,7 @@ class Reading:
         return r
 
     @classmethod
-    def create1(cls, payload):
+    def create1(cls, payload: bytes) -> Reading:
         r = cls()
         bits = payload[0]
         r.bump_right, r.bump_left = bool(bits & 1), bool(bits & 2)
@@ -185,11 +208,11 @@ class Reading:
         return r
 
     @property
-    def bumped(self):
+    def bumped(self) -> bool:
         return self.bump_left or self.bump_right
 
     @property
-    def dropped(self):
+    def dropped(self) -> bool:
         return self.drop_left or self.drop_right
 
 
@@ -206,16 +229,16 @@ class CreateDriver(Driver):
 
     def __init__(
         self,
-        url,
-        model="create2",
-        baudrate=None,
-        clock=None,
-        on_odometry=None,
-        watchdog_s=0.5,
-        mode="safe",
-        log=None,
-        runtime=None,
-    ):
+        url: str,
+        model: str = "create2",
+        baudrate: int | None = None,
+        clock: Callable[[], float] | None = None,
+        on_odometry: Callable[[Odometry], None] | None = None,
+        watchdog_s: float = 0.5,
+        mode: str = "safe",
+        log: Callable[[str], None] | None = None,
+        runtime: Runtime | None = None,
+    ) -> None:
         if model not in MODELS:
             raise ValueError(f"model must be one of {sorted(MODELS)}, got {model!r}")
         if mode not in ("safe", "full"):
@@ -244,16 +267,16 @@ class CreateDriver(Driver):
         self._bot = _Create2(self.port) if model == "create2" else None
         self._write_lock = threading.Lock()
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: Task | None = None
         self._pose = [0.0, 0.0, 0.0]
-        self._last_encoders = None
-        self._history = deque(maxlen=16)
+        self._last_encoders: tuple[int, int] | None = None
+        self._history: deque[tuple[float, float, float, float]] = deque(maxlen=16)
         self._command = (0.0, 0.0)  # what the caller asked for (v, w)
         self._wheels = (0.0, 0.0)  # what the robot was last told (left, right) m/s
-        self._last_command_t = None
+        self._last_command_t: float | None = None
         self._bumped = False
         self._dropped = False
-        self.latest = None
+        self.latest: Odometry | None = None
         self.watchdog_stops = 0
         self.safety_stops = 0
         self.implausible_frames = 0
@@ -261,24 +284,24 @@ class CreateDriver(Driver):
     # -- counters ----------------------------------------------------------------------
 
     @property
-    def frames(self):
+    def frames(self) -> int:
         return self.parser.frames
 
     @property
-    def garbage_bytes(self):
+    def garbage_bytes(self) -> int:
         return self.parser.garbage_bytes
 
     @property
-    def bad_frames(self):
+    def bad_frames(self) -> int:
         return self.parser.bad_frames
 
     # -- set-up --------------------------------------------------------------------------
 
-    def _write(self, data):
+    def _write(self, data: bytes) -> None:
         with self._write_lock:
             self.port.write(bytes(data))
 
-    def _initialise(self, raw_port=None):
+    def _initialise(self, raw_port: object = None) -> None:
         """Flush, Start, Safe/Full, then ask for the sensor stream (after every (re)open)."""
         self.port.reset_input_buffer()
         self.parser.clear()
@@ -288,7 +311,7 @@ class CreateDriver(Driver):
         # yield in simulated time, and a drive command must never wait on this set-up.
         if self._bot is not None:
             bot = self._bot
-            steps = (
+            steps: Sequence[Callable[[], object]] = (
                 bot.start,
                 bot.full if self.mode == "full" else bot.safe,
                 lambda: bot.SCI.write(148, (1, MODELS["create2"]["group"])),
@@ -308,18 +331,18 @@ class CreateDriver(Driver):
             with self._write_lock:
                 step()
 
-    def open(self):
+    def open(self) -> CreateDriver:
         """Open the port (DeviceError naming it if missing) and set the robot up."""
         self.port.open()
         return self
 
-    def start(self):
+    def start(self) -> CreateDriver:
         """Read the sensor stream, and watch the drive commands, on a thread of its own."""
         self._stop.clear()
         self._thread = self._rt.spawn(self._run, "create-driver")
         return self
 
-    def close(self):
+    def close(self) -> None:
         """Stop the wheels, stop the stream and the reader, close the port."""
         self._stop.set()
         join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"create: the reader on {self.url}")
@@ -328,7 +351,7 @@ class CreateDriver(Driver):
             self._write(bytes([150, 0]))
         self.port.close()
 
-    def stats(self):
+    def stats(self) -> dict[str, int]:
         """Frames, safety stops and the port's losses, for the status document."""
         return {
             "frames": self.frames,
@@ -341,16 +364,16 @@ class CreateDriver(Driver):
 
     # -- commands ------------------------------------------------------------------------
 
-    def drive(self, v_mps, w_rps):
+    def drive(self, v_mps: float, w_rps: float) -> None:
         """Move at ``v_mps`` forward and ``w_rps`` counter-clockwise (clamped to the robot)."""
         self._command = (float(v_mps), float(w_rps))
         self._last_command_t = self.clock()
         self._apply()
 
-    def stop(self):
+    def stop(self) -> None:
         self.drive(0.0, 0.0)
 
-    def _apply(self):
+    def _apply(self) -> None:
         v, w = self._command
         if self._dropped:
             v = w = 0.0
@@ -361,7 +384,7 @@ class CreateDriver(Driver):
         scale = max(1.0, abs(left) / WHEEL_MAX_MPS, abs(right) / WHEEL_MAX_MPS)
         self._send_wheels(left / scale, right / scale)
 
-    def _send_wheels(self, left_mps, right_mps):
+    def _send_wheels(self, left_mps: float, right_mps: float) -> None:
         right_mm, left_mm = int(round(right_mps * 1000)), int(round(left_mps * 1000))
         with self._write_lock:
             if self._bot is not None:
@@ -372,14 +395,14 @@ class CreateDriver(Driver):
 
     # -- the reader ----------------------------------------------------------------------
 
-    def _run(self):
+    def _run(self) -> None:
         while not self._stop.is_set():
             data = self.port.read_available()
             for payload in self.parser.feed(data) if data else ():
                 self._frame(self._decode(payload))
             self._watchdog()
 
-    def _watchdog(self):
+    def _watchdog(self) -> None:
         if self._wheels == (0.0, 0.0) or self._last_command_t is None:
             return
         if self.clock() - self._last_command_t > self.watchdog_s:
@@ -388,7 +411,7 @@ class CreateDriver(Driver):
             self._command = (0.0, 0.0)
             self._send_wheels(0.0, 0.0)
 
-    def _frame(self, reading):
+    def _frame(self, reading: Reading) -> None:
         now = self.clock()
         self._integrate(reading)
         was = (self._bumped, self._dropped)
@@ -420,7 +443,7 @@ class CreateDriver(Driver):
         if self.on_odometry:
             self.on_odometry(odom)
 
-    def _integrate(self, reading):
+    def _integrate(self, reading: Reading) -> None:
         """Advance the odom pose by one frame's wheel travel (midpoint rule)."""
         if reading.encoders is not None:
             if self._last_encoders is None:
@@ -444,14 +467,14 @@ class CreateDriver(Driver):
         self._pose[2] += turn
 
 
-def _sign_forward(dx, dy, yaw):
+def _sign_forward(dx: float, dy: float, yaw: float) -> float:
     return 1.0 if dx * math.cos(yaw) + dy * math.sin(yaw) >= 0 else -1.0
 
 
 MODE_NAMES = {0: "off", 1: "passive", 2: "safe", 3: "full"}
 
 
-def probe(port_url, out, baudrate=None):
+def probe(port_url: str, out: TextIO, baudrate: int | None = None) -> None:
     """``actimap probe create PORT``: model, mode, battery and encoders; DeviceError if not.
 
     Sends only Start (Passive mode: the robot cannot move) and sensor queries.

@@ -14,15 +14,25 @@ deadlock a non-reentrant one (it stopped the Create driver, and so the robot, in
 Every driver here has a reader thread, so the reader is where the port comes back.
 """
 
+from __future__ import annotations
+
 import termios
+from collections.abc import Callable
+from typing import Any
 
 import serial
 
 from actimap.host.errors import DeviceError
-from actimap.host.runtime import WALL
+from actimap.host.runtime import WALL, Runtime
 
 
-def open_port(url, baudrate=115200, timeout=0.1, device="device", **kwargs):
+def open_port(
+    url: str,
+    baudrate: int = 115200,
+    timeout: float | None = 0.1,
+    device: str = "device",
+    **kwargs: Any,
+) -> Any:
     """Open ``url`` with pyserial, raising :class:`DeviceError` that says what to check."""
     try:
         return serial.serial_for_url(url, baudrate=baudrate, timeout=timeout, **kwargs)
@@ -45,12 +55,12 @@ def hung_up(device: str, url: str, err: BaseException) -> DeviceError:
     )
 
 
-def _reason(err):
+def _reason(err: BaseException) -> str:
     text = str(err)
     return text.split(": ", 1)[-1] if text else type(err).__name__
 
 
-def _hint(url):
+def _hint(url: str) -> str:
     if url.startswith("socket://"):
         return "check the device is powered, on the network, and the host:port is right"
     return (
@@ -71,16 +81,16 @@ class ReconnectingPort:
 
     def __init__(
         self,
-        url,
-        baudrate=115200,
-        timeout=0.1,
-        device="device",
-        on_reconnect=None,
-        backoff_s=(0.1, 5.0),
-        clock=None,
-        log=None,
-        runtime=None,
-    ):
+        url: str,
+        baudrate: int = 115200,
+        timeout: float | None = 0.1,
+        device: str = "device",
+        on_reconnect: Callable[[Any], None] | None = None,
+        backoff_s: tuple[float, float] = (0.1, 5.0),
+        clock: Callable[[], float] | None = None,
+        log: Callable[[str], None] | None = None,
+        runtime: Runtime | None = None,
+    ) -> None:
         self.url = url
         self.baudrate = baudrate
         self.timeout = timeout
@@ -90,30 +100,30 @@ class ReconnectingPort:
         self._runtime = runtime or WALL
         self._clock = clock or self._runtime.monotonic
         self._log = log or (lambda message: None)
-        self._port = None
+        self._port: Any = None
         self._backoff_s = self.backoff_min_s
         self._next_try = 0.0
         self.disconnects = 0
         self.reconnects = 0
         self.writes_dropped = 0
-        self.last_error = None
+        self.last_error: str | None = None
 
     @property
-    def connected(self):
+    def connected(self) -> bool:
         return self._port is not None
 
-    def open(self):
+    def open(self) -> ReconnectingPort:
         """Open now, raising :class:`DeviceError` if the port is missing (first open)."""
         self._port = open_port(self.url, self.baudrate, self.timeout, self.device)
         self._after_open()
         return self
 
-    def _after_open(self):
+    def _after_open(self) -> None:
         self._backoff_s = self.backoff_min_s
         if self.on_reconnect:
             self.on_reconnect(self._port)
 
-    def _ensure(self):
+    def _ensure(self) -> bool:
         if self._port is not None:
             return True
         now = self._clock()
@@ -134,7 +144,7 @@ class ReconnectingPort:
             self._lost(self._port, err)
             return False
 
-    def _lost(self, port, err):
+    def _lost(self, port: Any, err: BaseException) -> None:
         """``port`` failed: close it and schedule a reopen (once, if two threads saw it)."""
         if port is None or port is not self._port:
             return
@@ -148,7 +158,7 @@ class ReconnectingPort:
             pass
         self._next_try = self._clock() + self._backoff_s
 
-    def read(self, size=1):
+    def read(self, size: int = 1) -> bytes:
         if not self._ensure():
             self._runtime.sleep(min(self.timeout or 0.01, 0.05))
             return b""
@@ -159,7 +169,7 @@ class ReconnectingPort:
             self._lost(port, err)
             return b""
 
-    def read_available(self, max_bytes=65536):
+    def read_available(self, max_bytes: int = 65536) -> bytes:
         """Whatever has arrived (waiting up to the timeout for the first byte)."""
         first = self.read(1)
         port = self._port
@@ -172,7 +182,7 @@ class ReconnectingPort:
             self._lost(port, err)
             return first
 
-    def write(self, data):
+    def write(self, data: bytes) -> int:
         """Write ``data``; 0 (counted in ``writes_dropped``) while the port is closed."""
         port = self._port
         if port is None:
@@ -184,7 +194,7 @@ class ReconnectingPort:
             self._lost(port, err)
             return 0
 
-    def reset_input_buffer(self):
+    def reset_input_buffer(self) -> None:
         port = self._port
         if port is not None:
             try:
@@ -193,11 +203,11 @@ class ReconnectingPort:
                 self._lost(port, err)
 
     @property
-    def raw(self):
+    def raw(self) -> Any:
         """The underlying pyserial object (None while disconnected)."""
         return self._port
 
-    def close(self):
+    def close(self) -> None:
         if self._port is not None:
             try:
                 self._port.close()

@@ -20,8 +20,12 @@ URG-04LX emulator speaks too; the connect sequence and the time sync are the san
 converts it to SI.
 """
 
+from __future__ import annotations
+
 import math
 import threading
+from collections.abc import Callable, Mapping
+from typing import Any, TextIO
 
 import numpy as np
 import serial
@@ -33,13 +37,14 @@ from actimap.host.drivers.scip_connect import (
     ConnectError,
     Drain,
     HostTime,
+    Step,
     Write,
     connect_sequence,
     drive,
 )
 from actimap.host.errors import DeviceError
 from actimap.host.messages import LaserScan
-from actimap.host.runtime import WALL
+from actimap.host.runtime import WALL, Runtime, Task
 from actimap.protocol.scip import LF, ScanRequest, decode_block, decode_values
 
 # ---------------------------------------------------------------------------------------
@@ -69,7 +74,7 @@ class ScanGeometry:
     and the field instead of failing later in arithmetic.
     """
 
-    def __init__(self, params):
+    def __init__(self, params: Mapping[str, str]) -> None:
         try:
             self.model = params.get("MODL", "unknown")
             self.dmin_mm = int(params["DMIN"])
@@ -84,7 +89,7 @@ class ScanGeometry:
         self._check()
         self.scan_time_s = 60.0 / self.scan_rpm
 
-    def _check(self):
+    def _check(self) -> None:
         """Refuse figures no scanner has, which would otherwise divide by zero or ask for
         steps a SCIP request cannot name (4 decimal digits) once scans arrive."""
         if not 1 <= self.ares <= MAX_STEP:
@@ -103,11 +108,11 @@ class ScanGeometry:
         if not 1 <= self.scan_rpm <= MAX_SCAN_RPM:
             raise ValueError(f"PP reply: SCAN {self.scan_rpm} is not 1 to {MAX_SCAN_RPM} rpm")
 
-    def angle_rad(self, step):
+    def angle_rad(self, step: float) -> float:
         """Angle of ``step`` (may be fractional), counter-clockwise from the front."""
         return (step - self.afrt) * 2.0 * math.pi / self.ares
 
-    def ranges_m(self, values):
+    def ranges_m(self, values: np.ndarray | list[int]) -> np.ndarray:
         """Raw SCIP distances (mm or error codes) → metres with REP-117 special values."""
         values = np.asarray(values)
         ranges = values.astype(np.float64) / 1000.0
@@ -138,17 +143,17 @@ class ScipDriver(Driver):
 
     def __init__(
         self,
-        url,
-        baudrate=115200,
-        clock=None,
-        on_scan=None,
-        cluster=1,
-        steps=None,
-        reply_timeout_s=1.0,
-        tm_samples=5,
-        log=None,
-        runtime=None,
-    ):
+        url: str,
+        baudrate: int = 115200,
+        clock: Callable[[], float] | None = None,
+        on_scan: Callable[[LaserScan], None] | None = None,
+        cluster: int = 1,
+        steps: tuple[int, int] | None = None,
+        reply_timeout_s: float = 1.0,
+        tm_samples: int = 5,
+        log: Callable[[str], None] | None = None,
+        runtime: Runtime | None = None,
+    ) -> None:
         self.url = url
         #: deadlines, pauses and the reader thread (WALL, or world time when simulated)
         self._rt = runtime or WALL
@@ -168,31 +173,31 @@ class ScipDriver(Driver):
             log=self._log,
             runtime=self._rt,
         )
-        self.identity = {}
-        self.geometry = None
-        self.request = None
+        self.identity: dict[str, str] = {}
+        self.geometry: ScanGeometry | None = None
+        self.request: ScanRequest | None = None
         self.time_offset_s = 0.0
         self.timestamp_jumps = 0
         self._rx = bytearray()
-        self._ts_last = None
+        self._ts_last: int | None = None
         self._ts_wraps = 0
         self._needs_init = True
-        self._thread = None
+        self._thread: Task | None = None
         self._running = threading.Event()
-        self.latest = None
+        self.latest: LaserScan | None = None
         self.scans = 0
         self.garbage_bytes = 0
         self.bad_blocks = 0
         self.error_statuses = 0
         self.restarts = 0
-        self.last_status = None
+        self.last_status: str | None = None
 
     # -- the byte stream -------------------------------------------------------------
 
-    def _on_reopen(self, raw_port):
+    def _on_reopen(self, raw_port: object) -> None:
         self._needs_init = True
 
-    def _fill(self):
+    def _fill(self) -> bool:
         data = self.port.read_available()
         if data and self.url.startswith("socket://"):
             data += self._socket_rest()
@@ -200,7 +205,7 @@ class ScipDriver(Driver):
             self._rx += data
         return bool(data)
 
-    def _socket_rest(self):
+    def _socket_rest(self) -> bytes:
         """Everything already received on a TCP port.
 
         pyserial's ``in_waiting`` on ``socket://`` is 0 or 1 (a select), not a byte count,
@@ -220,7 +225,7 @@ class ScipDriver(Driver):
             if self.port.raw is raw:
                 raw.timeout = self.port.timeout
 
-    def _next_block(self, deadline_wall):
+    def _next_block(self, deadline_wall: float) -> bytes | None:
         """The next reply block (without LF LF), or None at the wall-clock deadline."""
         while True:
             end = self._rx.find(b"\n\n")
@@ -232,7 +237,7 @@ class ScipDriver(Driver):
                 return None
             self._fill()
 
-    def _command(self, line, expect=None):
+    def _command(self, line: bytes, expect: object = None) -> list[bytes] | None:
         """Send a command line and return its reply's lines (echo first), or None if silent.
 
         Blocks that arrive first but do not echo ``line`` (stream leftovers, garbage) are
@@ -251,20 +256,20 @@ class ScipDriver(Driver):
             self.garbage_bytes += at
             return block[at:].split(LF)
 
-    def _count_stray(self, block):
+    def _count_stray(self, block: bytes) -> None:
         if block.startswith((b"MD", b"MS")):
             return
         self.garbage_bytes += len(block) + 2
 
     # -- connect sequence (hardware.md §2) --------------------------------------------
 
-    def open(self):
+    def open(self) -> ScipDriver:
         """Open the port (DeviceError names it if missing) and run the connect sequence."""
         self.port.open()
         self._initialise()
         return self
 
-    def _initialise(self):
+    def _initialise(self) -> None:
         """The connect sequence (:mod:`~actimap.host.drivers.scip_connect`) on this port;
         raises DeviceError."""
         self._needs_init = False
@@ -278,7 +283,7 @@ class ScipDriver(Driver):
         self._ts_last = None
         self._ts_wraps = 0
 
-    def _perform(self, step):
+    def _perform(self, step: Step) -> Any:
         """One step of the connect sequence, on the port and this driver's clocks."""
         if isinstance(step, Command):
             return self._command(step.line)
@@ -290,13 +295,13 @@ class ScipDriver(Driver):
             self._drain(step.seconds)
         return None
 
-    def _drain(self, wall_s):
+    def _drain(self, wall_s: float) -> None:
         end = self._rt.monotonic() + wall_s
         while self._rt.monotonic() < end:
             self._fill()
         self._rx.clear()
 
-    def _host_time(self, ts_ms):
+    def _host_time(self, ts_ms: int) -> float:
         """Sensor timestamp (24-bit ms, wrapping) → host seconds.
 
         A timestamp that puts the scan more than ``MAX_CLOCK_JUMP_S`` from the host clock
@@ -313,15 +318,17 @@ class ScipDriver(Driver):
             t = now
         return t
 
-    def _request(self, command):
+    def _request(self, command: str) -> ScanRequest:
         g = self.geometry
+        assert g is not None, "the connect sequence sets the geometry before any request"
         start, end = self.steps if self.steps else (g.amin, g.amax)
         return ScanRequest(start, end, self.cluster, command)
 
     # -- scans -------------------------------------------------------------------------
 
-    def _scan(self, ts_ms, values, request):
+    def _scan(self, ts_ms: int, values: np.ndarray, request: ScanRequest) -> LaserScan:
         g = self.geometry
+        assert g is not None, "a scan follows its request, made with the geometry"
         first_centre = request.start + (request.cluster - 1) / 2.0
         step_time_s = g.scan_time_s / g.ares
         return LaserScan(
@@ -335,7 +342,7 @@ class ScipDriver(Driver):
             ranges=g.ranges_m(values),
         )
 
-    def single_scan(self):
+    def single_scan(self) -> LaserScan | None:
         """One ``GD`` scan (laser switched on with ``BM`` first); None if it failed."""
         if self.geometry is None or self._needs_init:
             self._initialise()
@@ -350,14 +357,14 @@ class ScipDriver(Driver):
             return None
         return self._scan(ts_ms, decode_values(encoded, request.chars), request)
 
-    def _count_failure(self, reason):
+    def _count_failure(self, reason: str) -> None:
         if reason.startswith("status"):
             self.error_statuses += 1
             self.last_status = reason[7:]
         else:
             self.bad_blocks += 1
 
-    def _start_stream(self):
+    def _start_stream(self) -> bool:
         self.request = self._request("MD")
         reply = self._command(self.request.line())
         if reply is None:
@@ -369,15 +376,15 @@ class ScipDriver(Driver):
             return False
         return True
 
-    def poll(self):
+    def poll(self) -> list[LaserScan]:
         """Read what has arrived; returns the scans completed (also given to ``on_scan``)."""
         self._fill()
         return self.decode(b"")
 
-    def decode(self, data):
+    def decode(self, data: bytes) -> list[LaserScan]:
         """Take stream bytes (``geometry`` and ``request`` set); return the completed scans."""
         self._rx += data
-        out = []
+        out: list[LaserScan] = []
         while True:
             end = self._rx.find(b"\n\n")
             if end < 0:
@@ -389,26 +396,28 @@ class ScipDriver(Driver):
                 out.append(scan)
         return out
 
-    def _stream_block(self, block):
-        prefix = self.request.echo_prefix()
+    def _stream_block(self, block: bytes) -> LaserScan | None:
+        request = self.request
+        assert request is not None, "stream blocks are decoded once MD was requested"
+        prefix = request.echo_prefix()
         at = block.find(prefix)
         if at < 0:
             self.garbage_bytes += len(block) + 2
             return None
         self.garbage_bytes += at
-        ts_ms, encoded = decode_block(block[at:], self.request)
+        ts_ms, encoded = decode_block(block[at:], request)
         if ts_ms is None:
             if encoded != "status 00":  # the stream's acknowledgement
                 self._count_failure(encoded)
             return None
-        scan = self._scan(ts_ms, decode_values(encoded, self.request.chars), self.request)
+        scan = self._scan(ts_ms, decode_values(encoded, request.chars), request)
         self.scans += 1
         self.latest = scan
         if self.on_scan:
             self.on_scan(scan)
         return scan
 
-    def stream(self, stop):
+    def stream(self, stop: threading.Event) -> None:
         """Run the MD stream until ``stop`` (a threading.Event) is set; restarts on stalls."""
         last_good = None
         while not stop.is_set():
@@ -417,6 +426,7 @@ class ScipDriver(Driver):
                     self._rt.sleep(0.05)
                     continue
                 last_good = self.clock()
+            assert self.geometry is not None, "a started stream has its geometry"
             if self.poll():
                 last_good = self.clock()
             elif self.clock() - last_good > self.STALL_PERIODS * self.geometry.scan_time_s:
@@ -427,7 +437,7 @@ class ScipDriver(Driver):
                 self.restarts += 1
                 last_good = None
 
-    def _restart(self):
+    def _restart(self) -> bool:
         try:
             if self._needs_init or self.geometry is None:
                 self._initialise()
@@ -439,13 +449,13 @@ class ScipDriver(Driver):
             self._needs_init = True
             return False
 
-    def start(self):
+    def start(self) -> ScipDriver:
         """Stream in a background thread (``open()`` first)."""
         self._running.clear()
         self._thread = self._rt.spawn(lambda: self.stream(self._running), "scip-driver")
         return self
 
-    def close(self):
+    def close(self) -> None:
         """Stop streaming, switch the laser off, close the port."""
         self._running.set()
         join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"hokuyo: the reader on {self.url}")
@@ -453,7 +463,7 @@ class ScipDriver(Driver):
             self.port.write(b"QT\n")
         self.port.close()
 
-    def stats(self):
+    def stats(self) -> dict[str, int]:
         """Stream counters and the port's losses, for the status document."""
         return {
             "scans": self.scans,
@@ -466,12 +476,13 @@ class ScipDriver(Driver):
         }
 
 
-def probe(port_url, out, baudrate=None):
+def probe(port_url: str, out: TextIO, baudrate: int | None = None) -> None:
     """``actimap probe hokuyo PORT``: identity, geometry and one live scan; DeviceError if not."""
     driver = ScipDriver(port_url, baudrate or 115200, reply_timeout_s=1.0, tm_samples=3)
     try:
         driver.open()
         g = driver.geometry
+        assert g is not None, "open ran the connect sequence"
         ident = driver.identity
         out.write(
             f"hokuyo on {port_url}: {ident.get('PROD', g.model)} firmware "

@@ -10,9 +10,13 @@ support: the sensor always boots at its saved baud).  When the first request get
 answer the driver tries every rate register 5 accepts and says which one worked.
 """
 
+from __future__ import annotations
+
 import math
 import time
 from array import array
+from collections.abc import Sequence
+from typing import Any, TextIO
 
 from actimap.host.drivers.port import LINE_LOST, hung_up, open_port
 from actimap.host.errors import DeviceError
@@ -20,6 +24,8 @@ from actimap.protocol import motion
 from actimap.protocol import vn100 as codec
 
 DEFAULT_BAUD = 115200
+#: An attitude (roll, pitch, yaw in rad) or a vector (x, y, z) in REP-103.
+Triple = tuple[float, ...]
 #: Async headers the sensor may be streaming between replies.
 ASYNC_HEADERS = (
     "VNYMR",
@@ -40,16 +46,16 @@ ASYNC_HEADERS = (
 class Vn100:
     """One VN-100 on ``url``; ``open()`` finds its baud rate (trying others if needed)."""
 
-    def __init__(self, url, baudrate=None, reply_timeout_s=0.5):
+    def __init__(self, url: str, baudrate: int | None = None, reply_timeout_s: float = 0.5) -> None:
         self.url = url
         self.requested_baud = baudrate
-        self.baudrate = None
+        self.baudrate: int | None = None
         self.reply_timeout_s = reply_timeout_s
-        self.port = None
+        self.port: Any = None  # the pyserial port, open between open() and close()
         self.reader = codec.SentenceReader()
         self.skipped_lines = 0
 
-    def open(self):
+    def open(self) -> Vn100:
         tried = (
             [self.requested_baud]
             if self.requested_baud
@@ -76,7 +82,7 @@ class Vn100:
             "sensor's power and that TX/RX are not swapped (or pass --baud)"
         )
 
-    def request(self, body, timeout_s=None):
+    def request(self, body: str, timeout_s: float | None = None) -> codec.Sentence | None:
         """Send one command; its reply Sentence, or None on timeout.
 
         Async output lines in between are skipped; ``$VNERR`` raises ``Vn100SensorError``.
@@ -107,14 +113,14 @@ class Vn100:
                 self.skipped_lines += 1
         return None
 
-    def read_register(self, register):
+    def read_register(self, register: int) -> list[str]:
         """The fields of register ``register`` (without the register number)."""
         reply = self.request("VNRRG,%02d" % register)
         if reply is None:
             raise DeviceError(f"vn100: no reply to reading register {register} on {self.url}")
         return reply.fields[1:]
 
-    def identity(self):
+    def identity(self) -> dict[str, str]:
         return {
             "model": self.read_register(1)[0],
             "hardware_revision": self.read_register(2)[0],
@@ -122,7 +128,7 @@ class Vn100:
             "firmware": self.read_register(4)[0],
         }
 
-    def read_ymr(self):
+    def read_ymr(self) -> tuple[Triple, Triple, Triple, Triple]:
         """One register-27 reading in SI/REP-103: (attitude_rad, accel_mps2, gyro_rps, mag_t).
 
         Attitude is (roll, pitch, yaw) of the sensor in ENU; vectors are in its FLU body.
@@ -133,13 +139,18 @@ class Vn100:
         ypr, mag, accel, gyro = codec.ymr_values(reply)
         return ymr_to_si(ypr, mag, accel, gyro)
 
-    def close(self):
+    def close(self) -> None:
         if self.port is not None:
             self.port.close()
             self.port = None
 
 
-def ymr_to_si(ypr_deg, mag_gauss, accel_mps2, gyro_rps):
+def ymr_to_si(
+    ypr_deg: Sequence[float],
+    mag_gauss: Sequence[float],
+    accel_mps2: Sequence[float],
+    gyro_rps: Sequence[float],
+) -> tuple[Triple, Triple, Triple, Triple]:
     """VN-100 YMR values (NED body) → (attitude_rad, accel_mps2, gyro_rps, mag_t) REP-103.
 
     Goes through the motion payload's scaled sample so the project has one NED → FLU/ENU
@@ -160,7 +171,7 @@ def ymr_to_si(ypr_deg, mag_gauss, accel_mps2, gyro_rps):
     )
 
 
-def probe(port_url, out, baudrate=None, readings=3):
+def probe(port_url: str, out: TextIO, baudrate: int | None = None, readings: int = 3) -> None:
     """``actimap probe vn100 PORT``: identity and a few YMR readings; DeviceError if not."""
     sensor = Vn100(port_url, baudrate)
     try:

@@ -28,17 +28,21 @@ to latency jitter.  Host timestamps therefore carry the link's minimum latency a
 constant lag (a few milliseconds).
 """
 
+from __future__ import annotations
+
 import collections
 import math
 import threading
 import time
 from array import array
+from collections.abc import Callable, Iterable, Mapping
+from typing import Any, TextIO
 
 from actimap.host.drivers.driver import CLOSE_TIMEOUT_S, Driver, join_reader
 from actimap.host.drivers.port import ReconnectingPort, open_port
 from actimap.host.errors import DeviceError
-from actimap.host.messages import ImuSample, NodeStatus
-from actimap.host.runtime import WALL
+from actimap.host.messages import ImuSample, NodeStatus, Vector3
+from actimap.host.runtime import WALL, Runtime, Task
 from actimap.protocol import motion
 from actimap.protocol import xbee as codec
 
@@ -67,25 +71,27 @@ class ClockAlignment:
     host − node so far is the offset and drift is 0.
     """
 
-    def __init__(self, window_s=120.0, bucket_s=2.0):
+    def __init__(self, window_s: float = 120.0, bucket_s: float = 2.0) -> None:
         self.window_s = window_s
         self.bucket_s = bucket_s
-        self._minima = collections.deque()  # [bucket index, node_s, host - node]
-        self._offset = None
+        self._minima: collections.deque[list[float]] = (
+            collections.deque()
+        )  # [bucket index, node_s, host - node]
+        self._offset: float | None = None
         self._drift = 0.0
         self._origin = 0.0
         self._dirty = False
 
-    def reset(self):
+    def reset(self) -> None:
         self._minima.clear()
         self._offset = None
         self._drift = 0.0
 
     @property
-    def ready(self):
+    def ready(self) -> bool:
         return bool(self._minima)
 
-    def add(self, node_s, host_s):
+    def add(self, node_s: float, host_s: float) -> None:
         delay = host_s - node_s
         bucket = math.floor(node_s / self.bucket_s)
         if self._minima and self._minima[-1][0] == bucket:
@@ -98,7 +104,7 @@ class ClockAlignment:
                 self._minima.popleft()
             self._dirty = True
 
-    def _fit(self):
+    def _fit(self) -> None:
         self._dirty = False
         points = list(self._minima)
         if len(points) < 3:
@@ -116,13 +122,14 @@ class ClockAlignment:
         # the line through the means sits inside the minima; lower it onto their envelope
         self._offset = min(p[2] - self._drift * (p[1] - x0) for p in points)
 
-    def to_host(self, node_s):
+    def to_host(self, node_s: float) -> float:
         if self._dirty:
             self._fit()
+        assert self._offset is not None, "a node time is mapped once a pair was added"
         return node_s + self._offset + self._drift * (node_s - self._origin)
 
     @property
-    def offset_s(self):
+    def offset_s(self) -> float | None:
         """host − node at the node time of the newest pair (seconds)."""
         if not self._minima:
             return None
@@ -130,7 +137,7 @@ class ClockAlignment:
         return self.to_host(newest) - newest
 
     @property
-    def drift_ppm(self):
+    def drift_ppm(self) -> float:
         if self._dirty:
             self._fit()
         return self._drift * 1e6
@@ -144,9 +151,9 @@ SEQUENCE_WINDOW = 64
 class NodeStats:
     """What the coordinator knows about one node's link."""
 
-    def __init__(self, node_id):
+    def __init__(self, node_id: int) -> None:
         self.node_id = node_id
-        self.location = None
+        self.location: str | None = None
         self.samples = 0
         self.accel_samples = 0  # of ``samples``: accelerometer-only (kind 4)
         self.batches = 0
@@ -155,18 +162,18 @@ class NodeStats:
         self.late_batches = 0
         self.duplicates = 0
         self.bad_frames = 0
-        self.rssi_dbm = None
-        self.power_state = None
-        self.last_seen_t = None
+        self.rssi_dbm: int | None = None
+        self.power_state: str | None = None
+        self.last_seen_t: float | None = None
         self.last_sample_t = -math.inf
         self.restarts = 0
-        self._last_seq = None
+        self._last_seq: int | None = None
         self._seen = 0  # bit k: batch (newest − k) received
-        self._last_node_ms = None
+        self._last_node_ms: int | None = None
         self._wrapped_ms = 0  # what the node clock's wraps so far add up to
         self.clock = ClockAlignment()
 
-    def track_sequence(self, seq):
+    def track_sequence(self, seq: int) -> bool:
         """Count the batches lost since the newest one; False for a batch not to deliver.
 
         A batch behind the newest is a *late* one when its sequence number was skipped
@@ -193,7 +200,7 @@ class NodeStats:
             self.duplicates += 1
         return False
 
-    def unwrap_node_ms(self, node_ms, span_ms=0):
+    def unwrap_node_ms(self, node_ms: int, span_ms: int = 0) -> int:
         """The node clock in ms since first heard, unwrapped; resets on a node restart.
 
         ``span_ms``: how much later than ``node_ms`` the message's newest time is (a batch's
@@ -221,7 +228,7 @@ class NodeStats:
         self._last_node_ms = newest if last is None else max(newest, last)
         return node_ms
 
-    def as_dict(self):
+    def as_dict(self) -> dict[str, Any]:
         return {
             "node_id": self.node_id,
             "location": self.location,
@@ -241,7 +248,7 @@ class NodeStats:
         }
 
 
-def _reader_counter(name, doc):
+def _reader_counter(name: str, doc: str) -> property:
     return property(lambda self: getattr(self.reader, name), doc=doc)
 
 
@@ -261,18 +268,19 @@ class XBeeCoordinator(Driver):
 
     def __init__(
         self,
-        url,
-        baudrate=115200,
-        nodes=None,
-        clock=None,
-        on_message=None,
-        log=None,
-        reply_timeout_s=1.0,
-        backoff_s=(0.1, 5.0),
-        runtime=None,
-    ):
+        url: str,
+        baudrate: int = 115200,
+        nodes: Mapping[int, str | None] | Iterable[int] | None = None,
+        clock: Callable[[], float] | None = None,
+        on_message: Callable[[ImuSample | NodeStatus], None] | None = None,
+        log: Callable[[str], None] | None = None,
+        reply_timeout_s: float = 1.0,
+        backoff_s: tuple[float, float] = (0.1, 5.0),
+        runtime: Runtime | None = None,
+    ) -> None:
         self.url = url
         self.baudrate = baudrate
+        self.allowed: Mapping[int, str | None] | None
         if nodes is None or isinstance(nodes, dict):
             self.allowed = nodes
         else:
@@ -294,19 +302,19 @@ class XBeeCoordinator(Driver):
             runtime=self._rt,
         )
         self.reader = codec.FrameReader(escaped=True)
-        self.identity = {}
-        self.nodes = {}
-        self._address_node = {}
-        self.received = collections.deque(maxlen=100000)
+        self.identity: dict[str, Any] = {}
+        self.nodes: dict[int, NodeStats] = {}
+        self._address_node: dict[tuple[str, int], int] = {}
+        self.received: collections.deque[ImuSample | NodeStatus] = collections.deque(maxlen=100000)
         self.bad_payloads = 0
         self.unknown_senders = 0
-        self.unknown_ids = set()
+        self.unknown_ids: set[int] = set()
         self.other_frames = 0
-        self._at_replies = {}
+        self._at_replies: dict[int, Any] = {}
         self._frame_id = 0
         self._needs_init = False
         self._running = threading.Event()
-        self._thread = None
+        self._thread: Task | None = None
 
     # -- counters ------------------------------------------------------------------------
     frames = _reader_counter("frames", "frames decoded off the line")
@@ -316,10 +324,10 @@ class XBeeCoordinator(Driver):
     truncated = _reader_counter("truncated", "frames cut short by a new start byte")
 
     @property
-    def connected(self):
+    def connected(self) -> bool:
         return self.port.connected
 
-    def stats(self):
+    def stats(self) -> dict[str, Any]:
         """Link and per-node statistics, as plain data."""
         return {
             "frames": self.frames,
@@ -336,21 +344,23 @@ class XBeeCoordinator(Driver):
         }
 
     # -- opening -------------------------------------------------------------------------
-    def open(self):
+    def open(self) -> XBeeCoordinator:
         """Open the port and read the module's identity; DeviceError if it does not answer."""
         self.port.open()
         self._needs_init = False
         self._read_identity(raise_errors=True)
         return self
 
-    def _on_reopen(self, raw_port):
+    def _on_reopen(self, raw_port: object) -> None:
         self._needs_init = True
 
-    def _next_frame_id(self):
+    def _next_frame_id(self) -> int:
         self._frame_id = self._frame_id % 255 + 1
         return self._frame_id
 
-    def at(self, command, parameter=b"", timeout_s=None):
+    def at(
+        self, command: str, parameter: bytes = b"", timeout_s: float | None = None
+    ) -> bytes | None:
         """Send AT ``command`` as an API frame; the response value (bytes) or None.
 
         Frames that arrive meanwhile are processed as usual, so nothing is lost while
@@ -373,8 +383,8 @@ class XBeeCoordinator(Driver):
                 return reply.value
         return None
 
-    def _read_identity(self, raise_errors):
-        identity = {}
+    def _read_identity(self, raise_errors: bool) -> None:
+        identity: dict[str, Any] = {}
         for command in IDENTITY_COMMANDS:
             value = self.at(command)
             if value is None:
@@ -399,19 +409,19 @@ class XBeeCoordinator(Driver):
         self.identity = identity
 
     # -- reading -------------------------------------------------------------------------
-    def poll(self):
+    def poll(self) -> list[ImuSample | NodeStatus]:
         """Read what has arrived and process it; returns the new records."""
         if self._needs_init and self.port.connected:
             self._needs_init = False
             self._read_identity(raise_errors=False)
         return self.feed(self.port.read_available())
 
-    def feed(self, data, t=None):
+    def feed(self, data: bytes, t: float | None = None) -> list[ImuSample | NodeStatus]:
         """Process raw coordinator bytes received at host time ``t`` (now if None)."""
         if not data:
             return []
         t = self.clock() if t is None else t
-        records = []
+        records: list[ImuSample | NodeStatus] = []
         for frame_data in self.reader.feed(data):
             records.extend(self._frame(frame_data, t))
         for record in records:
@@ -421,13 +431,13 @@ class XBeeCoordinator(Driver):
                 self.received.append(record)
         return records
 
-    def drain(self):
+    def drain(self) -> list[ImuSample | NodeStatus]:
         """Records collected since the last call (when no ``on_message`` is set)."""
         out = list(self.received)
         self.received.clear()
         return out
 
-    def _frame(self, frame_data, t):
+    def _frame(self, frame_data: bytes, t: float) -> list[ImuSample | NodeStatus]:
         try:
             frame = codec.decode(frame_data)
         except codec.XBeeFrameError:
@@ -446,7 +456,9 @@ class XBeeCoordinator(Driver):
         self.other_frames += 1
         return []
 
-    def _payload(self, address, rssi_dbm, data, t):
+    def _payload(
+        self, address: tuple[str, int], rssi_dbm: int | None, data: bytes, t: float
+    ) -> list[ImuSample | NodeStatus]:
         try:
             message = motion.decode(data)
         except motion.MotionPayloadError as err:
@@ -487,7 +499,7 @@ class XBeeCoordinator(Driver):
             return self._status(stats, message, t)
         return self._batch(stats, message, t)
 
-    def _batch(self, stats, batch, t):
+    def _batch(self, stats: NodeStats, batch: Any, t: float) -> list[ImuSample | NodeStatus]:
         """The samples of a motion or accelerometer-only batch, on the host clock."""
         node_ms = stats.unwrap_node_ms(batch.node_t_ms, batch.period_ms * (batch.count - 1))
         if not stats.track_sequence(batch.seq):
@@ -497,10 +509,11 @@ class XBeeCoordinator(Driver):
         last_ms = node_ms + batch.period_ms * (batch.count - 1)
         stats.clock.add(last_ms * 1e-3, t)
         accel_only = isinstance(batch, motion.AccelBatch)
+        fields: Iterable[tuple[Any, Any, Any, Any]]
         if accel_only:
             stats.accel_samples += batch.count
             _, accel = motion.accel_to_si(batch)
-            absent = (0.0, 0.0, 0.0)
+            absent: Any = (0.0, 0.0, 0.0)  # typed as the other branch's tolist() rows are
             fields = [(a, absent, absent, absent) for a in accel.tolist()]
         else:
             si = motion.motion_to_si(batch)
@@ -511,7 +524,8 @@ class XBeeCoordinator(Driver):
                 si.attitude_rad.tolist(),
             )
         location = stats.location
-        records = []
+        assert location is not None, "_payload sets the node's location before its batch"
+        records: list[ImuSample | NodeStatus] = []
         for i, (accel, gyro, mag, attitude) in enumerate(fields):
             sample_ms = node_ms + batch.period_ms * i
             # a lower delay seen later moves the estimate back; a node's samples never do
@@ -533,12 +547,13 @@ class XBeeCoordinator(Driver):
             )
         return records
 
-    def _status(self, stats, status, t):
+    def _status(self, stats: NodeStats, status: Any, t: float) -> list[ImuSample | NodeStatus]:
         stats.statuses += 1
         node_ms = stats.unwrap_node_ms(status.node_t_ms)
         host_t = stats.clock.to_host(node_ms * 1e-3) if stats.clock.ready else t
         if abs(host_t - t) > MAX_STATUS_SKEW_S:
             host_t = t  # a node timestamp no clock alignment explains: when it came
+        assert stats.location is not None and stats.power_state is not None, "set by _payload"
         attitude, gravity = _status_vectors(status)
         return [
             NodeStatus(
@@ -554,30 +569,30 @@ class XBeeCoordinator(Driver):
         ]
 
     # -- background reading --------------------------------------------------------------
-    def start(self):
+    def start(self) -> XBeeCoordinator:
         """Read in a background thread (after ``open()``)."""
         self._running.set()
         self._thread = self._rt.spawn(self._run, "xbee coordinator")
         return self
 
-    def _run(self):
+    def _run(self) -> None:
         while self._running.is_set():
             self.poll()
 
-    def send_config(self, config, dest16=codec.BROADCAST16):
+    def send_config(self, config: Any, dest16: int = codec.BROADCAST16) -> int:
         """Send a ``motion.NodeConfig`` to one node (16-bit address) or all (broadcast)."""
         frame_id = self._next_frame_id()
         data = codec.tx16(frame_id, dest16, motion.encode_config(config))
         return self.port.write(codec.encode(data))
 
-    def close(self):
+    def close(self) -> None:
         self._running.clear()
         join_reader(self._thread, CLOSE_TIMEOUT_S, self._log, f"xbee: the reader on {self.url}")
         self._thread = None
         self.port.close()
 
 
-def _status_vectors(status):
+def _status_vectors(status: Any) -> tuple[Vector3, Vector3]:
     """A status's last attitude and ADXL362 gravity in the same SI/REP-103 terms as samples.
 
     Both are packed as one sample (attitude in its 0.01° slots, gravity converted from mg
@@ -602,7 +617,7 @@ def _status_vectors(status):
     return tuple(si.attitude_rad[0].tolist()), tuple(si.accel_mps2[0].tolist())
 
 
-def probe(port_url, out, baudrate=None, listen_s=3.0):
+def probe(port_url: str, out: TextIO, baudrate: int | None = None, listen_s: float = 3.0) -> None:
     """``actimap probe xbee PORT``: identity and what the nodes are sending.
 
     Tries ``baudrate`` (default 115200), then the common rates, so a wrong ``BD`` is named
@@ -635,7 +650,7 @@ def probe(port_url, out, baudrate=None, listen_s=3.0):
             f"{ident['NP']} bytes\n"
         )
         deadline = time.monotonic() + listen_s
-        latest = {}
+        latest: dict[int, ImuSample | NodeStatus] = {}
         while time.monotonic() < deadline:
             for record in coordinator.poll():
                 latest[record.node_id] = record
@@ -651,9 +666,9 @@ def probe(port_url, out, baudrate=None, listen_s=3.0):
                 f"{stats.lost_batches} batches lost, RSSI {stats.rssi_dbm} dBm, "
                 f"{stats.power_state}"
             )
-            record = latest.get(node_id)
-            if isinstance(record, ImuSample):
-                ax, ay, az = record.accel_mps2
+            newest = latest.get(node_id)
+            if isinstance(newest, ImuSample):
+                ax, ay, az = newest.accel_mps2
                 line += f", accel ({ax:+.2f}, {ay:+.2f}, {az:+.2f}) m/s²"
             out.write(line + "\n")
         if coordinator.unknown_senders:
