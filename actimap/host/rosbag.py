@@ -168,7 +168,7 @@ _MARKER_DELETEALL = 3
 
 
 @functools.cache
-def typestore():
+def typestore() -> Any:
     """ROS 2 Jazzy's types plus ``actimap_msgs``: one store per process, since a store
     compiles its (de)serialisers per type on first use (~2 ms a type, ~40 types)."""
     store = get_typestore(Stores.ROS2_JAZZY)
@@ -231,9 +231,9 @@ class RosTopics:
         self,
         pipeline: Any,
         store: Any,
-        laser_pose: tuple = (0.0, 0.0, 0.0),
+        laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
         map_period_s: float = MAP_PERIOD_S,
-    ):
+    ) -> None:
         self.pipeline = pipeline
         self.map_period_s = float(map_period_s)
         self.store = store
@@ -249,7 +249,7 @@ class RosTopics:
         sec, nanosec = _stamp(t)
         return self._types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec)
 
-    def header(self, t: float, frame: str):
+    def header(self, t: float, frame: str) -> Any:
         """std_msgs/Header stamped ``t`` (host seconds) in ``frame``."""
         return self._types["std_msgs/msg/Header"](stamp=self._time(t), frame_id=frame)
 
@@ -298,7 +298,9 @@ class RosTopics:
             )
         ]
 
-    def inputs(self, message: Any, wanted=_everything) -> list:
+    def inputs(
+        self, message: Any, wanted: Callable[[str], bool] = _everything
+    ) -> list[tuple[str, float, Any]]:
         """The standard topics of one input message (before or after the pipeline took it)."""
         T = self._types
         t = message.t
@@ -420,7 +422,9 @@ class RosTopics:
             template = self._templates[key] = _Template(*fields)
         return template
 
-    def outputs(self, message: Any, records: list, wanted=_everything) -> list:
+    def outputs(
+        self, message: Any, records: list, wanted: Callable[[str], bool] = _everything
+    ) -> list[tuple[str, float, Any]]:
         """What the pipeline produced from ``message``: map → odom, activities, places, the
         map (when it changed, at most once every ``map_period_s``)."""
         t = message.t
@@ -452,7 +456,9 @@ class RosTopics:
             out.extend(self._map(t))
         return out
 
-    def finish(self, records: list, wanted=_everything) -> list:
+    def finish(
+        self, records: list, wanted: Callable[[str], bool] = _everything
+    ) -> list[tuple[str, float, Any]]:
         """The session's end: the last activities, the final places and map."""
         t = self.pipeline.t if self.pipeline.t is not None else 0.0
         out = [
@@ -596,8 +602,8 @@ class BagRecorder:
         path: str,
         pipeline: Any,
         metadata: Optional[dict] = None,
-        laser_pose: tuple = (0.0, 0.0, 0.0),
-    ):
+        laser_pose: tuple[float, float, float] = (0.0, 0.0, 0.0),
+    ) -> None:
         self.path = os.fspath(path)
         if os.path.exists(self.path):
             raise InputError(f"{self.path}: exists already; a bag is never overwritten")
@@ -746,7 +752,7 @@ class BagRecording:
     truncated = False
     truncation = None
 
-    def __init__(self, path: str):
+    def __init__(self, path: str) -> None:
         self.path = os.fspath(path)
         self.store = typestore()
         self.header = None
@@ -1134,7 +1140,7 @@ def _sealed_messages(path: str, connections: list) -> Iterator[tuple]:
                         yield connection, log_ns, records[body + _MESSAGE.size : at]
 
 
-def seal(path) -> None:
+def seal(path: str | os.PathLike[str]) -> None:
     """Fill in the CRC-32 of every chunk and of the summary of the MCAP file at ``path``,
     which rosbags' writer leaves at 0: what lets a reader tell a damaged bag from another
     session.  One pass over the file (a CRC-32 runs at about a GB a second)."""
@@ -1218,7 +1224,7 @@ class _CutBag:
     interface :class:`BagRecording` uses.  Opening reads every complete chunk once:
     its checksum, its channels and how many messages each holds."""
 
-    def __init__(self, path: str):
+    def __init__(self, path: str) -> None:
         self.path = path
         self._chunks = []  # (offset, length) of each complete chunk
         with open(path, "rb") as f:

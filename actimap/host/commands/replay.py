@@ -15,15 +15,24 @@ Foxglove as ``actimap run --view`` does, paced to world time (``--speed``, defau
 a view: a replay at full speed is over before a viewer has connected).
 """
 
+from __future__ import annotations
+
+import argparse
 import json
 import os
 import sys
 import time
+from collections.abc import Callable, Iterable
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the verb's start stays light: these are imported when it runs
+    from actimap.host.pipeline import Pipeline
+    from actimap.host.view import LiveView
 
 HELP = "rerun the pipeline on a recorded session, as fast as it can, deterministically"
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument(
         "log", help="a recording made with `actimap run --record FILE` (JSON Lines or a ROS 2 bag)"
     )
@@ -54,7 +63,7 @@ def add_arguments(parser):
     )
 
 
-def pipeline_for(header):
+def pipeline_for(header: dict[str, Any]) -> Pipeline:
     """A fresh pipeline set up as the recorded session's was (its camera model, from the
     recording's header)."""
     from actimap.host.perception.camera import CameraModel
@@ -71,7 +80,7 @@ def pipeline_for(header):
     return Pipeline(tracker=tracker)
 
 
-def _camera(camera):
+def _camera(camera: dict[str, Any]) -> tuple[int, int, float]:
     """The header's camera (width, height, hfov_deg), checked as a robot config's is."""
     from actimap.host import config, validate
 
@@ -87,7 +96,12 @@ def _camera(camera):
         ) from None
 
 
-def replay(path, progress=None, observers_for=None, speed=None):
+def replay(
+    path: str,
+    progress: Callable[[str], None] | None = None,
+    observers_for: Callable[[Pipeline, dict[str, Any]], Iterable[Any]] | None = None,
+    speed: float | None = None,
+) -> tuple[Pipeline, int, float, bool]:
     """Feed every message of the recording at ``path`` through a fresh pipeline.
 
     ``observers_for(pipeline, header)``: the observers (``on_record(message, records)``,
@@ -104,7 +118,7 @@ def replay(path, progress=None, observers_for=None, speed=None):
     recording = open_recording(path)
     jsonl = isinstance(recording, Recording)
 
-    def where(n):
+    def where(n: int) -> str:
         """Where message ``n`` (from 1) is: JSON Lines put it on line n + 1, after the header."""
         return f"line {n + 1}" if jsonl else f"message {n}"
 
@@ -116,7 +130,7 @@ def replay(path, progress=None, observers_for=None, speed=None):
     count = 0
     started = time.process_time()
     next_report = time.monotonic() + 1.0
-    paced_from = None
+    paced_from: tuple[float, float] | None = None
     for message in recording:
         if speed is not None:
             if paced_from is None:
@@ -150,22 +164,22 @@ def replay(path, progress=None, observers_for=None, speed=None):
     return pipeline, count, time.process_time() - started, recording.truncated
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     from actimap.host.errors import InputError
     from actimap.host.outputs import write_outputs
     from actimap.host.validate import output_folder
     from actimap.host.validate import speed as check_speed
 
-    def report(line):
+    def report(line: str) -> None:
         print(line, file=sys.stderr, flush=True)
 
     check_speed(args.speed)
     output_folder(args.out, "--out")  # before the replay, not a failed write after it
     if args.view is not None and not 0 <= args.view <= 65535:
         raise InputError(f"--view port must be 0-65535, got {args.view}")
-    views = []
+    views: list[LiveView] = []
 
-    def observers_for(pipeline, header):
+    def observers_for(pipeline: Pipeline, header: dict[str, Any]) -> list[LiveView]:
         if args.view is None:
             return []
         from actimap.host.view import LiveView
