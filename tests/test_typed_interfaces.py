@@ -32,12 +32,12 @@ TYPED = (
     "host/recording.py", "host/recording_header.py", "host/ros2_zenoh.py", "host/rosbag.py",
     "host/runtime.py", "host/signals.py", "host/status_server.py", "host/tuning.py",
     "host/validate.py", "host/view.py", "tools/bench/fleet.py", "tools/bench/recognition.py",
-    "tools/bench/sim.py", "tools/bench/slam.py", "tools/calibration.py",
+    "tools/bench/sim.py", "tools/bench/slam.py", "tools/calibration.py", "tools/datasets.py",
     "tools/emulators/energy.py", "tools/emulators/process.py", "tools/evaluate.py",
     "tools/flash.py", "tools/fleet_cli.py", "tools/fleet_eval.py", "tools/paper.py",
     "tools/power.py", "tools/recognition_data.py", "tools/scoring.py", "tools/simtime/board.py",
     "tools/simtime/faults.py", "tools/simtime/firmware_loader.py", "tools/simtime/kernel.py",
-    "tools/simtime/protocol_sim.py", "tools/sweep.py", "tools/world_cli.py",
+    "tools/simtime/protocol_sim.py", "tools/sweep.py", "tools/train.py", "tools/world_cli.py",
     "tools/worldgen.py",
 )
 

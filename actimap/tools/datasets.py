@@ -23,7 +23,11 @@ Every check returns, besides its ``accuracy``, the ``recall`` of each class and 
 and the watch set have one wrist-worn sensor, which stands for the hand node.
 """
 
+from __future__ import annotations
+
 import warnings
+from collections.abc import Collection, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -36,17 +40,24 @@ from actimap.host.recognition.features import (
     sliding_windows,
 )
 
+if TYPE_CHECKING:  # imported where a check uses one
+    from actimap.host.recognition.body import BodyModel
+    from actimap.host.recognition.daily import DailyModel
+    from actimap.host.recognition.gesture import GestureModel
+
 #: The checks' thresholds (issue 6).
 THRESHOLDS = {"basicmotions": 0.95, "watch": 0.87, "daphnet": 0.90}
 #: The nodes each set has sensors for (the wrist sensors stand for the hand node).
 SENSORS = {"basicmotions": ("hand",), "watch": ("hand",), "daphnet": ("waist", "thigh")}
 
 
-def recall_scores(truth, predicted):
+def recall_scores(
+    truth: Sequence[str] | np.ndarray, predicted: Sequence[str] | np.ndarray
+) -> dict[str, Any]:
     """{"recall": {class: recall}, "balanced_accuracy": their mean} over the classes
     present in ``truth``."""
-    truth, predicted = np.asarray(truth), np.asarray(predicted)
-    recall = {str(c): float(np.mean(predicted[truth == c] == c)) for c in np.unique(truth)}
+    truth_a, predicted_a = np.asarray(truth), np.asarray(predicted)
+    recall = {str(c): float(np.mean(predicted_a[truth_a == c] == c)) for c in np.unique(truth_a)}
     return {"recall": recall, "balanced_accuracy": float(np.mean(list(recall.values())))}
 
 
@@ -59,7 +70,7 @@ def _quiet() -> None:
 # --------------------------------------------------------------------- BasicMotions
 
 
-def load_basic_motions(split):
+def load_basic_motions(split: str) -> tuple[np.ndarray, np.ndarray]:
     """(X (n, 6, 100): accel xyz, gyro xyz at 10 Hz; labels (n,)) of aeon's copy."""
     _quiet()
     from aeon.datasets import load_basic_motions as load
@@ -68,9 +79,12 @@ def load_basic_motions(split):
     return np.asarray(x, float), np.asarray(y).astype(str)
 
 
-def basic_motions_windows(x, window=10, hop=5):
+def basic_motions_windows(
+    x: np.ndarray, window: int = 10, hop: int = 5
+) -> tuple[np.ndarray, np.ndarray]:
     """Body features of 1 s windows of every series: (features (N, 11), series index (N,))."""
-    rows, owner = [], []
+    rows: list[np.ndarray] = []
+    owner: list[int] = []
     for i, series in enumerate(x):
         feats = body_features(sliding_windows(series[:3].T, window, hop))
         rows.append(feats)
@@ -78,7 +92,8 @@ def basic_motions_windows(x, window=10, hop=5):
     return np.concatenate(rows), np.array(owner)
 
 
-def check_basic_motions(seed=0):
+def check_basic_motions(seed: int = 0) -> dict[str, Any]:
+    """BasicMotions' test-split accuracy after retraining the body stage on its train split."""
     from actimap.tools.train import fit_mlp
 
     x_train, y_train = load_basic_motions("train")
@@ -108,20 +123,22 @@ def check_basic_motions(seed=0):
 WATCH_MIRROR = np.array([-1.0, 1.0, 1.0, 1.0, -1.0, -1.0])
 
 
-def resample(values, rate_in_hz, rate_out_hz):
+def resample(values: np.ndarray, rate_in_hz: float, rate_out_hz: float) -> np.ndarray:
     """Linear resampling of a regular series (n, k)."""
     t_in = np.arange(len(values)) / rate_in_hz
     t_out = np.arange(0.0, t_in[-1], 1.0 / rate_out_hz)
     return np.stack([np.interp(t_out, t_in, values[:, i]) for i in range(values.shape[1])], 1)
 
 
-def load_watch(rate_hz: float = 20.0):
+def load_watch(
+    rate_hz: float = 20.0,
+) -> tuple[list[np.ndarray], np.ndarray, np.ndarray, list[str]]:
     """(series of hand vectors (n_i, 6) at ``rate_hz``, labels (140,), subjects (140,), names)."""
     _quiet()
     from seglearn.datasets import load_watch as load
 
     data = load()
-    series = []
+    series: list[np.ndarray] = []
     for x, side in zip(data["X"], data["side"]):
         x = np.asarray(x, float) * (WATCH_MIRROR if side == 1 else 1.0)
         x = resample(x, 50.0, rate_hz)
@@ -130,8 +147,16 @@ def load_watch(rate_hz: float = 20.0):
     return series, np.asarray(data["y"]), np.asarray(data["subject"]), list(data["y_labels"])
 
 
-def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed, max_vectors=10000):
-    """A gesture model (no spotter) fitted on the training folds' series ``by_class[c]``.
+def fit_watch_models(
+    by_class: Sequence[Sequence[np.ndarray]],
+    names: Sequence[str],
+    n_symbols: int,
+    n_states: int,
+    frame_samples: int,
+    seed: int,
+    max_vectors: int = 10000,
+) -> GestureModel:
+    """A gesture model (its spotter None: it classifies segments only) fitted on the training folds' series ``by_class[c]``.
 
     The standardisation and the k-means codebook see a sample of the training frames only,
     then one HMM per exercise by Baum–Welch (:meth:`DiscreteHmmBank.fit`, numpy: hmmlearn's
@@ -152,7 +177,15 @@ def fit_watch_models(by_class, names, n_symbols, n_states, frame_samples, seed, 
     return GestureModel(None, codebook, hmms, names, frame_samples=frame_samples)
 
 
-def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, window=20, hop=5):
+def check_watch(
+    folds: int = 5,
+    seed: int = 0,
+    n_symbols: int = 192,
+    n_states: int = 3,
+    frame_samples: int = 8,
+    window: int = 20,
+    hop: int = 5,
+) -> dict[str, Any]:
     """Leave-subjects-out accuracy of the gesture-HMM path (folds of held-out subjects).
 
     Windows are 1 s (20 samples at 20 Hz), votes every 0.25 s.  The codebook quantises
@@ -165,7 +198,8 @@ def check_watch(folds=5, seed=0, n_symbols=192, n_states=3, frame_samples=8, win
     people = np.unique(subjects)
     correct = 0
     confusion = np.zeros((len(names), len(names)), int)
-    truth, predicted = [], []
+    truth: list[str] = []
+    predicted: list[str] = []
     for k in range(folds):
         held_out = people[k::folds]
         train = ~np.isin(subjects, held_out)
@@ -199,7 +233,7 @@ DAPHNET_TRUNK = (6, 7, 8)
 DAPHNET_ANKLE = (0, 1, 2)
 
 
-def load_daphnet(rate_hz: float = 20.0):
+def load_daphnet(rate_hz: float = 20.0) -> tuple[dict[str, np.ndarray], np.ndarray]:
     """{location: REP-103 accel (n, 3) m/s²} at ``rate_hz`` plus the ankle's, and times (n,).
 
     Daphnet axes are (horizontal forward, vertical, horizontal lateral) in milli-g with the
@@ -211,7 +245,7 @@ def load_daphnet(rate_hz: float = 20.0):
     x, _ = load_daphnet_s06r02e0()
     x = resample(np.asarray(x, float) * G_MPS2 / 1000.0, DAPHNET_RATE_HZ, rate_hz)
 
-    def axes(cols):
+    def axes(cols: tuple[int, int, int]) -> np.ndarray:
         fwd, vert, lat = cols
         return np.column_stack([x[:, fwd], x[:, lat], x[:, vert]])
 
@@ -223,7 +257,9 @@ def load_daphnet(rate_hz: float = 20.0):
     }, t
 
 
-def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
+def walking_onset(
+    ankle: np.ndarray, rate_hz: float = 20.0, log_var_threshold: float = -1.0
+) -> float:
     """Time (s) from which the ankle shows steps: the first 1 s window whose acceleration
     magnitude log10-variance exceeds ``log_var_threshold`` and stays above it for most of
     the following 5 s."""
@@ -236,12 +272,15 @@ def walking_onset(ankle, rate_hz: float = 20.0, log_var_threshold=-1.0):
     return float("inf")
 
 
-def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
+def check_daphnet(
+    models_dir: str | None = None, sensors: Collection[str] = SENSORS["daphnet"]
+) -> dict[str, Any]:
+    """The shipped (or ``models_dir``'s) body model on Daphnet's real gait, online."""
     from actimap.host.messages import BodyActivity, ImuSample
     from actimap.host.recognition import ActivityRecognizer
 
     accel, t = load_daphnet()
-    models = (None, None, None)
+    models: tuple[BodyModel | None, GestureModel | None, DailyModel | None] = (None, None, None)
     if models_dir:
         from actimap.host.recognition.recognizer import load_models
 
@@ -287,7 +326,9 @@ def check_daphnet(models_dir=None, sensors=SENSORS["daphnet"]):
     }
 
 
-def evaluate(name, models_dir=None, sensors=None):
+def evaluate(
+    name: str, models_dir: str | None = None, sensors: Collection[str] | None = None
+) -> dict[str, Any]:
     """The check of data set ``name`` with the nodes ``sensors`` (default: all it has);
     InputError when the set has no sensor for one of them."""
     from actimap.host.recognition.vocabulary import mode_name

@@ -27,17 +27,29 @@ the sensor's vertical (``features.invariant_body_features``; the body file recor
 The defaults (tidy, raw) give the shipped models.
 """
 
+from __future__ import annotations
+
 import argparse
 import logging
 import sys
 import time
 import warnings
-from typing import Any
+from collections.abc import Callable, Collection, Mapping, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from actimap.host.recognition.body import BODY_SUBSETS
 from actimap.host.recognition.vocabulary import BODY_LOCATIONS, mode_locations, mode_name
+
+if TYPE_CHECKING:  # the models and their pieces are imported where a stage trains them
+    from actimap.host.recognition.body import BodyModel
+    from actimap.host.recognition.daily import DailyModel
+    from actimap.host.recognition.gesture import GestureModel
+    from actimap.host.recognition.hmm import DiscreteHmmBank
+    from actimap.host.recognition.mlp import Mlp
+    from actimap.host.recognition.vq import Codebook
+    from actimap.tools.recognition_data import Recording
 
 HELP = "train the activity recognition models from synthetic subjects"
 
@@ -50,6 +62,13 @@ HOP_S = 0.25
 #: The recognition modes a daily network is trained for: each body-node set, with and
 #: without the hand (the full mode first).
 DAILY_MODES = tuple(mode_name(subset + hand) for subset in BODY_SUBSETS for hand in (("hand",), ()))
+
+#: One recording's window table (``recognition_data.window_table``): column -> (W, ...).
+Table = dict[str, Any]
+#: A body-node subset (a ``BODY_SUBSETS`` entry).
+Subset = tuple[str, ...]
+#: The gesture stage over one recording: (spot probabilities (W,), posteriors (W, G)).
+Trace = tuple[np.ndarray, np.ndarray]
 
 
 def add_arguments(parser: argparse.ArgumentParser) -> None:
@@ -88,7 +107,7 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
 # --------------------------------------------------------------------- exporters
 
 
-def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
+def mlp_from_sklearn(clf: Any, scaler_mean: np.ndarray, scaler_scale: np.ndarray) -> Mlp:
     """Our numpy ``Mlp`` from a fitted ``MLPClassifier`` (or ``LogisticRegression``)."""
     from actimap.host.recognition.mlp import Mlp
 
@@ -103,7 +122,15 @@ def mlp_from_sklearn(clf, scaler_mean, scaler_scale):
     return Mlp(scaler_mean, scaler_scale, weights, biases, [str(c) for c in clf.classes_])
 
 
-def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1e-4):
+def fit_mlp(
+    x: Any,
+    y: Sequence[str] | np.ndarray,
+    classes: Sequence[str],
+    hidden: tuple[int, ...],
+    seed: int,
+    balance: bool = False,
+    alpha: float = 1e-4,
+) -> Mlp:
     """Fit a small network on rows x (N, F) with labels y (names); returns our ``Mlp``."""
     from sklearn.neural_network import MLPClassifier
 
@@ -140,7 +167,9 @@ def fit_mlp(x, y, classes, hidden, seed, balance: bool = False, alpha: float = 1
 # --------------------------------------------------------------------- stages
 
 
-def train_body(tables, seed, max_delay=2, features: str = "raw"):
+def train_body(
+    tables: Sequence[Table], seed: int, max_delay: int = 2, features: str = "raw"
+) -> BodyModel:
     from actimap.host.recognition.body import BodyModel, fusion_inputs
     from actimap.host.recognition.features import BODY_FEATURE_SETS
     from actimap.host.recognition.vocabulary import BODY_TO_COARSE, COARSE_CLASSES
@@ -178,19 +207,26 @@ def train_body(tables, seed, max_delay=2, features: str = "raw"):
     )
 
 
-def _runs(mask):
+def _runs(mask: np.ndarray) -> list[tuple[int, int]]:
     """(start, stop) index pairs of the True runs of a boolean array."""
     edges = np.diff(np.concatenate([[0], mask.astype(int), [0]]))
     return list(zip(np.flatnonzero(edges == 1), np.flatnonzero(edges == -1)))
 
 
-def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
+def train_gesture(
+    recordings: Sequence[Recording],
+    tables: Sequence[Table],
+    filtered: Sequence[np.ndarray],
+    seed: int,
+    n_symbols: int = 32,
+    n_states: int = 5,
+) -> GestureModel:
     from actimap.host.recognition.features import hand_frame_vectors
     from actimap.host.recognition.gesture import GestureModel
     from actimap.host.recognition.vocabulary import ACTIVITY_GESTURE, GESTURES, STATIONARY
 
     # Per-gesture sample runs: chunks of 10 s of the hand-bound activities' holds.
-    chunks = {g: [] for g in GESTURES}
+    chunks: dict[str, list[np.ndarray]] = {g: [] for g in GESTURES}
     for rec in recordings:
         vectors = hand_frame_vectors(rec.accel["hand"], rec.gyro["hand"])
         for activity, gesture in ACTIVITY_GESTURE.items():
@@ -224,7 +260,14 @@ def train_gesture(recordings, tables, filtered, seed, n_symbols=32, n_states=5):
     )
 
 
-def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
+def fit_codebook(
+    vectors: np.ndarray,
+    n_symbols: int,
+    rng: np.random.Generator,
+    seed: int,
+    max_vectors: int,
+    n_init: int,
+) -> Codebook:
     """A k-means ``Codebook`` of ``n_symbols`` over a sample of at most ``max_vectors`` of
     ``vectors`` (n, d), drawn with ``rng``, standardised by that sample's mean and spread."""
     from sklearn.cluster import KMeans
@@ -238,8 +281,13 @@ def fit_codebook(vectors, n_symbols, rng, seed, max_vectors, n_init):
 
 
 def fit_codebook_and_hmms(
-    sequences_by_class, n_symbols, n_states, seed, max_sequences=80, max_vectors=40000
-):
+    sequences_by_class: Sequence[Sequence[np.ndarray]],
+    n_symbols: int,
+    n_states: int,
+    seed: int,
+    max_sequences: int = 80,
+    max_vectors: int = 40000,
+) -> tuple[Codebook, DiscreteHmmBank]:
     """k-means codebook over all vectors, then one Baum–Welch HMM per class.
 
     ``sequences_by_class[c]`` is a list of vector sequences (n_i, d) of class c.  Returns
@@ -254,7 +302,9 @@ def fit_codebook_and_hmms(
     rng = np.random.default_rng(seed)
     every = np.concatenate([q for seqs in sequences_by_class for q in seqs])
     codebook = fit_codebook(every, n_symbols, rng, seed, max_vectors, n_init=2)
-    starts, transs, emits = [], [], []
+    start_rows: list[np.ndarray] = []
+    trans_rows: list[np.ndarray] = []
+    emit_rows: list[np.ndarray] = []
     for seqs in sequences_by_class:
         if len(seqs) > max_sequences:
             seqs = [seqs[i] for i in rng.choice(len(seqs), max_sequences, replace=False)]
@@ -263,10 +313,10 @@ def fit_codebook_and_hmms(
             n_components=n_states, n_iter=30, random_state=seed, n_features=n_symbols
         )
         hmm.fit(np.concatenate(symbols)[:, None], [len(q) for q in symbols])
-        starts.append(hmm.startprob_ + 1e-6)
-        transs.append(hmm.transmat_ + 1e-6)
-        emits.append(hmm.emissionprob_ + 1e-3)
-    starts, transs, emits = np.array(starts), np.array(transs), np.array(emits)
+        start_rows.append(hmm.startprob_ + 1e-6)
+        trans_rows.append(hmm.transmat_ + 1e-6)
+        emit_rows.append(hmm.emissionprob_ + 1e-3)
+    starts, transs, emits = np.array(start_rows), np.array(trans_rows), np.array(emit_rows)
     return codebook, DiscreteHmmBank(
         starts / starts.sum(axis=1, keepdims=True),
         transs / transs.sum(axis=2, keepdims=True),
@@ -274,7 +324,9 @@ def fit_codebook_and_hmms(
     )
 
 
-def run_body_decoder(body_model, table, subset=BODY_LOCATIONS):
+def run_body_decoder(
+    body_model: BodyModel, table: Table, subset: Collection[str] = BODY_LOCATIONS
+) -> np.ndarray:
     """Filtered posteriors (W, 6) of the body decoder over one recording's windows, decided
     from the body nodes ``subset`` only."""
     lik = body_model.likelihood(*(table[loc] if loc in subset else None for loc in BODY_LOCATIONS))
@@ -286,7 +338,9 @@ def run_body_decoder(body_model, table, subset=BODY_LOCATIONS):
     return out
 
 
-def gesture_trace(gesture_model, table, filtered, window_s, hop_s):
+def gesture_trace(
+    gesture_model: GestureModel, table: Table, filtered: np.ndarray, window_s: float, hop_s: float
+) -> Trace:
     """(spot probabilities (W,), tracker posteriors (W, G)) over one recording's windows."""
     spot = gesture_model.spot_probability(table["hand"], filtered)
     tracker = gesture_model.tracker(window_s, hop_s)
@@ -297,7 +351,9 @@ def gesture_trace(gesture_model, table, filtered, window_s, hop_s):
     return spot, post
 
 
-def daily_windows(table, filtered, trace, mode):
+def daily_windows(
+    table: Table, filtered: np.ndarray, trace: Trace, mode: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Per-window daily inputs (W, F) of one recording in recognition ``mode`` and their
     postures, exactly as the online tracker builds them (``filtered`` and ``trace``: the body
     decoder's and gesture tracker's outputs in that mode)."""
@@ -315,12 +371,19 @@ def daily_windows(table, filtered, trace, mode):
     return daily_inputs(filtered, feats, tilts(filtered, feats), hand), postures
 
 
-def body_subset(mode):
+def body_subset(mode: str) -> Subset:
     """The body-node set (a ``BODY_SUBSETS`` entry) of a recognition mode."""
     return tuple(loc for loc in BODY_LOCATIONS if loc in mode_locations(mode))
 
 
-def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODES):
+def train_daily(
+    tables: Sequence[Table],
+    filtered: Mapping[Subset, Sequence[np.ndarray]],
+    traces: Mapping[Subset, Sequence[Trace]],
+    seed: int,
+    calibration: Collection[int] = (),
+    modes: Sequence[str] = DAILY_MODES,
+) -> DailyModel:
     """One daily head per mode on every table but those indexed in ``calibration``, whose
     filtered emissions then fit each head's output calibration (temperature, floor).
     ``filtered``/``traces``: body-node subset -> per-table body posteriors / gesture traces
@@ -368,7 +431,9 @@ def train_daily(tables, filtered, traces, seed, calibration=(), modes=DAILY_MODE
 DEFAULT_FLOOR = 0.01
 
 
-def filter_beliefs(model, table, filtered, trace, mode):
+def filter_beliefs(
+    model: DailyModel, table: Table, filtered: np.ndarray, trace: Trace, mode: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Raw filter beliefs (E, A) at the emissions of one recording in ``mode`` and the true
     activity index (E,) at each (emissions outside an activity are left out)."""
     from actimap.vocabulary import DAILY_ACTIVITIES
@@ -380,12 +445,13 @@ def filter_beliefs(model, table, filtered, trace, mode):
     for i, (end, posture) in enumerate(zip(table["end"], postures)):
         # The tracker's own filter, fed the likelihood computed above for this window.
         if tracker.step_likelihood(end, int(posture), lik[i], mode) and table["daily"][i] != "":
+            assert tracker.belief is not None, "a step that emits has a belief"
             beliefs.append(tracker.belief.copy())
             truth.append(DAILY_ACTIVITIES.index(table["daily"][i]))
     return np.array(beliefs).reshape(-1, len(DAILY_ACTIVITIES)), np.array(truth, int)
 
 
-def fit_calibration(model, mode, beliefs, truth) -> None:
+def fit_calibration(model: DailyModel, mode: str, beliefs: np.ndarray, truth: np.ndarray) -> None:
     """The mode head's temperature and floor minimising its emissions' negative
     log-likelihood."""
     best: tuple[float, float, float] | None = None  # (nll, temperature, floor)
@@ -405,8 +471,14 @@ def fit_calibration(model, mode, beliefs, truth) -> None:
 
 
 def train_all(
-    seeds, out_dir, steps=12, augment=2, log=print, bodies: str = "tidy", features: str = "raw"
-):
+    seeds: Sequence[int],
+    out_dir: str | None,
+    steps: int = 12,
+    augment: int = 2,
+    log: Callable[[str], None] = print,
+    bodies: str = "tidy",
+    features: str = "raw",
+) -> tuple[BodyModel, GestureModel, DailyModel]:
     """Every model from the subjects ``seeds`` with ``bodies`` (``recognition_data.BODIES``);
     ``augment`` re-mounted copies of each; body networks on the feature set ``features``."""
     from actimap.host.recognition import modelfile
@@ -428,10 +500,12 @@ def train_all(
         f"{sum(len(t['end']) for t in tables)} windows ({time.perf_counter() - t0:.0f} s)"
     )
     body = train_body(tables, seed, features=features)
-    filtered = {s: [run_body_decoder(body, t, s) for t in tables] for s in BODY_SUBSETS}
+    filtered: dict[Subset, list[np.ndarray]] = {
+        s: [run_body_decoder(body, t, s) for t in tables] for s in BODY_SUBSETS
+    }
     log(f"body model trained ({time.perf_counter() - t0:.0f} s)")
     gesture = train_gesture(recordings, tables, filtered[BODY_LOCATIONS], seed)
-    traces = {
+    traces: dict[Subset, list[Trace]] = {
         s: [gesture_trace(gesture, t, f, WINDOW_S, HOP_S) for t, f in zip(tables, posts)]
         for s, posts in filtered.items()
     }

@@ -170,7 +170,7 @@ def bout_postures(body_posterior: ArrayLike) -> np.ndarray:
 
 
 def contexts(
-    postures: Sequence[int],
+    postures: Sequence[int] | np.ndarray,
     spot_p: np.ndarray,
     gesture_posterior: np.ndarray,
     hand_feat: np.ndarray,

@@ -36,13 +36,15 @@ VOTE_PRIOR = 0.5
 
 class GestureModel:
     """Spotter network, codebook and HMM bank, with the segmenter's settings (in windows)
-    and the samples per codebook frame (1: single samples)."""
+    and the samples per codebook frame (1: single samples).  ``spotter`` is None in a model
+    fitted only to classify whole segments (``datasets.fit_watch_models``): such a model
+    neither spots nor tracks, nor is it saved."""
 
     kind = "gesture"
 
     def __init__(
         self,
-        spotter: Mlp,
+        spotter: Mlp | None,
         codebook: Codebook,
         hmms: DiscreteHmmBank,
         classes: Sequence[str] = GESTURES,
@@ -64,6 +66,7 @@ class GestureModel:
 
     def spot_probability(self, hand_feat: np.ndarray, body_posterior: np.ndarray) -> np.ndarray:
         """P(gesture) (W,) of hand features (W, 8) given body posteriors (W, 6)."""
+        assert self.spotter is not None, "a segment classifier does not spot"
         x = np.concatenate([hand_feat, body_posterior], axis=1)
         return self.spotter.predict_proba(x)[:, 1]
 
@@ -100,6 +103,7 @@ class GestureModel:
         return GestureTracker(self, window_s, hop_s)
 
     def save(self, path: str | os.PathLike) -> None:
+        assert self.spotter is not None, "a segment classifier is not saved"
         arrays = {}
         arrays.update(self.spotter.to_arrays("spotter"))
         arrays.update(self.codebook.to_arrays("codebook"))
