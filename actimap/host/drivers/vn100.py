@@ -20,12 +20,11 @@ from typing import Any, TextIO
 
 from actimap.host.drivers.port import LINE_LOST, hung_up, open_port
 from actimap.host.errors import DeviceError
+from actimap.host.messages import Vector3
 from actimap.protocol import motion
 from actimap.protocol import vn100 as codec
 
 DEFAULT_BAUD = 115200
-#: An attitude (roll, pitch, yaw in rad) or a vector (x, y, z) in REP-103.
-Triple = tuple[float, ...]
 #: Async headers the sensor may be streaming between replies.
 ASYNC_HEADERS = (
     "VNYMR",
@@ -128,7 +127,7 @@ class Vn100:
             "firmware": self.read_register(4)[0],
         }
 
-    def read_ymr(self) -> tuple[Triple, Triple, Triple, Triple]:
+    def read_ymr(self) -> tuple[Vector3, Vector3, Vector3, Vector3]:
         """One register-27 reading in SI/REP-103: (attitude_rad, accel_mps2, gyro_rps, mag_t).
 
         Attitude is (roll, pitch, yaw) of the sensor in ENU; vectors are in its FLU body.
@@ -150,7 +149,7 @@ def ymr_to_si(
     mag_gauss: Sequence[float],
     accel_mps2: Sequence[float],
     gyro_rps: Sequence[float],
-) -> tuple[Triple, Triple, Triple, Triple]:
+) -> tuple[Vector3, Vector3, Vector3, Vector3]:
     """VN-100 YMR values (NED body) → (attitude_rad, accel_mps2, gyro_rps, mag_t) REP-103.
 
     Goes through the motion payload's scaled sample so the project has one NED → FLU/ENU

@@ -7,14 +7,18 @@ the robot parked at its start pose), and CameraFrame records rendered by the cam
 emulator (5 Hz).  ``messages(t0, t1)`` yields them in time order.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Iterator
 
 import numpy as np
 
 from actimap.host.drivers.vn100 import ymr_to_si
-from actimap.host.messages import CameraFrame, ImuSample, LaserScan, Odometry
+from actimap.host.messages import CameraFrame, ImuSample, InputMessage, LaserScan, Odometry
 from actimap.tools.emulators.camera import CameraEmulator
 from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
 
 NODES = ((1, "waist"), (2, "thigh"), (3, "hand"))
 URG_STEPS = 682
@@ -25,14 +29,17 @@ URG_ANGLE_MIN = (44 - 384) * URG_INCREMENT
 class SimFeed:
     """Messages of one simulated session with a parked robot; see the module docstring."""
 
-    def __init__(self, world=None, seed=0, camera_size=(320, 240)):
+    def __init__(
+        self, world: World | None = None, seed: int = 0, camera_size: tuple[int, int] = (320, 240)
+    ) -> None:
         self.sim = Simulation(world, seed=seed)
         width, height = camera_size
         self.camera = CameraEmulator(self.sim, width=width, height=height, rate_hz=5.0, seed=seed)
         self._angles = URG_ANGLE_MIN + URG_INCREMENT * np.arange(URG_STEPS)
 
-    def messages(self, t0, t1):
-        events = []
+    def messages(self, t0: float, t1: float) -> Iterator[InputMessage]:
+        """The session's messages stamped in [``t0``, ``t1``) world seconds, in time order."""
+        events: list[tuple[float, int, int]] = []
         k0, k1 = int(math.ceil(t0 / 0.05)), int(t1 / 0.05)
         for k in range(k0, k1):
             t = k * 0.05
@@ -60,7 +67,7 @@ class SimFeed:
             else:
                 yield CameraFrame(t=t, image=self.camera.render(t))
 
-    def _imu(self, t, k):
+    def _imu(self, t: float, k: int) -> Iterator[ImuSample]:
         for node_id, location in NODES:
             r = self.sim.person.imu(t, location)
             attitude, accel, gyro, mag = ymr_to_si(

@@ -9,7 +9,10 @@ a mouse.  The tempo scales with the subject's ``gesture_speed``; every cycle's t
 reach is drawn from the step's random generator, so no two cycles are identical.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Sequence
 
 import numpy as np
 
@@ -20,6 +23,7 @@ from actimap.tools.emulators.motion import (
     TRUNK_ROLL,
     YAW,
     Hold,
+    Subject,
     Sway,
 )
 
@@ -209,7 +213,14 @@ def _resting(p):
         p.move(p.rest, p.span(0.8, 1.4))
 
 
-def hold(activity, subject, pose, duration, rng, standing=True):
+def hold(
+    activity: str,
+    subject: Subject,
+    pose: np.ndarray | Sequence[float],
+    duration: float,
+    rng: np.random.Generator,
+    standing: bool = True,
+) -> Hold:
     """The :class:`~tools.emulators.motion.Hold` of ``activity`` in ``pose`` for a while."""
     plan = _Plan(np.asarray(pose, float)[HAND], float(duration), rng, subject.gesture_speed)
     if activity == "eating":

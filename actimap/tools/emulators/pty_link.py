@@ -14,6 +14,8 @@ a symlink (a file, a directory), and :func:`remove_link` removes the link only w
 still points at the pty it was made for (another emulator may have taken the name since).
 """
 
+from __future__ import annotations
+
 import errno
 import os
 import select
@@ -67,16 +69,16 @@ def remove_link(path: str, target: str) -> None:
 class PtyLink:
     """A pty whose slave is the device node a driver opens; the master is the device."""
 
-    def __init__(self, link=None):
+    def __init__(self, link: str | None = None) -> None:
         self.link = link
         self._lock = threading.Lock()
-        self._master = None
-        self._slave = None
-        self.path = None
+        self._master: int | None = None
+        self._slave: int | None = None
+        self.path: str | None = None
         self.bytes_dropped = 0
         self._open()
 
-    def _open(self):
+    def _open(self) -> None:
         master, slave = os.openpty()
         tty.setraw(slave, termios.TCSANOW)
         attrs = termios.tcgetattr(slave)
@@ -94,16 +96,16 @@ class PtyLink:
                 raise
 
     @property
-    def name(self):
+    def name(self) -> str | None:
         """What a driver should open: the symlink if there is one, else the pty path."""
         return self.link or self.path
 
     @property
-    def plugged(self):
+    def plugged(self) -> bool:
         return self._master is not None
 
     @property
-    def baudrate(self):
+    def baudrate(self) -> int | None:
         """The line speed the driver set on its end (bit/s; None while unplugged).
 
         A pty carries bytes at any speed, but its termios settings are shared by both ends,
@@ -119,7 +121,7 @@ class PtyLink:
             return None
         return _SPEEDS.get(speed)
 
-    def read(self, max_bytes=4096, timeout=0.05):
+    def read(self, max_bytes: int = 4096, timeout: float | None = 0.05) -> bytes:
         """Bytes the driver sent, waiting up to ``timeout`` wall seconds; b'' if none."""
         master = self._master
         if master is None:
@@ -132,7 +134,7 @@ class PtyLink:
         except (OSError, ValueError):
             return b""
 
-    def wait(self, timeout=0.05):
+    def wait(self, timeout: float | None = 0.05) -> bool:
         """True once the driver has sent bytes (up to ``timeout`` wall seconds), leaving
         them unread: a device whose other inputs arrive on other threads (a pin socket)
         reads them under its own lock, in order with those."""
@@ -144,7 +146,7 @@ class PtyLink:
         except (OSError, ValueError):
             return False
 
-    def write(self, data):
+    def write(self, data: bytes | bytearray | memoryview) -> int:
         """Send ``data`` to the driver; bytes the kernel cannot take are dropped and counted."""
         with self._lock:
             master = self._master
@@ -165,7 +167,7 @@ class PtyLink:
             self.bytes_dropped += len(view) - sent
             return sent
 
-    def unplug(self):
+    def unplug(self) -> None:
         """Close the device end: the driver's next read or write fails."""
         with self._lock:
             for fd in (self._master, self._slave):
@@ -176,21 +178,20 @@ class PtyLink:
                         pass
             self._master = self._slave = None
 
-    def replug(self):
+    def replug(self) -> None:
         """Come back as a fresh pty (the symlink, if any, follows it)."""
         self.unplug()
         with self._lock:
             self._open()
 
-    def close(self):
+    def close(self) -> None:
         """Unplug and remove the symlink, if it is still this pty's."""
         self.unplug()
         if self.link and self.path:
             remove_link(self.link, self.path)
 
-    def __enter__(self):
+    def __enter__(self) -> PtyLink:
         return self
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.close()
-        return False

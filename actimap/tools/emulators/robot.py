@@ -14,16 +14,24 @@ it to their own scan times.  Speeds set with :meth:`set_wheel_speeds` apply from
 of the last :meth:`advance`; callers advance to "now" first (or pass ``t``).
 """
 
+from __future__ import annotations
+
 import bisect
 import math
 import threading
 from collections import deque, namedtuple
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
 
-from actimap.host.geometry import wrap
+from actimap.host.geometry import Pose, wrap
+from actimap.tools.emulators.clock import WorldClock
 from actimap.tools.emulators.motion import hashed_normals, noise_key
+from actimap.tools.emulators.world import World
+
+#: Moving bodies the robot may meet at world time t: discs (cx, cy, radius), m.
+Obstacles = Callable[[float], Sequence[tuple[float, float, float]]]
 
 
 @dataclass(frozen=True)
@@ -38,7 +46,7 @@ class RobotModel:
     max_wheel_mps: float = 0.5
 
     @property
-    def m_per_count(self):
+    def m_per_count(self) -> float:
         return math.pi * self.wheel_diameter_m / self.counts_per_rev
 
 
@@ -86,8 +94,15 @@ class Robot:
     """A Create base in a world; see the module docstring."""
 
     def __init__(
-        self, world, seed=0, model="create2", slip=0.05, start=None, clock=None, obstacles=None
-    ):
+        self,
+        world: World,
+        seed: int = 0,
+        model: str = "create2",
+        slip: float = 0.05,
+        start: Sequence[float] | None = None,
+        clock: WorldClock | None = None,
+        obstacles: Obstacles | None = None,
+    ) -> None:
         if model not in MODELS:
             raise ValueError(f"robot model must be one of {sorted(MODELS)}, got {model!r}")
         self.world = world
@@ -103,7 +118,9 @@ class Robot:
         self._wheels = (0.0, 0.0)
         self._travel = [0.0, 0.0]
         self._bumps = (False, False)
-        self._gap_bound = None  # a lower bound of the current gap, or None: compute it
+        self._gap_bound: float | None = (
+            None  # a lower bound of the current gap, or None: compute it
+        )
         self._slip_key = noise_key(self.seed, "robot", "slip")
         self._slip_cache = (None, None)
         self._lock = threading.RLock()
@@ -112,7 +129,7 @@ class Robot:
 
     # ----------------------------------------------------------------- commands
 
-    def set_wheel_speeds(self, left_mps, right_mps, t=None):
+    def set_wheel_speeds(self, left_mps: float, right_mps: float, t: float | None = None) -> None:
         """Command rim speeds (m/s, clipped to the model's ±max) from time ``t``.
 
         Without ``t``: from the robot's clock's now if it has one, else from the last
@@ -129,7 +146,7 @@ class Robot:
                 max(-limit, min(limit, float(right_mps))),
             )
 
-    def advance(self, t):
+    def advance(self, t: float) -> None:
         """Integrate motion up to world time ``t`` (never backwards)."""
         with self._lock:
             t = float(t)
@@ -150,7 +167,7 @@ class Robot:
                 self._history.append((self._t, *self._pose))
             self._t = t
 
-    def pose_at(self, t):
+    def pose_at(self, t: float) -> Pose:
         """True (x, y, yaw) at world time ``t``: integrated up to it if it is ahead of the
         robot, else read back from the recent past (linear between integration steps).
 
@@ -177,39 +194,39 @@ class Robot:
     # ----------------------------------------------------------------- state
 
     @property
-    def t(self):
+    def t(self) -> float:
         return self._t
 
     @property
-    def pose(self):
+    def pose(self) -> Pose:
         """True (x, y, yaw) in the map frame (m, m, rad in (-pi, pi])."""
         with self._lock:
             x, y, yaw = self._pose
             return (x, y, wrap(yaw))
 
     @property
-    def wheel_speeds(self):
+    def wheel_speeds(self) -> tuple[float, float]:
         """Commanded (left, right) rim speeds, m/s."""
         return self._wheels
 
     @property
-    def wheel_travel_m(self):
+    def wheel_travel_m(self) -> tuple[float, ...]:
         """Cumulative (left, right) wheel rotation as rim distance (m), what encoders see."""
         with self._lock:
             return tuple(self._travel)
 
     @property
-    def encoder_counts(self):
+    def encoder_counts(self) -> tuple[int, ...]:
         """Cumulative (left, right) encoder counts (unbounded ints; the OI wraps them)."""
         with self._lock:
             return tuple(int(math.floor(d / self.model.m_per_count + 0.5)) for d in self._travel)
 
     @property
-    def bumps(self):
+    def bumps(self) -> tuple[bool, bool]:
         """(left, right) bumper closed."""
         return self._bumps
 
-    def snapshot(self, t=None):
+    def snapshot(self, t: float | None = None) -> RobotState:
         """Everything at once, consistently, after advancing to ``t`` if given."""
         with self._lock:
             if t is not None:

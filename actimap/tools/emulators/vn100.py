@@ -35,12 +35,15 @@ serial port:
 Sentences are built and parsed by ``protocol.vn100`` (one codec for the whole project).
 """
 
+from __future__ import annotations
+
 import os
 import random
 import re
 import tempfile
 import threading
 from collections import deque
+from typing import Any
 
 import numpy as np
 
@@ -49,6 +52,7 @@ from actimap.tools.emulators.energy import StateMeter
 from actimap.tools.emulators.line import LineSocket
 from actimap.tools.emulators.motion import ImuReading
 from actimap.tools.emulators.person import TICK_S
+from actimap.tools.emulators.sim import Simulation
 
 MODEL = "VN-100T"
 HARDWARE_REVISION = 2
@@ -102,7 +106,7 @@ def _zeros(fmt):
 class VnError(Exception):
     """A command the sensor rejects with ``$VNERR,code``."""
 
-    def __init__(self, code):
+    def __init__(self, code: int) -> None:
         Exception.__init__(self, code)
         self.code = code
 
@@ -128,15 +132,15 @@ class Vn100Emulator:
 
     def __init__(
         self,
-        sim,
-        location,
-        link=None,
-        node_seed=0,
-        powered=True,
-        boot_s=1.0,
-        check_baud=False,
-        power_socket=False,
-    ):
+        sim: Simulation,
+        location: str,
+        link: str | None = None,
+        node_seed: int = 0,
+        powered: bool = True,
+        boot_s: float = 1.0,
+        check_baud: bool = False,
+        power_socket: bool = False,
+    ) -> None:
         self.sim = sim
         self.location = location
         self.link = sim.serial_link(link, "vn100-" + location, 115200)
@@ -160,16 +164,18 @@ class Vn100Emulator:
         self._powered = False
         #: time on and off (tools.emulators.energy): what the supply delivered
         self.meter = StateMeter("vn100", "off", sim.clock.now())
-        self._ready_at = None
+        self._ready_at: float | None = None
         self._async_paused = False
-        self._next_async = None
-        self._async_chunk = deque()  # (due t, output type, body) of the coming async outputs
-        self._next_binary = {}
+        self._next_async: float | None = None
+        self._async_chunk: deque[tuple[float, Any, str]] = (
+            deque()
+        )  # (due t, output type, body) of the coming async outputs
+        self._next_binary: dict[int, float] = {}
         self._startup_t = 0.0
-        self._thread = None
+        self._thread: Any = None  # the serving loop: a thread, or a kernel process
         self._running = False
-        self._tmpdir = None
-        self._power_line = None
+        self._tmpdir: str | None = None
+        self._power_line: LineSocket | None = None
         if power_socket:
             self._tmpdir = tempfile.mkdtemp(prefix="vn100-")
             self._power_line = LineSocket(
@@ -180,21 +186,21 @@ class Vn100Emulator:
 
     # -- lifecycle -----------------------------------------------------------------------
     @property
-    def endpoint(self):
+    def endpoint(self) -> str:
         return self.link.name
 
     @property
-    def power_socket(self):
+    def power_socket(self) -> str | None:
         return self._power_line.path if self._power_line else None
 
-    def start(self):
+    def start(self) -> Vn100Emulator:
         self._running = True
         if self._power_line:
             self._power_line.start()
         self._thread = self.sim.spawn(self._serve, "vn100-" + self.location)
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._running = False
         if self._thread:
             self._thread.join(timeout=2)
@@ -205,15 +211,14 @@ class Vn100Emulator:
             self._tmpdir = None
         self.link.close()
 
-    def __enter__(self):
+    def __enter__(self) -> Vn100Emulator:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
     # -- supply --------------------------------------------------------------------------
-    def power(self, on):
+    def power(self, on: bool) -> None:
         """Switch the supply: off goes silent at once; on boots into the saved settings."""
         with self._lock:
             if on and not self._powered:
@@ -224,10 +229,10 @@ class Vn100Emulator:
             self.meter.set("on" if on else "off", self.sim.clock.now())
 
     @property
-    def powered(self):
+    def powered(self) -> bool:
         return self._powered
 
-    def ready(self, now=None):
+    def ready(self, now: float | None = None) -> bool:
         """Powered and finished booting."""
         now = self.sim.clock.now() if now is None else now
         return self._powered and self._ready_at is not None and now >= self._ready_at

@@ -61,7 +61,7 @@ class SimNode:
         self.location = location
         # the board sets the VN-100 UART's speed (as board_rp2 does), so the emulator can
         # check it, unlike on the live rig's ptys
-        options = dict(powered=False, node_seed=self.node_id, check_baud=True)
+        options: dict[str, Any] = dict(powered=False, node_seed=self.node_id, check_baud=True)
         options.update(vn100_options or {})
         self.vn100 = Vn100Emulator(sim, location, **options)
         self.adxl362 = worn_by(sim.person, location, seed=self.node_id)
