@@ -124,7 +124,8 @@ def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TO
         )
         pose = (state.x, state.y, state.yaw)
         yield pose, odometry.update(t, state.left_counts, state.right_counts), scan
-        robot.set_wheel_speeds(*driver.wheel_speeds(pose), t=t)
+        left_mps, right_mps = driver.wheel_speeds(pose)
+        robot.set_wheel_speeds(left_mps, right_mps, t=t)
 
 
 def run_emulated(world, seconds, seed=7, slip: float = 0.05, config=None, drive=None):

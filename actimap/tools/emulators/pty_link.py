@@ -96,9 +96,11 @@ class PtyLink:
                 raise
 
     @property
-    def name(self) -> str | None:
+    def name(self) -> str:
         """What a driver should open: the symlink if there is one, else the pty path."""
-        return self.link or self.path
+        name = self.link or self.path
+        assert name is not None, "the pty was opened in __init__"
+        return name
 
     @property
     def plugged(self) -> bool:

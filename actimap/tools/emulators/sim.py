@@ -6,17 +6,28 @@ moves only as the Create emulator commands it and is integrated lazily to whatev
 time an emulator asks about.  Every accessor here is safe to call from any emulator thread.
 """
 
+from __future__ import annotations
+
 import math
 import threading
 import time
 from collections import OrderedDict
+from collections.abc import Callable, Sequence
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-from actimap.tools.emulators.clock import SimClock
-from actimap.tools.emulators.person import Person
+from actimap.host.geometry import Pose
+from actimap.host.runtime import Task
+from actimap.tools.emulators.clock import SimClock, WorldClock
+from actimap.tools.emulators.person import Person, PersonState
 from actimap.tools.emulators.robot import Robot
 from actimap.tools.emulators.world import World
+
+if TYPE_CHECKING:  # the simulated-time pieces load only when a kernel is given
+    from actimap.tools.emulators.pty_link import PtyLink
+    from actimap.tools.simtime.kernel import Kernel, SimEvent
+    from actimap.tools.simtime.line import DeviceEnd
 
 #: What the laser meets of a person (two legs) and what the robot bumps into (the body).
 LEG_RADIUS_M = 0.06
@@ -36,9 +47,10 @@ class DeviceLoops:
     Every emulator starts its loop and makes its cable through these, so the loop is the same
     code in both modes."""
 
-    kernel = None
+    kernel: Kernel | None = None
+    clock: WorldClock
 
-    def spawn(self, target, name, *args):
+    def spawn(self, target: Callable[..., None], name: str, *args: Any) -> Task:
         """Run ``target(*args)`` as a device loop: a daemon thread, or a kernel process."""
         if self.kernel is not None:
             from actimap.tools.simtime.kernel import ORDER
@@ -48,7 +60,9 @@ class DeviceLoops:
         thread.start()
         return thread
 
-    def serial_link(self, link=None, name="serial", baud=115200, usb=False):
+    def serial_link(
+        self, link: str | None = None, name: str = "serial", baud: int = 115200, usb: bool = False
+    ) -> PtyLink | DeviceEnd:
         """A device's serial cable: a pty (symlinked at ``link``), or a simulated line of
         ``baud`` whose host end a driver opens as ``sim://…`` (the link's ``name``); ``usb``:
         a USB CDC device, whose bytes move at the bus rate ``baud`` at any port speed."""
@@ -60,7 +74,7 @@ class DeviceLoops:
 
         return DeviceEnd(register(self.kernel, name + "-", baud=baud, usb=usb))
 
-    def event(self):
+    def event(self) -> threading.Event | SimEvent:
         """A ``threading.Event`` for a device loop (one in world time when simulated)."""
         if self.kernel is None:
             return threading.Event()
@@ -68,7 +82,7 @@ class DeviceLoops:
 
         return SimEvent(self.kernel)
 
-    def idle(self, wall_s):
+    def idle(self, wall_s: float) -> None:
         """A device loop's idle pause: ``wall_s`` of wall time live, of world time when
         simulated (nothing there may wait on the wall clock)."""
         if self.kernel is None:
@@ -76,7 +90,7 @@ class DeviceLoops:
         else:
             self.kernel.sleep(wall_s)
 
-    def _time(self, t):
+    def _time(self, t: float | None) -> float:
         return self.clock.now() if t is None else float(t)
 
 
@@ -88,20 +102,24 @@ class Simulation(DeviceLoops):
     processes and their cables simulated lines (:meth:`spawn`, :meth:`serial_link`,
     :meth:`event`, :meth:`idle`); without it, wall-clock threads and ptys.  The device
     loops are the same code in both.
+
+    ``person``: a :class:`Person` by default; a check may give a stand-in with only what its
+    emulators ask of the wearer (``firmware_wake.ShakingPerson``, ``power_measured.TraceBody``),
+    hence typed Any.
     """
 
     def __init__(
         self,
-        world=None,
-        seed=0,
-        speed=1.0,
-        model="create2",
-        slip=0.05,
-        person=None,
-        robot_start=None,
-        clock=None,
-        kernel=None,
-    ):
+        world: World | None = None,
+        seed: int = 0,
+        speed: float = 1.0,
+        model: str = "create2",
+        slip: float = 0.05,
+        person: Any = None,
+        robot_start: Sequence[float] | None = None,
+        clock: WorldClock | None = None,
+        kernel: Kernel | None = None,
+    ) -> None:
         self.world = world if world is not None else World.default()
         self.seed = int(seed)
         self.kernel = kernel
@@ -122,23 +140,23 @@ class Simulation(DeviceLoops):
             clock=self.clock,
             obstacles=self.person_body,
         )
-        self._states = OrderedDict()
+        self._states: OrderedDict[float, PersonState] = OrderedDict()
         self._states_lock = threading.Lock()
 
-    def now(self):
+    def now(self) -> float:
         """Current world time (s)."""
         return self.clock.now()
 
-    def robot_pose(self, t=None):
+    def robot_pose(self, t: float | None = None) -> Pose:
         """True robot pose (x, y, yaw) at world time ``t`` (default now; a moment ago is
         read back from the robot's recent past)."""
         return self.robot.pose_at(self._time(t))
 
-    def set_wheel_speeds(self, left_mps, right_mps):
+    def set_wheel_speeds(self, left_mps: float, right_mps: float) -> None:
         """Command the robot's wheels from now on."""
         self.robot.set_wheel_speeds(left_mps, right_mps, t=self.clock.now())
 
-    def person_state(self, t=None):
+    def person_state(self, t: float | None = None) -> PersonState:
         """The person's :class:`~tools.emulators.person.PersonState` at world time ``t``.
 
         Recent answers are kept: the person is a pure function of time, and evaluating it
@@ -154,14 +172,15 @@ class Simulation(DeviceLoops):
                     self._states.popitem(last=False)
         return state
 
-    def _recent_state(self, t):
+    def _recent_state(self, t: float) -> PersonState | None:
         with self._states_lock:
             return self._states.get(t)
 
-    def imu(self, location, t=None):
+    def imu(self, location: str, t: float | None = None) -> Any:
+        """The person's VN-100 reading at ``location`` at world time ``t`` (default now)."""
         return self.person.imu(self._time(t), location)
 
-    def person_legs(self, t):
+    def person_legs(self, t: float) -> list[tuple[float, float, float]]:
         """Circles (cx, cy, r) the laser sees of the person at ``t`` (none while lying)."""
         state = self.person_state(t)
         if state.body_activity == "lying":
@@ -172,7 +191,7 @@ class Simulation(DeviceLoops):
             (state.x - dx, state.y - dy, LEG_RADIUS_M),
         ]
 
-    def person_body(self, t):
+    def person_body(self, t: float) -> list[tuple[float, float, float]]:
         """The person as an obstacle for the robot at ``t``: one disc.
 
         The robot asks at every Create tick, and needs only the position: a state already
@@ -185,7 +204,13 @@ class Simulation(DeviceLoops):
         x, y = self.person.floor_xy(t)
         return [(x, y, BODY_RADIUS_M)]
 
-    def scan(self, angles_rad, max_range_m, t=None, time_increment_s=0.0):
+    def scan(
+        self,
+        angles_rad: np.ndarray | Sequence[float],
+        max_range_m: float,
+        t: float | None = None,
+        time_increment_s: float = 0.0,
+    ) -> np.ndarray:
         """Ranges (m, ``inf`` = no return) along bearings relative to the robot's heading,
         meeting walls, furniture and the person's legs.
 
@@ -209,9 +234,9 @@ class Simulation(DeviceLoops):
             x, y, yaw = poses[0]
             return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
         counts = np.diff(bounds)
-        x, y, yaw = (np.repeat(np.array(axis, dtype=float), counts) for axis in zip(*poses))
-        return self.world.raycast(x, y, yaw + angles, max_range_m, circles=legs)
+        xs, ys, yaws = (np.repeat(np.array(axis, dtype=float), counts) for axis in zip(*poses))
+        return self.world.raycast(xs, ys, yaws + angles, max_range_m, circles=legs)
 
-    def stop(self):
+    def stop(self) -> None:
         """Wake every emulator sleeping on the clock; the rig is shutting down."""
         self.clock.stop()

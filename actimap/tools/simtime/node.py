@@ -24,6 +24,7 @@ from actimap.tools.simtime import board as board_hal
 from actimap.tools.simtime.board import PowerOff, SimBoard
 from actimap.tools.simtime.firmware_loader import load_firmware
 from actimap.tools.simtime.kernel import ORDER, SimProcess
+from actimap.tools.simtime.line import DeviceEnd
 
 
 class SimNode:
@@ -78,7 +79,9 @@ class SimNode:
             self.firmware.node.DEFAULTS, node_id=self.node_id, location=self.location
         )
         self.config.update(self._config or {})
-        vn_line = self.vn100.link.line
+        vn_link = self.vn100.link
+        assert isinstance(vn_link, DeviceEnd), "a node in simulated time has simulated lines"
+        vn_line = vn_link.line
         xb_line = self.network.radios[self.node_id].link.line
         for line in (vn_line, xb_line):
             line.host.rx.clear()
