@@ -74,7 +74,7 @@ class ScanGeometry:
     and the field instead of failing later in arithmetic.
     """
 
-    def __init__(self, params: Mapping[str, str]) -> None:
+    def __init__(self, params: Mapping[str, str | int]) -> None:
         try:
             self.model = params.get("MODL", "unknown")
             self.dmin_mm = int(params["DMIN"])

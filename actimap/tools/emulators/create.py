@@ -17,10 +17,17 @@ Not modelled: cliffs, the charger, the 5-minute Passive sleep, Create 1 scripts 
 (parsed and ignored), cleaning motors (parsed and ignored).
 """
 
+from __future__ import annotations
+
 import math
 import struct
 import threading
 from collections import deque
+from collections.abc import Mapping, Sequence
+
+from actimap.host.runtime import Task
+from actimap.tools.emulators.robot import Robot
+from actimap.tools.emulators.sim import Simulation
 
 OFF, PASSIVE, SAFE, FULL = 0, 1, 2, 3
 
@@ -61,7 +68,16 @@ BAUD_CODES = (300, 600, 1200, 2400, 4800, 9600, 14400, 19200, 28800, 38400, 5760
 class CreateModel:
     """What differs between the two robots' Open Interfaces."""
 
-    def __init__(self, name, baud, wheel_base_m, last_packet, groups, songs, data_bytes):
+    def __init__(
+        self,
+        name: str,
+        baud: int,
+        wheel_base_m: float,
+        last_packet: int,
+        groups: Sequence[int],
+        songs: int,
+        data_bytes: Mapping[int, int],
+    ) -> None:
         self.name = name
         self.baud = baud
         self.wheel_base_m = wheel_base_m
@@ -70,7 +86,7 @@ class CreateModel:
         self.songs = songs
         self.data_bytes = data_bytes
 
-    def packet_ids(self, pid):
+    def packet_ids(self, pid: int) -> list[int] | None:
         """Single packets making up ``pid``, or None if this model has no such packet."""
         if pid in self.groups:
             return list(GROUPS[pid])
@@ -129,7 +145,7 @@ BOOT_TEXT = (
 WHEEL_MAX_MM_S = 500
 
 
-def checksum(frame):
+def checksum(frame: bytes) -> int:
     """The byte that makes the low byte of the frame's sum zero (header included)."""
     return (-sum(frame)) & 0xFF
 
@@ -137,15 +153,15 @@ def checksum(frame):
 class OpenInterface:
     """The OI state machine of one robot; ``feed`` bytes, ``tick`` every 15 ms."""
 
-    def __init__(self, model="create2", robot=None):
+    def __init__(self, model: str = "create2", robot: Robot | None = None) -> None:
         self.model = MODELS[model]
         self.robot = robot
         self.mode = OFF
         self.baud = self.model.baud
         self._buffer = bytearray()
-        self.stream_ids = []
+        self.stream_ids: list[int] = []
         self.stream_paused = False
-        self.songs = {}
+        self.songs: dict[int, bytes] = {}
         self.song_number = 0
         self.song_end_t = -1.0
         self.leds = (0, 0, 0)
@@ -153,17 +169,17 @@ class OpenInterface:
         self.requested = (0, 0)  # velocity mm/s, radius mm (packets 39/40)
         self.wheels_mm_s = (0, 0)  # right, left (packets 41/42)
         self.lifted = False
-        self._last_counts = None
+        self._last_counts: tuple[int, ...] | None = None
         self._distance_mm = 0.0
         self._angle_rad = 0.0
-        self._encoders = (0, 0)
+        self._encoders: tuple[int, ...] = (0, 0)
         self._now = 0.0
         self.ignored_bytes = 0
         self.commands = 0
 
     # -- bytes in ------------------------------------------------------------------------
 
-    def feed(self, data, now):
+    def feed(self, data: bytes, now: float) -> bytes:
         """Parse command bytes; returns the reply bytes (sensor data, boot text)."""
         self._now = now
         self._buffer += data
@@ -294,10 +310,11 @@ class OpenInterface:
 
     # -- the robot's senses ---------------------------------------------------------------
 
-    def tick(self, now):
+    def tick(self, now: float) -> None:
         """Advance the robot to ``now``, integrate odometry, apply Safe-mode reflexes."""
         self._now = now
         robot = self.robot
+        assert robot is not None, "an OI that ticks drives a robot"
         robot.advance(now)
         counts = tuple(int(c) & 0xFFFF for c in robot.encoder_counts)
         if self._last_counts is not None:
@@ -313,7 +330,7 @@ class OpenInterface:
         if self.mode == SAFE and self.lifted:
             self._set_mode(PASSIVE)
 
-    def stream_frame(self):
+    def stream_frame(self) -> bytes:
         """One stream frame (header, N, ids and data, checksum), or b"" when not streaming."""
         if not self.stream_ids or self.stream_paused or self.mode == OFF:
             return b""
@@ -400,52 +417,52 @@ class CreateEmulator:
     (the ASCII debug text a real Create 2 sometimes prints), between two stream frames.
     """
 
-    def __init__(self, sim, model="create2", link=None):
+    def __init__(self, sim: Simulation, model: str = "create2", link: str | None = None) -> None:
         self.sim = sim
         self.oi = OpenInterface(model, sim.robot)
         self.link = sim.serial_link(link, "create", self.oi.model.baud)
-        self._injected = deque()
+        self._injected: deque[bytes] = deque()
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: Task | None = None
         self._lock = threading.Lock()
         self.frames_sent = 0
 
     @property
-    def endpoint(self):
+    def endpoint(self) -> str:
         return self.link.name
 
     url = endpoint
 
-    def start(self):
+    def start(self) -> CreateEmulator:
         self.oi.tick(self.sim.clock.now())
         self._thread = self.sim.spawn(self._run, "create-emulator")
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._stop.set()
         if self._thread:
             self._thread.join(timeout=2.0)
         self.link.close()
 
-    def __enter__(self):
+    def __enter__(self) -> CreateEmulator:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
-    def unplug(self):
+    def unplug(self) -> None:
         self.link.unplug()
 
-    def replug(self):
+    def replug(self) -> None:
         self.link.replug()
 
-    def lift(self, lifted=True):
+    def lift(self, lifted: bool = True) -> None:
         """Pick the robot up (both wheel drops) or put it back down."""
         with self._lock:
             self.oi.lifted = lifted
 
-    def inject(self, data):
+    def inject(self, data: bytes) -> None:
+        """Put ``data`` on the line between two stream frames (a Create 2's debug text)."""
         self._injected.append(bytes(data))
 
     def _line(self):

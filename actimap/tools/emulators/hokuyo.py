@@ -15,14 +15,18 @@ The laser sits at the robot's centre, facing its x axis.  Not modelled: SS/CR/HS
 get ``0E`` like any undefined command), intensities (``GE``/``ME``).
 """
 
+from __future__ import annotations
+
 import math
 import select
 import socket
 import threading
 from collections import deque
+from typing import Any
 
 import numpy as np
 
+from actimap.host.runtime import Task
 from actimap.protocol.scip import (
     LF,
     STRING_CHARS,
@@ -34,6 +38,7 @@ from actimap.protocol.scip import (
     scip_sum,
     status_line,
 )
+from actimap.tools.emulators.sim import Simulation
 
 
 class Urg04lx:
@@ -50,7 +55,7 @@ class Urg04lx:
     serial = "H0904213"
 
     @property
-    def scan_period_s(self):
+    def scan_period_s(self) -> float:
         return 60.0 / self.scan_rpm
 
 
@@ -59,7 +64,7 @@ NO_RETURN = 1  # "reflected light has low intensity": nothing within range
 NON_MEASURABLE = 19  # steps outside AMIN..AMAX (the housing) and random dropouts
 
 
-def range_sigma_mm(true_mm):
+def range_sigma_mm(true_mm: np.ndarray | float) -> np.ndarray:
     """1-σ range error: the URG-04LX's stated accuracy, ±10 mm below 1 m, ±1 % beyond."""
     return np.maximum(10.0, 0.01 * np.asarray(true_mm, dtype=np.float64))
 
@@ -67,7 +72,14 @@ def range_sigma_mm(true_mm):
 class UrgSensor:
     """The sensor's SCIP state: command lines in, reply bytes out; scans on the sim clock."""
 
-    def __init__(self, sim, seed=0, dropout=0.002, boot_scip1=False, spec=None):
+    def __init__(
+        self,
+        sim: Simulation,
+        seed: int = 0,
+        dropout: float = 0.002,
+        boot_scip1: bool = False,
+        spec: Urg04lx | None = None,
+    ) -> None:
         self.sim = sim
         self.spec = spec or Urg04lx()
         self.rng = np.random.default_rng(seed)
@@ -82,28 +94,31 @@ class UrgSensor:
 
     # -- state -------------------------------------------------------------------------
 
-    def power_on(self):
+    def power_on(self) -> None:
         """Boot: laser off, timer at zero, motor phase from now, SCIP 1.1 if configured."""
         self.scip2 = not self.boot_scip1
         self.laser_on = False
         self.time_adjust = False
-        self.stream = None
+        #: the MD/MS stream being served (echo, parsed request, next scan...), or None
+        self.stream: dict[str, Any] | None = None
         self.boot_t = self.sim.clock.now()
 
-    def stop_stream(self):
+    def stop_stream(self) -> None:
         if self.stream is not None:
             self.stream = None
             self.laser_on = False
 
-    def timer_ms(self, t):
+    def timer_ms(self, t: float) -> int:
+        """The sensor's 24-bit millisecond timer at world time ``t``."""
         return int(round((t - self.boot_t) * 1000.0)) & 0xFFFFFF
 
-    def scan_start(self, k):
+    def scan_start(self, k: int) -> float:
+        """World time step 0 of scan ``k`` since boot passes."""
         return self.boot_t + k * self.spec.scan_period_s
 
     # -- measurement -------------------------------------------------------------------
 
-    def measure(self, t0):
+    def measure(self, t0: float) -> np.ndarray:
         """Raw values (mm or error codes) for every step 0..max_step of the scan whose
         step 0 passes at world ``t0``.
 
@@ -132,7 +147,9 @@ class UrgSensor:
         values[valid] = measured
         return values
 
-    def encode_scan(self, values, start, end, cluster, chars):
+    def encode_scan(
+        self, values: np.ndarray, start: int, end: int, cluster: int, chars: int
+    ) -> bytes:
         """Steps start..end grouped by ``cluster`` (minimum non-error value), SCIP-encoded."""
         picked = values[start : end + 1]
         if cluster > 1:
@@ -146,7 +163,7 @@ class UrgSensor:
 
     # -- command lines -----------------------------------------------------------------
 
-    def handle_line(self, line):
+    def handle_line(self, line: bytes) -> bytes:
         """Reply bytes for one command line (without its terminator)."""
         if not line:
             return b""
@@ -337,17 +354,18 @@ class UrgSensor:
 
     # -- the stream ----------------------------------------------------------------------
 
-    def next_due(self):
+    def next_due(self) -> float | None:
         """World time the next streamed scan is ready, or None when not streaming."""
         if self.stream is None:
             return None
         return self.scan_start(self.stream["next"] + 1)
 
-    def due_scans(self, now):
+    def due_scans(self, now: float) -> bytes:
         """Reply bytes for every streamed scan completed by world time ``now``."""
         out = b""
-        while self.stream is not None and self.next_due() <= now:
+        while (due := self.next_due()) is not None and due <= now:
             s = self.stream
+            assert s is not None  # next_due is None without a stream
             t0 = self.scan_start(s["next"])
             if s["endless"]:
                 left = 0
@@ -488,59 +506,67 @@ class UrgEmulator:
 
     MAX_LINE = 64
 
-    def __init__(self, sim, link=None, port=None, seed=0, dropout=0.002, boot_scip1=False):
+    def __init__(
+        self,
+        sim: Simulation,
+        link: str | None = None,
+        port: int | None = None,
+        seed: int = 0,
+        dropout: float = 0.002,
+        boot_scip1: bool = False,
+    ) -> None:
         self.sim = sim
         self.sensor = UrgSensor(sim, seed=seed, dropout=dropout, boot_scip1=boot_scip1)
-        self.end = _TcpEnd(port) if port is not None else _PtyEnd(sim, link)
+        self.end: _TcpEnd | _PtyEnd = _TcpEnd(port) if port is not None else _PtyEnd(sim, link)
         self._rx = bytearray()
         self._discarding = False
-        self._injected = deque()
+        self._injected: deque[bytes] = deque()
         self._stop = threading.Event()
-        self._thread = None
+        self._thread: Task | None = None
         self._lock = threading.Lock()
         self.overflows = 0
 
     @property
-    def endpoint(self):
+    def endpoint(self) -> str:
         return self.end.endpoint
 
     @property
-    def url(self):
+    def url(self) -> str:
         """The pyserial URL a driver opens."""
         return f"socket://{self.endpoint}" if isinstance(self.end, _TcpEnd) else self.endpoint
 
-    def start(self):
+    def start(self) -> UrgEmulator:
         self._thread = self.sim.spawn(self._run, "urg-emulator")
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._stop.set()
         if self._thread:
             self._thread.join(timeout=2.0)
         self.end.close()
 
-    def __enter__(self):
+    def __enter__(self) -> UrgEmulator:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
-    def unplug(self):
+    def unplug(self) -> None:
         with self._lock:
             self.end.unplug()
             self.sensor.stop_stream()
 
-    def replug(self):
+    def replug(self) -> None:
         with self._lock:
             self.sensor.power_on()
             self._rx.clear()
             self.end.replug()
 
-    def inject(self, data):
+    def inject(self, data: bytes) -> None:
+        """Put raw bytes on the line between two replies (garbage tests)."""
         self._injected.append(bytes(data))
 
-    def feed(self, data):
+    def feed(self, data: bytes) -> bytes:
         """Split received bytes into lines (LF, CR or CRLF) and return the replies."""
         out = b""
         for byte in data:
