@@ -63,6 +63,8 @@ own sample times at a time (``accel_g_at(times)`` when the person offers it, els
 the rig little more than the 12.5 Hz motion switch did.
 """
 
+from __future__ import annotations
+
 import collections
 import os
 import select
@@ -70,10 +72,13 @@ import socket
 import struct
 import tempfile
 import threading
+from collections.abc import Callable
+from typing import Any
 
 import numpy as np
 
 from actimap.tools.emulators.energy import StateMeter
+from actimap.tools.emulators.sim import Simulation
 
 #: register addresses (datasheet Table "Register Summary").
 DEVID_AD, DEVID_MST, PARTID, REVID = 0x00, 0x01, 0x02, 0x03
@@ -134,7 +139,13 @@ class Adxl362:
     ``transfer(mosi, t)`` performs one SPI transaction at ``t`` and returns the MISO bytes.
     """
 
-    def __init__(self, accel_g, seed=0, temperature_c=25.0, accel_g_at=None):
+    def __init__(
+        self,
+        accel_g: Callable[[float], Any],
+        seed: int = 0,
+        temperature_c: float = 25.0,
+        accel_g_at: Callable[[np.ndarray], np.ndarray] | None = None,
+    ) -> None:
         self._accel_g = accel_g
         self._accel_g_at = accel_g_at
         self._rng = np.random.default_rng(seed)
@@ -169,24 +180,24 @@ class Adxl362:
         self._act_ref = self._inact_ref = None
 
     @property
-    def next_sample_t(self):
+    def next_sample_t(self) -> float | None:
         """World time of the part's next sample, None while it does not measure: the only
         moments INT1/INT2 can change by themselves (a register write aside), so a board in
         simulated time watches its pins there instead of polling."""
         return self._next_sample_t
 
     @property
-    def measuring(self):
+    def measuring(self) -> bool:
         return self.regs[POWER_CTL] & 0x03 == MEASURE_ON
 
     @property
-    def link_mode(self):
+    def link_mode(self) -> int:
         """0 default, 1 linked, 3 loop (bits 5:4 of ACT_INACT_CTL; 0b10 acts as default)."""
         mode = (self.regs[ACT_INACT_CTL] >> 4) & 0x03
         return mode if mode in (LINKLOOP_LINKED, LINKLOOP_LOOP) else 0
 
     @property
-    def sample_rate_hz(self):
+    def sample_rate_hz(self) -> float:
         power = self.regs[POWER_CTL]
         if power & WAKEUP:
             return WAKEUP_RATE_HZ
@@ -195,7 +206,7 @@ class Adxl362:
         return ODR_HZ[self.regs[FILTER_CTL] & 0x07]
 
     @property
-    def lsb_g(self):
+    def lsb_g(self) -> float:
         """g per 12-bit code: 1, 2 or 4 mg at ±2, ±4, ±8 g."""
         return (0.001, 0.002, 0.004, 0.004)[self.regs[FILTER_CTL] >> 6]
 
@@ -210,7 +221,7 @@ class Adxl362:
             status |= AWAKE
         return status
 
-    def line_levels(self):
+    def line_levels(self) -> int:
         """Pin levels: bit0 INT1, bit1 INT2 (INT_LOW inverts the active level)."""
         status = self._status()
         levels = 0
@@ -224,7 +235,7 @@ class Adxl362:
     def _detecting(self):
         return bool(self.regs[ACT_INACT_CTL] & (ACT_EN | INACT_EN)) or self.regs[FIFO_CTL] & 3
 
-    def advance(self, t):
+    def advance(self, t: float) -> None:
         """Take every sample due up to world time ``t``.
 
         Samples matter one by one only while detection or the FIFO uses them; otherwise
@@ -466,7 +477,7 @@ class Adxl362:
             self.fifo.clear()
             self._fifo_low_byte = None
 
-    def transfer(self, mosi, t):
+    def transfer(self, mosi: bytes, t: float) -> bytes:
         """One CS-low..CS-high SPI transaction at world time ``t``; returns MISO bytes."""
         self.advance(t)
         miso = bytearray(len(mosi))
@@ -489,7 +500,7 @@ class Adxl362:
         return bytes(miso)
 
 
-def worn_by(person, location, seed=0):
+def worn_by(person: Any, location: str, seed: int = 0) -> Adxl362:
     """The :class:`Adxl362` of the node at ``location`` on ``person`` (sampling
     ``person.accel_g``, in blocks through ``accel_g_at`` where the person has it): the core
     both the socket server below and the simulated-time board (``tools.simtime.board``)
@@ -513,22 +524,24 @@ class Adxl362Emulator:
     #: wall seconds between sampling passes while idle (for edge notifications).
     POLL_WALL_S = 0.005
 
-    def __init__(self, sim, location, socket_path=None, seed=0):
+    def __init__(
+        self, sim: Simulation, location: str, socket_path: str | None = None, seed: int = 0
+    ) -> None:
         self.sim = sim
         self.location = location
         self.device = worn_by(sim.person, location, seed)
-        self._tmpdir = None
+        self._tmpdir: str | None = None
         if socket_path is None:
             self._tmpdir = tempfile.mkdtemp(prefix="adxl362-")
             socket_path = os.path.join(self._tmpdir, "spi.sock")
         self.endpoint = socket_path
         self.framing_errors = 0
         self.transactions = 0
-        self._listener = None
-        self._thread = None
+        self._listener: socket.socket | None = None
+        self._thread: threading.Thread | None = None
         self._running = False
 
-    def start(self):
+    def start(self) -> Adxl362Emulator:
         if os.path.exists(self.endpoint):
             os.unlink(self.endpoint)
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -539,7 +552,7 @@ class Adxl362Emulator:
         self._thread.start()
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._running = False
         if self._thread:
             self._thread.join(timeout=2)
@@ -552,12 +565,11 @@ class Adxl362Emulator:
             os.rmdir(self._tmpdir)
             self._tmpdir = None
 
-    def __enter__(self):
+    def __enter__(self) -> Adxl362Emulator:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
     def _serve(self):
         client = None

@@ -29,14 +29,17 @@ them (a fault file's ``camera_drop``: a camera whose encoder or network cannot k
 ``frames_dropped`` counts them.
 """
 
+from __future__ import annotations
+
 import math
 import random
 import socket
 import threading
 from collections import deque
+from collections.abc import Sequence
 from http import HTTPStatus
 from http.server import BaseHTTPRequestHandler, ThreadingHTTPServer
-from typing import Callable, Iterable
+from typing import Any, Callable, Iterable
 
 import cv2
 import numpy as np
@@ -44,6 +47,9 @@ import numpy as np
 from actimap.host.drivers.camera import ETHERNET_BAUD
 from actimap.host.geometry import to_parent
 from actimap.host.perception.camera import CameraModel
+from actimap.tools.emulators.person import PersonState
+from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import Furniture, World
 
 CEILING_M = 2.5
 
@@ -147,7 +153,7 @@ class _Cylinder:
         return t_in, t_in, np.where(ok, incidence, 0.0)
 
 
-def furniture_blocks(item):
+def furniture_blocks(item: Furniture) -> list[_Box]:
     """The blocks one piece of furniture is drawn with."""
     colour, height = FURNITURE_LOOK.get(item.type, ((150, 150, 150), 0.8))
     half_d, half_w = item.depth / 2.0, item.width / 2.0
@@ -168,7 +174,7 @@ def furniture_blocks(item):
     return blocks
 
 
-def person_parts(state, scale=1.0):
+def person_parts(state: PersonState, scale: float = 1.0) -> list[_Box | _Cylinder]:
     """The person's figure (blocks and cylinders) for a :class:`PersonState`.
 
     Sizes match the tracker's default shirt (host.perception.colour_tracker.ShirtModel):
@@ -195,7 +201,7 @@ def person_parts(state, scale=1.0):
     hem = {"sitting": 0.50, "sit_to_stand": 0.68, "stand_to_sit": 0.68}.get(posture, 0.85)
     hem *= k
     top = hem + 0.60 * k
-    parts = [_Cylinder(x, y, yaw, 0.12 * k, 0.21 * k, hem, top, SHIRT)]
+    parts: list[_Box | _Cylinder] = [_Cylinder(x, y, yaw, 0.12 * k, 0.21 * k, hem, top, SHIRT)]
     for side in (1, -1):
         ax, ay = at(0.0, side * 0.255 * k)
         parts.append(
@@ -217,7 +223,9 @@ def person_parts(state, scale=1.0):
 class SceneRenderer:
     """Draws frames of a world through a :class:`CameraModel` (see the module docstring)."""
 
-    def __init__(self, world, camera, noise=2.5, seed=0):
+    def __init__(
+        self, world: World, camera: CameraModel, noise: float = 2.5, seed: int = 0
+    ) -> None:
         self.world = world
         self.camera = camera
         self._walls = np.array(world.walls, dtype=float).reshape(-1, 2, 2)
@@ -401,7 +409,13 @@ class SceneRenderer:
         self._static_cache = (pose, image, zbuf)
         return image.copy(), zbuf.copy()
 
-    def render(self, pose, person=None, person_scale=1.0, frame_index=0):
+    def render(
+        self,
+        pose: Sequence[float],
+        person: PersonState | None = None,
+        person_scale: float = 1.0,
+        frame_index: int = 0,
+    ) -> np.ndarray:
         """A BGR frame from robot ``pose`` (x, y, yaw) with ``person`` (a PersonState) in it."""
         pose = tuple(float(v) for v in pose[:3])
         ox, oy, dx, dy = self._rays(pose)
@@ -471,21 +485,21 @@ class CameraEmulator:
 
     def __init__(
         self,
-        sim,
-        port=0,
-        width=640,
-        height=480,
-        hfov_deg=90.0,
-        height_m=1.0,
-        pitch_deg=0.0,
-        mount_x_m=0.0,
-        rate_hz=15.0,
-        jpeg_quality=85,
-        noise=2.5,
-        seed=0,
-        latency_s=LATENCY_S,
-        link_baud=ETHERNET_BAUD,
-    ):
+        sim: Simulation,
+        port: int = 0,
+        width: int = 640,
+        height: int = 480,
+        hfov_deg: float = 90.0,
+        height_m: float = 1.0,
+        pitch_deg: float = 0.0,
+        mount_x_m: float = 0.0,
+        rate_hz: float = 15.0,
+        jpeg_quality: int = 85,
+        noise: float = 2.5,
+        seed: int = 0,
+        latency_s: float = LATENCY_S,
+        link_baud: int = ETHERNET_BAUD,
+    ) -> None:
         self.sim = sim
         self.port = int(port)
         self.model = CameraModel(
@@ -504,11 +518,11 @@ class CameraEmulator:
         self._drop_fraction = 0.0
         self._drop_rng = random.Random(0)
         self._cache_lock = threading.Lock()
-        self._cached = (None, None)
-        self._server = None
-        self._thread = None
+        self._cached: tuple[int | None, bytes | None] = (None, None)
+        self._server: ThreadingHTTPServer | None = None
+        self._thread: Any = None  # the server thread, or the link's kernel process
         self._stopping = sim.event()
-        self._clients = set()
+        self._clients: set[socket.socket] = set()
         self._clients_lock = threading.Lock()
         self.simulated = sim.kernel is not None
         #: The simulated link's device end (None live), and what the client has sent on it.
@@ -517,7 +531,7 @@ class CameraEmulator:
 
     # ------------------------------------------------------------------ rendering
 
-    def render(self, t):
+    def render(self, t: float) -> np.ndarray:
         """The BGR frame the camera takes at world time ``t`` (s)."""
         person = self.sim.person_state(t)  # first: the robot's bumpers then reuse it
         # The robot as it stands when the frame is rendered (the base may have moved on
@@ -529,11 +543,11 @@ class CameraEmulator:
             robot.pose, person, self.person_scale, frame_index=int(t * self.rate_hz)
         )
 
-    def jpeg(self, frame_index):
+    def jpeg(self, frame_index: int) -> bytes:
         """JPEG bytes of frame ``frame_index`` (taken at ``frame_index / rate_hz``), cached."""
         with self._cache_lock:
             index, data = self._cached
-            if index == frame_index:
+            if index == frame_index and data is not None:
                 return data
             frame = self.render(frame_index / self.rate_hz)
             ok, encoded = cv2.imencode(".jpg", frame, [cv2.IMWRITE_JPEG_QUALITY, self.jpeg_quality])
@@ -561,14 +575,14 @@ class CameraEmulator:
     # ------------------------------------------------------------------ serving
 
     @property
-    def endpoint(self):
-        return self.link.name if self.simulated else f"127.0.0.1:{self.port}"
+    def endpoint(self) -> str:
+        return self.link.name if self.link is not None else f"127.0.0.1:{self.port}"
 
     @property
-    def url(self):
-        return self.link.name if self.simulated else f"http://{self.endpoint}/stream.mjpg"
+    def url(self) -> str:
+        return self.link.name if self.link is not None else f"http://{self.endpoint}/stream.mjpg"
 
-    def start(self):
+    def start(self) -> CameraEmulator:
         self._stopping.clear()
         if self.simulated:
             self._thread = self.sim.spawn(self._serve_link, "camera-emulator")
@@ -587,7 +601,7 @@ class CameraEmulator:
         self._thread.start()
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         """Stop serving; connected clients see their stream end, as when a camera drops."""
         self._stopping.set()
         if self._server is not None:
@@ -604,12 +618,11 @@ class CameraEmulator:
             self._thread.join(timeout=2.0)
             self._thread = None
 
-    def __enter__(self):
+    def __enter__(self) -> CameraEmulator:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
     def serve(
         self,
@@ -737,7 +750,7 @@ class CameraEmulator:
 class _MjpegHandler(BaseHTTPRequestHandler):
     """``/stream.mjpg`` (or ``/``): the MJPEG stream; ``/snapshot.jpg``: one frame."""
 
-    camera = None
+    camera: CameraEmulator | None = None  # set by each server's subclass
     protocol_version = "HTTP/1.0"
     server_version = SERVER
 
