@@ -15,12 +15,17 @@ of the furniture's front side, standing (sink, refrigerator, worktop, shelf) or 
 an implied chair (table, desk).
 """
 
+from __future__ import annotations
+
 import heapq
 import math
 import threading
+from collections.abc import Sequence
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.errors import InputError
 from actimap.host.geometry import wrap_mod
@@ -32,8 +37,10 @@ from actimap.tools.emulators.motion import (
     TRUNK_PITCH,
     YAW,
     Hold,
+    ImuBlock,
     ImuReading,
     MotionConfig,
+    Movement,
     Subject,
     Sway,
     Transition,
@@ -142,13 +149,15 @@ class BodySegment:
 @dataclass(frozen=True)
 class _Phase:
     t0: float
-    movement: object
+    movement: Movement
 
 
 class FloorPlan:
     """Walking paths through a world: A* over free grid cells, then straightened."""
 
-    def __init__(self, world, cell=GRID_CELL_M, clearance=PLAN_CLEARANCE_M):
+    def __init__(
+        self, world: World, cell: float = GRID_CELL_M, clearance: float = PLAN_CLEARANCE_M
+    ) -> None:
         self.world = world
         self.cell = cell
         self.clearance = clearance
@@ -169,7 +178,9 @@ class FloorPlan:
     def _centre(self, cell):
         return (float(self.xs[cell[0]]), float(self.ys[cell[1]]))
 
-    def line_clear(self, a, b, clearance=BODY_RADIUS_M):
+    def line_clear(
+        self, a: Sequence[float], b: Sequence[float], clearance: float = BODY_RADIUS_M
+    ) -> bool:
         """True if a body of ``clearance`` radius can move straight from a to b."""
         length = math.dist(a, b)
         n = max(int(length / 0.04) + 2, 2)
@@ -191,7 +202,7 @@ class FloorPlan:
                         best = (d, (i, j))
         return None if best is None else best[1]
 
-    def path(self, start, goal):
+    def path(self, start: Sequence[float], goal: Sequence[float]) -> list[tuple[float, ...]] | None:
         """A polyline [(x, y), ...] from start to goal, or None if no way exists."""
         start, goal = tuple(map(float, start)), tuple(map(float, goal))
         if self.line_clear(start, goal, self.clearance) or (
@@ -264,15 +275,22 @@ class FloorPlan:
 class Person:
     """One subject living through a script in a world; see the module docstring."""
 
-    def __init__(self, world, seed=0, script=None, config=None):
+    def __init__(
+        self,
+        world: World,
+        seed: int = 0,
+        script: Sequence[ScriptStep] | None = None,
+        config: MotionConfig | None = None,
+    ) -> None:
         self.world = world
         self.seed = int(seed)
         self.script = list(world.script if script is None else script)
         self.subject = Subject.draw(self.seed, config or MotionConfig())
-        self._phases = []
-        self._labels = []
-        self.steps = []
-        self._cache = {}
+        self._phases: list[_Phase] = []
+        self._labels: list[BodySegment] = []
+        self.steps: list[StepTruth] = []
+        #: (kind, location, block start) -> (block, readings) of recent TICK_S blocks
+        self._cache: dict[Any, tuple[Any, list[Any]]] = {}
         self._cache_lock = threading.Lock()
         # Each transition's own speed, vigour and twist (MotionConfig.real_bodies); a
         # stream of its own, so the other draws are the same with or without it.
@@ -286,7 +304,14 @@ class Person:
     # ----------------------------------------------------------------- construction
 
     @classmethod
-    def random_subject(cls, seed, world=None, steps=12, config=None, duration_s=(20.0, 90.0)):
+    def random_subject(
+        cls,
+        seed: int,
+        world: World | None = None,
+        steps: int = 12,
+        config: MotionConfig | None = None,
+        duration_s: tuple[float, float] = (20.0, 90.0),
+    ) -> Person:
         """A subject with a random script: first every activity the world's furniture
         allows, in random order, then random ones, never the same place twice running.
 
@@ -303,11 +328,11 @@ class Person:
         ]
         if not options:
             raise InputError(f"{world.source}: no furniture for any daily activity")
-        by_activity = {}
+        by_activity: dict[str, list[int]] = {}
         for activity, i in options:
             by_activity.setdefault(activity, []).append(i)
         order = list(rng.permutation(sorted(by_activity)))
-        script = []
+        script: list[ScriptStep] = []
         while len(script) < steps:
             if order:
                 activity = order.pop(0)
@@ -486,7 +511,7 @@ class Person:
 
     # ----------------------------------------------------------------- kinematics
 
-    def channels(self, times):
+    def channels(self, times: ArrayLike) -> np.ndarray:
         """Body channels (n, 13) at world ``times`` (see :mod:`tools.emulators.motion`)."""
         t = np.asarray(times, float)
         idx = np.minimum(
@@ -506,7 +531,7 @@ class Person:
             out[:, TRUNK_PITCH] += amplitude * np.sin(2 * np.pi * freq_hz * t + phase0)
         return out
 
-    def floor_xy(self, t):
+    def floor_xy(self, t: float) -> tuple[float, float]:
         """Pelvis (x, y) on the floor (m, map) at world time ``t``: ``channels``' PX, PY."""
         t = float(t)
         k = min(
@@ -515,11 +540,11 @@ class Person:
         phase = self._phases[k]
         return phase.movement.floor_xy(max(t - phase.t0, 0.0))
 
-    def imu_at(self, times, location):
+    def imu_at(self, times: ArrayLike, location: str) -> ImuBlock:
         """VN-100 readings at arbitrary world times (an ImuBlock of arrays)."""
         return sensor_readings(self.channels, times, self.subject, self.seed, location)
 
-    def imu_block(self, t0, n, period_s, location):
+    def imu_block(self, t0: float, n: int, period_s: float, location: str) -> ImuBlock:
         """``n`` VN-100 readings from ``t0`` every ``period_s``: an ImuBlock of arrays."""
         return self.imu_at(t0 + np.arange(int(n)) * float(period_s), location)
 
@@ -553,26 +578,27 @@ class Person:
                 self._cache[key] = entry
         return entry[1], row
 
-    def imu(self, t, location):
+    def imu(self, t: float, location: str) -> ImuReading:
         """One VN-100 reading (floats and 3-tuples) at world time ``t`` on the TICK_S grid."""
         readings, i = self._tick_sample("imu", t, location)
         return readings[i]
 
-    def accel_g_at(self, times, location):
+    def accel_g_at(self, times: ArrayLike, location: str) -> np.ndarray:
         """The node's ADXL362 view (n, 3) in g at world times (its own axes: z up)."""
         return adxl_readings(self.channels, times, self.subject, self.seed, location)
 
-    def accel_g_block(self, t0, n, period_s, location):
+    def accel_g_block(self, t0: float, n: int, period_s: float, location: str) -> np.ndarray:
+        """``n`` ADXL362 readings (n, 3) in g from ``t0`` every ``period_s``."""
         return self.accel_g_at(t0 + np.arange(int(n)) * float(period_s), location)
 
-    def accel_g(self, t, location):
+    def accel_g(self, t: float, location: str) -> tuple[float, float, float]:
         """The ADXL362's (x, y, z) in g at world time ``t`` on the TICK_S grid."""
         rows, i = self._tick_sample("adxl", t, location)
         return rows[i]
 
     # ----------------------------------------------------------------- ground truth
 
-    def body_activities(self, times):
+    def body_activities(self, times: ArrayLike) -> np.ndarray:
         """Body activity label at each world time (numpy array of str)."""
         t = np.asarray(times, float)
         idx = np.minimum(
@@ -581,7 +607,7 @@ class Person:
         )
         return self._seg_labels[idx]
 
-    def daily_activities(self, times):
+    def daily_activities(self, times: ArrayLike) -> np.ndarray:
         """Daily activity at each world time ('' outside the activity holds)."""
         t = np.asarray(times, float)
         out = np.full(len(t), "", dtype=object)
@@ -589,14 +615,15 @@ class Person:
             out[(t >= step.t_start) & (t < step.t_end)] = step.activity
         return out.astype(str)
 
-    def step_at(self, t):
+    def step_at(self, t: float) -> StepTruth | None:
         """The script step under way at ``t`` (walking to it or doing it), or None."""
         for step in self.steps:
             if step.t_depart <= t < step.t_leave:
                 return step
         return None
 
-    def state(self, t):
+    def state(self, t: float) -> PersonState:
+        """Where the person is and what they do at world time ``t``."""
         ch = self.channels(np.array([float(t)]))[0]
         step = self.step_at(t)
         daily = step.activity if step is not None and step.t_start <= t < step.t_end else None
@@ -610,7 +637,7 @@ class Person:
             step_index=None if step is None else step.index,
         )
 
-    def walks(self):
+    def walks(self) -> list[tuple[float, float, Walk]]:
         """(t0, t1, Walk) of every walking phase, for checks and plots."""
         return [
             (p.t0, p.t0 + p.movement.duration, p.movement)

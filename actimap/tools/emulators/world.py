@@ -18,11 +18,17 @@ their day, the emulators' clocks — grows with the room and the script, and a w
 the limits is planned in seconds and tens of megabytes.
 """
 
+from __future__ import annotations
+
 import math
+import os
+from collections.abc import Iterable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
+from typing import Any
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host import validate
 from actimap.host.errors import InputError
@@ -87,28 +93,28 @@ class Furniture:
     depth: float
     name: str
 
-    def to_map(self, local_xy):
+    def to_map(self, local_xy: ArrayLike) -> np.ndarray:
         """Map-frame points of furniture-frame points (x toward the front, y to its left)."""
         local = np.asarray(local_xy, dtype=float)
         x, y = to_parent((self.x, self.y, self.yaw), local[..., 0], local[..., 1])
         return np.stack([x, y], axis=-1)
 
-    def corners(self):
+    def corners(self) -> np.ndarray:
         """Footprint polygon (4, 2), counter-clockwise, starting front-right."""
         d, w = self.depth / 2, self.width / 2
         return self.to_map([(d, -w), (d, w), (-d, w), (-d, -w)])
 
-    def front_point(self, distance_m, lateral_m=0.0):
+    def front_point(self, distance_m: float, lateral_m: float = 0.0) -> tuple[float, ...]:
         """Map point ``distance_m`` in front of the front edge's middle, ``lateral_m`` left."""
         return tuple(self.to_map((self.depth / 2 + distance_m, lateral_m)))
 
-    def contains(self, points, margin_m=0.0):
+    def contains(self, points: ArrayLike, margin_m: float = 0.0) -> np.ndarray:
         """Boolean array: which (..., 2) points lie inside the footprint grown by margin."""
         pts = np.asarray(points, dtype=float)
         u, v = to_frame((self.x, self.y, self.yaw), pts[..., 0], pts[..., 1])
         return (np.abs(u) <= self.depth / 2 + margin_m) & (np.abs(v) <= self.width / 2 + margin_m)
 
-    def leg_polygons(self):
+    def leg_polygons(self) -> list[np.ndarray]:
         """The four leg squares (each (4, 2)) of a table, desk or chair."""
         d = self.depth / 2 - LEG_INSET_M - LEG_SIZE_M / 2
         w = self.width / 2 - LEG_INSET_M - LEG_SIZE_M / 2
@@ -117,7 +123,7 @@ class Furniture:
         return [self.to_map(square + (sx * d, sy * w)) for sx in (1, -1) for sy in (1, -1)]
 
     @property
-    def legged(self):
+    def legged(self) -> bool:
         return self.type in LEGGED_TYPES
 
 
@@ -171,27 +177,29 @@ class World:
     # ----------------------------------------------------------------- loading
 
     @classmethod
-    def load(cls, path):
+    def load(cls, path: str | os.PathLike[str]) -> World:
         """Read and check a world file; every problem is an InputError naming file and item."""
         text = validate.read_text(path, "world file", "check the --world path", MAX_WORLD_BYTES)
         return cls.loads(text, source=str(path))
 
     @classmethod
-    def loads(cls, text, source="<world>"):
+    def loads(cls, text: str, source: str = "<world>") -> World:
+        """A world from TOML ``text`` (``source`` names it in errors)."""
         return cls.from_dict(validate.parse_toml(text, source), source=source)
 
     @classmethod
-    def default(cls):
+    def default(cls) -> World:
         """The paper's apartment (Fig. 9) with its activity script a1 a2 a3 a4 a5 a3 a5."""
         return cls.load(DEFAULT_WORLD)
 
     @classmethod
-    def from_dict(cls, data, source="<world>"):
+    def from_dict(cls, data: Mapping[str, Any], source: str = "<world>") -> World:
+        """A world from parsed TOML tables, checked item by item."""
         return _Parser(source).world(data)
 
     # ----------------------------------------------------------------- geometry
 
-    def segments(self, body="robot"):
+    def segments(self, body: str = "robot") -> np.ndarray:
         """(M, 2, 2) obstacle segments as ``body`` meets them.
 
         ``"robot"`` (also what the laser sees): walls, solid furniture, legs of tables, desks
@@ -202,7 +210,14 @@ class World:
         except KeyError:
             raise ValueError(f"body must be 'robot' or 'person', got {body!r}") from None
 
-    def raycast(self, x, y, angles_rad, max_range_m=5.6, circles=()):
+    def raycast(
+        self,
+        x: float | np.ndarray,
+        y: float | np.ndarray,
+        angles_rad: ArrayLike,
+        max_range_m: float = 5.6,
+        circles: Iterable[tuple[float, float, float]] = (),
+    ) -> np.ndarray:
         """Distance (m) along each map-frame bearing to the first wall or furniture edge.
 
         ``inf`` where nothing lies within ``max_range_m``.  ``circles`` adds round obstacles
@@ -212,6 +227,7 @@ class World:
         """
         angles = np.atleast_1d(np.asarray(angles_rad, dtype=float))
         dx, dy = np.cos(angles)[:, None], np.sin(angles)[:, None]
+        key: tuple[object, ...]  # the origin's bytes or floats, then the bearings'
         if np.ndim(x) or np.ndim(y):
             x, y = np.asarray(x, dtype=float), np.asarray(y, dtype=float)
             key = (x.tobytes(), y.tobytes(), angles.shape, angles.tobytes())
@@ -232,7 +248,7 @@ class World:
             dist = np.where(ok & (near < dist), near, dist)
         return np.where(dist <= max_range_m, dist, np.inf)
 
-    def nearest(self, points, body="robot"):
+    def nearest(self, points: ArrayLike, body: str = "robot") -> tuple[np.ndarray, np.ndarray]:
         """(distance (...), closest obstacle point (..., 2)) for each (..., 2) point.
 
         The distance is 0 inside furniture and outside the room, so ``distance > radius``
@@ -370,16 +386,17 @@ class World:
         self._recent[query] = (key, value)
         return value
 
-    def clearance(self, points, body="robot"):
+    def clearance(self, points: ArrayLike, body: str = "robot") -> np.ndarray:
         """Distance (m) from each (..., 2) point to the nearest obstacle; 0 inside furniture
         or outside the room, so ``clearance > radius`` means a disc of that radius fits."""
         return self.nearest(points, body)[0]
 
-    def occupied(self, x, y, radius, body="robot"):
+    def occupied(self, x: float, y: float, radius: float, body: str = "robot") -> bool:
         """True if a disc of ``radius`` (m) at (x, y) touches a wall or furniture."""
         return bool(self.clearance((x, y), body) < radius)
 
-    def furniture_index(self, name):
+    def furniture_index(self, name: str) -> int:
+        """Index of the furniture called ``name`` (KeyError if there is none)."""
         for i, item in enumerate(self.furniture):
             if item.name == name:
                 return i
@@ -696,7 +713,9 @@ class _Parser:
         return (x, y, yaw)
 
 
-def segment_distances(segments, x, y, angles_rad):
+def segment_distances(
+    segments: np.ndarray, x: float | np.ndarray, y: float | np.ndarray, angles_rad: ArrayLike
+) -> np.ndarray:
     """Distance (m) from (x, y) along each map bearing to the first of ``segments``
     ((n, 2, 2) array of end points), ``inf`` where a ray meets none.  ``x`` and ``y`` are
     one origin for every ray, or arrays of one per ray."""
