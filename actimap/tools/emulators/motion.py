@@ -16,11 +16,15 @@ specific force in m/s² (at rest upright: z = -9.81), rates in rad/s, field in g
 Angles inside this module are radians.
 """
 
+from __future__ import annotations
+
 import math
 from collections import namedtuple
+from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.geometry import wrap_degrees, wrap_mod
 from actimap.vocabulary import LOCATIONS
@@ -54,16 +58,16 @@ class MotionConfig:
     neutral by default (no draw changes what the defaults give).
     """
 
-    step_frequency_hz: tuple = (1.6, 2.1)
-    walk_speed_mps: tuple = (0.9, 1.35)
-    body_height_m: tuple = (1.55, 1.90)
-    vertical_bob_m: tuple = (0.015, 0.025)  # pelvis amplitude at the step frequency
+    step_frequency_hz: tuple[float, float] = (1.6, 2.1)
+    walk_speed_mps: tuple[float, float] = (0.9, 1.35)
+    body_height_m: tuple[float, float] = (1.55, 1.90)
+    vertical_bob_m: tuple[float, float] = (0.015, 0.025)  # pelvis amplitude at the step frequency
     mount_angle_deg: float = 15.0  # each axis, uniform ±
-    transition_s: tuple = (1.7, 2.4)  # stand-to-sit, sit-to-stand
-    lie_transition_s: tuple = (2.5, 3.5)  # sitting <-> lying
-    sofa_recline_deg: tuple = (20.0, 35.0)  # trunk leaning back on a sofa
-    chair_lean_deg: tuple = (-8.0, 4.0)  # trunk on an upright chair (+ = back)
-    gesture_speed: tuple = (0.8, 1.25)  # multiplies every gesture's tempo
+    transition_s: tuple[float, float] = (1.7, 2.4)  # stand-to-sit, sit-to-stand
+    lie_transition_s: tuple[float, float] = (2.5, 3.5)  # sitting <-> lying
+    sofa_recline_deg: tuple[float, float] = (20.0, 35.0)  # trunk leaning back on a sofa
+    chair_lean_deg: tuple[float, float] = (-8.0, 4.0)  # trunk on an upright chair (+ = back)
+    gesture_speed: tuple[float, float] = (0.8, 1.25)  # multiplies every gesture's tempo
     accel_noise_mps2: float = 0.02
     gyro_noise_rps: float = 0.002
     mag_noise_gauss: float = 0.002
@@ -72,14 +76,14 @@ class MotionConfig:
     gyro_bias_rps: float = 0.003
     adxl_noise_g: float = 0.001
     adxl_offset_g: float = 0.03
-    accel_scale_error: tuple = (0.0, 0.0)  # per sensor and axis: gain 1 + error
+    accel_scale_error: tuple[float, float] = (0.0, 0.0)  # per sensor and axis: gain 1 + error
     mount_yaw_deg: float = 0.0  # extra turn about the sensor's z (on a belt)
     lying_side_deg: float = 0.0  # lying turned onto a side by up to this
-    transition_spread: tuple = (1.0, 1.0)  # each transition's duration x this
-    transition_vigour: tuple = (1.0, 1.0)  # each transition's trunk lean x this
+    transition_spread: tuple[float, float] = (1.0, 1.0)  # each transition's duration x this
+    transition_vigour: tuple[float, float] = (1.0, 1.0)  # each transition's trunk lean x this
     transition_twist_deg: float = 0.0  # trunk roll at mid-transition, ±
-    breathing_deg: tuple = (0.0, 0.0)  # trunk pitch amplitude of breathing
-    breathing_hz: tuple = (0.2, 0.33)
+    breathing_deg: tuple[float, float] = (0.0, 0.0)  # trunk pitch amplitude of breathing
+    breathing_hz: tuple[float, float] = (0.2, 0.33)
 
     @classmethod
     def real_bodies(cls) -> "MotionConfig":
@@ -137,10 +141,15 @@ class Subject:
     config: MotionConfig
     accel_gain: dict | None = None  # location -> (3,) gain per axis (None: exact)
     lying_side: float = 0.0  # rad, turn about the spine when lying (0: on the back)
-    breathing: tuple = (0.0, 0.0, 0.0)  # trunk pitch amplitude (rad), frequency (Hz), phase
+    breathing: tuple[float, float, float] = (
+        0.0,
+        0.0,
+        0.0,
+    )  # trunk pitch amplitude (rad), frequency (Hz), phase
 
     @classmethod
-    def draw(cls, seed, config=None):
+    def draw(cls, seed: int, config: MotionConfig | None = None) -> Subject:
+        """The subject of ``seed``: body, sensor mounts and biases drawn from ``config``."""
         config = config or MotionConfig()
         rng = np.random.default_rng([int(seed), 0x5B1EC7])
         mount = math.radians(config.mount_angle_deg)
@@ -187,15 +196,15 @@ class Subject:
 
     # Body proportions (fractions of height, after anthropometric tables).
     @property
-    def hip_height_m(self):
+    def hip_height_m(self) -> float:
         return 0.53 * self.height_m
 
     @property
-    def shoulder_above_pelvis_m(self):
+    def shoulder_above_pelvis_m(self) -> float:
         return 0.29 * self.height_m
 
     @property
-    def arm_length_m(self):
+    def arm_length_m(self) -> float:
         return 0.34 * self.height_m
 
 
@@ -226,14 +235,14 @@ def _rx(a):
     )
 
 
-def euler_matrix(roll, pitch, yaw):
+def euler_matrix(roll: ArrayLike, pitch: ArrayLike, yaw: ArrayLike) -> np.ndarray:
     """Body-to-NED rotation of 3-2-1 Euler angles (rad): Rz(yaw) Ry(pitch) Rx(roll)."""
     return (
         _rz(np.asarray(yaw, float)) @ _ry(np.asarray(pitch, float)) @ _rx(np.asarray(roll, float))
     )
 
 
-def euler_angles(R):
+def euler_angles(R: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """(yaw, pitch, roll) in rad of body-to-NED rotations (..., 3, 3), the VN-100's YPR."""
     yaw = np.arctan2(R[..., 1, 0], R[..., 0, 0])
     pitch = -np.arcsin(np.clip(R[..., 2, 0], -1.0, 1.0))
@@ -250,18 +259,18 @@ def _unit(u):
     return np.minimum(np.maximum(u, 0.0), 1.0)
 
 
-def min_jerk(u):
+def min_jerk(u: np.ndarray) -> np.ndarray:
     """Minimum-jerk blend 0 -> 1 on u in [0, 1]: zero velocity and acceleration at both ends."""
     u = _unit(u)
     return u * u * u * (10.0 - 15.0 * u + 6.0 * u * u)
 
 
-def bump(u):
+def bump(u: np.ndarray) -> np.ndarray:
     """0 -> 1 -> 0 on u in [0, 1] with zero slope at both ends (sin²)."""
     return np.sin(np.pi * _unit(u)) ** 2
 
 
-def envelope(tau, duration, ramp_s):
+def envelope(tau: np.ndarray, duration: float, ramp_s: float) -> np.ndarray:
     """1 inside [0, duration], easing in and out over ``ramp_s`` with zero slope."""
     ramp = min(ramp_s, duration / 2)
     if ramp <= 0:
@@ -274,7 +283,7 @@ def envelope(tau, duration, ramp_s):
 POSTURES = ("standing", "sitting", "sitting_reclined", "lying")
 
 
-def hand_rest(subject, posture):
+def hand_rest(subject: Subject, posture: str) -> np.ndarray:
     """Right-hand pose at rest (6,): hanging when standing, on the thigh when sitting."""
     arm = subject.arm_length_m
     if posture == "standing":
@@ -284,7 +293,9 @@ def hand_rest(subject, posture):
     return np.array([0.32, -0.02, 0.62 * arm, 0.0, math.radians(60), math.radians(-60)])
 
 
-def posture_pose(subject, posture, x=0.0, y=0.0, yaw=0.0):
+def posture_pose(
+    subject: Subject, posture: str, x: float = 0.0, y: float = 0.0, yaw: float = 0.0
+) -> np.ndarray:
     """The channel vector (13,) of a posture held still at (x, y) facing ``yaw`` (map)."""
     pose = np.zeros(N_CHANNELS)
     pose[PX], pose[PY], pose[YAW] = x, y, yaw
@@ -317,10 +328,11 @@ class Movement:
 
     duration = 0.0
 
-    def channels(self, tau):
+    def channels(self, tau: np.ndarray) -> np.ndarray:
+        """Body channels (n, 13) at times ``tau`` (s) into the movement."""
         raise NotImplementedError
 
-    def floor_xy(self, tau):
+    def floor_xy(self, tau: float) -> tuple[float, float]:
         """Pelvis (x, y) on the floor (m, map) at one instant ``tau``: ``channels``' PX, PY.
 
         The robot asks for the person's position at every Create tick (its bumpers); a
@@ -330,7 +342,8 @@ class Movement:
         return float(row[PX]), float(row[PY])
 
     @property
-    def end_pose(self):
+    def end_pose(self) -> np.ndarray:
+        """The channel vector (13,) the movement ends in."""
         return self.channels(np.array([self.duration]))[0]
 
 
@@ -339,9 +352,11 @@ class Sway:
 
     TERMS_PER_CHANNEL = 3
 
-    def __init__(self, rng, duration, amplitudes):
+    def __init__(
+        self, rng: np.random.Generator, duration: float, amplitudes: Mapping[int, float]
+    ) -> None:
         self.duration = duration
-        self.terms = []
+        self.terms: list[tuple[int, float, float, float]] = []
         for column, amp in amplitudes.items():
             for _ in range(self.TERMS_PER_CHANNEL):
                 self.terms.append(
@@ -361,7 +376,8 @@ class Sway:
         )
         self._omegas = 2 * np.pi * freqs
 
-    def add_to(self, out, tau):
+    def add_to(self, out: np.ndarray, tau: np.ndarray) -> None:
+        """Add the sway at times ``tau`` (s) to the channel rows ``out`` (n, 13)."""
         env = envelope(tau, self.duration, 1.0)
         waves = (env[:, None] * self._amps) * np.sin(self._omegas * tau[:, None] + self._phases)
         # Term k of each channel is added in round k, in the order the terms were drawn.
@@ -379,7 +395,14 @@ class Hold(Movement):
     circles, rubbing hands, typing.
     """
 
-    def __init__(self, pose, duration, keys=None, oscillations=(), sway=None):
+    def __init__(
+        self,
+        pose: ArrayLike,
+        duration: float,
+        keys: tuple[ArrayLike, ArrayLike] | None = None,
+        oscillations: Sequence[tuple[float, ...]] = (),
+        sway: Sway | None = None,
+    ) -> None:
         self.pose = np.asarray(pose, float)
         self.duration = float(duration)
         if keys is None:
@@ -389,7 +412,7 @@ class Hold(Movement):
         self._windows = np.array([(w[0], w[1]) for w in self.oscillations]).reshape(-1, 2)
         self.sway = sway
 
-    def channels(self, tau):
+    def channels(self, tau: np.ndarray) -> np.ndarray:
         out = np.repeat(self.pose[None], len(tau), axis=0)
         j = np.minimum(
             np.maximum(np.searchsorted(self.key_t, tau, side="right") - 1, 0), len(self.key_t) - 2
@@ -410,7 +433,7 @@ class Hold(Movement):
             self.sway.add_to(out, tau)
         return out
 
-    def floor_xy(self, tau):
+    def floor_xy(self, tau: float) -> tuple[float, float]:
         # Gestures move the hand, sway the trunk: the pelvis stays where the pose put it.
         if self.sway is not None and self.sway.columns & {PX, PY}:
             return super().floor_xy(tau)
@@ -422,19 +445,19 @@ class Turn(Movement):
 
     RATE_RPS = math.radians(100)
 
-    def __init__(self, pose, yaw_to):
+    def __init__(self, pose: ArrayLike, yaw_to: float) -> None:
         self.pose = np.asarray(pose, float)
         self.delta = float(wrap_mod(yaw_to - self.pose[YAW]))
         self.duration = max(0.6, abs(self.delta) / self.RATE_RPS)
 
-    def channels(self, tau):
+    def channels(self, tau: np.ndarray) -> np.ndarray:
         out = np.repeat(self.pose[None], len(tau), axis=0)
         s = min_jerk(tau / self.duration)
         out[:, YAW] += self.delta * s
         out[:, HIP_Z] -= 0.005 * bump(tau / self.duration)
         return out
 
-    def floor_xy(self, tau):
+    def floor_xy(self, tau: float) -> tuple[float, float]:
         return float(self.pose[PX]), float(self.pose[PY])  # turning on the spot
 
 
@@ -448,7 +471,14 @@ class Transition(Movement):
     three-dimensional.
     """
 
-    def __init__(self, start, end, duration, lean=0.0, twist=0.0):
+    def __init__(
+        self,
+        start: ArrayLike,
+        end: ArrayLike,
+        duration: float,
+        lean: float = 0.0,
+        twist: float = 0.0,
+    ) -> None:
         self.start = np.asarray(start, float)
         self.end = np.asarray(end, float)
         self.delta = self.end - self.start
@@ -457,7 +487,7 @@ class Transition(Movement):
         self.lean = lean
         self.twist = twist
 
-    def channels(self, tau):
+    def channels(self, tau: np.ndarray) -> np.ndarray:
         u = tau / self.duration
         out = self.start[None] + self.delta[None] * min_jerk(u)[:, None]
         out[:, TRUNK_PITCH] -= self.lean * bump(u)
@@ -484,7 +514,9 @@ class Walk(Movement):
     ACCEL_MPS2 = 1.2  # starting and stopping
     TURN_RATE_RPS = 2.0  # people slow down rather than spin faster in tight turns
 
-    def __init__(self, subject, path_xy, start_pose, ramp_s=0.6):
+    def __init__(
+        self, subject: Subject, path_xy: ArrayLike, start_pose: ArrayLike, ramp_s: float = 0.6
+    ) -> None:
         path = np.asarray(path_xy, float)
         if len(path) < 2 or not np.hypot(*(np.diff(path, axis=0).T)).sum() > 0:
             raise ValueError("a walk needs a path of non-zero length")
@@ -548,13 +580,14 @@ class Walk(Movement):
         return _hermite(self.tgrid, self.along, self.along_slope, self.tstep, tau)[:, 0]
 
     @property
-    def start_yaw(self):
+    def start_yaw(self) -> float:
         return float(self.samples[0, 2])
 
-    def gait_envelope(self, tau):
+    def gait_envelope(self, tau: np.ndarray) -> np.ndarray:
+        """The gait's amplitude (0..1) at times ``tau`` (s): it eases in and out."""
         return envelope(tau, self.duration, self.ramp)
 
-    def channels(self, tau):
+    def channels(self, tau: np.ndarray) -> np.ndarray:
         tau = np.minimum(np.maximum(tau, 0.0), self.duration)
         along = self._distance(tau)
         x, y, yaw = _hermite(self.grid, self.samples, self.slopes, self.step, along).T
@@ -580,7 +613,7 @@ class Walk(Movement):
         out[:, HAND.start + 4] = swing
         return out
 
-    def positions(self, tau):
+    def positions(self, tau: np.ndarray) -> np.ndarray:
         """Pelvis (x, y) along the walk, without the gait's sway (for path checks)."""
         along = self._distance(np.clip(tau, 0.0, self.duration))
         return _hermite(self.grid, self.samples, self.slopes, self.step, along)[:, :2]
@@ -612,8 +645,13 @@ def _hermite(grid, values, slopes, step, tau):
 
 # ----------------------------------------------------------------------- sensors
 
+#: A body's channels over time: ``channel_fn(times) -> (n, 13)`` (``Person.channels``).
+ChannelFn = Callable[[np.ndarray], np.ndarray]
 
-def segment_frames(channels, subject, location):
+
+def segment_frames(
+    channels: np.ndarray, subject: Subject, location: str
+) -> tuple[np.ndarray, np.ndarray]:
     """Each sensor's body-to-NED rotation (n, 3, 3) and NED position (n, 3) in metres.
 
     Map (x east, y north, z up) to NED: north = y, east = x, down = -z.  The mounting
@@ -648,7 +686,9 @@ def segment_frames(channels, subject, location):
     return seg @ subject.mounts[location], pos
 
 
-def true_motion(channel_fn, times, subject, location):
+def true_motion(
+    channel_fn: ChannelFn, times: ArrayLike, subject: Subject, location: str
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Noise-free (R (n,3,3), specific force (n,3) m/s², body rate (n,3) rad/s) at ``times``.
 
     ``channel_fn(times) -> (n, 13)``.  Derivatives are central differences over
@@ -668,7 +708,7 @@ def true_motion(channel_fn, times, subject, location):
     return r_now, specific_body, rate
 
 
-def hashed_normals(key, times, count):
+def hashed_normals(key: int, times: ArrayLike, count: int) -> np.ndarray:
     """Standard normals (n, count), a pure function of (key, time to the microsecond)."""
     k = np.round(np.asarray(times, float) * 1e6).astype(np.int64).view(np.uint64)
     lanes = np.arange(2 * count, dtype=np.uint64) * np.uint64(0xD1B54A32D192ED03)
@@ -681,7 +721,7 @@ def hashed_normals(key, times, count):
     return np.sqrt(-2.0 * np.log(u1)) * np.cos(2 * np.pi * u2)
 
 
-def noise_key(seed, location, stream):
+def noise_key(seed: int, location: str, stream: str) -> int:
     """A 64-bit key per (seed, location, stream) for :func:`hashed_normals`."""
     text = f"{int(seed)}/{location}/{stream}".encode()
     key = 0xCBF29CE484222325
@@ -690,7 +730,9 @@ def noise_key(seed, location, stream):
     return key
 
 
-def sensor_readings(channel_fn, times, subject, seed, location):
+def sensor_readings(
+    channel_fn: ChannelFn, times: ArrayLike, subject: Subject, seed: int, location: str
+) -> ImuBlock:
     """VN-100 readings (an :class:`ImuBlock` of arrays) at ``times`` for one location."""
     cfg = subject.config
     t = np.asarray(times, float)
@@ -714,7 +756,9 @@ def sensor_readings(channel_fn, times, subject, seed, location):
     )
 
 
-def adxl_readings(channel_fn, times, subject, seed, location):
+def adxl_readings(
+    channel_fn: ChannelFn, times: ArrayLike, subject: Subject, seed: int, location: str
+) -> np.ndarray:
     """The node's ADXL362 at ``times``: (n, 3) in g, in the ADXL362's own axes.
 
     The ADXL362 sits on the node board turned 180° about x from the VN-100, so its axes are
