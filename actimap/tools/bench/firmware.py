@@ -148,6 +148,7 @@ def measure_node(samples, speed: float = 10.0):
         )
         try:
             node.start()
+            assert node.process is not None and node.workdir is not None, "a started node"
             cpu = 0.0
             while node.alive:
                 tap.poll()

@@ -14,6 +14,8 @@ SIGTERM) stops the emulators and exits 0.  A bad world file exits 2 with its err
 ``board`` is a MicroPython board that ``mpremote`` flashes (``tools.emulators.board``).
 """
 
+from __future__ import annotations
+
 import argparse
 import json
 import math
@@ -24,11 +26,16 @@ import subprocess
 import sys
 import tempfile
 import time
+from typing import TYPE_CHECKING, Any
 
 from actimap.host.errors import InputError
 from actimap.host.signals import uninterrupted
+from actimap.tools.emulators.clock import SimClock
 from actimap.tools.emulators.process import SWITCH_INTERVAL_S, repo_env
 from actimap.tools.emulators.pty_link import check_link
+
+if TYPE_CHECKING:  # the world and its emulators load once a device is asked for
+    from actimap.tools.emulators.sim import Simulation
 
 HELP = "run a device emulator (or the whole emulated rig) on the simulated world"
 
@@ -37,7 +44,7 @@ DEVICES = ("vn100", "xbee", "hokuyo", "create", "camera", "rig", "board")
 NODES = {1: "waist", 2: "thigh", 3: "hand"}
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("device", choices=DEVICES, help="which device ('rig': all of them)")
     parser.add_argument(
         "--world", metavar="FILE", help="world file (default: the paper's apartment)"
@@ -126,12 +133,16 @@ MAX_CAMERA_SIDE = 4096
 MAX_CAMERA_HZ = 240.0
 
 
-def camera_mode(text):
+def camera_mode(text: str) -> dict[str, Any]:
     """``"WxH@HZ"`` -> CameraEmulator keywords (width, height, rate_hz); InputError if bad."""
     size, _, rate = text.partition("@")
     width, _, height = size.partition("x")
     try:
-        mode = {"width": int(width), "height": int(height), "rate_hz": float(rate)}
+        mode: dict[str, Any] | None = {
+            "width": int(width),
+            "height": int(height),
+            "rate_hz": float(rate),
+        }
     except ValueError:
         mode = None
     if mode is None or mode["width"] <= 0 or mode["height"] <= 0 or not mode["rate_hz"] > 0:
@@ -151,11 +162,11 @@ def camera_mode(text):
     return mode
 
 
-def camera_options(args):
+def camera_options(args: argparse.Namespace) -> dict[str, Any]:
     """CameraEmulator keywords for ``args``: the rig's camera is the agent's emulated rig's
     (``tools.emulators.rig.CAMERA``), so ``emulate rig`` serves what ``actimap run`` asks
     for; ``--camera`` overrides the size and rate."""
-    options = {}
+    options: dict[str, Any] = {}
     if args.device == "rig":
         from actimap.tools.emulators.rig import CAMERA
 
@@ -206,7 +217,14 @@ def _link_paths(args) -> list:
 WORN_READY_TIMEOUT_S = 120.0
 
 
-def build(args, sim):
+def _live_clock(sim: Simulation) -> SimClock:
+    """The rig's wall-clock world time: what a child process follows (SimClock.mapping)."""
+    clock = sim.clock
+    assert isinstance(clock, SimClock), "the emulate verb's rig runs on the wall clock"
+    return clock
+
+
+def build(args: argparse.Namespace, sim: Simulation) -> list[tuple[str, Any]]:
     """The emulators ``args`` asks for, as (label, emulator) pairs in ready-line order.
 
     For ``rig`` the worn devices, which read nothing of the world but its clock and its
@@ -295,7 +313,7 @@ class WornProcess:
     it never outlives this process.  ``served``: (label, :class:`Served`) pairs.
     """
 
-    def __init__(self, args, sim):
+    def __init__(self, args: argparse.Namespace, sim: Simulation) -> None:
         self.folder = tempfile.mkdtemp(prefix="actimap-worn-")
         ready = os.path.join(self.folder, "ready.json")
         spec_path = os.path.join(self.folder, "spec.json")
@@ -305,13 +323,13 @@ class WornProcess:
                     "world": args.world,
                     "seed": args.seed,
                     "link": args.link,
-                    "mapping": sim.clock.mapping(),
+                    "mapping": _live_clock(sim).mapping(),
                     "ready": ready,
                 },
                 f,
             )
         self._log = open(os.path.join(self.folder, "log.txt"), "wb")
-        self.process = subprocess.Popen(
+        self.process: subprocess.Popen[bytes] | None = subprocess.Popen(
             [sys.executable, "-m", "actimap.tools.emulators.cli", "--worn", spec_path],
             stdin=subprocess.PIPE,
             stdout=self._log,
@@ -331,12 +349,14 @@ class WornProcess:
         with open(self._log.name, errors="replace") as f:
             return f.read()[-2000:]
 
-    def stop(self):
+    def stop(self) -> None:
         """Close the child's stdin (it stops its devices and exits); idempotent."""
         if self.process is None:
             return
+        stdin = self.process.stdin
+        assert stdin is not None, "the child is started with stdin=PIPE"
         try:
-            self.process.stdin.close()
+            stdin.close()
             self.process.wait(timeout=10)
         except (OSError, subprocess.TimeoutExpired):
             self.process.kill()
@@ -349,20 +369,19 @@ class WornProcess:
 class Served:
     """One endpoint of a :class:`WornProcess`: started with it, stopping it stops it."""
 
-    def __init__(self, owner, endpoint):
+    def __init__(self, owner: WornProcess, endpoint: str) -> None:
         self._owner = owner
         self.endpoint = endpoint
 
-    def start(self):
+    def start(self) -> Served:
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._owner.stop()
 
 
 def _serve_worn(spec_path):
     """The child of :class:`WornProcess`: serve the worn devices until stdin closes."""
-    from actimap.tools.emulators.clock import SimClock
     from actimap.tools.emulators.sim import Simulation
     from actimap.tools.emulators.world import World
 
@@ -409,7 +428,7 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     _check(args)
     if args.device == "board":
         from actimap.tools.emulators import board

@@ -16,6 +16,8 @@ firmware runs under this CPython with a one-file ``micropython`` shim (``const``
 process dies, ``alive`` is False and ``returncode`` / ``stderr_tail`` say why.
 """
 
+from __future__ import annotations
+
 import copyreg
 import json
 import os
@@ -27,11 +29,17 @@ import sys
 import tempfile
 import threading
 import time
+from collections.abc import Mapping
 from pathlib import Path
+from typing import TYPE_CHECKING, Any
 
 from actimap.tools.emulators.adxl362 import Adxl362Emulator
-from actimap.tools.emulators.sim import DeviceLoops
+from actimap.tools.emulators.sim import DeviceLoops, Simulation
 from actimap.tools.emulators.vn100 import Vn100Emulator
+
+if TYPE_CHECKING:  # the radio network is the rig's; a node only names its type
+    from actimap.host.messages import ImuSample, NodeStatus
+    from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 PACKAGE_DIR = Path(__file__).resolve().parents[2]  # the actimap package folder (holds protocol/)
 FIRMWARE = PACKAGE_DIR / "firmware"
@@ -85,7 +93,7 @@ def _tolerate_lag(vn100, speed):
     return vn100
 
 
-def find_micropython():
+def find_micropython() -> str | None:
     """The ``micropython`` binary beside this Python (the venv's) or on PATH, else None."""
     beside = Path(sys.executable).with_name("micropython")
     if beside.exists():
@@ -98,26 +106,26 @@ class FirmwareNode:
 
     def __init__(
         self,
-        sim,
-        node_id,
-        location,
-        xbee_net,
+        sim: Simulation,
+        node_id: int,
+        location: str,
+        xbee_net: XBeeNetworkEmulator,
         *,
-        interpreter=None,
-        config=None,
-        workdir=None,
-        vn100_options=None,
-        battery_mv=3900,
-        entry=None,
-        devices_process=True,
-    ):
+        interpreter: str | None = None,
+        config: Mapping[str, Any] | None = None,
+        workdir: str | os.PathLike[str] | None = None,
+        vn100_options: Mapping[str, Any] | None = None,
+        battery_mv: int = 3900,
+        entry: str | os.PathLike[str] | None = None,
+        devices_process: bool = True,
+    ) -> None:
         if node_id not in xbee_net.radios:
             raise ValueError("node %r has no radio in the XBee network" % (node_id,))
         self.sim = sim
         self.node_id = int(node_id)
         self.location = location
         self.xbee_net = xbee_net
-        self.config = dict(node_id=self.node_id, location=location)
+        self.config: dict[str, Any] = dict(node_id=self.node_id, location=location)
         self.config.update(config or {})
         self.battery_mv = battery_mv
         self._workdir_given = workdir is not None
@@ -136,14 +144,14 @@ class FirmwareNode:
         #: instead of sharing one interpreter lock (default); ``vn100``/``adxl362`` are
         #: then None.  False: in this process, reachable as ``vn100``/``adxl362``
         self.devices_process = bool(devices_process)
-        self.devices = None
-        self.vn100 = None
-        self.adxl362 = None
-        self.process = None
-        self._tail = None
+        self.devices: subprocess.Popen[bytes] | None = None
+        self.vn100: Vn100Emulator | None = None
+        self.adxl362: Adxl362Emulator | None = None
+        self.process: subprocess.Popen[bytes] | None = None
+        self._tail: str | None = None
 
     # -- lifecycle -----------------------------------------------------------------------
-    def start(self):
+    def start(self) -> FirmwareNode:
         """Start the node; interrupted or failed part-way (a SIGTERM while the device
         process boots), it stops what it made, its folder too, before passing it on."""
         try:
@@ -246,7 +254,7 @@ class FirmwareNode:
             time.sleep(0.02)
         return json.loads(ready.read_text())
 
-    def vn100_counters(self):
+    def vn100_counters(self) -> dict[str, Any]:
         """The VN-100 emulator's counters plus ``t``, the world time they were read.
 
         In process mode they come from the child, which publishes them every 20 ms.
@@ -263,15 +271,15 @@ class FirmwareNode:
             return {}
 
     @property
-    def alive(self):
+    def alive(self) -> bool:
         return self.process is not None and self.process.poll() is None
 
     @property
-    def returncode(self):
+    def returncode(self) -> int | None:
         return None if self.process is None else self.process.poll()
 
     @property
-    def stderr_tail(self):
+    def stderr_tail(self) -> str:
         """The last lines the firmware wrote (its traceback if it died).
 
         MicroPython's unix port prints an uncaught exception on stdout, CPython on stderr,
@@ -281,14 +289,15 @@ class FirmwareNode:
             return self._tail
         if self.workdir is None:
             return ""
-        lines = []
+        lines: list[str] = []
         for name in ("stderr.txt", "stdout.txt"):
             path = self.workdir / name
             if path.exists():
                 lines += path.read_text(errors="replace").splitlines()
         return "\n".join(lines[-20:])
 
-    def stop(self):
+    def stop(self) -> None:
+        """Stop the firmware and the emulators, and remove the node's folder if it made it."""
         if self.process is not None:
             if self.process.poll() is None:
                 self.process.terminate()
@@ -306,7 +315,9 @@ class FirmwareNode:
         self.vn100 = self.adxl362 = None
         if self.devices is not None:
             try:
-                self.devices.stdin.close()  # the child stops when its stdin closes
+                stdin = self.devices.stdin
+                assert stdin is not None, "the device process is started with stdin=PIPE"
+                stdin.close()  # the child stops when its stdin closes
                 self.devices.wait(timeout=5)
             except (OSError, subprocess.TimeoutExpired):
                 self.devices.kill()
@@ -316,12 +327,11 @@ class FirmwareNode:
         if not self._workdir_given and self.workdir:
             shutil.rmtree(self.workdir, ignore_errors=True)
 
-    def __enter__(self):
+    def __enter__(self) -> FirmwareNode:
         return self.start()
 
-    def __exit__(self, *exc):
+    def __exit__(self, *exc: object) -> None:
         self.stop()
-        return False
 
 
 class CoordinatorTap:
@@ -333,7 +343,7 @@ class CoordinatorTap:
     with every field of the wire format (counters included).
     """
 
-    def __init__(self, sim, xbee_net):
+    def __init__(self, sim: Simulation, xbee_net: XBeeNetworkEmulator) -> None:
         import serial
 
         from actimap.host.drivers.xbee import XBeeCoordinator
@@ -343,11 +353,11 @@ class CoordinatorTap:
         self.port = serial.serial_for_url(xbee_net.endpoint, 115200, timeout=0.02)
         self.coordinator = XBeeCoordinator(xbee_net.endpoint, clock=sim.now)
         self._reader = codec.FrameReader(escaped=True)
-        self.records = []
-        self.payloads = []
+        self.records: list[ImuSample | NodeStatus] = []
+        self.payloads: list[tuple[float, Any]] = []
         self.bad_payloads = 0
 
-    def poll(self):
+    def poll(self) -> int:
         """Read what the coordinator sent (waiting up to 20 ms of wall time for a first
         byte, then taking everything there is), so arrival times are the moment of arrival,
         not the end of a read timeout."""
@@ -370,7 +380,7 @@ class CoordinatorTap:
                 self.bad_payloads += 1
         return len(data)
 
-    def run_until(self, world_t, node=None):
+    def run_until(self, world_t: float, node: FirmwareNode | None = None) -> None:
         """Read until world time ``world_t`` (or until ``node`` dies)."""
         while self.sim.now() < world_t and (node is None or node.alive):
             self.poll()
@@ -382,30 +392,31 @@ class CoordinatorTap:
             if isinstance(p, kinds) and (node_id is None or p.node_id == node_id)
         ]
 
-    def batches(self, node_id=None):
+    def batches(self, node_id: int | None = None) -> list[tuple[float, Any]]:
         """(world t, MotionBatch): the VN-100 samples."""
         from actimap.protocol import motion
 
         return self._of(motion.MotionBatch, node_id)
 
-    def accel_batches(self, node_id=None):
+    def accel_batches(self, node_id: int | None = None) -> list[tuple[float, Any]]:
         """(world t, AccelBatch): the ADXL362 FIFO's samples sent around wakes."""
         from actimap.protocol import motion
 
         return self._of(motion.AccelBatch, node_id)
 
-    def data_batches(self, node_id=None):
+    def data_batches(self, node_id: int | None = None) -> list[tuple[float, Any]]:
         """Both kinds in arrival order (they share one sequence counter per node)."""
         from actimap.protocol import motion
 
         return self._of((motion.MotionBatch, motion.AccelBatch), node_id)
 
-    def statuses(self, node_id=None):
+    def statuses(self, node_id: int | None = None) -> list[tuple[float, Any]]:
+        """(world t, NodeStatus): the node's status messages."""
         from actimap.protocol import motion
 
         return self._of(motion.NodeStatus, node_id)
 
-    def close(self):
+    def close(self) -> None:
         self.port.close()
 
 
