@@ -39,11 +39,12 @@ TYPED = (
     "tools/emulators/motion.py", "tools/emulators/node.py", "tools/emulators/person.py",
     "tools/emulators/process.py", "tools/emulators/pty_link.py", "tools/emulators/robot.py",
     "tools/emulators/sim.py", "tools/emulators/vn100.py", "tools/emulators/world.py",
-    "tools/evaluate.py", "tools/flash.py", "tools/fleet_cli.py", "tools/fleet_eval.py",
-    "tools/paper.py", "tools/power.py", "tools/recognition_data.py", "tools/scoring.py",
-    "tools/simtime/board.py", "tools/simtime/faults.py", "tools/simtime/firmware_loader.py",
-    "tools/simtime/kernel.py", "tools/simtime/protocol_sim.py", "tools/sweep.py",
-    "tools/train.py", "tools/world_cli.py", "tools/worldgen.py",
+    "tools/evaluate.py", "tools/firmware_wake.py", "tools/flash.py", "tools/fleet_cli.py",
+    "tools/fleet_eval.py", "tools/paper.py", "tools/power.py", "tools/recognition_data.py",
+    "tools/scoring.py", "tools/simtime/board.py", "tools/simtime/faults.py",
+    "tools/simtime/firmware_loader.py", "tools/simtime/kernel.py",
+    "tools/simtime/protocol_sim.py", "tools/slam_drive.py", "tools/sweep.py", "tools/train.py",
+    "tools/world_cli.py", "tools/worldgen.py",
 )
 
 

@@ -5,7 +5,18 @@ Shared by ``actimap bench firmware`` (its wake figures) and ``tests/test_firmwar
 benchmark.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Iterable, Sequence
+from typing import TYPE_CHECKING, Any
+
+if TYPE_CHECKING:  # the rig's parts load when a rig is built
+    from actimap.host.messages import ImuSample
+    from actimap.tools.emulators.motion import ImuReading
+    from actimap.tools.emulators.node import CoordinatorTap, FirmwareNode
+    from actimap.tools.emulators.sim import Simulation
+    from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 G_MPS2 = 9.80665
 
@@ -24,29 +35,36 @@ class ShakingPerson:
     """
 
     def __init__(
-        self, moving, shake_g: float = 0.5, shake_hz: float = 2.0, yaw_deg: float = 30.0
+        self,
+        moving: Iterable[tuple[float, float]],
+        shake_g: float = 0.5,
+        shake_hz: float = 2.0,
+        yaw_deg: float = 30.0,
     ) -> None:
         self.moving = tuple(moving)
         self.shake_g = shake_g
         self.shake_hz = shake_hz
         self.yaw_deg = yaw_deg
 
-    def shake_g_at(self, t):
+    def shake_g_at(self, t: float) -> float:
+        """The shake (g) at world time ``t``: a 2 Hz sine from each window's start, else 0."""
         for start, end in self.moving:
             if start <= t < end:
                 return self.shake_g * math.sin(2 * math.pi * self.shake_hz * (t - start))
         return 0.0
 
-    def specific_force_g(self, t):
+    def specific_force_g(self, t: float) -> tuple[float, float, float]:
         """The VN-100 body's specific force (NED, g) at world time ``t``."""
         shake = self.shake_g_at(t)
         return (shake, 0.5 * shake, -(1.0 + 0.25 * shake))
 
-    def accel_g(self, t, location):
+    def accel_g(self, t: float, location: str) -> tuple[float, float, float]:
+        """The ADXL362's reading (g, its own axes) at world time ``t``."""
         x, y, z = self.specific_force_g(t)
         return (x, -y, -z)
 
-    def imu(self, t, location):
+    def imu(self, t: float, location: str) -> ImuReading:
+        """The VN-100's reading (NED body) at world time ``t``."""
         from actimap.tools.emulators.motion import ImuReading
 
         shake = self.shake_g_at(t)
@@ -61,7 +79,9 @@ class ShakingPerson:
         )
 
 
-def onset_coverage(samples, t0_s, period_ms):
+def onset_coverage(
+    samples: Iterable[ImuSample], t0_s: float, period_ms: float
+) -> dict[str, Any] | None:
     """How one node's host samples cover a motion onset at world time ``t0_s``.
 
     ``samples``: that node's ``ImuSample`` records (node clock = world time on the rig).
@@ -96,7 +116,13 @@ def onset_coverage(samples, t0_s, period_ms):
     }
 
 
-def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: float = 60.0):
+def wake_rig(
+    wakes: int,
+    speed: float = 10.0,
+    still_s: float = 3,
+    heartbeat_s: float = 2,
+    timeout_s: float = 60.0,
+) -> dict[str, Any]:
     """One node (waist) on the real firmware through ``wakes`` sleep/wake cycles.
 
     The wearer moves until the node streams (start-up takes ~13 world s, more on a busy
@@ -148,7 +174,7 @@ def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: fl
             for _, s in tap.statuses(1)
         )
 
-    onsets = []
+    onsets: list[float] = []
     try:
         node.start()
         wait_for(lambda: tap.batches(1))
@@ -178,7 +204,9 @@ def wake_rig(wakes, speed: float = 10.0, still_s=3, heartbeat_s=2, timeout_s: fl
     }
 
 
-def stop_rig(node, tap, net, sim) -> None:
+def stop_rig(
+    node: FirmwareNode, tap: CoordinatorTap, net: XBeeNetworkEmulator, sim: Simulation
+) -> None:
     """Stop a bench rig, the node first so it sends nothing into a closed network."""
     node.stop()
     tap.close()
@@ -186,7 +214,7 @@ def stop_rig(node, tap, net, sim) -> None:
     sim.stop()
 
 
-def wake_latencies_ms(statuses, t0_s):
+def wake_latencies_ms(statuses: Sequence[tuple[float, Any]], t0_s: float) -> int | None:
     """The wake latency the node reported for the wake that followed ``t0_s``."""
     from actimap.protocol import motion
 

@@ -5,18 +5,27 @@ which measure against the same drive: here, in a tools module, so the tests need
 import a benchmark.
 """
 
+from __future__ import annotations
+
 import math
+from collections.abc import Iterable, Iterator, Sequence
 from pathlib import Path
 
 import numpy as np
+from numpy.typing import ArrayLike
 
 from actimap.host.drivers.scip import ScanGeometry
-from actimap.host.geometry import between, compose, to_parent, wrap
+from actimap.host.geometry import Pose, between, compose, to_parent, wrap
+from actimap.host.mapping.grid import OccupancyGrid
 from actimap.host.mapping.logs import WheelOdometry
 from actimap.host.mapping.slam import Slam, SlamConfig
-from actimap.host.messages import LaserScan
+from actimap.host.messages import LaserScan, Odometry, Pose2D
 from actimap.tools.emulators.hokuyo import Urg04lx, UrgSensor
 from actimap.tools.emulators.sim import Simulation
+from actimap.tools.emulators.world import World
+
+#: One step of a drive: (true pose in the world, wheel odometry, laser scan).
+DriveStep = tuple[Pose, Odometry, LaserScan]
 
 #: ``../shared/data`` seen from the repository root: the recorded logs ship beside it.
 DATA_DIR = Path(__file__).resolve().parents[2].parent / "shared" / "data"
@@ -48,8 +57,8 @@ class TourDriver:
 
     def __init__(
         self,
-        tour,
-        half_axle_m,
+        tour: Iterable[tuple[float, float]],
+        half_axle_m: float,
         speed_mps: float = 0.3,
         turn_rps: float = 0.8,
         reached_m: float = 0.1,
@@ -61,7 +70,8 @@ class TourDriver:
         self._turn = turn_rps
         self._reached = reached_m
 
-    def wheel_speeds(self, pose):
+    def wheel_speeds(self, pose: Sequence[float]) -> tuple[float, float]:
+        """(left, right) rim speeds (m/s) toward the next waypoint from true ``pose``."""
         x, y, yaw = pose
         goal_x, goal_y = self._tour[self._target % len(self._tour)]
         if math.hypot(goal_x - x, goal_y - y) < self._reached:
@@ -73,7 +83,13 @@ class TourDriver:
         return v - w * self._half_axle, v + w * self._half_axle
 
 
-def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TOUR):
+def emulated_drive(
+    world: World,
+    seconds: float,
+    seed: int = 7,
+    slip: float = 0.05,
+    tour: Iterable[tuple[float, float]] = APARTMENT_TOUR,
+) -> Iterator[DriveStep]:
     """Yield (true pose, Odometry, LaserScan) every 100 ms of a drive through ``world``.
 
     The emulated rig's own parts do the physics: ``tools.emulators.sim.Simulation`` (a
@@ -128,14 +144,21 @@ def emulated_drive(world, seconds, seed=7, slip: float = 0.05, tour=APARTMENT_TO
         robot.set_wheel_speeds(left_mps, right_mps, t=t)
 
 
-def run_emulated(world, seconds, seed=7, slip: float = 0.05, config=None, drive=None):
+def run_emulated(
+    world: World,
+    seconds: float,
+    seed: int = 7,
+    slip: float = 0.05,
+    config: SlamConfig | None = None,
+    drive: Iterable[DriveStep] | None = None,
+) -> tuple[Slam, list[Pose]]:
     """SLAM over an emulated drive; returns (slam, true poses relative to the start).
 
     ``drive``: the :func:`emulated_drive` of these arguments when the caller already has
     it (a test that also wants its odometry), so it is not driven twice."""
     slam = Slam(config or SlamConfig())
     start = world.robot_start
-    truths = []
+    truths: list[Pose] = []
     if drive is None:
         drive = emulated_drive(world, seconds, seed, slip)
     for truth, odometry, scan in drive:
@@ -145,7 +168,9 @@ def run_emulated(world, seconds, seed=7, slip: float = 0.05, config=None, drive=
     return slam, truths
 
 
-def trajectory_errors(estimates, truths):
+def trajectory_errors(
+    estimates: Sequence[Pose2D], truths: Sequence[Sequence[float]]
+) -> tuple[float, float]:
     """(ATE RMS in metres, heading RMS in radians) of estimated vs true poses.
 
     Both in the same frame — SLAM's ``map`` starts at the robot's first pose — so there is
@@ -158,7 +183,7 @@ def trajectory_errors(estimates, truths):
     return float(np.sqrt(np.mean(position**2))), float(np.sqrt(np.mean(heading**2)))
 
 
-def _wall_cells_in_world(grid, start):
+def _wall_cells_in_world(grid: OccupancyGrid, start: Pose) -> np.ndarray:
     """World (x, y) of the centres of the grid's wall cells, (N, 2); ``start`` is the robot's
     start pose in the world, i.e. where SLAM's ``map`` frame sits."""
     ix, iy = grid.occupied_cells()
@@ -166,7 +191,7 @@ def _wall_cells_in_world(grid, start):
     return np.stack(to_parent(start, mx, my), axis=1)
 
 
-def wall_offsets(grid, world, start):
+def wall_offsets(grid: OccupancyGrid, world: World, start: Pose) -> np.ndarray:
     """Distance (m) from each occupied cell's centre to the nearest true obstacle edge.
 
     ``start`` is the robot's start pose in the world, i.e. where SLAM's ``map`` frame sits.
@@ -181,7 +206,7 @@ def wall_offsets(grid, world, start):
     return np.sqrt(((points[:, None, :] - closest) ** 2).sum(-1)).min(axis=1)
 
 
-def wall_samples(world, per_wall=50):
+def wall_samples(world: World, per_wall: int = 50) -> np.ndarray:
     """(N, 2) points spread along every true wall (outline and interior), 2 % in from each
     end, so a sample is on its own wall and not in the corner it shares with another."""
     fractions = np.linspace(0.02, 0.98, per_wall)[:, None]
@@ -190,7 +215,14 @@ def wall_samples(world, per_wall=50):
     )
 
 
-def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
+def laser_sightings(
+    world: World,
+    poses: Iterable[Sequence[float]],
+    points: ArrayLike,
+    radius_m: float,
+    max_range_m: float,
+    spec: Urg04lx | None = None,
+) -> np.ndarray:
     """For each of ``points`` (N, 2): how many rays of the laser (``spec``: the emulator's
     URG-04LX, steps AMIN..AMAX) at the world-frame ``poses`` end within ``radius_m`` of it,
     on the static world (walls, furniture; not the person) and no farther than
@@ -198,12 +230,12 @@ def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
     """
     spec = spec or Urg04lx()
     angles = (np.arange(spec.amin, spec.amax + 1) - spec.afrt) * 2.0 * math.pi / spec.ares
-    ends = []
+    ray_ends: list[np.ndarray] = []
     for x, y, yaw in poses:
         bearings = yaw + angles
         ranges = world.raycast(x, y, bearings, max_range_m)
         seen = np.isfinite(ranges)
-        ends.append(
+        ray_ends.append(
             np.stack(
                 [
                     x + ranges[seen] * np.cos(bearings[seen]),
@@ -212,7 +244,7 @@ def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
                 axis=1,
             )
         )
-    ends = np.concatenate(ends) if ends else np.zeros((0, 2))
+    ends = np.concatenate(ray_ends) if ray_ends else np.zeros((0, 2))
     # Ray ends binned in squares of radius_m, sorted by square: a point's neighbours lie in
     # its 3 x 3 squares, three runs of consecutive keys.
     points = np.asarray(points, dtype=np.float64)
@@ -232,7 +264,7 @@ def laser_sightings(world, poses, points, radius_m, max_range_m, spec=None):
     return counts
 
 
-def wall_gaps(grid, start, points):
+def wall_gaps(grid: OccupancyGrid, start: Pose, points: ArrayLike) -> np.ndarray:
     """Distance (m) from each world point to the centre of the nearest wall cell of the map
     (``start``: where the map frame sits in the world); inf for a map with no walls."""
     cells = _wall_cells_in_world(grid, start)
@@ -248,7 +280,7 @@ def wall_gaps(grid, start, points):
 SEEN_RAYS = 10
 
 
-def seen_walls_in_map(slam, world, truths):
+def seen_walls_in_map(slam: Slam, world: World, truths: Iterable[Pose]) -> tuple[int, int, float]:
     """(wall points seen, wall points, share of the seen ones in the map) after a drive.
 
     Seen: at least ``SEEN_RAYS`` rays cast from the drive's true poses (``truths``, relative
