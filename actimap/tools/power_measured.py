@@ -72,7 +72,7 @@ class TraceBody:
         out[:, 1] = move * GAIT_LATERAL_G * np.sin(phase / 2)
         return out
 
-    def accel_g_at(self, times, location: str) -> np.ndarray:
+    def accel_g_at(self, times: np.ndarray, location: str) -> np.ndarray:
         return self._body_g(times)
 
     def accel_g(self, t: float, location: str) -> tuple[float, float, float]:
@@ -148,7 +148,10 @@ def _chunks(trace, fidget_s: float, fidget_len_s: float) -> list[tuple[float, bo
 
 
 def measure_day(
-    trace, config: dict[str, Any] | None = None, fidget_s: float = 900.0, fidget_len_s: float = 5.0
+    trace: Iterable[tuple[str, float, bool]],  # power.Trace: (activity, s, still) rows
+    config: dict[str, Any] | None = None,
+    fidget_s: float = 900.0,
+    fidget_len_s: float = 5.0,
 ) -> dict[str, Any]:
     """The day's measured charge: every distinct still stretch lived once (followed by
     ``fidget_len_s`` of movement, its wake), movement at the rate of a measured minute.

@@ -1,12 +1,22 @@
 """A timeline like the paper's Fig. 8, drawn with Pillow: raw waist acceleration above,
 true and recognised body activities below, then true and recognised daily activities."""
 
+from __future__ import annotations
+
+import os
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
 import numpy as np
 from PIL import Image, ImageDraw, ImageFont
 
 from actimap.host.atomic import write_bytes
 from actimap.host.messages import BodyActivity, DailyActivity
 from actimap.vocabulary import BODY_ACTIVITIES, DAILY_ACTIVITIES
+
+if TYPE_CHECKING:
+    from actimap.host.messages import Record
+    from actimap.tools.recognition_data import Recording
 
 WIDTH, LEFT, RIGHT = 1400, 130, 20
 PANELS = ((20, 200), (240, 440), (480, 560))  # accel, body, daily (top, bottom) px
@@ -25,7 +35,9 @@ DAILY_COLOURS = [
 ]
 
 
-def draw_timeline(path, rec, records) -> None:
+def draw_timeline(
+    path: str | os.PathLike[str], rec: Recording, records: Sequence[tuple[float, Record]]
+) -> None:
     """Write a PNG timeline of one recording and the recogniser's [(arrival, record)] to ``path``."""
     height = PANELS[-1][1] + 60
     img = Image.new("RGB", (WIDTH, height), "white")

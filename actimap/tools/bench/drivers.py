@@ -51,7 +51,7 @@ def _md_stream(request, count):
     return bytes(out)
 
 
-def scip_scans(quick):
+def scip_scans(quick: bool) -> list[Figure]:
     """SCIP MD scans decoded per second: block split, line sums, 3-char decode, LaserScan."""
     count = 200 if quick else 2000
     driver = ScipDriver("loop://")
@@ -76,7 +76,7 @@ def scip_scans(quick):
 CAMERA_RATE_HZ = 15.0  # the camera emulator's (and a typical IP camera's) frame rate
 
 
-def colour_tracking(quick):
+def colour_tracking(quick: bool) -> list[Figure]:
     """Colour-tracker frames per second at 640x480 on one core (OpenCV held to one thread).
 
     The frames are the camera emulator's, through a JPEG round trip as off the MJPEG
@@ -92,12 +92,14 @@ def colour_tracking(quick):
     renderer = SceneRenderer(world, ColourTracker().camera, seed=1)
     person = Person(world, seed=1)
     x, y, yaw = world.robot_start
-    frames = []
+    frames: list[np.ndarray] = []
     for k in range(16):
         state = person.state(4.0 + 0.5 * k)
         facing = math.atan2(state.y - y, state.x - x)
         image = renderer.render((x, y, facing + 0.3 * math.sin(k)), state, frame_index=k)
-        frames.append(cv2.imdecode(cv2.imencode(".jpg", image)[1], cv2.IMREAD_COLOR))
+        frame = cv2.imdecode(cv2.imencode(".jpg", image)[1], cv2.IMREAD_COLOR)
+        assert frame is not None, "OpenCV decodes the JPEG it just encoded"
+        frames.append(frame)
     tracker = ColourTracker()
     count = 160 if quick else 1600
     threads = cv2.getNumThreads()
@@ -135,7 +137,7 @@ def _coordinator_stream(batches_per_node, nodes=(1, 2, 3)):
     return bytes(out)
 
 
-def xbee_samples(quick):
+def xbee_samples(quick: bool) -> list[Figure]:
     """XBee samples decoded per second: API-2 frames → payload → ImuSample in SI, clock map."""
     batches = 300 if quick else 3000
     stream = _coordinator_stream(batches)

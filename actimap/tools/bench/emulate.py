@@ -35,6 +35,7 @@ import sys
 import tempfile
 import threading
 import time
+from typing import Any
 
 import serial
 
@@ -274,7 +275,7 @@ class _Rig:
         shutil.rmtree(self.folder, ignore_errors=True)
 
 
-def camera_mode(camera):
+def camera_mode(camera: str | None) -> tuple[dict[str, Any], str]:
     """(CameraEmulator keywords, label) of the rig's camera for ``--camera camera``."""
     from actimap.tools.emulators.cli import camera_options
 
@@ -282,7 +283,9 @@ def camera_mode(camera):
     return options, f"camera {options['width']}x{options['height']} @ {options['rate_hz']:g} Hz"
 
 
-def run_rig(speed, window_s, warmup_s: float = 1.0, seed=0, camera=None):
+def run_rig(
+    speed: float, window_s: float, warmup_s: float = 1.0, seed: int = 0, camera: str | None = None
+) -> tuple[dict[str, float], str, float]:
     """At ``speed``: ({stream: world s per wall s delivered}, the camera's label, the rig's
     CPU seconds per wall second).  ``camera``: ``"WxH@HZ"``, or None for the rig's own
     camera (the one ``actimap run``'s emulated rig has)."""

@@ -18,12 +18,14 @@
 """
 
 import os
+from collections.abc import Iterable
 
 from actimap.tools.bench import Figure
 from actimap.tools.firmware_wake import onset_coverage, stop_rig, wake_latencies_ms, wake_rig
 
 
-def measure_wake(wakes):
+def measure_wake(wakes: int) -> list[Figure]:
+    """Wake figures over ``wakes`` sleep/wake cycles of one node on the real firmware."""
     from actimap.tools.emulators.node import find_micropython
 
     if not find_micropython():
@@ -36,30 +38,32 @@ def measure_wake(wakes):
     latencies = [wake_latencies_ms(run["statuses"], t0) for t0 in run["onsets"]]
     if None in coverage or None in latencies:
         raise RuntimeError("a wake of the bench did not complete: %r %r" % (coverage, latencies))
-    leads = [c["lead_ms"] for c in coverage]
+    coverage_done = [c for c in coverage if c is not None]  # every one, after the check
+    latencies_ms = [lat for lat in latencies if lat is not None]
+    leads = [c["lead_ms"] for c in coverage_done]
     return [
         Figure(
             "wake: onset-to-data gap",
-            max(c["max_gap_ms"] for c in coverage),
+            max(c["max_gap_ms"] for c in coverage_done),
             "ms",
             "worst of %d wakes at 20 Hz (%d ms period), t0 to the first VN-100 sample; "
             "data from %s ms before t0"
             % (
-                len(coverage),
+                len(coverage_done),
                 period_ms,
                 "-" if None in leads else "%.0f-%.0f" % (min(leads), max(leads)),
             ),
         ),
         Figure(
             "wake: latency to the first VN-100 sample",
-            max(latencies),
+            max(latencies_ms),
             "ms",
             "node-reported INT1 -> first sample, worst of %d (VN-100 boot 1 s, [U]); "
             "onset -> first VN-100 sample %.0f-%.0f ms, the gap without the FIFO"
             % (
-                len(latencies),
-                min(c["vn_ms"] for c in coverage),
-                max(c["vn_ms"] for c in coverage),
+                len(latencies_ms),
+                min(c["vn_ms"] for c in coverage_done),
+                max(c["vn_ms"] for c in coverage_done),
             ),
         ),
     ]
@@ -113,7 +117,7 @@ def _cpu_s(pid):
         return float("nan")
 
 
-def measure_node(samples, speed: float = 10.0):
+def measure_node(samples: int, speed: float = 10.0) -> list[Figure]:
     import tempfile
     from pathlib import Path
 
@@ -202,7 +206,9 @@ def measure_node(samples, speed: float = 10.0):
     ]
 
 
-def keeps_up(speed, world_s: float = 20.0, devices_process: bool = True):
+def keeps_up(
+    speed: float, world_s: float = 20.0, devices_process: bool = True
+) -> tuple[float, float, int, int, bool]:
     """Three nodes at ``speed``x on one network, over ``world_s`` of streaming.
 
     Returns (forwarded, emitted, lost, recoveries, alive): ``forwarded`` the worst node's
@@ -264,7 +270,8 @@ def keeps_up(speed, world_s: float = 20.0, devices_process: bool = True):
     return forwarded, emitted, lost, recoveries, alive
 
 
-def measure_speed(speeds):
+def measure_speed(speeds: Iterable[float]) -> list[Figure]:
+    """The fastest of ``speeds`` (x world time) three firmware nodes keep up with."""
     best = 0.0
     notes = []
     for speed in speeds:

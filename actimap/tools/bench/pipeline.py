@@ -175,7 +175,7 @@ def _read_s(path):
     return time.thread_time() - started
 
 
-def measure(quick=False, view=False, ros2=False):
+def measure(quick: bool = False, view: bool = False, ros2: bool = False) -> list[Figure]:
     path = os.environ.get("ACTIMAP_BENCH_RECORDING")
     watches = {
         name: make

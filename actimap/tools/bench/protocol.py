@@ -101,7 +101,8 @@ def _host_stream(frames, escaped: bool = True):
     return bytes(out)
 
 
-def measure_host(frames):
+def measure_host(frames: int) -> list[Figure]:
+    """The host's decode rates over ``frames`` XBee frames of motion batches."""
     from actimap.protocol import motion, xbee
 
     stream = _host_stream(frames)
@@ -144,7 +145,8 @@ def _micropython():
     return str(beside) if beside.exists() else shutil.which("micropython")
 
 
-def measure_node(batches):
+def measure_node(batches: int) -> list[Figure]:
+    """MicroPython's sample path over ``batches`` batches (NaN without micropython)."""
     binary = _micropython()
     if not binary:
         return [
