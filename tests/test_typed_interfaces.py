@@ -45,7 +45,8 @@ TYPED = (
     "tools/fleet_eval.py", "tools/paper.py", "tools/power.py", "tools/power_measured.py",
     "tools/recognition_data.py", "tools/recognition_plot.py", "tools/scoring.py",
     "tools/simtime/board.py", "tools/simtime/faults.py", "tools/simtime/firmware_loader.py",
-    "tools/simtime/kernel.py", "tools/simtime/protocol_sim.py", "tools/slam_drive.py",
+    "tools/simtime/kernel.py", "tools/simtime/line.py", "tools/simtime/node.py",
+    "tools/simtime/protocol_sim.py", "tools/simtime/rig.py", "tools/slam_drive.py",
     "tools/sweep.py", "tools/train.py", "tools/world_cli.py", "tools/worldgen.py",
 )
 

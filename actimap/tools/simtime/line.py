@@ -204,7 +204,7 @@ class HostEnd:
     def available(self) -> int:
         return len(self.line.host.rx)
 
-    def read_into(self, buf, n: int) -> int:
+    def read_into(self, buf: bytearray | memoryview, n: int) -> int:
         """Copy up to ``n`` waiting bytes into ``buf`` (a bytearray/memoryview); the count."""
         rx = self.line.host.rx
         k = min(n, len(rx))

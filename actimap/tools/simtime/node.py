@@ -16,7 +16,7 @@ The node config is what ``FirmwareNode`` gives its node: the firmware's own ``DE
 from __future__ import annotations
 
 import functools
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from actimap.tools.emulators.adxl362 import worn_by
 from actimap.tools.emulators.vn100 import Vn100Emulator
@@ -25,6 +25,10 @@ from actimap.tools.simtime.board import PowerOff, SimBoard
 from actimap.tools.simtime.firmware_loader import load_firmware
 from actimap.tools.simtime.kernel import ORDER, SimProcess
 from actimap.tools.simtime.line import DeviceEnd
+
+if TYPE_CHECKING:  # the rig builds the network and the simulation; a node only names them
+    from actimap.tools.emulators.sim import Simulation
+    from actimap.tools.emulators.xbee import XBeeNetworkEmulator
 
 
 class SimNode:
@@ -43,8 +47,8 @@ class SimNode:
 
     def __init__(
         self,
-        sim,
-        network,
+        sim: Simulation,
+        network: XBeeNetworkEmulator,
         node_id: int,
         location: str,
         config: dict[str, Any] | None = None,
@@ -57,6 +61,7 @@ class SimNode:
         if node_id not in network.radios:
             raise ValueError("node %r has no radio in the XBee network" % (node_id,))
         self.sim = sim
+        self.kernel = sim.kernel  # not None: checked above
         self.network = network
         self.node_id = int(node_id)
         self.location = location
@@ -86,7 +91,7 @@ class SimNode:
         for line in (vn_line, xb_line):
             line.host.rx.clear()
         self.board = SimBoard(
-            self.sim.kernel,
+            self.kernel,
             vn_line,
             xb_line,
             self.adxl362,
@@ -104,7 +109,7 @@ class SimNode:
             self.vn100.start()
         else:
             self._boot()
-        self.process = self.sim.kernel.spawn(
+        self.process = self.kernel.spawn(
             self._run, "node %d firmware" % self.node_id, ORDER["firmware"]
         )
         return self

@@ -20,7 +20,7 @@ cable's bytes dropped and corrupted, the radio's losses, the camera's dropped fr
 from __future__ import annotations
 
 import time
-from typing import Callable
+from typing import TYPE_CHECKING, Callable
 
 from actimap.host.config import RobotConfig
 from actimap.tools.emulators.rig import RigDevices, RigView
@@ -30,6 +30,9 @@ from actimap.tools.simtime import install
 from actimap.tools.simtime.faults import FaultPlan
 from actimap.tools.simtime.kernel import ORDER, Kernel, SimRuntime
 from actimap.tools.simtime.line import SimLine
+
+if TYPE_CHECKING:  # the agent runs the rig; the rig only holds it for its faults
+    from actimap.host.agent import Agent
 
 #: World seconds between two pacing checks when ``--speed`` is given.
 PACE_PERIOD_S = 0.05
@@ -60,7 +63,7 @@ class SimulatedRig(RigView):
         self._started = False
         self.faults = faults
         #: the agent, once it runs (:meth:`attach_agent`): a pipeline stall's target
-        self.agent = None
+        self.agent: Agent | None = None
         self._stall_pending_s = 0.0
 
     @property
@@ -84,7 +87,7 @@ class SimulatedRig(RigView):
         )
         return self
 
-    def attach_agent(self, agent) -> None:
+    def attach_agent(self, agent: Agent) -> None:
         """The agent (an :class:`actimap.host.agent.Agent`) now runs; a stall due before it
         existed (a fault at t0 = 0) is handed to it now."""
         self.agent = agent
