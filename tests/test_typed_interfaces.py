@@ -1,8 +1,13 @@
 """Typed interfaces (issue 14): the modules of actimap/host and actimap/tools listed here
 annotate every public function and method (each parameter and the return), so mypy
 checks their bodies and their callers; a module leaves the list only by a decision, and
-joins it once typed.  The rest of host/ and tools/ is not typed yet — drivers, emulators,
-recognition models, tools — and mypy reads it as it is.  Static: ast only, no imports."""
+joins it once typed.  The rest of host/ and tools/ is not typed yet — host/control,
+host/perception's wearer, legs and camera probe, host/commands/run.py, and the xbee, line,
+board and rig emulators — and mypy reads it as it is.  Static: ast only, no imports.
+
+What is left: ``python -c "import ast, pathlib, tests.test_typed_interfaces as t;
+print(sum(len(t._untyped(ast.parse(p.read_text()))) for d in ('host', 'tools')
+for p in (t.PACKAGE / d).rglob('*.py')))"`` (from the repository root)."""
 
 import ast
 from pathlib import Path
