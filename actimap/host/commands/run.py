@@ -15,12 +15,17 @@ With ``--config robot.toml`` (docs/robot.example.toml) the same agent opens the 
 ports; it runs until ``--duration`` or Ctrl-C.
 """
 
+import argparse
 import json
 import math
 import os
 import signal
 import sys
 import time
+from typing import TYPE_CHECKING, Any, Callable
+
+if TYPE_CHECKING:  # the emulated rig's world, imported only when a run uses it
+    from actimap.tools.emulators.world import World
 
 HELP = "run the host agent (emulated rig by default; --config for a real robot)"
 
@@ -35,7 +40,7 @@ SIM_PROGRESS_PERIOD_S = 10.0
 SIM_WRITE_PERIOD_S = 30.0
 
 
-def add_arguments(parser):
+def add_arguments(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--config", help="robot config TOML (default: the emulated rig)")
     parser.add_argument(
         "--world", help="world file for the emulated rig (default: the paper's apartment)"
@@ -153,7 +158,7 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt
 
 
-def run(args):
+def run(args: argparse.Namespace) -> int:
     from actimap.host.errors import InputError
     from actimap.host.validate import speed as check_speed
 
@@ -245,7 +250,12 @@ def run(args):
         signal.signal(signal.SIGTERM, previous)
 
 
-def simulate(args, world, say, on_rig=None):
+def simulate(
+    args: argparse.Namespace,
+    world: "World",
+    say: Callable[[str], None],
+    on_rig: Callable[[Any], None] | None = None,
+) -> dict[str, Any]:
     """The emulated rig in simulated time, the agent below as a kernel process; returns the
     run's summary (what ``actimap run`` prints; ``actimap sweep`` collects them)."""
     from actimap.host.errors import ActimapError

@@ -39,6 +39,7 @@ looks like a board's USB serial REPL, so ``mpremote connect PATH fs cp ... + res
   id and the location the node reports.
 """
 
+import argparse
 import json
 import os
 import select
@@ -52,6 +53,7 @@ import threading
 import time
 import tty
 from pathlib import Path
+from typing import Any
 
 from actimap.host.errors import DeviceError
 from actimap.tools.emulators.adxl362 import Adxl362Emulator
@@ -175,15 +177,15 @@ class EmulatedBoard:
 
     def __init__(
         self,
-        sim,
-        location="waist",
+        sim: Any,
+        location: str = "waist",
         *,
-        fs=None,
-        link=None,
-        interpreter=None,
-        seed=0,
-        battery_mv=3900,
-    ):
+        fs: str | os.PathLike[str] | None = None,
+        link: str | None = None,
+        interpreter: str | None = None,
+        seed: int = 0,
+        battery_mv: int = 3900,
+    ) -> None:
         self.sim = sim
         self.location = location
         self.fs = Path(fs) if fs else None
@@ -192,7 +194,11 @@ class EmulatedBoard:
         self.interpreter = interpreter or find_micropython()
         self.seed = seed
         self.battery_mv = battery_mv
-        self.vn100 = self.adxl362 = self.xbee = self.usb = None
+        # the devices and the USB link, made by start()
+        self.vn100: Any = None
+        self.adxl362: Any = None
+        self.xbee: Any = None
+        self.usb: Any = None
         self._private = None
         self._env = None
         self._lock = threading.Lock()
@@ -203,7 +209,7 @@ class EmulatedBoard:
         self._held = b""
         self._tail = b""
         self._running = False
-        self._threads = []
+        self._threads: list[Any] = []
 
     @property
     def endpoint(self) -> str:
@@ -438,7 +444,7 @@ class EmulatedBoard:
                 held = b""
 
 
-def run(args) -> int:
+def run(args: argparse.Namespace) -> int:
     """``actimap emulate board``: serve the board until Ctrl-C, SIGTERM or ``--duration``."""
     from actimap.tools.emulators.sim import Simulation
     from actimap.tools.emulators.world import World

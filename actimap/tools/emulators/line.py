@@ -20,21 +20,22 @@ import os
 import select
 import socket
 import threading
+from typing import Callable
 
 
 class LineSocket:
     """Calls ``on_level(high: bool)`` for each level a client writes to ``path``."""
 
-    def __init__(self, path, on_level, name="line"):
+    def __init__(self, path: str, on_level: Callable[[bool], None], name: str = "line") -> None:
         self.path = path
         self.on_level = on_level
         self.name = name
         self.framing_errors = 0
-        self._listener = None
-        self._thread = None
+        self._listener: socket.socket | None = None
+        self._thread: threading.Thread | None = None
         self._running = False
 
-    def start(self):
+    def start(self) -> "LineSocket":
         if os.path.exists(self.path):
             os.unlink(self.path)
         self._listener = socket.socket(socket.AF_UNIX, socket.SOCK_STREAM)
@@ -45,7 +46,7 @@ class LineSocket:
         self._thread.start()
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._running = False
         if self._thread:
             self._thread.join(timeout=2)

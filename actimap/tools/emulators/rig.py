@@ -33,6 +33,7 @@ import tempfile
 import threading
 import time
 from collections.abc import Sequence
+from typing import IO, Any, Callable
 
 from actimap.host.config import (
     AgentConfig,
@@ -52,7 +53,13 @@ NODES = ((1, "waist"), (2, "thigh"), (3, "hand"))
 
 #: The rig's camera: small frames at a modest rate keep rendering cheap at N× speed and
 #: are plenty for a shirt-sized blob (docs/camera.md).
-CAMERA = {"width": 320, "height": 240, "hfov_deg": 90.0, "height_m": 1.0, "rate_hz": 5.0}
+CAMERA: dict[str, Any] = {
+    "width": 320,
+    "height": 240,
+    "hfov_deg": 90.0,
+    "height_m": 1.0,
+    "rate_hz": 5.0,
+}
 
 #: World seconds after the script's last activity before the run ends.
 END_MARGIN_S = 8.0
@@ -67,12 +74,16 @@ class RigView:
     """What a rig tells about its world without asking its devices: the script's end,
     the ground truth, the robot's start (shared by the live and the simulated rig)."""
 
+    #: live, a Simulation on the scaled wall clock; simulated, on a kernel's clock
+    sim: Any
+    world: World
+
     @property
-    def end_t(self):
+    def end_t(self) -> float:
         """World time when the script is over (the last activity ended, plus a margin)."""
         return self.sim.person.duration_s + END_MARGIN_S
 
-    def truth(self):
+    def truth(self) -> list[dict[str, Any]]:
         """Ground truth: per script step (furniture name, type, place x/y in the world)."""
         return [
             {
@@ -85,11 +96,11 @@ class RigView:
             for step in self.sim.person.steps
         ]
 
-    def map_to_world(self, x, y):
+    def map_to_world(self, x: float, y: float) -> tuple[float, float]:
         """A point of the agent's map (origin = where the robot started) in world axes."""
         return to_parent(self.world.robot_start, x, y)
 
-    def robot_config(self, endpoints, agent_id):
+    def robot_config(self, endpoints: dict[str, str], agent_id: str) -> RobotConfig:
         """The robot config naming this rig's endpoints, as the agent opens a robot's."""
         return RobotConfig(
             xbee=DeviceConfig(port=endpoints["xbee"], baud=115200),
@@ -140,8 +151,15 @@ class EmulatedRig(RigView):
     firmware's interpreter; default ``micropython`` where installed) go to the nodes."""
 
     def __init__(
-        self, world=None, seed=0, speed=4.0, loss=0.0, node_config=None, interpreter=None, log=None
-    ):
+        self,
+        world: World | None = None,
+        seed: int = 0,
+        speed: float = 4.0,
+        loss: float = 0.0,
+        node_config: dict[str, int] | None = None,
+        interpreter: str | None = None,
+        log: Callable[[str], None] | None = None,
+    ) -> None:
         self.world = world if world is not None else World.default()
         if not os.path.isfile(self.world.source):
             raise ValueError(
@@ -154,19 +172,19 @@ class EmulatedRig(RigView):
         self._log = log or (lambda line: None)
         self._node_config = dict(node_config or {})
         self._interpreter = interpreter
-        self._folder = None
-        self._process = None
-        self._console = None
-        self._ready = None
+        self._folder: str | None = None
+        self._process: subprocess.Popen[bytes] | None = None
+        self._console: IO[bytes] | None = None
+        self._ready: dict[str, Any] | None = None
 
     @property
-    def clock(self):
+    def clock(self) -> Callable[[], float]:
         return self.sim.clock.now
 
     def _path(self, name):
         return os.path.join(self._folder, name)
 
-    def start(self):
+    def start(self) -> "EmulatedRig":
         """Start the child and wait until every device is serving; a child that fails to
         start is a RuntimeError carrying the end of its output.
 
@@ -219,7 +237,7 @@ class EmulatedRig(RigView):
         except OSError:
             return ""
 
-    def stop(self):
+    def stop(self) -> None:
         """Stop the child (it stops its devices when its stdin closes) and remove the
         folder; idempotent.  A Ctrl-C or SIGTERM meanwhile (a second one, a supervisor's
         after the shell's) is acted on once everything is removed, so it cannot leave the
@@ -255,13 +273,13 @@ class EmulatedRig(RigView):
         self.stop()
 
     @property
-    def config(self):
+    def config(self) -> RobotConfig:
         """The robot config of this rig: every port an emulator endpoint (after start)."""
         if self._ready is None:
             raise RuntimeError("the emulated rig has not started")
         return self.robot_config(self._ready, f"emulated-{self.seed}")
 
-    def status(self):
+    def status(self) -> dict[str, Any]:
         """Rig-side counters for the agent's status document (the child's latest)."""
         doc = {}
         if self._folder is not None:
@@ -277,7 +295,14 @@ class EmulatedRig(RigView):
 class RigDevices:
     """The child's side: every emulator of the rig on one :class:`Simulation`."""
 
-    def __init__(self, sim, seed, loss, node_config=None, interpreter=None):
+    def __init__(
+        self,
+        sim: Simulation,
+        seed: int,
+        loss: float,
+        node_config: dict[str, int] | None = None,
+        interpreter: str | None = None,
+    ) -> None:
         from actimap.tools.emulators.camera import CameraEmulator
         from actimap.tools.emulators.create import CreateEmulator
         from actimap.tools.emulators.hokuyo import UrgEmulator
@@ -307,10 +332,10 @@ class RigDevices:
         )
         self._node_config = dict(node_config or {})
         self._interpreter = interpreter
-        self.nodes = []
-        self._started = []
+        self.nodes: list[Any] = []
+        self._started: list[Any] = []
 
-    def start(self):
+    def start(self) -> "RigDevices":
         try:
             for emulator in (self.network, self.laser, self.base, self.camera):
                 emulator.start()
@@ -345,7 +370,7 @@ class RigDevices:
             config=self._node_config,
         )
 
-    def endpoints(self):
+    def endpoints(self) -> dict[str, str]:
         return {
             "xbee": self.network.endpoint,
             "hokuyo": self.laser.url,
@@ -354,14 +379,14 @@ class RigDevices:
             "interpreter": self.nodes[0].interpreter_name,
         }
 
-    def status(self):
+    def status(self) -> dict[str, Any]:
         return {
             "world_t": round(self.sim.now(), 2),
             "radio": dict(self.network.stats),
             "nodes_alive": [node.alive for node in self.nodes],
         }
 
-    def stop(self):
+    def stop(self) -> None:
         self.sim.clock.stop()
         for emulator in reversed(self._started):
             try:

@@ -52,13 +52,14 @@ BD=7 = 115200, CE=1, NI "COORDINATOR").  Every period and timeout is world time 
 ``sim.clock``.  Frames are built and parsed by ``protocol.xbee`` (one codec for all).
 """
 
+import functools
 import heapq
 import itertools
 import os
 import random
 import tempfile
 import threading
-from typing import Callable, NamedTuple
+from typing import Any, Callable, Iterable, NamedTuple
 
 from actimap.protocol import xbee as codec
 from actimap.tools.emulators.energy import MAC_RETRIES, StateMeter, air_time_s
@@ -206,13 +207,21 @@ class XBeeRadio:
     """One module: its settings, its UART (a pty) and its modes.  Driven by the network."""
 
     def __init__(
-        self, network, name, sl, settings, link=None, rssi_dbm=-45, check_baud=False, seed=0
-    ):
+        self,
+        network: "XBeeNetworkEmulator",
+        name: str,
+        sl: int,
+        settings: dict[str, Any],
+        link: str | None = None,
+        rssi_dbm: int = -45,
+        check_baud: bool = False,
+        seed: int = 0,
+    ) -> None:
         self.network = network
         self.name = name
-        self.saved = dict(FACTORY, SH=SH_DIGI, SL=sl)
+        self.saved: dict[str, Any] = dict(FACTORY, SH=SH_DIGI, SL=sl)
         self.saved.update(settings)
-        self.settings = dict(self.saved)
+        self.settings: dict[str, Any] = dict(self.saved)
         self.link = network.sim.serial_link(link, "xbee-" + name)
         self.rssi_dbm = rssi_dbm
         self.check_baud = check_baud
@@ -224,7 +233,7 @@ class XBeeRadio:
         #: the last time this radio was heard (the coordinator's direct-or-indirect choice)
         self.heard_t = -1e9
         #: frames held for it (on the coordinator's side): [(expiry t, deliver), ...]
-        self.held = []
+        self.held: list[HeldFrame] = []
         self.meter = StateMeter("xbee", "receiving", network.sim.clock.now())
         self.counters = dict(
             uart_frames=0,
@@ -243,24 +252,24 @@ class XBeeRadio:
 
     # -- identity and state ------------------------------------------------------------
     @property
-    def endpoint(self):
+    def endpoint(self) -> str:
         return self.link.name
 
     @property
-    def address64(self):
+    def address64(self) -> int:
         return (self.settings["SH"] << 32) | self.settings["SL"]
 
     @property
-    def baud(self):
+    def baud(self) -> int:
         bd = self.settings["BD"]
         return BAUD_CODES.get(bd, bd)
 
-    def asleep(self, now):
+    def asleep(self, now: float) -> bool:
         if self.settings["SM"] not in WAKE_S or now < self.busy_until:
             return False
         return self.sleep_rq or now < self.awake_at
 
-    def metered(self, now):
+    def metered(self, now: float) -> None:
         """Tell the meter the state the pin, SM and the wake-up put the radio in."""
         sm = self.settings["SM"]
         if sm not in WAKE_S:
@@ -272,7 +281,7 @@ class XBeeRadio:
         else:
             self.meter.set("waking", now, until=self.awake_at, then="receiving")
 
-    def on_air(self, seconds):
+    def on_air(self, seconds: float) -> None:
         """``seconds`` of this radio's awake time spent transmitting."""
         self.meter.borrow("transmitting", seconds, "receiving")
 
@@ -292,7 +301,7 @@ class XBeeRadio:
         return r.garbage_bytes + r.bad_checksum + r.bad_length + r.truncated
 
     # -- UART in -------------------------------------------------------------------------
-    def uart_in(self, data, now):
+    def uart_in(self, data: bytes, now: float) -> None:
         if self.check_baud and self.link.baudrate != self.baud:
             self.counters["baud_garbled_bytes"] += len(data)
             return
@@ -345,7 +354,7 @@ class XBeeRadio:
             self.counters["uart_frames"] += 1
             self._api_frame(frame_data, now)
 
-    def tick(self, now):
+    def tick(self, now: float) -> None:
         """Timers: the guard time after ``+++``, command-mode timeout, packetisation."""
         if self.plus_deadline is not None and now >= self.plus_deadline:
             self.plus_count, self.plus_deadline = 0, None
@@ -400,7 +409,7 @@ class XBeeRadio:
         return "\r".join(replies)
 
     # -- AT commands (both modes) --------------------------------------------------------
-    def execute(self, name, param, now, text=False):
+    def execute(self, name: str, param: Any, now: float, text: bool = False) -> tuple[int, Any]:
         """Run AT command ``name``; returns (status, value) — value is text or bytes."""
         if name in ACTIONS:
             if param:
@@ -491,15 +500,17 @@ class XBeeRadio:
             self.counters["unsupported_frames"] += 1
 
     # -- UART out ------------------------------------------------------------------------
-    def api_out(self, frame_data):
+    def api_out(self, frame_data: bytes) -> None:
         self.uart_out(codec.encode(frame_data, escaped=self.settings["AP"] == 2))
 
-    def uart_out(self, data):
+    def uart_out(self, data: bytes) -> None:
         if self.check_baud and self.link.baudrate not in (None, self.baud):
             data = bytes(self.rng.getrandbits(8) for _ in data)  # what a wrong baud reads
         self.link.write(data)
 
-    def rf_in(self, sender, data, kind, broadcast, now):
+    def rf_in(
+        self, sender: "XBeeRadio", data: bytes, kind: str, broadcast: bool, now: float
+    ) -> None:
         """A frame arrives over the air (the network checked channel, PAN and sleep)."""
         rssi = max(-100, min(-10, round(self.rssi_dbm + self.rng.uniform(-3.0, 3.0))))
         self.settings["DB"] = -rssi
@@ -532,23 +543,23 @@ class XBeeNetworkEmulator:
 
     def __init__(
         self,
-        sim,
-        nodes=(1, 2, 3),
-        loss=0.0,
-        latency_s=0.004,
-        jitter_s=0.0,
-        seed=0,
-        coordinator=None,
-        coordinator_link=None,
-        check_baud=True,
-        sleep_sockets=False,
-    ):
+        sim: Any,
+        nodes: Iterable[int | dict[str, Any]] = (1, 2, 3),
+        loss: float = 0.0,
+        latency_s: float = 0.004,
+        jitter_s: float = 0.0,
+        seed: int = 0,
+        coordinator: dict[str, Any] | None = None,
+        coordinator_link: str | None = None,
+        check_baud: bool = True,
+        sleep_sockets: bool = False,
+    ) -> None:
         self.sim = sim
         self.loss = loss
         self.latency_s = latency_s
         self.jitter_s = jitter_s
         self._lock = threading.RLock()
-        self._events = []
+        self._events: list[tuple[float, int, Callable[[float], None]]] = []
         self._event_ids = itertools.count()
         self._wakeup = sim.event()
         self.coordinator = XBeeRadio(
@@ -562,7 +573,7 @@ class XBeeNetworkEmulator:
         )
         self.radios = {}
         for index, node in enumerate(nodes):
-            spec = dict(node) if isinstance(node, dict) else {"node_id": node}
+            spec: dict[str, Any] = dict(node) if isinstance(node, dict) else {"node_id": node}
             node_id = spec.pop("node_id")
             link = spec.pop("link", None)
             rssi = spec.pop("rssi_dbm", -45 - 5 * index)
@@ -577,7 +588,7 @@ class XBeeNetworkEmulator:
             )
         self.stats = dict(sent=0, delivered=0, lost=0, lost_asleep=0, unreachable=0, burst_lost=0)
         #: node id -> the BurstLoss models on that node's link (a fault's, while it lasts)
-        self.burst_losses = {}
+        self.burst_losses: dict[int, list[BurstLoss]] = {}
         self._node_of = {radio: node_id for node_id, radio in self.radios.items()}
         self._tmpdir = None
         self._sleep_lines = {}
@@ -587,20 +598,20 @@ class XBeeNetworkEmulator:
                 path = os.path.join(self._tmpdir, "sleep%d.sock" % node_id)
                 self._sleep_lines[node_id] = LineSocket(
                     path,
-                    lambda high, n=node_id: self._pin_from_socket(n, high),
+                    functools.partial(self._pin_from_socket, node_id),
                     name="xbee-sleep-%d" % node_id,
                 )
-        self._threads = []
+        self._threads: list[Any] = []
         self._running = False
 
     @property
-    def endpoint(self):
+    def endpoint(self) -> str:
         return self.coordinator.endpoint
 
-    def all_radios(self):
+    def all_radios(self) -> list[XBeeRadio]:
         return [self.coordinator] + list(self.radios.values())
 
-    def response_delay_s(self):
+    def response_delay_s(self) -> float:
         """How long (world s) a module takes to answer an AT frame.
 
         A couple of milliseconds of processing, and never less than 1 ms of wall time (the
@@ -609,11 +620,11 @@ class XBeeNetworkEmulator:
         """
         return max(AT_PROCESSING_S, 0.001 * self.sim.clock.speed)
 
-    def sleep_socket(self, node_id):
+    def sleep_socket(self, node_id: int) -> str:
         return self._sleep_lines[node_id].path
 
     # -- lifecycle -----------------------------------------------------------------------
-    def start(self):
+    def start(self) -> "XBeeNetworkEmulator":
         self._running = True
         now = self.sim.clock.now()
         for radio in self.all_radios():
@@ -626,7 +637,7 @@ class XBeeNetworkEmulator:
         self._threads.append(self.sim.spawn(self._deliver, "xbee air"))
         return self
 
-    def stop(self):
+    def stop(self) -> None:
         self._running = False
         self._wakeup.set()
         for thread in self._threads:
@@ -647,7 +658,7 @@ class XBeeNetworkEmulator:
         return False
 
     # -- pins ----------------------------------------------------------------------------
-    def set_sleep_rq(self, node_id, asserted):
+    def set_sleep_rq(self, node_id: int, asserted: bool) -> None:
         """Drive a node radio's SLEEP_RQ pin (high = sleep when SM is 1 or 2).  A radio
         with ``A1`` bit 3 polls its coordinator once awake."""
         radio = self.radios[node_id]
@@ -752,7 +763,7 @@ class XBeeNetworkEmulator:
             radio.uart_in(data, now)
         radio.tick(now)
 
-    def after(self, t, action):
+    def after(self, t: float, action: Callable[[float], None]) -> None:
         """Run ``action(now)`` at world time ``t`` on the air thread."""
         with self._lock:
             heapq.heappush(self._events, (t, next(self._event_ids), action))
@@ -773,13 +784,13 @@ class XBeeNetworkEmulator:
             self._wakeup.clear()
 
     # -- the air -------------------------------------------------------------------------
-    def add_burst_loss(self, node_id, model):
+    def add_burst_loss(self, node_id: int, model: BurstLoss) -> None:
         """Lose frames to and from node ``node_id``'s radio as ``model`` (a BurstLoss) says,
         besides ``loss``, until :meth:`remove_burst_loss`."""
         with self._lock:
             self.burst_losses.setdefault(node_id, []).append(model)
 
-    def remove_burst_loss(self, node_id, model):
+    def remove_burst_loss(self, node_id: int, model: BurstLoss) -> None:
         with self._lock:
             self.burst_losses[node_id].remove(model)
 
@@ -811,7 +822,17 @@ class XBeeNetworkEmulator:
                 found.append(radio)
         return found, broadcast
 
-    def transmit(self, sender, mode, address, data, frame_id, options, kind, now):
+    def transmit(
+        self,
+        sender: XBeeRadio,
+        mode: str,
+        address: int,
+        data: bytes,
+        frame_id: int,
+        options: int,
+        kind: str,
+        now: float,
+    ) -> None:
         """Send ``data`` over the air; schedule delivery and the sender's TX status."""
         sender.counters["tx"] += 1
         sender.heard_t = now

@@ -20,7 +20,7 @@ cable's bytes dropped and corrupted, the radio's losses, the camera's dropped fr
 from __future__ import annotations
 
 import time
-from typing import TYPE_CHECKING, Callable
+from typing import TYPE_CHECKING, Any, Callable
 
 from actimap.host.config import RobotConfig
 from actimap.tools.emulators.rig import RigDevices, RigView
@@ -104,7 +104,7 @@ class SimulatedRig(RigView):
         """The rig's cables by the names fault files give them (docs/faults.md): the
         coordinator's USB serial, the laser's, the base's, the camera's network link, and
         every node's VN-100 and XBee UARTs."""
-        d = self.devices
+        d: Any = self.devices  # in simulated time every link of it is a simulated line
         return {
             "xbee": [d.network.coordinator.link.line],
             "hokuyo": [d.laser.end.link.line],
