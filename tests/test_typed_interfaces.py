@@ -28,7 +28,7 @@ TYPED = (
     "host/mapping/grid.py", "host/mapping/location_type.py", "host/mapping/logs.py",
     "host/mapping/semantic.py", "host/mapping/semantic_io.py", "host/mapping/slam.py",
     "host/mapping/visits.py", "host/mapping/walls.py", "host/messages.py", "host/outputs.py",
-    "host/perception/camera.py", "host/perception/colour_tracker.py",
+    "host/perception/camera.py", "host/perception/camera_probe.py", "host/perception/colour_tracker.py",
     "host/perception/person_tracker.py", "host/pipeline.py", "host/recognition/body.py",
     "host/recognition/daily.py", "host/recognition/features.py", "host/recognition/frames.py",
     "host/recognition/gesture.py", "host/recognition/hmm.py", "host/recognition/mlp.py",

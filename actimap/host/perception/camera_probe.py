@@ -6,6 +6,7 @@ person with the colour tracker, and drivers sit below perception.
 
 import math
 import time
+from typing import TextIO
 
 from actimap.host.drivers.camera import CameraCapture
 from actimap.host.errors import DeviceError
@@ -17,7 +18,7 @@ PROBE_FRAMES = 8
 PROBE_WAIT_S = 5.0
 
 
-def probe(port_url, out, baudrate=None):
+def probe(port_url: str, out: TextIO, baudrate: int | None = None) -> None:
     """``actimap probe camera SOURCE``: open it, print what it is and a few tracked frames.
 
     ``baudrate`` is accepted for the probe table's common signature and ignored (a camera
@@ -33,7 +34,7 @@ def probe(port_url, out, baudrate=None):
         )
         tracker = None
         wall0 = time.monotonic()
-        times = []
+        times: list[float] = []
         while len(times) < PROBE_FRAMES and time.monotonic() - wall0 < PROBE_WAIT_S:
             got = capture.read()
             if got is None:
