@@ -395,6 +395,24 @@ def test_never_seen_with_a_pose_turns_round_to_look():
     assert command.state == "scanning" and command.v_mps == 0.0 and command.w_rps > 0
 
 
+def test_never_seen_the_robot_turns_toward_legs_in_the_scan():
+    """The person stands 1.2 m away, 60° to the right: out of the camera's view, in the
+    laser's.  The robot turns clockwise toward them, not the default way round; a mapped
+    wall's leg-sized corner does not count."""
+    legs = [(0.6, -1.0 + d) for d in np.linspace(-0.06, 0.06, 9)]
+    follower = Follower()
+    follower.on_pose(0.0, 0.0, 0.0)
+    follower.on_scan(scan(0.1, legs))
+    follower.command(0.1)
+    command = follower.command(0.6)
+    assert command.state == "searching" and command.v_mps == 0.0 and command.w_rps < 0
+    walled = Follower(wall_at=lambda x, y: True)
+    walled.on_pose(0.0, 0.0, 0.0)
+    walled.on_scan(scan(0.1, legs))
+    walled.command(0.1)
+    assert walled.command(0.6).w_rps > 0
+
+
 def _seen_walking_along_x(follower):
     """One second of fixes of a person walking along +x from x = 1 to 1.9 (map = robot
     frame, robot at the origin); the last at t = 1.0."""

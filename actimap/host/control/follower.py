@@ -42,6 +42,11 @@ to the same commands.
   ``slow_clearance_m`` forward speed is scaled down.  Points near the front on either side
   steer the robot away from them.  With ``require_scan`` and no scan newer than
   ``scan_max_age_s``, the robot is blind and does not drive forward either.
+- **First look.**  Before the camera has ever seen the person, the robot turns toward the
+  nearest leg-sized cluster of the scan within ``first_look_m`` (not on a mapped wall) at
+  the search rate — the laser sees 240°, the camera 60° — and only with none turns round
+  slowly (``scanning``).  Turning one fixed way round, a generated home's robot took 24 s
+  to face a person 60° to its right, by which time they had gone into the bathroom.
 - **Detour.**  Following a person seen beyond an obstacle (across a table, past a chair)
   turns the robot toward them, and a blocked robot may only turn: it stood facing the
   table's leg for a whole activity, 6 m from the sofa the person sat on, where the laser
@@ -148,6 +153,8 @@ class FollowerConfig:
     detour_after_s: float = tunable(2.0, 0.0, 60.0)
     detour_m: float = tunable(1.0, 0.0, 10.0)
     detour_hold_s: float = tunable(3.0, 0.0, 60.0)
+    # Never seen yet: turn toward the nearest legs in the scan within first_look_m.
+    first_look_m: float = tunable(4.0, 0.0, 10.0)
 
 
 class Follower:
@@ -183,6 +190,7 @@ class Follower:
         self._blocked_since = None  # since when following has been blocked
         self._detour_until = None  # detouring (planned path to the person) until then
         self._detour_path, self._detour_path_t = None, None
+        self._first_look = None  # robot-frame bearing of legs seen before any fix
         self._viewpoints: list[Point] = []  # spots tried since the person was last seen
         self._fix = None
         self._weak = None  # newest weak fix
@@ -281,6 +289,22 @@ class Follower:
         self._avoid_w = self._side_push(x, y)
         self._scan_t = scan.t
         self._legs_in_scan(scan.t, x, y)
+        if self._fix is None:
+            self._first_look = self._nearest_legs(x, y)
+
+    def _nearest_legs(self, x, y):
+        """Robot-frame bearing of the nearest leg-sized cluster within ``first_look_m``
+        that is not on a mapped wall, or None."""
+        best, best_r = None, self.config.first_look_m
+        for lx, ly in leg_clusters(x, y):
+            r = math.hypot(lx, ly)
+            if r < best_r and (
+                self.wall_at is None
+                or self._pose is None
+                or not self.wall_at(*to_parent(self._pose, lx, ly))
+            ):
+                best, best_r = math.atan2(ly, lx), r
+        return best
 
     def _legs_in_scan(self, t, x, y):
         """Out of the camera's view, find the person's legs in the scan near where they were
@@ -354,8 +378,13 @@ class Follower:
         elif fix is not None and self._pose is not None and self._last_seen is not None:
             v_goal, w_goal, state = self._seek(fix, t, dt)
         elif fix is None and self._pose is not None:
-            # Never seen yet, and the robot can look: turn round slowly until they show.
-            v_goal, w_goal, state = 0.0, self.config.search_w_rps / 2.0, "scanning"
+            # Never seen yet, and the robot can look: toward legs in the scan, else turn
+            # round slowly until they show.
+            if self._first_look is not None:
+                turn = math.copysign(self.config.search_w_rps, self._first_look)
+                v_goal, w_goal, state = 0.0, turn, "searching"
+            else:
+                v_goal, w_goal, state = 0.0, self.config.search_w_rps / 2.0, "scanning"
         else:
             v_goal, w_goal = 0.0, 0.0
             state = "idle" if fix is None else "lost"
