@@ -59,7 +59,7 @@ to the same commands.
 import math
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -192,14 +192,14 @@ class Follower:
         self._detour_path, self._detour_path_t = None, None
         self._first_look = None  # robot-frame bearing of legs seen before any fix
         self._viewpoints: list[Point] = []  # spots tried since the person was last seen
-        self._fix = None
-        self._weak = None  # newest weak fix
-        self._last_seen = None  # (x, y) map point to seek: newest strong fix + lead
+        self._fix: Any = None  # newest strong PersonFix
+        self._weak: Any = None  # newest weak fix
+        self._last_seen: Point | None = None  # map point to seek: newest strong fix + lead
         self._last_seen_fix = None
         self._person_v = (0.0, 0.0)  # the person's map velocity, smoothed (m/s)
         self._heading = (0.0, 0.0)  # unit vector of their way when last seen walking
         self._pressed_on = 0
-        self._pose = None  # robot map pose (x, y, yaw)
+        self._pose: tuple[float, float, float] | None = None  # robot map pose (x, y, yaw)
         self._searched_rad = 0.0
         self._search_sign = None
         self.person_away_mps = 0.0  # how fast the person walks away from the robot
@@ -208,11 +208,11 @@ class Follower:
         self._avoid_w = 0.0
         self._v = 0.0
         self._w = 0.0
-        self._t = None
+        self._t: float | None = None
 
     # ------------------------------------------------------------------ inputs
 
-    def on_person(self, fix):
+    def on_person(self, fix: Any) -> None:
         """A tracker fix; weak ones (below ``min_confidence``) do not count as seeing."""
         if fix is None:
             return
@@ -258,11 +258,11 @@ class Follower:
             self.person_away_mps = 0.0
         self._fix = fix
 
-    def on_pose(self, x, y, yaw):
+    def on_pose(self, x: float, y: float, yaw: float) -> None:
         """The robot's pose in the map (SLAM), so a lost person can be looked for."""
         self._pose = (x, y, yaw)
 
-    def on_wearer(self, estimate):
+    def on_wearer(self, estimate: Any) -> None:
         """The wearer's dead-reckoned map position
         (:class:`~host.perception.wearer.WearerEstimate`) or None.  While they walk on out
         of view the seek goal goes with them; once they stop it stays where they stopped
@@ -281,7 +281,7 @@ class Follower:
         self._heading = (math.cos(estimate.heading_rad), math.sin(estimate.heading_rad))
         self._searched_rad, self._pressed_on = 0.0, 0
 
-    def on_scan(self, scan):
+    def on_scan(self, scan: Any) -> None:
         """A laser scan (REP-117 ranges): updates the clearance ahead and the side push."""
         x, y = scan_points(scan)
         x = x + self.config.laser_x_m
@@ -354,7 +354,7 @@ class Follower:
 
     # ------------------------------------------------------------------ output
 
-    def command(self, t):
+    def command(self, t: float) -> DriveCommand:
         """The body velocity to drive at time ``t`` (s)."""
         dt = 0.0 if self._t is None else min(max(t - self._t, 0.0), 0.5)
         self._t = t
@@ -636,7 +636,7 @@ class Follower:
         return v_goal, w_goal
 
 
-def free_travel_m(x, y, radius_m):
+def free_travel_m(x: np.ndarray, y: np.ndarray, radius_m: float) -> float:
     """How far (m) a disc of ``radius_m`` at the origin can drive along +x before touching
     one of the points (x, y) (robot frame); ``inf`` if none lies in its path."""
     x = np.asarray(x, dtype=float)

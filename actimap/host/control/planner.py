@@ -14,6 +14,8 @@ Returns map-frame waypoints from the start to the goal, or None when no path exi
 
 import heapq
 import math
+from collections.abc import Sequence
+from typing import Any
 
 import cv2
 import numpy as np
@@ -32,18 +34,18 @@ _STEPS = [
 
 
 def plan_path(
-    grid,
-    start_xy,
-    goal_xy,
-    robot_radius_m=0.17,
-    margin_m=0.06,
-    cell_m=0.10,
-    max_cells=60000,
-    inflate_m=0.5,
-    inflation_cost=4.0,
-    escape_m=0.3,
-    goal_reach=8,
-):
+    grid: Any,
+    start_xy: tuple[float, float],
+    goal_xy: tuple[float, float],
+    robot_radius_m: float = 0.17,
+    margin_m: float = 0.06,
+    cell_m: float = 0.10,
+    max_cells: int = 60000,
+    inflate_m: float = 0.5,
+    inflation_cost: float = 4.0,
+    escape_m: float = 0.3,
+    goal_reach: int = 8,
+) -> list[tuple[float, float]] | None:
     """Waypoints (x, y) from ``start_xy`` to ``goal_xy`` over ``grid``, or None."""
     pooled = _pooled(grid, robot_radius_m + margin_m, cell_m)
     if pooled is None:
@@ -102,20 +104,20 @@ def plan_path(
 
 
 def view_point(
-    grid,
-    start_xy,
-    target_xy,
-    tried=(),
-    near_m=0.7,
-    far_m=2.0,
-    robot_radius_m=0.17,
-    margin_m=0.06,
-    cell_m=0.10,
-    escape_m=0.3,
-    skip_m=0.4,
-    tried_m=0.6,
-    approach_xy=None,
-):
+    grid: Any,
+    start_xy: tuple[float, float],
+    target_xy: tuple[float, float],
+    tried: Sequence[tuple[float, float]] = (),
+    near_m: float = 0.7,
+    far_m: float = 2.0,
+    robot_radius_m: float = 0.17,
+    margin_m: float = 0.06,
+    cell_m: float = 0.10,
+    escape_m: float = 0.3,
+    skip_m: float = 0.4,
+    tried_m: float = 0.6,
+    approach_xy: tuple[float, float] | None = None,
+) -> tuple[float, float] | None:
     """A spot (x, y) the robot can reach from ``start_xy`` between ``near_m`` and ``far_m``
     from ``target_xy`` with no mapped wall on the line of sight to it, nearest the robot
     and at least ``tried_m`` from every spot in ``tried``; None if there is none.

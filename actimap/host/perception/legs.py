@@ -17,11 +17,19 @@ the rest of the meal, 1.3 m from them (seed 4 of the default world).
 """
 
 import math
+from typing import Any
 
 import numpy as np
 
 
-def leg_clusters(x, y, split_m=0.08, min_width_m=0.05, max_width_m=0.25, pair_m=0.4):
+def leg_clusters(
+    x: np.ndarray,
+    y: np.ndarray,
+    split_m: float = 0.08,
+    min_width_m: float = 0.05,
+    max_width_m: float = 0.25,
+    pair_m: float = 0.4,
+) -> list[tuple[float, float]]:
     """Centres (robot frame) of leg-sized clusters of consecutive scan points, legs closer
     than ``pair_m`` merged into one person.  Furniture legs are narrower than
     ``min_width_m``; other leg-wide things (a bin, a plant pot) pass, and the caller gates
@@ -40,7 +48,7 @@ def leg_clusters(x, y, split_m=0.08, min_width_m=0.05, max_width_m=0.25, pair_m=
     mean_x = np.add.reduceat(x, starts)[leg] / count[leg]
     mean_y = np.add.reduceat(y, starts)[leg] / count[leg]
     legs = zip(mean_x.tolist(), mean_y.tolist())
-    people = []
+    people: list[tuple[float, float, float]] = []  # (x, y, legs merged)
     for lx, ly in legs:
         for k, (px, py, n) in enumerate(people):
             if math.hypot(px - lx, py - ly) <= pair_m:
@@ -51,7 +59,7 @@ def leg_clusters(x, y, split_m=0.08, min_width_m=0.05, max_width_m=0.25, pair_m=
     return [(px, py) for px, py, _ in people]
 
 
-def scan_points(scan):
+def scan_points(scan: Any) -> tuple[np.ndarray, np.ndarray]:
     """Valid returns of a LaserScan as (x, y) arrays in the laser frame, in scan order."""
     ranges = np.asarray(scan.ranges, dtype=float)
     angles = scan.angle_min + scan.angle_increment * np.arange(len(ranges))

@@ -39,7 +39,8 @@ distance walked).  Pure: all times are the messages' own.
 
 import math
 from collections import deque
-from typing import NamedTuple
+from collections.abc import Callable
+from typing import Any, NamedTuple
 
 import numpy as np
 
@@ -72,17 +73,17 @@ class WearerDeadReckoning:
         default_pace_mps: float = 1.0,
         gait_window_s: float = 0.6,
         gait_threshold_mps2: float = 0.5,
-        calibration_span_s=(0.8, 2.0),
+        calibration_span_s: tuple[float, float] = (0.8, 2.0),
         calibration_min_m: float = 0.5,
         calibration_blend: float = 0.3,
-        min_calibrations=2,
+        min_calibrations: int = 2,
         max_age_s: float = 30.0,
         max_step_s: float = 0.2,
-        walls_at=None,
-        particles=100,
-        heading_spread_rad=math.radians(10.0),
+        walls_at: Callable[[np.ndarray, np.ndarray], np.ndarray] | None = None,
+        particles: int = 100,
+        heading_spread_rad: float = math.radians(10.0),
         pace_spread: float = 0.2,
-        seed=0,
+        seed: int = 0,
     ) -> None:
         self.location = location
         self.min_confidence = min_confidence
@@ -121,13 +122,13 @@ class WearerDeadReckoning:
         self._heading = 0.0
 
     @property
-    def offset_rad(self):
+    def offset_rad(self) -> float:
         """Map heading minus node yaw, as calibrated so far (rad)."""
         return math.atan2(self._offset[1], self._offset[0])
 
     # ------------------------------------------------------------------ inputs
 
-    def on_imu(self, sample) -> None:
+    def on_imu(self, sample: Any) -> None:
         """A motion sample; only the waist node's counts, and only with an attitude."""
         if sample.location != self.location:
             return
@@ -156,7 +157,7 @@ class WearerDeadReckoning:
         self._imu_t = t
         self._yaw = yaw
 
-    def on_fix(self, fix) -> None:
+    def on_fix(self, fix: Any) -> None:
         """A camera fix placed in the map: the new origin, and a calibration sample."""
         if fix.x is None or fix.confidence < self.min_confidence:
             return
@@ -181,20 +182,21 @@ class WearerDeadReckoning:
     # ------------------------------------------------------------------ output
 
     @property
-    def calibrated(self):
+    def calibrated(self) -> bool:
         return self.calibrations >= self.min_calibrations
 
     @property
-    def walking(self):
+    def walking(self) -> bool | None:
         """The gait test on the newest samples: True walking, False still, None before
         the waist node has sent anything (the person tracker's motion model needs it
         before dead reckoning is calibrated)."""
         return None if self._imu_t is None else self._walking
 
-    def estimate(self, t):
+    def estimate(self, t: float) -> WearerEstimate | None:
         """Where the wearer is now, or None (never seen, not calibrated, or too long ago)."""
         if self._origin is None or not self.calibrated or t - self._origin[0] > self.max_age_s:
             return None
+        assert self._x is not None and self._y is not None  # set with the origin
         return WearerEstimate(
             t, self._x, self._y, self._walking, self._heading, self._walked_m, self._origin[0]
         )
