@@ -244,11 +244,12 @@ def test_raycast_in_an_empty_room_matches_the_rectangle(x, y, angle):
         if d and wall / d > 0:
             candidates.append(wall / d)
     expected = min(candidates)
-    # The script needs a piece of furniture; rays passing near it (a chair's 4 cm legs) meet
-    # it, so they are not rays of an empty room.
+    # The script needs a piece of furniture; rays passing near it (a chair's 4 cm legs, out
+    # to 0.065 m each way from its centre) or starting among its legs meet it, so they are
+    # not rays of an empty room.
     px, py = 3.7 - x, 2.7 - y
     along = px * c + py * s
-    assume(along < 0 or abs(px * s - py * c) > 0.1)
+    assume(math.hypot(px, py) > 0.1 and (along < 0 or abs(px * s - py * c) > 0.1))
     assert world.raycast(x, y, [angle], 10.0)[0] == pytest.approx(expected, rel=1e-9, abs=1e-9)
 
 
